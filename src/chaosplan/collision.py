@@ -1,0 +1,731 @@
+"""Signed distances between a robot's collision shapes and static obstacles.
+
+Collision avoidance enters the NLP as ``d_k(q(t_i)) >= margin`` for every pair
+``k`` (robot collision object, obstacle) and every time node ``t_i`` (the
+paper's Eq. (49) and (54)). This module computes ``d`` with coal and its
+gradient from coal's witness points and normal with Pinocchio joint Jacobians,
+and exposes both to CasADi as a numeric callback.
+
+Conventions (checked against coal 3.0.3 in ``tests/test_collision.py``):
+
+* ``coal.distance`` / ``coal.ComputeDistance`` with
+  ``DistanceRequest.enable_signed_distance = True`` returns the separation
+  distance when the shapes are apart and minus the penetration depth (from
+  GJK/EPA) when they overlap.
+* ``DistanceResult.normal`` is the unit vector from object 1 (here always the
+  robot shape) to object 2 (the obstacle), in the world frame, in both cases;
+  the nearest points ``p_1`` (robot side) and ``p_2`` (obstacle side) are in the
+  world frame and satisfy ``p_2 - p_1 = d n``.
+
+With the obstacle static and ``p_1`` a point fixed to the geometry's parent
+joint, the envelope theorem gives
+
+.. math::
+    \\frac{\\partial d}{\\partial q} = -n^T J_{p_1}(q),
+    \\qquad J_{p_1} = J_v - [p_1 - o_j]_\\times J_\\omega,
+
+with ``(J_v, J_omega)`` the parent joint's Jacobian in the LOCAL_WORLD_ALIGNED
+frame and ``o_j`` its origin. In penetration ``-n`` still points into the
+direction that increases ``d`` (pulling the robot out along the normal), so the
+same formula holds.
+
+Pitfall: a flat box in a planar problem can make EPA choose the out-of-plane
+normal, whose gradient is zero in the plane; give obstacles real depth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from numbers import Real
+from typing import Any, Mapping, Sequence
+
+import casadi as ca
+import coal
+import numpy as np
+import pinocchio as pin
+
+from chaosplan.errors import ConfigError, RobotError, not_found
+
+__all__ = ["Obstacle", "SignedDistance", "obstacles_from_config", "SHAPE_PARAMETERS"]
+
+#: The parameters each obstacle shape takes (besides name, shape, position, rpy).
+SHAPE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+}
+_POSE_KEYS = ("position", "rpy")
+_ALL_KEYS = ("name", "shape", "size", "radius", "length") + _POSE_KEYS
+
+# GJK/EPA tolerances [m]. coal's defaults (1e-6) make finite differences of the
+# distance noisy and the IPOPT Jacobian inconsistent with the values at that level.
+_GJK_TOLERANCE = 1e-9
+_EPA_TOLERANCE = 1e-9
+
+
+# --------------------------------------------------------------------------- #
+# Validation helpers
+# --------------------------------------------------------------------------- #
+def _is_number(x: Any) -> bool:
+    return isinstance(x, Real) and not isinstance(x, bool)
+
+
+def _positive(value: Any, path: str) -> float:
+    if not _is_number(value) or not math.isfinite(float(value)):
+        raise ConfigError(path, f"expected a finite number, got {value!r}")
+    if float(value) <= 0.0:
+        raise ConfigError(path, f"must be positive, got {value!r}")
+    return float(value)
+
+
+def _vector3(value: Any, path: str, positive: bool = False) -> tuple[float, float, float]:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ConfigError(path, f"expected a list of 3 numbers, got {value!r}")
+    out = []
+    for i, x in enumerate(value):
+        if positive:
+            out.append(_positive(x, f"{path}[{i}]"))
+        else:
+            if not _is_number(x) or not math.isfinite(float(x)):
+                raise ConfigError(f"{path}[{i}]", f"expected a finite number, got {x!r}")
+            out.append(float(x))
+    return (out[0], out[1], out[2])
+
+
+# --------------------------------------------------------------------------- #
+# Obstacles
+# --------------------------------------------------------------------------- #
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle: a coal primitive placed in the world frame.
+
+    Shapes and their parameters (all in [m]):
+
+    * ``"box"``: ``size`` = full extents ``(x, y, z)`` along the obstacle's axes;
+    * ``"sphere"``: ``radius``;
+    * ``"cylinder"``: ``radius`` and ``length``, axis = the obstacle's z axis;
+    * ``"capsule"``: ``radius`` and ``length`` of the cylindrical part (the
+      hemispherical caps add ``radius`` at each end), axis = z.
+
+    The pose is ``T_world_obstacle`` with translation ``position`` [m] and
+    rotation ``rpy`` [rad] (URDF convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``).
+
+    Give boxes real depth in every direction: a flat box lets EPA pick an
+    out-of-plane normal during penetration, whose gradient vanishes in a planar
+    problem.
+
+    Attributes:
+        name: Unique name, used in pair names ``"<robot geometry>~<name>"``.
+        shape: One of ``"box"``, ``"sphere"``, ``"cylinder"``, ``"capsule"``.
+        position: Position of the obstacle frame in the world [m].
+        rpy: Roll, pitch, yaw of the obstacle frame [rad].
+        size: Full extents of a box [m].
+        radius: Radius of a sphere, cylinder or capsule [m].
+        length: Length of a cylinder or of a capsule's cylindrical part [m].
+    """
+
+    name: str
+    shape: str
+    position: tuple[float, float, float]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size: tuple[float, float, float] | None = None
+    radius: float | None = None
+    length: float | None = None
+
+    def __post_init__(self) -> None:
+        path = f"obstacle {self.name!r}" if isinstance(self.name, str) else "obstacle"
+        _check_name_and_shape(self.name, self.shape, path)
+        params = SHAPE_PARAMETERS[self.shape]
+        for key in ("size", "radius", "length"):
+            value = getattr(self, key)
+            if key in params and value is None:
+                raise ConfigError(f"{path}.{key}", f"missing (required for shape {self.shape!r})")
+            if key not in params and value is not None:
+                raise ConfigError(
+                    f"{path}.{key}",
+                    f"not a parameter of shape {self.shape!r}; it takes: {', '.join(params)}",
+                )
+        # Normalise to floats and tuples (frozen dataclass: go through object.__setattr__).
+        object.__setattr__(self, "position", _vector3(self.position, f"{path}.position"))
+        object.__setattr__(self, "rpy", _vector3(self.rpy, f"{path}.rpy"))
+        if self.size is not None:
+            object.__setattr__(self, "size", _vector3(self.size, f"{path}.size", positive=True))
+        if self.radius is not None:
+            object.__setattr__(self, "radius", _positive(self.radius, f"{path}.radius"))
+        if self.length is not None:
+            object.__setattr__(self, "length", _positive(self.length, f"{path}.length"))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], path: str = "obstacles[0]") -> "Obstacle":
+        """Build an obstacle from a configuration mapping, validating every key.
+
+        Example::
+
+            {"name": "box", "shape": "box", "size": [0.2, 0.2, 0.4],
+             "position": [1.6, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]}
+
+        Args:
+            d: Mapping with keys ``name``, ``shape``, the shape's parameters
+                (see :data:`SHAPE_PARAMETERS`), ``position`` and optionally ``rpy``.
+            path: Key path of ``d`` in the configuration, used in error messages
+                (e.g. ``"task.obstacles[0]"``).
+
+        Returns:
+            The obstacle.
+
+        Raises:
+            ConfigError: On a missing, unknown or invalid key; ``error.path``
+                names it, e.g. ``"task.obstacles[0].size"``.
+        """
+        if not isinstance(d, Mapping):
+            raise ConfigError(path, f"expected a mapping, got {type(d).__name__}")
+        for key in d:
+            if key not in _ALL_KEYS:
+                raise ConfigError(f"{path}.{key}", f"unknown key; allowed: {', '.join(_ALL_KEYS)}")
+        for key in ("name", "shape", "position"):
+            if key not in d:
+                raise ConfigError(f"{path}.{key}", "missing")
+        _check_name_and_shape(d["name"], d["shape"], path, keyed=True)
+        shape = d["shape"]
+        params = SHAPE_PARAMETERS[shape]
+        for key in ("size", "radius", "length"):
+            if key in params and key not in d:
+                raise ConfigError(f"{path}.{key}", f"missing (required for shape {shape!r})")
+            if key not in params and key in d:
+                raise ConfigError(
+                    f"{path}.{key}",
+                    f"not a parameter of shape {shape!r}; it takes: {', '.join(params)}",
+                )
+        kwargs: dict[str, Any] = {
+            "position": _vector3(d["position"], f"{path}.position"),
+            "rpy": _vector3(d.get("rpy", (0.0, 0.0, 0.0)), f"{path}.rpy"),
+        }
+        if "size" in d:
+            kwargs["size"] = _vector3(d["size"], f"{path}.size", positive=True)
+        if "radius" in d:
+            kwargs["radius"] = _positive(d["radius"], f"{path}.radius")
+        if "length" in d:
+            kwargs["length"] = _positive(d["length"], f"{path}.length")
+        return cls(name=d["name"], shape=shape, **kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration mapping of this obstacle (inverse of :meth:`from_dict`)."""
+        out: dict[str, Any] = {"name": self.name, "shape": self.shape}
+        if self.size is not None:
+            out["size"] = list(self.size)
+        if self.radius is not None:
+            out["radius"] = self.radius
+        if self.length is not None:
+            out["length"] = self.length
+        out["position"] = list(self.position)
+        out["rpy"] = list(self.rpy)
+        return out
+
+    def geometry(self) -> coal.CollisionGeometry:
+        """A new coal primitive of this obstacle, in its own frame."""
+        if self.shape == "box":
+            assert self.size is not None
+            return coal.Box(*self.size)
+        if self.shape == "sphere":
+            return coal.Sphere(self.radius)
+        if self.shape == "cylinder":
+            return coal.Cylinder(self.radius, self.length)
+        return coal.Capsule(self.radius, self.length)
+
+    @property
+    def placement(self) -> pin.SE3:
+        """``T_world_obstacle``: the obstacle frame in the world frame."""
+        return pin.SE3(pin.rpy.rpyToMatrix(*self.rpy), np.array(self.position))
+
+
+def _check_name_and_shape(name: Any, shape: Any, path: str, keyed: bool = False) -> None:
+    name_path = f"{path}.name" if keyed else path
+    shape_path = f"{path}.shape"
+    if not isinstance(name, str) or not name:
+        raise ConfigError(name_path, f"expected a non-empty string name, got {name!r}")
+    if not isinstance(shape, str) or shape not in SHAPE_PARAMETERS:
+        raise ConfigError(
+            shape_path, f"unknown shape {shape!r}; allowed: {', '.join(SHAPE_PARAMETERS)}"
+        )
+
+
+def obstacles_from_config(items: Any, path: str = "obstacles") -> list[Obstacle]:
+    """Build a list of obstacles from a configuration list.
+
+    Args:
+        items: A list of obstacle mappings (see :meth:`Obstacle.from_dict`).
+        path: Key path of the list, e.g. ``"task.obstacles"``.
+
+    Returns:
+        The obstacles, in order.
+
+    Raises:
+        ConfigError: If ``items`` is not a list, an entry is invalid, or two
+            obstacles share a name.
+    """
+    if not isinstance(items, (list, tuple)):
+        raise ConfigError(path, f"expected a list of obstacles, got {type(items).__name__}")
+    obstacles = [Obstacle.from_dict(item, f"{path}[{i}]") for i, item in enumerate(items)]
+    seen: dict[str, int] = {}
+    for i, ob in enumerate(obstacles):
+        if ob.name in seen:
+            raise ConfigError(
+                f"{path}[{i}].name", f"duplicate obstacle name {ob.name!r} (also {path}[{seen[ob.name]}])"
+            )
+        seen[ob.name] = i
+    return obstacles
+
+
+# --------------------------------------------------------------------------- #
+# Signed distance
+# --------------------------------------------------------------------------- #
+def _convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
+    vertices = coal.StdVec_Vec3s()
+    vertices.extend(np.asarray(v, dtype=float) for v in geometry.vertices())
+    return coal.Convex.convexHull(vertices, True, "Qt")
+
+
+@dataclass
+class _Cache:
+    """Last evaluated configurations and their results (one entry)."""
+
+    key: bytes | None = None
+    d: np.ndarray | None = None  # (n_pairs, n_nodes)
+    jac: np.ndarray | None = None  # (n_nodes, n_pairs, nv)
+    extra: dict = field(default_factory=dict)
+
+
+class SignedDistance:
+    """Signed distances of every (robot collision object, obstacle) pair and their gradients.
+
+    ``d_k(q)`` is the separation distance [m] of pair ``k`` when apart and minus
+    the penetration depth when overlapping (coal GJK/EPA). Pairs are ordered
+    robot-geometry-major: pair ``r * n_obstacles + o`` is robot geometry ``r``
+    against obstacle ``o``.
+
+    Robot meshes (``BVHModel``) are replaced by their convex hulls by default: a
+    triangle soup has no inside, so coal cannot report a penetration depth for
+    it (a sphere inside a UR5 link mesh reads about 0 instead of -0.1 m). The
+    hull is conservative for collision avoidance. Primitive shapes are used as
+    they are.
+
+    The object keeps its own ``pin.Data`` and ``pin.GeometryData`` and is not
+    thread-safe. The given model and geometry model are not modified.
+
+    Args:
+        model: The robot's kinematic model.
+        geom_model: Its collision geometry model (``pin.COLLISION``).
+        obstacles: Static obstacles (unique names).
+        robot_geometries: Names of the robot collision objects to check; all of
+            them (in ``geom_model`` order) when ``None``.
+        convex_hull_meshes: Use the convex hull of every mesh collision object
+            (``True``, default) or the raw triangle mesh (``False``: only
+            separation distances are meaningful).
+
+    Raises:
+        RobotError: If a name in ``robot_geometries`` is not a collision object
+            of ``geom_model`` (the message lists those that exist).
+        ConfigError: If two obstacles share a name.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        geom_model: pin.GeometryModel,
+        obstacles: Sequence[Obstacle],
+        robot_geometries: Sequence[str] | None = None,
+        convex_hull_meshes: bool = True,
+    ) -> None:
+        self._model = model
+        self._geom_model = geom_model
+        self._data = model.createData()
+        self._geom_data = pin.GeometryData(geom_model)
+        self._obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        seen: set[str] = set()
+        for i, ob in enumerate(self._obstacles):
+            if not isinstance(ob, Obstacle):
+                raise ConfigError(f"obstacles[{i}]", f"expected an Obstacle, got {type(ob).__name__}")
+            if ob.name in seen:
+                raise ConfigError(f"obstacles[{i}].name", f"duplicate obstacle name {ob.name!r}")
+            seen.add(ob.name)
+
+        all_names = [go.name for go in geom_model.geometryObjects]
+        if robot_geometries is None:
+            names = list(all_names)
+        else:
+            if isinstance(robot_geometries, str):
+                robot_geometries = [robot_geometries]
+            names = list(robot_geometries)
+            for name in names:
+                if name not in all_names:
+                    raise RobotError(not_found("collision geometry", name, all_names))
+            dupes = sorted({n for n in names if names.count(n) > 1})
+            if dupes:
+                raise RobotError(f"collision geometries listed more than once: {', '.join(dupes)}")
+        self._robot_names: tuple[str, ...] = tuple(names)
+        self._geom_ids = [geom_model.getGeometryId(n) for n in names]
+
+        # Cached coal objects (coal's ComputeDistance holds raw pointers to the
+        # geometries: keep the Python objects alive here).
+        self._robot_shapes: list[coal.CollisionGeometry] = []
+        for gid in self._geom_ids:
+            g = geom_model.geometryObjects[gid].geometry
+            if convex_hull_meshes and isinstance(g, coal.BVHModelBase):
+                g = _convex_hull(g)
+            self._robot_shapes.append(g)
+        self._obstacle_shapes = [ob.geometry() for ob in self._obstacles]
+        self._obstacle_tfs = [coal.Transform3s(ob.placement) for ob in self._obstacles]
+
+        self._request = coal.DistanceRequest()
+        self._request.enable_signed_distance = True
+        self._request.gjk_tolerance = _GJK_TOLERANCE
+        self._request.epa_tolerance = _EPA_TOLERANCE
+        self._result = coal.DistanceResult()
+
+        # Pair tables, robot-geometry-major.
+        self._pair_robot: list[int] = []  # index into self._geom_ids
+        self._pair_obstacle: list[int] = []
+        self._solvers: list[coal.ComputeDistance] = []
+        self._pair_names: list[str] = []
+        for r, rname in enumerate(self._robot_names):
+            for o, ob in enumerate(self._obstacles):
+                self._pair_robot.append(r)
+                self._pair_obstacle.append(o)
+                self._solvers.append(coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o]))
+                self._pair_names.append(f"{rname}~{ob.name}")
+        self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
+        self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
+
+        # casadi.Callback objects by n_nodes (CasADi does not own them).
+        self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
+        self._cache = _Cache()
+
+    # ----------------------------------------------------------------- info
+    @property
+    def pair_names(self) -> list[str]:
+        """Pair names ``"<robot geometry>~<obstacle>"``, in output order."""
+        return list(self._pair_names)
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of (robot geometry, obstacle) pairs."""
+        return len(self._pair_names)
+
+    @property
+    def robot_geometries(self) -> list[str]:
+        """Names of the robot collision objects that are checked."""
+        return list(self._robot_names)
+
+    @property
+    def obstacles(self) -> list[Obstacle]:
+        """The obstacles, in order."""
+        return list(self._obstacles)
+
+    @property
+    def jacobian_sparsity(self) -> np.ndarray:
+        """Structural nonzeros of the (n_pairs, nv) Jacobian: the joints that move each robot shape."""
+        return self._jacobian_mask.copy()
+
+    def _support_mask(self) -> np.ndarray:
+        model = self._model
+        mask = np.zeros((self.n_pairs, model.nv), dtype=bool)
+        for k, r in enumerate(self._pair_robot):
+            for j in model.supports[self._parent_joints[r]]:
+                if j == 0:
+                    continue
+                jm = model.joints[j]
+                mask[k, jm.idx_v : jm.idx_v + jm.nv] = True
+        return mask
+
+    # ------------------------------------------------------------ numerics
+    def _check_q(self, q: Any) -> np.ndarray:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (self._model.nq,):
+            raise ValueError(f"q must have {self._model.nq} entries, got shape {q.shape}")
+        return q
+
+    def _pair_query(self, k: int) -> coal.DistanceResult:
+        """Run coal on pair k with the current geometry placements."""
+        r = self._pair_robot[k]
+        res = self._result
+        res.clear()
+        self._solvers[k](
+            coal.Transform3s(self._geom_data.oMg[self._geom_ids[r]]),
+            self._obstacle_tfs[self._pair_obstacle[k]],
+            self._request,
+            res,
+        )
+        return res
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distances [m] of every pair at configuration ``q``.
+
+        Args:
+            q: Configuration, shape (nq,).
+
+        Returns:
+            Signed distances, shape (n_pairs,); negative in penetration.
+        """
+        q = self._check_q(q)
+        pin.forwardKinematics(self._model, self._data, q)
+        pin.updateGeometryPlacements(self._model, self._data, self._geom_model, self._geom_data)
+        d = np.empty(self.n_pairs)
+        for k in range(self.n_pairs):
+            d[k] = self._pair_query(k).min_distance
+        return d
+
+    def closest_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Witness points and normals of every pair, in the world frame.
+
+        Args:
+            q: Configuration, shape (nq,).
+
+        Returns:
+            ``(p_robot, p_obstacle, normal)``, each (n_pairs, 3): the robot-side
+            and obstacle-side witness points [m] and the unit normal from the
+            robot shape to the obstacle, with ``p_obstacle - p_robot = d * normal``.
+        """
+        q = self._check_q(q)
+        pin.forwardKinematics(self._model, self._data, q)
+        pin.updateGeometryPlacements(self._model, self._data, self._geom_model, self._geom_data)
+        p1 = np.empty((self.n_pairs, 3))
+        p2 = np.empty((self.n_pairs, 3))
+        n = np.empty((self.n_pairs, 3))
+        for k in range(self.n_pairs):
+            res = self._pair_query(k)
+            p1[k] = res.getNearestPoint1()
+            p2[k] = res.getNearestPoint2()
+            n[k] = res.normal
+        return p1, p2, n
+
+    def distances_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances and their Jacobian at configuration ``q``.
+
+        .. math:: \\frac{\\partial d_k}{\\partial q} = -n_k^T J_{p_k}(q)
+
+        with ``p_k`` the robot-side witness point (attached to the geometry's
+        parent joint) and ``n_k`` the unit normal from the robot shape to the
+        obstacle. The Jacobian is with respect to the velocity (tangent) space,
+        which is ``dq`` for revolute and prismatic joints.
+
+        Args:
+            q: Configuration, shape (nq,).
+
+        Returns:
+            ``(d, J)``: signed distances [m], shape (n_pairs,), and their
+            Jacobian [m/rad or m/m], shape (n_pairs, nv).
+        """
+        q = self._check_q(q)
+        d = np.empty(self.n_pairs)
+        jac = np.zeros((self.n_pairs, self._model.nv))
+        self._node(q, d, jac)
+        return d, jac
+
+    def _node(self, q: np.ndarray, d: np.ndarray, jac: np.ndarray) -> None:
+        """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration."""
+        model, data = self._model, self._data
+        # One kinematics pass per node: computeJointJacobians runs forward kinematics.
+        pin.computeJointJacobians(model, data, q)
+        pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
+        joint_jacobians: dict[int, np.ndarray] = {}
+        for k in range(self.n_pairs):
+            res = self._pair_query(k)
+            d[k] = res.min_distance
+            j = self._parent_joints[self._pair_robot[k]]
+            if j == 0:  # attached to the universe: does not move
+                continue
+            J = joint_jacobians.get(j)
+            if J is None:
+                J = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)  # (6, nv)
+                joint_jacobians[j] = J
+            n = res.normal  # (3,)
+            r = res.getNearestPoint1() - data.oMi[j].translation  # (3,) lever arm
+            # n . (v + w x r) = n . v + (r x n) . w   (np.cross is slow on 3-vectors)
+            rxn = np.array(
+                (r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0])
+            )
+            jac[k] = -(n @ J[:3] + rxn @ J[3:])
+
+    def _evaluate_nodes(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n_pairs, n_nodes) and Jacobians (n_nodes, n_pairs, nv) of every column of Q."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        key = Q.tobytes() + bytes(str(Q.shape), "ascii")
+        c = self._cache
+        if c.key == key:
+            assert c.d is not None and c.jac is not None
+            return c.d, c.jac
+        n_nodes = Q.shape[1]
+        D = np.empty((self.n_pairs, n_nodes))
+        J = np.zeros((n_nodes, self.n_pairs, self._model.nv))
+        dk = np.empty(self.n_pairs)
+        for i in range(n_nodes):
+            self._node(Q[:, i], dk, J[i])
+            D[:, i] = dk
+        c.key, c.d, c.jac = key, D, J
+        return D, J
+
+    # ------------------------------------------------------------- CasADi
+    def casadi_function(self, n_nodes: int) -> ca.Function:
+        """A named CasADi function of the signed distances at ``n_nodes`` nodes.
+
+        ``signed_distance(q) -> d`` with ``q`` of shape (nq, n_nodes), one
+        column per time node, and ``d`` of shape (n_pairs, n_nodes). It is a
+        numeric ``casadi.Callback`` (no symbolic expansion: ``Function.expand``
+        and code generation do not apply; embed it in MX graphs). Its Jacobian
+        is another callback whose declared sparsity is block-diagonal (column
+        ``i`` of ``d`` depends only on column ``i`` of ``q``, and pair ``k``
+        only on the joints that move its robot shape). Its second derivative
+        is declared structurally zero, so IPOPT's exact Hessian of the rest of
+        the NLP can be used ("zero declared curvature" of the distance).
+
+        The callbacks are kept alive by this object (CasADi does not own
+        them): keep the ``SignedDistance`` alive while the function is used.
+        Repeated calls with the same ``n_nodes`` return the same function.
+
+        Args:
+            n_nodes: Number of time nodes (columns of ``q``).
+
+        Returns:
+            The ``casadi.Function`` named ``"signed_distance"``.
+
+        Raises:
+            RobotError: If the model has nq != nv (e.g. continuous or free-flyer
+                joints): the Jacobian is with respect to the tangent space.
+        """
+        if int(n_nodes) != n_nodes or n_nodes < 1:
+            raise ValueError(f"n_nodes must be a positive integer, got {n_nodes!r}")
+        n_nodes = int(n_nodes)
+        if self._model.nq != self._model.nv:
+            raise RobotError(
+                f"signed-distance callback needs nq == nv (revolute/prismatic joints); "
+                f"model {self._model.name!r} has nq={self._model.nq}, nv={self._model.nv}"
+            )
+        if n_nodes not in self._callbacks:
+            jac_cb = _DistanceJacobianCallback(self, n_nodes)
+            fun_cb = _DistanceCallback(self, n_nodes, jac_cb)
+            self._callbacks[n_nodes] = (fun_cb, jac_cb)
+        return self._callbacks[n_nodes][0]
+
+    def _casadi_jac_sparsity(self, n_nodes: int) -> ca.Sparsity:
+        """Block-diagonal (n_pairs n_nodes, nq n_nodes) sparsity of d(vec d)/d(vec q).
+
+        CasADi vectorises column-major: entry (k, i) of d is row i*n_pairs + k,
+        entry (j, i) of q is column i*nq + j.
+        """
+        n_pairs, nq = self.n_pairs, self._model.nq
+        rows_b, cols_b = np.nonzero(self._jacobian_mask)
+        rows = (rows_b[None, :] + n_pairs * np.arange(n_nodes)[:, None]).ravel()
+        cols = (cols_b[None, :] + nq * np.arange(n_nodes)[:, None]).ravel()
+        return ca.Sparsity.triplet(n_pairs * n_nodes, nq * n_nodes, rows.tolist(), cols.tolist())
+
+    def _casadi_jac_nonzeros(self, J: np.ndarray) -> np.ndarray:
+        """Nonzeros of the block-diagonal Jacobian in CasADi's (column-compressed) order.
+
+        Args:
+            J: Per-node Jacobians, shape (n_nodes, n_pairs, nv).
+        """
+        # Per block, column-major: columns j ascending, rows k ascending within a column.
+        mask_t = self._jacobian_mask.T  # (nv, n_pairs)
+        return np.transpose(J, (0, 2, 1))[:, mask_t].ravel()
+
+
+class _DistanceCallback(ca.Callback):
+    """Numeric CasADi callback q (nq, n_nodes) -> d (n_pairs, n_nodes)."""
+
+    def __init__(self, owner: SignedDistance, n_nodes: int, jac_cb: "_DistanceJacobianCallback") -> None:
+        ca.Callback.__init__(self)
+        self._owner = owner
+        self._n_nodes = n_nodes
+        self._jac_cb = jac_cb
+        self._jac_sp = owner._casadi_jac_sparsity(n_nodes)
+        self.construct("signed_distance", {})
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return "q"
+
+    def get_name_out(self, i: int) -> str:
+        return "d"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._owner._model.nq, self._n_nodes)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._owner.n_pairs, self._n_nodes)
+
+    def eval(self, arg: list) -> list:
+        D, _ = self._owner._evaluate_nodes(arg[0].full())
+        return [ca.DM(D)]
+
+    def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        return True
+
+    def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        return self._jac_sp
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        return self._jac_cb
+
+
+class _DistanceJacobianCallback(ca.Callback):
+    """Numeric CasADi callback (q, d) -> d(vec d)/d(vec q), block-diagonal, zero curvature."""
+
+    def __init__(self, owner: SignedDistance, n_nodes: int) -> None:
+        ca.Callback.__init__(self)
+        self._owner = owner
+        self._n_nodes = n_nodes
+        self._sp = owner._casadi_jac_sparsity(n_nodes)
+        self._hess: ca.Function | None = None
+        self.construct("signed_distance_jac", {})
+
+    def get_n_in(self) -> int:
+        return 2  # the inputs and the nominal outputs of signed_distance
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ("q", "out_d")[i]
+
+    def get_name_out(self, i: int) -> str:
+        return "jac_d_q"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        if i == 0:
+            return ca.Sparsity.dense(self._owner._model.nq, self._n_nodes)
+        return ca.Sparsity.dense(self._owner.n_pairs, self._n_nodes)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self._sp
+
+    def eval(self, arg: list) -> list:
+        _, J = self._owner._evaluate_nodes(arg[0].full())
+        return [ca.DM(self._sp, self._owner._casadi_jac_nonzeros(J))]
+
+    def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        return True
+
+    def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        return ca.Sparsity(self._sp.numel(), self.sparsity_in(iind).numel())
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        # Zero declared curvature: the Jacobian of the Jacobian is structurally zero.
+        ins = [ca.MX.sym(n, self.sparsity_in(i)) for i, n in enumerate(inames[:2])]
+        ins.append(ca.MX.sym(inames[2], self._sp))
+        outs = [ca.MX(ca.Sparsity(self._sp.numel(), self.sparsity_in(i).numel())) for i in range(2)]
+        return ca.Function(name, ins, outs, inames, onames, opts)

@@ -1,0 +1,249 @@
+"""YAML run configurations: schema, validation and loading.
+
+A config is validated completely before anything is solved: unknown keys and
+wrong values are refused with the dotted path of the key
+(:class:`~chaosplan.errors.ConfigError`), the robot is loaded, every frame,
+link and joint named is looked up, and the uncertainty declaration is checked
+for physical consistency. The schema is written with pydantic (``extra="forbid"``
+rejects unknown keys); its error locations become the key paths.
+
+Angles may be written as numbers or as arithmetic on ``pi`` (``"pi/6"``,
+``"-2*pi/3"``).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from chaosplan.errors import ChaosplanError, ConfigError
+
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv, ast.Pow: operator.pow}
+
+
+def _eval_number(text: str) -> float:
+    """Evaluate arithmetic on numbers and ``pi`` without ``eval``."""
+
+    def ev(node: ast.AST) -> float:
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            return _OPS[type(node.op)](ev(node.left), ev(node.right))
+        raise ValueError(f"not a number or an expression in pi: {text!r}")
+
+    return ev(ast.parse(text, mode="eval"))
+
+
+def _number(value: Any) -> Any:
+    if isinstance(value, str):
+        try:
+            return _eval_number(value)
+        except (SyntaxError, ValueError, ZeroDivisionError):
+            raise ValueError(f"not a number or an expression in pi: {value!r}") from None
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotConfig(_Strict):
+    """``robot``: which URDF, joints locked, known payloads."""
+
+    urdf: str = Field(description="robots/ name, erd:NAME, or a URDF path relative to the config file")
+    locked_joints: dict[str, Number] = Field(default_factory=dict)
+    payloads: list[dict[str, Any]] = Field(default_factory=list, description="known payloads: frame, mass, com, inertia")
+
+
+class FreeTime(_Strict):
+    """``task.t_f`` when the final time is a decision variable."""
+
+    free: Literal[True]
+    initial: Number = Field(gt=0)
+    lower: Number = Field(default=0.05, gt=0)
+    upper: Number = Field(default=100.0, gt=0)
+
+    @model_validator(mode="after")
+    def _order(self) -> "FreeTime":
+        if not self.lower <= self.initial <= self.upper:
+            raise ValueError("need lower <= initial <= upper")
+        return self
+
+
+class TaskConfig(_Strict):
+    """``task``: start and goal, final time."""
+
+    q0: list[Number]
+    qf: list[Number]
+    v0: Optional[list[Number]] = None
+    vf: Optional[list[Number]] = None
+    t_f: Union[Annotated[float, Field(gt=0), BeforeValidator(_number)], FreeTime]
+
+
+class TrajectoryConfig(_Strict):
+    """``trajectory``: the B-spline and the time nodes where constraints are imposed."""
+
+    degree: int = Field(default=5, ge=2, le=9)
+    n_ctrl: int = Field(default=12, ge=4)
+    n_nodes: int = Field(default=61, ge=5, description="time nodes (odd: composite Simpson quadrature)")
+    zero_end_acceleration: bool = False
+
+
+class GpcConfig(_Strict):
+    """``gpc``: the polynomial-chaos expansion and collocation (Sec. 4)."""
+
+    order: int = Field(default=2, ge=1, le=10)
+    n_points: Optional[int] = Field(default=None, ge=1, description="n_cp; default 3 n_b")
+    rule: Literal["roots", "hammersley", "halton", "sobol", "random"] = "roots"
+    seed: int = 0
+    dynamics_form: Literal["regressor", "per_sample"] = "regressor"
+    quadrature_points: int = Field(default=16, ge=2, description="per dimension, for nonlinear statistics")
+
+
+class UncertaintyConfig(_Strict):
+    """``uncertainty``: the uncertain parameters (validated by chaosplan.uncertainty)."""
+
+    parameters: list[dict[str, Any]] = Field(default_factory=list)
+
+
+OBJECTIVE_TERMS = ("time", "effort", "power", "jerk")
+
+
+class ObjectiveConfig(_Strict):
+    """``objective``: a weighted sum of terms (Eq. 20-23 deterministic, 51-53 uncertain)."""
+
+    terms: dict[Literal["time", "effort", "power", "jerk"], Number]
+    joint_weights: Optional[list[Number]] = Field(default=None, description="z_i of Eq. (51)-(53)")
+
+    @model_validator(mode="after")
+    def _nonempty(self) -> "ObjectiveConfig":
+        if not self.terms:
+            raise ValueError(f"needs at least one term of {', '.join(OBJECTIVE_TERMS)}")
+        return self
+
+
+class TorqueBounds(_Strict):
+    lower: Optional[list[Number]] = None
+    upper: Optional[list[Number]] = None
+
+
+class CollisionConfig(_Strict):
+    margin: Number = 0.0
+    geometries: Optional[list[str]] = None
+
+
+class HalfSpace(_Strict):
+    """Keep frame positions in ``normal . p >= offset`` (the wall, Eq. 54)."""
+
+    frames: list[str]
+    normal: list[Number]
+    offset: Number = 0.0
+
+
+class ConstraintsConfig(_Strict):
+    alpha: Number = Field(default=1.0, ge=0, description="mu +/- alpha sigma (Eq. 48, 54)")
+    torque: TorqueBounds = Field(default_factory=TorqueBounds)
+    joint_limits: bool = True
+    velocity_limits: bool = True
+    obstacles: list[dict[str, Any]] = Field(default_factory=list)
+    collision: CollisionConfig = Field(default_factory=CollisionConfig)
+    half_spaces: list[HalfSpace] = Field(default_factory=list)
+
+
+class InitialGuess(_Strict):
+    """Straight joint-space line plus ``offset * sin(pi s)`` (keeps the 2-link elbow off its singularity)."""
+
+    offset: Optional[list[Number]] = None
+
+
+class SolverConfig(_Strict):
+    max_iter: int = Field(default=3000, ge=1)
+    tol: Number = Field(default=1e-8, gt=0)
+    acceptable_tol: Number = Field(default=1e-6, gt=0)
+    print_level: int = Field(default=0, ge=0, le=12)
+    linear_solver: str = "mumps"
+    initial_guess: InitialGuess = Field(default_factory=InitialGuess)
+
+
+class RunConfig(_Strict):
+    """A whole run."""
+
+    name: str = "run"
+    description: str = ""
+    robot: RobotConfig
+    formulation: Literal["inverse"] = "inverse"
+    mode: Literal["deterministic", "uncertain"] = "uncertain"
+    uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
+    gpc: GpcConfig = Field(default_factory=GpcConfig)
+    task: TaskConfig
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
+    objective: ObjectiveConfig
+    constraints: ConstraintsConfig = Field(default_factory=ConstraintsConfig)
+    solver: SolverConfig = Field(default_factory=SolverConfig)
+
+
+def _path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif str(part).startswith(("function-", "constrained-", "float", "FreeTime", "json-or-python", "[key]")):
+            continue  # pydantic's names for union members, not keys
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def parse_config(data: Any, source: str = "config") -> RunConfig:
+    """Validate a config mapping against the schema.
+
+    Raises:
+        ConfigError: With the dotted key path of the first problem found.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError("", f"{source}: the top level must be a mapping of keys, got {type(data).__name__}")
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        errs = exc.errors()
+        # Prefer the most specific message among union alternatives.
+        err = max(errs, key=lambda e: len(e["loc"]))
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        raise ConfigError(_path(tuple(err["loc"])), msg) from None
+
+
+def load_config(path: str | Path) -> tuple[RunConfig, Path]:
+    """Read and validate a YAML config; returns it with the config's folder.
+
+    Raises:
+        ConfigError: The file is missing, is not YAML, or does not validate.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("", f"config file {str(path)!r} not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError("", f"{path} is not valid YAML: {exc}") from None
+    return parse_config(data, str(path)), path.resolve().parent
+
+
+__all__ = ["RunConfig", "load_config", "parse_config", "ChaosplanError", "OBJECTIVE_TERMS"]

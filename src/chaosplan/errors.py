@@ -1,0 +1,78 @@
+"""Exceptions raised by chaosplan.
+
+Every error the package raises on purpose derives from :class:`ChaosplanError`, so
+a caller can catch the package's errors without catching programming errors.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+
+class ChaosplanError(Exception):
+    """Base class of every error chaosplan raises on purpose."""
+
+
+class ConfigError(ChaosplanError):
+    """A configuration value is missing, unknown or wrong.
+
+    Attributes:
+        path: Dotted path of the offending key, e.g. ``"uncertainty.payload.mass"``.
+    """
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        super().__init__(f"{path}: {message}" if path else message)
+
+
+class RobotError(ChaosplanError):
+    """A robot, link, frame or joint cannot be loaded or found."""
+
+
+class UnsupportedJointError(RobotError):
+    """The robot has a joint type the CasADi transcription does not support."""
+
+
+class DistributionError(ChaosplanError):
+    """A probability distribution is ill-defined or physically impossible."""
+
+
+class PolynomialChaosError(ChaosplanError):
+    """A polynomial-chaos set-up is inconsistent (for example n_cp < n_b)."""
+
+
+class PlanningError(ChaosplanError):
+    """The NLP solver did not find a plan.
+
+    Attributes:
+        status: IPOPT's return status (e.g. ``"Infeasible_Problem_Detected"``).
+        iterations: Number of IPOPT iterations.
+        max_violation: Worst constraint violation at the returned point.
+    """
+
+    def __init__(self, status: str, iterations: int, max_violation: float, detail: str = "") -> None:
+        self.status = status
+        self.iterations = iterations
+        self.max_violation = max_violation
+        msg = (
+            f"IPOPT failed: status {status} after {iterations} iterations, "
+            f"worst constraint violation {max_violation:.3g}"
+        )
+        if detail:
+            msg += f" ({detail})"
+        super().__init__(msg)
+
+
+def not_found(kind: str, name: str, available: Sequence[str]) -> str:
+    """Message for a name that is not found, listing the names that exist.
+
+    Args:
+        kind: What was looked for ("frame", "robot", ...).
+        name: The name asked for.
+        available: The names that do exist.
+
+    Returns:
+        A one-line message such as ``frame 'tool' not found; available: a, b``.
+    """
+    names = ", ".join(sorted(available)) if available else "(none)"
+    return f"{kind} {name!r} not found; available: {names}"

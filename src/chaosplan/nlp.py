@@ -1,0 +1,313 @@
+"""The NLP container: decision variables, constraint groups and objective terms.
+
+Formulations contribute named pieces to an :class:`NLPBuilder`; :meth:`NLPBuilder.build`
+returns an inspectable :class:`Problem` (sizes, bounds, the CasADi expressions), and
+:meth:`Problem.solve` runs IPOPT on it. The two steps are separate so that a problem
+can be looked at, counted or benchmarked without solving it.
+
+Everything symbolic is CasADi SX (expanded graphs are several times faster than MX
+here, DESIGN.md). Numeric callbacks (coal signed distances) cannot take SX inputs;
+when there are any, the SX part is wrapped into one function ``nlp_core`` and
+called, together with the callbacks, from a small MX graph.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, TextIO
+
+import casadi as ca
+import numpy as np
+
+from chaosplan.errors import PlanningError
+
+_SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+
+@dataclass
+class Variable:
+    """A block of decision variables (stored column-major like CasADi)."""
+
+    name: str
+    sym: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+    x0: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.sym.numel())
+
+
+@dataclass
+class ConstraintGroup:
+    """``lb <= expr <= ub`` elementwise; ``expr`` is a column (flattened)."""
+
+    name: str
+    expr: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.expr.numel())
+
+
+@dataclass
+class ExternalConstraint:
+    """``lb <= fn(arg) <= ub`` with ``fn`` a numeric ``casadi.Function`` (e.g. a Callback)."""
+
+    name: str
+    fn: ca.Function
+    arg: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.fn.size_out(0)[0] * self.fn.size_out(0)[1])
+
+
+def _column(expr: Any) -> ca.SX:
+    expr = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+    return ca.reshape(expr, expr.numel(), 1)
+
+
+def _bound(value: Any, n: int) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else np.asarray(value, dtype=float), (n,))
+    return np.array(arr, dtype=float)
+
+
+class NLPBuilder:
+    """Collects variables, constraints and objective terms of one NLP."""
+
+    def __init__(self) -> None:
+        self.variables: list[Variable] = []
+        self.constraints: list[ConstraintGroup] = []
+        self.external: list[ExternalConstraint] = []
+        self.objective_terms: list[tuple[str, float, ca.SX]] = []
+
+    def variable(self, name: str, shape: tuple[int, int], lb: Any = -np.inf, ub: Any = np.inf, x0: Any = 0.0) -> ca.SX:
+        """Add a (rows, cols) block of decision variables; returns its symbol."""
+        sym = ca.SX.sym(name, *shape)
+        n = shape[0] * shape[1]
+        col = lambda v: _bound(np.asarray(v, dtype=float).reshape(shape, order="F").reshape(-1, order="F") if np.size(v) == n and np.ndim(v) == 2 else v, n)  # noqa: E731
+        self.variables.append(Variable(name, sym, col(lb), col(ub), col(x0)))
+        return sym
+
+    def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
+        """Add ``lb <= expr <= ub`` (bounds broadcast over the flattened expression)."""
+        e = _column(expr)
+        n = int(e.numel())
+        if n == 0:
+            return
+        self.constraints.append(ConstraintGroup(name, e, _bound(lb, n), _bound(ub, n)))
+
+    def constrain_external(self, name: str, fn: ca.Function, arg: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
+        """Add ``lb <= fn(arg) <= ub`` for a numeric function of an SX expression."""
+        c = ExternalConstraint(name, fn, ca.SX(arg), np.empty(0), np.empty(0))
+        c.lb, c.ub = _bound(lb, c.size), _bound(ub, c.size)
+        self.external.append(c)
+
+    def minimize(self, name: str, expr: Any, weight: float = 1.0) -> None:
+        """Add ``weight * expr`` to the objective (kept by name for reporting)."""
+        self.objective_terms.append((name, float(weight), ca.SX(expr)))
+
+    def build(self) -> "Problem":
+        """Assemble the NLP (see :class:`Problem`)."""
+        return Problem(self)
+
+
+class Problem:
+    """An assembled NLP, ready to inspect or solve.
+
+    Attributes:
+        n_x: Number of decision variables.
+        n_g: Number of constraints.
+        group_slices: Where each named constraint group sits in ``g``.
+    """
+
+    def __init__(self, builder: NLPBuilder) -> None:
+        self.variables = list(builder.variables)
+        self.groups: list[ConstraintGroup | ExternalConstraint] = list(builder.constraints) + list(builder.external)
+        self.objective_terms = list(builder.objective_terms)
+        x = ca.vertcat(*[ca.reshape(v.sym, v.size, 1) for v in self.variables])
+        self._x_sx = x
+        f = sum((w * e for _, w, e in self.objective_terms), ca.SX(0))
+        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else ca.SX(0, 1)
+        self.term_function = ca.Function("objective_terms", [x], [ca.vertcat(*[e for _, _, e in self.objective_terms])], ["x"], ["terms"])
+        if builder.external:
+            core = ca.Function("nlp_core", [x], [f, g_sx] + [c.arg for c in builder.external], ["x"], ["f", "g"] + [f"arg_{c.name}" for c in builder.external])
+            xm = ca.MX.sym("x", x.numel())
+            outs = core(xm)
+            ext = [ca.reshape(c.fn(a), -1, 1) for c, a in zip(builder.external, outs[2:])]
+            self.nlp = {"x": xm, "f": outs[0], "g": ca.vertcat(outs[1], *ext)}
+        else:
+            self.nlp = {"x": x, "f": f, "g": g_sx}
+        self.lbx = np.concatenate([v.lb for v in self.variables])
+        self.ubx = np.concatenate([v.ub for v in self.variables])
+        self.x0 = np.concatenate([v.x0 for v in self.variables])
+        self.lbg = np.concatenate([c.lb for c in self.groups]) if self.groups else np.empty(0)
+        self.ubg = np.concatenate([c.ub for c in self.groups]) if self.groups else np.empty(0)
+        self.group_slices: dict[str, slice] = {}
+        start = 0
+        for c in self.groups:
+            self.group_slices[c.name] = slice(start, start + c.size)
+            start += c.size
+        self.g_function = ca.Function("constraints", [self.nlp["x"]], [self.nlp["g"]], ["x"], ["g"])
+
+    @property
+    def n_x(self) -> int:
+        return int(self.lbx.size)
+
+    @property
+    def n_g(self) -> int:
+        return int(self.lbg.size)
+
+    def unpack(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Split a solution vector into the named variable blocks (with their shapes)."""
+        out, start = {}, 0
+        for v in self.variables:
+            out[v.name] = np.asarray(x[start : start + v.size]).reshape(v.sym.shape, order="F")
+            start += v.size
+        return out
+
+    def constraint_margins(self, x: np.ndarray) -> dict[str, float]:
+        """Smallest margin of every constraint group at ``x`` (negative = violated)."""
+        g = np.asarray(self.g_function(x)).reshape(-1)
+        return {name: float(np.min(np.minimum(g[s] - self.lbg[s], self.ubg[s] - g[s]))) for name, s in self.group_slices.items()}
+
+    def max_violation(self, x: np.ndarray) -> float:
+        g = np.asarray(self.g_function(x)).reshape(-1)
+        viol = np.concatenate([[0.0], self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx])
+        return float(np.max(viol[np.isfinite(viol)]))
+
+    def solve(
+        self,
+        *,
+        max_iter: int = 3000,
+        tol: float = 1e-8,
+        acceptable_tol: float = 1e-6,
+        print_level: int = 0,
+        linear_solver: str = "mumps",
+        x0: np.ndarray | None = None,
+        progress: TextIO | None = None,
+        extra_options: dict[str, Any] | None = None,
+    ) -> "Solution":
+        """Run IPOPT (exact Hessian).
+
+        Args:
+            progress: Stream for a one-line-per-iteration progress display (None: quiet).
+
+        Raises:
+            PlanningError: IPOPT did not converge; carries its status, iterations
+                and the worst constraint violation.
+        """
+        opts: dict[str, Any] = {
+            "ipopt.max_iter": max_iter,
+            "ipopt.tol": tol,
+            "ipopt.acceptable_tol": acceptable_tol,
+            "ipopt.print_level": print_level,
+            "ipopt.linear_solver": linear_solver,
+            "ipopt.sb": "yes",
+            "print_time": False,
+        }
+        monitor = None
+        if progress is not None:
+            monitor = _Progress(self.n_x, self.n_g, self.lbg, self.ubg, progress)
+            opts["iteration_callback"] = monitor
+        opts.update(extra_options or {})
+        solver = ca.nlpsol("planner", "ipopt", self.nlp, opts)
+        bad = np.flatnonzero(~(self.lbg <= self.ubg))
+        if bad.size:
+            name = next(n for n, s in self.group_slices.items() if s.start <= bad[0] < s.stop)
+            raise PlanningError("Invalid_Bounds", 0, float("nan"), detail=f"constraint group {name!r} has lower bound above upper bound")
+        t0 = time.perf_counter()
+        try:
+            sol = solver(x0=self.x0 if x0 is None else x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        except RuntimeError as exc:  # CasADi reports evaluation failures (NaN, a callback error) this way
+            raise PlanningError("Evaluation_Error", int(solver.stats().get("iter_count", 0)), float("nan"), detail=str(exc).strip().splitlines()[-1]) from exc
+        wall = time.perf_counter() - t0
+        stats = solver.stats()
+        x = np.asarray(sol["x"]).reshape(-1)
+        status = str(stats.get("return_status", "unknown"))
+        iterations = int(stats.get("iter_count", -1))
+        violation = self.max_violation(x)
+        if progress is not None:
+            progress.write(f"  IPOPT: {status} after {iterations} iterations in {wall:.2f} s\n")
+        if status not in _SUCCESS:
+            raise PlanningError(status, iterations, violation)
+        terms = np.asarray(self.term_function(x)).reshape(-1)
+        return Solution(
+            x=x,
+            values=self.unpack(x),
+            objective=float(sol["f"]),
+            terms={name: float(v) for (name, _, _), v in zip(self.objective_terms, terms)},
+            status=status,
+            iterations=iterations,
+            solve_time=wall,
+            max_violation=violation,
+            margins=self.constraint_margins(x),
+        )
+
+
+@dataclass
+class Solution:
+    """IPOPT's answer: the variables, objective (total and per term) and statistics."""
+
+    x: np.ndarray
+    values: dict[str, np.ndarray]
+    objective: float
+    terms: dict[str, float]
+    status: str
+    iterations: int
+    solve_time: float
+    max_violation: float
+    margins: dict[str, float] = field(default_factory=dict)
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback printing one line per iteration: objective and infeasibility."""
+
+    def __init__(self, nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray, stream: TextIO) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.lbg, self.ubg, self.stream = nx, ng, lbg, ubg, stream
+        self.iteration = 0
+        self.t0 = time.perf_counter()
+        self.construct("progress", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list[Any]) -> list[Any]:
+        g = np.asarray(arg[ca.nlpsol_out().index("g")]).reshape(-1)
+        f = float(arg[ca.nlpsol_out().index("f")])
+        inf = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg]))) if g.size else 0.0
+        self.stream.write(f"  iter {self.iteration:4d}  objective {f: .6e}  infeasibility {inf:.2e}  [{time.perf_counter() - self.t0:6.2f} s]\n")
+        self.stream.flush()
+        self.iteration += 1
+        return [0]
+
+
+__all__ = ["NLPBuilder", "Problem", "Solution", "Variable", "ConstraintGroup", "ExternalConstraint"]

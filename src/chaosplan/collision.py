@@ -36,7 +36,7 @@ normal, whose gradient is zero in the plane; give obstacles real depth.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from numbers import Real
 from typing import Any, Mapping, Sequence
 
@@ -81,19 +81,17 @@ def _positive(value: Any, path: str) -> float:
 
 
 def _vector3(value: Any, path: str, positive: bool = False) -> tuple[float, float, float]:
+    """Three finite floats (positive ones if asked); errors name ``path`` itself."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != 3:
         raise ConfigError(path, f"expected a list of 3 numbers, got {value!r}")
-    out = []
     for i, x in enumerate(value):
-        if positive:
-            out.append(_positive(x, f"{path}[{i}]"))
-        else:
-            if not _is_number(x) or not math.isfinite(float(x)):
-                raise ConfigError(f"{path}[{i}]", f"expected a finite number, got {x!r}")
-            out.append(float(x))
-    return (out[0], out[1], out[2])
+        if not _is_number(x) or not math.isfinite(float(x)):
+            raise ConfigError(path, f"entry {i}: expected a finite number, got {x!r}")
+        if positive and float(x) <= 0.0:
+            raise ConfigError(path, f"entry {i}: must be positive, got {x!r}")
+    return (float(value[0]), float(value[1]), float(value[2]))
 
 
 # --------------------------------------------------------------------------- #
@@ -296,7 +294,6 @@ class _Cache:
     key: bytes | None = None
     d: np.ndarray | None = None  # (n_pairs, n_nodes)
     jac: np.ndarray | None = None  # (n_nodes, n_pairs, nv)
-    extra: dict = field(default_factory=dict)
 
 
 class SignedDistance:
@@ -454,7 +451,7 @@ class SignedDistance:
         res = self._result
         res.clear()
         self._solvers[k](
-            coal.Transform3s(self._geom_data.oMg[self._geom_ids[r]]),
+            self._geom_data.oMg[self._geom_ids[r]],  # pin.SE3 converts implicitly to coal.Transform3s
             self._obstacle_tfs[self._pair_obstacle[k]],
             self._request,
             res,

@@ -102,7 +102,8 @@ def dynamic_parameters(model: pin.Model) -> np.ndarray:
     """
     if model.njoints <= 1:
         return np.zeros(0)
-    return np.concatenate([np.asarray(model.inertias[k].toDynamicParameters()).ravel() for k in range(1, model.njoints)])
+    params = [np.asarray(model.inertias[k].toDynamicParameters()).ravel() for k in range(1, model.njoints)]
+    return np.concatenate(params)
 
 
 def inertias_from_parameters(pi: np.ndarray | Sequence[float]) -> list[pin.Inertia]:
@@ -315,7 +316,8 @@ class CasadiDynamics:
         self._default_pi = dynamic_parameters(model)
         self._frames: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         for f in model.frames:  # the first frame of a name wins, as in model.getFrameId
-            self._frames.setdefault(f.name, (int(f.parentJoint), f.placement.rotation.copy(), f.placement.translation.copy()))
+            placement = (int(f.parentJoint), f.placement.rotation.copy(), f.placement.translation.copy())
+            self._frames.setdefault(f.name, placement)
         self._frame_functions: dict[str, ca.Function] = {}
 
     # ------------------------------------------------------------------ sizes and data
@@ -476,6 +478,8 @@ class CasadiDynamics:
         Featherstone's articulated-body algorithm (three passes, articulated inertias
         :math:`I^A_i`, joint inertia :math:`D_i = S_i^T I^A_i S_i + \mathrm{armature}_i`),
         i.e. :math:`\ddot q = M^{-1}(\tau - h)` without forming or factorising :math:`M`.
+        As in Pinocchio, a joint whose whole subtree is massless and has no armature
+        gives :math:`D_i = 0` and a non-finite result.
         """
         s = self._symbols()
         q, v, tau, pi = s["q"], s["v"], s["tau"], s["pi"]

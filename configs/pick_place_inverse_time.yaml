@@ -1,0 +1,41 @@
+# The paper's Sec. 5.2 case (Eq. 50, 54): time-optimal pick-and-place of the planar
+# 2-link arm with an uncertain payload at the tip, torques bounded on mu +/- alpha*sigma.
+# Paper: t_f = 1.2 s (uncertain) vs 1.12 s (deterministic). Geometry as DESIGN.md.
+name: pick_place_inverse_time
+description: Time-optimal 2-link pick-and-place, uncertain payload mass U[0.134, 1.866] kg (mean 1, std 0.5)
+robot:
+  urdf: planar_2link
+formulation: inverse
+mode: uncertain
+uncertainty:
+  parameters:
+    - name: payload_mass
+      kind: payload
+      frame: tip
+      distribution: {type: uniform, mean: 1.0, std: 0.5}   # U[0.134, 1.866] kg
+gpc:
+  order: 2            # tau is affine in the payload mass, so order 1 would already be exact
+  n_points: 9         # 3 n_b, the paper's suggested 3 n_b .. 4 n_b
+  rule: roots
+task:
+  q0: [pi/6, pi/6]
+  qf: [-pi/6, -pi/6]
+  t_f: {free: true, initial: 1.6, lower: 0.3, upper: 5.0}
+trajectory:
+  degree: 5
+  n_ctrl: 14
+  n_nodes: 81
+objective:
+  terms: {time: 1.0}
+constraints:
+  alpha: 1.0
+  torque: {lower: [-10, -10], upper: [10, 10]}
+  # The stretched arm would sweep through (2, 0); this obstacle makes the elbow fold.
+  obstacles:
+    - {name: post, shape: box, size: [0.2, 0.2, 0.4], position: [1.6, 0.0, 0.0]}
+  collision: {margin: 0.0}
+  # The wall the arm is mounted on is the plane x = 0 (Eq. 54: elbow and tip keep x >= 0).
+  half_spaces:
+    - {frames: [joint2, tip], normal: [1, 0, 0], offset: 0.0}
+solver:
+  initial_guess: {offset: [0.0, 1.0]}   # fold the elbow: a straight line passes the singular stretched arm

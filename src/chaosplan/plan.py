@@ -1,0 +1,120 @@
+"""The portable plan: what a user replays with nothing but a B-spline evaluator.
+
+``plan.json`` holds the formulation, t_f, the spline's degree, its knots in
+seconds, the control points, the quantity the spline parameterises (``q`` for
+an inverse-dynamics plan), the joint names in order, the robot and the
+uncertainty declaration with every distribution's parameters in SI units.
+Replaying it needs only ``scipy.interpolate.BSpline(knots, control_points, degree)``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from chaosplan.bspline import ClampedBSpline
+from chaosplan.errors import ConfigError
+
+if TYPE_CHECKING:
+    from chaosplan.scenario import Scenario
+
+PLAN_FORMAT = "chaosplan.plan/1"
+
+
+@dataclass
+class Plan:
+    """A solved plan.
+
+    Attributes:
+        formulation: ``"inverse"`` (Eq. 18/50).
+        mode: ``"deterministic"`` or ``"uncertain"``.
+        quantity: What the spline parameterises: ``"q"`` (joint positions, rad or m).
+        joint_names: The spline's columns, in order.
+        degree: B-spline degree.
+        control_points: (n_ctrl, n_joints).
+        t_f: Duration [s].
+        robot: The robot name as configured (``planar_2link``, ``erd:ur5``, a path).
+        uncertainty: The uncertainty declaration (SI units).
+    """
+
+    formulation: str
+    mode: str
+    quantity: str
+    joint_names: list[str]
+    degree: int
+    control_points: np.ndarray
+    t_f: float
+    robot: str
+    uncertainty: dict[str, Any] = field(default_factory=dict)
+    locked_joints: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def spline(self) -> ClampedBSpline:
+        return ClampedBSpline(self.degree, self.control_points.shape[0])
+
+    def evaluate(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
+        """The planned quantity (or its time derivative) at times ``t`` [s]: (len(t), n_joints)."""
+        return self.spline.evaluate(self.control_points, np.clip(t, 0.0, self.t_f), self.t_f, derivative)
+
+    @classmethod
+    def from_scenario(cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float) -> "Plan":
+        cfg = scn.config
+        return cls(
+            formulation=formulation,
+            mode=cfg.mode,
+            quantity=quantity,
+            joint_names=scn.robot.joint_names,
+            degree=scn.spline.degree,
+            control_points=np.asarray(P, dtype=float),
+            t_f=float(t_f),
+            robot=cfg.robot.urdf,
+            uncertainty=scn.inertia.to_dict(),
+            locked_joints=dict(cfg.robot.locked_joints),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": PLAN_FORMAT,
+            "formulation": self.formulation,
+            "mode": self.mode,
+            "quantity": self.quantity,
+            "joint_names": list(self.joint_names),
+            "t_f": self.t_f,
+            "degree": self.degree,
+            "knots": self.spline.knots_seconds(self.t_f).tolist(),
+            "control_points": self.control_points.tolist(),
+            "robot": self.robot,
+            "locked_joints": dict(self.locked_joints),
+            "uncertainty": self.uncertainty,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Plan":
+        try:
+            if d.get("format") != PLAN_FORMAT:
+                raise ConfigError("format", f"not a chaosplan plan (expected {PLAN_FORMAT!r}, got {d.get('format')!r})")
+            return cls(
+                formulation=d["formulation"],
+                mode=d["mode"],
+                quantity=d["quantity"],
+                joint_names=list(d["joint_names"]),
+                degree=int(d["degree"]),
+                control_points=np.asarray(d["control_points"], dtype=float),
+                t_f=float(d["t_f"]),
+                robot=d["robot"],
+                uncertainty=d.get("uncertainty", {}),
+                locked_joints=d.get("locked_joints", {}),
+            )
+        except KeyError as exc:
+            raise ConfigError(str(exc.args[0]), "missing from plan") from None
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Plan":
+        return cls.from_dict(json.loads(Path(path).read_text()))

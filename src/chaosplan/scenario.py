@@ -1,0 +1,213 @@
+"""A validated run config turned into the objects a formulation needs.
+
+:func:`build_scenario` loads the robot, builds its CasADi dynamics, the uncertain
+inertia model, the polynomial-chaos collocation, the B-spline and the constraint
+data, checking every name and size against the robot. ``chaosplan check`` stops
+here; ``chaosplan run`` goes on to build and solve the NLP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from chaosplan.bspline import ClampedBSpline, quadrature_weights
+from chaosplan.collision import Obstacle, SignedDistance
+from chaosplan.config import RunConfig
+from chaosplan.dynamics import CasadiDynamics
+from chaosplan.errors import ChaosplanError, ConfigError, RobotError
+from chaosplan.pce import Collocation, PolynomialChaosBasis
+from chaosplan.robot import Robot, load_robot
+from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
+
+
+@dataclass
+class GpcSetup:
+    """The LSCM of Sec. 4 for the declared parameters.
+
+    Attributes:
+        collocation: Basis, points, collocation matrix A (Eq. 40), projector A# (Eq. 41).
+        pi_points: Dynamic parameters at every collocation point, (n_cp, n_pi).
+        pi_coeffs: Their gPC coefficients A# pi_points, (n_b, n_pi). Because RNEA is
+            linear in pi, the torque coefficients at a node are Y(q, v, a) pi_coeffs^T.
+    """
+
+    collocation: Collocation
+    pi_points: np.ndarray
+    pi_coeffs: np.ndarray
+
+    @property
+    def n_b(self) -> int:
+        return self.collocation.n_b
+
+    @property
+    def n_cp(self) -> int:
+        return self.collocation.n_cp
+
+    def to_dict(self, cfg_gpc: Any) -> dict[str, Any]:
+        return {
+            "order": self.collocation.basis.order,
+            "n_b": self.n_b,
+            "n_cp": self.n_cp,
+            "rule": cfg_gpc.rule,
+            "seed": cfg_gpc.seed,
+            "dynamics_form": cfg_gpc.dynamics_form,
+            "condition_number": float(self.collocation.condition_number),
+        }
+
+
+@dataclass
+class Scenario:
+    """Everything a formulation needs, validated."""
+
+    config: RunConfig
+    base_dir: Path
+    robot: Robot
+    dynamics: CasadiDynamics
+    inertia: UncertainInertia
+    gpc: GpcSetup | None
+    spline: ClampedBSpline
+    s_nodes: np.ndarray  # (n_nodes,) normalised time of the constraint/quadrature nodes
+    w_nodes: np.ndarray  # (n_nodes,) quadrature weights on [0, 1]
+    q0: np.ndarray
+    qf: np.ndarray
+    v0: np.ndarray
+    vf: np.ndarray
+    tau_lower: np.ndarray  # [N m] per joint
+    tau_upper: np.ndarray
+    obstacles: list[Obstacle]
+    distance: SignedDistance | None
+    pi_nominal: np.ndarray  # dynamic parameters of the nominal robot
+
+    @property
+    def uncertain(self) -> bool:
+        """Whether the plan is made for the family of robots (Eq. 50) rather than the nominal one (Eq. 18)."""
+        return self.config.mode == "uncertain"
+
+    @property
+    def nv(self) -> int:
+        return self.robot.model.nv
+
+    @property
+    def free_time(self) -> bool:
+        return not isinstance(self.config.task.t_f, float)
+
+    @property
+    def t_f_initial(self) -> float:
+        t_f = self.config.task.t_f
+        return float(t_f) if isinstance(t_f, float) else float(t_f.initial)
+
+    def planning_pi_coeffs(self) -> np.ndarray:
+        """gPC coefficients of pi the NLP plans with: (n_b, n_pi); one row (the nominal robot) if deterministic."""
+        if self.uncertain:
+            assert self.gpc is not None
+            return self.gpc.pi_coeffs
+        return self.pi_nominal[None, :]
+
+
+def _vector(values: list[float] | None, n: int, path: str, default: float = 0.0) -> np.ndarray:
+    if values is None:
+        return np.full(n, default)
+    if len(values) != n:
+        raise ConfigError(path, f"expected {n} values (one per joint), got {len(values)}")
+    return np.asarray(values, dtype=float)
+
+
+def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
+    """Turn a validated config into a :class:`Scenario`.
+
+    Raises:
+        ConfigError: A size or value that does not fit the robot (with its key path).
+        RobotError: A robot, frame, link or joint that does not exist.
+        DistributionError: An unphysical uncertainty declaration.
+    """
+    base_dir = Path(base_dir)
+    robot = load_robot(cfg.robot.urdf, base_dir=base_dir, locked_joints=cfg.robot.locked_joints)
+    model = robot.model
+    if model.nq != model.nv:
+        raise RobotError(f"robot {robot.name!r} has nq={model.nq} != nv={model.nv}; only joints with one coordinate per DoF are supported")
+    dynamics = CasadiDynamics(model)
+    nv = model.nv
+
+    payloads = [payload_from_dict(p, f"robot.payloads[{i}]") for i, p in enumerate(cfg.robot.payloads)]
+    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]") for i, p in enumerate(cfg.uncertainty.parameters)]
+    inertia = UncertainInertia(model, params, payloads)
+    if cfg.mode == "uncertain" and not params:
+        raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
+
+    gpc = None
+    if params:
+        basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order)
+        try:
+            coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
+        except ChaosplanError as exc:
+            raise ConfigError("gpc", str(exc)) from None
+        pi_points = inertia.dynamic_parameters_at(coll.physical_points)
+        gpc = GpcSetup(coll, pi_points, np.asarray(coll.coefficients(pi_points)))
+
+    tr = cfg.trajectory
+    spline = ClampedBSpline(tr.degree, tr.n_ctrl)
+    s_nodes, w_nodes = quadrature_weights(tr.n_nodes)
+
+    task = cfg.task
+    q0 = _vector(task.q0, nv, "task.q0")
+    qf = _vector(task.qf, nv, "task.qf")
+    v0 = _vector(task.v0, nv, "task.v0")
+    vf = _vector(task.vf, nv, "task.vf")
+    n_fixed = 4 + (2 if tr.zero_end_acceleration else 0)
+    if tr.n_ctrl <= n_fixed:
+        raise ConfigError("trajectory.n_ctrl", f"must exceed the {n_fixed} control points fixed by the end conditions")
+    if isinstance(task.t_f, float) is False and not task.t_f.lower < task.t_f.upper:
+        raise ConfigError("task.t_f", "lower must be below upper")
+
+    lim = cfg.constraints.torque
+    effort = np.asarray(model.effortLimit, dtype=float)
+    tau_lower = _vector(lim.lower, nv, "constraints.torque.lower", np.nan)
+    tau_upper = _vector(lim.upper, nv, "constraints.torque.upper", np.nan)
+    tau_upper = np.where(np.isnan(tau_upper), np.where(effort > 0, effort, np.inf), tau_upper)
+    tau_lower = np.where(np.isnan(tau_lower), -tau_upper, tau_lower)
+    if np.any(tau_lower >= tau_upper):
+        raise ConfigError("constraints.torque", f"lower bounds {tau_lower} must be below upper bounds {tau_upper}")
+
+    if cfg.objective.joint_weights is not None:
+        _vector(cfg.objective.joint_weights, nv, "objective.joint_weights")
+    for i, hs in enumerate(cfg.constraints.half_spaces):
+        if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
+            raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
+        for frame in hs.frames:
+            robot.frame_id(frame)
+
+    obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]") for i, o in enumerate(cfg.constraints.obstacles)]
+    names = [o.name for o in obstacles]
+    if len(set(names)) != len(names):
+        raise ConfigError("constraints.obstacles", f"obstacle names must be unique, got {names}")
+    distance = None
+    if obstacles:
+        distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries)
+    guess = cfg.solver.initial_guess.offset
+    if guess is not None:
+        _vector(guess, nv, "solver.initial_guess.offset")
+
+    return Scenario(
+        config=cfg,
+        base_dir=base_dir,
+        robot=robot,
+        dynamics=dynamics,
+        inertia=inertia,
+        gpc=gpc,
+        spline=spline,
+        s_nodes=s_nodes,
+        w_nodes=w_nodes,
+        q0=q0,
+        qf=qf,
+        v0=v0,
+        vf=vf,
+        tau_lower=tau_lower,
+        tau_upper=tau_upper,
+        obstacles=obstacles,
+        distance=distance,
+        pi_nominal=inertia.dynamic_parameters(inertia.nominal),
+    )

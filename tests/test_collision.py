@@ -1,0 +1,393 @@
+"""Tests of chaosplan.collision: signed distances, their Jacobians, the CasADi bridge.
+
+References are independent of the code under test: closed-form sphere-to-cylinder
+distances, central finite differences, a direct coal query on Pinocchio's
+geometry placements.
+"""
+
+from __future__ import annotations
+
+import gc
+import importlib.metadata
+from pathlib import Path
+
+import casadi as ca
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from chaosplan.collision import Obstacle, SignedDistance, obstacles_from_config
+from chaosplan.errors import ConfigError, RobotError
+
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+LINK_RADIUS = 0.05  # planar_2link collision cylinders [m]
+
+
+# --------------------------------------------------------------------------- #
+# Fixtures and helpers
+# --------------------------------------------------------------------------- #
+def _load(path: str, package_dirs: list[str] | None = None) -> tuple[pin.Model, pin.GeometryModel]:
+    model = pin.buildModelFromUrdf(path)
+    if package_dirs is None:
+        geom = pin.buildGeomFromUrdf(model, path, pin.COLLISION)
+    else:
+        geom = pin.buildGeomFromUrdf(model, path, pin.COLLISION, package_dirs=package_dirs)
+    return model, geom
+
+
+@pytest.fixture(scope="module")
+def arm() -> tuple[pin.Model, pin.GeometryModel]:
+    return _load(str(ROBOTS / "planar_2link.urdf"))
+
+
+@pytest.fixture(scope="module")
+def ur5() -> tuple[pin.Model, pin.GeometryModel]:
+    dist = importlib.metadata.distribution("example-robot-data")
+    urdf = dist.locate_file(
+        "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    )
+    share = dist.locate_file("cmeel.prefix/share")
+    return _load(str(urdf), [str(share)])
+
+
+def _fd_jacobian(sd: SignedDistance, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central finite differences of distances(q), shape (n_pairs, nq)."""
+    cols = []
+    for e in np.eye(len(q)):
+        cols.append((sd.distances(q + h * e) - sd.distances(q - h * e)) / (2 * h))
+    return np.array(cols).T
+
+
+def _joint_frames(model: pin.Model, q: np.ndarray) -> list[pin.SE3]:
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    return [data.oMi[j].copy() for j in range(model.njoints)]
+
+
+def _point_segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    t = np.clip(np.dot(c - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(c - (a + t * (b - a))))
+
+
+def _direct_coal_distance(model, geom, q, geom_name: str, obstacle: Obstacle) -> float:
+    """Signed distance by a direct coal query (independent of SignedDistance's plumbing)."""
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.updateGeometryPlacements(model, data, geom, gdata, q)
+    gid = geom.getGeometryId(geom_name)
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    res = coal.DistanceResult()
+    return coal.distance(
+        geom.geometryObjects[gid].geometry,
+        coal.Transform3s(gdata.oMg[gid]),
+        obstacle.geometry(),
+        coal.Transform3s(obstacle.placement),
+        req,
+        res,
+    )
+
+
+# --------------------------------------------------------------------------- #
+# coal conventions this module relies on
+# --------------------------------------------------------------------------- #
+def test_coal_signed_distance_and_normal_convention() -> None:
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    a, b = coal.Sphere(0.5), coal.Sphere(0.5)
+    for x, expected in [(2.0, 1.0), (0.8, -0.2)]:
+        res = coal.DistanceResult()
+        d = coal.distance(a, coal.Transform3s(), b, coal.Transform3s(np.eye(3), np.array([x, 0, 0])), req, res)
+        assert d == pytest.approx(expected, abs=1e-12)
+        # Normal from object 1 to object 2 in both cases, p2 - p1 = d n.
+        np.testing.assert_allclose(res.normal, [1.0, 0.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(res.getNearestPoint2() - res.getNearestPoint1(), d * res.normal, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- #
+# Closed-form distances
+# --------------------------------------------------------------------------- #
+@pytest.mark.parametrize(
+    "link, offset, radius",
+    [
+        ("link1_0", (0.4, 0.30, 0.0), 0.10),  # separated, in the plane
+        ("link1_0", (0.6, 0.20, 0.15), 0.08),  # separated, out of the plane
+        ("link1_0", (0.5, 0.10, 0.0), 0.10),  # penetrating by 0.05 m
+        ("link2_0", (0.5, -0.25, 0.0), 0.10),  # separated
+        ("link2_0", (0.45, -0.06, 0.04), 0.12),  # penetrating
+    ],
+)
+def test_sphere_distance_matches_closed_form(arm, link, offset, radius) -> None:
+    model, geom = arm
+    q = np.array([0.4, 1.3])
+    frames = _joint_frames(model, q)
+    joint = 1 if link == "link1_0" else 2
+    o, R = frames[joint].translation, frames[joint].rotation
+    centre = o + R @ np.array(offset)  # the offset is in the link's frame
+    sd = SignedDistance(model, geom, [Obstacle("ball", "sphere", tuple(centre), radius=radius)])
+    expected = _point_segment_distance(centre, o, o + R @ np.array([1.0, 0, 0])) - LINK_RADIUS - radius
+    k = sd.pair_names.index(f"{link}~ball")
+    d = sd.distances(q)
+    assert d[k] == pytest.approx(expected, abs=1e-7)
+    assert (d[k] < 0) == (expected < 0)
+
+    # Normal convention: from the robot shape to the obstacle, p_obstacle - p_robot = d n.
+    p1, p2, n = sd.closest_points(q)
+    np.testing.assert_allclose(np.linalg.norm(n[k]), 1.0, atol=1e-9)
+    np.testing.assert_allclose(p2[k] - p1[k], d[k] * n[k], atol=1e-7)
+    foot = o + R @ np.array([offset[0], 0.0, 0.0])
+    np.testing.assert_allclose(n[k], (centre - foot) / np.linalg.norm(centre - foot), atol=1e-6)
+
+    # The gradient is the closed form's: -n . (velocity of the robot's witness point).
+    _, J = sd.distances_and_jacobian(q)
+    np.testing.assert_allclose(J, _fd_jacobian(sd, q), atol=1e-6)
+
+
+# --------------------------------------------------------------------------- #
+# Jacobians against finite differences
+# --------------------------------------------------------------------------- #
+@pytest.mark.parametrize("penetrating", [False, True])
+def test_arm_box_jacobian_matches_finite_differences(arm, penetrating) -> None:
+    model, geom = arm
+    rng = np.random.default_rng(7 + penetrating)
+    for _ in range(5):
+        q = rng.uniform(-2.0, 2.0, 2)
+        frames = _joint_frames(model, q)
+        o, R = frames[2].translation, frames[2].rotation
+        s = rng.uniform(0.3, 0.7)
+        side = rng.choice([-1.0, 1.0])
+        offset = side * (rng.uniform(0.0, 0.1) if penetrating else rng.uniform(0.2, 0.4))
+        centre = o + R @ np.array([s, offset, 0.0])
+        # Real depth in every direction (0.4 m along z): EPA keeps an in-plane normal.
+        box = Obstacle("box", "box", tuple(centre), rpy=(0.0, 0.0, rng.uniform(-3, 3)), size=(0.2, 0.2, 0.4))
+        sd = SignedDistance(model, geom, [box])
+        d, J = sd.distances_and_jacobian(q)
+        k = sd.pair_names.index("link2_0~box")
+        assert (d[k] < 0) == penetrating
+        assert d[k] == pytest.approx(_direct_coal_distance(model, geom, q, "link2_0", box), abs=1e-6)
+        np.testing.assert_allclose(J, _fd_jacobian(sd, q), atol=1e-6)
+        # In-plane normal, so the gradient does not vanish (the flat-box pitfall).
+        _, _, n = sd.closest_points(q)
+        assert abs(n[k, 2]) < 1e-6
+        assert np.linalg.norm(J[k]) > 1e-2
+
+
+@pytest.mark.parametrize("penetrating", [False, True])
+def test_ur5_sphere_jacobian_matches_finite_differences(ur5, penetrating) -> None:
+    model, geom = ur5
+    rng = np.random.default_rng(11 + penetrating)
+    gdata = pin.GeometryData(geom)
+    data = model.createData()
+    gid = geom.getGeometryId("forearm_link_0")
+    for _ in range(4):
+        q = rng.uniform(-np.pi, np.pi, model.nq)
+        pin.updateGeometryPlacements(model, data, geom, gdata, q)
+        shift = np.array([0.0, 0.1, 0.05]) if penetrating else np.array([0.0, 0.3, 0.1])
+        centre = gdata.oMg[gid].act(np.array([0.0, 0.0, 0.2])) + shift
+        sd = SignedDistance(model, geom, [Obstacle("ball", "sphere", tuple(centre), radius=0.1)])
+        d, J = sd.distances_and_jacobian(q)
+        assert (d[sd.pair_names.index("forearm_link_0~ball")] < 0) == penetrating
+        np.testing.assert_allclose(J, _fd_jacobian(sd, q), atol=1e-6)
+        # Structural zeros: a shape does not move with the joints after its parent.
+        assert np.all(J[~sd.jacobian_sparsity] == 0.0)
+
+
+def test_mesh_convex_hull_gives_penetration_depth(ur5) -> None:
+    model, geom = ur5
+    q = np.zeros(model.nq)
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.updateGeometryPlacements(model, data, geom, gdata, q)
+    gid = geom.getGeometryId("upper_arm_link_0")
+    mesh = geom.geometryObjects[gid].geometry
+    mesh.computeLocalAABB()
+    centre = gdata.oMg[gid].act(np.asarray(mesh.aabb_center))
+    ball = Obstacle("ball", "sphere", tuple(centre), radius=0.05)
+    sd = SignedDistance(model, geom, [ball], robot_geometries=["upper_arm_link_0"])
+    # The ball sits inside the link (about 6 cm from the hull's sides): deep penetration.
+    assert sd.distances(q)[0] < -0.05
+    assert geom.geometryObjects[gid].geometry.convex is None  # no hull built on the given model
+
+
+# --------------------------------------------------------------------------- #
+# CasADi bridge
+# --------------------------------------------------------------------------- #
+@pytest.fixture()
+def arm_sd(arm) -> SignedDistance:
+    model, geom = arm
+    obstacles = [
+        Obstacle("box", "box", (1.6, 0.3, 0.0), rpy=(0.0, 0.0, 0.3), size=(0.2, 0.2, 0.4)),
+        Obstacle("ball", "sphere", (0.5, 0.55, 0.0), radius=0.2),
+    ]
+    return SignedDistance(model, geom, obstacles)
+
+
+def test_casadi_function_values_and_names(arm_sd) -> None:
+    rng = np.random.default_rng(3)
+    n_nodes = 4
+    f = arm_sd.casadi_function(n_nodes)
+    assert f.name() == "signed_distance"
+    assert f.name_in() == ["q"] and f.name_out() == ["d"]
+    assert f.size_in(0) == (2, n_nodes) and f.size_out(0) == (arm_sd.n_pairs, n_nodes)
+    Q1, Q2 = rng.uniform(-2, 2, (2, n_nodes)), rng.uniform(-2, 2, (2, n_nodes))
+    # Repeated evaluations at changing points (as in IPOPT): no stale cache.
+    for Q in (Q1, Q2, Q1, Q2):
+        D = f(Q).full()
+        expected = np.column_stack([arm_sd.distances(Q[:, i]) for i in range(n_nodes)])
+        np.testing.assert_allclose(D, expected, atol=1e-12)
+    assert arm_sd.casadi_function(n_nodes) is f
+
+
+def test_casadi_jacobian_block_diagonal_and_zero_curvature(arm_sd) -> None:
+    rng = np.random.default_rng(5)
+    n_nodes, nq, n_pairs = 3, 2, arm_sd.n_pairs
+    f = arm_sd.casadi_function(n_nodes)
+    del f
+    gc.collect()  # the callbacks must survive: the SignedDistance keeps them
+    f = arm_sd.casadi_function(n_nodes)
+    x = ca.MX.sym("x", nq, n_nodes)
+    lam = ca.MX.sym("lam", n_pairs, n_nodes)
+    jac = ca.jacobian(f(x), x)
+    hess = ca.hessian(ca.dot(lam, f(x)), ca.vec(x))[0]
+    F = ca.Function("F", [x, lam], [jac, hess])
+    Q = rng.uniform(-2, 2, (nq, n_nodes))
+    J, H = F(Q, np.ones((n_pairs, n_nodes)))
+
+    # Central differences of vec(d) w.r.t. vec(q) (CasADi vectorises column-major).
+    h = 1e-6
+    J_fd = np.zeros((n_pairs * n_nodes, nq * n_nodes))
+    for c in range(nq * n_nodes):
+        E = np.zeros(nq * n_nodes)
+        E[c] = h
+        Ep = E.reshape((nq, n_nodes), order="F")
+        dp = f(Q + Ep).full().ravel(order="F")
+        dm = f(Q - Ep).full().ravel(order="F")
+        J_fd[:, c] = (dp - dm) / (2 * h)
+    np.testing.assert_allclose(J.full(), J_fd, atol=1e-6)
+
+    # Declared sparsity: block-diagonal (node i's distances depend on node i's q only),
+    # and within a block link1's pairs do not depend on joint 2.
+    rows, cols = J.sparsity().get_triplet()
+    assert all(r // n_pairs == c // nq for r, c in zip(rows, cols))
+    expected = np.kron(np.eye(n_nodes, dtype=bool), arm_sd.jacobian_sparsity)
+    np.testing.assert_array_equal(np.array(J.sparsity()), expected)
+    np.testing.assert_array_equal(np.array(f.jac_sparsity(0, 0)), expected)
+    assert not arm_sd.jacobian_sparsity[arm_sd.pair_names.index("link1_0~box"), 1]
+    # Zero declared curvature: the Hessian of lam . d(q) is structurally empty.
+    assert H.nnz() == 0
+
+
+def test_ipopt_exact_hessian_respects_margin(arm) -> None:
+    model, geom = arm
+    q_target = np.array([0.4, 0.6])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q_target)
+    tip = data.oMf[model.getFrameId("tip")].translation
+    ball = Obstacle("ball", "sphere", tuple(tip), radius=0.15)
+    sd = SignedDistance(model, geom, [ball])
+    f = sd.casadi_function(1)
+    margin = 0.05
+    x = ca.MX.sym("q", 2)
+    solver = ca.nlpsol(
+        "solver",
+        "ipopt",
+        {"x": x, "f": ca.sumsqr(x - q_target), "g": f(x)},
+        {
+            "ipopt.hessian_approximation": "exact",
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+        },
+    )
+    sol = solver(x0=q_target + np.array([0.3, 0.5]), lbg=margin, ubg=np.inf)
+    stats = solver.stats()
+    assert stats["success"], stats["return_status"]
+    assert stats["iter_count"] < 50
+    q = sol["x"].full().ravel()
+    # Checked independently by direct coal queries: margin respected and active.
+    d = [_direct_coal_distance(model, geom, q, name, ball) for name in ("link1_0", "link2_0")]
+    assert min(d) >= margin - 1e-6
+    assert min(d) == pytest.approx(margin, abs=1e-5)
+
+
+# --------------------------------------------------------------------------- #
+# Obstacle specs and names
+# --------------------------------------------------------------------------- #
+def test_obstacle_round_trip_geometry_and_placement() -> None:
+    specs = [
+        {"name": "b", "shape": "box", "size": [0.2, 0.3, 0.4], "position": [1, 2, 3], "rpy": [0.1, 0.2, 0.3]},
+        {"name": "s", "shape": "sphere", "radius": 0.1, "position": [0, 0, 0]},
+        {"name": "c", "shape": "cylinder", "radius": 0.1, "length": 0.5, "position": [0, 0, 1]},
+        {"name": "k", "shape": "capsule", "radius": 0.1, "length": 0.5, "position": [0, 1, 0]},
+    ]
+    obstacles = obstacles_from_config(specs, "task.obstacles")
+    for spec, ob in zip(specs, obstacles):
+        assert Obstacle.from_dict(ob.to_dict()) == ob
+        assert ob.to_dict()["rpy"] == spec.get("rpy", [0.0, 0.0, 0.0])
+    box, sphere, cyl, cap = (ob.geometry() for ob in obstacles)
+    np.testing.assert_allclose(box.halfSide, [0.1, 0.15, 0.2])
+    assert sphere.radius == 0.1
+    assert (cyl.radius, cyl.halfLength) == (0.1, 0.25)
+    assert (cap.radius, cap.halfLength) == (0.1, 0.25)
+    M = obstacles[0].placement
+    np.testing.assert_allclose(M.translation, [1, 2, 3])
+    np.testing.assert_allclose(pin.rpy.matrixToRpy(M.rotation), [0.1, 0.2, 0.3], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "spec, path",
+    [
+        ({"name": "b", "shape": "box", "size": [0.2, 0.0, 0.4], "position": [0, 0, 0]}, "task.obstacles[0].size"),
+        ({"name": "b", "shape": "box", "size": [0.2, 0.4], "position": [0, 0, 0]}, "task.obstacles[0].size"),
+        ({"name": "b", "shape": "box", "position": [0, 0, 0]}, "task.obstacles[0].size"),
+        ({"name": "b", "shape": "box", "size": [1, 1, 1], "radius": 1, "position": [0, 0, 0]}, "task.obstacles[0].radius"),
+        ({"name": "s", "shape": "sphere", "radius": -0.1, "position": [0, 0, 0]}, "task.obstacles[0].radius"),
+        ({"name": "s", "shape": "sphere", "radius": True, "position": [0, 0, 0]}, "task.obstacles[0].radius"),
+        ({"name": "c", "shape": "cylinder", "radius": 0.1, "length": 0, "position": [0, 0, 0]}, "task.obstacles[0].length"),
+        ({"name": "s", "shape": "sphere", "radius": 0.1, "position": [0, 0, 0], "colour": "red"}, "task.obstacles[0].colour"),
+        ({"name": "s", "shape": "cone", "radius": 0.1, "position": [0, 0, 0]}, "task.obstacles[0].shape"),
+        ({"name": "s", "shape": "sphere", "radius": 0.1}, "task.obstacles[0].position"),
+        ({"name": "s", "shape": "sphere", "radius": 0.1, "position": [0, 0, float("nan")]}, "task.obstacles[0].position"),
+        ({"name": "s", "shape": "sphere", "radius": 0.1, "position": [0, 0, 0], "rpy": [0, 0]}, "task.obstacles[0].rpy"),
+        ({"name": "", "shape": "sphere", "radius": 0.1, "position": [0, 0, 0]}, "task.obstacles[0].name"),
+        (["not", "a", "mapping"], "task.obstacles[0]"),
+    ],
+)
+def test_bad_obstacle_spec_raises_config_error_with_path(spec, path) -> None:
+    with pytest.raises(ConfigError) as info:
+        Obstacle.from_dict(spec, "task.obstacles[0]")
+    assert info.value.path == path
+    assert path in str(info.value)
+
+
+def test_bad_obstacle_construction_and_duplicates() -> None:
+    with pytest.raises(ConfigError):
+        Obstacle("b", "box", (0, 0, 0), size=(0.1, -0.1, 0.1))
+    with pytest.raises(ConfigError):
+        Obstacle("s", "sphere", (0, 0, 0))  # no radius
+    ball = {"name": "x", "shape": "sphere", "radius": 0.1, "position": [0, 0, 0]}
+    with pytest.raises(ConfigError) as info:
+        obstacles_from_config([ball, dict(ball)], "task.obstacles")
+    assert info.value.path == "task.obstacles[1].name"
+
+
+def test_unknown_robot_geometry_raises_robot_error_listing_names(arm) -> None:
+    model, geom = arm
+    ball = Obstacle("ball", "sphere", (1.0, 1.0, 0.0), radius=0.1)
+    with pytest.raises(RobotError) as info:
+        SignedDistance(model, geom, [ball], robot_geometries=["link1_0", "gripper_0"])
+    message = str(info.value)
+    assert "gripper_0" in message and "link1_0" in message and "link2_0" in message
+    sd = SignedDistance(model, geom, [ball], robot_geometries=["link2_0"])
+    assert sd.pair_names == ["link2_0~ball"]
+    with pytest.raises(ConfigError):
+        SignedDistance(model, geom, [ball, ball])
+
+
+def test_double_pendulum_loads_and_pairs(arm) -> None:
+    model, geom = _load(str(ROBOTS / "double_pendulum.urdf"))
+    wall = Obstacle("wall", "box", (0.8, 0.0, 0.0), size=(0.2, 0.5, 2.0))
+    sd = SignedDistance(model, geom, [wall])
+    assert sd.pair_names == ["link1_0~wall", "link2_0~wall"]
+    q = np.array([0.7, -0.4])
+    _, J = sd.distances_and_jacobian(q)
+    np.testing.assert_allclose(J, _fd_jacobian(sd, q), atol=1e-6)

@@ -167,7 +167,7 @@ class ConstraintsConfig(_Strict):
 
 
 class InitialGuess(_Strict):
-    """Straight joint-space line plus ``offset * sin(pi s)`` (keeps the 2-link elbow off its singularity)."""
+    """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2`` (keeps the 2-link elbow off its singularity)."""
 
     offset: Optional[list[Number]] = None
 

@@ -35,8 +35,6 @@ from chaosplan.scenario import Scenario
 
 #: Smoothing of |x| as sqrt(x^2 + eps^2) - eps in the power objective [N m rad/s].
 ABS_EPS = 1e-3
-#: Added to the variance under the square root so sigma is differentiable at 0 [(N m)^2].
-VAR_EPS = 1e-12
 
 
 @dataclass
@@ -93,12 +91,16 @@ def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Func
 
 
 def _guess(scn: Scenario, t_f: float, n_head: int, n_tail: int) -> np.ndarray:
-    """Free control points of the initial guess: the straight joint-space line plus ``offset * sin(pi s)``."""
+    """Free control points of the initial guess.
+
+    The minimum-jerk path along the straight joint-space line (zero end velocity and
+    acceleration, so the guess asks for moderate torques) plus ``offset * sin(pi s)^2``.
+    """
     s = scn.s_nodes
     offset = scn.config.solver.initial_guess.offset
-    q_guess = scn.q0 + np.outer(s, scn.qf - scn.q0)
+    q_guess = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
     if offset is not None:
-        q_guess = q_guess + np.outer(np.sin(np.pi * s), np.asarray(offset, dtype=float))
+        q_guess = q_guess + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
     head, tail = (np.asarray(x, dtype=float) for x in _end_points(scn, t_f))
     B = scn.spline.basis(s)
     n_free = scn.spline.n_ctrl - n_head - n_tail
@@ -152,10 +154,16 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     lb_tau = np.tile(scn.tau_lower[:, None], (1, N))
     ub_tau = np.tile(scn.tau_upper[:, None], (1, N))
     if n_b > 1:
+        # mu +/- alpha sigma within bounds, with sigma an epigraph variable (s >= 0,
+        # s^2 >= var) instead of sqrt(var): the square root has unbounded curvature where
+        # sigma = 0 (a torque insensitive to the payload at some node) and IPOPT crawled
+        # (300-800 iterations on the 2-link case against about 100 with the epigraph).
+        # At a solution the active bounds make s = sigma; elsewhere s only over-estimates.
         var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)])
-        sigma = ca.sqrt(var + VAR_EPS)
-        b.constrain("torque_upper", mu + alpha * sigma, ub=ub_tau)
-        b.constrain("torque_lower", mu - alpha * sigma, lb=lb_tau)
+        sig = b.variable("sigma_tau", (nv, N), lb=0.0, x0=1.0)
+        b.constrain("sigma_epigraph", sig**2 - var, lb=0.0)
+        b.constrain("torque_upper", mu + alpha * sig, ub=ub_tau)
+        b.constrain("torque_lower", mu - alpha * sig, lb=lb_tau)
     else:
         b.constrain("torque", mu, lb=lb_tau, ub=ub_tau)
 

@@ -21,17 +21,19 @@ gpc:
 task:
   q0: [pi/6, pi/6]
   qf: [-pi/6, -pi/6]
-  t_f: {free: true, initial: 1.6, lower: 0.3, upper: 5.0}
+  t_f: {free: true, initial: 2.5, lower: 0.3, upper: 5.0}
 trajectory:
   degree: 5
   n_ctrl: 14
-  n_nodes: 81
+  n_nodes: 121
 objective:
   terms: {time: 1.0}
 constraints:
   alpha: 1.0
   torque: {lower: [-10, -10], upper: [10, 10]}
-  # The stretched arm would sweep through (2, 0); this obstacle makes the elbow fold.
+  # The stretched arm would sweep through (2, 0); this post rules that path out (a local
+  # optimum at t_f = 1.76 s) and the elbow folds. At the folded optimum it is not active
+  # (0.45 m clear): the torque bounds, not the post, set t_f in this time-optimal case.
   obstacles:
     - {name: post, shape: box, size: [0.2, 0.2, 0.4], position: [1.6, 0.0, 0.0]}
   collision: {margin: 0.0}
@@ -39,4 +41,6 @@ constraints:
   half_spaces:
     - {frames: [joint2, tip], normal: [1, 0, 0], offset: 0.0}
 solver:
-  initial_guess: {offset: [0.0, 1.0]}   # fold the elbow: a straight line passes the singular stretched arm
+  # Fold the elbow early and long: the straight line passes the singular stretched arm and
+  # hits the post; with this guess IPOPT needs about 50 iterations (offset [0, 1] needs 600+).
+  initial_guess: {offset: [-0.5, 1.5]}

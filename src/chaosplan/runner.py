@@ -1,0 +1,111 @@
+"""One run end to end: config -> scenario -> NLP -> IPOPT -> evaluation -> files.
+
+This is what ``chaosplan run`` calls; it is importable so scripts and tests can run
+a config without the command line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from chaosplan.config import RunConfig, load_config
+from chaosplan.evaluation import Evaluation, evaluate_plan
+from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
+from chaosplan.nlp import Solution
+from chaosplan.output import RESULT_FORMAT, write_json, write_npz
+from chaosplan.plan import Plan
+from chaosplan.scenario import Scenario, build_scenario
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    scenario: Scenario
+    nlp: InverseNLP
+    plan: Plan
+    solution: Solution
+    evaluation: Evaluation
+    result: dict[str, Any]
+    build_time: float
+
+
+def objective_name(cfg: RunConfig) -> str:
+    """``time``, ``effort``... or ``a*time+b*effort`` for a weighted sum."""
+    terms = cfg.objective.terms
+    if len(terms) == 1:
+        return next(iter(terms))
+    return "+".join(f"{w:g}*{n}" for n, w in terms.items())
+
+
+def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 401) -> RunResult:
+    """Build, solve and evaluate the plan of a scenario (nothing is written).
+
+    Raises:
+        PlanningError: IPOPT failed.
+    """
+    t0 = time.perf_counter()
+    nlp = build_inverse(scn)
+    build_time = time.perf_counter() - t0
+    if progress is not None:
+        progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
+    plan, sol = solve_inverse(nlp, progress=progress)
+    ev = evaluate_plan(scn, plan, n_grid)
+    cfg = scn.config
+    result = {
+        "format": RESULT_FORMAT,
+        "name": cfg.name,
+        "status": sol.status,
+        "success": True,
+        "formulation": cfg.formulation,
+        "mode": cfg.mode,
+        "objective": {"name": objective_name(cfg), "value": sol.objective, "terms": sol.terms},
+        "t_f": plan.t_f,
+        "iterations": sol.iterations,
+        "solve_time": sol.solve_time,
+        "build_time": build_time,
+        "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes)},
+        "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,
+        "alpha": float(cfg.constraints.alpha),
+        "margins_nlp": sol.margins,
+        "margins": ev.margins,
+        "margins_family": ev.margins_family,
+        "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
+    }
+    return RunResult(scn, nlp, plan, sol, ev, result, build_time)
+
+
+def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True) -> list[Path]:
+    """Write result.json, plan.json, trajectories.npz and (optionally) the plots into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [
+        write_npz(out / "trajectories.npz", res.evaluation.arrays),
+        write_json(out / "plan.json", res.plan.to_dict()),
+    ]
+    if plots:
+        from chaosplan.plots import write_plots  # visualisation at the edge
+
+        cfg = res.scenario.config
+        written += write_plots(
+            out,
+            res.evaluation.arrays,
+            res.scenario.robot.model,
+            obstacles=res.scenario.obstacles,
+            half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces],
+            title=f"{cfg.name} ({cfg.mode})",
+        )
+    # result.json last: its presence says the run finished.
+    written.append(write_json(out / "result.json", res.result))
+    return written
+
+
+def run_config(path: str | Path, out_dir: str | Path, progress: TextIO | None = None, plots: bool = True) -> RunResult:
+    """Load, solve and write one config."""
+    cfg, base = load_config(path)
+    res = run_scenario(build_scenario(cfg, base), progress=progress)
+    write_outputs(res, out_dir, plots=plots)
+    return res

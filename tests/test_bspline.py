@@ -317,9 +317,8 @@ def test_plan_dict_validation():
     with pytest.raises(ConfigError) as err:
         evaluate_plan_dict({k: v for k, v in d.items() if k != "knots"}, [0.5])
     assert err.value.path == "knots"
-    with pytest.raises(ConfigError) as err:
-        evaluate_plan_dict({**d, "color": "red"}, [0.5])
-    assert err.value.path == "color"
+    # Other keys are metadata (plan.json carries the formulation, joint names, robot, ...).
+    np.testing.assert_allclose(evaluate_plan_dict({**d, "color": "red"}, [0.5]), evaluate_plan_dict(d, [0.5]))
     with pytest.raises(ConfigError):
         evaluate_plan_dict({**d, "knots": d["knots"][:-1]}, [0.5])
 

@@ -503,7 +503,7 @@ def evaluate_plan_dict(d: Mapping[str, Any], t: Any, derivative: int = 0) -> np.
 
     Args:
         d: Plan dictionary with keys ``degree``, ``knots`` [s], ``control_points``
-            (``n_ctrl`` rows of ``n_dim``), ``t_f`` [s].
+            (``n_ctrl`` rows of ``n_dim``), ``t_f`` [s]; ``plan.json`` as it is.
         t: Times [s] in ``[0, t_f]``, scalar or 1-D.
         derivative: Order ``k >= 0`` of the time derivative.
 
@@ -511,15 +511,14 @@ def evaluate_plan_dict(d: Mapping[str, Any], t: Any, derivative: int = 0) -> np.
         Shape ``(len(t), n_dim)``.
 
     Raises:
-        ConfigError: If a key is missing or unknown, or the sizes do not match.
+        ConfigError: If a key is missing or the sizes do not match (other keys,
+            such as the metadata of ``plan.json``, are ignored).
         ChaosplanError: If ``t`` lies outside ``[0, t_f]``.
     """
     missing = [k for k in _PLAN_KEYS if k not in d]
     if missing:
         raise ConfigError(missing[0], f"plan dictionary is missing key(s) {missing}")
-    unknown = sorted(set(d) - set(_PLAN_KEYS))
-    if unknown:
-        raise ConfigError(unknown[0], f"unknown plan key(s) {unknown}; expected {list(_PLAN_KEYS)}")
+    # Other keys (plan.json's formulation, joint names, robot, ...) are metadata.
     degree = int(d["degree"])
     knots = np.asarray(d["knots"], dtype=float)
     coeffs = np.asarray(d["control_points"], dtype=float)

@@ -122,13 +122,19 @@ class UncertaintyConfig(_Strict):
     parameters: list[dict[str, Any]] = Field(default_factory=list)
 
 
-OBJECTIVE_TERMS = ("time", "effort", "power", "jerk")
+OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance")
+#: Terms that only a forward plan has: its end state is uncertain (Eq. 44-45).
+TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 
 
 class ObjectiveConfig(_Strict):
-    """``objective``: a weighted sum of terms (Eq. 20-23 deterministic, 51-53 uncertain)."""
+    """``objective``: a weighted sum of terms (Eq. 20-23 deterministic, 51-53 uncertain).
 
-    terms: dict[Literal["time", "effort", "power", "jerk"], Number]
+    ``terminal_error`` (J_S1, Eq. 44) and ``terminal_variance`` (J_S2, Eq. 45) are for
+    ``formulation: forward`` only; what the terminal error is, is set in ``terminal``.
+    """
+
+    terms: dict[Literal["time", "effort", "power", "jerk", "terminal_error", "terminal_variance"], Number]
     joint_weights: Optional[list[Number]] = Field(default=None, description="z_i of Eq. (51)-(53)")
 
     @model_validator(mode="after")
@@ -146,6 +152,14 @@ class TorqueBounds(_Strict):
 class CollisionConfig(_Strict):
     margin: Number = 0.0
     geometries: Optional[list[str]] = None
+    form: Literal["configuration", "distance"] = Field(
+        default="configuration",
+        description=(
+            "forward, uncertain: 'configuration' keeps the distance of the configurations mu_q +/- alpha sigma_q "
+            "(every joint shifted together) >= margin, the paper's Eq. (49); 'distance' keeps "
+            "mu_d - alpha sigma_d >= margin, the statistics of the distance over the collocation points"
+        ),
+    )
 
 
 class HalfSpace(_Strict):
@@ -164,6 +178,42 @@ class ConstraintsConfig(_Strict):
     obstacles: list[dict[str, Any]] = Field(default_factory=list)
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     half_spaces: list[HalfSpace] = Field(default_factory=list)
+
+
+class TerminalConfig(_Strict):
+    r"""``terminal``: how a forward plan reaches its goal (Eq. 43-45, 56); ``formulation: forward`` only.
+
+    The terminal error is :math:`e(t_f) = y(t_f) - y_f` with ``error`` choosing
+    :math:`y`: ``q`` (joint positions [rad]), ``q_qdot`` (positions and velocities)
+    or ``frame`` (the world position [m] of ``frame``, target its position at
+    ``task.qf``). ``terminal_error`` (J_S1) is :math:`\|E[e]\|^2`, ``terminal_variance``
+    (J_S2) and ``variance_max`` (Eq. 56) are on :math:`\sum_i \mathrm{Var}[e_i]`.
+    """
+
+    hard_mean: bool = Field(default=True, description="E[q(t_f)] = qf and E[qdot(t_f)] = vf as equality constraints")
+    error: Literal["q", "q_qdot", "frame"] = "q"
+    frame: Optional[str] = Field(default=None, description="the output frame for error 'frame'; also the frame whose terminal std is reported")
+    variance_max: Optional[Number] = Field(default=None, gt=0, description="sum_i Var[e_i(t_f)] <= variance_max (Eq. 56)")
+
+    @model_validator(mode="after")
+    def _frame_given(self) -> "TerminalConfig":
+        if self.error == "frame" and not self.frame:
+            raise ValueError("error 'frame' needs terminal.frame (e.g. tip)")
+        return self
+
+
+class TranscriptionConfig(_Strict):
+    """``transcription``: how a forward plan's ODEs enter the NLP; ``formulation: forward`` only.
+
+    Hermite-Simpson collocation in separated form on the ``trajectory.n_nodes`` nodes
+    (states at the nodes and the interval midpoints). ``tolerance`` is the largest
+    :math:`|q_{NLP} - q_{adaptive}|` [rad] accepted between the NLP's states and an
+    adaptive integration (DOP853, rtol = atol = 1e-10) of the same torques, at every
+    collocation point's robot and every node and midpoint.
+    """
+
+    method: Literal["hermite_simpson"] = "hermite_simpson"
+    tolerance: Number = Field(default=1e-4, gt=0)
 
 
 class InitialGuess(_Strict):
@@ -187,7 +237,7 @@ class RunConfig(_Strict):
     name: str = "run"
     description: str = ""
     robot: RobotConfig
-    formulation: Literal["inverse"] = "inverse"
+    formulation: Literal["inverse", "forward"] = "inverse"
     mode: Literal["deterministic", "uncertain"] = "uncertain"
     uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
     gpc: GpcConfig = Field(default_factory=GpcConfig)
@@ -196,6 +246,22 @@ class RunConfig(_Strict):
     objective: ObjectiveConfig
     constraints: ConstraintsConfig = Field(default_factory=ConstraintsConfig)
     solver: SolverConfig = Field(default_factory=SolverConfig)
+    terminal: TerminalConfig = Field(default_factory=TerminalConfig)
+    transcription: TranscriptionConfig = Field(default_factory=TranscriptionConfig)
+
+
+def _check_formulation(cfg: RunConfig) -> None:
+    """Keys that belong to one formulation only (raised with their key path)."""
+    if cfg.formulation == "inverse":
+        if "terminal" in cfg.model_fields_set:
+            raise ConfigError("terminal", "only for formulation 'forward' (an inverse plan meets its end conditions exactly)")
+        if "transcription" in cfg.model_fields_set:
+            raise ConfigError("transcription", "only for formulation 'forward' (an inverse plan integrates no ODE)")
+        for term in TERMINAL_TERMS:
+            if term in cfg.objective.terms:
+                raise ConfigError(f"objective.terms.{term}", "only for formulation 'forward' (an inverse plan's end state is deterministic)")
+    elif not cfg.terminal.hard_mean and "terminal_error" not in cfg.objective.terms:
+        raise ConfigError("terminal.hard_mean", "is false and the objective has no terminal_error term: nothing asks the plan to reach task.qf")
 
 
 def _path(loc: tuple[Any, ...]) -> str:
@@ -219,15 +285,17 @@ def parse_config(data: Any, source: str = "config") -> RunConfig:
     if not isinstance(data, dict):
         raise ConfigError("", f"{source}: the top level must be a mapping of keys, got {type(data).__name__}")
     try:
-        return RunConfig.model_validate(data)
+        cfg = RunConfig.model_validate(data)
     except ValidationError as exc:
         errs = exc.errors()
         # Prefer the most specific message among union alternatives.
-        err = max(errs, key=lambda e: len(e["loc"]))
+        err = max(errs, key=lambda e: (len(e["loc"]), not e["type"].endswith("_type")))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         raise ConfigError(_path(tuple(err["loc"])), msg) from None
+    _check_formulation(cfg)
+    return cfg
 
 
 def load_config(path: str | Path) -> tuple[RunConfig, Path]:
@@ -242,8 +310,11 @@ def load_config(path: str | Path) -> tuple[RunConfig, Path]:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path} is not valid YAML: {exc}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+        raise ConfigError("", f"{path} is not valid YAML{where}: {problem}") from None
     return parse_config(data, str(path)), path.resolve().parent
 
 
-__all__ = ["RunConfig", "load_config", "parse_config", "ChaosplanError", "OBJECTIVE_TERMS"]
+__all__ = ["RunConfig", "load_config", "parse_config", "ChaosplanError", "OBJECTIVE_TERMS", "TERMINAL_TERMS"]

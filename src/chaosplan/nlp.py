@@ -76,8 +76,9 @@ def _column(expr: Any) -> ca.SX:
 
 
 def _bound(value: Any, n: int) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else np.asarray(value, dtype=float), (n,))
-    return np.array(arr, dtype=float)
+    """A bound (scalar, or an array shaped like the expression) flattened column-major like CasADi."""
+    arr = np.asarray(value, dtype=float)
+    return np.array(np.broadcast_to(arr.reshape(-1, order="F") if arr.ndim else arr, (n,)), dtype=float)
 
 
 class NLPBuilder:
@@ -93,8 +94,7 @@ class NLPBuilder:
         """Add a (rows, cols) block of decision variables; returns its symbol."""
         sym = ca.SX.sym(name, *shape)
         n = shape[0] * shape[1]
-        col = lambda v: _bound(np.asarray(v, dtype=float).reshape(shape, order="F").reshape(-1, order="F") if np.size(v) == n and np.ndim(v) == 2 else v, n)  # noqa: E731
-        self.variables.append(Variable(name, sym, col(lb), col(ub), col(x0)))
+        self.variables.append(Variable(name, sym, _bound(lb, n), _bound(ub, n), _bound(x0, n)))
         return sym
 
     def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:

@@ -177,8 +177,13 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     for i, hs in enumerate(cfg.constraints.half_spaces):
         if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
             raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
-        for frame in hs.frames:
-            robot.frame_id(frame)
+        for j, frame in enumerate(hs.frames):
+            try:
+                robot.frame_id(frame)
+            except RobotError as exc:
+                raise ConfigError(f"constraints.half_spaces[{i}].frames[{j}]", str(exc)) from None
+    if cfg.terminal.frame is not None:
+        robot.frame_id(cfg.terminal.frame)
 
     obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]") for i, o in enumerate(cfg.constraints.obstacles)]
     names = [o.name for o in obstacles]

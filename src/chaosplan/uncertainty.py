@@ -167,7 +167,7 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
         kw["link"] = str(d["link"])
     if kind == "com_offset":
         axis = d.get("axis", "x")
-        vec = np.array(_AXES[axis] if axis in _AXES else _vector(axis, f"{path}.axis"))
+        vec = np.array(_AXES[axis] if isinstance(axis, str) and axis in _AXES else _vector(axis, f"{path}.axis"))
         if np.linalg.norm(vec) == 0:
             raise ConfigError(f"{path}.axis", "must not be zero")
         kw["axis"] = tuple(float(x) for x in vec / np.linalg.norm(vec))
@@ -326,7 +326,7 @@ class UncertainInertia:
                     raise DistributionError(
                         f"uncertain parameter {p.name!r}: its {p.distribution.to_dict()['type']} distribution "
                         f"allows a {what} <= 0 (support [{lo:g}, {hi:g}]); use a distribution with positive support "
-                        "(uniform or beta with low > 0, or gamma)"
+                        "(uniform or beta with low > 0, or gamma with loc > 0)"
                     )
             if not np.isfinite(hi):
                 hi = p.nominal + 10 * float(p.distribution.std)

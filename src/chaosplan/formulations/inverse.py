@@ -109,7 +109,7 @@ def _guess(scn: Scenario, t_f: float, n_head: int, n_tail: int) -> np.ndarray:
 
 
 def build_inverse(scn: Scenario) -> InverseNLP:
-    """Build the NLP of Eq. (18) (``mode: deterministic``) or Eq. (50) (``mode: uncertain``).
+    r"""Build the NLP of Eq. (18) (``mode: deterministic``) or Eq. (50) (``mode: uncertain``).
 
     Decision variables: the free control points ``P`` and, for a free final
     time, ``t_f``. Constraints at every node: torque bounds (on
@@ -118,6 +118,8 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     to the obstacles.
     """
     cfg = scn.config
+    if cfg.formulation != "inverse":
+        raise ConfigError("formulation", f"build_inverse got a {cfg.formulation!r} config")
     nv, N = scn.nv, len(scn.s_nodes)
     sp = scn.spline
     model = scn.robot.model

@@ -1,0 +1,83 @@
+"""Shared fixtures: the paper's Sec. 5.2 runs, solved once per test session.
+
+``configs/pick_place_inverse_time.yaml`` (the uncertain plan, Eq. 50) and
+``configs/pick_place_inverse_time_deterministic.yaml`` (its deterministic twin,
+Eq. 18) are solved with :func:`chaosplan.runner.run_scenario` the first time a
+test asks for them; every test that uses them is marked ``slow``.
+
+Variants of a config are built as dicts from the YAML (``paper_config``), edited,
+validated with :func:`chaosplan.config.parse_config` and built with
+:func:`chaosplan.scenario.build_scenario` relative to ``configs/`` (``solve``).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Callable
+
+import pytest
+import yaml
+
+from chaosplan.config import parse_config
+from chaosplan.runner import RunResult, run_scenario
+from chaosplan.scenario import Scenario, build_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs"
+ROBOTS = REPO / "robots"
+UNCERTAIN_CONFIG = CONFIGS / "pick_place_inverse_time.yaml"
+DETERMINISTIC_CONFIG = CONFIGS / "pick_place_inverse_time_deterministic.yaml"
+
+_RAW: dict[Path, dict[str, Any]] = {}
+
+
+def config_dict(path: Path) -> dict[str, Any]:
+    """A fresh, editable copy of a YAML config as a dict."""
+    if path not in _RAW:
+        _RAW[path] = yaml.safe_load(path.read_text())
+    return copy.deepcopy(_RAW[path])
+
+
+def scenario_from_dict(d: dict[str, Any]) -> Scenario:
+    """Validate a config dict and build its scenario (relative paths from ``configs/``)."""
+    return build_scenario(parse_config(d), CONFIGS)
+
+
+def solve_dict(d: dict[str, Any], n_grid: int = 401) -> RunResult:
+    """Validate, build, solve and evaluate a config dict."""
+    return run_scenario(scenario_from_dict(d), n_grid=n_grid)
+
+
+@pytest.fixture
+def paper_config() -> Callable[[bool], dict[str, Any]]:
+    """``paper_config(uncertain)``: an editable copy of one of the two Sec. 5.2 configs."""
+
+    def make(uncertain: bool = True) -> dict[str, Any]:
+        return config_dict(UNCERTAIN_CONFIG if uncertain else DETERMINISTIC_CONFIG)
+
+    return make
+
+
+@pytest.fixture
+def solve() -> Callable[..., RunResult]:
+    """``solve(config_dict, n_grid=401)`` -> :class:`~chaosplan.runner.RunResult`."""
+    return solve_dict
+
+
+@pytest.fixture
+def scenario() -> Callable[[dict[str, Any]], Scenario]:
+    """``scenario(config_dict)`` -> :class:`~chaosplan.scenario.Scenario` (validated, not solved)."""
+    return scenario_from_dict
+
+
+@pytest.fixture(scope="session")
+def uncertain_run() -> RunResult:
+    """The uncertain time-optimal pick-and-place (Eq. 50, 54), solved once."""
+    return solve_dict(config_dict(UNCERTAIN_CONFIG))
+
+
+@pytest.fixture(scope="session")
+def deterministic_run() -> RunResult:
+    """Its deterministic twin (Eq. 18), planned for the nominal 1 kg payload, solved once."""
+    return solve_dict(config_dict(DETERMINISTIC_CONFIG))

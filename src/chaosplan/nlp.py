@@ -219,7 +219,9 @@ class Problem:
             monitor = _Progress(self.n_x, self.n_g, self.lbg, self.ubg, progress)
             opts["iteration_callback"] = monitor
         opts.update(extra_options or {})
-        solver = ca.nlpsol("planner", "ipopt", self.nlp, opts)
+        t_setup = time.perf_counter()
+        solver = ca.nlpsol("planner", "ipopt", self.nlp, opts)  # builds the exact Jacobian and Hessian
+        setup_time = time.perf_counter() - t_setup
         bad = np.flatnonzero(~(self.lbg <= self.ubg))
         if bad.size:
             name = next(n for n, s in self.group_slices.items() if s.start <= bad[0] < s.stop)
@@ -248,6 +250,7 @@ class Problem:
             status=status,
             iterations=iterations,
             solve_time=wall,
+            setup_time=setup_time,
             max_violation=violation,
             margins=self.constraint_margins(x),
         )
@@ -264,6 +267,7 @@ class Solution:
     status: str
     iterations: int
     solve_time: float
+    setup_time: float  # seconds CasADi spent building the solver (derivatives) before IPOPT ran
     max_violation: float
     margins: dict[str, float] = field(default_factory=dict)
 

@@ -66,6 +66,7 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
         "t_f": plan.t_f,
         "iterations": sol.iterations,
         "solve_time": sol.solve_time,
+        "setup_time": sol.setup_time,
         "build_time": build_time,
         "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes)},
         "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,

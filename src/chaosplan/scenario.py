@@ -146,7 +146,11 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         except ChaosplanError as exc:
             raise ConfigError("gpc", str(exc)) from None
         pi_points = inertia.dynamic_parameters_at(coll.physical_points)
-        gpc = GpcSetup(coll, pi_points, np.asarray(coll.coefficients(pi_points)))
+        pi_coeffs = np.asarray(coll.coefficients(pi_points))
+        # Parameters that do not vary have higher coefficients of pure round-off (1e-17);
+        # zero them so they do not bloat the regressor products of the NLP.
+        pi_coeffs[1:][np.abs(pi_coeffs[1:]) <= 1e-12 * max(1.0, float(np.abs(pi_points).max()))] = 0.0
+        gpc = GpcSetup(coll, pi_points, pi_coeffs)
 
     tr = cfg.trajectory
     spline = ClampedBSpline(tr.degree, tr.n_ctrl)

@@ -81,7 +81,7 @@ def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Func
     form = scn.config.gpc.dynamics_form
     if form == "regressor" or pi_coeffs.shape[0] == 1:
         Y = dyn.regressor(q, v, a)  # (nv, n_pi)
-        C = ca.mtimes(Y, ca.DM(pi_coeffs.T))  # (nv, n_b)
+        C = ca.mtimes(Y, ca.sparsify(ca.DM(pi_coeffs.T)))  # (nv, n_b)
     else:  # per_sample: RNEA at every collocation point, then the projector (Eq. 42)
         assert scn.gpc is not None
         T = ca.horzcat(*[dyn.rnea(q, v, a, ca.DM(pi)) - armature * a for pi in scn.gpc.pi_points])  # (nv, n_cp)

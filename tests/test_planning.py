@@ -38,7 +38,7 @@ from scipy.stats import qmc
 
 from chaosplan import cli
 from chaosplan.bspline import evaluate_plan_dict
-from chaosplan.errors import ConfigError, PlanningError
+from chaosplan.errors import PlanningError
 from chaosplan.evaluation import evaluate_plan
 from chaosplan.formulations.inverse import torque_coefficient_function
 from chaosplan.nlp import NLPBuilder

@@ -13,10 +13,9 @@ called, together with the callbacks, from a small MX graph.
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 import casadi as ca
 import numpy as np

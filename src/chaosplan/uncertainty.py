@@ -30,7 +30,7 @@ inertia physically inconsistent, is refused when it is loaded
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``.
 
 Every subcommand returns an exit status; errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
@@ -28,7 +28,7 @@ def _run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else sys.stderr
     print(f"chaosplan: {cfg.name}: {cfg.formulation} dynamics, {cfg.mode}, robot {cfg.robot.urdf}", file=sys.stderr)
     res = run_scenario(scn, progress=progress)
-    written = write_outputs(res, args.out, plots=not args.no_plots)
+    written = write_outputs(res, args.out, plots=not args.no_plots, html=not args.no_html)
     r = res.result
     print(f"chaosplan: {r['status']}: {r['objective']['name']} = {r['objective']['value']:.6g}, t_f = {r['t_f']:.4f} s, "
           f"{r['iterations']} iterations, {r['solve_time']:.2f} s", file=sys.stderr)
@@ -67,6 +67,21 @@ def _robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(args: argparse.Namespace) -> int:
+    from chaosplan.viewer import load_run_folder, serve, write_html
+
+    run = load_run_folder(args.dir)
+    for note in run.notes:
+        print(f"chaosplan: note: {note}", file=sys.stderr)
+    options = {"collision": args.collision, "n_ghosts": args.ghosts}
+    if args.html is not None:
+        path = write_html(run, args.html, **options)
+        print(f"chaosplan: wrote {path} ({path.stat().st_size / 1e6:.1f} MB)", file=sys.stderr)
+        return 0
+    serve(run, zmq_url=args.zmq_url, **options)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chaosplan", description="Optimal motion planning of robots with uncertain dynamics.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -75,12 +90,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, required=True, help="output folder (created)")
     r.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--no-html", action="store_true", help="skip plan.html (the meshcat viewer)")
     r.set_defaults(func=_run)
     c = sub.add_parser("check", help="validate configs (robot, uncertainty, NLP build) without solving")
     c.add_argument("configs", type=Path, nargs="+")
     c.set_defaults(func=_check)
     rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts")
     rb.set_defaults(func=_robots)
+    v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
+    v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
+    v.add_argument("--html", type=Path, metavar="FILE", help="write one self-contained HTML file instead of serving")
+    v.add_argument("--zmq-url", metavar="URL",
+                   help="send the scene to a running meshcat-server (tcp://127.0.0.1:6000) instead of starting one")
+    v.add_argument("--collision", action="store_true", help="show the collision shapes instead of the visual meshes")
+    v.add_argument("--ghosts", type=int, default=5, metavar="N",
+                   help="translucent robots at N collocation points when the configuration is uncertain (default 5; 0: none)")
+    v.set_defaults(func=_view)
     return p
 
 

@@ -6,6 +6,7 @@ a config without the command line.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,7 @@ from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inve
 from chaosplan.nlp import Solution
 from chaosplan.output import RESULT_FORMAT, write_json, write_npz
 from chaosplan.plan import Plan
+from chaosplan.robot import Robot
 from chaosplan.scenario import Scenario, build_scenario
 
 
@@ -79,13 +81,41 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
     return RunResult(scn, nlp, plan, sol, ev, result, build_time)
 
 
-def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True) -> list[Path]:
-    """Write result.json, plan.json, trajectories.npz and (optionally) the plots into ``out_dir``."""
+def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path | None:
+    """Write ``plan.html``, the self-contained meshcat viewer of the run in ``out_dir``.
+
+    Args:
+        out_dir: A run folder holding ``plan.json``, ``trajectories.npz`` and ``scene.json``.
+        robot: The plan's robot, if loaded already.
+
+    Returns:
+        The file written, or None (after a one-line note on stderr) when meshcat
+        is not installed: the planner does not need it.
+    """
+    from chaosplan.viewer import MeshcatNotInstalledError, load_run_folder, write_html  # visualisation at the edge
+
+    try:
+        return write_html(load_run_folder(out_dir, robot=robot), Path(out_dir) / "plan.html")
+    except MeshcatNotInstalledError as exc:
+        print(f"chaosplan: note: plan.html not written: {exc}", file=sys.stderr)
+        return None
+
+
+def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True) -> list[Path]:
+    """Write the run's files into ``out_dir``.
+
+    trajectories.npz, plan.json and scene.json, then (optionally) the plots and
+    plan.html (the viewer, skipped with a note if meshcat is not installed), and
+    result.json last.
+    """
+    from chaosplan.viewer import scene_dict  # scene.json's format lives with its reader; meshcat is not imported
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = [
         write_npz(out / "trajectories.npz", res.evaluation.arrays),
         write_json(out / "plan.json", res.plan.to_dict()),
+        write_json(out / "scene.json", scene_dict(res.scenario)),
     ]
     if plots:
         from chaosplan.plots import write_plots  # visualisation at the edge
@@ -99,14 +129,20 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True) -> li
             half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces],
             title=f"{cfg.name} ({cfg.mode})",
         )
+    if html:
+        page = write_viewer_html(out, robot=res.scenario.robot)
+        if page is not None:
+            written.append(page)
     # result.json last: its presence says the run finished.
     written.append(write_json(out / "result.json", res.result))
     return written
 
 
-def run_config(path: str | Path, out_dir: str | Path, progress: TextIO | None = None, plots: bool = True) -> RunResult:
+def run_config(
+    path: str | Path, out_dir: str | Path, progress: TextIO | None = None, plots: bool = True, html: bool = True
+) -> RunResult:
     """Load, solve and write one config."""
     cfg, base = load_config(path)
     res = run_scenario(build_scenario(cfg, base), progress=progress)
-    write_outputs(res, out_dir, plots=plots)
+    write_outputs(res, out_dir, plots=plots, html=html)
     return res

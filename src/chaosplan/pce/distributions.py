@@ -210,7 +210,30 @@ class Distribution(ABC):
         return f"{type(self).__name__}({args})"
 
 
-class Uniform(Distribution):
+class _Interval(Distribution):
+    """A law on a bounded interval [low, high], standardised affinely onto [-1, 1]."""
+
+    _low: float
+    _high: float
+
+    @property
+    def support(self) -> tuple[float, float]:
+        return (self._low, self._high)
+
+    @property
+    def standard_support(self) -> tuple[float, float]:
+        return (-1.0, 1.0)
+
+    @property
+    def loc(self) -> float:
+        return 0.5 * (self._low + self._high)
+
+    @property
+    def scale(self) -> float:
+        return 0.5 * (self._high - self._low)
+
+
+class Uniform(_Interval):
     """Uniform distribution on ``[low, high]``; Legendre chaos, :math:`\\xi \\sim \\mathcal U[-1, 1]`.
 
     Args:
@@ -272,22 +295,6 @@ class Uniform(Distribution):
     @property
     def variance(self) -> float:
         return (self._high - self._low) ** 2 / 12.0
-
-    @property
-    def support(self) -> tuple[float, float]:
-        return (self._low, self._high)
-
-    @property
-    def standard_support(self) -> tuple[float, float]:
-        return (-1.0, 1.0)
-
-    @property
-    def loc(self) -> float:
-        return 0.5 * (self._low + self._high)
-
-    @property
-    def scale(self) -> float:
-        return 0.5 * (self._high - self._low)
 
     def _sample_standard(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(-1.0, 1.0, size=n)
@@ -354,7 +361,7 @@ class Normal(Distribution):
         return special.ndtri(np.asarray(u, dtype=float))
 
 
-class Beta(Distribution):
+class Beta(_Interval):
     """Beta distribution on ``[low, high]``; Jacobi chaos.
 
     The physical density is
@@ -420,22 +427,6 @@ class Beta(Distribution):
     def variance(self) -> float:
         s = self._alpha + self._beta
         return (self._high - self._low) ** 2 * self._alpha * self._beta / (s * s * (s + 1.0))
-
-    @property
-    def support(self) -> tuple[float, float]:
-        return (self._low, self._high)
-
-    @property
-    def standard_support(self) -> tuple[float, float]:
-        return (-1.0, 1.0)
-
-    @property
-    def loc(self) -> float:
-        return 0.5 * (self._low + self._high)
-
-    @property
-    def scale(self) -> float:
-        return 0.5 * (self._high - self._low)
 
     def _sample_standard(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return 2.0 * rng.beta(self._alpha, self._beta, size=n) - 1.0

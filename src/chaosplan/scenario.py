@@ -164,7 +164,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     n_fixed = 4 + (2 if tr.zero_end_acceleration else 0)
     if tr.n_ctrl <= n_fixed:
         raise ConfigError("trajectory.n_ctrl", f"must exceed the {n_fixed} control points fixed by the end conditions")
-    if isinstance(task.t_f, float) is False and not task.t_f.lower < task.t_f.upper:
+    if not isinstance(task.t_f, float) and not task.t_f.lower < task.t_f.upper:
         raise ConfigError("task.t_f", "lower must be below upper")
 
     lim = cfg.constraints.torque

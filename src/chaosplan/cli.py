@@ -47,13 +47,13 @@ def _run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     from chaosplan.config import load_config
-    from chaosplan.formulations.inverse import build_inverse
+    from chaosplan.formulations import build_forward, build_inverse
     from chaosplan.scenario import build_scenario
 
     for path in args.configs:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
-        problem = build_inverse(scn).problem
+        problem = (build_forward if cfg.formulation == "forward" else build_inverse)(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{gpc}; "
               f"NLP {problem.n_x} variables, {problem.n_g} constraints)")

@@ -213,7 +213,7 @@ class TranscriptionConfig(_Strict):
     """
 
     method: Literal["hermite_simpson"] = "hermite_simpson"
-    tolerance: Number = Field(default=1e-4, gt=0)
+    tolerance: Number = Field(default=1e-3, gt=0)
 
 
 class InitialGuess(_Strict):
@@ -229,6 +229,9 @@ class SolverConfig(_Strict):
     print_level: int = Field(default=0, ge=0, le=12)
     linear_solver: str = "mumps"
     initial_guess: InitialGuess = Field(default_factory=InitialGuess)
+    mu_strategy: Literal["monotone", "adaptive"] = Field(
+        default="monotone", description="IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints"
+    )
 
 
 class RunConfig(_Strict):

@@ -14,6 +14,7 @@ from typing import Any, TextIO
 
 from chaosplan.config import RunConfig, load_config
 from chaosplan.evaluation import Evaluation, evaluate_plan
+from chaosplan.formulations.forward import ForwardNLP, build_forward, evaluate_forward, solve_forward
 from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
 from chaosplan.nlp import Solution
 from chaosplan.output import RESULT_FORMAT, write_json, write_npz
@@ -27,7 +28,7 @@ class RunResult:
     """What a run produced."""
 
     scenario: Scenario
-    nlp: InverseNLP
+    nlp: InverseNLP | ForwardNLP
     plan: Plan
     solution: Solution
     evaluation: Evaluation
@@ -50,12 +51,18 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
         PlanningError: IPOPT failed.
     """
     t0 = time.perf_counter()
-    nlp = build_inverse(scn)
+    forward = scn.config.formulation == "forward"
+    nlp: InverseNLP | ForwardNLP = build_forward(scn) if forward else build_inverse(scn)
     build_time = time.perf_counter() - t0
     if progress is not None:
         progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
-    plan, sol = solve_inverse(nlp, progress=progress)
-    ev = evaluate_plan(scn, plan, n_grid)
+    ev: Evaluation
+    if isinstance(nlp, ForwardNLP):
+        plan, sol, states = solve_forward(nlp, progress=progress)
+        ev = evaluate_forward(scn, plan, states, n_grid)
+    else:
+        plan, sol = solve_inverse(nlp, progress=progress)
+        ev = evaluate_plan(scn, plan, n_grid)
     cfg = scn.config
     result = {
         "format": RESULT_FORMAT,
@@ -78,6 +85,10 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
         "margins_family": ev.margins_family,
         "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
     }
+    if isinstance(nlp, ForwardNLP):
+        result.update(ev.result_fields())  # type: ignore[attr-defined]
+        if progress is not None and not result["transcription"].get("within_tolerance", True):
+            progress.write("  warning: the NLP's states differ from an adaptive integration by more than transcription.tolerance\n")
     return RunResult(scn, nlp, plan, sol, ev, result, build_time)
 
 

@@ -1,0 +1,380 @@
+"""Forward-dynamics planning (Eq. 17, 43): transcription, statistics, case studies.
+
+References are independent of the code under test: closed-form motions of a single
+rotor, ``scipy.integrate.quad`` on ``scipy.interpolate.BSpline``, Pinocchio's own
+``pin.aba`` integrated adaptively by ``scipy.integrate.solve_ivp`` (through
+:func:`chaosplan.integrate.replay_forward`, itself checked against the closed form
+here), Monte Carlo over the payload on models built with ``pin.Inertia`` addition,
+and the reference optimum of DESIGN.md (101.04-101.06 (N m)^2 s for the
+deterministic effort-optimal 1.5 s transfer without obstacle).
+
+Every test that solves an NLP is marked ``slow``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import scipy.integrate
+import yaml
+from scipy.interpolate import BSpline
+
+from chaosplan.bspline import ClampedBSpline
+from chaosplan.config import load_config, parse_config
+from chaosplan.errors import ChaosplanError, ConfigError, RobotError
+from chaosplan.formulations import (
+    ForwardNLP,
+    build_forward,
+    evaluate_forward,
+    solve_forward,
+)
+from chaosplan.formulations.forward import ForwardEvaluation, ForwardStates, gram_matrix
+from chaosplan.integrate import replay_forward
+from chaosplan.plan import Plan
+from chaosplan.scenario import Scenario, build_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs"
+FORWARD_CONFIGS = ["pick_place_forward_effort.yaml", "pick_place_forward_effort_deterministic.yaml", "pick_place_forward_variance.yaml"]
+REFERENCE_EFFORT = 101.04  # (N m)^2 s, DESIGN.md: deterministic, no obstacle, t_f = 1.5 s
+Q0 = np.array([math.pi / 6, math.pi / 6])
+QF = -Q0
+M_MEAN, M_STD = 1.0, 0.5
+M_LOW, M_HIGH = M_MEAN - M_STD * math.sqrt(3.0), M_MEAN + M_STD * math.sqrt(3.0)  # U[0.134, 1.866] kg
+
+
+def _config(name: str) -> dict[str, Any]:
+    return yaml.safe_load((CONFIGS / name).read_text())
+
+
+def _scenario(d: dict[str, Any]) -> Scenario:
+    return build_scenario(parse_config(d), CONFIGS)
+
+
+def _torque_plan(P: np.ndarray, t_f: float, degree: int) -> Plan:
+    return Plan(formulation="forward", mode="deterministic", quantity="tau", joint_names=[f"j{i}" for i in range(P.shape[1])],
+                degree=degree, control_points=P, t_f=t_f, robot="test")
+
+
+def _payload_model(model: pin.Model, mass: float) -> pin.Model:
+    """planar_2link with a point payload at 'tip', built with pin.Inertia addition (not chaosplan's code)."""
+    out = model.copy()
+    f = out.frames[out.getFrameId("tip")]
+    out.inertias[f.parentJoint] = out.inertias[f.parentJoint] + f.placement.act(pin.Inertia(mass, np.zeros(3), np.zeros((3, 3))))
+    return out
+
+
+# --------------------------------------------------------------------------- the adaptive replay
+
+
+def _rotor() -> pin.Model:
+    model = pin.Model()
+    inertia = pin.Inertia(2.0, np.array([0.3, 0.0, 0.0]), np.diag([0.01, 0.02, 0.05]))
+    jid = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "rotor")
+    model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+    return model
+
+
+def test_replay_forward_matches_closed_form_rotor() -> None:
+    """A single rotor under tau(t) = a + b t: q = q0 + v0 t + (a t^2 / 2 + b t^3 / 6) / I."""
+    model = _rotor()
+    I = float(pin.crba(model, model.createData(), np.zeros(1))[0, 0])  # 0.05 + 2 * 0.3^2
+    assert I == pytest.approx(0.05 + 2.0 * 0.09)
+    t_f, a, b = 1.3, 0.7, -1.1
+    spline = ClampedBSpline(3, 7)
+    # A clamped spline reproduces a line exactly with control points on it at the Greville abscissae.
+    greville = np.array([spline.knots[i + 1 : i + 4].mean() for i in range(7)])
+    plan = _torque_plan((a + b * t_f * greville)[:, None], t_f, 3)
+    t = np.linspace(0.0, t_f, 27)
+    r = replay_forward(model, plan, np.array([0.2]), np.array([-0.4]), t)
+    q_exact = 0.2 - 0.4 * t + (a * t**2 / 2 + b * t**3 / 6) / I
+    v_exact = -0.4 + (a * t + b * t**2 / 2) / I
+    np.testing.assert_allclose(r.q[:, 0], q_exact, atol=1e-9)
+    np.testing.assert_allclose(r.v[:, 0], v_exact, atol=1e-9)
+
+
+def test_replay_forward_refuses_a_position_plan() -> None:
+    plan = _torque_plan(np.zeros((6, 1)), 1.0, 3)
+    plan.quantity = "q"
+    with pytest.raises(ChaosplanError, match="quantity 'tau'"):
+        replay_forward(_rotor(), plan, np.zeros(1), np.zeros(1), [0.5])
+
+
+def test_replay_forward_repeated_and_end_times() -> None:
+    model = _rotor()
+    plan = _torque_plan(np.full((8, 1), 0.5), 2.0, 4)
+    t = np.array([0.0, 0.0, 0.5, 0.5, 1.0, 2.0, 2.0])
+    r = replay_forward(model, plan, np.zeros(1), np.zeros(1), t)
+    I = float(pin.crba(model, model.createData(), np.zeros(1))[0, 0])
+    np.testing.assert_allclose(r.q[:, 0], 0.25 * t**2 / I, atol=1e-10)
+
+
+# --------------------------------------------------------------------------- pieces of the NLP
+
+
+def test_gram_matrix_gives_the_exact_effort_and_jerk() -> None:
+    """t_f * sum_i P_i^T G_0 P_i = int tau^2 dt and sum_i P_i^T G_1 P_i / t_f = int taudot^2 dt (scipy quad)."""
+    rng = np.random.default_rng(3)
+    spline = ClampedBSpline(5, 13)
+    P = rng.standard_normal((13, 2)) * 5
+    t_f = 1.7
+    tau = BSpline(spline.knots_seconds(t_f), P, 5)
+    dtau = tau.derivative()
+    breaks = np.unique(spline.knots_seconds(t_f))
+
+    def quad(g: Any) -> float:
+        return sum(scipy.integrate.quad(g, a, b, epsabs=1e-13, epsrel=1e-13)[0] for a, b in itertools.pairwise(breaks))
+
+    effort = quad(lambda t: float(np.sum(tau(t) ** 2)))
+    jerk = quad(lambda t: float(np.sum(dtau(t) ** 2)))
+    G0, G1 = gram_matrix(spline, 0), gram_matrix(spline, 1)
+    assert t_f * np.einsum("ki,kl,li->", P, G0, P) == pytest.approx(effort, rel=1e-11)
+    assert np.einsum("ki,kl,li->", P, G1, P) / t_f == pytest.approx(jerk, rel=1e-11)
+
+
+def _small_deterministic(**changes: Any) -> dict[str, Any]:
+    d = _config("pick_place_forward_effort_deterministic.yaml")
+    d["trajectory"]["n_nodes"] = 21
+    d["gpc"] = {"order": 2, "n_points": 6}
+    d["constraints"]["obstacles"] = []
+    for key, value in changes.items():
+        d[key] = value
+    return d
+
+
+def test_build_forward_is_inspectable_and_starts_consistent() -> None:
+    """Sizes, fixed initial states, and a guess whose states integrate its torques (small defects)."""
+    scn = _scenario(_small_deterministic())
+    nlp = build_forward(scn)
+    assert isinstance(nlp, ForwardNLP)
+    p = nlp.problem
+    N, nv, n_ctrl = 21, 2, scn.spline.n_ctrl
+    assert p.n_x == n_ctrl * nv + 2 * nv * (2 * N - 1)  # deterministic: one trajectory, no sigma variables
+    assert {"dynamics_midpoint", "dynamics_simpson", "torque", "terminal_mean"} <= set(p.group_slices)
+    values = p.unpack(p.x0)
+    states = nlp.states(values)
+    np.testing.assert_array_equal(states.q[0, 0], Q0)
+    i0 = np.flatnonzero(p.lbx == p.ubx)
+    assert i0.size == 2 * nv  # x(0) = (q0, v0) fixed by bounds
+    # The guess's torques are within the bounds (clipped control points, convex hull).
+    assert np.all(np.abs(values["P"]) <= 10.0 + 1e-12)
+
+
+def _max_defect(n_nodes: int) -> float:
+    """Largest Hermite-Simpson defect of the exact (adaptively integrated) motion under smooth torques."""
+    scn = _scenario(_small_deterministic(trajectory={"degree": 5, "n_ctrl": 16, "n_nodes": n_nodes}))
+    nlp = build_forward(scn)
+    p = nlp.problem
+    k = np.arange(16)
+    P = np.column_stack([4.0 * np.sin(0.5 * k), -3.0 * np.cos(0.4 * k)])  # [N m]
+    plan = _torque_plan(P, 1.5, 5)
+    t = np.linspace(0.0, 1.5, 2 * n_nodes - 1)  # nodes and midpoints
+    r = replay_forward(_payload_model(scn.robot.model, 1.0), plan, Q0, np.zeros(2), t)
+    x = np.hstack([r.q, r.v]).T  # (nx, 2N - 1)
+    values = {"P": P, "x": x[:, 0::2], "x_mid": x[:, 1::2]}
+    z = np.concatenate([values[v.name].reshape(-1, order="F") for v in p.variables])
+    g = np.asarray(p.g_function(z)).reshape(-1)
+    return max(float(np.max(np.abs(g[p.group_slices[name]]))) for name in ("dynamics_midpoint", "dynamics_simpson"))
+
+
+def test_hermite_simpson_defects_shrink_like_h4() -> None:
+    """The defects on an exact trajectory are the local error, O(h^4) or better: twice the nodes, >= 8x smaller (21x here)."""
+    coarse, fine = _max_defect(21), _max_defect(41)
+    assert fine < coarse / 8.0, (coarse, fine)
+
+
+def test_uncertain_build_has_one_trajectory_per_collocation_point() -> None:
+    d = _config("pick_place_forward_effort.yaml")
+    d["trajectory"]["n_nodes"] = 11
+    d["constraints"]["obstacles"] = []
+    scn = _scenario(d)
+    nlp = build_forward(scn)
+    assert nlp.n_cp == scn.gpc.n_cp
+    st = nlp.states(nlp.problem.unpack(nlp.problem.x0))
+    assert st.q.shape == (scn.gpc.n_cp, 11, 2)
+    np.testing.assert_allclose(st.thetas, scn.gpc.collocation.physical_points)
+    assert "terminal_variance" in nlp.problem.group_slices
+
+
+@pytest.mark.parametrize("name", FORWARD_CONFIGS)
+def test_forward_configs_validate(name: str) -> None:
+    cfg, base = load_config(CONFIGS / name)
+    assert cfg.formulation == "forward"
+    scn = build_scenario(cfg, base)
+    assert scn.config.task.t_f == 1.5
+
+
+def test_forward_only_keys_are_refused_for_inverse() -> None:
+    d = _config("pick_place_inverse_time.yaml")
+    d["terminal"] = {"hard_mean": True}
+    with pytest.raises(ConfigError, match="^terminal: only for formulation 'forward'"):
+        parse_config(d)
+    d = _config("pick_place_inverse_time.yaml")
+    d["objective"]["terms"]["terminal_variance"] = 1.0
+    with pytest.raises(ConfigError, match="objective.terms.terminal_variance"):
+        parse_config(d)
+
+
+def test_forward_terminal_keys_are_checked() -> None:
+    d = _config("pick_place_forward_effort.yaml")
+    d["terminal"] = {"hard_mean": False}
+    with pytest.raises(ConfigError, match="terminal.hard_mean"):
+        parse_config(d)
+    d["terminal"] = {"error": "frame"}
+    with pytest.raises(ConfigError, match="terminal"):
+        parse_config(d)
+    d["terminal"] = {"error": "frame", "frame": "no_such_frame"}
+    with pytest.raises(RobotError, match="no_such_frame.*available"):
+        _scenario(d)
+    d["terminal"] = {"variance_max": -1.0}
+    with pytest.raises(ConfigError, match="terminal.variance_max"):
+        parse_config(d)
+
+
+def test_time_objective_needs_free_time() -> None:
+    d = _small_deterministic()
+    d["objective"]["terms"] = {"time": 1.0}
+    with pytest.raises(ConfigError, match="objective.terms.time"):
+        build_forward(_scenario(d))
+
+
+# --------------------------------------------------------------------------- solved plans
+
+
+def _solve(d: dict[str, Any]) -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
+    scn = _scenario(d)
+    plan, sol, states = solve_forward(build_forward(scn))
+    return scn, plan, sol, states, evaluate_forward(scn, plan, states, n_grid=301)
+
+
+@pytest.fixture(scope="module")
+def deterministic_free() -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
+    """The deterministic effort-optimal transfer without obstacle (the DESIGN.md reference problem)."""
+    d = _config("pick_place_forward_effort_deterministic.yaml")
+    d["constraints"]["obstacles"] = []
+    return _solve(d)
+
+
+@pytest.fixture(scope="module")
+def deterministic_run() -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
+    return _solve(_config("pick_place_forward_effort_deterministic.yaml"))
+
+
+@pytest.fixture(scope="module")
+def uncertain_run() -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
+    return _solve(_config("pick_place_forward_effort.yaml"))
+
+
+@pytest.mark.slow
+def test_deterministic_effort_matches_the_reference(deterministic_free: Any) -> None:
+    """A spline plan can only be worse than the continuous optimum, and by little with enough control points."""
+    _, plan, sol, _, _ = deterministic_free
+    effort = sol.terms["effort"]
+    tau = plan.evaluate(np.linspace(0, plan.t_f, 30001))
+    t = np.linspace(0, plan.t_f, 30001)
+    assert effort == pytest.approx(scipy.integrate.simpson(np.sum(tau**2, axis=1), x=t), rel=1e-9)
+    assert REFERENCE_EFFORT * (1 - 2e-4) <= effort <= REFERENCE_EFFORT * 1.01
+
+
+@pytest.mark.slow
+def test_transcription_matches_adaptive_integration(deterministic_free: Any, uncertain_run: Any) -> None:
+    """The NLP's states equal an adaptive integration (DOP853, 1e-10) of its torques to the stated tolerance."""
+    for scn, plan, _, states, ev in (deterministic_free, uncertain_run):  # one trajectory, and 15
+        tol = scn.config.transcription.tolerance
+        assert ev.transcription is not None
+        assert ev.transcription["within_tolerance"], ev.transcription
+        assert 0 < ev.transcription["max_abs_q_error"] <= tol
+        # Independently of evaluate_forward: replay the trajectory of the first point at the nodes.
+        model = scn.inertia.model_at(states.thetas[0])
+        r = replay_forward(model, plan, Q0, np.zeros(2), states.t)
+        assert np.max(np.abs(r.q - states.q[0])) <= tol
+
+
+@pytest.mark.slow
+def test_deterministic_plan_meets_its_hard_terminal_condition(deterministic_free: Any) -> None:
+    scn, plan, _, _, ev = deterministic_free
+    r = replay_forward(_payload_model(scn.robot.model, 1.0), plan, Q0, np.zeros(2), [plan.t_f])
+    tol = scn.config.transcription.tolerance
+    np.testing.assert_allclose(r.q[-1], QF, atol=tol)
+    np.testing.assert_allclose(r.v[-1], 0.0, atol=20 * tol)  # velocities: one order of h less accurate
+    assert ev.margins["torque_upper"] > -0.05 and ev.margins["torque_lower"] > -0.05  # bounded at nodes and midpoints
+
+
+@pytest.mark.slow
+def test_uncertain_plan_meets_its_mean_and_variance_conditions(uncertain_run: Any) -> None:
+    """E[q(t_f)] = qf, E[qdot(t_f)] = 0 and sum Var[q_i(t_f)] <= bound, from the replayed collocation points."""
+    scn, _, _, _, ev = uncertain_run
+    fam = ev.terminal["family"]
+    tol = scn.config.transcription.tolerance
+    np.testing.assert_allclose(fam["q_mean"], QF, atol=tol)
+    np.testing.assert_allclose(fam["qdot_mean"], 0.0, atol=20 * tol)
+    bound = scn.config.terminal.variance_max
+    assert bound is not None
+    assert fam["error_variance"] <= bound * (1 + 1e-2)
+    for name, margin in ev.margins.items():
+        if name.startswith(("half_space", "collision")):
+            assert margin > -1e-2, (name, margin)
+
+
+@pytest.mark.slow
+def test_gpc_terminal_statistics_match_monte_carlo(uncertain_run: Any) -> None:
+    """gPC mean and std of q(t_f) against Monte Carlo over U[0.134, 1.866] kg (stratified, fixed seed)."""
+    scn, plan, _, _, ev = uncertain_run
+    n_b = scn.gpc.n_b
+    assert 3 * n_b <= scn.gpc.n_cp <= 4 * n_b
+    rng = np.random.default_rng(12345)
+    n = 160
+    masses = M_LOW + (M_HIGH - M_LOW) * (np.arange(n) + rng.random(n)) / n  # one draw per stratum
+    end = np.stack([replay_forward(_payload_model(scn.robot.model, m), plan, Q0, np.zeros(2), [plan.t_f], rtol=1e-9, atol=1e-9).q[-1] for m in masses])
+    mc_mean, mc_std = end.mean(axis=0), end.std(axis=0, ddof=1)
+    for stats in (ev.terminal["family"], ev.terminal["nlp"]):  # from the replays and from the NLP's own states
+        np.testing.assert_allclose(stats["q_mean"], mc_mean, rtol=0.01)
+        np.testing.assert_allclose(stats["q_std"], mc_std, rtol=0.05)
+
+
+@pytest.mark.slow
+def test_uncertain_plan_costs_more_effort(deterministic_free: Any, deterministic_run: Any, uncertain_run: Any) -> None:
+    """Planning for the family costs effort (paper: 3530 vs 2770), and the deterministic plan misses for the family.
+
+    The uncertain run has no obstacle (see its config), so it is compared with the deterministic plan
+    of the same problem without the post.
+    """
+    det, unc = deterministic_free, uncertain_run
+    assert not unc[0].obstacles and not det[0].obstacles
+    assert unc[2].terms["effort"] > 1.2 * det[2].terms["effort"]
+    bound = unc[0].config.terminal.variance_max
+    for run in (deterministic_free, deterministic_run):
+        assert run[4].terminal["family"]["error_variance"] > 2 * bound
+
+
+@pytest.mark.slow
+def test_post_is_active_in_the_deterministic_optimum(deterministic_free: Any, deterministic_run: Any) -> None:
+    """The post of the deterministic config raises the effort and is touched by the plan (checked with coal on the replay)."""
+    free, post = deterministic_free, deterministic_run
+    assert post[2].terms["effort"] > free[2].terms["effort"] + 1.0
+    assert post[2].margins["collision"] < 1e-6  # active at the NLP's nodes
+    assert -5e-3 < post[4].margins["collision"] < 1e-3  # between nodes it may graze the post by millimetres
+
+
+@pytest.mark.slow
+def test_free_final_time_reaches_the_time_optimal_reference() -> None:
+    """Time-optimal forward plan (t_f a decision variable): DESIGN.md's reference is t_f = 1.2431-1.2437 s.
+
+    A spline of bounded torques can only be slower than the bang-bang optimum; with 24 cubic
+    control points it is within 1 %.
+    """
+    d = _config("pick_place_forward_effort_deterministic.yaml")
+    d["constraints"]["obstacles"] = []
+    d["task"]["t_f"] = {"free": True, "initial": 1.5, "lower": 0.5, "upper": 3.0}
+    d["objective"]["terms"] = {"time": 1.0}
+    d["trajectory"].update(degree=3, n_ctrl=24)
+    _, plan, _, _, ev = _solve(d)
+    assert 1.2431 * (1 - 1e-3) <= plan.t_f <= 1.2431 * 1.01
+    assert ev.transcription["within_tolerance"]
+    np.testing.assert_allclose(ev.terminal["nominal"]["q_mean"], QF, atol=1e-3)

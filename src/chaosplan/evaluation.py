@@ -43,6 +43,18 @@ class Evaluation:
     margins_family: dict[str, float] | None
 
 
+def label_arrays(scn: Scenario, plan: Plan) -> dict[str, np.ndarray]:
+    """The labels and bounds every ``trajectories.npz`` carries, whatever the formulation."""
+    return {
+        "parameter_names": np.array(scn.inertia.names, dtype=str),
+        "alpha": np.float64(scn.config.constraints.alpha),
+        "tau_lower": scn.tau_lower,
+        "tau_upper": scn.tau_upper,
+        "joint_names": np.array(plan.joint_names, dtype=str),
+        "mode": np.array(plan.mode),
+    }
+
+
 def _torque_margins(mean: np.ndarray, spread: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> dict[str, float]:
     return {
         "torque_upper": float(np.min(upper - (mean + spread))),
@@ -86,12 +98,7 @@ def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
         "tau_std": tau_std,
         "tau_points": tau_points,
         "theta_points": thetas,
-        "parameter_names": np.array(scn.inertia.names, dtype=str),
-        "alpha": np.float64(alpha),
-        "tau_lower": scn.tau_lower,
-        "tau_upper": scn.tau_upper,
-        "joint_names": np.array(plan.joint_names, dtype=str),
-        "mode": np.array(plan.mode),
+        **label_arrays(scn, plan),
     }
 
     geometric = _geometric_margins(scn, q, v)

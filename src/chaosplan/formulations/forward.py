@@ -82,7 +82,7 @@ from numpy.polynomial.legendre import leggauss
 
 from chaosplan.bspline import ClampedBSpline
 from chaosplan.errors import ChaosplanError, ConfigError
-from chaosplan.evaluation import Evaluation, rnea_trajectory
+from chaosplan.evaluation import Evaluation, label_arrays, rnea_trajectory
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder, Problem, Solution
 from chaosplan.pce import tensor_quadrature
@@ -848,12 +848,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: ForwardStates | None = N
         "tip_std": tip_std,
         "tip_points": tip_points,
         "theta_points": thetas,
-        "parameter_names": np.array(scn.inertia.names, dtype=str),
-        "alpha": np.float64(alpha),
-        "tau_lower": scn.tau_lower,
-        "tau_upper": scn.tau_upper,
-        "joint_names": np.array(plan.joint_names, dtype=str),
-        "mode": np.array(plan.mode),
+        **label_arrays(scn, plan),
         "formulation": np.array("forward"),
     }
     if states is not None:

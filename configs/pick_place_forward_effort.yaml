@@ -46,15 +46,11 @@ terminal:
 constraints:
   alpha: 1.0
   torque: {lower: [-10, -10], upper: [10, 10]}
-  # No obstacle in this uncertain run (the deterministic twin has one, active in its optimum). With the
-  # variance bound the family's motion is pinned down hard, and every post tried made IPOPT fail for the
-  # family, in both collision forms: (1.1, 0.4) [active in the deterministic optimum] ended locally
-  # infeasible or at the iteration limit from both the elbow-up and elbow-down guesses, and so did (1.2, 0.6),
-  # the pair (1.2, +/-0.6) and DESIGN.md's (1.6, 0); the same happened with mu_strategy adaptive, with warm
-  # starts from the obstacle-free plan, with soft terminal terms and with collision on the mean only
-  # (alpha 0). Without the post IPOPT converges in about 35 iterations. The collision machinery is wired for
-  # forward plans (constraints.collision.form: configuration | distance) and works for the deterministic twin.
-  obstacles: []
+  # The post of the deterministic twin (see there). The family's mean passes it 0.1 m clear; the
+  # configurations mu_q +/- alpha sigma_q touch it (Eq. 49, active). Posts where the family's spread is
+  # large (e.g. (1.1, 0.4), swept in mid-swing) made the problem locally infeasible for IPOPT.
+  obstacles:
+    - {name: post, shape: capsule, radius: 0.1, length: 0.4, position: [0.75, 0.8, 0.0]}
   collision:
     margin: 0.0
     form: configuration   # Eq. (49): distance of mu_q +/- alpha sigma_q; 'distance': mu_d - alpha sigma_d

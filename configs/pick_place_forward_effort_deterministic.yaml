@@ -39,16 +39,21 @@ constraints:
   alpha: 1.0
   torque: {lower: [-10, -10], upper: [10, 10]}
   # DESIGN.md puts the post near (1.6, 0). The effort-optimal transfer folds the elbow so far that a post
-  # there is 0.45 m clear, and nothing on the x axis beyond link 1's reach can touch the arm. The problem is
-  # mirror-symmetric (q -> -q with time reversed), so a post off the axis is dodged by the mirror-image plan
-  # unless both plans sweep it. This post, moved to (1.1, 0.4), is swept by both early in the motion and
-  # is active in the deterministic optimum (effort 101.13 -> 104.6 (N m)^2 s).
+  # there is 0.45 m clear, and the problem is mirror-symmetric (q -> -q with time reversed), so a post off
+  # the axis is dodged by the mirror-image plan unless both plans sweep it. This post stands where the
+  # optimal plan and its mirror image both wind the arm up before the swing (the elbow passes it just
+  # after the start) and is active in the deterministic optimum (effort 101.13 -> 101.73 (N m)^2 s);
+  # the uncertain twin keeps mu_q +/- alpha sigma_q clear of it. A capsule (strictly convex: the distance
+  # is C^1 in q, so chaosplan gives IPOPT its curvature); its axis is vertical, so in the plane of motion
+  # it is a disc of radius 0.1 m.
   obstacles:
-    - {name: post, shape: box, size: [0.2, 0.2, 0.4], position: [1.1, 0.4, 0.0]}
+    - {name: post, shape: capsule, radius: 0.1, length: 0.4, position: [0.75, 0.8, 0.0]}
   collision: {margin: 0.0}
   # The wall the arm is mounted on is the plane x = 0 (Eq. 54: elbow and tip keep x >= 0).
   half_spaces:
     - {frames: [joint2, tip], normal: [1, 0, 0], offset: 0.0}
 solver:
-  initial_guess: {offset: [0.0, -1.0]}   # elbow down; from elbow up (offset [-0.5, 1.5]) IPOPT does not converge past the post
-  mu_strategy: adaptive                   # 80 iterations; the default monotone strategy needs 330
+  # Fold the elbow up early (as the uncertain twin): 18 iterations; from the elbow-down guess (offset [0, -1])
+  # IPOPT reports the problem locally infeasible past the post.
+  initial_guess: {offset: [-0.5, 1.5]}
+  mu_strategy: adaptive

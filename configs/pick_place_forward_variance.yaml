@@ -40,7 +40,10 @@ terminal:
 constraints:
   alpha: 1.0
   torque: {lower: [-10, -10], upper: [10, 10]}
-  # No obstacle: see pick_place_forward_effort.yaml.
+  # The post of pick_place_forward_effort.yaml (active here too).
+  obstacles:
+    - {name: post, shape: capsule, radius: 0.1, length: 0.4, position: [0.75, 0.8, 0.0]}
+  collision: {margin: 0.0, form: configuration}
   half_spaces:
     - {frames: [joint2, tip], normal: [1, 0, 0], offset: 0.0}
 solver:

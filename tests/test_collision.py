@@ -276,6 +276,53 @@ def test_casadi_jacobian_block_diagonal_and_zero_curvature(arm_sd) -> None:
     assert H.nnz() == 0
 
 
+def _second_differences(fun, x: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    """Hessian of a scalar function by second differences of its values (no gradient used)."""
+    n = x.size
+    H = np.zeros((n, n))
+    E = np.eye(n) * h
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = (fun(x + E[i] + E[j]) - fun(x + E[i] - E[j]) - fun(x - E[i] + E[j]) + fun(x - E[i] - E[j])) / (4 * h * h)
+    return H
+
+
+@pytest.mark.parametrize("shape", ["sphere", "capsule"])
+def test_lagrangian_hessian_matches_second_differences_of_distances(arm, shape) -> None:
+    """The curvature given to IPOPT for strictly convex obstacles is that of the distances coal computes."""
+    model, geom = arm
+    extra = {"radius": 0.1} if shape == "sphere" else {"radius": 0.1, "length": 0.4}
+    sd = SignedDistance(model, geom, [Obstacle("post", shape, (0.8, 0.6, 0.0), **extra)])
+    rng = np.random.default_rng(7)
+    n_nodes = 3
+    Q = np.array([[0.4], [0.3]]) + rng.normal(0.0, 0.3, (2, n_nodes))
+    lam = rng.uniform(0.2, 1.0, (sd.n_pairs, n_nodes))
+    H = sd.lagrangian_hessian_function(n_nodes)(Q, lam)
+    assert sd.lagrangian_hessian_function(n_nodes).name() == "signed_distance_hess"
+
+    def lagrangian(x: np.ndarray) -> float:
+        Qx = x.reshape((2, n_nodes), order="F")
+        return float(sum(lam[:, i] @ sd.distances(Qx[:, i]) for i in range(n_nodes)))
+
+    H_fd = _second_differences(lagrangian, Q.ravel(order="F"))
+    np.testing.assert_allclose(H.full(), H_fd, atol=1e-5)
+    assert np.abs(H_fd).max() > 0.1  # the distances do bend
+    rows, cols = H.sparsity().get_triplet()
+    assert all(r // 2 == c // 2 for r, c in zip(rows, cols))  # block-diagonal over the nodes
+
+
+def test_lagrangian_hessian_is_zero_for_flat_faced_obstacles(arm_sd) -> None:
+    """Box pairs get no curvature (their distance is not twice differentiable); sphere pairs do."""
+    q = np.array([0.7, 0.4])
+    H = arm_sd.hessians(q)
+    names = arm_sd.pair_names
+    for k, name in enumerate(names):
+        if name.endswith("~box"):
+            assert np.all(H[k] == 0.0)
+    assert np.abs(H[names.index("link2_0~ball")]).max() > 0.0
+    np.testing.assert_allclose(H, np.transpose(H, (0, 2, 1)))
+
+
 def test_ipopt_exact_hessian_respects_margin(arm) -> None:
     model, geom = arm
     q_target = np.array([0.4, 0.6])

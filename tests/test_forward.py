@@ -339,27 +339,35 @@ def test_gpc_terminal_statistics_match_monte_carlo(uncertain_run: Any) -> None:
 
 
 @pytest.mark.slow
-def test_uncertain_plan_costs_more_effort(deterministic_free: Any, deterministic_run: Any, uncertain_run: Any) -> None:
-    """Planning for the family costs effort (paper: 3530 vs 2770), and the deterministic plan misses for the family.
-
-    The uncertain run has no obstacle (see its config), so it is compared with the deterministic plan
-    of the same problem without the post.
-    """
-    det, unc = deterministic_free, uncertain_run
-    assert not unc[0].obstacles and not det[0].obstacles
+def test_uncertain_plan_costs_more_effort(deterministic_run: Any, uncertain_run: Any) -> None:
+    """Planning for the family costs effort (paper: 3530 vs 2770), and the deterministic plan misses for the family."""
+    det, unc = deterministic_run, uncertain_run
+    assert [o.name for o in unc[0].obstacles] == [o.name for o in det[0].obstacles] == ["post"]
     assert unc[2].terms["effort"] > 1.2 * det[2].terms["effort"]
     bound = unc[0].config.terminal.variance_max
-    for run in (deterministic_free, deterministic_run):
-        assert run[4].terminal["family"]["error_variance"] > 2 * bound
+    assert det[4].terminal["family"]["error_variance"] > 2 * bound
 
 
 @pytest.mark.slow
 def test_post_is_active_in_the_deterministic_optimum(deterministic_free: Any, deterministic_run: Any) -> None:
     """The post of the deterministic config raises the effort and is touched by the plan (checked with coal on the replay)."""
     free, post = deterministic_free, deterministic_run
-    assert post[2].terms["effort"] > free[2].terms["effort"] + 1.0
+    assert post[2].terms["effort"] > free[2].terms["effort"] + 0.3
     assert post[2].margins["collision"] < 1e-6  # active at the NLP's nodes
-    assert -5e-3 < post[4].margins["collision"] < 1e-3  # between nodes it may graze the post by millimetres
+    assert -1e-2 < post[4].margins["collision"] < 1e-3  # between nodes it may graze the post by millimetres
+
+
+@pytest.mark.slow
+def test_deterministic_plan_breaks_the_post_for_the_family_and_the_uncertain_one_does_not(
+    deterministic_run: Any, uncertain_run: Any
+) -> None:
+    """The paper's Sec. 5.1 argument, on the replays: mu_q +/- alpha sigma_q of the deterministic plan's family
+    goes into the post, the uncertain plan's does not (and its NLP kept the constraint active)."""
+    det, unc = deterministic_run, uncertain_run
+    assert det[4].margins["collision"] > -1e-2  # the nominal robot avoids it
+    assert det[4].margins_family["collision_configuration"] < -0.05  # the family does not
+    assert unc[4].margins["collision_configuration"] > -1e-2
+    assert unc[2].margins["collision"] < 1e-3  # active in the uncertain optimum
 
 
 @pytest.mark.slow

@@ -63,6 +63,10 @@ _ALL_KEYS = ("name", "shape", "size", "radius", "length") + _POSE_KEYS
 # distance noisy and the IPOPT Jacobian inconsistent with the values at that level.
 _GJK_TOLERANCE = 1e-9
 _EPA_TOLERANCE = 1e-9
+#: Difference step [rad or m] of the distances' curvature (:meth:`SignedDistance.hessians`).
+HESSIAN_STEP = 1e-5
+#: Obstacle shapes that are strictly convex: the distance to them is C^1 and gets a curvature.
+SMOOTH_SHAPES = ("sphere", "capsule")
 
 
 # --------------------------------------------------------------------------- #
@@ -396,6 +400,7 @@ class SignedDistance:
                 self._pair_names.append(f"{rname}~{ob.name}")
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
         self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
+        self._smooth_pairs = np.array([self._obstacles[o].shape in SMOOTH_SHAPES for o in self._pair_obstacle], dtype=bool)
 
         # casadi.Callback objects by n_nodes (CasADi does not own them).
         self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
@@ -547,6 +552,46 @@ class SignedDistance:
             )
             jac[k] = -(n @ J[:3] + rxn @ J[3:])
 
+    def hessians(self, q: np.ndarray, step: float = HESSIAN_STEP) -> np.ndarray:
+        r"""Second derivatives of every pair's signed distance at ``q``, by central differences of the gradient.
+
+        .. math:: \frac{\partial^2 d_k}{\partial q_m \partial q} \approx
+                  \frac{\nabla d_k(q + h e_m) - \nabla d_k(q - h e_m)}{2h}
+
+        coal gives the gradient (witness points and normal) but no curvature, so the
+        curvature is differenced from the analytic gradient (``2 nv`` distance queries);
+        the result is symmetrised and accurate to about ``step^2`` plus the GJK
+        tolerance over ``step``. Only pairs whose obstacle is strictly convex (sphere,
+        capsule: the distance to it is continuously differentiable in the robot's
+        pose) get a curvature; the others (box, cylinder: flat faces, where the
+        witness points jump between faces and edges) get zero, because a differenced
+        "curvature" across such a jump is an artefact (with it, IPOPT ended at a worse
+        local optimum past a box post).
+
+        Args:
+            q: Configuration, shape (nq,).
+            step: Difference step ``h`` [rad or m].
+
+        Returns:
+            Hessians, shape (n_pairs, nv, nv).
+        """
+        q = self._check_q(q)
+        return self._node_hessians(q, step)
+
+    def _node_hessians(self, q: np.ndarray, step: float) -> np.ndarray:
+        nv = self._model.nv
+        d = np.empty(self.n_pairs)
+        jp, jm = np.zeros((self.n_pairs, nv)), np.zeros((self.n_pairs, nv))
+        H = np.empty((self.n_pairs, nv, nv))
+        for m in range(nv):
+            e = np.zeros(nv)
+            e[m] = step
+            self._node(q + e, d, jp)
+            self._node(q - e, d, jm)
+            H[:, m, :] = (jp - jm) / (2.0 * step)
+        H[~self._smooth_pairs] = 0.0
+        return 0.5 * (H + np.transpose(H, (0, 2, 1)))
+
     def _evaluate_nodes(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distances (n_pairs, n_nodes) and Jacobians (n_nodes, n_pairs, nv) of every column of Q."""
         Q = np.ascontiguousarray(Q, dtype=float)
@@ -606,6 +651,37 @@ class SignedDistance:
             fun_cb = _DistanceCallback(self, n_nodes, jac_cb)
             self._callbacks[n_nodes] = (fun_cb, jac_cb)
         return self._callbacks[n_nodes][0]
+
+    def lagrangian_hessian_function(self, n_nodes: int) -> ca.Function:
+        r"""The curvature of multiplier-weighted distances, for an NLP's Hessian of the Lagrangian.
+
+        ``signed_distance_hess(q, lam) -> H`` with ``q`` (nq, n_nodes), ``lam``
+        (n_pairs, n_nodes) and ``H`` the (nq n_nodes, nq n_nodes) block-diagonal matrix
+        :math:`\sum_{k,i} \lambda_{k,i} \nabla^2_{q} d_k(q_i)` over ``vec(q)``
+        (column-major, as CasADi flattens), from :meth:`hessians`. The function
+        returned by :meth:`casadi_function` declares zero curvature (CasADi cannot
+        differentiate a callback twice); a problem that assembles its own Hessian adds
+        this one at the distance arguments' variables. Kept alive by this object.
+
+        Args:
+            n_nodes: Number of configurations (columns of ``q``).
+        """
+        if int(n_nodes) != n_nodes or n_nodes < 1:
+            raise ValueError(f"n_nodes must be a positive integer, got {n_nodes!r}")
+        n_nodes = int(n_nodes)
+        key = -n_nodes  # the value and Jacobian callbacks use the positive key
+        if key not in self._callbacks:
+            self._callbacks[key] = (_DistanceHessianCallback(self, n_nodes),)
+        return self._callbacks[key][0]
+
+    def _casadi_hess_sparsity(self, n_nodes: int) -> ca.Sparsity:
+        """Block-diagonal (nq n_nodes)^2 sparsity: per node, the joints that move any robot shape."""
+        nq = self._model.nq
+        moved = np.flatnonzero(self._jacobian_mask.any(axis=0))
+        block = np.zeros((nq, nq), dtype=bool)
+        block[np.ix_(moved, moved)] = True
+        rows, cols = np.nonzero(np.kron(np.eye(n_nodes, dtype=bool), block))
+        return ca.Sparsity.triplet(nq * n_nodes, nq * n_nodes, rows.tolist(), cols.tolist())
 
     def _casadi_jac_sparsity(self, n_nodes: int) -> ca.Sparsity:
         """Block-diagonal (n_pairs n_nodes, nq n_nodes) sparsity of d(vec d)/d(vec q).
@@ -726,3 +802,45 @@ class _DistanceJacobianCallback(ca.Callback):
         ins.append(ca.MX.sym(inames[2], self._sp))
         outs = [ca.MX(ca.Sparsity(self._sp.numel(), self.sparsity_in(i).numel())) for i in range(2)]
         return ca.Function(name, ins, outs, inames, onames, opts)
+
+
+class _DistanceHessianCallback(ca.Callback):
+    """Numeric CasADi callback (q, lam) -> sum_k lam_k Hess d_k, block-diagonal over the nodes."""
+
+    def __init__(self, owner: SignedDistance, n_nodes: int) -> None:
+        ca.Callback.__init__(self)
+        self._owner = owner
+        self._n_nodes = n_nodes
+        self._sp = owner._casadi_hess_sparsity(n_nodes)
+        self.construct("signed_distance_hess", {})
+
+    def get_n_in(self) -> int:
+        return 2
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ("q", "lam")[i]
+
+    def get_name_out(self, i: int) -> str:
+        return "hess_lam_d_q"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        rows = self._owner._model.nq if i == 0 else self._owner.n_pairs
+        return ca.Sparsity.dense(rows, self._n_nodes)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self._sp
+
+    def eval(self, arg: list) -> list:
+        owner = self._owner
+        Q, lam = arg[0].full(), arg[1].full()
+        nq = owner._model.nq
+        H = np.zeros((nq * self._n_nodes, nq * self._n_nodes))
+        for i in range(self._n_nodes):
+            if not np.any(lam[:, i]):
+                continue
+            Hi = np.tensordot(lam[:, i], owner._node_hessians(np.ascontiguousarray(Q[:, i]), HESSIAN_STEP), axes=1)
+            H[i * nq : (i + 1) * nq, i * nq : (i + 1) * nq] = Hi
+        return [ca.project(ca.DM(H), self._sp)]

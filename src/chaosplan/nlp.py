@@ -56,13 +56,20 @@ class ConstraintGroup:
 
 @dataclass
 class ExternalConstraint:
-    """``lb <= fn(arg) <= ub`` with ``fn`` a numeric ``casadi.Function`` (e.g. a Callback)."""
+    """``lb <= fn(arg) <= ub`` with ``fn`` a numeric ``casadi.Function`` (e.g. a Callback).
+
+    ``hessian``, when given, is ``(arg, lam) -> sum_i lam_i Hess fn_i(arg)`` over ``vec(arg)``
+    (``lam`` shaped like ``fn``'s output): the curvature a problem that assembles its own
+    Hessian of the Lagrangian adds for this constraint (CasADi cannot differentiate a
+    numeric callback twice).
+    """
 
     name: str
     fn: ca.Function
     arg: ca.SX
     lb: np.ndarray
     ub: np.ndarray
+    hessian: ca.Function | None = None
 
     @property
     def size(self) -> int:
@@ -104,9 +111,11 @@ class NLPBuilder:
             return
         self.constraints.append(ConstraintGroup(name, e, _bound(lb, n), _bound(ub, n)))
 
-    def constrain_external(self, name: str, fn: ca.Function, arg: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
-        """Add ``lb <= fn(arg) <= ub`` for a numeric function of an SX expression."""
-        c = ExternalConstraint(name, fn, ca.SX(arg), np.empty(0), np.empty(0))
+    def constrain_external(
+        self, name: str, fn: ca.Function, arg: Any, lb: Any = -np.inf, ub: Any = np.inf, hessian: ca.Function | None = None
+    ) -> None:
+        """Add ``lb <= fn(arg) <= ub`` for a numeric function of an SX expression (see :class:`ExternalConstraint`)."""
+        c = ExternalConstraint(name, fn, ca.SX(arg), np.empty(0), np.empty(0), hessian)
         c.lb, c.ub = _bound(lb, c.size), _bound(ub, c.size)
         self.external.append(c)
 

@@ -308,21 +308,29 @@ def _guess_states(scn: Scenario, plan: Plan, thetas: np.ndarray, t_fine: np.ndar
     return np.stack(out)
 
 
-def _distance_residual(scn: Scenario, n_cols: int) -> ca.Function:
-    """MX function ``z = (vec Q, vec D) -> vec(d(Q) - D)``: distance variables ``D`` tied to the configurations ``Q``.
+def _distance_residual(scn: Scenario, n_cols: int) -> tuple[ca.Function, ca.Function]:
+    """MX functions of ``z = (vec Q, vec D)``: the residual ``vec(d(Q) - D)`` and its curvature.
 
-    ``Q`` is ``(nq, n_cols)`` (one configuration per column), ``D`` ``(n_pairs, n_cols)``.
-    Linear in ``D``, and the distances' curvature is declared zero: the residual adds
-    nothing to the Hessian of the Lagrangian.
+    The residual ties distance variables ``D`` ``(n_pairs, n_cols)`` to the
+    configurations ``Q`` ``(nq, n_cols)`` (one per column). It is linear in ``D``, so
+    its multiplier-weighted Hessian over ``z`` is the distances' one in the ``Q``
+    block (:meth:`~chaosplan.collision.SignedDistance.lagrangian_hessian_function`)
+    and zero elsewhere.
     """
     dist = scn.distance
     assert dist is not None
     nq, n_pairs = scn.robot.model.nq, dist.n_pairs
-    fn = dist.casadi_function(n_cols)
-    n_q = nq * n_cols
-    z = ca.MX.sym("z", n_q + n_pairs * n_cols)
-    r = fn(ca.reshape(z[:n_q], nq, n_cols)) - ca.reshape(z[n_q:], n_pairs, n_cols)
-    return ca.Function("distance_residual", [z], [ca.reshape(r, -1, 1)], ["z"], ["r"])
+    fn, hess = dist.casadi_function(n_cols), dist.lagrangian_hessian_function(n_cols)
+    n_q, n_d = nq * n_cols, n_pairs * n_cols
+    z = ca.MX.sym("z", n_q + n_d)
+    lam = ca.MX.sym("lam", n_d)
+    Q = ca.reshape(z[:n_q], nq, n_cols)
+    r = fn(Q) - ca.reshape(z[n_q:], n_pairs, n_cols)
+    H = ca.diagcat(hess(Q, ca.reshape(lam, n_pairs, n_cols)), ca.MX(n_d, n_d))
+    return (
+        ca.Function("distance_residual", [z], [ca.reshape(r, -1, 1)], ["z"], ["r"]),
+        ca.Function("distance_residual_hess", [z, lam], [H], ["z", "lam"], ["hess_lam_r_z"]),
+    )
 
 
 def _selection(arg: ca.SX, x: ca.SX) -> list[int] | None:
@@ -348,9 +356,13 @@ class _SXDerivativesProblem(Problem):
     through that graph: for the forward NLP (thousands of states) building the solver
     took 40 s and more. Here every callback takes a plain selection of decision
     variables (auxiliary variables tied to expressions by SX equality constraints),
-    and the callbacks declare zero curvature, so the Hessian of the Lagrangian is
-    exactly the SX Hessian of the SX part: ``hess_lag``, ``grad_f`` and ``jac_g`` are
-    built directly (the callbacks' Jacobians by MX, placed at their variables' columns).
+    so the Hessian of the Lagrangian is the SX Hessian of the SX part plus, for every
+    callback that has one (:attr:`~chaosplan.nlp.ExternalConstraint.hessian`), its
+    multiplier-weighted curvature placed at its variables: ``hess_lag``, ``grad_f`` and
+    ``jac_g`` are built directly (the callbacks' Jacobians by MX, placed at their
+    variables' columns). Without the distances' curvature (coal gives gradients only)
+    IPOPT's Newton steps ignored how the distance bends, and the forward problems with
+    an obstacle near the family's motion ended in restoration failures.
     """
 
     def __init__(self, builder: NLPBuilder) -> None:
@@ -367,19 +379,33 @@ class _SXDerivativesProblem(Problem):
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
         lagrangian = lam_f * f + ca.dot(lam_g[:n_sx], g_sx)
         hess = ca.triu(ca.hessian(lagrangian, x)[0])
-        self._options["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        hess_sx = ca.Function("nlp_hess_sx", [x, lam_f, lam_g], [hess])
         self._options["grad_f"] = ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])
         core = ca.Function("nlp_sx", [x], [f, g_sx, ca.jacobian(g_sx, x)], ["x"], ["f", "g", "jac_g_x"])
         xm, pm = ca.MX.sym("x", n_x), ca.MX.sym("p", 0)
+        lam_fm, lam_gm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         f_m, g_m, J_m = core(xm)
+        hess_m = hess_sx(xm, lam_fm, lam_gm)
         g_ext, J_ext = [], []
+        row = n_sx
         for c in builder.external:
             idx = _selection(c.arg, x)
             if idx is None:  # pragma: no cover - build_forward only passes variables
                 raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
-            e = ca.reshape(c.fn(ca.reshape(xm[idx], c.arg.shape[0], c.arg.shape[1])), -1, 1)
+            shape = c.arg.shape
+            e = ca.reshape(c.fn(ca.reshape(xm[idx], shape[0], shape[1])), -1, 1)
             g_ext.append(e)
             J_ext.append(ca.jacobian(e, xm))
+            if c.hessian is not None:
+                out = c.fn.size_out(0)
+                lam_c = ca.reshape(lam_gm[row : row + c.size], out[0], out[1])
+                H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), lam_c)  # over vec(arg)
+                S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
+                hess_m = hess_m + ca.triu(ca.mtimes([S.T, H_c, S]))
+            row += c.size
+        self._options["hess_lag"] = ca.Function(
+            "nlp_hess_l", [xm, pm, lam_fm, lam_gm], [hess_m], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
         g_all = ca.vertcat(g_m, *g_ext)
         self._options["jac_g"] = ca.Function("nlp_jac_g", [xm, pm], [g_all, ca.vertcat(J_m, *J_ext)], ["x", "p"], ["g", "jac_g_x"])
         self.nlp = {"x": xm, "f": f_m, "g": g_all}
@@ -544,7 +570,7 @@ def build_forward(scn: Scenario, tau_guess: np.ndarray | None = None) -> Forward
         margin = float(cfg.constraints.collision.margin)
         form = cfg.constraints.collision.form
         if not uncertain:
-            b.constrain_external("collision", scn.distance.casadi_function(M), Qk[0], lb=margin)
+            b.constrain_external("collision", scn.distance.casadi_function(M), Qk[0], lb=margin, hessian=scn.distance.lagrangian_hessian_function(M))
         elif form == "configuration" or alpha == 0.0:
             mu_q, var_q = mean_var(Qk)
             sig_q = ca.sqrt(var_q + SIGMA_EPS**2)
@@ -553,14 +579,18 @@ def build_forward(scn: Scenario, tau_guess: np.ndarray | None = None) -> Forward
             Y = b.variable("q_collision", Q_pm.shape, x0=start)
             guesses["q_collision"] = start
             b.constrain("q_collision:definition", Y - Q_pm, 0.0, 0.0)
-            b.constrain_external("collision", scn.distance.casadi_function(Y.shape[1]), Y, lb=margin)
+            n_cols = int(Y.shape[1])
+            b.constrain_external(
+                "collision", scn.distance.casadi_function(n_cols), Y, lb=margin, hessian=scn.distance.lagrangian_hessian_function(n_cols)
+            )
         else:
             n_pairs = scn.distance.n_pairs
             D0 = np.stack([scn.distance.distances(X0[:nv, k * N + 1 + m]) for k in range(n_cp) for m in range(M)]).T  # (n_pairs, n_cp M)
             D = b.variable("distance", (n_pairs, n_cp * M), x0=D0)
             guesses["distance"] = D0
             z = ca.vertcat(ca.reshape(Q_all, -1, 1), ca.reshape(D, -1, 1))
-            b.constrain_external("distance:definition", _distance_residual(scn, n_cp * M), z, 0.0, 0.0)
+            residual, residual_hessian = _distance_residual(scn, n_cp * M)
+            b.constrain_external("distance:definition", residual, z, 0.0, 0.0, hessian=residual_hessian)
             mu_d, var_d = mean_var([D[:, k * M : (k + 1) * M] for k in range(n_cp)])  # (n_pairs, M)
             b.constrain("collision", mu_d - alpha * sigma_variable("sigma_distance", var_d), lb=margin)
 

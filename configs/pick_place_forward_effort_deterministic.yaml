@@ -2,7 +2,7 @@
 # planar 2-link arm in t_f = 1.5 s by forward dynamics, planned for the nominal payload (1 kg) with hard
 # terminal conditions q(t_f) = qf, qdot(t_f) = 0; the payload distribution below is not planned for, only
 # used afterwards to show what the family of robots does with this plan (margins_family, terminal.family).
-# Without the post this problem is DESIGN.md's reference (101.04-101.06 (N m)^2 s; this spline: 101.13).
+# Without the post this problem is DESIGN.md's reference (101.04-101.06 (N m)^2 s; this spline, with its control points bounded: 101.26).
 name: pick_place_forward_effort_deterministic
 description: Effort-optimal 2-link pick-and-place by forward dynamics for the nominal payload of 1 kg, evaluated over U[0.134, 1.866] kg
 robot:
@@ -42,7 +42,7 @@ constraints:
   # there is 0.45 m clear, and the problem is mirror-symmetric (q -> -q with time reversed), so a post off
   # the axis is dodged by the mirror-image plan unless both plans sweep it. This post stands where the
   # optimal plan and its mirror image both wind the arm up before the swing (the elbow passes it just
-  # after the start) and is active in the deterministic optimum (effort 101.13 -> 101.73 (N m)^2 s);
+  # after the start) and is active in the deterministic optimum (effort 101.26 -> 101.89 (N m)^2 s);
   # the uncertain twin keeps mu_q +/- alpha sigma_q clear of it. A capsule (strictly convex: the distance
   # is C^1 in q, so chaosplan gives IPOPT its curvature); its axis is vertical, so in the plane of motion
   # it is a disc of radius 0.1 m.
@@ -53,7 +53,7 @@ constraints:
   half_spaces:
     - {frames: [joint2, tip], normal: [1, 0, 0], offset: 0.0}
 solver:
-  # Fold the elbow up early (as the uncertain twin): 18 iterations; from the elbow-down guess (offset [0, -1])
+  # Fold the elbow up early (as the uncertain twin): 16 iterations; from the elbow-down guess (offset [0, -1])
   # IPOPT reports the problem locally infeasible past the post.
   initial_guess: {offset: [-0.5, 1.5]}
   mu_strategy: adaptive

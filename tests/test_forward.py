@@ -303,7 +303,7 @@ def test_deterministic_plan_meets_its_hard_terminal_condition(deterministic_free
     tol = scn.config.transcription.tolerance
     np.testing.assert_allclose(r.q[-1], QF, atol=tol)
     np.testing.assert_allclose(r.v[-1], 0.0, atol=20 * tol)  # velocities: one order of h less accurate
-    assert ev.margins["torque_upper"] > -0.05 and ev.margins["torque_lower"] > -0.05  # bounded at nodes and midpoints
+    assert ev.margins["torque_upper"] > -1e-6 and ev.margins["torque_lower"] > -1e-6  # control points bounded: everywhere
 
 
 @pytest.mark.slow

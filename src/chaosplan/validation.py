@@ -1,0 +1,975 @@
+r"""Monte Carlo validation of a run folder (DESIGN.md item 9, ``chaosplan validate``).
+
+A plan's gPC statistics are predictions made by a surrogate on a handful of
+collocation points, and its constraints were imposed by the NLP at its own nodes
+with its own transcription. Here the plan in a run folder is replayed over ``N``
+independent draws of the **true** declared distribution
+(:meth:`~chaosplan.pce.distributions.Distribution.sample`), one robot
+(``UncertainInertia.model_at(theta)``) per draw, with Pinocchio's numeric
+algorithms: ``pin.rnea`` along the deterministic joint trajectory of an inverse
+plan, and the adaptive DOP853 integration of ``pin.aba``
+(:func:`chaosplan.integrate.replay_forward`) under the torques of a forward plan.
+Nothing here uses CasADi or the NLP's transcription.
+
+Each formulation contributes one small *replayer* (:data:`REPLAYERS`): given a
+draw's ``pin.Model`` it returns the draw's joint positions, velocities and torques
+on the run's time grid (:class:`DrawReplay`). Everything else (frame positions,
+half-space values and coal distances at every draw's configurations, statistics,
+intervals, constraint rates) is shared.
+
+**What is reported.** For every quantity the run predicts (``trajectories.npz``
+bands ``X_mean``/``X_std`` for X in ``tau``, ``q``, ``qdot``, ``tip``;
+``result.json``'s ``terminal.family``), the gPC prediction beside the Monte Carlo
+estimate with its confidence interval, and whether the prediction lies inside:
+
+* mean: Student-t interval :math:`\bar x \pm t_{n-1,1-a/2}\, s/\sqrt n`;
+* standard deviation: Bonett's (2006) interval, the chi-square interval with the
+  sample kurtosis in place of the normal one's (:func:`std_interval`). The plain
+  chi-square interval assumes normal data and is wrong both ways here: far too wide
+  for the uniform payload (kurtosis 1.8; the torques of an inverse plan are affine
+  in it), too narrow for heavy-tailed terminal errors. Bonett's interval is
+  distribution-free to first order, costs two moments (no resampling over 401 x nv
+  grid points), and its coverage is checked in the tests;
+* sum of variances (the terminal-variance bound of Eq. 56): the Student-t interval of
+  the squared deviations :math:`\|e_k - \bar e\|^2` scaled by :math:`n/(n-1)`.
+
+For every constraint of the config (torque bounds, joint and velocity limits,
+half-spaces, collision by coal's signed distance): the fraction of draws that
+satisfy it at every time instant, with its Clopper-Pearson (exact) interval, the
+worst margin over the draws, and the statistical margin :math:`\mu \pm \alpha\sigma`
+evaluated with the Monte Carlo statistics beside the gPC one of ``result.json``.
+Statistical constraints (``terminal.hard_mean``, ``terminal.variance_max``) get the
+Monte Carlo estimate, its interval and a verdict ``pass``/``fail``/``inconclusive``.
+
+A deterministic plan is validated over the distribution its config declares (the
+paper's Fig. 10-11 argument); a config without one is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import pinocchio as pin
+from scipy import stats
+
+from chaosplan.config import load_config
+from chaosplan.errors import ChaosplanError, ConfigError
+from chaosplan.integrate import replay_forward
+from chaosplan.output import write_json, write_npz
+from chaosplan.plan import Plan
+from chaosplan.scenario import Scenario, build_scenario
+
+__all__ = [
+    "REPLAYERS",
+    "VALIDATION_FORMAT",
+    "DrawReplay",
+    "Replayer",
+    "RunFolder",
+    "RunFolderError",
+    "ValidationReport",
+    "forward_replayer",
+    "inverse_replayer",
+    "load_run",
+    "mean_interval",
+    "print_summary",
+    "rate_interval",
+    "std_interval",
+    "sum_variance_interval",
+    "validate_run",
+    "write_validation",
+]
+
+VALIDATION_FORMAT = "chaosplan.validation/1"
+#: Fewest draws accepted: below this the intervals mean little (and Bonett's needs n > 4).
+MIN_SAMPLES = 10
+#: Default tolerances of the adaptive forward replay (those of the transcription check).
+REPLAY_RTOL = 1e-10
+REPLAY_ATOL = 1e-10
+#: Trajectory bands compared when the run predicts them: npz prefix -> per-draw array.
+BANDS = ("tau", "q", "qdot", "tip")
+
+
+class RunFolderError(ChaosplanError):
+    """A run folder cannot be validated: a file is missing, unreadable or inconsistent."""
+
+
+# --------------------------------------------------------------------------- #
+# Intervals
+# --------------------------------------------------------------------------- #
+def _z(confidence: float) -> float:
+    return float(stats.norm.ppf(0.5 + 0.5 * confidence))
+
+
+def mean_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Sample mean and its Student-t interval along axis 0.
+
+    :math:`\bar x \pm t_{n-1, (1+c)/2}\, s / \sqrt n`.
+
+    Args:
+        x: Draws, ``(n, ...)``.
+        confidence: Coverage ``c`` of the interval, in (0, 1).
+
+    Returns:
+        ``(mean, low, high)``, each of shape ``x.shape[1:]``.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    m = x.mean(axis=0)
+    half = stats.t.ppf(0.5 + 0.5 * confidence, n - 1) * x.std(axis=0, ddof=1) / math.sqrt(n)
+    return m, m - half, m + half
+
+
+def std_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Sample standard deviation and Bonett's (2006) interval along axis 0.
+
+    D. G. Bonett, "Approximate confidence interval for standard deviation of
+    nonnormal distributions", Comput. Stat. Data Anal. 50 (2006) 775-782:
+
+    .. math::
+        \hat\gamma_4 = \frac{n \sum (x_i - m)^4}{\left(\sum (x_i - \bar x)^2\right)^2},\quad
+        c = \frac{n}{n - z},\quad
+        \mathrm{se} = c \sqrt{\frac{\hat\gamma_4 - (n - 3)/n}{n - 1}},\quad
+        \sigma^2 \in \exp\!\left(\ln(c s^2) \mp z\,\mathrm{se}\right),
+
+    with :math:`m` the mean trimmed by :math:`1 / (2\sqrt{n - 4})` at each end and
+    :math:`z` the normal quantile. For normal data it reduces (to first order) to
+    the chi-square interval. A quantity with zero spread gets ``[0, 0]``.
+
+    Args:
+        x: Draws, ``(n, ...)`` with ``n > 4``.
+        confidence: Coverage of the interval.
+
+    Returns:
+        ``(std, low, high)``, each of shape ``x.shape[1:]``.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    if n <= 4:
+        raise ValueError(f"std_interval needs more than 4 draws, got {n}")
+    z = _z(confidence)
+    var = x.var(axis=0, ddof=1)
+    s = np.sqrt(var)
+    m = stats.trim_mean(x, 1.0 / (2.0 * math.sqrt(n - 4)), axis=0)
+    ss = np.sum((x - x.mean(axis=0)) ** 2, axis=0)
+    spread = var > 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gamma4 = np.where(spread, n * np.sum((x - m) ** 4, axis=0) / np.where(spread, ss, 1.0) ** 2, 0.0)
+        c = n / (n - z)
+        se = c * np.sqrt(np.maximum(gamma4 - (n - 3) / n, 0.0) / (n - 1))
+        centre = np.log(c * np.where(spread, var, 1.0))
+        low = np.where(spread, np.sqrt(np.exp(centre - z * se)), 0.0)
+        high = np.where(spread, np.sqrt(np.exp(centre + z * se)), 0.0)
+    return s, low, high
+
+
+def sum_variance_interval(e: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
+    r"""Estimate and interval of :math:`\sum_i \mathrm{Var}[e_i]` from draws ``e`` ``(n, d)``.
+
+    :math:`\hat S = \sum_i s_i^2 = \frac{1}{n-1}\sum_k \|e_k - \bar e\|^2` is the mean
+    of :math:`w_k = \frac{n}{n-1}\|e_k - \bar e\|^2`; with :math:`s_w` their standard
+    deviation the interval is :math:`\hat S \exp(\mp t_{n-1}\, s_w / (\sqrt n \hat S))`,
+    the Student-t interval on the log scale (first-order valid whatever the
+    distribution; the log follows the right skew of squared deviations, which keeps
+    the coverage nearer the nominal one than the symmetric interval for small n).
+
+    Returns:
+        ``(estimate, low, high)``, the low end clipped at 0.
+    """
+    e = np.asarray(e, dtype=float).reshape(e.shape[0], -1)
+    n = e.shape[0]
+    w = n / (n - 1) * np.sum((e - e.mean(axis=0)) ** 2, axis=1)
+    S = float(w.mean())
+    if S <= 1e-300:
+        return 0.0, 0.0, 0.0
+    half = float(stats.t.ppf(0.5 + 0.5 * confidence, n - 1) * w.std(ddof=1) / (math.sqrt(n) * S))
+    return S, S * math.exp(-half), S * math.exp(half)
+
+
+def rate_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    r"""Clopper-Pearson (exact) interval of a rate from ``k`` successes in ``n`` draws.
+
+    :math:`[B^{-1}(a/2; k, n-k+1),\ B^{-1}(1-a/2; k+1, n-k)]` with ``a = 1 - confidence``
+    and :math:`B^{-1}` the beta quantile; 0 and 1 at the ends. Its coverage is at least
+    the nominal one for every true rate.
+    """
+    a = 1.0 - confidence
+    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+# --------------------------------------------------------------------------- #
+# The run folder
+# --------------------------------------------------------------------------- #
+@dataclass
+class RunFolder:
+    """A run folder written by ``chaosplan run``, read back for validation.
+
+    Attributes:
+        path: The folder.
+        plan: ``plan.json``.
+        result: ``result.json`` (the predictions: ``terminal``, ``margins_family``).
+        arrays: ``trajectories.npz`` (the predicted bands and the time grid ``t``).
+        scenario: Rebuilt from ``config.yaml`` (distribution, constraints).
+    """
+
+    path: Path
+    plan: Plan
+    result: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+    scenario: Scenario
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise RunFolderError(f"cannot read {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise RunFolderError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+def load_run(folder: str | Path) -> RunFolder:
+    """Read a finished run folder and rebuild its scenario from ``config.yaml``.
+
+    Raises:
+        RunFolderError: The folder or one of ``plan.json``, ``result.json``,
+            ``trajectories.npz``, ``config.yaml`` is missing or unreadable, or they
+            do not fit together; the message names the file.
+        ConfigError, RobotError, DistributionError: ``config.yaml`` does not validate
+            (the message names the file).
+    """
+    path = Path(folder)
+    if not path.is_dir():
+        raise RunFolderError(f"{path}: no such folder")
+    for name in ("plan.json", "result.json", "trajectories.npz"):
+        if not (path / name).is_file():
+            raise RunFolderError(f"{path}: no {name} (not a finished run folder written by 'chaosplan run')")
+    cfg_path = path / "config.yaml"
+    if not cfg_path.is_file():
+        raise RunFolderError(
+            f"{path}: no config.yaml (the folder was written before 'chaosplan run' kept a copy of the config); "
+            "run the config again with 'chaosplan run CONFIG --out DIR' to validate it"
+        )
+    try:
+        plan = Plan.from_dict(_read_json(path / "plan.json"))
+    except ConfigError as exc:
+        raise RunFolderError(f"{path / 'plan.json'}: {exc}") from None
+    result = _read_json(path / "result.json")
+    try:
+        with np.load(path / "trajectories.npz", allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise RunFolderError(f"cannot read {path / 'trajectories.npz'}: {exc}") from None
+    try:
+        cfg, base = load_config(cfg_path)
+        scn = build_scenario(cfg, base)
+    except ChaosplanError as exc:  # ConfigError, RobotError, DistributionError: name the file
+        text = str(exc)
+        raise RunFolderError(text if str(cfg_path) in text else f"{cfg_path}: {text}") from None
+    _check_consistent(path, plan, result, arrays, scn)
+    return RunFolder(path, plan, result, arrays, scn)
+
+
+def _check_consistent(path: Path, plan: Plan, result: dict[str, Any], arrays: dict[str, np.ndarray], scn: Scenario) -> None:
+    cfg = scn.config
+    if plan.formulation != cfg.formulation:
+        raise RunFolderError(f"{path}: plan.json is a {plan.formulation!r} plan but config.yaml says formulation {cfg.formulation!r}")
+    if list(plan.joint_names) != list(scn.robot.joint_names):
+        raise RunFolderError(f"{path}: plan.json's joints {plan.joint_names} are not config.yaml's robot's {scn.robot.joint_names}")
+    if "t" not in arrays or np.asarray(arrays["t"]).ndim != 1 or arrays["t"].size < 2:
+        raise RunFolderError(f"{path / 'trajectories.npz'}: no time grid 't'")
+    if not scn.inertia.n_params:
+        raise RunFolderError(
+            f"{path / 'config.yaml'}: the config declares no distribution (uncertainty.parameters is empty): "
+            "there is nothing to draw robots from; declare the distribution to validate the plan over"
+        )
+
+
+# --------------------------------------------------------------------------- #
+# Replayers: one per formulation
+# --------------------------------------------------------------------------- #
+@dataclass
+class DrawReplay:
+    """One draw's robot following the plan, on the validation grid.
+
+    Attributes:
+        q: Joint positions ``(n_t, nq)`` [rad or m].
+        v: Joint velocities ``(n_t, nv)``.
+        tau: Joint torques ``(n_t, nv)`` [N m] (actuated and, for a passive joint, zero).
+        n_rhs: Dynamics evaluations the replay used (0 for a closed-form replay).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    n_rhs: int = 0
+
+
+@dataclass
+class Replayer:
+    """How a formulation's plan is replayed for one drawn robot.
+
+    Attributes:
+        replay: ``replay(model) -> DrawReplay`` for the robot of one draw
+            (``UncertainInertia.model_at(theta)``; read, not modified).
+        configuration_uncertain: Whether ``q(t)`` depends on the draw (forward and
+            hybrid plans). When False the geometry (frames, half-spaces, coal
+            distances) is evaluated once and shared by every draw.
+        method: One line for validation.json (what was integrated, with what).
+        settings: Tolerances and the like, for validation.json.
+    """
+
+    replay: Callable[[pin.Model], DrawReplay]
+    configuration_uncertain: bool
+    method: str
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+def inverse_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
+    """Replayer of an inverse plan (quantity ``q``): ``pin.rnea`` of each robot along the one q(t).
+
+    The configuration is deterministic (Eq. 50): every robot follows the spline, and
+    only its torques depend on the draw. ``rtol``/``atol`` are unused (no ODE).
+    """
+    if plan.quantity != "q":
+        raise RunFolderError(f"an inverse plan must parameterise q, plan.json gives {plan.quantity!r}")
+    q, v, a = (plan.evaluate(t, k) for k in range(3))
+
+    def replay(model: pin.Model) -> DrawReplay:
+        data = model.createData()
+        tau = np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(t.size)])
+        return DrawReplay(q, v, tau, 0)
+
+    return Replayer(replay, False, "pin.rnea along the plan's q(t) (deterministic configuration)")
+
+
+def forward_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
+    """Replayer of a forward plan (quantity ``tau``): adaptive integration of ``pin.aba`` (DOP853)."""
+    tau = plan.evaluate(t)  # (n_t, nv), the deterministic input
+
+    def replay(model: pin.Model) -> DrawReplay:
+        r = replay_forward(model, plan, scn.q0, scn.v0, t, rtol=rtol, atol=atol)
+        return DrawReplay(r.q, r.v, tau, r.n_rhs)
+
+    return Replayer(
+        replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
+        {"rtol": rtol, "atol": atol},
+    )
+
+
+#: Replayer factories by ``plan.formulation``: ``factory(scenario, plan, t, rtol, atol) -> Replayer``.
+#: A hybrid plan gets its own once ``chaosplan.integrate.replay_hybrid`` exists (its
+#: ``HybridReplay`` has q, v and tau of every joint: return them as a DrawReplay with
+#: ``configuration_uncertain=True``).
+REPLAYERS: dict[str, Callable[[Scenario, Plan, np.ndarray, float, float], Replayer]] = {
+    "inverse": inverse_replayer,
+    "forward": forward_replayer,
+}
+
+
+# --------------------------------------------------------------------------- #
+# Per-draw geometry
+# --------------------------------------------------------------------------- #
+def _report_frame(run: RunFolder) -> str:
+    """The frame of the ``tip_*`` bands (``trajectories.npz``'s ``tip_frame``), else the terminal or last frame."""
+    if "tip_frame" in run.arrays:
+        return str(np.asarray(run.arrays["tip_frame"]).item())
+    model = run.scenario.robot.model
+    return run.scenario.config.terminal.frame or model.frames[len(model.frames) - 1].name
+
+
+def _half_space_keys(scn: Scenario) -> list[tuple[str, int, str]]:
+    return [(f"half_space[{i}]:{frame}", i, frame) for i, hs in enumerate(scn.config.constraints.half_spaces) for frame in hs.frames]
+
+
+def _geometry(scn: Scenario, q: np.ndarray, frame: str) -> dict[str, np.ndarray]:
+    """Frame path ``tip`` (n_t, 3) [m], half-space values ``n . p - o`` (n_t, 1) [m] and coal distances (n_t, n_pairs) [m]."""
+    model = scn.robot.model
+    data = model.createData()
+    fids = {name: scn.robot.frame_id(name) for name in {frame} | {f for _, _, f in _half_space_keys(scn)}}
+    pos = {name: np.empty((q.shape[0], 3)) for name in fids}
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        for name, fid in fids.items():
+            pos[name][k] = data.oMf[fid].translation
+    out = {"tip": pos[frame]}
+    for key, i, fr in _half_space_keys(scn):
+        hs = scn.config.constraints.half_spaces[i]
+        normal = np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal)
+        out[key] = (pos[fr] @ normal - float(hs.offset))[:, None]
+    if scn.distance is not None:
+        out["distance"] = np.stack([scn.distance.distances(qk) for qk in q])
+    return out
+
+
+# --------------------------------------------------------------------------- #
+# Progress
+# --------------------------------------------------------------------------- #
+class _Progress:
+    """A one-line progress bar (``\\r``-updated, at most every 0.2 s) on a text stream."""
+
+    def __init__(self, stream: TextIO | None, total: int, label: str) -> None:
+        self.stream, self.total, self.label = stream, total, label
+        self.t0 = time.perf_counter()
+        self.last = -1.0
+        self.shown = -1
+
+    def update(self, done: int) -> None:
+        if self.stream is None or done == self.shown:
+            return
+        now = time.perf_counter()
+        if done < self.total and now - self.last < 0.2:
+            return
+        self.shown = done
+        self.last = now
+        frac = done / self.total
+        width = 30
+        bar = "#" * int(round(width * frac)) + "." * (width - int(round(width * frac)))
+        per = (now - self.t0) / max(done, 1)
+        eta = per * (self.total - done)
+        self.stream.write(f"\r{self.label} [{bar}] {done}/{self.total}  {1e3 * per:.1f} ms/draw  ETA {eta:4.0f} s ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.update(self.total)
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --------------------------------------------------------------------------- #
+# Statistics and comparisons
+# --------------------------------------------------------------------------- #
+def _mc_stats(x: np.ndarray, confidence: float) -> dict[str, np.ndarray]:
+    m, mlo, mhi = mean_interval(x, confidence)
+    s, slo, shi = std_interval(x, confidence)
+    return {"mean": m, "mean_low": mlo, "mean_high": mhi, "std": s, "std_low": slo, "std_high": shi}
+
+
+def _scalar_entry(predicted: float | None, mc: float, low: float, high: float, rel_tol: float = 1e-9) -> dict[str, Any]:
+    """Prediction beside the MC estimate; ``inside`` allows round-off (``rel_tol`` of the scale)."""
+    out: dict[str, Any] = {"predicted": predicted, "mc": float(mc), "ci": [float(low), float(high)]}
+    if predicted is not None:
+        slack = rel_tol * max(1.0, abs(mc), abs(predicted))
+        out["inside"] = bool(low - slack <= predicted <= high + slack)
+        out["diff"] = float(predicted - mc)
+        out["rel_diff"] = float((predicted - mc) / abs(mc)) if abs(mc) > 1e-12 else None
+    return out
+
+
+def _band_summary(pred_mean: np.ndarray, pred_std: np.ndarray, st: dict[str, np.ndarray], t: np.ndarray) -> dict[str, Any]:
+    """Agreement of a predicted band ``(n_t, k)`` with the MC statistics on the same grid."""
+    scale = float(np.max(st["std"]))
+    deterministic = bool(np.max(np.abs(pred_std)) <= 1e-12 and scale <= 1e-12)
+
+    def part(pred: np.ndarray, key: str) -> dict[str, Any]:
+        diff = np.abs(pred - st[key])
+        slack = 1e-9 * np.maximum(1.0, np.abs(st[key]))
+        inside = (st[f"{key}_low"] - slack <= pred) & (pred <= st[f"{key}_high"] + slack)
+        i, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
+        return {
+            "in_ci_fraction": float(np.mean(inside)),
+            "max_abs_diff": float(diff[i, j]),
+            "max_abs_diff_over_max_std": float(diff[i, j] / scale) if scale > 1e-12 else None,
+            "worst": {"t": float(t[i]), "component": int(j), **_scalar_entry(float(pred[i, j]), st[key][i, j], st[f"{key}_low"][i, j], st[f"{key}_high"][i, j])},
+        }
+
+    return {"deterministic": deterministic, "max_mc_std": scale, "mean": part(pred_mean, "mean"), "std": part(pred_std, "std")}
+
+
+def _verdict(pessimistic: float | None, optimistic: float | None, tol: float) -> str:
+    """``pass`` if even the pessimistic end of the margin holds, ``fail`` if even the optimistic one does not."""
+    if pessimistic is None or optimistic is None:
+        return "inconclusive"
+    if pessimistic >= -tol:
+        return "pass"
+    if optimistic < -tol:
+        return "fail"
+    return "inconclusive"
+
+
+@dataclass
+class _Bound:
+    """A per-draw constraint ``lower <= values <= upper`` on a per-draw array ``(n, n_t, k)``."""
+
+    name: str
+    values: str
+    lower: np.ndarray | float
+    upper: np.ndarray | float
+    nlp_form: str
+
+
+def _bounds(scn: Scenario) -> list[_Bound]:
+    """The config's per-draw constraints, named as ``result.json``'s margins."""
+    cfg = scn.config
+    model = scn.robot.model
+    forward = cfg.formulation != "inverse"
+    uncertain = scn.uncertain
+    nominal = "nominal robot only (deterministic plan)"
+    out = [
+        _Bound("torque_upper", "tau", -np.inf, scn.tau_upper,
+               "mu + alpha sigma (Eq. 54)" if uncertain and not forward else ("deterministic input" if forward else nominal)),
+        _Bound("torque_lower", "tau", scn.tau_lower, np.inf,
+               "mu - alpha sigma (Eq. 54)" if uncertain and not forward else ("deterministic input" if forward else nominal)),
+    ]
+    state_form = ("every collocation point" if uncertain else nominal) if forward else "deterministic configuration"
+    lo, hi = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)
+    keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
+    if cfg.constraints.joint_limits and keep.any():
+        out.append(_Bound("joint_limits", "q", np.where(keep, lo, -np.inf), np.where(keep, hi, np.inf), state_form))
+    vmax = np.asarray(model.velocityLimit, dtype=float)
+    keep = np.isfinite(vmax) & (vmax > 0)
+    if cfg.constraints.velocity_limits and keep.any():
+        out.append(_Bound("velocity_limits", "qdot", np.where(keep, -vmax, -np.inf), np.where(keep, vmax, np.inf), state_form))
+    geo_form = ("mu - alpha sigma (Eq. 46, 48)" if uncertain else nominal) if forward else "deterministic configuration"
+    for key, _, _ in _half_space_keys(scn):
+        out.append(_Bound(key, key, 0.0, np.inf, geo_form))
+    if scn.distance is not None:
+        form = cfg.constraints.collision.form
+        col_form = (f"{form} form (Eq. 49)" if uncertain else nominal) if forward else "deterministic configuration"
+        out.append(_Bound("collision", "distance", float(cfg.constraints.collision.margin), np.inf, col_form))
+    return out
+
+
+def _margin(values: np.ndarray, lower: np.ndarray | float, upper: np.ndarray | float, axis: tuple[int, ...]) -> np.ndarray:
+    return np.min(np.minimum(values - lower, upper - values), axis=axis)
+
+
+def _alpha_margin(st: dict[str, np.ndarray], b: _Bound, alpha: float) -> tuple[float, float, float]:
+    """``min(upper - (mu + alpha sigma), (mu - alpha sigma) - lower)`` with the MC statistics.
+
+    Returns the point estimate and the pessimistic/optimistic ends from the pointwise
+    intervals of mu and sigma (an envelope of pointwise intervals, not a simultaneous band).
+    """
+
+    def m(mu_up: np.ndarray, mu_lo: np.ndarray, sd: np.ndarray) -> float:
+        return float(np.min(np.minimum(b.upper - (mu_up + alpha * sd), (mu_lo - alpha * sd) - b.lower)))
+
+    est = m(st["mean"], st["mean"], st["std"])
+    pess = m(st["mean_high"], st["mean_low"], st["std_high"])
+    opt = m(st["mean_low"], st["mean_high"], st["std_low"])
+    return est, pess, opt
+
+
+# --------------------------------------------------------------------------- #
+# The report
+# --------------------------------------------------------------------------- #
+@dataclass
+class ValidationReport:
+    """The outcome of :func:`validate_run`.
+
+    Attributes:
+        folder: The run folder.
+        data: What ``validation.json`` holds (README, "validation.json").
+        arrays: What ``validation.npz`` holds: the grid ``t``, the draws ``thetas``
+            ``(n, n_params)``, the MC bands ``mc_<X>_<stat>`` ``(n_t, k)`` with stat in
+            mean, mean_low, mean_high, std, std_low, std_high, min, max (over the draws),
+            the predicted bands ``pred_<X>_mean``/``pred_<X>_std``, the per-draw worst margin
+            of every constraint ``margin:<name>`` ``(n,)`` and the per-draw terminal
+            states ``terminal_q``, ``terminal_qdot``, ``terminal_frame``, ``terminal_error``.
+    """
+
+    folder: Path
+    data: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+    @property
+    def constraints(self) -> dict[str, Any]:
+        return self.data["constraints"]
+
+    @property
+    def scalars(self) -> dict[str, Any]:
+        return self.data["quantities"]["scalars"]
+
+    @property
+    def bands(self) -> dict[str, Any]:
+        return self.data["quantities"]["bands"]
+
+
+def _draw_thetas(scn: Scenario, n: int, seed: int) -> np.ndarray:
+    """``n`` independent draws of the declared parameters, ``(n, n_params)``, one generator seeded ``seed``."""
+    rng = np.random.default_rng(seed)
+    return np.stack([d.sample(n, rng) for d in scn.inertia.distributions], axis=1)
+
+
+def validate_run(
+    folder: str | Path,
+    n_samples: int,
+    seed: int = 0,
+    confidence: float = 0.95,
+    progress: TextIO | None = None,
+    rtol: float = REPLAY_RTOL,
+    atol: float = REPLAY_ATOL,
+    tol: float = 1e-6,
+    grid_step: int = 1,
+) -> ValidationReport:
+    """Replay the plan in ``folder`` over ``n_samples`` draws of its declared distribution.
+
+    Args:
+        folder: A run folder written by ``chaosplan run`` (with ``config.yaml``).
+        n_samples: Number of Monte Carlo draws N (at least :data:`MIN_SAMPLES`).
+        seed: Seed of ``np.random.default_rng`` the draws come from.
+        confidence: Coverage of every interval, in (0, 1).
+        progress: Stream for the progress bar (None: silent).
+        rtol: Relative tolerance of the adaptive replay (forward plans).
+        atol: Absolute tolerance of the adaptive replay.
+        tol: A margin >= -tol counts as satisfied [N m, rad, rad/s, m].
+        grid_step: Use every ``grid_step``-th time of the run's grid (the last always).
+
+    Returns:
+        The :class:`ValidationReport` (nothing is written; see :func:`write_validation`).
+
+    Raises:
+        ChaosplanError: Bad arguments, a folder that cannot be validated
+            (:class:`RunFolderError`), or a replay that fails.
+    """
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < MIN_SAMPLES:
+        raise ChaosplanError(f"--samples must be an integer >= {MIN_SAMPLES}, got {n_samples!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ChaosplanError(f"--confidence must lie in (0, 1), got {confidence!r}")
+    if grid_step < 1:
+        raise ChaosplanError(f"grid_step must be >= 1, got {grid_step!r}")
+    t_start = time.perf_counter()
+    run = load_run(folder)
+    scn, plan, cfg = run.scenario, run.plan, run.scenario.config
+    if plan.formulation not in REPLAYERS:
+        raise ChaosplanError(
+            f"no Monte Carlo replayer for formulation {plan.formulation!r} yet (chaosplan.validation.REPLAYERS has "
+            f"{', '.join(sorted(REPLAYERS))})"
+        )
+    t_full = np.asarray(run.arrays["t"], dtype=float)
+    idx = np.unique(np.concatenate([np.arange(0, t_full.size, grid_step), [t_full.size - 1]]))
+    t = t_full[idx]
+    replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
+    frame = _report_frame(run)
+    n = int(n_samples)
+    thetas = _draw_thetas(scn, n, seed)
+
+    per_draw: dict[str, list[np.ndarray]] = {}
+    shared_geometry = None
+    n_rhs = 0
+    t_replay = t_geom = 0.0
+    bar = _Progress(progress, n, f"chaosplan: validate {cfg.name}")
+    t_loop = time.perf_counter()
+    for k, theta in enumerate(thetas):
+        t0 = time.perf_counter()
+        try:
+            r = replayer.replay(scn.inertia.model_at(theta))
+        except ChaosplanError as exc:
+            raise ChaosplanError(f"draw {k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}") from None
+        t1 = time.perf_counter()
+        if replayer.configuration_uncertain or shared_geometry is None:
+            geo = _geometry(scn, r.q, frame)
+            if not replayer.configuration_uncertain:
+                shared_geometry = geo
+        else:
+            geo = shared_geometry
+        t_geom += time.perf_counter() - t1
+        t_replay += t1 - t0
+        n_rhs += r.n_rhs
+        for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
+            per_draw.setdefault(key, []).append(val)
+        bar.update(k + 1)
+    bar.close()
+    loop_seconds = time.perf_counter() - t_loop
+    X = {key: np.stack(vals) for key, vals in per_draw.items()}  # (n, n_t, k) each
+
+    data, arrays = _report(run, replayer, X, thetas, t, idx, frame, confidence, tol)
+    data.update(
+        {
+            "n_samples": n,
+            "seed": int(seed),
+            "confidence": float(confidence),
+            "tolerance": float(tol),
+            "seconds_total": time.perf_counter() - t_start,
+            "seconds_per_sample": loop_seconds / n,
+            "seconds_per_sample_replay": t_replay / n,
+            "seconds_per_sample_geometry": t_geom / n,
+        }
+    )
+    data["replay"]["mean_rhs_evaluations"] = n_rhs / n
+    return ValidationReport(run.path, data, arrays)
+
+
+def _report(
+    run: RunFolder,
+    replayer: Replayer,
+    X: dict[str, np.ndarray],
+    thetas: np.ndarray,
+    t: np.ndarray,
+    idx: np.ndarray,
+    frame: str,
+    confidence: float,
+    tol: float,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Statistics, comparisons and constraint rates from the per-draw arrays ``X`` (n, n_t, k)."""
+    scn, cfg, result = run.scenario, run.scenario.config, run.result
+    n = thetas.shape[0]
+    alpha = float(cfg.constraints.alpha)
+    arrays: dict[str, np.ndarray] = {"t": t, "thetas": thetas, "parameter_names": np.array(scn.inertia.names, dtype=str)}
+    st = {key: _mc_stats(val, confidence) for key, val in X.items()}
+
+    # The draws themselves against the declared distribution.
+    params = {}
+    for j, (name, dist) in enumerate(zip(scn.inertia.names, scn.inertia.distributions)):
+        m, lo, hi = mean_interval(thetas[:, j], confidence)
+        s, slo, shi = std_interval(thetas[:, j], confidence)
+        params[name] = {
+            "distribution": dist.to_dict(),
+            "mean": _scalar_entry(float(dist.mean), m, lo, hi),
+            "std": _scalar_entry(float(dist.std), s, slo, shi),
+        }
+
+    # Bands of trajectories.npz.
+    bands = {}
+    for key in BANDS:
+        if f"{key}_mean" not in run.arrays or f"{key}_std" not in run.arrays or key not in X:
+            continue
+        pm, ps = (np.asarray(run.arrays[f"{key}_{s}"], dtype=float)[idx] for s in ("mean", "std"))
+        if pm.shape != st[key]["mean"].shape:
+            continue
+        bands[key] = _band_summary(pm, ps, st[key], t)
+        for stat, val in st[key].items():
+            arrays[f"mc_{key}_{stat}"] = val
+        arrays.update({f"mc_{key}_min": X[key].min(axis=0), f"mc_{key}_max": X[key].max(axis=0),
+                       f"pred_{key}_mean": pm, f"pred_{key}_std": ps})
+    arrays.update(alpha=np.float64(alpha), tau_lower=scn.tau_lower, tau_upper=scn.tau_upper,
+                  joint_names=np.array(scn.robot.joint_names, dtype=str))
+    if "tip" in bands:
+        bands["tip"]["frame"] = frame
+
+    scalars: dict[str, Any] = {}
+    statistical: dict[str, Any] = {}
+    family = (result.get("terminal") or {}).get("family") if isinstance(result.get("terminal"), dict) else None
+    if cfg.formulation != "inverse":
+        _terminal(run, X, frame, confidence, tol, family, scalars, statistical, arrays)
+
+    # Distances: the MC band of the signed distance and its smallest mean over time.
+    distances = None
+    if "distance" in X:
+        d = st["distance"]
+        i, j = np.unravel_index(int(np.argmin(d["mean"])), d["mean"].shape)
+        pred = (result.get("margins_family") or {}).get("min_distance_mean")
+        if pred is None:
+            pred = (result.get("margins") or {}).get("min_distance")
+        per_draw_min = X["distance"].min(axis=(1, 2))
+        m, lo, hi = mean_interval(per_draw_min, confidence)
+        distances = {
+            "pairs": scn.distance.pair_names if scn.distance is not None else [],
+            "min_over_time_of_mean": {"t": float(t[i]), "pair": int(j), **_scalar_entry(pred, d["mean"][i, j], d["mean_low"][i, j], d["mean_high"][i, j])},
+            "per_draw_min": {"mean": float(m), "ci": [float(lo), float(hi)], "min": float(per_draw_min.min()), "max": float(per_draw_min.max())},
+        }
+        for stat, val in d.items():
+            arrays[f"mc_distance_{stat}"] = val
+
+    constraints = _constraint_entries(run, X, st, alpha, confidence, tol, arrays, n)
+    predicted_inside = [e["inside"] for e in scalars.values() if "inside" in e]
+    data = {
+        "format": VALIDATION_FORMAT,
+        "name": cfg.name,
+        "formulation": cfg.formulation,
+        "mode": cfg.mode,
+        "planned_for": "the family (gPC over the distribution)" if scn.uncertain else "the nominal robot (parameter means)",
+        "alpha": alpha,
+        "intervals": {
+            "mean": "Student t",
+            "std": "Bonett (2006): chi-square with the sample kurtosis (distribution-free to first order)",
+            "sum_of_variances": "Student t of the squared deviations, on the log scale",
+            "rate": "Clopper-Pearson (exact)",
+        },
+        "replay": {"method": replayer.method, **replayer.settings, "n_grid": int(t.size), "configuration_uncertain": replayer.configuration_uncertain},
+        "parameters": params,
+        "quantities": {"scalars": scalars, "bands": bands, "distance": distances},
+        "constraints": {"per_draw": constraints, "statistical": statistical},
+        "summary": {
+            "predictions_inside": int(sum(predicted_inside)),
+            "predictions_compared": len(predicted_inside),
+            "constraints_broken_by_some_draw": [k for k, e in constraints.items() if e["n_satisfied"] < n],
+            "statistical_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
+        },
+    }
+    return data, arrays
+
+
+def _terminal(
+    run: RunFolder,
+    X: dict[str, np.ndarray],
+    frame: str,
+    confidence: float,
+    tol: float,
+    family: Mapping[str, Any] | None,
+    scalars: dict[str, Any],
+    statistical: dict[str, Any],
+    arrays: dict[str, np.ndarray],
+) -> None:
+    """Terminal state: predicted (``result.json`` terminal.family) vs MC; the terminal statistical constraints."""
+    scn, cfg = run.scenario, run.scenario.config
+    qT, vT, pT = X["q"][:, -1], X["qdot"][:, -1], X["tip"][:, -1]
+    term = cfg.terminal
+    if term.error == "q":
+        e = qT - scn.qf
+    elif term.error == "q_qdot":
+        e = np.hstack([qT - scn.qf, vT - scn.vf])
+    else:
+        model = scn.robot.model
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, scn.qf)
+        e = pT - data.oMf[scn.robot.frame_id(str(term.frame))].translation
+    arrays.update(terminal_q=qT, terminal_qdot=vT, terminal_frame=pT, terminal_error=e)
+    fam = dict(family or {})
+    for name, vals in (("q", qT), ("qdot", vT), ("frame", pT), ("error", e)):
+        m, mlo, mhi = mean_interval(vals, confidence)
+        s, slo, shi = std_interval(vals, confidence)
+        pm = fam.get(f"{name}_mean")
+        ps = fam.get(f"{name}_std")
+        for i in range(vals.shape[1]):
+            scalars[f"terminal.{name}_mean[{i}]"] = _scalar_entry(None if pm is None else float(pm[i]), m[i], mlo[i], mhi[i])
+            if name != "error":
+                scalars[f"terminal.{name}_std[{i}]"] = _scalar_entry(None if ps is None else float(ps[i]), s[i], slo[i], shi[i])
+    S, slo_, shi_ = sum_variance_interval(e, confidence)
+    scalars["terminal.error_variance"] = _scalar_entry(fam.get("error_variance"), S, slo_, shi_)
+
+    if term.hard_mean:
+        x_end = np.hstack([qT - scn.qf, vT - scn.vf])
+        m, lo, hi = mean_interval(x_end, confidence)
+        inside = (lo - tol <= 0.0) & (0.0 <= hi + tol)
+        statistical["terminal_mean"] = {
+            "constraint": "E[q(t_f)] = qf, E[qdot(t_f)] = vf" + ("" if scn.uncertain else " (planned for the nominal robot only)"),
+            "mc": m,
+            "ci_low": lo,
+            "ci_high": hi,
+            "max_abs_mc": float(np.max(np.abs(m))),
+            "verdict": "pass" if bool(np.all(inside)) else "fail",
+        }
+    if term.variance_max is not None:
+        bound = float(term.variance_max)
+        statistical["terminal_variance"] = {
+            "constraint": f"sum_i Var[e_i(t_f)] <= {bound:g} (Eq. 56, error {term.error!r})",
+            "bound": bound,
+            "predicted": fam.get("error_variance"),
+            "mc": S,
+            "ci": [slo_, shi_],
+            "verdict": _verdict(bound - shi_, bound - slo_, tol),
+        }
+
+
+def _constraint_entries(
+    run: RunFolder,
+    X: dict[str, np.ndarray],
+    st: dict[str, dict[str, np.ndarray]],
+    alpha: float,
+    confidence: float,
+    tol: float,
+    arrays: dict[str, np.ndarray],
+    n: int,
+) -> dict[str, Any]:
+    """Per-draw rates and MC mu +/- alpha sigma margins of every configured constraint."""
+    scn, result = run.scenario, run.result
+    predicted = result.get("margins_family") or result.get("margins") or {}
+    out: dict[str, Any] = {}
+    for b in _bounds(scn):
+        margins = _margin(X[b.values], b.lower, b.upper, axis=(1, 2))  # (n,) worst over time and components
+        arrays[f"margin:{b.name}"] = margins
+        k = int(np.sum(margins >= -tol))
+        lo, hi = rate_interval(k, n, confidence)
+        est, pess, opt = _alpha_margin(st[b.values], b, alpha)
+        entry: dict[str, Any] = {
+            "nlp_form": b.nlp_form,
+            "rate": k / n,
+            "rate_ci": [lo, hi],
+            "n_satisfied": k,
+            "worst_margin": float(margins.min()),
+            "margin_quantiles": {q: float(np.quantile(margins, float(q))) for q in ("0.01", "0.05", "0.5")},
+            "alpha_margin_mc": est,
+            "alpha_margin_mc_range": [pess, opt],
+            "alpha_margin_predicted": predicted.get(b.name),
+            "verdict": _verdict(pess, opt, tol),
+        }
+        if b.name == "collision":
+            entry.update(_collision_forms(scn, st, alpha, est))
+            if entry["form"] == "configuration":  # not monotone in sigma: no interval envelope, the estimate decides
+                entry["alpha_margin_mc_range"] = None
+                entry["verdict"] = "pass" if entry["alpha_margin_mc"] >= -tol else "fail"
+        out[b.name] = entry
+    return out
+
+
+def _collision_forms(scn: Scenario, st: dict[str, dict[str, np.ndarray]], alpha: float, distance_form: float) -> dict[str, Any]:
+    """Both collision forms with the MC statistics: distance of mu_q +/- alpha sigma_q, and mu_d - alpha sigma_d."""
+    assert scn.distance is not None
+    margin = float(scn.config.constraints.collision.margin)
+    mu, sd = st["q"]["mean"], st["q"]["std"]
+    configs = np.concatenate([mu + alpha * sd, mu - alpha * sd]) if alpha > 0 else mu
+    conf = float(np.min(np.stack([scn.distance.distances(x) for x in configs])) - margin)
+    form = scn.config.constraints.collision.form
+    return {
+        "form": form,
+        "alpha_margin_mc_configuration": conf,
+        "alpha_margin_mc_distance": distance_form,
+        "alpha_margin_mc": conf if form == "configuration" else distance_form,
+    }
+
+
+# --------------------------------------------------------------------------- #
+# Writing
+# --------------------------------------------------------------------------- #
+def write_validation(report: ValidationReport, folder: str | Path | None = None, plots: bool = True) -> list[Path]:
+    """Write ``validation_*.png`` (optional), ``validation.npz`` and, last, ``validation.json``.
+
+    Every file is written atomically (a temporary name, renamed into place); the
+    run's own files are not touched.
+
+    Args:
+        report: From :func:`validate_run`.
+        folder: Where to write (default: the run folder).
+        plots: Also write the figures (:mod:`chaosplan.validation_plots`).
+
+    Returns:
+        The files written.
+    """
+    out = Path(folder) if folder is not None else report.folder
+    written: list[Path] = []
+    if plots:
+        from chaosplan.validation_plots import (
+            write_validation_plots,  # visualisation at the edge
+        )
+
+        written += write_validation_plots(report, out)
+    written.append(write_npz(out / "validation.npz", report.arrays))
+    written.append(write_json(out / "validation.json", report.data))
+    return written
+
+
+def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None:
+    """Print a few lines of the report (what ``chaosplan validate`` shows)."""
+    d = report.data
+    stream.write(
+        f"chaosplan: validated {d['name']} ({d['formulation']}, {d['mode']}) over {d['n_samples']} draws, "
+        f"{1e3 * d['seconds_per_sample']:.1f} ms per draw\n"
+    )
+    stream.writelines(f"  {name:26s} holds in {100 * e['rate']:6.2f} % of draws (CI {100 * e['rate_ci'][0]:.2f}-{100 * e['rate_ci'][1]:.2f} %), "
+            f"worst margin {e['worst_margin']: .4g}; mu +/- alpha sigma margin {e['alpha_margin_mc']: .4g} ({e['verdict']})\n" for name, e in d["constraints"]["per_draw"].items())
+    for name, e in d["constraints"]["statistical"].items():
+        est = e.get("mc")
+        est_txt = f"{est:.4g} CI [{e['ci'][0]:.4g}, {e['ci'][1]:.4g}]" if isinstance(est, float) else f"max |E| {e['max_abs_mc']:.3g}"
+        stream.write(f"  {name:26s} {est_txt}: {e['verdict']}\n")
+    s = d["summary"]
+    stream.write(f"  predictions inside the MC interval: {s['predictions_inside']} of {s['predictions_compared']} terminal statistics\n")
+    for key, b in d["quantities"]["bands"].items():
+        if not b["deterministic"]:
+            stream.write(
+                f"  band {key:5s}: mean in CI at {100 * b['mean']['in_ci_fraction']:.0f} % of points, "
+                f"std in CI at {100 * b['std']['in_ci_fraction']:.0f} % (max |diff| {b['std']['max_abs_diff']:.3g}, "
+                f"max MC std {b['max_mc_std']:.3g})\n"
+            )

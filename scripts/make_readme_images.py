@@ -1,7 +1,10 @@
-"""Make the images README.md shows: the Sec. 5.2 case study's plots.
+"""Make the images README.md shows: the Sec. 5.1 and 5.2 case studies' plots.
 
-Runs ``configs/pick_place_inverse_time.yaml`` and its deterministic twin and copies
-the plots listed in ``IMAGES`` into ``docs/images/`` as ``<config name>_<plot>.png``.
+Runs the configs named in ``IMAGES`` (``configs/<name>.yaml``: the inverse
+time-optimal pick-and-place and its deterministic twin, the forward effort-optimal
+one and its deterministic twin) and copies the plots listed there into
+``docs/images/`` as ``<config name>_<plot>.png``; runs the Pareto sweeps in
+``SWEEPS`` (``chaosplan.sweep``) and copies their fronts as ``<config name>_pareto.png``.
 
 Usage:
     python scripts/make_readme_images.py          # regenerate docs/images/
@@ -25,6 +28,17 @@ IMAGES = [
     ("pick_place_inverse_time", "torques"),
     ("pick_place_inverse_time", "snapshots"),
     ("pick_place_inverse_time_deterministic", "torques"),
+    # Sec. 5.1, Fig. 2-4: the uncertain effort-optimal plan and the deterministic one, both over the family.
+    ("pick_place_forward_effort", "tip_path"),
+    ("pick_place_forward_effort_deterministic", "tip_path"),
+]
+#: README images another script makes (and checks with its own --check): name -> script.
+MADE_ELSEWHERE = {
+    "viewer_pick_place.png": "scripts/make_viewer_screenshot.py",
+}
+#: (config, weights) of the Pareto sweeps README.md shows (effort + w * terminal variance).
+SWEEPS = [
+    ("pick_place_forward_variance", [0.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 1.0e4]),
 ]
 
 
@@ -41,7 +55,25 @@ def make(dest: Path) -> list[Path]:
                 target = dest / f"{name}_{plot}.png"
                 shutil.copyfile(run_dir / f"{plot}.png", target)
                 out.append(target)
+        for name, weights in SWEEPS:
+            out.append(_sweep(name, weights, Path(tmp) / f"{name}_sweep", dest))
     return out
+
+
+def _sweep(name: str, weights: list[float], run_dir: Path, dest: Path) -> Path:
+    """Run one Pareto sweep and copy its front; fail if a weight failed."""
+    from chaosplan.config import load_config
+    from chaosplan.scenario import build_scenario
+    from chaosplan.sweep import run_sweep
+
+    cfg, base = load_config(ROOT / "configs" / f"{name}.yaml")
+    print(f"sweep {name}: effort + w * terminal_variance", file=sys.stderr)
+    res = run_sweep(build_scenario(cfg, base), weights, run_dir, runs=False, progress=sys.stderr)
+    if res.failed:
+        raise SystemExit(f"sweep {name}: weights failed: {', '.join(f'{p.weight:g} ({p.status})' for p in res.failed)}")
+    target = dest / f"{name}_pareto.png"
+    shutil.copyfile(run_dir / "pareto.png", target)
+    return target
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,11 +87,13 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         made = {p.name for p in make(Path(tmp))}
     shown = set(re.findall(r"docs/images/([\w.-]+\.png)", (ROOT / "README.md").read_text()))
-    missing = [n for n in sorted(shown) if n not in made or not (ROOT / "docs" / "images" / n).is_file()]
+    made_here = shown - set(MADE_ELSEWHERE)
+    missing = [n for n in sorted(shown) if (n in made_here and n not in made) or not (ROOT / "docs" / "images" / n).is_file()]
     if missing:
         print(f"README images not made or not committed: {', '.join(missing)}", file=sys.stderr)
         return 1
-    print(f"ok: {len(shown)} README images are made by this script and committed")
+    print(f"ok: {len(made_here)} README images are made by this script, {len(shown) - len(made_here)} by "
+          f"{', '.join(sorted(set(MADE_ELSEWHERE.values())))}; all committed")
     return 0
 
 

@@ -15,13 +15,18 @@ import matplotlib.image
 import numpy as np
 import pinocchio as pin
 import pytest
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.figure import Figure
 
 from chaosplan.plots import (
     PlotDataError,
+    _tip_figure,
     arm_points,
     default_plane,
+    has_tip_family,
     obstacle_outline,
     plot_snapshots,
+    plot_tip_path,
     plot_torques,
     write_plots,
 )
@@ -229,14 +234,19 @@ def test_ur5_does_not_crash(ur5: pin.Model, tmp_path: Path) -> None:
 
 
 def test_no_global_matplotlib_state_and_core_stays_headless() -> None:
-    """Importing and using the plots leaves pyplot and the backend alone; the core never imports them."""
+    """Importing and using the plots leaves pyplot and the backend alone; the core never imports them.
+
+    The edge is ``chaosplan.cli`` and the plotting modules (``chaosplan.plots``,
+    ``chaosplan.validation_plots``, any ``*plots``); everything else is core, the
+    sweep included (it imports the plots only to draw its front).
+    """
     import subprocess
     import sys
 
     code = (
         "import sys, pkgutil, importlib, chaosplan\n"
         "core = [m.name for m in pkgutil.walk_packages(chaosplan.__path__, 'chaosplan.')\n"
-        "        if m.name not in ('chaosplan.plots', 'chaosplan.cli')]\n"
+        "        if m.name != 'chaosplan.cli' and not m.name.endswith('plots')]  # the edge: *plots, cli\n"
         "for name in core: importlib.import_module(name)\n"
         "assert 'chaosplan.plots' not in sys.modules, 'a core module imports chaosplan.plots'\n"
         "assert 'matplotlib' not in sys.modules, 'a core module imports matplotlib'\n"
@@ -248,3 +258,195 @@ def test_no_global_matplotlib_state_and_core_stays_headless() -> None:
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
+
+
+# --------------------------------------------------------------------------- #
+# Uncertain configurations: tip path, +/- alpha sigma snapshots, hybrid-like bands
+# --------------------------------------------------------------------------- #
+def _planar_fk(q: np.ndarray) -> np.ndarray:
+    """Tip of the planar 2-link arm (links of 1 m), (..., 3) [m], in closed form."""
+    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+    return np.stack([np.cos(q1) + np.cos(q12), np.sin(q1) + np.sin(q12), 0.0 * q1], axis=-1)
+
+
+def _family_traj(arm: pin.Model, uncertain_plan: bool = True, n_cp: int = 7) -> dict[str, np.ndarray]:
+    """Forward-plan arrays: every collocation point's robot ends elsewhere (the payload scales the motion).
+
+    Statistics are the sample mean/std of the points (equal weights): the plots only draw them.
+    """
+    traj = _arm_traj(arm, uncertain=False)
+    q_nom = traj["q"]  # (n_t, 2)
+    scale = np.linspace(0.7, 1.3, n_cp)  # each robot goes a different fraction of the way
+    q0 = q_nom[0]
+    q_points = q0 + scale[:, None, None] * (q_nom - q0)[None]  # (n_cp, n_t, 2)
+    tip_points = _planar_fk(q_points)
+    traj.update(
+        q_points=q_points, qdot_points=scale[:, None, None] * traj["qdot"][None],
+        q_mean=q_points.mean(axis=0), q_std=q_points.std(axis=0),
+        tip_points=tip_points, tip_mean=tip_points.mean(axis=0), tip_std=tip_points.std(axis=0),
+        tip_nominal=_planar_fk(q_nom), tip_frame=np.array("tip"),
+        mode=np.array("uncertain" if uncertain_plan else "deterministic"),
+        formulation=np.array("forward"),
+    )
+    return traj
+
+
+def test_tip_path_written_for_a_family(arm: pin.Model, tmp_path: Path) -> None:
+    """Forward arrays (a family of end-effector paths) add tip_path.png to the figures."""
+    traj = _family_traj(arm)
+    paths = write_plots(tmp_path, traj, arm, OBSTACLES[:1], WALL, "forward",
+                        q_goal=[-np.pi / 6, -np.pi / 6])
+    assert [p.name for p in paths] == ["torques.png", "joints.png", "snapshots.png", "tip_path.png"]
+    for p in paths:
+        _assert_png(p)
+
+
+def test_deterministic_plan_over_a_family_shows_it(arm: pin.Model, tmp_path: Path) -> None:
+    """A deterministic plan replayed over a distribution: tip_points present, the family is drawn."""
+    traj = _family_traj(arm, uncertain_plan=False)
+    traj["tip_std"] = np.zeros_like(traj["tip_std"])  # even without a band, the points make it a family
+    assert has_tip_family(traj)
+    np.savez(tmp_path / "trajectories.npz", **traj)
+    with np.load(tmp_path / "trajectories.npz") as npz:
+        names = [p.name for p in write_plots(tmp_path, npz, arm, OBSTACLES[:1], WALL)]
+    assert "tip_path.png" in names
+    _assert_png(tmp_path / "tip_path.png")
+
+
+def test_no_tip_path_without_a_family(arm: pin.Model, tmp_path: Path) -> None:
+    """Inverse-formulation arrays (no tip arrays) and a lone deterministic robot: three figures."""
+    assert not has_tip_family(_arm_traj(arm, uncertain=False))
+    traj = _family_traj(arm)
+    traj.update(tip_std=np.zeros_like(traj["tip_std"]), tip_points=np.zeros((0, traj["t"].size, 3)))
+    assert not has_tip_family(traj)
+    assert [p.name for p in write_plots(tmp_path, traj, arm)] == ["torques.png", "joints.png", "snapshots.png"]
+
+
+def test_tip_path_band_is_the_componentwise_std(arm: pin.Model) -> None:
+    """The band's ellipses have semi-axes alpha sigma_x, alpha sigma_y around the mean, in the x-y plane."""
+    traj = _family_traj(arm)
+    traj["alpha"] = np.float64(2.0)
+    fig, plane = _tip_figure(traj, OBSTACLES[:1], WALL, None, None, None, n_ellipses=5)
+    assert plane == ("x", "y")
+    ax = fig.axes[0]
+    fills = [c for c in ax.collections if isinstance(c, PolyCollection) and len(c.get_paths()) == traj["t"].size]
+    assert len(fills) == 1
+    verts = np.stack([p.vertices[:32] for p in fills[0].get_paths()])  # (n_t, 32, 2)
+    np.testing.assert_allclose(verts.max(axis=1) - verts.min(axis=1), 4.0 * traj["tip_std"][:, :2], atol=1e-9)
+    np.testing.assert_allclose(0.5 * (verts.max(axis=1) + verts.min(axis=1)), traj["tip_mean"][:, :2], atol=1e-9)
+    # The wall x = 0 is in view: the leftmost band point, mu_x - alpha sigma_x, is inside the limits.
+    assert ax.get_xlim()[0] <= min(0.0, float(np.min(traj["tip_mean"][:, 0] - 2.0 * traj["tip_std"][:, 0])))
+
+
+def test_tip_path_bad_arrays_name_the_key(arm: pin.Model, tmp_path: Path) -> None:
+    traj = _family_traj(arm)
+    del traj["tip_mean"]
+    with pytest.raises(PlotDataError, match="tip_mean"):
+        plot_tip_path(traj, tmp_path / "a.png")
+    traj = _family_traj(arm)
+    traj["tip_std"] = traj["tip_std"][:, :2]
+    with pytest.raises(PlotDataError, match=r"tip_std.*\(121, 2\)"):
+        plot_tip_path(traj, tmp_path / "b.png")
+    traj = _family_traj(arm)
+    traj["tip_points"] = traj["tip_points"][:, :-1]
+    with pytest.raises(PlotDataError, match="tip_points"):
+        write_plots(tmp_path, traj, arm)
+    traj = _family_traj(arm)
+    traj["tip_std"] = -traj["tip_std"] - 1.0
+    with pytest.raises(PlotDataError, match="tip_std.*negative"):
+        plot_tip_path(traj, tmp_path / "c.png")
+    with pytest.raises(PlotDataError, match="goal configuration"):
+        write_plots(tmp_path, _family_traj(arm), arm, q_goal=[0.0, 0.0, 0.0])
+
+
+def test_snapshots_draw_mean_plus_minus_sigma(arm: pin.Model, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Uncertain configuration: per snapshot the mean arm plus the mu +/- alpha sigma arms (3 polylines)."""
+    from chaosplan import plots
+
+    traj = _family_traj(arm)
+    drawn: list[int] = []  # arm polylines (marker 'o') of each figure saved
+    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.append(
+        sum(1 for line in fig.axes[0].lines if line.get_marker() == "o")))
+    plot_snapshots(arm, traj, tmp_path / "s.png", n_snapshots=6)
+    plot_snapshots(arm, dict(traj, q_std=np.zeros_like(traj["q_std"])), tmp_path / "s.png", n_snapshots=6)
+    assert drawn == [3 * 6, 6]
+    monkeypatch.undo()
+    plot_snapshots(arm, traj, tmp_path / "s.png", OBSTACLES[:1], WALL)
+    _assert_png(tmp_path / "s.png")
+
+
+def test_ur5_family_in_3d(ur5: pin.Model, tmp_path: Path) -> None:
+    """A 6-joint arm with an uncertain configuration: snapshots and tip path pick a plane and draw."""
+    rng = np.random.default_rng(4)
+    q0 = rng.uniform(-1.0, 1.0, 6)
+    traj = _traj(ur5, q0, q0 + rng.uniform(-0.8, 0.8, 6), bump=rng.uniform(-0.3, 0.3, 6), uncertain=True,
+                 t_f=2.0, n_t=41)
+    traj["tau_upper"] = np.full(6, np.inf)
+    traj["tau_lower"] = np.full(6, -np.inf)
+    q = traj["q"]
+    q_points = q[None] + 0.05 * np.linspace(-1.0, 1.0, 5)[:, None, None] * np.sin(np.pi * traj["t"] / 2.0)[None, :, None]
+    data = ur5.createData()
+    fid = ur5.getFrameId("tool0")
+
+    def tool(qk: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(ur5, data, qk)
+        return data.oMf[fid].translation.copy()
+
+    tip_points = np.stack([[tool(qk) for qk in qp] for qp in q_points])
+    traj.update(q_mean=q_points.mean(0), q_std=q_points.std(0), tip_points=tip_points, tip_mean=tip_points.mean(0),
+                tip_std=tip_points.std(0), tip_nominal=np.stack([tool(qk) for qk in q]), tip_frame=np.array("tool0"))
+    for p in write_plots(tmp_path, traj, ur5, half_spaces=[{"frames": ["tool0"], "normal": [0, 0, 1], "offset": -1.0}]):
+        _assert_png(p)
+
+
+def test_hybrid_like_bands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Double pendulum, joint 1 actuated, joint 2 free: a torque band on joint 1 only, a q band on joint 2.
+
+    The existing torque and joint plots draw exactly those bands (one fill per uncertain curve).
+    """
+    from chaosplan import plots
+
+    pend = pin.buildModelFromUrdf(str(ROBOTS / "double_pendulum.urdf"))
+    assert pend.nv == 2
+    t = np.linspace(0.0, 4.0, 81)
+    q = np.column_stack([-np.pi * np.cos(np.pi * t / 8.0), 0.3 * np.sin(np.pi * t / 4.0)])
+    v = np.gradient(q, t, axis=0)
+    spread = np.sin(np.pi * t / 4.0) ** 2  # zero at the ends: the start is deterministic
+    tau_mean = np.column_stack([5.0 * np.sin(np.pi * t / 2.0), 0.0 * t])
+    tau_std = np.column_stack([0.8 * spread, 0.0 * t])  # the unactuated joint's torque is exactly 0
+    q_std = np.column_stack([0.0 * t, 0.2 * spread])
+    traj = {
+        "t": t, "q": q, "qdot": v, "q_mean": q + np.column_stack([0.0 * t, 0.05 * spread]), "q_std": q_std,
+        "qdot_mean": v, "qdot_std": np.column_stack([0.0 * t, 0.3 * spread]),
+        "tau_mean": tau_mean, "tau_std": tau_std, "tau_nominal": tau_mean,
+        "tau_points": tau_mean[None] + np.linspace(-1.5, 1.5, 5)[:, None, None] * tau_std[None],
+        "tau_lower": np.array([-10.0, 0.0]), "tau_upper": np.array([10.0, 0.0]),
+        "alpha": np.float64(1.0), "joint_names": np.array(["joint1", "joint2"]), "mode": np.array("uncertain"),
+        "actuated": np.array(["joint1"]),
+    }
+    # The unactuated torque as a solver returns it: zero up to round-off.
+    noise = 1e-15 * np.random.default_rng(5).standard_normal((6, t.size))
+    for key, row in (("tau_mean", 0), ("tau_nominal", 1)):
+        traj[key] = traj[key].copy()
+        traj[key][:, 1] = noise[row]
+    traj["tau_points"][:, :, 1] = noise[1:]
+    fills: list[list[int]] = []  # filled bands per visible axes of each figure saved
+    ylims: list[list[tuple[float, float]]] = []
+    original = plots._save
+
+    def count(fig: Figure, path: Path) -> Path:
+        axes = [ax for ax in fig.axes if ax.get_visible()]
+        fills.append([sum(1 for c in ax.collections if isinstance(c, PolyCollection) and not isinstance(c, LineCollection))
+                      for ax in axes])
+        ylims.append([ax.get_ylim() for ax in axes])
+        return original(fig, path)
+
+    monkeypatch.setattr(plots, "_save", count)
+    plot_torques(traj, tmp_path / "torques.png")
+    plots.plot_joints(traj, tmp_path / "joints.png", model=pend)
+    assert fills[0] == [1, 0]  # torque band on the actuated joint only
+    assert ylims[0][1] == (-1.0, 1.0) and ylims[0][0][1] > 5.0  # the zero torque is not magnified noise
+    # joints.png: rows (joint1, joint2) x columns (q, qdot), axes in row order
+    assert fills[1] == [0, 0, 1, 1]
+    for name in ("torques.png", "joints.png"):
+        _assert_png(tmp_path / name)

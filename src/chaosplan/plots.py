@@ -1,10 +1,10 @@
-"""Figures of a plan: torques, joint trajectories and arm snapshots (PNG).
+"""Figures of a plan: torques, joint trajectories, arm snapshots, end-effector path (PNG).
 
 This module sits at the edge of the package: it reads the evaluated trajectory
 arrays (the ``trajectories.npz`` contract, see :mod:`chaosplan.evaluation`) and a
 ``pin.Model``, and writes PNG files. Nothing in the core imports it.
 
-The figures follow the paper's Sec. 5.2:
+The figures follow the paper's Sec. 5.1-5.2:
 
 * :func:`plot_torques` -- Fig. 5-6: every joint's input torque, the gPC mean
   :math:`\\mu_{\\tau_i}` with the band :math:`\\mu_{\\tau_i} \\pm \\alpha \\sigma_{\\tau_i}`
@@ -15,7 +15,12 @@ The figures follow the paper's Sec. 5.2:
 * :func:`plot_snapshots` -- Fig. 2 and 7: the arm at evenly spaced times,
   progressively darkening from light grey to black, with the end-effector path,
   the start and goal marked 'x', the obstacles and the walls (half-spaces)
-  projected onto a plane.
+  projected onto a plane; with an uncertain configuration also
+  :math:`\\mu_q \\pm \\alpha \\sigma_q` (Fig. 9-12);
+* :func:`plot_tip_path` -- Fig. 2-4: the end-effector path, mean with the
+  :math:`\\mu \\pm \\alpha \\sigma` band, every collocation point's path, the
+  nominal robot's, obstacles, walls, start and target;
+* :func:`plot_pareto` -- the front of a Pareto sweep (:mod:`chaosplan.sweep`).
 
 Rendering uses :class:`matplotlib.figure.Figure` with the Agg canvas directly, not
 ``pyplot``: no backend is switched, no global figure registry is touched, and a
@@ -32,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.cm import ScalarMappable
-from matplotlib.collections import LineCollection
+from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.colors import LinearSegmentedColormap, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -45,6 +50,9 @@ __all__ = [
     "plot_torques",
     "plot_joints",
     "plot_snapshots",
+    "plot_tip_path",
+    "plot_pareto",
+    "has_tip_family",
     "write_plots",
     "arm_points",
     "default_plane",
@@ -57,6 +65,8 @@ _AXES = ("x", "y", "z")
 # Grey level of the first and last snapshot (1 = white, 0 = black), as in Fig. 2 / 7.
 _GREY_START, _GREY_END = 0.78, 0.0
 _N_CIRCLE = 48  # points per circle when outlining cylinders and capsules
+#: A joint whose torques stay below this fraction of the largest one (at least 1 N m) is drawn as zero.
+_ZERO_TORQUE = 1e-9
 
 
 class PlotDataError(ChaosplanError, ValueError):
@@ -166,7 +176,10 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
         traj: Trajectory arrays: ``t`` (n_t,) [s], ``tau_mean``, ``tau_std``,
             ``tau_nominal`` (n_t, nv) [N m], ``tau_points`` (n_cp, n_t, nv) [N m]
             (n_cp may be 0), ``tau_lower``, ``tau_upper`` (nv,) [N m],
-            ``joint_names`` (nv,); optional ``alpha`` (default 1) and ``mode``.
+            ``joint_names`` (nv,); optional ``alpha`` (default 1), ``mode`` and
+            ``actuated`` (names of the actuated joints, hybrid plans). A joint whose
+            torques are zero up to round-off (an unactuated one) is drawn on a fixed
+            scale with a note.
         path: PNG file to write (parent directories are created).
         title: Figure title; by default names the mode and :math:`\\alpha`.
 
@@ -185,6 +198,9 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
     mode = str(_scalar(traj, "mode", ""))
     uncertain = _any_positive(std)
     family = uncertain or points.shape[0] > 0
+    actuated = {str(n) for n in np.atleast_1d(traj["actuated"])} if "actuated" in traj else None
+    curves = [mean + alpha * std, mean - alpha * std, nominal, points.reshape(-1, nv)]
+    scale = max(float(np.max(np.abs(c))) for c in curves if c.size)  # largest torque drawn [N m]
 
     rows, cols = _grid(nv)
     fig = _new_figure(6.4 if cols == 1 else 10.0, 0.6 + 2.2 * rows)
@@ -196,7 +212,7 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
             segs = np.stack([np.column_stack([t, points[j, :, i]]) for j in range(points.shape[0])])
             ax.add_collection(LineCollection(segs, colors="C0", linewidths=0.6, alpha=0.35, zorder=1))
             handles.append(Line2D([], [], color="C0", lw=0.6, alpha=0.5, label=f"collocation points ({points.shape[0]})"))
-        if uncertain:
+        if _any_positive(std[:, i]):  # a joint with a deterministic torque (unactuated: 0) has no band
             ax.fill_between(t, mean[:, i] - alpha * std[:, i], mean[:, i] + alpha * std[:, i],
                             color="C0", alpha=0.25, lw=0, zorder=2)
             handles.append(Patch(color="C0", alpha=0.25, label=rf"$\mu \pm {alpha:g}\,\sigma$"))
@@ -230,6 +246,13 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
         ax.set_xlim(t[0], t[-1])
         ax.autoscale_view(scalex=False)  # LineCollection does not autoscale by itself
         ax.margins(y=0.08)
+        if max(abs(lo), abs(hi)) <= _ZERO_TORQUE * max(1.0, scale):
+            # Identically zero up to round-off (an unactuated joint of a hybrid plan): a fixed
+            # scale instead of magnified 1e-15 noise.
+            ax.set_ylim(-1.0, 1.0)
+            what = "unactuated" if actuated is not None and names[i] not in actuated else "zero torque"
+            ax.set_title(rf"{what}: $\tau$ = 0 (|$\tau$| $\leq$ {max(abs(lo), abs(hi)):.1e} N m)", loc="right",
+                         fontsize="x-small", color="0.35", pad=2.0)
         ax.set_ylabel(rf"{names[i]}" "\n" r"$\tau$ [N m]", fontsize="medium" if nv <= 3 else "small")
         ax.grid(True, lw=0.4, alpha=0.5)
         for h in handles:
@@ -507,67 +530,31 @@ def _in_plane_normal(hs: Mapping[str, Any], axes: tuple[int, int]) -> tuple[np.n
 
 
 # --------------------------------------------------------------------------- #
-# Snapshots (Fig. 2, 7)
+# The scene in the plane: view limits, walls, obstacles (shared by Fig. 2-4, 7)
 # --------------------------------------------------------------------------- #
-def plot_snapshots(
-    model: pin.Model,
-    traj: Mapping[str, Any],
-    path: str | Path,
-    obstacles: Iterable[Mapping[str, Any]] = (),
-    half_spaces: Iterable[Mapping[str, Any]] = (),
-    n_snapshots: int = 12,
-    plane: Sequence[str] | None = None,
-    title: str | None = None,
-) -> tuple[str, str]:
-    """Draw the arm at evenly spaced times, light grey to black, as the paper's Fig. 2 / 7.
+_OBSTACLE_FACE, _OBSTACLE_EDGE = (0.85, 0.3, 0.25, 0.35), (0.6, 0.1, 0.1)
 
-    Each snapshot is a polyline base -> joint origins -> end frame per kinematic
-    chain (see :func:`arm_points`), projected onto ``plane``. The end frame's path
-    over all samples is drawn as a line with 'x' at its start and goal. Obstacles
-    are drawn as their projections (:func:`obstacle_outline`); a half-space
-    :math:`n \\cdot p \\ge o` whose normal lies in the plane is drawn as the line
-    :math:`n \\cdot p = o`, hatched on the forbidden side; others are skipped.
 
-    Args:
-        model: The robot; not modified.
-        traj: Trajectory arrays with ``t`` (n_t,) [s] and ``q`` (n_t, nq).
-        path: PNG file to write.
-        obstacles: Obstacle mappings as in the configuration (or ``Obstacle`` objects).
-        half_spaces: Mappings ``{"frames": [...], "normal": [nx, ny, nz], "offset": o}``.
-        n_snapshots: Number of configurations drawn (at most n_t), first and last included.
-        plane: World axes of the drawing, e.g. ``("x", "z")``; by default the two
-            axes with the largest spread of the drawing points over the motion
-            (:func:`default_plane`).
-        title: Figure title.
+def _scene_view(
+    points2: np.ndarray,
+    obstacles: Iterable[Any],
+    half_spaces: Iterable[Mapping[str, Any]],
+    ij: tuple[int, int],
+) -> tuple[list[tuple], list[tuple], tuple[float, float], tuple[float, float], float]:
+    """Obstacle outlines, in-plane walls and padded view limits around ``points2`` (k, 2) [m].
 
     Returns:
-        The plane drawn, e.g. ``("x", "y")``.
-
-    Raises:
-        PlotDataError: Missing key, wrong shape, bad plane or obstacle.
+        ``(outlines, walls, xlim, ylim, span)``: ``outlines`` of (mapping, kind, geometry,
+        radius), ``walls`` of (index, mapping, unit normal (2,), offset) for the
+        half-spaces whose normal lies in the plane; a wall whose line is within the
+        drawing's span is pulled into the view.
     """
-    t = _array(traj, "t", (None,))  # (n_t,) [s]
-    q = _array(traj, "q", (t.size, None))  # (n_t, nq)
-    P, chains, ee_names = arm_points(model, q)  # (n_t, n_points, 3) [m]
-    ij = _plane_axes(plane)
-    if ij is None:
-        plane = default_plane(P)
-        ij = _plane_axes(plane)
-    assert ij is not None
-    plane = (_AXES[ij[0]], _AXES[ij[1]])
-    P2 = P[:, :, list(ij)]  # (n_t, n_points, 2) [m]
-
-    n_snap = max(1, min(int(n_snapshots), t.size))
-    idx = np.unique(np.round(np.linspace(0, t.size - 1, n_snap)).astype(int))
-    cmap = LinearSegmentedColormap.from_list("snapshots", [(_GREY_START,) * 3, (_GREY_END,) * 3])
-    norm = Normalize(vmin=float(t[0]), vmax=float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)
-
-    # View limits: arm and obstacles, padded; then walls near the arm.
     outlines = [(_obstacle_dict(o), *obstacle_outline(o, ij)) for o in obstacles]
-    pts = [P2.reshape(-1, 2)]
+    pts = [np.asarray(points2, dtype=float).reshape(-1, 2)]
     for _, kind, geo, r in outlines:
         pts.append(geo[None, :] + np.array([[-r, -r], [r, r]]) if kind == "circle" else geo)
     allp = np.vstack(pts)
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     span = float(max(np.max(hi - lo), 0.1))
     walls = []
@@ -583,13 +570,19 @@ def plot_snapshots(
         walls.append((k, hs, n2, off))
     pad = 0.08 * span
     lo, hi = lo - pad, hi + pad
-    xlim, ylim = (float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1]))
+    return outlines, walls, (float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), span
 
+
+def _plane_figure(xlim: tuple[float, float], ylim: tuple[float, float], width: float = 6.4) -> tuple[Figure, Any]:
+    """A figure with one equal-aspect axes whose height follows the view's aspect ratio."""
     ratio = float(np.clip((ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 0.35, 1.6))
-    fig = _new_figure(6.4, 0.9 + 5.0 * ratio)
-    ax = fig.add_subplot()
-    handles: list[Any] = []
+    fig = _new_figure(width, 0.9 + 5.0 * ratio)
+    return fig, fig.add_subplot()
 
+
+def _draw_scene(ax: Any, outlines: list[tuple], walls: list[tuple], xlim: tuple, ylim: tuple, span: float) -> list[Any]:
+    """Draw the walls (line, hatched forbidden side) and obstacles; returns legend handles."""
+    handles: list[Any] = []
     for k, hs, n2, off in walls:
         forbidden = _half_plane_in_view(n2, off, xlim, ylim)
         if len(forbidden) >= 3:
@@ -603,33 +596,19 @@ def plot_snapshots(
         frames = ", ".join(map(str, hs.get("frames", [])))
         handles.append(Patch(facecolor="none", edgecolor="0.4", hatch="///",
                              label=f"wall (half-space {k}{': ' + frames if frames else ''})"))
-
     for d, kind, geo, r in outlines:
-        style = dict(facecolor=(0.85, 0.3, 0.25, 0.35), edgecolor=(0.6, 0.1, 0.1), lw=1.2, zorder=2)
+        style = dict(facecolor=_OBSTACLE_FACE, edgecolor=_OBSTACLE_EDGE, lw=1.2, zorder=2)
         patch = Circle(tuple(geo), r, **style) if kind == "circle" else Polygon(geo, closed=True, **style)
         ax.add_patch(patch)
         centre = geo if kind == "circle" else geo.mean(axis=0)
         ax.annotate(str(d.get("name", "")), centre, ha="center", va="center", fontsize="small",
                     color=(0.45, 0.05, 0.05), zorder=6)
     if outlines:
-        handles.append(Patch(facecolor=(0.85, 0.3, 0.25, 0.35), edgecolor=(0.6, 0.1, 0.1), label="obstacle"))
+        handles.append(Patch(facecolor=_OBSTACLE_FACE, edgecolor=_OBSTACLE_EDGE, label="obstacle"))
+    return handles
 
-    for n, k in enumerate(idx):
-        colour = cmap(norm(t[k]))
-        for chain in chains:
-            xy = P2[k, chain]
-            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.0, marker="o", ms=3.5,
-                    solid_capstyle="round", zorder=3 + n / len(idx))
-    handles.append(Line2D([], [], color="0.35", lw=2.0, marker="o", ms=3.5, label=f"arm ({len(idx)} snapshots)"))
 
-    nj = model.njoints
-    for l, name in enumerate(ee_names):
-        ee = P2[:, nj + l]
-        (h,) = ax.plot(ee[:, 0], ee[:, 1], color="C0", lw=1.2, zorder=5, label=f"{name} path")
-        handles.append(h)
-        ax.plot(ee[[0, -1], 0], ee[[0, -1], 1], ls="none", marker="x", ms=9, mew=2.0, color="C3", zorder=7)
-    handles.append(Line2D([], [], ls="none", marker="x", ms=8, mew=2.0, color="C3", label="start, goal"))
-
+def _finish_plane(ax: Any, plane: tuple[str, str], xlim: tuple, ylim: tuple, handles: list[Any]) -> None:
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.set_aspect("equal", adjustable="box")
@@ -637,6 +616,134 @@ def plot_snapshots(
     ax.set_ylabel(f"{plane[1]} [m]")
     ax.grid(True, lw=0.4, alpha=0.4)
     ax.legend(handles=handles, fontsize="small", loc="best", framealpha=0.85)
+
+
+def _resolve_plane(plane: Sequence[str] | None, points: np.ndarray) -> tuple[tuple[str, str], tuple[int, int]]:
+    """The plane asked for, or :func:`default_plane` of ``points`` (..., 3); with its axis indices."""
+    ij = _plane_axes(plane)
+    if ij is None:
+        ij = _plane_axes(default_plane(points))
+    assert ij is not None
+    return (_AXES[ij[0]], _AXES[ij[1]]), ij
+
+
+# --------------------------------------------------------------------------- #
+# Snapshots (Fig. 2, 7, 9-12)
+# --------------------------------------------------------------------------- #
+def _uncertain_configurations(traj: Mapping[str, Any], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """``(q_mean, q_std, alpha)`` (n_t, nq) when the trajectory's configuration is uncertain, else None."""
+    if "q_mean" not in traj or "q_std" not in traj:
+        return None
+    mean = _array(traj, "q_mean", q.shape)
+    std = _array(traj, "q_std", q.shape)
+    if not _any_positive(std):
+        return None
+    return mean, std, float(_scalar(traj, "alpha", 1.0))
+
+
+def plot_snapshots(
+    model: pin.Model,
+    traj: Mapping[str, Any],
+    path: str | Path,
+    obstacles: Iterable[Mapping[str, Any]] = (),
+    half_spaces: Iterable[Mapping[str, Any]] = (),
+    n_snapshots: int = 12,
+    plane: Sequence[str] | None = None,
+    title: str | None = None,
+    q_goal: Sequence[float] | np.ndarray | None = None,
+) -> tuple[str, str]:
+    """Draw the arm at evenly spaced times, light grey to black, as the paper's Fig. 2 / 7.
+
+    Each snapshot is a polyline base -> joint origins -> end frame per kinematic
+    chain (see :func:`arm_points`), projected onto ``plane``. The end frame's path
+    over all samples is drawn as a line with 'x' at its start and goal. Obstacles
+    are drawn as their projections (:func:`obstacle_outline`); a half-space
+    :math:`n \\cdot p \\ge o` whose normal lies in the plane is drawn as the line
+    :math:`n \\cdot p = o`, hatched on the forbidden side; others are skipped.
+
+    When the configuration is uncertain (``q_std`` positive somewhere: forward and
+    hybrid plans, or a deterministic plan replayed over a distribution) the solid
+    arms are the mean configuration :math:`\\mu_q` and every snapshot also shows the
+    configurations :math:`\\mu_q + \\alpha\\sigma_q` (dashed) and
+    :math:`\\mu_q - \\alpha\\sigma_q` (dotted), every joint shifted together by its
+    componentwise std, as in Eq. (49) and the paper's Fig. 9-12. The path is then
+    the end frame's path of :math:`\\mu_q`.
+
+    Args:
+        model: The robot; not modified.
+        traj: Trajectory arrays with ``t`` (n_t,) [s] and ``q`` (n_t, nq); optional
+            ``q_mean``, ``q_std`` (n_t, nq) and ``alpha``.
+        path: PNG file to write.
+        obstacles: Obstacle mappings as in the configuration (or ``Obstacle`` objects).
+        half_spaces: Mappings ``{"frames": [...], "normal": [nx, ny, nz], "offset": o}``.
+        n_snapshots: Number of configurations drawn (at most n_t), first and last included.
+        plane: World axes of the drawing, e.g. ``("x", "z")``; by default the two
+            axes with the largest spread of the drawing points over the motion
+            (:func:`default_plane`).
+        title: Figure title.
+        q_goal: Goal configuration (nq,) whose end frames are marked 'x'; default
+            ``traj['q_goal']``, else the plan's end (``q[-1]`` when deterministic,
+            ``q_mean[-1]`` when uncertain).
+
+    Returns:
+        The plane drawn, e.g. ``("x", "y")``.
+
+    Raises:
+        PlotDataError: Missing key, wrong shape, bad plane or obstacle.
+    """
+    t = _array(traj, "t", (None,))  # (n_t,) [s]
+    q = _array(traj, "q", (t.size, None))  # (n_t, nq)
+    spread = _uncertain_configurations(traj, q)
+    n_snap = max(1, min(int(n_snapshots), t.size))
+    idx = np.unique(np.round(np.linspace(0, t.size - 1, n_snap)).astype(int))
+    q_solid = q if spread is None else spread[0]
+    P, chains, ee_names = arm_points(model, q_solid)  # (n_t, n_points, 3) [m]
+    P_pm: list[np.ndarray] = []  # (n_snap, n_points, 3) at mu + alpha sigma, mu - alpha sigma
+    if spread is not None:
+        mean, std, alpha = spread
+        P_pm = [arm_points(model, mean[idx] + sgn * alpha * std[idx])[0] for sgn in (1.0, -1.0)]
+    plane, ij = _resolve_plane(plane, P)
+    P2 = P[:, :, list(ij)]  # (n_t, n_points, 2) [m]
+    P2_pm = [p[:, :, list(ij)] for p in P_pm]
+
+    cmap = LinearSegmentedColormap.from_list("snapshots", [(_GREY_START,) * 3, (_GREY_END,) * 3])
+    norm = Normalize(vmin=float(t[0]), vmax=float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)
+    goal = _goal_configuration(traj, model.nq, q_goal)
+    goal2 = (arm_points(model, goal[None, :])[0][0] if goal is not None else P[-1])[:, list(ij)]  # (n_points, 2)
+    outlines, walls, xlim, ylim, span = _scene_view(
+        np.concatenate([P2.reshape(-1, 2), goal2] + [p.reshape(-1, 2) for p in P2_pm]), obstacles, half_spaces, ij
+    )
+    fig, ax = _plane_figure(xlim, ylim)
+    handles = _draw_scene(ax, outlines, walls, xlim, ylim, span)
+
+    for n, k in enumerate(idx):
+        colour = cmap(norm(t[k]))
+        for chain in chains:
+            xy = P2[k, chain]
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.0, marker="o", ms=3.5,
+                    solid_capstyle="round", zorder=3 + n / len(idx))
+            for p2, ls in zip(P2_pm, ((0, (4, 2)), (0, (1, 1.5)))):
+                xy = p2[n, chain]
+                ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, ls=ls, alpha=0.6, marker="o", ms=2.0,
+                        zorder=2.5 + n / len(idx))
+    what = "arm" if spread is None else r"mean configuration $\mu_q$"
+    handles.append(Line2D([], [], color="0.35", lw=2.0, marker="o", ms=3.5, label=f"{what} ({len(idx)} snapshots)"))
+    if spread is not None:
+        a = spread[2]
+        handles.append(Line2D([], [], color="0.35", lw=1.2, ls=(0, (4, 2)), alpha=0.6, label=rf"$\mu_q + {a:g}\,\sigma_q$"))
+        handles.append(Line2D([], [], color="0.35", lw=1.2, ls=(0, (1, 1.5)), alpha=0.6, label=rf"$\mu_q - {a:g}\,\sigma_q$"))
+
+    nj = model.njoints
+    for l, name in enumerate(ee_names):
+        ee = P2[:, nj + l]
+        (h,) = ax.plot(ee[:, 0], ee[:, 1], color="C0", lw=1.2, zorder=5,
+                       label=f"{name} path" + ("" if spread is None else r" of $\mu_q$"))
+        handles.append(h)
+        ends = np.array([ee[0], goal2[nj + l]])
+        ax.plot(ends[:, 0], ends[:, 1], ls="none", marker="x", ms=9, mew=2.0, color="C3", zorder=7)
+    handles.append(Line2D([], [], ls="none", marker="x", ms=8, mew=2.0, color="C3", label="start, goal"))
+
+    _finish_plane(ax, plane, xlim, ylim, handles)
     fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="t [s]", shrink=0.8, aspect=30)
     ax.set_title(title or f"Configuration time history ({plane[0]}-{plane[1]} plane)")
     _save(fig, path)
@@ -644,8 +751,243 @@ def plot_snapshots(
 
 
 # --------------------------------------------------------------------------- #
+# End-effector path (Fig. 2-4)
+# --------------------------------------------------------------------------- #
+def _ellipse_polygons(centre: np.ndarray, semi: np.ndarray, n: int = 32) -> np.ndarray:
+    """Axis-aligned ellipses, (k, n, 2), from centres (k, 2) and semi-axes (k, 2) [m]."""
+    a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)])  # (n, 2)
+    return centre[:, None, :] + semi[:, None, :] * ring[None, :, :]
+
+
+def has_tip_family(traj: Mapping[str, Any]) -> bool:
+    """Whether the arrays carry an end-effector family: a positive ``tip_std`` or some ``tip_points``."""
+    std = np.asarray(traj["tip_std"]) if "tip_std" in traj else np.zeros(0)
+    n_points = np.asarray(traj["tip_points"]).shape[0] if "tip_points" in traj else 0
+    return _any_positive(std) or n_points > 0
+
+
+def _tip_figure(
+    traj: Mapping[str, Any],
+    obstacles: Iterable[Mapping[str, Any]],
+    half_spaces: Iterable[Mapping[str, Any]],
+    plane: Sequence[str] | None,
+    target: np.ndarray | None,
+    title: str | None,
+    n_ellipses: int,
+) -> tuple[Figure, tuple[str, str]]:
+    """The figure of :func:`plot_tip_path`, not yet saved, and the plane drawn."""
+    t = _array(traj, "t", (None,))  # (n_t,) [s]
+    n_t = t.size
+    mean = _array(traj, "tip_mean", (n_t, 3))  # (n_t, 3) [m]
+    std = _array(traj, "tip_std", (n_t, 3))  # (n_t, 3) [m]
+    nominal = _array(traj, "tip_nominal", (n_t, 3)) if "tip_nominal" in traj else None
+    points = _array(traj, "tip_points", (None, n_t, 3)) if "tip_points" in traj else np.zeros((0, n_t, 3))
+    if np.any(np.nan_to_num(std, nan=0.0) < 0.0):
+        raise PlotDataError("trajectory['tip_std'] has negative entries")
+    alpha = float(_scalar(traj, "alpha", 1.0))
+    frame = str(_scalar(traj, "tip_frame", "end effector"))
+    mode = str(_scalar(traj, "mode", ""))
+    everything = np.concatenate([mean, mean + alpha * std, mean - alpha * std, points.reshape(-1, 3)]
+                                + ([nominal] if nominal is not None else []))
+    plane, ij = _resolve_plane(plane, everything)
+    ax2 = list(ij)
+    m2, s2 = mean[:, ax2], alpha * std[:, ax2]
+    lows, highs = m2 - s2, m2 + s2
+    outlines, walls, xlim, ylim, span = _scene_view(
+        np.concatenate([lows, highs, points[:, :, ax2].reshape(-1, 2)]
+                       + ([nominal[:, ax2]] if nominal is not None else [])
+                       + ([np.asarray(target, dtype=float)[None, ax2]] if target is not None else [])),
+        obstacles, half_spaces, ij,
+    )
+    fig, ax = _plane_figure(xlim, ylim)
+    handles = _draw_scene(ax, outlines, walls, xlim, ylim, span)
+
+    if _any_positive(std[:, ax2]):
+        # The band is the union of the per-time ellipses with semi-axes alpha sigma (componentwise std,
+        # correlation not shown): an opaque light fill, so overlaps do not darken; a few drawn in outline.
+        ell = _ellipse_polygons(m2, s2)
+        ax.add_collection(PolyCollection(ell, facecolors=(0.75, 0.85, 0.95), edgecolors="none", zorder=1.5))
+        every = np.unique(np.round(np.linspace(0, n_t - 1, max(2, n_ellipses))).astype(int))
+        ax.add_collection(PolyCollection(ell[every], facecolors="none", edgecolors=(0.3, 0.5, 0.75, 0.6),
+                                         linewidths=0.6, zorder=2.6))
+        handles.append(Patch(facecolor=(0.75, 0.85, 0.95), edgecolor=(0.3, 0.5, 0.75, 0.6),
+                             label=rf"$\mu \pm {alpha:g}\,\sigma$ (per-time ellipses)"))
+    if points.shape[0] > 0:
+        ax.add_collection(LineCollection(points[:, :, ax2], colors="C0", linewidths=0.6, alpha=0.45, zorder=3))
+        ax.plot(points[:, -1, ax2[0]], points[:, -1, ax2[1]], ls="none", marker="o", ms=2.5, color="C0",
+                alpha=0.7, zorder=3.1)
+        handles.append(Line2D([], [], color="C0", lw=0.6, alpha=0.6, marker="o", ms=2.5,
+                              label=f"collocation points ({points.shape[0]}), end dots"))
+    (h,) = ax.plot(m2[:, 0], m2[:, 1], color="C0", lw=2.0, zorder=4, label=r"mean $\mu$")
+    handles.append(h)
+    if nominal is not None:
+        (h,) = ax.plot(nominal[:, ax2[0]], nominal[:, ax2[1]], color="k", lw=1.1, ls=(0, (4, 3)), zorder=4.5,
+                       label="nominal robot")
+        handles.append(h)
+    start = nominal[0, ax2] if nominal is not None else m2[0]
+    ax.plot(*start, ls="none", marker="o", ms=8, mfc="white", mec="C3", mew=2.0, zorder=7)
+    handles.append(Line2D([], [], ls="none", marker="o", ms=7, mfc="white", mec="C3", mew=2.0, label="start"))
+    if target is not None:
+        tg = np.asarray(target, dtype=float).reshape(3)[ax2]
+        ax.plot(*tg, ls="none", marker="x", ms=10, mew=2.5, color="C3", zorder=7)
+        handles.append(Line2D([], [], ls="none", marker="x", ms=9, mew=2.5, color="C3", label="target"))
+
+    _finish_plane(ax, plane, xlim, ylim, handles)
+    if title is None:
+        kind = f"{mode} plan" if mode else "plan"
+        title = f"{frame} path, {kind} ({plane[0]}-{plane[1]} plane)"
+    ax.set_title(title)
+    return fig, plane
+
+
+def plot_tip_path(
+    traj: Mapping[str, Any],
+    path: str | Path,
+    obstacles: Iterable[Mapping[str, Any]] = (),
+    half_spaces: Iterable[Mapping[str, Any]] = (),
+    plane: Sequence[str] | None = None,
+    target: Sequence[float] | np.ndarray | None = None,
+    title: str | None = None,
+    n_ellipses: int = 16,
+) -> tuple[str, str]:
+    """The end-effector path in the plane of motion with its spread, as the paper's Fig. 2-4.
+
+    Drawn: the gPC mean path :math:`\\mu_p(t)` (solid); the band
+    :math:`\\mu_p \\pm \\alpha \\sigma_p` as the union of axis-aligned ellipses with
+    semi-axes :math:`\\alpha\\sigma_{p,x}, \\alpha\\sigma_{p,y}` at every time sample
+    (componentwise std: each ellipse's extreme along a plane axis is the
+    :math:`\\mu \\pm \\alpha\\sigma` a half-space along that axis constrains, Eq. (46),
+    (48)), ``n_ellipses`` of them outlined; the path of every collocation point's
+    robot (thin, a dot at its end); the nominal robot's path (dashed); obstacles and
+    in-plane walls as in :func:`plot_snapshots`; the start 'o' and the target 'x'.
+    A deterministic plan replayed over a distribution has the same arrays: its
+    family shows which constraints the robots it was not planned for break.
+
+    Args:
+        traj: Trajectory arrays: ``t`` (n_t,) [s], ``tip_mean``, ``tip_std`` (n_t, 3)
+            [m]; optional ``tip_nominal`` (n_t, 3), ``tip_points`` (n_cp, n_t, 3) [m],
+            ``tip_frame``, ``alpha``, ``mode``.
+        path: PNG file to write.
+        obstacles: Obstacle mappings (see :func:`obstacle_outline`).
+        half_spaces: Half-space mappings (see :func:`plot_snapshots`).
+        plane: World axes of the drawing; default: the two along which the paths spread most.
+        target: World position (3,) [m] of the end frame at the goal configuration, marked 'x'.
+        title: Figure title.
+        n_ellipses: Number of band ellipses drawn in outline (evenly spaced in time).
+
+    Returns:
+        The plane drawn.
+
+    Raises:
+        PlotDataError: A key is missing, an array has the wrong shape, ``tip_std``
+            is negative, or a bad plane or obstacle.
+    """
+    fig, plane_drawn = _tip_figure(traj, obstacles, half_spaces, plane,
+                                   None if target is None else np.asarray(target, dtype=float), title, n_ellipses)
+    _save(fig, path)
+    return plane_drawn
+
+
+# --------------------------------------------------------------------------- #
+# Pareto front (effort vs terminal variance)
+# --------------------------------------------------------------------------- #
+def plot_pareto(
+    weights: Sequence[float],
+    effort: Sequence[float],
+    variance: Sequence[float],
+    non_dominated: Sequence[bool],
+    path: str | Path,
+    failed: Sequence[float] = (),
+    title: str | None = None,
+    variance_label: str = "terminal variance",
+) -> Path:
+    """The front of a Pareto sweep: effort against terminal variance, one point per weight.
+
+    Non-dominated points are filled and joined in order of effort; dominated ones
+    are hollow grey. Every point is labelled with its weight; failed weights are
+    listed in a note.
+
+    Args:
+        weights: Weight of every solved point.
+        effort: Their effort [(N m)^2 s].
+        variance: Their terminal variance (unit in ``variance_label``).
+        non_dominated: Whether each point is on the front.
+        path: PNG file to write.
+        failed: Weights whose solve failed.
+        title: Figure title.
+        variance_label: Label of the variance axis.
+
+    Raises:
+        PlotDataError: The sequences differ in length or hold non-finite values.
+    """
+    w, e, v = (np.asarray(x, dtype=float).reshape(-1) for x in (weights, effort, variance))
+    nd = np.asarray(non_dominated, dtype=bool).reshape(-1)
+    if not (w.size == e.size == v.size == nd.size):
+        raise PlotDataError(f"weights, effort, variance, non_dominated differ in length: {w.size}, {e.size}, {v.size}, {nd.size}")
+    for name, a in (("effort", e), ("variance", v), ("weights", w)):
+        if not np.all(np.isfinite(a)):
+            raise PlotDataError(f"{name} has non-finite values: {a.tolist()}")
+    fig = _new_figure(6.4, 4.8)
+    ax = fig.add_subplot()
+    order = np.argsort(e[nd], kind="stable")
+    ax.plot(e[nd][order], v[nd][order], color="C0", lw=1.2, marker="o", ms=7, zorder=3,
+            label="non-dominated")
+    if np.any(~nd):
+        ax.plot(e[~nd], v[~nd], ls="none", marker="o", ms=7, mfc="none", mec="0.5", mew=1.5, zorder=3,
+                label="dominated")
+    # Labels alternate above-right and below-left along the effort axis, so close neighbours do not overlap.
+    for n, k in enumerate(np.argsort(e, kind="stable")):
+        above = n % 2 == 0
+        ax.annotate(f"w = {w[k]:g}", (e[k], v[k]), xytext=(6, 5) if above else (-6, -5), textcoords="offset points",
+                    ha="left" if above else "right", va="bottom" if above else "top", fontsize="small")
+    if len(failed):
+        ax.set_title("failed: w = " + ", ".join(f"{x:g}" for x in failed), loc="right",
+                     fontsize="x-small", color="C3", pad=2.0)
+    ax.set_xlabel(r"effort $\int\, \Sigma_i\, z_i \tau_i^2\,dt$ [(N m)$^2$ s]")
+    ax.set_ylabel(variance_label)
+    ax.margins(x=0.15, y=0.12)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if w.size:
+        ax.legend(fontsize="small", loc="best", framealpha=0.85)
+    fig.suptitle(title or "Pareto front: effort vs terminal variance")
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- #
 # All figures
 # --------------------------------------------------------------------------- #
+def _goal_configuration(traj: Mapping[str, Any], nq: int, q_goal: Any = None) -> np.ndarray | None:
+    """The goal configuration (nq,): ``q_goal``, else ``traj['q_goal']``, else the plan's end.
+
+    The plan's end is where a hard terminal condition puts it: the nominal robot's
+    ``q[-1]`` for a deterministic plan, the family's mean ``q_mean[-1]`` for an
+    uncertain one (``E[q(t_f)] = q_f``). None when none of these is given.
+    """
+    if q_goal is None and "q_goal" in traj:
+        q_goal = traj["q_goal"]
+    if q_goal is None:
+        key = "q" if str(_scalar(traj, "mode", "")) == "deterministic" or "q_mean" not in traj else "q_mean"
+        if key not in traj:
+            return None
+        q_goal = np.asarray(traj[key], dtype=float)[-1]
+    q_goal = np.asarray(q_goal, dtype=float).reshape(-1)
+    if q_goal.size != nq:
+        raise PlotDataError(f"goal configuration has {q_goal.size} values, expected nq = {nq}")
+    return q_goal
+
+
+def _goal_tip(model: pin.Model, traj: Mapping[str, Any], q_goal: Any = None) -> np.ndarray | None:
+    """World position (3,) [m] of frame ``tip_frame`` at the goal configuration (:func:`_goal_configuration`)."""
+    frame = str(_scalar(traj, "tip_frame", ""))
+    q = _goal_configuration(traj, model.nq, q_goal)
+    if q is None or not frame or not model.existFrame(frame):
+        return None
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return data.oMf[model.getFrameId(frame)].translation.copy()
+
+
 def write_plots(
     out_dir: str | Path,
     traj: Mapping[str, Any],
@@ -653,8 +995,13 @@ def write_plots(
     obstacles: Iterable[Mapping[str, Any]] = (),
     half_spaces: Iterable[Mapping[str, Any]] = (),
     title: str | None = None,
+    q_goal: Sequence[float] | np.ndarray | None = None,
 ) -> list[Path]:
-    """Write ``torques.png``, ``joints.png`` and ``snapshots.png`` into ``out_dir``.
+    """Write ``torques.png``, ``joints.png``, ``snapshots.png`` and, for a family, ``tip_path.png``.
+
+    ``tip_path.png`` (:func:`plot_tip_path`) is written when the arrays carry an
+    end-effector family (:func:`has_tip_family`: forward and hybrid plans, and
+    deterministic ones replayed over a distribution).
 
     Args:
         out_dir: Output directory (created if missing).
@@ -663,19 +1010,29 @@ def write_plots(
         obstacles: Obstacle mappings (see :func:`obstacle_outline`).
         half_spaces: Half-space mappings (see :func:`plot_snapshots`).
         title: Prefix of the figures' titles, e.g. the scenario's name.
+        q_goal: Goal configuration (nq,) [rad | m] marked in the snapshots and the tip
+            path; default ``traj['q_goal']``, else the plan's end (``q[-1]`` for a
+            deterministic plan, ``q_mean[-1]`` for an uncertain one: where the hard
+            terminal conditions put it).
 
     Returns:
-        The three paths written, in that order.
+        The paths written, in that order.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "torques.png", out / "joints.png", out / "snapshots.png"]
+    obstacles, half_spaces = list(obstacles), list(half_spaces)
 
     def titled(what: str) -> str | None:
         return f"{title}: {what}" if title else None
 
     plot_torques(traj, paths[0], title=titled("input torques"))
     plot_joints(traj, paths[1], title=titled("joint trajectories"), model=model)
-    plot_snapshots(model, traj, paths[2], obstacles=list(obstacles), half_spaces=list(half_spaces),
-                   title=titled("configuration time history"))
+    plot_snapshots(model, traj, paths[2], obstacles=obstacles, half_spaces=half_spaces,
+                   title=titled("configuration time history"), q_goal=q_goal)
+    if has_tip_family(traj):
+        paths.append(out / "tip_path.png")
+        target = _goal_tip(model, traj, q_goal)
+        plot_tip_path(traj, paths[3], obstacles=obstacles, half_spaces=half_spaces, target=target,
+                      title=titled(f"{_scalar(traj, 'tip_frame', 'end-effector')} path"))
     return paths

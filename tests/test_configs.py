@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from chaosplan import cli
 from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, DistributionError, RobotError
-from chaosplan.formulations import build_forward, build_inverse
+from chaosplan.formulations import build_forward, build_hybrid, build_inverse
 from chaosplan.robot import load_robot
 from chaosplan.scenario import build_scenario
 
@@ -44,7 +44,7 @@ def test_config_loads_validates_and_builds_its_nlp(path: Path, capsys) -> None:
     cfg, base = load_config(path)
     assert base == CONFIGS
     scn = build_scenario(cfg, base)
-    problem = (build_forward if cfg.formulation == "forward" else build_inverse)(scn).problem
+    problem = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}[cfg.formulation](scn).problem
     assert problem.n_x > 0 and problem.n_g > 0
     assert cli.main(["check", str(path)]) == 0
     out = capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``.
 
 Every subcommand returns an exit status; errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
@@ -41,19 +41,40 @@ def _run(args: argparse.Namespace) -> int:
             value = r["margins_family"][name]
             flag = "" if value >= -1e-6 else "   <-- violated"
             print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
+    if cfg.formulation == "hybrid":
+        _print_hybrid(r, cfg.mode)
     print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.out}", file=sys.stderr)
     return 0
 
 
+def _print_hybrid(r: dict, mode: str) -> None:
+    """The hybrid run's starts, terminal statistics (replayed) and transcription error, on stderr."""
+    for s in r.get("starts", []):
+        obj = "" if s["objective"] is None else f", objective {s['objective']:.6g}"
+        print(f"  start {s['label']}: {s['status']} ({s['iterations']} iterations, {s['solve_time']:.1f} s{obj})", file=sys.stderr)
+    term = r["terminal"]
+    for who in ("nominal", "family"):
+        if term.get(who) is not None:
+            print(f"  terminal ({who}, replayed): |E e| = {term[who]['error_mean_norm']:.3g}, sum Var e = {term[who]['error_variance']:.3g}"
+                  + (f" (bound {term['variance_max']:g})" if term.get("variance_max") is not None else ""), file=sys.stderr)
+    if mode == "deterministic" and r["margins_family"] is not None and "terminal_variance" in r["margins_family"]:
+        value = r["margins_family"]["terminal_variance"]
+        print(f"  margin {'terminal_variance (family)':28s} {value: .4g}{'' if value >= -1e-6 else '   <-- violated'}", file=sys.stderr)
+    tr = r.get("transcription")
+    if tr is not None:
+        print(f"  transcription: max |q_NLP - q_adaptive| = {tr['max_abs_q_error']:.3g} rad (tolerance {tr['tolerance']:g})", file=sys.stderr)
+
+
 def _check(args: argparse.Namespace) -> int:
     from chaosplan.config import load_config
-    from chaosplan.formulations import build_forward, build_inverse
+    from chaosplan.formulations import build_forward, build_hybrid, build_inverse
     from chaosplan.scenario import build_scenario
 
+    builders = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}
     for path in args.configs:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
-        problem = (build_forward if cfg.formulation == "forward" else build_inverse)(scn).problem
+        problem = builders[cfg.formulation](scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{gpc}; "
               f"NLP {problem.n_x} variables, {problem.n_g} constraints)")
@@ -82,6 +103,40 @@ def _view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from chaosplan.config import load_config
+    from chaosplan.scenario import build_scenario
+    from chaosplan.sweep import parse_weights, run_sweep
+
+    weights = parse_weights(args.weights)  # bad weights fail before the config is loaded
+    cfg, base = load_config(args.config)
+    scn = build_scenario(cfg, base)
+    print(f"chaosplan: {cfg.name}: Pareto sweep of effort + w * terminal_variance over w = "
+          f"{', '.join(f'{w:g}' for w in weights)}", file=sys.stderr)
+    res = run_sweep(scn, weights, args.out, runs=not args.no_runs, run_plots=args.run_plots,
+                    progress=None if args.quiet else sys.stderr)
+    front = [f"{p.weight:g}" for p in res.points if p.non_dominated]
+    print(f"chaosplan: wrote pareto.csv, pareto.json, pareto.png to {args.out}; non-dominated: w = {', '.join(front) or '(none)'}",
+          file=sys.stderr)
+    if res.failed:
+        print(f"chaosplan: error: {len(res.failed)} of {len(res.points)} weights failed: "
+              + "; ".join(f"w = {p.weight:g}: {p.status}" for p in res.failed), file=sys.stderr)
+        return EXIT_SOLVER
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from chaosplan.validation import print_summary, validate_run, write_validation
+
+    report = validate_run(args.dir, args.samples, seed=args.seed, confidence=args.confidence,
+                          progress=None if args.quiet else sys.stderr)
+    written = write_validation(report, plots=not args.no_plots)
+    if not args.quiet:
+        print_summary(report, sys.stderr)
+    print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.dir}", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chaosplan", description="Optimal motion planning of robots with uncertain dynamics.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -106,6 +161,22 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--ghosts", type=int, default=5, metavar="N",
                    help="translucent robots at N collocation points when the configuration is uncertain (default 5; 0: none)")
     v.set_defaults(func=_view)
+    va = sub.add_parser("validate", help="Monte Carlo validation of a run folder over its declared distribution")
+    va.add_argument("dir", type=Path, help="a folder written by 'chaosplan run' (with config.yaml)")
+    va.add_argument("--samples", type=int, required=True, metavar="N", help="number of Monte Carlo draws (>= 10)")
+    va.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    va.add_argument("--confidence", type=float, default=0.95, help="coverage of every interval (default 0.95)")
+    va.add_argument("--no-plots", action="store_true", help="skip the validation_*.png figures")
+    va.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    va.set_defaults(func=_validate)
+    sw = sub.add_parser("sweep", help="Pareto sweep of a forward config: effort + w * terminal variance over a list of weights")
+    sw.add_argument("config", type=Path, help="a forward, uncertain config (its objective is replaced)")
+    sw.add_argument("--weights", required=True, metavar="W1,W2,...", help="weights w >= 0 of the terminal variance, e.g. 0,10,100,1000")
+    sw.add_argument("--out", type=Path, required=True, help="output folder (created): pareto.csv, pareto.json, pareto.png, w_<w>/")
+    sw.add_argument("--no-runs", action="store_true", help="skip the per-weight run folders w_<w>/")
+    sw.add_argument("--run-plots", action="store_true", help="also write each run folder's PNG plots")
+    sw.add_argument("--quiet", action="store_true", help="no per-weight progress lines")
+    sw.set_defaults(func=_sweep)
     return p
 
 

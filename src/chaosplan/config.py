@@ -123,7 +123,7 @@ class UncertaintyConfig(_Strict):
 
 
 OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance")
-#: Terms that only a forward plan has: its end state is uncertain (Eq. 44-45).
+#: Terms that only forward and hybrid plans have: their end state is uncertain (Eq. 44-45).
 TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 
 
@@ -131,7 +131,7 @@ class ObjectiveConfig(_Strict):
     """``objective``: a weighted sum of terms (Eq. 20-23 deterministic, 51-53 uncertain).
 
     ``terminal_error`` (J_S1, Eq. 44) and ``terminal_variance`` (J_S2, Eq. 45) are for
-    ``formulation: forward`` only; what the terminal error is, is set in ``terminal``.
+    ``formulation: forward`` and ``hybrid`` only; what the terminal error is, is set in ``terminal``.
     """
 
     terms: dict[Literal["time", "effort", "power", "jerk", "terminal_error", "terminal_variance"], Number]
@@ -181,12 +181,15 @@ class ConstraintsConfig(_Strict):
 
 
 class TerminalConfig(_Strict):
-    r"""``terminal``: how a forward plan reaches its goal (Eq. 43-45, 56); ``formulation: forward`` only.
+    r"""``terminal``: how a forward or hybrid plan reaches its goal (Eq. 43-45, 55-56).
 
     The terminal error is :math:`e(t_f) = y(t_f) - y_f` with ``error`` choosing
     :math:`y`: ``q`` (joint positions [rad]), ``q_qdot`` (positions and velocities)
     or ``frame`` (the world position [m] of ``frame``, target its position at
-    ``task.qf``). ``terminal_error`` (J_S1) is :math:`\|E[e]\|^2`, ``terminal_variance``
+    ``task.qf``). For ``formulation: hybrid`` ``q`` and ``q_qdot`` are the
+    *unactuated* joints' :math:`{}^u q(t_f)` (and :math:`{}^u\dot q(t_f)`) against
+    ``task.qf`` (``task.vf``): the actuated joints meet their end conditions exactly
+    (hard, Eq. 19), so their error is identically zero. ``terminal_error`` (J_S1) is :math:`\|E[e]\|^2`, ``terminal_variance``
     (J_S2) and ``variance_max`` (Eq. 56) are on :math:`\sum_i \mathrm{Var}[e_i]`.
     """
 
@@ -203,7 +206,7 @@ class TerminalConfig(_Strict):
 
 
 class TranscriptionConfig(_Strict):
-    """``transcription``: how a forward plan's ODEs enter the NLP; ``formulation: forward`` only.
+    """``transcription``: how a forward (or hybrid) plan's ODEs enter the NLP; ``formulation: forward`` and ``hybrid``.
 
     Hermite-Simpson collocation in separated form on the ``trajectory.n_nodes`` nodes
     (states at the nodes and the interval midpoints). ``tolerance`` is the largest
@@ -217,9 +220,20 @@ class TranscriptionConfig(_Strict):
 
 
 class InitialGuess(_Strict):
-    """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2`` (keeps the 2-link elbow off its singularity)."""
+    r"""The initial guess of the joint path, :math:`s = t / t_f \in [0, 1]`.
+
+    Minimum-jerk joint-space line plus ``offset * sin(pi s)^2`` (keeps the 2-link
+    elbow off its singularity); for ``formulation: hybrid`` also a pumping term
+    ``amplitude * sin(pi s) * sin(2 pi cycles s)`` (swing-up) on the actuated
+    joints, and ``t_f`` the start of a free final time (default ``task.t_f.initial``).
+    Per-joint lists have one entry per robot joint; a hybrid plan uses only the
+    actuated joints' entries.
+    """
 
     offset: Optional[list[Number]] = None
+    amplitude: Optional[list[Number]] = Field(default=None, description="hybrid: pumping amplitude per joint [rad]")
+    cycles: Number = Field(default=1.0, ge=0, description="hybrid: number of pumping cycles over [0, t_f]")
+    t_f: Optional[Number] = Field(default=None, gt=0, description="hybrid: initial final time [s] of this start (free t_f)")
 
 
 class SolverConfig(_Strict):
@@ -232,6 +246,52 @@ class SolverConfig(_Strict):
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         default="monotone", description="IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints"
     )
+    multistart: list[InitialGuess] = Field(
+        default_factory=list,
+        description="hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",
+    )
+    continuation: list[Annotated[float, Field(gt=0, lt=1)]] = Field(
+        default_factory=list,
+        description=(
+            "hybrid, uncertain: increasing fractions of the declared spread; every start is solved first with the "
+            "collocation points moved to nominal + fraction * (point - nominal), each stage starting from the last"
+        ),
+    )
+    warm_start: Optional[str] = Field(
+        default=None,
+        description=(
+            "hybrid: a config file (relative to this one, same robot and hybrid split) solved first; "
+            "its plan and states start this NLP instead of initial_guess/multistart"
+        ),
+    )
+
+
+class PassiveTorque(_Strict):
+    r"""A passive joint torque :math:`\tau_u = -k (q - q_{rest}) - d\,\dot q` (spring and damper)."""
+
+    stiffness: Number = Field(default=0.0, ge=0, description="k [N m/rad]")
+    rest: Number = Field(default=0.0, description="q_rest [rad]")
+    damping: Number = Field(default=0.0, ge=0, description="d [N m s/rad]")
+
+
+class HybridConfig(_Strict):
+    """``hybrid``: which joints are actuated (``formulation: hybrid``, Eq. 15-16, 19, 55).
+
+    Give ``actuated`` or ``unactuated`` (or both, as a partition of the robot's joints).
+    Unactuated joints get zero input torque, or the ``passive`` torque declared for
+    them (keyed by joint name). Names are checked against the robot when the
+    scenario is built.
+    """
+
+    actuated: Optional[list[str]] = None
+    unactuated: Optional[list[str]] = None
+    passive: dict[str, PassiveTorque] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _given(self) -> "HybridConfig":
+        if self.actuated is None and self.unactuated is None:
+            raise ValueError("needs 'actuated' or 'unactuated' (a list of joint names)")
+        return self
 
 
 class RunConfig(_Strict):
@@ -240,7 +300,7 @@ class RunConfig(_Strict):
     name: str = "run"
     description: str = ""
     robot: RobotConfig
-    formulation: Literal["inverse", "forward"] = "inverse"
+    formulation: Literal["inverse", "forward", "hybrid"] = "inverse"
     mode: Literal["deterministic", "uncertain"] = "uncertain"
     uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
     gpc: GpcConfig = Field(default_factory=GpcConfig)
@@ -251,18 +311,33 @@ class RunConfig(_Strict):
     solver: SolverConfig = Field(default_factory=SolverConfig)
     terminal: TerminalConfig = Field(default_factory=TerminalConfig)
     transcription: TranscriptionConfig = Field(default_factory=TranscriptionConfig)
+    hybrid: Optional[HybridConfig] = None
 
 
 def _check_formulation(cfg: RunConfig) -> None:
     """Keys that belong to one formulation only (raised with their key path)."""
+    if cfg.formulation == "hybrid" and cfg.hybrid is None:
+        raise ConfigError("hybrid", "formulation 'hybrid' needs a hybrid section naming the actuated (or unactuated) joints")
+    if cfg.formulation != "hybrid":
+        if cfg.hybrid is not None:
+            raise ConfigError("hybrid", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        for key in ("multistart", "warm_start", "continuation"):
+            if key in cfg.solver.model_fields_set:
+                raise ConfigError(f"solver.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        guess = cfg.solver.initial_guess
+        for key in ("amplitude", "cycles", "t_f"):
+            if key in guess.model_fields_set:
+                raise ConfigError(f"solver.initial_guess.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
     if cfg.formulation == "inverse":
         if "terminal" in cfg.model_fields_set:
-            raise ConfigError("terminal", "only for formulation 'forward' (an inverse plan meets its end conditions exactly)")
+            raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")
         if "transcription" in cfg.model_fields_set:
-            raise ConfigError("transcription", "only for formulation 'forward' (an inverse plan integrates no ODE)")
+            raise ConfigError("transcription", "only for formulation 'forward' or 'hybrid' (an inverse plan integrates no ODE)")
         for term in TERMINAL_TERMS:
             if term in cfg.objective.terms:
-                raise ConfigError(f"objective.terms.{term}", "only for formulation 'forward' (an inverse plan's end state is deterministic)")
+                raise ConfigError(
+                    f"objective.terms.{term}", "only for formulation 'forward' or 'hybrid' (an inverse plan's end state is deterministic)"
+                )
     elif not cfg.terminal.hard_mean and "terminal_error" not in cfg.objective.terms:
         raise ConfigError("terminal.hard_mean", "is false and the objective has no terminal_error term: nothing asks the plan to reach task.qf")
 

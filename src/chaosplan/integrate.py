@@ -21,10 +21,24 @@ The spline is a piecewise polynomial, smooth inside a knot span but only
 This replay is the reference the NLP's states are measured against
 (:func:`chaosplan.formulations.forward.transcription_error`) and what the Monte
 Carlo validation runs for every sampled robot.
+
+A hybrid plan (``Plan.quantity == "q"`` with ``Plan.driven_joints`` the actuated
+joints, Eq. 15-16) prescribes the actuated joints' motion :math:`{}^a q(t)`;
+:func:`replay_hybrid` integrates the unactuated joints only,
+
+.. math::
+
+    M_{uu}\,{}^u\ddot q = {}^u\tau - h_u(q, \dot q) - M_{ua}\,{}^a\ddot q(t),
+    \qquad {}^u\tau = -k ({}^u q - q_{rest}) - d\,{}^u\dot q,
+
+with ``pin.crba`` and ``pin.nonLinearEffects`` (the partitioned
+:math:`M(q)\ddot q + h = S\tau`), and reports the torques ``pin.rnea`` needs for
+the resulting motion (the actuated ones are the input the robot must supply).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -36,7 +50,7 @@ from scipy.interpolate import BSpline
 from chaosplan.errors import ChaosplanError
 from chaosplan.plan import Plan
 
-__all__ = ["Replay", "replay_forward", "torque_spline"]
+__all__ = ["HybridReplay", "Replay", "position_spline", "replay_forward", "replay_hybrid", "torque_spline"]
 
 
 @dataclass
@@ -139,3 +153,171 @@ def replay_forward(
         out[sel] = sol.y[:, where[:-1]].T
         x = sol.y[:, -1]
     return Replay(t_eval, out[:, :nq].copy(), out[:, nq:].copy(), counter[0])
+
+
+@dataclass
+class HybridReplay:
+    """A replayed hybrid plan: the actuated joints follow the spline, the unactuated ones are integrated.
+
+    Attributes:
+        t: Times [s], ``(n_t,)``.
+        q: Joint positions of every joint, ``(n_t, nq)`` [rad] / [m].
+        v: Joint velocities, ``(n_t, nv)``.
+        a: Joint accelerations, ``(n_t, nv)`` (actuated: the spline's; unactuated: the dynamics').
+        tau: ``pin.rnea(q, v, a)``, ``(n_t, nv)`` [N m]: the actuated joints' input torques,
+            and the unactuated joints' passive torque (zero without one) up to round-off.
+        n_rhs: Number of right-hand-side evaluations (``pin.crba`` + ``pin.nonLinearEffects``) of the integrator.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    n_rhs: int
+
+
+def position_spline(plan: Plan) -> BSpline:
+    """The plan's driven joint positions :math:`{}^a q(t)` as a ``scipy.interpolate.BSpline`` on its knots in seconds.
+
+    Raises:
+        ChaosplanError: The plan does not parameterise joint positions.
+    """
+    if plan.quantity != "q":
+        raise ChaosplanError(f"replay_hybrid needs a joint-position plan (quantity 'q'), got quantity {plan.quantity!r}")
+    knots = plan.spline.knots_seconds(plan.t_f)
+    return BSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
+
+
+def _passive_arrays(names: list[str], unactuated: list[int], passive: Mapping[str, Mapping[str, float]] | None) -> tuple[np.ndarray, ...]:
+    """Stiffness, rest and damping of the unactuated joints from ``{joint: {stiffness, rest, damping}}``."""
+    k, r, d = (np.zeros(len(unactuated)) for _ in range(3))
+    una_names = [names[j] for j in unactuated]
+    for name, spec in (passive or {}).items():
+        if name not in una_names:
+            raise ChaosplanError(f"passive torque on {name!r}, which is not an unactuated joint of the plan; unactuated: {una_names}")
+        unknown = set(spec) - {"stiffness", "rest", "damping"}
+        if unknown:
+            raise ChaosplanError(f"passive torque of {name!r}: unknown keys {sorted(unknown)} (stiffness, rest, damping)")
+        i = una_names.index(name)
+        k[i], r[i], d[i] = float(spec.get("stiffness", 0.0)), float(spec.get("rest", 0.0)), float(spec.get("damping", 0.0))
+    return k, r, d
+
+
+def replay_hybrid(
+    model: pin.Model,
+    plan: Plan,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    t_eval: np.ndarray,
+    passive: Mapping[str, Mapping[str, float]] | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+) -> HybridReplay:
+    r"""Replay a hybrid plan: the driven joints follow its spline, the others are integrated (Eq. 15-16).
+
+    The state :math:`({}^u q, {}^u\dot q)` of the joints the plan does not drive is
+    integrated with ``solve_ivp`` (DOP853) under
+    :math:`M_{uu}\,{}^u\ddot q = {}^u\tau - h_u - M_{ua}\,{}^a\ddot q(t)`, with
+    ``pin.crba`` (upper triangle, symmetrised) and ``pin.nonLinearEffects``; the
+    driven joints' :math:`q, \dot q, \ddot q` come from ``scipy.interpolate.BSpline``
+    on the plan's knots. The integration restarts at every interior knot.
+
+    Args:
+        model: The robot at one value of its uncertain parameters (e.g.
+            ``UncertainInertia.model_at(theta)``); it is read, not modified. Its joint
+            names must contain the plan's ``driven`` joints.
+        plan: A plan with ``quantity == "q"``; ``plan.driven`` names the actuated joints
+            (one spline column each).
+        q0: Initial joint positions of every joint, ``(nq,)`` (the driven joints' entries
+            are not used: their motion is the spline's).
+        v0: Initial joint velocities, ``(nv,)`` (likewise).
+        t_eval: Output times [s] in ``[0, t_f]``, non-decreasing.
+        passive: Passive torques of unactuated joints, ``{joint: {"stiffness": k [N m/rad],
+            "rest": q_rest [rad], "damping": d [N m s/rad]}}``,
+            :math:`\tau = -k (q - q_{rest}) - d \dot q`; None: zero torque.
+        rtol: Relative tolerance of ``solve_ivp``.
+        atol: Absolute tolerance of ``solve_ivp``.
+
+    Returns:
+        Positions, velocities, accelerations and ``pin.rnea`` torques at ``t_eval``.
+
+    Raises:
+        ChaosplanError: Wrong sizes or names, times outside the plan, a plan that drives
+            every joint or none, or an integration failure (the message carries the solver's).
+    """
+    nq, nv = int(model.nq), int(model.nv)
+    if nq != nv:
+        raise ChaosplanError(f"replay_hybrid supports nq == nv only (revolute/prismatic joints); model has nq={nq}, nv={nv}")
+    qa_spl = position_spline(plan)  # refuses a torque plan
+    names = [str(n) for n in list(model.names)[1:]]
+    act = []
+    for name in plan.driven:
+        if name not in names:
+            raise ChaosplanError(f"the plan drives joint {name!r}, which the model does not have; its joints: {names}")
+        act.append(names.index(name))
+    una = [i for i in range(nv) if i not in act]
+    if not una:
+        raise ChaosplanError("replay_hybrid: the plan drives every joint (nothing to integrate); replay it kinematically")
+    if plan.control_points.shape[1] != len(act):
+        raise ChaosplanError(f"the plan has {plan.control_points.shape[1]} spline columns for {len(act)} driven joints")
+    q0 = np.asarray(q0, dtype=float).reshape(-1)
+    v0 = np.asarray(v0, dtype=float).reshape(-1)
+    if q0.size != nq or v0.size != nv:
+        raise ChaosplanError(f"initial state has sizes ({q0.size}, {v0.size}); the model needs ({nq}, {nv})")
+    t_eval = np.asarray(t_eval, dtype=float).reshape(-1)
+    t_f = float(plan.t_f)
+    empty = np.zeros((0, nv))
+    if t_eval.size == 0:
+        return HybridReplay(t_eval, empty, empty, empty, empty, 0)
+    if np.any(np.diff(t_eval) < 0) or t_eval[0] < -1e-12 or t_eval[-1] > t_f * (1 + 1e-12) + 1e-12:
+        raise ChaosplanError(f"t_eval must be non-decreasing within [0, t_f = {t_f:g}] s")
+    t_eval = np.clip(t_eval, 0.0, t_f)
+    k, r, d = _passive_arrays(names, una, passive)
+
+    va_spl, aa_spl = qa_spl.derivative(1), qa_spl.derivative(2)
+    data = model.createData()
+    n_u = len(una)
+    counter = [0]
+
+    def full_state(t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tc = min(max(t, 0.0), t_f)
+        q, v, a = np.empty(nq), np.empty(nv), np.zeros(nv)
+        q[act], v[act], a[act] = qa_spl(tc), va_spl(tc), aa_spl(tc)
+        q[una], v[una] = y[:n_u], y[n_u:]
+        return q, v, a
+
+    def accel_u(q: np.ndarray, v: np.ndarray, a_act: np.ndarray) -> np.ndarray:
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(model, data, q, v)
+        tau_u = -k * (q[una] - r) - d * v[una]
+        rhs = tau_u - h[una] - M[np.ix_(una, act)] @ a_act
+        return np.linalg.solve(M[np.ix_(una, una)], rhs)
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        counter[0] += 1
+        q, v, a = full_state(t, y)
+        return np.concatenate([y[n_u:], accel_u(q, v, a[act])])
+
+    breaks = np.unique(np.concatenate([[0.0], plan.spline.knots_seconds(t_f), [t_f]]))
+    out = np.empty((t_eval.size, 2 * n_u))
+    y = np.concatenate([q0[una], v0[una]])
+    done = t_eval <= 0.0
+    out[done] = y
+    for lo, hi in pairwise(breaks):
+        sel = (t_eval > lo) & (t_eval <= hi)
+        ts, where = np.unique(np.concatenate([t_eval[sel], [hi]]), return_inverse=True)
+        sol = solve_ivp(rhs, (lo, hi), y, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
+        if sol.status != 0 or sol.y.shape[1] != ts.size:
+            raise ChaosplanError(f"replay_hybrid: integration failed on [{lo:g}, {hi:g}] s: {sol.message}")
+        out[sel] = sol.y[:, where[:-1]].T
+        y = sol.y[:, -1]
+
+    Q, V, A, T = (np.empty((t_eval.size, nv)) for _ in range(4))
+    for i, (ti, yi) in enumerate(zip(t_eval, out)):
+        q, v, a = full_state(float(ti), yi)
+        a[una] = accel_u(q, v, a[act])
+        Q[i], V[i], A[i] = q, v, a
+        T[i] = pin.rnea(model, data, q, v, a)
+    return HybridReplay(t_eval, Q, V, A, T, counter[0])

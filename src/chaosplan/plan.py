@@ -2,8 +2,11 @@
 
 ``plan.json`` holds the formulation, t_f, the spline's degree, its knots in
 seconds, the control points, the quantity the spline parameterises (``q`` for
-an inverse-dynamics plan), the joint names in order, the robot and the
+an inverse-dynamics or hybrid plan, ``tau`` for a forward one), the joint names in
+order, the joints the spline drives (``driven_joints``: its columns; a hybrid plan
+drives only the actuated joints, the others move passively), the robot and the
 uncertainty declaration with every distribution's parameters in SI units.
+A plan written without ``driven_joints`` drives every joint.
 Replaying it needs only ``scipy.interpolate.BSpline(knots, control_points, degree)``.
 """
 
@@ -30,15 +33,19 @@ class Plan:
     """A solved plan.
 
     Attributes:
-        formulation: ``"inverse"`` (Eq. 18/50).
+        formulation: ``"inverse"`` (Eq. 18/50), ``"forward"`` (Eq. 17/43) or ``"hybrid"`` (Eq. 19/55).
         mode: ``"deterministic"`` or ``"uncertain"``.
-        quantity: What the spline parameterises: ``"q"`` (joint positions, rad or m).
-        joint_names: The spline's columns, in order.
+        quantity: What the spline parameterises: ``"q"`` (joint positions, rad or m) or ``"tau"`` (torques, N m).
+        joint_names: The robot's joints, in the model's order.
         degree: B-spline degree.
         control_points: (n_ctrl, n_joints).
         t_f: Duration [s].
         robot: The robot name as configured (``planar_2link``, ``erd:ur5``, a path).
         uncertainty: The uncertainty declaration (SI units).
+        locked_joints: Joints locked in the model, with their values.
+        driven_joints: The joints the spline drives, in the order of its columns; None
+            (the default, and plans written without the field): every joint of
+            ``joint_names``. A hybrid plan drives the actuated joints only.
     """
 
     formulation: str
@@ -51,6 +58,26 @@ class Plan:
     robot: str
     uncertainty: dict[str, Any] = field(default_factory=dict)
     locked_joints: dict[str, float] = field(default_factory=dict)
+    driven_joints: list[str] | None = None
+
+    @property
+    def driven(self) -> list[str]:
+        """The joints the spline's columns drive, in order (every joint when ``driven_joints`` is None)."""
+        return list(self.joint_names) if self.driven_joints is None else list(self.driven_joints)
+
+    @property
+    def driven_indices(self) -> list[int]:
+        """Indices of :attr:`driven` in ``joint_names``.
+
+        Raises:
+            ConfigError: A driven joint is not one of ``joint_names``.
+        """
+        out = []
+        for name in self.driven:
+            if name not in self.joint_names:
+                raise ConfigError("driven_joints", f"joint {name!r} is not one of the plan's joints {list(self.joint_names)}")
+            out.append(list(self.joint_names).index(name))
+        return out
 
     @property
     def spline(self) -> ClampedBSpline:
@@ -61,7 +88,10 @@ class Plan:
         return self.spline.evaluate(self.control_points, np.clip(t, 0.0, self.t_f), self.t_f, derivative)
 
     @classmethod
-    def from_scenario(cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float) -> "Plan":
+    def from_scenario(
+        cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float, driven_joints: list[str] | None = None
+    ) -> "Plan":
+        """A plan of ``scn``'s robot: control points ``P`` (n_ctrl, n_driven), duration ``t_f`` [s]."""
         cfg = scn.config
         return cls(
             formulation=formulation,
@@ -74,6 +104,7 @@ class Plan:
             robot=cfg.robot.urdf,
             uncertainty=scn.inertia.to_dict(),
             locked_joints=dict(cfg.robot.locked_joints),
+            driven_joints=None if driven_joints is None else list(driven_joints),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -83,6 +114,7 @@ class Plan:
             "mode": self.mode,
             "quantity": self.quantity,
             "joint_names": list(self.joint_names),
+            "driven_joints": self.driven,
             "t_f": self.t_f,
             "degree": self.degree,
             "knots": self.spline.knots_seconds(self.t_f).tolist(),
@@ -108,6 +140,7 @@ class Plan:
                 robot=d["robot"],
                 uncertainty=d.get("uncertainty", {}),
                 locked_joints=d.get("locked_joints", {}),
+                driven_joints=None if d.get("driven_joints") is None else list(d["driven_joints"]),
             )
         except KeyError as exc:
             raise ConfigError(str(exc.args[0]), "missing from plan") from None

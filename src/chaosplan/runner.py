@@ -6,18 +6,22 @@ a config without the command line.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import yaml
+
 from chaosplan.config import RunConfig, load_config
 from chaosplan.evaluation import Evaluation, evaluate_plan
 from chaosplan.formulations.forward import ForwardNLP, build_forward, evaluate_forward, solve_forward
+from chaosplan.formulations.hybrid import HybridNLP, build_hybrid, evaluate_hybrid, solve_hybrid
 from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
 from chaosplan.nlp import Solution
-from chaosplan.output import RESULT_FORMAT, write_json, write_npz
+from chaosplan.output import RESULT_FORMAT, _atomic_write, write_json, write_npz
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
 from chaosplan.scenario import Scenario, build_scenario
@@ -28,7 +32,7 @@ class RunResult:
     """What a run produced."""
 
     scenario: Scenario
-    nlp: InverseNLP | ForwardNLP
+    nlp: InverseNLP | ForwardNLP | HybridNLP
     plan: Plan
     solution: Solution
     evaluation: Evaluation
@@ -51,8 +55,8 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
         PlanningError: IPOPT failed.
     """
     t0 = time.perf_counter()
-    forward = scn.config.formulation == "forward"
-    nlp: InverseNLP | ForwardNLP = build_forward(scn) if forward else build_inverse(scn)
+    builders = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}
+    nlp: InverseNLP | ForwardNLP | HybridNLP = builders[scn.config.formulation](scn)
     build_time = time.perf_counter() - t0
     if progress is not None:
         progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
@@ -60,6 +64,9 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
     if isinstance(nlp, ForwardNLP):
         plan, sol, states = solve_forward(nlp, progress=progress)
         ev = evaluate_forward(scn, plan, states, n_grid)
+    elif isinstance(nlp, HybridNLP):
+        plan, sol, hstates = solve_hybrid(nlp, progress=progress)
+        ev = evaluate_hybrid(scn, plan, hstates, n_grid, starts=nlp.starts)
     else:
         plan, sol = solve_inverse(nlp, progress=progress)
         ev = evaluate_plan(scn, plan, n_grid)
@@ -85,7 +92,7 @@ def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 40
         "margins_family": ev.margins_family,
         "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
     }
-    if isinstance(nlp, ForwardNLP):
+    if isinstance(nlp, (ForwardNLP, HybridNLP)):
         result.update(ev.result_fields())  # type: ignore[attr-defined]
         if progress is not None and not result["transcription"].get("within_tolerance", True):
             progress.write("  warning: the NLP's states differ from an adaptive integration by more than transcription.tolerance\n")
@@ -112,12 +119,41 @@ def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path |
         return None
 
 
+def run_folder_config(scn: Scenario) -> dict[str, Any]:
+    """The validated config of a run as a plain mapping, self-contained for its run folder.
+
+    The keys the user set, with their validated values (angles written as ``pi/6``
+    become numbers; defaults stay implicit, so ``parse_config`` accepts the mapping
+    again and gives the same config). A ``robot.urdf`` that is a URDF path relative
+    to the config's folder becomes absolute, so the run folder can be read from
+    anywhere; robot names (``planar_2link``, ``erd:ur5``) stay names.
+    """
+    data = scn.config.model_dump(mode="python", exclude_unset=True)
+    name = scn.config.robot.urdf
+    is_path = not name.startswith("erd:") and (name.endswith(".urdf") or os.sep in name or "/" in name)
+    if is_path and not Path(name).is_absolute():
+        data["robot"]["urdf"] = str(scn.robot.urdf_path)
+    return data
+
+
+def _write_config_yaml(path: Path, scn: Scenario) -> Path:
+    """Write :func:`run_folder_config` as YAML, atomically."""
+    text = (
+        f"# The validated config of run {scn.config.name!r}, written by 'chaosplan run'\n"
+        "# ('chaosplan validate' rebuilds the scenario from it; see README, Output files).\n"
+        + yaml.safe_dump(run_folder_config(scn), sort_keys=False, default_flow_style=None)
+    )
+    _atomic_write(path, lambda fh: fh.write(text))
+    return path
+
+
 def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True) -> list[Path]:
     """Write the run's files into ``out_dir``.
 
-    trajectories.npz, plan.json and scene.json, then (optionally) the plots and
-    plan.html (the viewer, skipped with a note if meshcat is not installed), and
-    result.json last.
+    trajectories.npz, plan.json, scene.json and config.yaml (the validated config,
+    :func:`run_folder_config`: what ``chaosplan validate`` rebuilds the scenario
+    from), then (optionally) the plots and plan.html (the viewer, skipped with a
+    note if meshcat is not installed), and result.json last.
     """
     from chaosplan.viewer import scene_dict  # scene.json's format lives with its reader; meshcat is not imported
 
@@ -127,6 +163,7 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
         write_npz(out / "trajectories.npz", res.evaluation.arrays),
         write_json(out / "plan.json", res.plan.to_dict()),
         write_json(out / "scene.json", scene_dict(res.scenario)),
+        _write_config_yaml(out / "config.yaml", res.scenario),
     ]
     if plots:
         from chaosplan.plots import write_plots  # visualisation at the edge

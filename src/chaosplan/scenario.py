@@ -60,6 +60,89 @@ class GpcSetup:
 
 
 @dataclass
+class HybridSplit:
+    r"""The actuated/unactuated partition of the joints (``formulation: hybrid``, Eq. 15-16).
+
+    Attributes:
+        actuated: Indices (into the model's ``v``) of the actuated joints, in model order.
+        unactuated: Indices of the unactuated joints, in model order.
+        joint_names: Every joint's name, in model order.
+        stiffness: Passive spring constant of every unactuated joint [N m/rad], ``(n_u,)``.
+        rest: Spring rest angle [rad], ``(n_u,)``.
+        damping: Passive damping [N m s/rad], ``(n_u,)``.
+
+    The unactuated joints' torque is
+    :math:`{}^u\tau = -k \odot ({}^u q - q_{rest}) - d \odot {}^u\dot q` (zero when undeclared).
+    """
+
+    actuated: np.ndarray
+    unactuated: np.ndarray
+    joint_names: list[str]
+    stiffness: np.ndarray
+    rest: np.ndarray
+    damping: np.ndarray
+
+    @property
+    def actuated_names(self) -> list[str]:
+        return [self.joint_names[i] for i in self.actuated]
+
+    @property
+    def unactuated_names(self) -> list[str]:
+        return [self.joint_names[i] for i in self.unactuated]
+
+    def passive_dict(self) -> dict[str, dict[str, float]]:
+        """The passive torques as ``{joint: {stiffness, rest, damping}}`` (what :func:`chaosplan.integrate.replay_hybrid` takes)."""
+        return {
+            self.joint_names[j]: {"stiffness": float(k), "rest": float(r), "damping": float(d)}
+            for j, k, r, d in zip(self.unactuated, self.stiffness, self.rest, self.damping)
+            if k != 0.0 or d != 0.0
+        }
+
+
+def _hybrid_split(cfg: RunConfig, names: list[str]) -> HybridSplit | None:
+    """Validate the ``hybrid`` section against the robot's joint names."""
+    h = cfg.hybrid
+    if cfg.formulation != "hybrid" or h is None:
+        return None
+    available = ", ".join(names)
+    for key, listed in (("actuated", h.actuated), ("unactuated", h.unactuated)):
+        for i, name in enumerate(listed or []):
+            if name not in names:
+                raise ConfigError(f"hybrid.{key}[{i}]", f"joint {name!r} not found; the robot's joints: {available}")
+        if listed is not None and len(set(listed)) != len(listed):
+            raise ConfigError(f"hybrid.{key}", f"lists a joint twice: {listed}")
+    if h.actuated is not None and h.unactuated is not None:
+        both = set(h.actuated) & set(h.unactuated)
+        if both:
+            raise ConfigError("hybrid", f"joints {sorted(both)} are listed as both actuated and unactuated")
+        missing = set(names) - set(h.actuated) - set(h.unactuated)
+        if missing:
+            raise ConfigError("hybrid", f"joints {sorted(missing)} are neither actuated nor unactuated (list every joint, or give one list)")
+    if h.actuated is not None:
+        act = [i for i, n in enumerate(names) if n in h.actuated]
+    else:
+        act = [i for i, n in enumerate(names) if n not in (h.unactuated or [])]
+    una = [i for i in range(len(names)) if i not in act]
+    if not act:
+        raise ConfigError("hybrid.unactuated" if h.actuated is None else "hybrid.actuated", "every joint is unactuated: nothing drives the robot (use formulation 'forward' for torque plans)")
+    if not una:
+        raise ConfigError("hybrid.actuated" if h.actuated is not None else "hybrid.unactuated", "every joint is actuated: use formulation 'inverse'")
+    una_names = [names[i] for i in una]
+    for name in h.passive:
+        if name not in una_names:
+            raise ConfigError(f"hybrid.passive.{name}", f"not an unactuated joint; the unactuated joints: {', '.join(una_names)}")
+    pas = [h.passive.get(names[i]) for i in una]
+    return HybridSplit(
+        actuated=np.asarray(act, dtype=int),
+        unactuated=np.asarray(una, dtype=int),
+        joint_names=list(names),
+        stiffness=np.array([0.0 if p is None else float(p.stiffness) for p in pas]),
+        rest=np.array([0.0 if p is None else float(p.rest) for p in pas]),
+        damping=np.array([0.0 if p is None else float(p.damping) for p in pas]),
+    )
+
+
+@dataclass
 class Scenario:
     """Everything a formulation needs, validated."""
 
@@ -81,6 +164,7 @@ class Scenario:
     obstacles: list[Obstacle]
     distance: SignedDistance | None
     pi_nominal: np.ndarray  # dynamic parameters of the nominal robot
+    hybrid: HybridSplit | None = None  # the actuated/unactuated split (formulation 'hybrid' only)
 
     @property
     def uncertain(self) -> bool:
@@ -196,9 +280,13 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     distance = None
     if obstacles:
         distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries)
-    guess = cfg.solver.initial_guess.offset
-    if guess is not None:
-        _vector(guess, nv, "solver.initial_guess.offset")
+    starts = [("solver.initial_guess", cfg.solver.initial_guess)]
+    starts += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
+    for path, g in starts:
+        for key in ("offset", "amplitude"):
+            if getattr(g, key) is not None:
+                _vector(getattr(g, key), nv, f"{path}.{key}")
+    hybrid = _hybrid_split(cfg, list(robot.joint_names))
 
     return Scenario(
         config=cfg,
@@ -219,4 +307,5 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         obstacles=obstacles,
         distance=distance,
         pi_nominal=inertia.dynamic_parameters(inertia.nominal),
+        hybrid=hybrid,
     )

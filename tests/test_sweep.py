@@ -196,16 +196,16 @@ def test_cli_failed_weight_exits_3_after_writing(tmp_path: Path, monkeypatch: py
                                                  capsys: pytest.CaptureFixture) -> None:
     """A failing weight is recorded with its status; the others are solved (warm-started) and written; exit 3."""
     calls: list[tuple[float, Any]] = []
-    real = sweep_module._run_result
+    real = sweep_module.run_scenario
 
-    def flaky(scn, tau_guess, progress, n_grid):  # type: ignore[no-untyped-def]
+    def flaky(scn, progress=None, n_grid=401, tau_guess=None):  # type: ignore[no-untyped-def]
         w = scn.config.objective.terms["terminal_variance"]
         calls.append((w, tau_guess))
         if w == 30.0:
             raise PlanningError("Maximum_Iterations_Exceeded", 17, 0.25)
-        return real(scn, tau_guess, progress, n_grid)
+        return real(scn, progress=progress, n_grid=n_grid, tau_guess=tau_guess)
 
-    monkeypatch.setattr(sweep_module, "_run_result", flaky)
+    monkeypatch.setattr(sweep_module, "run_scenario", flaky)
     config = write_config(cheap_config(), tmp_path)
     out = tmp_path / "out"
     assert main(["sweep", str(config), "--weights", "1e4,30,0", "--out", str(out), "--no-runs"]) == 3

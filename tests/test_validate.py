@@ -319,3 +319,74 @@ def _without_uncertainty(cfg_text: str) -> str:
     data.pop("uncertainty", None)
     data.pop("gpc", None)
     return yaml.safe_dump(data)
+
+
+# --------------------------------------------------------------------------- progress and hybrid plans
+class _Terminal:
+    """A text stream that says it is a terminal."""
+
+    def __init__(self) -> None:
+        self.parts: list[str] = []
+
+    def write(self, text: str) -> None:
+        self.parts.append(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_overwrites_on_a_terminal_and_writes_lines_to_a_log() -> None:
+    import io
+
+    from chaosplan.validation import _Progress
+
+    term = _Terminal()
+    bar = _Progress(term, 3, "validate")
+    for k in (1, 2, 3):
+        bar.update(k)
+    bar.close()
+    assert all(p.startswith("\r") for p in term.parts[:-1]) and term.parts[-1] == "\n"
+    log = io.StringIO()
+    bar = _Progress(log, 1000, "validate")
+    for k in range(1, 1001):
+        bar.update(k)
+    bar.close()
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and 1 <= len(lines) <= 3 and lines[-1].startswith("validate [####")
+
+
+@pytest.mark.slow
+def test_hybrid_plan_is_replayed_with_its_unactuated_joint_integrated(tmp_path: Path) -> None:
+    """The deterministic swing-up over the link-2 mass family: the validator integrates joint 2 for every draw.
+
+    Checked against a replay written here: joint 2's equation M22 a2 = -h2 - M21 a1 with pin.crba/pin.rnea
+    (LSODA), joint 1 from plan.json's spline, for the draws validate_run used (same seed).
+    """
+    d = _variant("double_pendulum_hybrid_power_deterministic", trajectory__n_nodes=61)
+    folder = _run_folder(d, tmp_path / "hybrid")
+    n = 12
+    rep = validate_run(folder, n, seed=3, rtol=1e-9, atol=1e-9, grid_step=8)
+    assert rep.data["formulation"] == "hybrid"
+    stat = rep.constraints["statistical"]["terminal_variance"]
+    assert stat["verdict"] == "fail"  # planned for the nominal robot: the family does not end inverted
+    plan_d = json.loads((folder / "plan.json").read_text())
+    spline = BSpline(np.asarray(plan_d["knots"], dtype=float), np.asarray(plan_d["control_points"], dtype=float), plan_d["degree"])
+    scn = scenario_from_dict(d)
+    thetas = rep.arrays["thetas"]
+    for theta, q_end in zip(thetas[:3], rep.arrays["terminal_q"][:3]):
+        model = scn.inertia.model_at(theta)
+        data = model.createData()
+
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            q = np.array([spline(t)[0], x[0]])
+            v = np.array([spline.derivative(1)(t)[0], x[1]])
+            a1 = spline.derivative(2)(t)[0]
+            M = pin.crba(model, data, q)
+            h = pin.rnea(model, data, q, v, np.zeros(2))
+            return np.array([x[1], (-h[1] - M[1, 0] * a1) / M[1, 1]])
+
+        sol = solve_ivp(rhs, (0.0, plan_d["t_f"]), [0.0, 0.0], method="LSODA", rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(q_end[1], sol.y[0, -1], atol=1e-4)

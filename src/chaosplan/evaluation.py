@@ -52,6 +52,7 @@ def label_arrays(scn: Scenario, plan: Plan) -> dict[str, np.ndarray]:
         "tau_upper": scn.tau_upper,
         "joint_names": np.array(plan.joint_names, dtype=str),
         "mode": np.array(plan.mode),
+        "q_goal": np.asarray(scn.qf, dtype=float),
     }
 
 
@@ -99,6 +100,7 @@ def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
         "tau_points": tau_points,
         "theta_points": thetas,
         **label_arrays(scn, plan),
+        "formulation": np.array("inverse"),
     }
 
     geometric = _geometric_margins(scn, q, v)

@@ -19,7 +19,16 @@ import numpy as np
 RESULT_FORMAT = "chaosplan.result/1"
 
 
-def _atomic_write(path: Path, write: Callable[[Any], None], binary: bool = False) -> None:
+def atomic_write(path: Path, write: Callable[[Any], None], binary: bool = False) -> None:
+    """Write a file atomically: ``write(fh)`` fills a temporary file beside ``path``, renamed over it at the end.
+
+    A failure (or an interrupt) leaves ``path`` as it was and no temporary file behind.
+
+    Args:
+        path: The file to write.
+        write: Called with the open temporary file.
+        binary: Open it in binary mode.
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb" if binary else "w") as fh:
@@ -52,12 +61,12 @@ def write_json(path: str | Path, data: dict[str, Any]) -> Path:
     """Write ``data`` as indented JSON atomically (non-finite floats become null)."""
     path = Path(path)
     text = json.dumps(_jsonable(data), indent=2) + "\n"
-    _atomic_write(path, lambda fh: fh.write(text))
+    atomic_write(path, lambda fh: fh.write(text))
     return path
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
     """Write arrays to a compressed ``.npz`` atomically."""
     path = Path(path)
-    _atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays), binary=True)
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays), binary=True)
     return path

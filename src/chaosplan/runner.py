@@ -13,15 +13,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
 import yaml
 
 from chaosplan.config import RunConfig, load_config
+from chaosplan.errors import ConfigError
 from chaosplan.evaluation import Evaluation, evaluate_plan
 from chaosplan.formulations.forward import ForwardNLP, build_forward, evaluate_forward, solve_forward
 from chaosplan.formulations.hybrid import HybridNLP, build_hybrid, evaluate_hybrid, solve_hybrid
 from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
 from chaosplan.nlp import Solution
-from chaosplan.output import RESULT_FORMAT, _atomic_write, write_json, write_npz
+from chaosplan.output import RESULT_FORMAT, atomic_write, write_json, write_npz
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
 from chaosplan.scenario import Scenario, build_scenario
@@ -48,15 +50,31 @@ def objective_name(cfg: RunConfig) -> str:
     return "+".join(f"{w:g}*{n}" for n, w in terms.items())
 
 
-def run_scenario(scn: Scenario, progress: TextIO | None = None, n_grid: int = 401) -> RunResult:
+def run_scenario(
+    scn: Scenario, progress: TextIO | None = None, n_grid: int = 401, tau_guess: np.ndarray | None = None
+) -> RunResult:
     """Build, solve and evaluate the plan of a scenario (nothing is written).
+
+    Args:
+        scn: The validated run.
+        progress: Stream for IPOPT's per-iteration progress (None: quiet).
+        n_grid: Times of the evaluation grid.
+        tau_guess: Forward plans only: control points ``(n_ctrl, nv)`` [N m] of the
+            initial torque guess (a warm start, e.g. the plan of a neighbouring problem).
 
     Raises:
         PlanningError: IPOPT failed.
+        ConfigError: ``tau_guess`` for a formulation other than forward.
     """
     t0 = time.perf_counter()
-    builders = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}
-    nlp: InverseNLP | ForwardNLP | HybridNLP = builders[scn.config.formulation](scn)
+    formulation = scn.config.formulation
+    nlp: InverseNLP | ForwardNLP | HybridNLP
+    if formulation == "forward":
+        nlp = build_forward(scn, tau_guess=tau_guess)
+    elif tau_guess is not None:
+        raise ConfigError("formulation", f"a torque warm start is for forward plans, this run is {formulation!r}")
+    else:
+        nlp = build_hybrid(scn) if formulation == "hybrid" else build_inverse(scn)
     build_time = time.perf_counter() - t0
     if progress is not None:
         progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
@@ -143,7 +161,7 @@ def _write_config_yaml(path: Path, scn: Scenario) -> Path:
         "# ('chaosplan validate' rebuilds the scenario from it; see README, Output files).\n"
         + yaml.safe_dump(run_folder_config(scn), sort_keys=False, default_flow_style=None)
     )
-    _atomic_write(path, lambda fh: fh.write(text))
+    atomic_write(path, lambda fh: fh.write(text))
     return path
 
 

@@ -44,15 +44,9 @@ import numpy as np
 
 from chaosplan.config import ObjectiveConfig, RunConfig
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.forward import (
-    ForwardEvaluation,
-    _report_frame,
-    build_forward,
-    evaluate_forward,
-    solve_forward,
-)
-from chaosplan.output import RESULT_FORMAT, _atomic_write, write_json
-from chaosplan.runner import RunResult, objective_name
+from chaosplan.formulations.forward import ForwardEvaluation, _report_frame
+from chaosplan.output import atomic_write, write_json
+from chaosplan.runner import RunResult, run_scenario
 from chaosplan.scenario import Scenario
 
 __all__ = [
@@ -237,46 +231,6 @@ def pareto_scenario(scn: Scenario, weight: float) -> Scenario:
 # --------------------------------------------------------------------------- solving
 
 
-def _run_result(scn: Scenario, tau_guess: np.ndarray | None, progress: TextIO | None, n_grid: int) -> RunResult:
-    """Build (warm-started), solve and replay one weight; the result dict as ``chaosplan run`` writes it.
-
-    Mirrors :func:`chaosplan.runner.run_scenario` for a forward plan, which has no
-    warm-start argument.
-
-    Raises:
-        PlanningError: IPOPT failed.
-    """
-    t0 = time.perf_counter()
-    nlp = build_forward(scn, tau_guess=tau_guess)
-    build_time = time.perf_counter() - t0
-    plan, sol, states = solve_forward(nlp, progress=progress)
-    ev = evaluate_forward(scn, plan, states, n_grid)
-    cfg = scn.config
-    result = {
-        "format": RESULT_FORMAT,
-        "name": cfg.name,
-        "status": sol.status,
-        "success": True,
-        "formulation": cfg.formulation,
-        "mode": cfg.mode,
-        "objective": {"name": objective_name(cfg), "value": sol.objective, "terms": sol.terms},
-        "t_f": plan.t_f,
-        "iterations": sol.iterations,
-        "solve_time": sol.solve_time,
-        "setup_time": sol.setup_time,
-        "build_time": build_time,
-        "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes)},
-        "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,
-        "alpha": float(cfg.constraints.alpha),
-        "margins_nlp": sol.margins,
-        "margins": ev.margins,
-        "margins_family": ev.margins_family,
-        "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
-        **ev.result_fields(),
-    }
-    return RunResult(scn, nlp, plan, sol, ev, result, build_time)
-
-
 def _point(weight: float, res: RunResult) -> ParetoPoint:
     """A successful point from its run: effort from the NLP (exact), statistics from the replays."""
     assert isinstance(res.evaluation, ForwardEvaluation)
@@ -366,7 +320,7 @@ def run_sweep(
         scn_w = pareto_scenario(scn, w)
         t0 = time.perf_counter()
         try:
-            res = _run_result(scn_w, tau_guess, None, n_grid)
+            res = run_scenario(scn_w, n_grid=n_grid, tau_guess=tau_guess)
         except PlanningError as exc:
             point = ParetoPoint(w, exc.status, False, exc.iterations, time.perf_counter() - t0, max_violation=exc.max_violation)
         else:
@@ -421,7 +375,7 @@ def write_front_tables(sweep: SweepResult, out_dir: str | Path) -> list[Path]:
         writer.writerow({k: ("" if v is None else (f"{v:.10g}" if isinstance(v, float) else v)) for k, v in r.items()})
     text = buf.getvalue()
     path = out / "pareto.csv"
-    _atomic_write(path, lambda fh: fh.write(text))
+    atomic_write(path, lambda fh: fh.write(text))
     return [path, write_json(out / "pareto.json", sweep.to_dict())]
 
 

@@ -61,7 +61,7 @@ from scipy import stats
 
 from chaosplan.config import load_config
 from chaosplan.errors import ChaosplanError, ConfigError
-from chaosplan.integrate import replay_forward
+from chaosplan.integrate import replay_forward, replay_hybrid
 from chaosplan.output import write_json, write_npz
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario, build_scenario
@@ -75,6 +75,7 @@ __all__ = [
     "RunFolderError",
     "ValidationReport",
     "forward_replayer",
+    "hybrid_replayer",
     "inverse_replayer",
     "load_run",
     "mean_interval",
@@ -368,13 +369,34 @@ def forward_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol
     )
 
 
+def hybrid_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
+    """Replayer of a hybrid plan: the driven joints follow the spline, the others are integrated (DOP853).
+
+    :func:`chaosplan.integrate.replay_hybrid` with ``pin.crba``/``pin.nonLinearEffects``
+    and the config's passive torques; the actuated torques come from ``pin.rnea`` with
+    the integrated accelerations, so they are uncertain too.
+    """
+    if plan.quantity != "q":
+        raise RunFolderError(f"a hybrid plan must parameterise q of its driven joints, plan.json gives {plan.quantity!r}")
+    passive = scn.hybrid.passive_dict() if scn.hybrid is not None else None
+
+    def replay(model: pin.Model) -> DrawReplay:
+        r = replay_hybrid(model, plan, scn.q0, scn.v0, t, passive=passive, rtol=rtol, atol=atol)
+        return DrawReplay(r.q, r.v, r.tau, r.n_rhs)
+
+    return Replayer(
+        replay, True,
+        "scipy solve_ivp DOP853 of the unactuated joints (pin.crba, pin.nonLinearEffects) under the plan's driven-joint "
+        "spline, torques by pin.rnea (chaosplan.integrate.replay_hybrid)",
+        {"rtol": rtol, "atol": atol},
+    )
+
+
 #: Replayer factories by ``plan.formulation``: ``factory(scenario, plan, t, rtol, atol) -> Replayer``.
-#: A hybrid plan gets its own once ``chaosplan.integrate.replay_hybrid`` exists (its
-#: ``HybridReplay`` has q, v and tau of every joint: return them as a DrawReplay with
-#: ``configuration_uncertain=True``).
 REPLAYERS: dict[str, Callable[[Scenario, Plan, np.ndarray, float, float], Replayer]] = {
     "inverse": inverse_replayer,
     "forward": forward_replayer,
+    "hybrid": hybrid_replayer,
 }
 
 
@@ -417,19 +439,26 @@ def _geometry(scn: Scenario, q: np.ndarray, frame: str) -> dict[str, np.ndarray]
 # Progress
 # --------------------------------------------------------------------------- #
 class _Progress:
-    """A one-line progress bar (``\\r``-updated, at most every 0.2 s) on a text stream."""
+    """A one-line progress bar (``\\r``-updated, at most every 0.2 s) on a text stream.
+
+    On a stream that is not a terminal (a log file, a pipe) carriage returns do not
+    overwrite, so the bar is written as a new line at most every 10 s instead.
+    """
 
     def __init__(self, stream: TextIO | None, total: int, label: str) -> None:
         self.stream, self.total, self.label = stream, total, label
         self.t0 = time.perf_counter()
         self.last = -1.0
         self.shown = -1
+        is_tty = getattr(stream, "isatty", None)
+        self.tty = bool(is_tty()) if callable(is_tty) else False
+        self.every = 0.2 if self.tty else 10.0
 
     def update(self, done: int) -> None:
         if self.stream is None or done == self.shown:
             return
         now = time.perf_counter()
-        if done < self.total and now - self.last < 0.2:
+        if done < self.total and now - self.last < self.every:
             return
         self.shown = done
         self.last = now
@@ -438,13 +467,15 @@ class _Progress:
         bar = "#" * int(round(width * frac)) + "." * (width - int(round(width * frac)))
         per = (now - self.t0) / max(done, 1)
         eta = per * (self.total - done)
-        self.stream.write(f"\r{self.label} [{bar}] {done}/{self.total}  {1e3 * per:.1f} ms/draw  ETA {eta:4.0f} s ")
+        start, end = ("\r", " ") if self.tty else ("", "\n")
+        self.stream.write(f"{start}{self.label} [{bar}] {done}/{self.total}  {1e3 * per:.1f} ms/draw  ETA {eta:4.0f} s{end}")
         self.stream.flush()
 
     def close(self) -> None:
         if self.stream is not None:
             self.update(self.total)
-            self.stream.write("\n")
+            if self.tty:
+                self.stream.write("\n")
             self.stream.flush()
 
 

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from chaosplan.output import _atomic_write
+from chaosplan.output import atomic_write
 from chaosplan.plots import DPI, _new_figure
 
 if TYPE_CHECKING:
@@ -41,7 +41,7 @@ _LABELS = {"tau": ("torque", "N m"), "q": ("joint position", "rad"), "qdot": ("j
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    _atomic_write(path, lambda fh: fig.savefig(fh, dpi=DPI, format="png"), binary=True)
+    atomic_write(path, lambda fh: fig.savefig(fh, dpi=DPI, format="png"), binary=True)
     fig.clear()
     return path
 

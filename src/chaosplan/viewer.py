@@ -65,7 +65,7 @@ import pinocchio as pin
 
 from chaosplan.collision import Obstacle, _convex_hull
 from chaosplan.errors import ChaosplanError
-from chaosplan.output import _atomic_write
+from chaosplan.output import atomic_write
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot, load_robot
 
@@ -1037,7 +1037,7 @@ def write_html(
         run = load_run_folder(run)
     text = scene_html(run, **options)
     out = Path(path)
-    _atomic_write(out, lambda fh: fh.write(text))
+    atomic_write(out, lambda fh: fh.write(text))
     return out
 
 

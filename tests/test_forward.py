@@ -386,3 +386,34 @@ def test_free_final_time_reaches_the_time_optimal_reference() -> None:
     assert 1.2431 * (1 - 1e-3) <= plan.t_f <= 1.2431 * 1.01
     assert ev.transcription["within_tolerance"]
     np.testing.assert_allclose(ev.terminal["nominal"]["q_mean"], QF, atol=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("form", ["configuration", "distance"])
+def test_uncertain_collision_forms_hold_on_the_replays(form: str) -> None:
+    """Both collision forms of Eq. (49), checked with coal on the adaptive replays of every collocation point.
+
+    ``configuration``: the configurations mu_q +/- alpha sigma_q clear the post; ``distance``:
+    mu_d - alpha sigma_d of the per-point distances does. Each form's own statistic is the
+    one it guarantees (a cheap variant: order 2, 6 points, 31 nodes).
+    """
+    d = _config("pick_place_forward_effort.yaml")
+    d["trajectory"]["n_nodes"] = 31
+    d["gpc"].update(order=2, n_points=6)
+    d["terminal"]["variance_max"] = 3.0
+    d["constraints"]["collision"]["form"] = form
+    scn, plan, sol, _, ev = _solve(d)
+    assert sol.margins["collision"] > -1e-6
+    assert ev.margins[f"collision_{form}"] > -5e-3  # between the nodes by millimetres at most
+    assert ev.margins["collision"] == ev.margins[f"collision_{form}"]
+    # Independently of evaluate_forward: mu_d - sigma_d from coal at the points' replayed configurations.
+    coll = scn.gpc.collocation
+    t = np.linspace(0.0, plan.t_f, 121)
+    D = np.stack([
+        np.stack([scn.distance.distances(q) for q in replay_forward(scn.inertia.model_at(th), plan, Q0, np.zeros(2), t).q])
+        for th in coll.physical_points
+    ])  # (n_cp, n_t, n_pairs)
+    c = np.tensordot(np.asarray(coll.projector), D, axes=(1, 0))
+    mu_minus_sigma = c[0] - np.sqrt(np.sum(c[1:] ** 2, axis=0))
+    if form == "distance":
+        assert mu_minus_sigma.min() > -5e-3

@@ -4,6 +4,12 @@
 # in the NLP for every collocation point (Hermite-Simpson), tau_1 is uncertain and bounded on mu +/- sigma.
 # Paper: 310 "W" at t_f = 4.46 s with terminal variance 0.0032 <= 0.01. chaosplan (README, Sec. 5.3): the converged
 # plan meets the bounds for the surrogate but leaves link 2 hanging (E[q2(t_f)] = -3.02 rad); no inverting plan found.
+# Feasibility (README, "Feasibility diagnosis"): minimising J_S2 under the hard mean E[(q2, qdot2)(t_f)] = 0 and
+# the torque bounds, the least terminal variance found at the declared std 0.5 kg is 0.55 m^2 for the tip position
+# (Monte Carlo, 200 draws; the order-7 surrogate says 0.20 on 8 roots, 0.13 on 16) and ~48 for (q2, qdot2), with
+# the Monte Carlo mean of q2(t_f) at -0.3 rad: no plan inverts this family, so no bound near 0.01 is achievable and
+# a hard-mean config at 1.5x the surrogate minimum (0.3 m^2) breaks in Monte Carlo (0.56 m^2). A variance <= 0.01
+# is reached up to ~25 % of the spread for (q2, qdot2) (MC 0.0018) and ~50 % for the tip (0.0003 m^2).
 name: double_pendulum_hybrid_power
 description: Power-optimal swing-up of the double pendulum, joint 1 actuated, link-2 mass U[0.134, 1.866] kg
 robot:

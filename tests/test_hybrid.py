@@ -122,6 +122,21 @@ def test_the_ur5_builds_a_hybrid_nlp() -> None:
     assert nlp.problem.n_x > 0 and nlp.n_cp == 1
 
 
+def test_the_feasibility_phase_minimises_the_terminal_variance_without_its_bound() -> None:
+    """The continuation stages of a hard-mean, variance-bounded run (solve_hybrid's feasibility phase)."""
+    d = _config(UNCERTAIN)
+    d["trajectory"] = {"degree": 5, "n_ctrl": 10, "n_nodes": 21}
+    d["gpc"] = {"order": 3, "n_points": 4, "rule": "roots", "quadrature_points": 4}
+    d["terminal"] = {"hard_mean": True, "error": "frame", "frame": "tip", "variance_max": 0.3}
+    d["objective"] = {"terms": {"power": 1.0}}
+    scn = _scenario(d)
+    full, feas = build_hybrid(scn), build_hybrid(scn, spread=0.5, feasibility=True)
+    assert [n for n, _, _ in feas.problem.objective_terms] == ["terminal_variance"]
+    assert "terminal_variance" in full.problem.group_slices and "terminal_variance" not in feas.problem.group_slices
+    assert "terminal_mean" in feas.problem.group_slices and "torque_upper" in feas.problem.group_slices
+    assert "power" in [n for n, _, _ in full.problem.objective_terms]
+
+
 # --------------------------------------------------------------------------- the adaptive replay
 
 

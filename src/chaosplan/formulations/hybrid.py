@@ -63,6 +63,9 @@ the unactuated states start as every point's robot driven by that motion
 terminal conditions (and torque bounds) are violated. Every start is solved and the
 converged one of least objective is kept. ``solver.warm_start`` names another
 config (e.g. the deterministic twin) solved first; its plan starts this NLP.
+``solver.continuation`` solves the uncertain NLP first at fractions of the spread;
+with ``terminal.hard_mean`` and ``terminal.variance_max`` those stages are a
+feasibility phase (J_S2 alone, no variance bound; ``build_hybrid(feasibility=True)``).
 """
 
 from __future__ import annotations
@@ -456,7 +459,7 @@ def _spread_points(scn: Scenario, spread: float) -> tuple[np.ndarray, np.ndarray
     return thetas, np.asarray(scn.inertia.dynamic_parameters_at(thetas), dtype=float), proj
 
 
-def build_hybrid(scn: Scenario, spread: float = 1.0) -> HybridNLP:
+def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) -> HybridNLP:
     r"""Build the NLP of Eq. (19) (``mode: deterministic``) or Eq. (55) (``mode: uncertain``).
 
     Decision variables: ``t_f`` when free, the actuated spline's free control points
@@ -471,6 +474,9 @@ def build_hybrid(scn: Scenario, spread: float = 1.0) -> HybridNLP:
         spread: Fraction of the declared spread (``solver.continuation``): the collocation
             points' parameters are ``nominal + spread * (theta_k - nominal)`` with the same
             projector, i.e. the statistics are those of ``nominal + spread * (theta - nominal)``.
+        feasibility: The feasibility phase of :func:`solve_hybrid`: the objective is
+            J_S2 alone (``terminal_variance``, weight 1) and ``terminal.variance_max`` is
+            not imposed; every other constraint (hard mean, torque bounds) is kept.
 
     Raises:
         ConfigError: A term or option the hybrid formulation does not support, or a
@@ -490,7 +496,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0) -> HybridNLP:
     s_mid = 0.5 * (s[:-1] + s[1:])
     M = N - 1
     sp = scn.spline
-    terms = cfg.objective.terms
+    terms = {"terminal_variance": 1.0} if feasibility else cfg.objective.terms
     thetas, pis, proj = _spread_points(scn, spread)
     n_cp, n_b = pis.shape[0], proj.shape[0]
     uncertain = n_cp > 1
@@ -595,7 +601,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0) -> HybridNLP:
         b.minimize("terminal_error", ca.sumsqr(e_mean), terms["terminal_error"])
     if "terminal_variance" in terms:  # J_S2, Eq. (45)
         b.minimize("terminal_variance", ca.sum1(e_var), terms["terminal_variance"])
-    if term.variance_max is not None and uncertain:  # Eq. (56)
+    if term.variance_max is not None and uncertain and not feasibility:  # Eq. (56)
         b.constrain("terminal_variance", ca.sum1(e_var), ub=float(term.variance_max))
 
     # Objectives: Simpson on every interval with the midpoints, the quadrature of the transcription.
@@ -674,6 +680,25 @@ def _warm_start_plan(scn: Scenario, progress: TextIO | None) -> Plan:
     return plan
 
 
+def _carry_over(done: HybridNLP, x: np.ndarray, nxt: HybridNLP) -> np.ndarray:
+    """The start of the next stage from ``x`` of ``done``: ``x`` itself, or (other variables) its primary variables."""
+    if done.problem.n_x == nxt.problem.n_x and [v.name for v in done.problem.variables] == [v.name for v in nxt.problem.variables]:
+        return x
+    v = done.problem.unpack(x)
+    return nxt.start_vector(done._t_f(v), np.asarray(v["P"]), np.asarray(v["x"]), np.asarray(v["x_mid"]))
+
+
+def _feasibility_phase(scn: Scenario) -> bool:
+    """Whether the continuation of :func:`solve_hybrid` runs as a feasibility phase (J_S2 stages).
+
+    It does for an uncertain run with a hard mean (``terminal.hard_mean``) and a variance bound
+    (``terminal.variance_max``): there the power-weighted stages from a deterministic warm start
+    end locally infeasible (the swing-up's terminal state is unstable and the family spreads).
+    """
+    t = scn.config.terminal
+    return bool(scn.uncertain and t.hard_mean and t.variance_max is not None)
+
+
 def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None) -> tuple[Plan, Solution, HybridStates]:
     """Solve every start with IPOPT (exact Hessian) and keep the converged one of least objective.
 
@@ -688,7 +713,12 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None) -> tuple[Plan, 
     last: PlanningError | None = None
     nlp.starts = []
     spreads = list(s.continuation) if nlp.n_cp > 1 else []
-    stages = [build_hybrid(nlp.scenario, spread=f) for f in spreads] + [nlp]
+    if spreads and _feasibility_phase(nlp.scenario):
+        # Feasibility phase: every continuation stage minimises J_S2 under the hard mean and torque
+        # bounds (no variance bound), so the full-spread stage starts near the least-variance plan.
+        stages = [build_hybrid(nlp.scenario, spread=f, feasibility=True) for f in spreads] + [nlp]
+    else:
+        stages = [build_hybrid(nlp.scenario, spread=f) for f in spreads] + [nlp]
 
     def run(problem: Any, x0: np.ndarray) -> Solution:
         return problem.solve(
@@ -707,12 +737,15 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None) -> tuple[Plan, 
         nlp.starts.append(rec)
         t0 = time.perf_counter()
         try:
+            prev = nlp  # the layout of x0 (the start is built for the full NLP)
             for stage, spread in zip(stages, spreads + [1.0]):
+                x0 = _carry_over(prev, x0, stage)
                 if progress is not None:
-                    progress.write(f"  start {label} (t_f0 = {t_f0:.3f} s), spread {spread:g}\n")
+                    phase = " (feasibility: min J_S2)" if stage is not nlp and _feasibility_phase(nlp.scenario) else ""
+                    progress.write(f"  start {label} (t_f0 = {t_f0:.3f} s), spread {spread:g}{phase}\n")
                 sol = run(stage.problem, x0)
                 rec.iterations += sol.iterations
-                x0 = sol.x
+                prev, x0 = stage, sol.x
         except PlanningError as exc:
             rec.status, rec.solve_time = exc.status, time.perf_counter() - t0
             rec.iterations += exc.iterations

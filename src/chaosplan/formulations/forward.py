@@ -100,6 +100,7 @@ __all__ = [
     "evaluate_forward",
     "guess_torques",
     "solve_forward",
+    "compare_with_replays",
     "transcription_error",
 ]
 
@@ -679,8 +680,26 @@ def transcription_error(
     """How far the NLP's states are from an adaptive integration of the same torques.
 
     Every state trajectory of the NLP (one per collocation point) is replayed with
-    :func:`chaosplan.integrate.replay_forward` on ``UncertainInertia.model_at(theta_k)``
-    and compared at the nodes and midpoints.
+    :func:`chaosplan.integrate.replay_forward` on ``UncertainInertia.model_at(theta)``
+    and compared at the nodes and midpoints (:func:`compare_with_replays`).
+    """
+
+    def replay(model: pin.Model, t: np.ndarray) -> Any:
+        return replay_forward(model, plan, scn.q0, scn.v0, t, rtol=rtol, atol=atol)
+
+    return compare_with_replays(scn, states, replay, {"method": "DOP853", "rtol": rtol, "atol": atol})
+
+
+def compare_with_replays(
+    scn: Scenario, states: ForwardStates, replay: Any, replay_info: dict[str, Any]
+) -> dict[str, Any]:
+    """The NLP's states against ``replay(model, t) -> (q, v)`` of every collocation point's robot.
+
+    Args:
+        scn: The run.
+        states: The NLP's states (nodes and midpoints, one trajectory per point).
+        replay: An adaptive integration of the plan for one robot (``.q``, ``.v`` at ``t``).
+        replay_info: How it integrates, for the report.
 
     Returns:
         ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s], the same per point
@@ -693,7 +712,7 @@ def transcription_error(
     v_nlp = np.concatenate([states.v, states.v_mid], axis=1)[:, order]
     eq, ev = [], []
     for k, theta in enumerate(states.thetas):
-        r = replay_forward(scn.inertia.model_at(theta), plan, scn.q0, scn.v0, t[order], rtol=rtol, atol=atol)
+        r = replay(scn.inertia.model_at(theta), t[order])
         eq.append(float(np.max(np.abs(r.q - q_nlp[k]))))
         ev.append(float(np.max(np.abs(r.v - v_nlp[k]))))
     tol = float(scn.config.transcription.tolerance)
@@ -707,7 +726,7 @@ def transcription_error(
         "per_point_max_abs_qdot_error": ev,
         "tolerance": tol,
         "within_tolerance": bool(max(eq) <= tol),
-        "replay": {"method": "DOP853", "rtol": rtol, "atol": atol},
+        "replay": replay_info,
     }
 
 

@@ -77,6 +77,7 @@ from typing import Any, TextIO
 
 import casadi as ca
 import numpy as np
+import pinocchio as pin
 from scipy.integrate import simpson
 
 from chaosplan.config import InitialGuess, load_config
@@ -94,6 +95,7 @@ from chaosplan.formulations.forward import (
     _SXDerivativesProblem,
     _terminal_stats,
     _trajectory_points,
+    compare_with_replays,
 )
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import NLPBuilder, Solution
@@ -804,29 +806,12 @@ def transcription_error(
         ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s], per point, the
         ``tolerance`` of ``transcription.tolerance``, ``within_tolerance``, the settings.
     """
-    hs = _split(scn)
-    t = np.concatenate([states.t, states.t_mid])
-    order = np.argsort(t, kind="stable")
-    q_nlp = np.concatenate([states.q, states.q_mid], axis=1)[:, order]
-    v_nlp = np.concatenate([states.v, states.v_mid], axis=1)[:, order]
-    eq, ev = [], []
-    for k, theta in enumerate(states.thetas):
-        r = replay_hybrid(scn.inertia.model_at(theta), plan, scn.q0, scn.v0, t[order], hs.passive_dict(), rtol=rtol, atol=atol)
-        eq.append(float(np.max(np.abs(r.q - q_nlp[k]))))
-        ev.append(float(np.max(np.abs(r.v - v_nlp[k]))))
-    tol = float(scn.config.transcription.tolerance)
-    return {
-        "method": scn.config.transcription.method,
-        "n_nodes": int(states.t.size),
-        "n_trajectories": int(states.thetas.shape[0]),
-        "max_abs_q_error": max(eq),
-        "max_abs_qdot_error": max(ev),
-        "per_point_max_abs_q_error": eq,
-        "per_point_max_abs_qdot_error": ev,
-        "tolerance": tol,
-        "within_tolerance": bool(max(eq) <= tol),
-        "replay": {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol},
-    }
+    passive = _split(scn).passive_dict()
+
+    def replay(model: pin.Model, t: np.ndarray) -> Any:
+        return replay_hybrid(model, plan, scn.q0, scn.v0, t, passive, rtol=rtol, atol=atol)
+
+    return compare_with_replays(scn, states, replay, {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol})
 
 
 def _objective_from_replays(scn: Scenario, t: np.ndarray, tau_a: np.ndarray, v_a: np.ndarray, projector: np.ndarray | None) -> dict[str, float]:

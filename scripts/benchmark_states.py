@@ -19,7 +19,7 @@ and the multistart solves not kept). Cases:
   n_b, 2 n_b, 3 n_b (the config's), 4 n_b (n_b = 5 at order 4);
 * ``configs/pick_place_forward_variance.yaml`` (Eq. 45) at the config's n_cp;
 * ``configs/double_pendulum_hybrid_power_deterministic.yaml`` (Eq. 19) and
-  ``configs/double_pendulum_hybrid_power.yaml`` (Eq. 55) at the config's n_cp;
+  ``configs/double_pendulum_hybrid_power.yaml`` and ``..._narrow.yaml`` (Eq. 55) at the configs' n_cp;
 
 and Monte Carlo validation (:func:`chaosplan.validation.validate_run`) of one plan
 of each formulation (inverse, forward, hybrid) with ``--samples`` draws: seconds per
@@ -65,6 +65,7 @@ FORWARD_DETERMINISTIC = "pick_place_forward_effort_deterministic"
 FORWARD_VARIANCE = "pick_place_forward_variance"
 HYBRID_UNCERTAIN = "double_pendulum_hybrid_power"
 HYBRID_DETERMINISTIC = "double_pendulum_hybrid_power_deterministic"
+HYBRID_NARROW = "double_pendulum_hybrid_power_narrow"
 INVERSE_UNCERTAIN = "pick_place_inverse_time"
 
 
@@ -122,7 +123,7 @@ def planning_cases(quick: bool) -> list[dict[str, Any]]:
         cases.append(_load(FORWARD_VARIANCE))
     cases.append(_load(HYBRID_DETERMINISTIC))
     if not quick:
-        cases.append(_load(HYBRID_UNCERTAIN))
+        cases += [_load(HYBRID_UNCERTAIN), _load(HYBRID_NARROW)]
     return cases
 
 

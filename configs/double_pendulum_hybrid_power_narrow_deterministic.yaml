@@ -1,0 +1,54 @@
+# The deterministic twin of double_pendulum_hybrid_power_narrow.yaml: the same plan as
+# double_pendulum_hybrid_power_deterministic.yaml (made for the nominal 1 kg link 2), evaluated over the narrower
+# link-2 mass distribution for which an uncertain inverting plan exists (see double_pendulum_hybrid_power_narrow.yaml).
+name: double_pendulum_hybrid_power_narrow_deterministic
+description: Power-optimal swing-up of the double pendulum planned for the nominal link-2 mass of 1 kg, evaluated over U[0.783, 1.217] kg
+robot:
+  urdf: double_pendulum
+formulation: hybrid
+mode: deterministic
+hybrid:
+  actuated: [joint1]        # joint2 unactuated, no passive torque
+uncertainty:
+  parameters:
+    - name: link2_mass
+      kind: link_mass        # mass changes, rotational inertia about the COM kept (DESIGN.md)
+      link: link2
+      distribution: {type: uniform, mean: 1.0, std: 0.125}   # U[0.783, 1.217] kg: a quarter of DESIGN.md's spread
+gpc:
+  order: 3                   # only for the evaluation over the distribution (margins_family)
+  n_points: 8
+  rule: roots
+  quadrature_points: 8
+task:
+  q0: [-pi, 0]               # hanging
+  qf: [0, 0]                 # inverted
+  t_f: {free: true, initial: 5.0, lower: 2.0, upper: 8.0}
+trajectory:
+  degree: 5
+  n_ctrl: 16
+  n_nodes: 81                # Hermite-Simpson nodes (plus 80 midpoints)
+transcription:
+  tolerance: 1.0e-3          # [rad] max |q2_NLP - q2_adaptive| (measured: 8.6e-4)
+objective:
+  # a J_S1 + b J_S4 (the paper's soft terminal condition): J_S1 = |E[e(t_f)]|^2 with e the unactuated
+  # joint's (q2, qdot2) at t_f against (0, 0); J_S4 = int |tau_1 qdot_1| dt [J].
+  terms: {terminal_error: 100.0, power: 1.0}
+terminal:
+  hard_mean: false
+  error: q_qdot              # e(t_f) = (q2(t_f) - 0, qdot2(t_f) - 0): the unactuated joint's state
+  variance_max: 0.01         # not imposed (deterministic); reported over the family as margins_family.terminal_variance
+constraints:
+  alpha: 1.0
+  torque: {lower: [-10, -.inf], upper: [10, .inf]}   # |tau_1| <= 10 N m; joint2 is unactuated (bound unused)
+solver:
+  # Swing-up has many local optima (power 24.6-26.7 J at t_f 3.2-6.6 s from 18 pumping guesses tried, some
+  # ending with link 2 down). The guess: q1 on the minimum-jerk line from -pi to 0 plus a pumping term
+  # amplitude * sin(pi s) * sin(2 pi cycles s); q2 and qdot2 start as the passive link driven by that motion
+  # (integrated, so the start is dynamically consistent). Three starts; the converged one of least objective
+  # is kept (the first and best of the 18 tried: 24.59 J at t_f = 4.64 s).
+  initial_guess: {amplitude: [1.5, 0], cycles: 1.5, t_f: 5.0}
+  multistart:
+    - {amplitude: [1.0, 0], cycles: 1.5, t_f: 4.0}
+    - {amplitude: [3.0, 0], cycles: 1.0, t_f: 4.0}
+  max_iter: 1500

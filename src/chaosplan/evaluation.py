@@ -27,6 +27,16 @@ def rnea_trajectory(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarra
     return np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(q.shape[0])])
 
 
+def frame_path(model: pin.Model, frame_id: int, q: np.ndarray) -> np.ndarray:
+    """World positions ``(n_t, 3)`` [m] of a frame along configurations ``q`` ``(n_t, nq)``."""
+    data = model.createData()
+    out = np.empty((q.shape[0], 3))
+    for i, qi in enumerate(q):
+        pin.framesForwardKinematics(model, data, qi)
+        out[i] = data.oMf[frame_id].translation
+    return out
+
+
 @dataclass
 class Evaluation:
     """A plan replayed on a time grid.
@@ -130,16 +140,11 @@ def _geometric_margins(scn: Scenario, q: np.ndarray, v: np.ndarray) -> dict[str,
         keep = np.isfinite(vmax) & (vmax > 0)
         if keep.any():
             out["velocity_limits"] = float(np.min(vmax[keep] - np.abs(v[:, keep])))
-    data = model.createData()
     for i, hs in enumerate(cfg.constraints.half_spaces):
         normal = np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal)
         for frame in hs.frames:
-            fid = scn.robot.frame_id(frame)
-            vals = []
-            for qk in q:
-                pin.framesForwardKinematics(model, data, qk)
-                vals.append(normal @ data.oMf[fid].translation - float(hs.offset))
-            out[f"half_space[{i}]:{frame}"] = float(np.min(vals))
+            y = frame_path(model, scn.robot.frame_id(frame), q) @ normal - float(hs.offset)
+            out[f"half_space[{i}]:{frame}"] = float(np.min(y))
     if scn.distance is not None:
         d = np.stack([scn.distance.distances(qk) for qk in q])
         out["collision"] = float(np.min(d) - float(cfg.constraints.collision.margin))

@@ -65,6 +65,7 @@ import pinocchio as pin
 
 from chaosplan.collision import Obstacle, _convex_hull
 from chaosplan.errors import ChaosplanError
+from chaosplan.evaluation import frame_path
 from chaosplan.output import atomic_write
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot, load_robot
@@ -544,16 +545,6 @@ def choose_samples(n_samples: int, n_ghosts: int, key: np.ndarray | None = None)
     return [int(order[p]) for p in picks]
 
 
-def _frame_positions(model: pin.Model, q: np.ndarray, frame_id: int) -> np.ndarray:
-    """World position of a frame along configurations ``q`` (n, nq): (n, 3) [m]."""
-    data = model.createData()
-    out = np.empty((q.shape[0], 3))
-    for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, qk)
-        out[k] = data.oMf[frame_id].translation
-    return out
-
-
 def _joint_positions(model: pin.Model, q: np.ndarray) -> np.ndarray:
     """World positions of every joint origin along ``q`` (n, nq): (n * njoints, 3) [m]."""
     data = model.createData()
@@ -785,7 +776,7 @@ class PlanScene:
         model = run.robot.model
         fid = run.robot.frame_id(run.ee_frame)
         idx = _thin(len(motion.t))
-        paths = {"mean": _frame_positions(model, motion.q_mean[idx], fid)}
+        paths = {"mean": frame_path(model, fid, motion.q_mean[idx])}
         band = None
         if motion.frame_stats is not None and motion.frame_stats[0] == run.ee_frame:
             _, mean, std = motion.frame_stats
@@ -793,11 +784,11 @@ class PlanScene:
             band = motion.alpha * np.linalg.norm(std[idx], axis=1)
         if motion.q_samples is not None:
             for i, qs in enumerate(motion.q_samples):
-                paths[self.sample_name(i)] = _frame_positions(model, qs[idx], fid)
+                paths[self.sample_name(i)] = frame_path(model, fid, qs[idx])
         elif band is None and motion.has_band:
             spread = motion.alpha * motion.q_std[idx]
-            paths["upper"] = _frame_positions(model, motion.q_mean[idx] + spread, fid)
-            paths["lower"] = _frame_positions(model, motion.q_mean[idx] - spread, fid)
+            paths["upper"] = frame_path(model, fid, motion.q_mean[idx] + spread)
+            paths["lower"] = frame_path(model, fid, motion.q_mean[idx] - spread)
         return paths, band
 
     def _extent(self, paths: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float]:

@@ -85,7 +85,7 @@ from numpy.polynomial.legendre import leggauss
 
 from chaosplan.bspline import ClampedBSpline
 from chaosplan.errors import ChaosplanError, ConfigError
-from chaosplan.evaluation import Evaluation, label_arrays, rnea_trajectory
+from chaosplan.evaluation import Evaluation, frame_path, label_arrays, rnea_trajectory
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder, Problem, Solution
 from chaosplan.pce import tensor_quadrature
@@ -735,16 +735,6 @@ def _report_frame(scn: Scenario) -> str:
     return scn.config.terminal.frame or scn.robot.model.frames[len(scn.robot.model.frames) - 1].name
 
 
-def _frame_path(model: pin.Model, frame_id: int, q: np.ndarray) -> np.ndarray:
-    """World positions ``(n_t, 3)`` of a frame along ``q`` ``(n_t, nq)``."""
-    data = model.createData()
-    out = np.empty((q.shape[0], 3))
-    for i, qi in enumerate(q):
-        pin.framesForwardKinematics(model, data, qi)
-        out[i] = data.oMf[frame_id].translation
-    return out
-
-
 def _terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray, projector: np.ndarray) -> dict[str, Any]:
     """gPC statistics of the end state from per-point values ``q, v`` ``(n_cp, nv)``, ``tip`` ``(n_cp, 3)``."""
     term = scn.config.terminal
@@ -762,7 +752,7 @@ def _terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray
         em, es = np.concatenate([qm - scn.qf, vm - scn.vf]), np.concatenate([qs, vs])
     else:
         model = scn.robot.model
-        target = _frame_path(model, model.getFrameId(str(term.frame)), scn.qf[None, :])[0]
+        target = frame_path(model, model.getFrameId(str(term.frame)), scn.qf[None, :])[0]
         em, es = pm - target, ps
     out = {
         "q_mean": qm,
@@ -820,7 +810,7 @@ def _geometric_margins(scn: Scenario, q_points: np.ndarray, v_points: np.ndarray
         normal = np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal)
         for frame in hs.frames:
             fid = scn.robot.frame_id(frame)
-            y = np.stack([_frame_path(model, fid, qk) @ normal - float(hs.offset) for qk in q_points])  # (n_cp, n_t)
+            y = np.stack([frame_path(model, fid, qk) @ normal - float(hs.offset) for qk in q_points])  # (n_cp, n_t)
             c = np.tensordot(projector, y, axes=(1, 0))
             out[f"half_space[{i}]:{frame}"] = float(np.min(c[0] - alpha * np.sqrt(np.sum(c[1:] ** 2, axis=0))))
     if scn.distance is not None:
@@ -857,7 +847,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: ForwardStates | None = N
     fid = scn.robot.frame_id(frame)
 
     nominal = replay_forward(scn.inertia.model_at(scn.inertia.nominal), plan, scn.q0, scn.v0, t, REPLAY_RTOL, REPLAY_ATOL)
-    tip_nominal = _frame_path(model, fid, nominal.q)
+    tip_nominal = frame_path(model, fid, nominal.q)
     if scn.gpc is not None:
         coll = scn.gpc.collocation
         thetas = np.asarray(coll.physical_points)
@@ -865,7 +855,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: ForwardStates | None = N
         reps = [replay_forward(scn.inertia.model_at(th), plan, scn.q0, scn.v0, t, REPLAY_RTOL, REPLAY_ATOL) for th in thetas]
         q_points = np.stack([r.q for r in reps])  # (n_cp, n_t, nv)
         v_points = np.stack([r.v for r in reps])
-        tip_points = np.stack([_frame_path(model, fid, r.q) for r in reps])  # (n_cp, n_t, 3)
+        tip_points = np.stack([frame_path(model, fid, r.q) for r in reps])  # (n_cp, n_t, 3)
 
         def ms(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             c = np.tensordot(projector, x, axes=(1, 0))
@@ -928,7 +918,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: ForwardStates | None = N
             family["terminal_variance"] = float(bound) - terminal["family"]["error_variance"]
     transcription = None
     if states is not None:
-        tip_nlp = np.stack([_frame_path(model, fid, qk[-1:])[0] for qk in states.q])
+        tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = _terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
         transcription = transcription_error(scn, plan, states)
     if scn.uncertain:

@@ -82,13 +82,12 @@ from scipy.integrate import simpson
 
 from chaosplan.config import InitialGuess, load_config
 from chaosplan.errors import ChaosplanError, ConfigError, PlanningError
-from chaosplan.evaluation import label_arrays
+from chaosplan.evaluation import frame_path, label_arrays
 from chaosplan.formulations.forward import (
     REPLAY_ATOL,
     REPLAY_RTOL,
     ForwardEvaluation,
     ForwardStates,
-    _frame_path,
     _geometric_margins,
     _report_frame,
     _state_bounds,
@@ -873,7 +872,7 @@ def evaluate_hybrid(
         return replay_hybrid(scn.inertia.model_at(theta), plan, scn.q0, scn.v0, t, passive, REPLAY_RTOL, REPLAY_ATOL)
 
     nominal = replay(scn.inertia.nominal)
-    tip_nominal = _frame_path(model, fid, nominal.q)
+    tip_nominal = frame_path(model, fid, nominal.q)
     projector = None
     if scn.gpc is not None:
         coll = scn.gpc.collocation
@@ -881,7 +880,7 @@ def evaluate_hybrid(
         projector = np.asarray(coll.projector)
         reps = [replay(th) for th in thetas]
         q_points, v_points, tau_points = (np.stack([getattr(r, k) for r in reps]) for k in ("q", "v", "tau"))  # (n_cp, n_t, nv)
-        tip_points = np.stack([_frame_path(model, fid, r.q) for r in reps])
+        tip_points = np.stack([frame_path(model, fid, r.q) for r in reps])
 
         def ms(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             c = np.tensordot(projector, x, axes=(1, 0))
@@ -951,7 +950,7 @@ def evaluate_hybrid(
         objective_replay["family"] = _objective_from_replays(scn, t, tau_points[:, :, act], nominal.v[:, act], projector)
     transcription = None
     if states is not None:
-        tip_nlp = np.stack([_frame_path(model, fid, qk[-1:])[0] for qk in states.q])
+        tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = _terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
         transcription = transcription_error(scn, plan, states)
     margins = family if scn.uncertain and family is not None else nominal_margins

@@ -44,7 +44,7 @@ import numpy as np
 
 from chaosplan.config import ObjectiveConfig, RunConfig
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.forward import ForwardEvaluation, _report_frame
+from chaosplan.formulations.forward import ForwardEvaluation, report_frame
 from chaosplan.output import atomic_write, write_json
 from chaosplan.runner import RunResult, run_scenario
 from chaosplan.scenario import Scenario
@@ -314,7 +314,7 @@ def run_sweep(
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    sweep = SweepResult(scn.config.name, scn.config.terminal.error, _report_frame(scn), scn.robot.joint_names, [])
+    sweep = SweepResult(scn.config.name, scn.config.terminal.error, report_frame(scn), scn.robot.joint_names, [])
     tau_guess = None
     for w in weights:
         scn_w = pareto_scenario(scn, w)

@@ -99,6 +99,7 @@ __all__ = [
     "build_forward",
     "evaluate_forward",
     "guess_torques",
+    "report_frame",
     "solve_forward",
     "compare_with_replays",
     "transcription_error",
@@ -730,7 +731,7 @@ def compare_with_replays(
     }
 
 
-def _report_frame(scn: Scenario) -> str:
+def report_frame(scn: Scenario) -> str:
     """The frame whose path and terminal std are reported: ``terminal.frame`` or the model's last frame."""
     return scn.config.terminal.frame or scn.robot.model.frames[len(scn.robot.model.frames) - 1].name
 
@@ -843,7 +844,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: ForwardStates | None = N
     alpha = float(cfg.constraints.alpha)
     t = np.linspace(0.0, plan.t_f, n_grid)
     tau = plan.evaluate(t)  # (n_t, nv)
-    frame = _report_frame(scn)
+    frame = report_frame(scn)
     fid = scn.robot.frame_id(frame)
 
     nominal = replay_forward(scn.inertia.model_at(scn.inertia.nominal), plan, scn.q0, scn.v0, t, REPLAY_RTOL, REPLAY_ATOL)

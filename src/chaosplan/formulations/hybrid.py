@@ -89,7 +89,7 @@ from chaosplan.formulations.forward import (
     ForwardEvaluation,
     ForwardStates,
     _geometric_margins,
-    _report_frame,
+    report_frame,
     _state_bounds,
     _SXDerivativesProblem,
     _terminal_stats,
@@ -864,7 +864,7 @@ def evaluate_hybrid(
     alpha = float(cfg.constraints.alpha)
     act = hs.actuated
     t = np.linspace(0.0, plan.t_f, n_grid)
-    frame = _report_frame(scn)
+    frame = report_frame(scn)
     fid = scn.robot.frame_id(frame)
     passive = hs.passive_dict()
 

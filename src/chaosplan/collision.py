@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from chaosplan.errors import ConfigError, RobotError, not_found
 
-__all__ = ["Obstacle", "SignedDistance", "obstacles_from_config", "SHAPE_PARAMETERS"]
+__all__ = ["Obstacle", "SignedDistance", "convex_hull", "obstacles_from_config", "SHAPE_PARAMETERS"]
 
 #: The parameters each obstacle shape takes (besides name, shape, position, rpy).
 SHAPE_PARAMETERS: dict[str, tuple[str, ...]] = {
@@ -285,7 +285,12 @@ def obstacles_from_config(items: Any, path: str = "obstacles") -> list[Obstacle]
 # --------------------------------------------------------------------------- #
 # Signed distance
 # --------------------------------------------------------------------------- #
-def _convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
+def convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
+    """The convex hull of a mesh (its vertices in the mesh's frame, scale applied), by qhull.
+
+    What :class:`SignedDistance` checks instead of a mesh, and what the viewer draws
+    for a ghost robot.
+    """
     vertices = coal.StdVec_Vec3s()
     vertices.extend(np.asarray(v, dtype=float) for v in geometry.vertices())
     return coal.Convex.convexHull(vertices, True, "Qt")
@@ -376,7 +381,7 @@ class SignedDistance:
         for gid in self._geom_ids:
             g = geom_model.geometryObjects[gid].geometry
             if convex_hull_meshes and isinstance(g, coal.BVHModelBase):
-                g = _convex_hull(g)
+                g = convex_hull(g)
             self._robot_shapes.append(g)
         self._obstacle_shapes = [ob.geometry() for ob in self._obstacles]
         self._obstacle_tfs = [coal.Transform3s(ob.placement) for ob in self._obstacles]

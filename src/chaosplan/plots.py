@@ -57,6 +57,7 @@ __all__ = [
     "arm_points",
     "default_plane",
     "obstacle_outline",
+    "new_figure",
 ]
 
 #: Resolution of the written PNGs [dots per inch].
@@ -115,7 +116,8 @@ def _any_positive(a: np.ndarray) -> bool:
 # --------------------------------------------------------------------------- #
 # Small figure helpers
 # --------------------------------------------------------------------------- #
-def _new_figure(width: float, height: float) -> Figure:
+def new_figure(width: float, height: float) -> Figure:
+    """A figure on its own Agg canvas (no pyplot, no global state), constrained layout; size in inches."""
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -203,7 +205,7 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
     scale = max(float(np.max(np.abs(c))) for c in curves if c.size)  # largest torque drawn [N m]
 
     rows, cols = _grid(nv)
-    fig = _new_figure(6.4 if cols == 1 else 10.0, 0.6 + 2.2 * rows)
+    fig = new_figure(6.4 if cols == 1 else 10.0, 0.6 + 2.2 * rows)
     axes = _subplots(fig, nv, rows, cols)
     legend: dict[str, Any] = {}  # label -> handle, over all joints
     for i, ax in enumerate(axes):
@@ -299,7 +301,7 @@ def plot_joints(
     n_t, nv = t.size, len(names)
     alpha = float(_scalar(traj, "alpha", 1.0))
     units = _units(model, nv)
-    fig = _new_figure(10.0, 0.6 + (1.9 if nv <= 3 else 1.5) * nv)
+    fig = new_figure(10.0, 0.6 + (1.9 if nv <= 3 else 1.5) * nv)
     axes = fig.subplots(nv, 2, sharex=True, squeeze=False)
     label_size = "medium" if nv <= 3 else "small"
     legend_drawn = [False, False]
@@ -576,7 +578,7 @@ def _scene_view(
 def _plane_figure(xlim: tuple[float, float], ylim: tuple[float, float], width: float = 6.4) -> tuple[Figure, Any]:
     """A figure with one equal-aspect axes whose height follows the view's aspect ratio."""
     ratio = float(np.clip((ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 0.35, 1.6))
-    fig = _new_figure(width, 0.9 + 5.0 * ratio)
+    fig = new_figure(width, 0.9 + 5.0 * ratio)
     return fig, fig.add_subplot()
 
 
@@ -928,7 +930,7 @@ def plot_pareto(
     for name, a in (("effort", e), ("variance", v), ("weights", w)):
         if not np.all(np.isfinite(a)):
             raise PlotDataError(f"{name} has non-finite values: {a.tolist()}")
-    fig = _new_figure(6.4, 4.8)
+    fig = new_figure(6.4, 4.8)
     ax = fig.add_subplot()
     order = np.argsort(e[nd], kind="stable")
     ax.plot(e[nd][order], v[nd][order], color="C0", lw=1.2, marker="o", ms=7, zorder=3,

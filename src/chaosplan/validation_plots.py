@@ -15,7 +15,7 @@ writes, into the run folder:
 * ``validation_constraints.png``: the rate at which each constraint holds over the
   draws, with its interval.
 
-Matplotlib's Agg canvas is used directly (``chaosplan.plots._new_figure``), never
+Matplotlib's Agg canvas is used directly (``chaosplan.plots.new_figure``), never
 ``pyplot``; files are written atomically.
 """
 
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from chaosplan.output import atomic_write
-from chaosplan.plots import DPI, _new_figure
+from chaosplan.plots import DPI, new_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -55,7 +55,7 @@ def plot_bands(report: ValidationReport, key: str, path: Path) -> Path:
     k = pm.shape[1]
     names = [str(x) for x in a["joint_names"]] if key != "tip" else ["x", "y", "z"][:k]
     what, unit = _LABELS.get(key, (key, ""))
-    fig = _new_figure(7.0, 2.2 * k + 0.6)
+    fig = new_figure(7.0, 2.2 * k + 0.6)
     axes = fig.subplots(k, 1, sharex=True, squeeze=False)[:, 0]
     for j, ax in enumerate(axes):
         ax.fill_between(t, pm[:, j] - alpha * ps[:, j], pm[:, j] + alpha * ps[:, j], color=_PRED, alpha=0.25, lw=0,
@@ -86,7 +86,7 @@ def plot_terminal(report: ValidationReport, path: Path) -> Path:
     e = a["terminal_error"]
     sc = d["quantities"]["scalars"]
     n_e = e.shape[1]
-    fig = _new_figure(3.0 * (n_e + 1), 3.2)
+    fig = new_figure(3.0 * (n_e + 1), 3.2)
     axes = fig.subplots(1, n_e + 1, squeeze=False)[0]
     for i in range(n_e):
         ax = axes[i]
@@ -130,7 +130,7 @@ def plot_constraints(report: ValidationReport, path: Path) -> Path:
     rates = np.array([entries[k]["rate"] for k in names])
     lo = np.array([entries[k]["rate_ci"][0] for k in names])
     hi = np.array([entries[k]["rate_ci"][1] for k in names])
-    fig = _new_figure(7.0, 0.45 * len(names) + 1.2)
+    fig = new_figure(7.0, 0.45 * len(names) + 1.2)
     ax = fig.subplots()
     y = np.arange(len(names))
     ax.barh(y, rates, color=["tab:green" if r >= 1.0 else "tab:orange" for r in rates])

@@ -63,7 +63,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.collision import Obstacle, _convex_hull
+from chaosplan.collision import Obstacle, convex_hull
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import frame_path
 from chaosplan.output import atomic_write
@@ -515,7 +515,7 @@ def ghost_geometry(robot: Robot) -> pin.GeometryModel:
     geom = robot.collision_model.copy()
     for obj in geom.geometryObjects:
         if isinstance(obj.geometry, coal.BVHModelBase):
-            obj.geometry = _convex_hull(obj.geometry)  # in the mesh's frame, scale applied
+            obj.geometry = convex_hull(obj.geometry)  # in the mesh's frame, scale applied
             obj.meshPath = ""
             obj.meshScale = np.ones(3)
     return geom

@@ -43,7 +43,7 @@ from chaosplan.errors import PolynomialChaosError, not_found
 from chaosplan.pce.basis import PolynomialChaosBasis, tensor_quadrature
 from chaosplan.pce.distributions import Distribution
 
-__all__ = ["RULES", "Collocation", "collocation_points"]
+__all__ = ["RULES", "Collocation", "collocation_points", "is_casadi"]
 
 #: Names of the collocation-point rules accepted by :func:`collocation_points`.
 RULES: tuple[str, ...] = ("roots", "hammersley", "halton", "sobol", "random")
@@ -51,7 +51,7 @@ RULES: tuple[str, ...] = ("roots", "hammersley", "halton", "sobol", "random")
 _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97)
 
 
-def _is_casadi(x: Any) -> bool:
+def is_casadi(x: Any) -> bool:
     """True for CasADi matrices (SX, MX, DM), without importing CasADi."""
     return type(x).__module__.split(".")[0] == "casadi"
 
@@ -268,7 +268,7 @@ class Collocation:
         Returns:
             ``(n_b, ...)`` numpy array, or an ``(n_b, m)`` CasADi matrix of the same kind.
         """
-        if _is_casadi(values):
+        if is_casadi(values):
             import casadi as ca  # only when the caller already uses CasADi
 
             if values.shape[0] != self.n_cp:
@@ -288,7 +288,7 @@ class Collocation:
         Returns:
             ``(n_cp, ...)`` numpy array, or an ``(n_cp, m)`` CasADi matrix.
         """
-        if _is_casadi(coeffs):
+        if is_casadi(coeffs):
             import casadi as ca
 
             if coeffs.shape[0] != self.n_b:

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 
 from chaosplan.errors import PolynomialChaosError
 from chaosplan.pce.basis import PolynomialChaosBasis, tensor_quadrature
-from chaosplan.pce.collocation import _is_casadi
+from chaosplan.pce.collocation import is_casadi
 
 __all__ = [
     "covariance",
@@ -71,7 +71,7 @@ def mean(coeffs: Any) -> Any:
     Returns:
         ``(...)`` array, or a ``(1, m)`` CasADi expression.
     """
-    if _is_casadi(coeffs):
+    if is_casadi(coeffs):
         return coeffs[0, :]
     return _numpy_coeffs(coeffs)[0]
 
@@ -85,7 +85,7 @@ def variance(coeffs: Any) -> Any:
     Returns:
         ``(...)`` array, or a ``(1, m)`` CasADi expression.
     """
-    if _is_casadi(coeffs):
+    if is_casadi(coeffs):
         import casadi as ca
 
         if coeffs.shape[0] == 1:
@@ -109,7 +109,7 @@ def std(coeffs: Any) -> Any:
         ``(...)`` array, or a ``(1, m)`` CasADi expression.
     """
     v = variance(coeffs)
-    if _is_casadi(v):
+    if is_casadi(v):
         import casadi as ca
 
         return ca.sqrt(v)
@@ -125,7 +125,7 @@ def second_moment(coeffs: Any) -> Any:
     Returns:
         ``(...)`` array, or a ``(1, m)`` CasADi expression.
     """
-    if _is_casadi(coeffs):
+    if is_casadi(coeffs):
         import casadi as ca
 
         return ca.sum1(coeffs**2)
@@ -143,7 +143,7 @@ def covariance(coeffs_a: Any, coeffs_b: Any) -> Any:
     Returns:
         ``(...)`` array (elementwise over the trailing axes), or a ``(1, m)`` CasADi expression.
     """
-    if _is_casadi(coeffs_a) or _is_casadi(coeffs_b):
+    if is_casadi(coeffs_a) or is_casadi(coeffs_b):
         import casadi as ca
 
         if coeffs_a.shape[0] == 1:

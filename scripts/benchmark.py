@@ -226,7 +226,7 @@ def run_case(case: Case) -> Row:
         build_time=t1 - t0,
     )
     try:
-        _, sol = solve_inverse(nlp)
+        sol = solve_inverse(nlp).solution
     except PlanningError as exc:
         t2 = time.perf_counter()
         return Row(**common, setup_time=math.nan, solve_time=math.nan, total_time=t2 - t0, iterations=exc.iterations,

@@ -28,13 +28,9 @@ from scipy.interpolate import BSpline
 from chaosplan.bspline import ClampedBSpline
 from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
-from chaosplan.formulations import (
-    ForwardNLP,
-    build_forward,
-    evaluate_forward,
-    solve_forward,
-)
-from chaosplan.formulations.forward import ForwardEvaluation, ForwardStates, gram_matrix
+from chaosplan.bspline import gram_matrix
+from chaosplan.evaluation import ForwardEvaluation, evaluate_forward
+from chaosplan.formulations import ForwardNLP, ForwardStates, build_forward, solve_forward
 from chaosplan.integrate import replay_forward
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario, build_scenario
@@ -157,7 +153,7 @@ def test_build_forward_is_inspectable_and_starts_consistent() -> None:
     N, nv, n_ctrl = 21, 2, scn.spline.n_ctrl
     assert p.n_x == n_ctrl * nv + 2 * nv * (2 * N - 1)  # deterministic: one trajectory, no sigma variables
     assert {"dynamics_midpoint", "dynamics_simpson", "torque", "terminal_mean"} <= set(p.group_slices)
-    values = p.unpack(p.x0)
+    values = p.unpack(nlp.start())
     states = nlp.states(values)
     np.testing.assert_array_equal(states.q[0, 0], Q0)
     i0 = np.flatnonzero(p.lbx == p.ubx)
@@ -166,8 +162,8 @@ def test_build_forward_is_inspectable_and_starts_consistent() -> None:
     assert np.all(np.abs(values["P"]) <= 10.0 + 1e-12)
 
 
-def _max_defect(n_nodes: int) -> float:
-    """Largest Hermite-Simpson defect of the exact (adaptively integrated) motion under smooth torques."""
+def _max_defects(n_nodes: int) -> tuple[float, float]:
+    """Largest midpoint and Simpson defects of the exact (adaptively integrated) motion under smooth torques."""
     scn = _scenario(_small_deterministic(trajectory={"degree": 5, "n_ctrl": 16, "n_nodes": n_nodes}))
     nlp = build_forward(scn)
     p = nlp.problem
@@ -175,18 +171,28 @@ def _max_defect(n_nodes: int) -> float:
     P = np.column_stack([4.0 * np.sin(0.5 * k), -3.0 * np.cos(0.4 * k)])  # [N m]
     plan = _torque_plan(P, 1.5, 5)
     t = np.linspace(0.0, 1.5, 2 * n_nodes - 1)  # nodes and midpoints
-    r = replay_forward(_payload_model(scn.robot.model, 1.0), plan, Q0, np.zeros(2), t)
+    r = replay_forward(_payload_model(scn.robot.model, 1.0), plan, Q0, np.zeros(2), t, rtol=1e-12, atol=1e-12)
     x = np.hstack([r.q, r.v]).T  # (nx, 2N - 1)
     values = {"P": P, "x": x[:, 0::2], "x_mid": x[:, 1::2]}
     z = np.concatenate([values[v.name].reshape(-1, order="F") for v in p.variables])
     g = np.asarray(p.g_function(z)).reshape(-1)
-    return max(float(np.max(np.abs(g[p.group_slices[name]]))) for name in ("dynamics_midpoint", "dynamics_simpson"))
+    mid, simpson = (float(np.max(np.abs(g[p.group_slices[name]]))) for name in ("dynamics_midpoint", "dynamics_simpson"))
+    return mid, simpson
 
 
-def test_hermite_simpson_defects_shrink_like_h4() -> None:
-    """The defects on an exact trajectory are the local error, O(h^4) or better: twice the nodes, >= 8x smaller (21x here)."""
-    coarse, fine = _max_defect(21), _max_defect(41)
-    assert fine < coarse / 8.0, (coarse, fine)
+def test_hermite_simpson_defects_have_the_orders_of_the_scheme() -> None:
+    """The defects of the exact motion are the scheme's local errors, at their orders.
+
+    On an exact trajectory the Simpson defect is the local error of Simpson's rule,
+    O(h^5), and the midpoint defect that of cubic Hermite interpolation, O(h^4): the
+    global state error of Hermite-Simpson is fourth order. Measured from 80 to 160
+    intervals (coarser grids are not yet asymptotic here: 2.0 and 4.4 from 20 to 40):
+    3.88 and 4.98. A second-order scheme (trapezoidal collocation) would show 2 and 3.
+    """
+    (m1, s1), (m2, s2) = _max_defects(81), _max_defects(161)
+    mid_order, simpson_order = float(np.log2(m1 / m2)), float(np.log2(s1 / s2))
+    assert 3.7 <= mid_order <= 4.5, mid_order
+    assert 4.7 <= simpson_order <= 5.5, simpson_order
 
 
 def test_uncertain_build_has_one_trajectory_per_collocation_point() -> None:
@@ -196,7 +202,7 @@ def test_uncertain_build_has_one_trajectory_per_collocation_point() -> None:
     scn = _scenario(d)
     nlp = build_forward(scn)
     assert nlp.n_cp == scn.gpc.n_cp
-    st = nlp.states(nlp.problem.unpack(nlp.problem.x0))
+    st = nlp.states(nlp.problem.unpack(nlp.start()))
     assert st.q.shape == (scn.gpc.n_cp, 11, 2)
     np.testing.assert_allclose(st.thetas, scn.gpc.collocation.physical_points)
     assert "terminal_variance" in nlp.problem.group_slices
@@ -249,8 +255,8 @@ def test_time_objective_needs_free_time() -> None:
 
 def _solve(d: dict[str, Any]) -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
     scn = _scenario(d)
-    plan, sol, states = solve_forward(build_forward(scn))
-    return scn, plan, sol, states, evaluate_forward(scn, plan, states, n_grid=301)
+    res = solve_forward(build_forward(scn))
+    return scn, res.plan, res.solution, res.states, evaluate_forward(scn, res.plan, res.states, n_grid=301)
 
 
 @pytest.fixture(scope="module")

@@ -186,7 +186,7 @@ def test_replay_hybrid_agrees_with_forward_dynamics_driven_by_its_torques() -> N
     scn = _scenario(_config(DETERMINISTIC))
     t_f = 2.0
     nlp = build_hybrid(scn)
-    P = nlp.control_points(nlp.problem.unpack(nlp.problem.x0))[0]
+    P = nlp.control_points(nlp.problem.unpack(nlp.start_from_guess(scn.config.solver.initial_guess)[0]))[0]
     plan = _spline_plan(scn, P, t_f)
     model = scn.inertia.model_at(np.array([1.4]))
     t = np.linspace(0, t_f, 4001)

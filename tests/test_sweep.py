@@ -198,12 +198,12 @@ def test_cli_failed_weight_exits_3_after_writing(tmp_path: Path, monkeypatch: py
     calls: list[tuple[float, Any]] = []
     real = sweep_module.run_scenario
 
-    def flaky(scn, progress=None, n_grid=401, tau_guess=None):  # type: ignore[no-untyped-def]
+    def flaky(scn, progress=None, n_grid=401, warm_start=None):  # type: ignore[no-untyped-def]
         w = scn.config.objective.terms["terminal_variance"]
-        calls.append((w, tau_guess))
+        calls.append((w, None if warm_start is None else warm_start.control_points))
         if w == 30.0:
             raise PlanningError("Maximum_Iterations_Exceeded", 17, 0.25)
-        return real(scn, progress=progress, n_grid=n_grid, tau_guess=tau_guess)
+        return real(scn, progress=progress, n_grid=n_grid, warm_start=warm_start)
 
     monkeypatch.setattr(sweep_module, "run_scenario", flaky)
     config = write_config(cheap_config(), tmp_path)

@@ -44,6 +44,7 @@ __all__ = [
     "ClampedBSpline",
     "EndControlPoints",
     "evaluate_plan_dict",
+    "gram_matrix",
     "quadrature_weights",
 ]
 
@@ -581,3 +582,21 @@ def quadrature_weights(n_nodes: int, rule: str = "auto") -> tuple[np.ndarray, np
         w = np.full(n_nodes, h)
         w[0] = w[-1] = h / 2.0
     return s, w
+
+
+def gram_matrix(spline: ClampedBSpline, derivative: int = 0) -> np.ndarray:
+    r""":math:`G_k = \int_0^1 B^{(k)}(s)^T B^{(k)}(s)\, ds`, exactly (Gauss-Legendre on every knot span).
+
+    For a spline :math:`\tau(t) = B(t/t_f) P` on :math:`[0, t_f]`,
+    :math:`\int_0^{t_f} \|d^k\tau/dt^k\|^2 dt = t_f^{1 - 2k} \sum_i P_{:,i}^T G_k P_{:,i}`:
+    the effort (Eq. 21) and jerk (Eq. 23) of a deterministic torque spline with no
+    quadrature error.
+    """
+    from numpy.polynomial.legendre import leggauss
+
+    knots = np.unique(spline.knots)
+    x, w = leggauss(spline.degree + 1)  # exact for the degree 2p products
+    s = np.concatenate([0.5 * (b - a) * x + 0.5 * (a + b) for a, b in zip(knots[:-1], knots[1:])])
+    ws = np.concatenate([0.5 * (b - a) * w for a, b in zip(knots[:-1], knots[1:])])
+    B = spline.basis(s, derivative)
+    return B.T @ (ws[:, None] * B)

@@ -66,15 +66,15 @@ def _print_hybrid(r: dict, mode: str) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    """Validate every config and build its NLP; nothing is solved, integrated or started."""
     from chaosplan.config import load_config
-    from chaosplan.formulations import build_forward, build_hybrid, build_inverse
+    from chaosplan.formulations import get_formulation
     from chaosplan.scenario import build_scenario
 
-    builders = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}
     for path in args.configs:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
-        problem = builders[cfg.formulation](scn).problem
+        problem = get_formulation(cfg.formulation).build(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{gpc}; "
               f"NLP {problem.n_x} variables, {problem.n_g} constraints)")

@@ -1,24 +1,32 @@
 """Evaluating a plan with Pinocchio's numeric algorithms, independently of the NLP.
 
 The NLP imposes its constraints at its time nodes with the CasADi transcription.
-Here the plan is replayed on a finer time grid with ``pin.rnea`` on a copy of the
-model carrying each collocation point's inertias, the gPC statistics are formed
-from those torques with the LSCM projector, and every constraint's worst margin is
-measured on that grid. A deterministic plan is evaluated over the declared
-distribution the same way, which shows what the family of robots does with a plan
-made for the nominal one (the paper's argument of Fig. 5-6 and 10-11).
+Here the formulation's replayer (:mod:`chaosplan.replay`: ``pin.rnea`` along an
+inverse plan, adaptive integration of a forward or hybrid plan) runs on a finer time
+grid for the nominal robot and for every collocation point's robot, the gPC
+statistics are formed from those replays with the LSCM projector
+(:mod:`chaosplan.pce.projection`), and every constraint's worst margin is measured on
+that grid. A deterministic plan is evaluated over the declared distribution the same
+way, which shows what the family of robots does with a plan made for the nominal one
+(the paper's argument of Fig. 5-6 and 10-11). Monte Carlo validation
+(:mod:`chaosplan.validation`) runs the same replayers over draws instead.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from scipy.integrate import simpson
 
+from chaosplan.integrate import replay_forward, replay_hybrid
+from chaosplan.pce.projection import coefficients, mean_std
 from chaosplan.plan import Plan
+from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL, DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.scenario import Scenario
+from chaosplan.transcription import compare_with_replays
 
 
 def rnea_trajectory(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -66,6 +74,44 @@ def label_arrays(scn: Scenario, plan: Plan) -> dict[str, np.ndarray]:
     }
 
 
+def report_frame(scn: Scenario) -> str:
+    """The frame whose path and terminal std are reported: ``terminal.frame`` or the model's last frame."""
+    return scn.config.terminal.frame or scn.robot.model.frames[len(scn.robot.model.frames) - 1].name
+
+
+@dataclass
+class FamilyReplay:
+    """A plan replayed for the nominal robot and every collocation point's robot.
+
+    Attributes:
+        t: The grid [s], ``(n_t,)``.
+        nominal: The nominal robot's replay.
+        thetas: The collocation points ``(n_cp, n_params)`` (``(0, 0)`` without a distribution).
+        projector: The LSCM projector ``(n_b, n_cp)``, None without a distribution.
+        points: Every point's replay.
+    """
+
+    t: np.ndarray
+    nominal: DrawReplay
+    thetas: np.ndarray
+    projector: np.ndarray | None
+    points: list[DrawReplay]
+
+    def stack(self, key: str) -> np.ndarray:
+        """``(n_cp, n_t, ...)`` of one field of the points' replays."""
+        return np.stack([getattr(r, key) for r in self.points])
+
+
+def replay_family(scn: Scenario, replayer: Replayer, t: np.ndarray) -> FamilyReplay:
+    """Run ``replayer`` for the nominal robot and (with a declared distribution) every collocation point."""
+    nominal = replayer.replay(scn.inertia.model_at(scn.inertia.nominal))
+    if scn.gpc is None:
+        return FamilyReplay(t, nominal, np.zeros((0, 0)), None, [])
+    coll = scn.gpc.collocation
+    thetas = np.asarray(coll.physical_points)
+    return FamilyReplay(t, nominal, thetas, np.asarray(coll.projector), [replayer.replay(scn.inertia.model_at(th)) for th in thetas])
+
+
 def _torque_margins(mean: np.ndarray, spread: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> dict[str, float]:
     return {
         "torque_upper": float(np.min(upper - (mean + spread))),
@@ -74,24 +120,15 @@ def _torque_margins(mean: np.ndarray, spread: np.ndarray, lower: np.ndarray, upp
 
 
 def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
-    """Replay an inverse-dynamics plan with Pinocchio and measure its statistics and margins."""
-    cfg = scn.config
-    model = scn.robot.model
-    nv = model.nv
+    """Replay an inverse-dynamics plan with ``pin.rnea`` and measure its statistics and margins."""
     t = np.linspace(0.0, plan.t_f, n_grid)
-    q, v, a = (plan.evaluate(t, k) for k in range(3))
-    alpha = float(cfg.constraints.alpha)
-    tau_nominal = rnea_trajectory(scn.inertia.model_at(scn.inertia.nominal), q, v, a)
-
-    if scn.gpc is not None:
-        thetas = scn.gpc.collocation.physical_points
-        tau_points = np.stack([rnea_trajectory(scn.inertia.model_at(th), q, v, a) for th in thetas])  # (n_cp, n_t, nv)
-        coeffs = np.asarray(scn.gpc.collocation.coefficients(tau_points))  # (n_b, n_t, nv)
-        tau_mean = coeffs[0]
-        tau_std = np.sqrt(np.sum(coeffs[1:] ** 2, axis=0))
+    fam = replay_family(scn, inverse_replayer(scn, plan, t), t)
+    q, v, a, tau_nominal = fam.nominal.q, fam.nominal.v, fam.nominal.a, fam.nominal.tau
+    if fam.projector is not None:
+        tau_points = fam.stack("tau")  # (n_cp, n_t, nv)
+        tau_mean, tau_std = mean_std(fam.projector, tau_points)
     else:
-        thetas = np.zeros((0, 0))
-        tau_points = np.zeros((0, n_grid, nv))
+        tau_points = np.zeros((0, n_grid, scn.nv))
         tau_mean, tau_std = tau_nominal, np.zeros_like(tau_nominal)
 
     zeros = np.zeros_like(q)
@@ -108,15 +145,14 @@ def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
         "tau_mean": tau_mean,
         "tau_std": tau_std,
         "tau_points": tau_points,
-        "theta_points": thetas,
+        "theta_points": fam.thetas,
         **label_arrays(scn, plan),
         "formulation": np.array("inverse"),
     }
-
-    geometric = _geometric_margins(scn, q, v)
+    geometric = geometric_margins(scn, q[None], v[None], np.ones((1, 1)))
     family = None
-    if scn.gpc is not None:
-        family = {**_torque_margins(tau_mean, alpha * tau_std, scn.tau_lower, scn.tau_upper), **geometric}
+    if fam.projector is not None:
+        family = {**_torque_margins(tau_mean, scn.alpha * tau_std, scn.tau_lower, scn.tau_upper), **geometric}
     if scn.uncertain:
         assert family is not None
         margins = family
@@ -125,28 +161,282 @@ def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
     return Evaluation(arrays=arrays, margins=margins, margins_family=family)
 
 
-def _geometric_margins(scn: Scenario, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
-    """Worst margins of the joint, velocity, half-space and collision constraints on the grid."""
-    cfg = scn.config
+# --------------------------------------------------------------------------- forward and hybrid plans
+
+
+@dataclass
+class ForwardEvaluation(Evaluation):
+    """A forward (or hybrid) plan replayed adaptively (:func:`evaluate_forward`, :func:`evaluate_hybrid`).
+
+    Besides :class:`Evaluation`'s ``arrays``, ``margins`` and ``margins_family``:
+
+    Attributes:
+        transcription: The measured transcription error (:func:`transcription_error`);
+            None when no NLP states were given.
+        terminal: Terminal statistics: ``nominal`` (the nominal robot), ``family``
+            (gPC over the declared distribution, from the replays; None without one),
+            ``nlp`` (what the NLP's own states predict; None without states).
+    """
+
+    transcription: dict[str, Any] | None = None
+    terminal: dict[str, Any] = field(default_factory=dict)
+
+    def result_fields(self) -> dict[str, Any]:
+        """What ``result.json`` adds for a forward plan: ``transcription`` and ``terminal``."""
+        return {"transcription": self.transcription, "terminal": self.terminal}
+
+
+@dataclass
+class HybridEvaluation(ForwardEvaluation):
+    """A hybrid plan replayed adaptively (:func:`evaluate_hybrid`).
+
+    Attributes:
+        objective_replay: The objective terms recomputed from the replays (``power``
+            and ``effort`` of the actuated torques, nominal and over the family).
+        starts: The starts the solve tried; empty if unknown.
+        actuated: Names of the actuated joints.
+    """
+
+    objective_replay: dict[str, Any] = field(default_factory=dict)
+    starts: list[dict[str, Any]] = field(default_factory=list)
+    actuated: list[str] = field(default_factory=list)
+
+    def result_fields(self) -> dict[str, Any]:
+        """What ``result.json`` adds for a hybrid plan: ``transcription``, ``terminal``, ``objective_replay``, ``starts``, ``actuated_joints``."""
+        return {
+            **super().result_fields(),
+            "objective_replay": self.objective_replay,
+            "starts": self.starts,
+            "actuated_joints": self.actuated,
+        }
+
+
+def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
+    """How far the NLP's states are from an adaptive integration of the same plan.
+
+    Every state trajectory of the NLP (one per collocation point) is replayed with
+    :func:`chaosplan.integrate.replay_forward` (forward plans) or
+    :func:`~chaosplan.integrate.replay_hybrid` (hybrid plans) on
+    ``UncertainInertia.model_at(theta)`` and compared at the nodes and midpoints
+    (:func:`chaosplan.transcription.compare_with_replays`).
+    """
+    q0, v0 = plan.initial_state(scn)
+    if plan.formulation == "hybrid":
+        passive = plan.passive_torques(scn)
+        info = {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol}
+
+        def replay(theta: np.ndarray, t: np.ndarray) -> Any:
+            return replay_hybrid(scn.inertia.model_at(theta), plan, q0, v0, t, passive, rtol=rtol, atol=atol)
+    else:
+        info = {"method": "DOP853", "rtol": rtol, "atol": atol}
+
+        def replay(theta: np.ndarray, t: np.ndarray) -> Any:
+            return replay_forward(scn.inertia.model_at(theta), plan, q0, v0, t, rtol=rtol, atol=atol)
+
+    tr = scn.config.transcription
+    out = compare_with_replays(states.thetas, states.t, states.t_mid, (states.q, states.q_mid), (states.v, states.v_mid), replay, tr.tolerance)
+    return {"method": tr.method, **out, "replay": info}
+
+
+def terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray, projector: np.ndarray) -> dict[str, Any]:
+    """gPC statistics of the end state from per-point values ``q, v`` ``(n_cp, nv)``, ``tip`` ``(n_cp, 3)``."""
+    term = scn.config.terminal
+    (qm, qs), (vm, vs), (pm, ps) = mean_std(projector, q), mean_std(projector, v), mean_std(projector, tip)
+    if term.error == "q":
+        em, es = qm - scn.qf, qs
+    elif term.error == "q_qdot":
+        em, es = np.concatenate([qm - scn.qf, vm - scn.vf]), np.concatenate([qs, vs])
+    else:
+        model = scn.robot.model
+        target = frame_path(model, model.getFrameId(str(term.frame)), scn.qf[None, :])[0]
+        em, es = pm - target, ps
+    return {
+        "q_mean": qm,
+        "q_std": qs,
+        "qdot_mean": vm,
+        "qdot_std": vs,
+        "frame_mean": pm,
+        "frame_std": ps,
+        "max_abs_q_mean_error": float(np.max(np.abs(qm - scn.qf))),
+        "max_abs_qdot_mean_error": float(np.max(np.abs(vm - scn.vf))),
+        "error_mean": em,
+        "error_mean_norm": float(np.linalg.norm(em)),
+        "error_variance": float(np.sum(es**2)),
+    }
+
+
+def _distance_margins(scn: Scenario, q_points: np.ndarray, projector: np.ndarray) -> dict[str, float]:
+    """Collision margins of the configured form from per-point configurations ``(n_cp, n_t, nq)``."""
+    assert scn.distance is not None
+    margin = float(scn.config.constraints.collision.margin)
+    n_cp, n_t, _ = q_points.shape
+    D = np.stack([[scn.distance.distances(q_points[k, i]) for i in range(n_t)] for k in range(n_cp)])  # (n_cp, n_t, n_pairs)
+    out = {"min_distance_points": float(np.min(D))}
+    if n_cp == 1:
+        out["collision"] = float(np.min(D) - margin)
+        out["min_distance"] = float(np.min(D))
+        return out
+    alpha = scn.alpha
+    mu_d, sd_d = mean_std(projector, D)
+    mu_q, sd_q = mean_std(projector, q_points)
+    d_conf = np.stack([scn.distance.distances(x) for x in np.concatenate([mu_q + alpha * sd_q, mu_q - alpha * sd_q])])
+    out["collision_configuration"] = float(np.min(d_conf) - margin)
+    out["collision_distance"] = float(np.min(mu_d - alpha * sd_d) - margin)
+    out["collision"] = out[f"collision_{scn.config.constraints.collision.form}"]
+    out["min_distance_mean"] = float(np.min(mu_d))
+    return out
+
+
+def geometric_margins(scn: Scenario, q_points: np.ndarray, v_points: np.ndarray, projector: np.ndarray) -> dict[str, float]:
+    """Joint/velocity limits (every point), half-spaces (mu - alpha sigma) and collision of ``(n_cp, n_t, nv)`` trajectories."""
     model = scn.robot.model
     out: dict[str, float] = {}
-    lo, hi = np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit)
-    if cfg.constraints.joint_limits:
-        keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
+    lo, hi, nv = scn.state_lower, scn.state_upper, scn.nv
+    x = np.concatenate([q_points, v_points], axis=2)
+    for name, sl in (("joint_limits", slice(0, nv)), ("velocity_limits", slice(nv, 2 * nv))):
+        keep = np.isfinite(lo[sl])
         if keep.any():
-            out["joint_limits"] = float(np.min(np.minimum(q[:, keep] - lo[keep], hi[keep] - q[:, keep])))
-    if cfg.constraints.velocity_limits:
-        vmax = np.asarray(model.velocityLimit)
-        keep = np.isfinite(vmax) & (vmax > 0)
-        if keep.any():
-            out["velocity_limits"] = float(np.min(vmax[keep] - np.abs(v[:, keep])))
-    for i, hs in enumerate(cfg.constraints.half_spaces):
-        normal = np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal)
-        for frame in hs.frames:
-            y = frame_path(model, scn.robot.frame_id(frame), q) @ normal - float(hs.offset)
-            out[f"half_space[{i}]:{frame}"] = float(np.min(y))
+            xs = x[:, :, sl][:, :, keep]
+            out[name] = float(np.min(np.minimum(xs - lo[sl][keep], hi[sl][keep] - xs)))
+    for h in scn.half_spaces:
+        for frame in h.frames:
+            fid = scn.robot.frame_id(frame)
+            y = np.stack([h.value(frame_path(model, fid, qk)) for qk in q_points])  # (n_cp, n_t)
+            mu, sd = mean_std(projector, y)
+            out[h.group(frame)] = float(np.min(mu - scn.alpha * sd))
     if scn.distance is not None:
-        d = np.stack([scn.distance.distances(qk) for qk in q])
-        out["collision"] = float(np.min(d) - float(cfg.constraints.collision.margin))
-        out["min_distance"] = float(np.min(d))
+        out.update(_distance_margins(scn, q_points, projector))
     return out
+
+
+def objective_from_replays(scn: Scenario, t: np.ndarray, tau_a: np.ndarray, v_a: np.ndarray, joints: np.ndarray, projector: np.ndarray | None) -> dict[str, float]:
+    """``power`` (E|tau qdot|, surrogate on the Gauss rule) and ``effort`` (E tau^2) over time by Simpson's rule.
+
+    Args:
+        tau_a: Torques of ``joints``, ``(n_cp, n_t, n_a)`` (one row without a family).
+        v_a: Their velocities ``(n_t, n_a)`` (deterministic).
+        joints: The joints' indices (their weights ``objective.joint_weights``).
+        projector: LSCM projector, None for a single robot.
+    """
+    z = scn.joint_weights[joints]
+    if projector is None:
+        tau_q, w_q = tau_a, np.ones(1)
+        e2 = tau_a[0] ** 2
+    else:
+        c = coefficients(projector, tau_a)  # (n_b, n_t, n_a)
+        psi, w_q = scn.quadrature
+        tau_q = np.tensordot(psi, c, axes=(1, 0))  # (n_q, n_t, n_a)
+        e2 = np.sum(c**2, axis=0)
+    abs_power = np.tensordot(w_q, np.abs(tau_q * v_a[None]), axes=(0, 0))  # (n_t, n_a)
+    return {"power": float(simpson(abs_power @ z, x=t)), "effort": float(simpson(e2 @ z, x=t))}
+
+
+def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any, n_grid: int, torque_joints: np.ndarray) -> tuple[FamilyReplay, dict[str, Any], dict[str, Any]]:
+    """What forward and hybrid evaluations share: the replays, ``trajectories.npz`` arrays and the result fields.
+
+    Returns:
+        The replays, the arrays and ``fields``: ``margins``, ``margins_family``,
+        ``transcription`` and ``terminal`` of :class:`ForwardEvaluation`.
+    """
+    model = scn.robot.model
+    t = np.linspace(0.0, plan.t_f, n_grid)
+    fam = replay_family(scn, replayer, t)
+    nom = fam.nominal
+    frame = report_frame(scn)
+    fid = scn.robot.frame_id(frame)
+    tip_nominal = frame_path(model, fid, nom.q)
+    one = np.ones((1, 1))
+    if fam.projector is not None:
+        q_points, v_points = fam.stack("q"), fam.stack("v")  # (n_cp, n_t, nv)
+        tip_points = np.stack([frame_path(model, fid, r.q) for r in fam.points])  # (n_cp, n_t, 3)
+        (q_mean, q_std), (v_mean, v_std), (tip_mean, tip_std) = (mean_std(fam.projector, x) for x in (q_points, v_points, tip_points))
+    else:
+        q_points, v_points, tip_points = (np.zeros((0, n_grid, d)) for d in (scn.nv, scn.nv, 3))
+        q_mean, v_mean, tip_mean = nom.q, nom.v, tip_nominal
+        q_std, v_std, tip_std = np.zeros_like(nom.q), np.zeros_like(nom.v), np.zeros_like(tip_nominal)
+    if replayer.torque_deterministic or fam.projector is None:
+        tau_points = np.zeros((0, n_grid, scn.nv))
+        tau_mean, tau_std = nom.tau, np.zeros_like(nom.tau)
+    else:
+        tau_points = fam.stack("tau")
+        tau_mean, tau_std = mean_std(fam.projector, tau_points)
+    arrays: dict[str, Any] = {
+        "t": t, "tau": nom.tau, "tau_mean": tau_mean, "tau_std": tau_std, "tau_nominal": nom.tau, "tau_points": tau_points,
+        "q": nom.q, "qdot": nom.v, "q_mean": q_mean, "q_std": q_std, "qdot_mean": v_mean, "qdot_std": v_std,
+        "q_points": q_points, "qdot_points": v_points, "tip_frame": np.array(frame), "tip_nominal": tip_nominal,
+        "tip_mean": tip_mean, "tip_std": tip_std, "tip_points": tip_points, "theta_points": fam.thetas,
+        **label_arrays(scn, plan), "formulation": np.array(plan.formulation),
+    }
+    if states is not None:
+        arrays.update(states.arrays())
+
+    cols = torque_joints
+    lo, hi = scn.tau_lower[cols], scn.tau_upper[cols]
+    bound = scn.config.terminal.variance_max
+    terminal: dict[str, Any] = {
+        "error": scn.config.terminal.error, "frame": frame, "variance_max": bound,
+        "nominal": terminal_stats(scn, nom.q[-1:], nom.v[-1:], tip_nominal[-1:], one), "family": None, "nlp": None,
+    }
+    nominal_margins = {**_torque_margins(nom.tau[:, cols], np.zeros_like(nom.tau[:, cols]), lo, hi), **geometric_margins(scn, nom.q[None], nom.v[None], one)}
+    family = None
+    if fam.projector is not None:
+        terminal["family"] = terminal_stats(scn, q_points[:, -1], v_points[:, -1], tip_points[:, -1], fam.projector)
+        family = {**_torque_margins(tau_mean[:, cols], scn.alpha * tau_std[:, cols], lo, hi), **geometric_margins(scn, q_points, v_points, fam.projector)}
+        if bound is not None:
+            family["terminal_variance"] = float(bound) - terminal["family"]["error_variance"]
+    transcription = None
+    if states is not None:
+        tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
+        terminal["nlp"] = terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
+        transcription = transcription_error(scn, plan, states)
+    margins = family if scn.uncertain and family is not None else nominal_margins
+    fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal}
+    return fam, arrays, fields
+
+
+def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> ForwardEvaluation:
+    """Replay a forward plan adaptively and measure its statistics, margins and transcription error.
+
+    The nominal robot and (with a declared distribution) every collocation point's
+    robot are integrated (:func:`chaosplan.replay.forward_replayer`); the gPC
+    statistics come from those replays with the LSCM projector, so nothing here
+    trusts the NLP's transcription. ``margins`` are for the robot(s) the plan was made
+    for (the family for an uncertain plan, the nominal robot otherwise),
+    ``margins_family`` over the declared distribution (None without one).
+
+    ``arrays`` (``trajectories.npz``): ``t`` (n_t,) [s]; ``tau`` (n_t, nv) [N m], also
+    as ``tau_mean``/``tau_nominal`` with ``tau_std`` zeros (the input is
+    deterministic); ``q``, ``qdot`` the nominal robot's (n_t, nv); ``q_mean``,
+    ``q_std``, ``qdot_mean``, ``qdot_std`` (n_t, nv) over the family (the nominal
+    robot's with zero std without one); ``q_points``, ``qdot_points``
+    (n_cp, n_t, nv); ``tip_nominal``, ``tip_mean``, ``tip_std`` (n_t, 3) [m] and
+    ``tip_points`` (n_cp, n_t, 3) of frame ``tip_frame``; ``theta_points``
+    (n_cp, n_params); and with ``states`` the NLP's own ``nlp_*`` arrays.
+    """
+    t = np.linspace(0.0, plan.t_f, n_grid)
+    _, arrays, fields = _evaluate_states(scn, plan, forward_replayer(scn, plan, t), states, n_grid, np.arange(scn.nv))
+    return ForwardEvaluation(arrays=arrays, **fields)
+
+
+def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401, starts: list[dict[str, Any]] | None = None) -> HybridEvaluation:
+    """Replay a hybrid plan adaptively and measure its statistics, margins and transcription error.
+
+    As :func:`evaluate_forward`, with :func:`chaosplan.replay.hybrid_replayer`; the torque
+    bounds are on ``mu +/- alpha sigma`` of the actuated torques and ``terminal_variance``
+    is the slack of ``terminal.variance_max``. ``arrays`` adds ``qddot`` (the nominal
+    robot's accelerations), ``actuated`` (n_a,) the actuated joint names, and has
+    ``tau_mean``, ``tau_std``, ``tau_points`` from the replayed torques (``pin.rnea``;
+    unactuated columns: the passive torque).
+    """
+    assert scn.hybrid is not None
+    act = scn.hybrid.actuated
+    t = np.linspace(0.0, plan.t_f, n_grid)
+    fam, arrays, fields = _evaluate_states(scn, plan, hybrid_replayer(scn, plan, t), states, n_grid, act)
+    arrays["qddot"] = fam.nominal.a
+    arrays["actuated"] = np.array(scn.hybrid.actuated_names, dtype=str)
+    fields["terminal"] = {"error": fields["terminal"].pop("error"), "error_joints": scn.hybrid.unactuated_names, **fields["terminal"]}
+    nom = fam.nominal
+    objective_replay: dict[str, Any] = {"nominal": objective_from_replays(scn, t, nom.tau[None][:, :, act], nom.v[:, act], act, None), "family": None}
+    if fam.projector is not None:
+        objective_replay["family"] = objective_from_replays(scn, t, fam.stack("tau")[:, :, act], nom.v[:, act], act, fam.projector)
+    return HybridEvaluation(arrays=arrays, **fields, objective_replay=objective_replay, starts=list(starts or []), actuated=scn.hybrid.actuated_names)

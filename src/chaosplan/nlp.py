@@ -20,7 +20,7 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
-from chaosplan.errors import PlanningError
+from chaosplan.errors import ChaosplanError, PlanningError
 
 _SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 
@@ -34,6 +34,10 @@ class Variable:
     lb: np.ndarray
     ub: np.ndarray
     x0: np.ndarray
+    #: How an auxiliary variable starts from the others: an SX expression of the primary
+    #: variables (those without a ``start``), a callable ``evaluate -> array`` (``evaluate(expr)``
+    #: gives an SX expression of the primary variables at the start), or None (``x0``).
+    start: Any = None
 
     @property
     def size(self) -> int:
@@ -96,11 +100,38 @@ class NLPBuilder:
         self.external: list[ExternalConstraint] = []
         self.objective_terms: list[tuple[str, float, ca.SX]] = []
 
-    def variable(self, name: str, shape: tuple[int, int], lb: Any = -np.inf, ub: Any = np.inf, x0: Any = 0.0) -> ca.SX:
-        """Add a (rows, cols) block of decision variables; returns its symbol."""
+    def variable(
+        self, name: str, shape: tuple[int, int], lb: Any = -np.inf, ub: Any = np.inf, x0: Any = 0.0, start: Any = None
+    ) -> ca.SX:
+        """Add a (rows, cols) block of decision variables; returns its symbol.
+
+        ``start`` makes it an auxiliary variable whose start follows the primary ones
+        (:meth:`Problem.start_vector`): an SX expression of them, or ``evaluate -> array``.
+        """
         sym = ca.SX.sym(name, *shape)
         n = shape[0] * shape[1]
-        self.variables.append(Variable(name, sym, _bound(lb, n), _bound(ub, n), _bound(x0, n)))
+        self.variables.append(Variable(name, sym, _bound(lb, n), _bound(ub, n), _bound(x0, n), start))
+        return sym
+
+    def epigraph_sigma(self, name: str, var: Any, x0: Any = None, group: str | None = None) -> ca.SX:
+        r"""A standard deviation as an epigraph variable: :math:`s \ge 0,\ s^2 \ge \mathrm{var}`.
+
+        Used wherever :math:`\sigma` enters a constraint monotonically (Eq. 48, 54):
+        :math:`\sqrt{\mathrm{var}}` has unbounded curvature at :math:`\mathrm{var} = 0` (a
+        quantity insensitive to the uncertainty somewhere) and IPOPT crawled with it
+        (300-800 iterations on the 2-link case against about 100). At a solution the
+        active bounds make :math:`s = \sigma`; elsewhere :math:`s` only over-estimates it.
+
+        Args:
+            name: The variable's name; its constraint group is ``group`` (default ``name:epigraph``).
+            var: The variance expression (any shape).
+            x0: A constant start; default :math:`\sqrt{\max(\mathrm{var}, 0)} + 10^{-3}` at the start
+                of the primary variables.
+        """
+        var = ca.SX(var)
+        start = None if x0 is not None else ca.sqrt(ca.fmax(var, 0.0)) + 1e-3
+        sym = self.variable(name, var.shape, lb=0.0, x0=0.0 if x0 is None else x0, start=start)
+        self.constrain(group or f"{name}:epigraph", sym**2 - var, lb=0.0)
         return sym
 
     def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
@@ -123,9 +154,10 @@ class NLPBuilder:
         """Add ``weight * expr`` to the objective (kept by name for reporting)."""
         self.objective_terms.append((name, float(weight), ca.SX(expr)))
 
-    def build(self) -> "Problem":
-        """Assemble the NLP (see :class:`Problem`)."""
-        return Problem(self)
+    def build(self, assemble_derivatives: bool = False) -> "Problem":
+        """Assemble the NLP: a :class:`Problem`, or with ``assemble_derivatives`` an
+        :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
+        return AssembledProblem(self) if assemble_derivatives else Problem(self)
 
 
 class Problem:
@@ -173,6 +205,31 @@ class Problem:
     @property
     def n_g(self) -> int:
         return int(self.lbg.size)
+
+    def start_vector(self, values: dict[str, Any]) -> np.ndarray:
+        """IPOPT's start ``x0`` from the primary variables' values, clipped to the variable bounds.
+
+        A primary variable missing from ``values`` takes its ``x0``; an auxiliary variable
+        (one declared with ``start``) takes its start evaluated at the primary values.
+        """
+        primary = [v for v in self.variables if v.start is None]
+        vals = {v.name: np.asarray(values.get(v.name, v.x0.reshape(v.sym.shape, order="F")), dtype=float) for v in primary}
+        exprs = [v for v in self.variables if isinstance(v.start, (ca.SX, ca.DM))]
+        if exprs:
+            if getattr(self, "_start_function", None) is None:
+                self._start_function = ca.Function("start", [v.sym for v in primary], [ca.SX(v.start) for v in exprs])
+            out = self._start_function(*[vals[v.name].reshape(v.sym.shape) for v in primary])
+            out = [out] if isinstance(out, ca.DM) else list(out)
+            vals.update({v.name: np.asarray(o) for v, o in zip(exprs, out)})
+        def evaluate(expr: Any) -> np.ndarray:
+            fn = ca.Function("start_expr", [v.sym for v in primary], [ca.SX(expr)])
+            return np.asarray(fn(*[vals[v.name].reshape(v.sym.shape) for v in primary]))
+
+        for v in self.variables:
+            if callable(v.start) and not isinstance(v.start, (ca.SX, ca.DM)):
+                vals[v.name] = np.asarray(v.start(evaluate), dtype=float)
+        x0 = np.concatenate([np.asarray(vals[v.name], dtype=float).reshape(v.sym.shape).reshape(-1, order="F") for v in self.variables])
+        return np.clip(x0, self.lbx, self.ubx)
 
     def unpack(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Split a solution vector into the named variable blocks (with their shapes)."""
@@ -322,4 +379,97 @@ class _Progress(ca.Callback):
         return [0]
 
 
-__all__ = ["NLPBuilder", "Problem", "Solution", "Variable", "ConstraintGroup", "ExternalConstraint"]
+def selection_indices(arg: ca.SX, x: ca.SX) -> list[int] | None:
+    """Indices ``idx`` with ``arg == x[idx]`` if ``arg`` is a plain selection of decision variables, else None."""
+    J = ca.Function("selection", [x], [ca.jacobian(arg, x)])(np.zeros(x.numel()))
+    rows, cols = J.sparsity().get_triplet()
+    vals = np.asarray(J.nonzeros(), dtype=float)
+    n = int(arg.numel())
+    if len(rows) != n or sorted(rows) != list(range(n)) or not np.all(vals == 1.0):
+        return None
+    idx = [c for _, c in sorted(zip(rows, cols))]
+    probe = np.random.default_rng(0).standard_normal(x.numel())
+    if not np.array_equal(np.asarray(ca.Function("arg", [x], [arg])(probe)).reshape(-1, order="F"), probe[idx]):
+        return None
+    return idx
+
+
+class AssembledProblem(Problem):
+    """A :class:`Problem` whose derivatives are assembled in SX before IPOPT sees them.
+
+    With numeric callbacks (coal distances) the base class wraps the SX part into one
+    function called from an MX graph, and CasADi then derives the exact Hessian
+    through that graph: for the forward NLP (thousands of states) building the solver
+    took 40 s and more. Here every callback takes a plain selection of decision
+    variables (auxiliary variables tied to expressions by SX equality constraints),
+    so the Hessian of the Lagrangian is the SX Hessian of the SX part plus, for every
+    callback that has one (:attr:`ExternalConstraint.hessian`), its
+    multiplier-weighted curvature placed at its variables: ``hess_lag``, ``grad_f`` and
+    ``jac_g`` are built directly (the callbacks' Jacobians by MX, placed at their
+    variables' columns). Without the distances' curvature (coal gives gradients only)
+    IPOPT's Newton steps ignored how the distance bends, and the forward problems with
+    an obstacle near the family's motion ended in restoration failures.
+    """
+
+    def __init__(self, builder: NLPBuilder) -> None:
+        super().__init__(builder)
+        self._options: dict[str, Any] = {}
+        if builder.external:
+            self._assemble(builder)
+
+    def _assemble(self, builder: NLPBuilder) -> None:
+        x = self._x_sx
+        n_x = int(x.numel())
+        f = sum((w * e for _, w, e in self.objective_terms), ca.SX(0))
+        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else ca.SX(0, 1)
+        n_sx = int(g_sx.numel())
+        p = ca.SX.sym("p", 0)
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
+        lagrangian = lam_f * f + ca.dot(lam_g[:n_sx], g_sx)
+        hess = ca.triu(ca.hessian(lagrangian, x)[0])
+        hess_sx = ca.Function("nlp_hess_sx", [x, lam_f, lam_g], [hess])
+        self._options["grad_f"] = ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])
+        core = ca.Function("nlp_sx", [x], [f, g_sx, ca.jacobian(g_sx, x)], ["x"], ["f", "g", "jac_g_x"])
+        xm, pm = ca.MX.sym("x", n_x), ca.MX.sym("p", 0)
+        lam_fm, lam_gm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        f_m, g_m, J_m = core(xm)
+        hess_m = hess_sx(xm, lam_fm, lam_gm)
+        g_ext, J_ext = [], []
+        row = n_sx
+        for c in builder.external:
+            idx = selection_indices(c.arg, x)
+            if idx is None:
+                raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
+            shape = c.arg.shape
+            e = ca.reshape(c.fn(ca.reshape(xm[idx], shape[0], shape[1])), -1, 1)
+            g_ext.append(e)
+            J_ext.append(ca.jacobian(e, xm))
+            if c.hessian is not None:
+                out = c.fn.size_out(0)
+                lam_c = ca.reshape(lam_gm[row : row + c.size], out[0], out[1])
+                H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), lam_c)  # over vec(arg)
+                S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
+                hess_m = hess_m + ca.triu(ca.mtimes([S.T, H_c, S]))
+            row += c.size
+        self._options["hess_lag"] = ca.Function(
+            "nlp_hess_l", [xm, pm, lam_fm, lam_gm], [hess_m], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+        g_all = ca.vertcat(g_m, *g_ext)
+        self._options["jac_g"] = ca.Function("nlp_jac_g", [xm, pm], [g_all, ca.vertcat(J_m, *J_ext)], ["x", "p"], ["g", "jac_g_x"])
+        self.nlp = {"x": xm, "f": f_m, "g": g_all}
+
+    def solve(self, **kwargs: Any) -> "Solution":  # type: ignore[override]
+        extra = {**self._options, **(kwargs.pop("extra_options", None) or {})}
+        return super().solve(extra_options=extra, **kwargs)
+
+
+__all__ = [
+    "AssembledProblem",
+    "ConstraintGroup",
+    "ExternalConstraint",
+    "NLPBuilder",
+    "Problem",
+    "Solution",
+    "Variable",
+    "selection_indices",
+]

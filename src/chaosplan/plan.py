@@ -5,8 +5,11 @@ seconds, the control points, the quantity the spline parameterises (``q`` for
 an inverse-dynamics or hybrid plan, ``tau`` for a forward one), the joint names in
 order, the joints the spline drives (``driven_joints``: its columns; a hybrid plan
 drives only the actuated joints, the others move passively), the robot and the
-uncertainty declaration with every distribution's parameters in SI units.
-A plan written without ``driven_joints`` drives every joint.
+uncertainty declaration with every distribution's parameters in SI units, the
+initial state ``q0``, ``v0`` every robot starts from, and (hybrid plans) the
+``passive`` spring/damper torques of the unactuated joints: everything a replay needs.
+A plan written without ``driven_joints`` drives every joint; one written without
+``q0``/``v0`` (before they were recorded) is replayed from its config's ``task``.
 Replaying it needs only ``scipy.interpolate.BSpline(knots, control_points, degree)``.
 """
 
@@ -46,6 +49,10 @@ class Plan:
         driven_joints: The joints the spline drives, in the order of its columns; None
             (the default, and plans written without the field): every joint of
             ``joint_names``. A hybrid plan drives the actuated joints only.
+        q0: Initial joint positions ``(nq,)`` of every robot's replay; None: unknown (older plans).
+        v0: Initial joint velocities ``(nv,)``; None: unknown.
+        passive: Passive torques of unactuated joints, ``{joint: {stiffness, rest, damping}}``
+            (N m/rad, rad, N m s/rad): tau = -k (q - q_rest) - d qdot.
     """
 
     formulation: str
@@ -59,6 +66,27 @@ class Plan:
     uncertainty: dict[str, Any] = field(default_factory=dict)
     locked_joints: dict[str, float] = field(default_factory=dict)
     driven_joints: list[str] | None = None
+    q0: np.ndarray | None = None
+    v0: np.ndarray | None = None
+    passive: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def initial_state(self, scn: "Scenario | None" = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(q0, v0)`` of a replay: the plan's own, else (an older plan) the scenario's.
+
+        Raises:
+            ConfigError: The plan records no initial state and no scenario is given.
+        """
+        if self.q0 is not None and self.v0 is not None:
+            return np.asarray(self.q0, dtype=float), np.asarray(self.v0, dtype=float)
+        if scn is None:
+            raise ConfigError("q0", "the plan records no initial state (written before chaosplan recorded it); give its scenario")
+        return scn.q0, scn.v0
+
+    def passive_torques(self, scn: "Scenario | None" = None) -> dict[str, dict[str, float]]:
+        """The passive torques of a replay: the plan's own, else (an older plan) the scenario's."""
+        if self.passive or self.q0 is not None or scn is None or scn.hybrid is None:
+            return dict(self.passive)
+        return scn.hybrid.passive_dict()
 
     @property
     def driven(self) -> list[str]:
@@ -105,6 +133,9 @@ class Plan:
             uncertainty=scn.inertia.to_dict(),
             locked_joints=dict(cfg.robot.locked_joints),
             driven_joints=None if driven_joints is None else list(driven_joints),
+            q0=np.asarray(scn.q0, dtype=float),
+            v0=np.asarray(scn.v0, dtype=float),
+            passive=scn.hybrid.passive_dict() if scn.hybrid is not None else {},
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -122,6 +153,9 @@ class Plan:
             "robot": self.robot,
             "locked_joints": dict(self.locked_joints),
             "uncertainty": self.uncertainty,
+            "q0": None if self.q0 is None else np.asarray(self.q0, dtype=float).tolist(),
+            "v0": None if self.v0 is None else np.asarray(self.v0, dtype=float).tolist(),
+            "passive": dict(self.passive),
         }
 
     @classmethod
@@ -141,6 +175,9 @@ class Plan:
                 uncertainty=d.get("uncertainty", {}),
                 locked_joints=d.get("locked_joints", {}),
                 driven_joints=None if d.get("driven_joints") is None else list(d["driven_joints"]),
+                q0=None if d.get("q0") is None else np.asarray(d["q0"], dtype=float),
+                v0=None if d.get("v0") is None else np.asarray(d["v0"], dtype=float),
+                passive={k: {n: float(x) for n, x in v.items()} for k, v in (d.get("passive") or {}).items()},
             )
         except KeyError as exc:
             raise ConfigError(str(exc.args[0]), "missing from plan") from None

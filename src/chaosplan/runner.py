@@ -13,15 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
 import yaml
 
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import Evaluation, evaluate_plan
-from chaosplan.formulations.forward import ForwardNLP, build_forward, evaluate_forward, solve_forward
-from chaosplan.formulations.hybrid import HybridNLP, build_hybrid, evaluate_hybrid, solve_hybrid
-from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
+from chaosplan.evaluation import Evaluation, ForwardEvaluation
+from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import Solution
 from chaosplan.output import RESULT_FORMAT, atomic_write, write_json, write_npz
 from chaosplan.plan import Plan
@@ -31,7 +28,18 @@ from chaosplan.scenario import Scenario, build_scenario
 
 @dataclass
 class RunResult:
-    """What a run produced."""
+    """What a run produced.
+
+    Attributes:
+        scenario: The resolved run.
+        nlp: The formulation's NLP (inspect ``nlp.problem``).
+        plan: The portable plan (``plan.json``).
+        solution: IPOPT's answer.
+        evaluation: The plan replayed independently of the NLP (``trajectories.npz``, margins).
+        result: ``result.json``'s content.
+        build_time: Seconds to build the NLP.
+        planned: The formulation's :class:`~chaosplan.formulations.PlanResult` (with the NLP's states).
+    """
 
     scenario: Scenario
     nlp: InverseNLP | ForwardNLP | HybridNLP
@@ -40,6 +48,7 @@ class RunResult:
     evaluation: Evaluation
     result: dict[str, Any]
     build_time: float
+    planned: PlanResult | None = None
 
 
 def objective_name(cfg: RunConfig) -> str:
@@ -50,8 +59,36 @@ def objective_name(cfg: RunConfig) -> str:
     return "+".join(f"{w:g}*{n}" for n, w in terms.items())
 
 
+def warm_start_plan(scn: Scenario, progress: TextIO | None = None) -> Plan | None:
+    """The plan of the config named by ``solver.warm_start`` (relative to this config), solved first; None without one.
+
+    Raises:
+        ConfigError: The named config does not load, is of another formulation, robot or
+            hybrid split, or has a warm start of its own (chains are not followed).
+        PlanningError: Its solve failed.
+    """
+    name = scn.config.solver.warm_start
+    if name is None:
+        return None
+    path = Path(str(name))
+    if not path.is_absolute():
+        path = scn.base_dir / path
+    try:
+        cfg, base = load_config(path)
+    except ConfigError as exc:
+        raise ConfigError("solver.warm_start", str(exc)) from None
+    own = scn.config
+    if cfg.formulation != own.formulation or cfg.robot != own.robot or cfg.hybrid != own.hybrid:
+        raise ConfigError("solver.warm_start", f"{path} must be a {own.formulation} config of the same robot" + (" and hybrid split" if own.hybrid else ""))
+    if cfg.solver.warm_start is not None:
+        raise ConfigError("solver.warm_start", f"{path} has a warm start of its own (chains are not followed)")
+    if progress is not None:
+        progress.write(f"  warm start: solving {path.name} first\n")
+    return get_formulation(cfg.formulation).run(build_scenario(cfg, base), progress=progress)[1].plan
+
+
 def run_scenario(
-    scn: Scenario, progress: TextIO | None = None, n_grid: int = 401, tau_guess: np.ndarray | None = None
+    scn: Scenario, progress: TextIO | None = None, n_grid: int = 401, warm_start: Plan | None = None
 ) -> RunResult:
     """Build, solve and evaluate the plan of a scenario (nothing is written).
 
@@ -59,35 +96,27 @@ def run_scenario(
         scn: The validated run.
         progress: Stream for IPOPT's per-iteration progress (None: quiet).
         n_grid: Times of the evaluation grid.
-        tau_guess: Forward plans only: control points ``(n_ctrl, nv)`` [N m] of the
-            initial torque guess (a warm start, e.g. the plan of a neighbouring problem).
+        warm_start: A plan of the same formulation, robot and spline that starts the NLP
+            (e.g. the plan of a neighbouring problem); default: the config's
+            ``solver.warm_start`` solved first, else the formulation's own guess.
 
     Raises:
         PlanningError: IPOPT failed.
-        ConfigError: ``tau_guess`` for a formulation other than forward.
+        ConfigError: A warm start that does not fit.
     """
+    form = get_formulation(scn.config.formulation)
+    if warm_start is not None and warm_start.formulation != form.name:
+        raise ConfigError("solver.warm_start", f"a {warm_start.formulation!r} plan cannot start this {form.name!r} run")
+    if warm_start is None:
+        warm_start = warm_start_plan(scn, progress)
     t0 = time.perf_counter()
-    formulation = scn.config.formulation
-    nlp: InverseNLP | ForwardNLP | HybridNLP
-    if formulation == "forward":
-        nlp = build_forward(scn, tau_guess=tau_guess)
-    elif tau_guess is not None:
-        raise ConfigError("formulation", f"a torque warm start is for forward plans, this run is {formulation!r}")
-    else:
-        nlp = build_hybrid(scn) if formulation == "hybrid" else build_inverse(scn)
+    nlp = form.build(scn)
     build_time = time.perf_counter() - t0
     if progress is not None:
         progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
-    ev: Evaluation
-    if isinstance(nlp, ForwardNLP):
-        plan, sol, states = solve_forward(nlp, progress=progress)
-        ev = evaluate_forward(scn, plan, states, n_grid)
-    elif isinstance(nlp, HybridNLP):
-        plan, sol, hstates = solve_hybrid(nlp, progress=progress)
-        ev = evaluate_hybrid(scn, plan, hstates, n_grid, starts=nlp.starts)
-    else:
-        plan, sol = solve_inverse(nlp, progress=progress)
-        ev = evaluate_plan(scn, plan, n_grid)
+    planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+    plan, sol = planned.plan, planned.solution
+    ev = form.evaluate(scn, planned, n_grid)
     cfg = scn.config
     result = {
         "format": RESULT_FORMAT,
@@ -110,11 +139,11 @@ def run_scenario(
         "margins_family": ev.margins_family,
         "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
     }
-    if isinstance(nlp, (ForwardNLP, HybridNLP)):
-        result.update(ev.result_fields())  # type: ignore[attr-defined]
+    if isinstance(ev, ForwardEvaluation):
+        result.update(ev.result_fields())
         if progress is not None and not result["transcription"].get("within_tolerance", True):
             progress.write("  warning: the NLP's states differ from an adaptive integration by more than transcription.tolerance\n")
-    return RunResult(scn, nlp, plan, sol, ev, result, build_time)
+    return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
 
 
 def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path | None:

@@ -8,7 +8,8 @@ here; ``chaosplan run`` goes on to build and solve the NLP.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,9 @@ from chaosplan.collision import Obstacle, SignedDistance
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
-from chaosplan.pce import Collocation, PolynomialChaosBasis
+from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
 from chaosplan.robot import Robot, load_robot
+from chaosplan.terms import HalfSpace
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
 
@@ -165,6 +167,10 @@ class Scenario:
     distance: SignedDistance | None
     pi_nominal: np.ndarray  # dynamic parameters of the nominal robot
     hybrid: HybridSplit | None = None  # the actuated/unactuated split (formulation 'hybrid' only)
+    half_spaces: list[HalfSpace] = field(default_factory=list)  # unit normals, resolved once
+    joint_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))  # z_i of Eq. (51)-(53), (nv,)
+    state_lower: np.ndarray = field(default_factory=lambda: np.zeros(0))  # bounds on x = (q, v), (2 nv,); -inf: none
+    state_upper: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def uncertain(self) -> bool:
@@ -183,6 +189,46 @@ class Scenario:
     def t_f_initial(self) -> float:
         t_f = self.config.task.t_f
         return float(t_f) if isinstance(t_f, float) else float(t_f.initial)
+
+    @property
+    def t_f_bounds(self) -> tuple[float, float] | None:
+        """``(lower, upper)`` of a free final time [s], None when it is fixed."""
+        t_f = self.config.task.t_f
+        return None if isinstance(t_f, float) else (float(t_f.lower), float(t_f.upper))
+
+    @property
+    def alpha(self) -> float:
+        """The number of standard deviations of the statistical constraints (Eq. 48, 54)."""
+        return float(self.config.constraints.alpha)
+
+    @property
+    def planning_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The robots a plan is made for: parameter values ``(n_cp, n_params)``, their dynamic
+        parameters ``(n_cp, n_pi)`` and the LSCM projector ``(n_b, n_cp)``.
+
+        The collocation points for an uncertain plan; the nominal robot (projector ``[[1]]``) otherwise.
+        """
+        if self.uncertain:
+            assert self.gpc is not None
+            coll = self.gpc.collocation
+            return np.asarray(coll.physical_points, dtype=float), np.asarray(self.gpc.pi_points, dtype=float), np.asarray(coll.projector)
+        return self.inertia.nominal[None, :], self.pi_nominal[None, :], np.ones((1, 1))
+
+    @cached_property
+    def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rule of the nonlinear statistics (E|tau qdot|) over the declared distribution: the basis at
+        its points ``(n_q, n_b)`` and its weights ``(n_q,)`` (``gpc.quadrature_points`` per dimension);
+        ``[[1]], [1]`` without a distribution."""
+        if self.gpc is None:
+            return np.ones((1, 1)), np.ones(1)
+        basis = self.gpc.collocation.basis
+        xi, w = tensor_quadrature(basis.distributions, self.config.gpc.quadrature_points)
+        return np.asarray(basis.evaluate(xi), dtype=float), np.asarray(w, dtype=float)
+
+    @property
+    def planning_quadrature(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`quadrature` for the robots a plan is made for: ``[[1]], [1]`` for a deterministic plan."""
+        return self.quadrature if self.uncertain else (np.ones((1, 1)), np.ones(1))
 
     def planning_pi_coeffs(self) -> np.ndarray:
         """gPC coefficients of pi the NLP plans with: (n_b, n_pi); one row (the nominal robot) if deterministic."""
@@ -287,6 +333,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
             if getattr(g, key) is not None:
                 _vector(getattr(g, key), nv, f"{path}.{key}")
     hybrid = _hybrid_split(cfg, list(robot.joint_names))
+    state_lower, state_upper = _state_bounds(cfg, model)
 
     return Scenario(
         config=cfg,
@@ -308,4 +355,26 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         distance=distance,
         pi_nominal=inertia.dynamic_parameters(inertia.nominal),
         hybrid=hybrid,
+        half_spaces=[
+            HalfSpace(i, np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal), float(hs.offset), tuple(hs.frames))
+            for i, hs in enumerate(cfg.constraints.half_spaces)
+        ],
+        joint_weights=_vector(cfg.objective.joint_weights, nv, "objective.joint_weights", 1.0),
+        state_lower=state_lower,
+        state_upper=state_upper,
     )
+
+
+def _state_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on ``x = (q, v)`` from the model's joint and velocity limits (as configured), ``(2 nv,)`` each."""
+    nv = model.nv
+    lo, hi = np.full(2 * nv, -np.inf), np.full(2 * nv, np.inf)
+    if cfg.constraints.joint_limits:
+        ql, qu = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)
+        keep = np.isfinite(ql) & np.isfinite(qu) & (ql < qu)
+        lo[:nv][keep], hi[:nv][keep] = ql[keep], qu[keep]
+    if cfg.constraints.velocity_limits:
+        vmax = np.asarray(model.velocityLimit, dtype=float)
+        keep = np.isfinite(vmax) & (vmax > 0)
+        lo[nv:][keep], hi[nv:][keep] = -vmax[keep], vmax[keep]
+    return lo, hi

@@ -13,9 +13,9 @@ gPC, spline, solver options) is kept. ``w`` is in (N m)^2 s per unit of the term
 variance (rad^2 for ``terminal.error: q``).
 
 The weights are solved in increasing order, each warm-started from the torques of
-the last weight that succeeded (:func:`chaosplan.formulations.build_forward`'s
-``tau_guess``): a continuation along the front. Every plan is then replayed
-adaptively (:func:`chaosplan.formulations.evaluate_forward`), and the front is
+the last weight that succeeded (``run_scenario(warm_start=plan)``): a continuation
+along the front. Every plan is then replayed adaptively
+(:func:`chaosplan.evaluation.evaluate_forward`), and the front is
 reported from the replays' gPC statistics (``terminal.family``), not from the
 NLP's transcribed states (those are kept beside them as ``terminal_variance_nlp``).
 
@@ -44,7 +44,7 @@ import numpy as np
 
 from chaosplan.config import ObjectiveConfig, RunConfig
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.forward import ForwardEvaluation, report_frame
+from chaosplan.evaluation import ForwardEvaluation, report_frame
 from chaosplan.output import atomic_write, write_json
 from chaosplan.runner import RunResult, run_scenario
 from chaosplan.scenario import Scenario
@@ -315,17 +315,17 @@ def run_sweep(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     sweep = SweepResult(scn.config.name, scn.config.terminal.error, report_frame(scn), scn.robot.joint_names, [])
-    tau_guess = None
+    warm = None
     for w in weights:
         scn_w = pareto_scenario(scn, w)
         t0 = time.perf_counter()
         try:
-            res = run_scenario(scn_w, n_grid=n_grid, tau_guess=tau_guess)
+            res = run_scenario(scn_w, n_grid=n_grid, warm_start=warm)
         except PlanningError as exc:
             point = ParetoPoint(w, exc.status, False, exc.iterations, time.perf_counter() - t0, max_violation=exc.max_violation)
         else:
             point = _point(w, res)
-            tau_guess = res.plan.control_points
+            warm = res.plan
         sweep.points.append(point)
         _mark_front(sweep)
         if progress is not None:

@@ -28,13 +28,13 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.errors import ConfigError
-from chaosplan.nlp import NLPBuilder, Problem, Solution
-from chaosplan.pce import tensor_quadrature
+from chaosplan.formulations.base import PlanResult, solver_options
+from chaosplan.nlp import NLPBuilder, Problem
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
+from chaosplan.terms import Collision, JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
 
-#: Smoothing of |x| as sqrt(x^2 + eps^2) - eps in the power objective [N m rad/s].
-ABS_EPS = 1e-3
+__all__ = ["InverseNLP", "build_inverse", "solve_inverse", "torque_coefficient_function"]
 
 
 @dataclass
@@ -122,10 +122,7 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         raise ConfigError("formulation", f"build_inverse got a {cfg.formulation!r} config")
     nv, N = scn.nv, len(scn.s_nodes)
     sp = scn.spline
-    model = scn.robot.model
-    zero_acc = cfg.trajectory.zero_end_acceleration
-    n_head = n_tail = 3 if zero_acc else 2
-    n_free = sp.n_ctrl - n_head - n_tail
+    n_head = n_tail = 3 if cfg.trajectory.zero_end_acceleration else 2
     terms = cfg.objective.terms
     if "time" in terms and not scn.free_time:
         raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
@@ -133,106 +130,65 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         raise ConfigError("objective.terms.jerk", "the jerk objective needs a spline of degree >= 3")
 
     b = NLPBuilder()
-    if scn.free_time:
-        tf_cfg = cfg.task.t_f
-        t_f = b.variable("t_f", (1, 1), lb=tf_cfg.lower, ub=tf_cfg.upper, x0=tf_cfg.initial)
-    else:
-        t_f = ca.SX(scn.t_f_initial)
-    Pf = b.variable("P", (n_free, nv), x0=_guess(scn, scn.t_f_initial, n_head, n_tail))
+    bounds = scn.t_f_bounds
+    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else ca.SX(scn.t_f_initial)
+    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, n_head, n_tail))
     head, tail = _end_points(scn, t_f)
     P = ca.vertcat(ca.SX(head), Pf, ca.SX(tail))  # (n_ctrl, nv)
+    Q, V, A = (ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P) / t_f**k for k in range(3))  # (N, nv) each
 
-    Q = ca.mtimes(sp.basis_casadi(scn.s_nodes, 0), P)  # (N, nv)
-    V = ca.mtimes(sp.basis_casadi(scn.s_nodes, 1), P) / t_f
-    A = ca.mtimes(sp.basis_casadi(scn.s_nodes, 2), P) / t_f**2
-
+    # The torques' gPC coefficients at every node from the shared regressor (Eq. 42).
     pi_coeffs = scn.planning_pi_coeffs()
     n_b = pi_coeffs.shape[0]
     coeff_fn = torque_coefficient_function(scn, pi_coeffs)
     C_all = coeff_fn.map(N)(Q.T, V.T, A.T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
-    mu = ca.horzcat(*[C_all[:, n * n_b] for n in range(N)])  # (nv, N)
-    alpha = float(cfg.constraints.alpha)
+    C = [C_all[:, j::n_b] for j in range(n_b)]  # n_b of (nv, N)
+    var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)]) if n_b > 1 else None
+    TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
 
-    lb_tau = np.tile(scn.tau_lower[:, None], (1, N))
-    ub_tau = np.tile(scn.tau_upper[:, None], (1, N))
-    if n_b > 1:
-        # mu +/- alpha sigma within bounds, with sigma an epigraph variable (s >= 0,
-        # s^2 >= var) instead of sqrt(var): the square root has unbounded curvature where
-        # sigma = 0 (a torque insensitive to the payload at some node) and IPOPT crawled
-        # (300-800 iterations on the 2-link case against about 100 with the epigraph).
-        # At a solution the active bounds make s = sigma; elsewhere s only over-estimates.
-        var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)])
-        sig = b.variable("sigma_tau", (nv, N), lb=0.0, x0=1.0)
-        b.constrain("sigma_epigraph", sig**2 - var, lb=0.0)
-        b.constrain("torque_upper", mu + alpha * sig, ub=ub_tau)
-        b.constrain("torque_lower", mu - alpha * sig, lb=lb_tau)
-    else:
-        b.constrain("torque", mu, lb=lb_tau, ub=ub_tau)
-
-    if cfg.constraints.joint_limits:
-        lo, hi = np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit)
-        keep = [i for i in range(nv) if np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]]
-        if keep:
-            b.constrain("joint_limits", Q[:, keep], lb=np.tile(lo[keep], (N, 1)), ub=np.tile(hi[keep], (N, 1)))
-    if cfg.constraints.velocity_limits:
-        vmax = np.asarray(model.velocityLimit)
-        keep = [i for i in range(nv) if np.isfinite(vmax[i]) and vmax[i] > 0]
-        if keep:
-            b.constrain("velocity_limits", V[:, keep], lb=np.tile(-vmax[keep], (N, 1)), ub=np.tile(vmax[keep], (N, 1)))
-    for i, hs in enumerate(cfg.constraints.half_spaces):
-        normal = np.asarray(hs.normal, dtype=float)
-        normal /= np.linalg.norm(normal)
-        for frame in hs.frames:
-            fk = scn.dynamics.frame_placement(frame).map(N)
-            p = fk(Q.T)[0]  # (3, N)
-            b.constrain(f"half_space[{i}]:{frame}", ca.mtimes(normal[None, :], p), lb=float(hs.offset))
+    JointBox("joint_limits", scn.state_lower[:nv], scn.state_upper[:nv]).apply(b, Q)
+    JointBox("velocity_limits", scn.state_lower[nv:], scn.state_upper[nv:]).apply(b, V)
+    for h in scn.half_spaces:
+        for frame in h.frames:
+            h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
     if scn.distance is not None:
-        dist_fn = scn.distance.casadi_function(N)
-        b.constrain_external("collision", dist_fn, Q.T, lb=float(cfg.constraints.collision.margin))
+        c = cfg.constraints.collision
+        # Zero declared curvature: the exact Hessian of the rest sufficed here (0.8 s, 46 iterations past a box).
+        Collision(scn.distance, float(c.margin), c.form, scn.alpha).apply_one(b, Q.T, curvature=False)
 
-    z = np.asarray(cfg.objective.joint_weights if cfg.objective.joint_weights is not None else np.ones(nv), dtype=float)
-    w = ca.DM(scn.w_nodes)
+    z, w = scn.joint_weights, scn.w_nodes
     if "time" in terms:
-        b.minimize("time", t_f, terms["time"])
+        minimize_time(b, t_f, terms["time"])
     if "effort" in terms:  # Eq. (21) / (51): E[tau^2] = sum_j c_j^2
-        per_node = ca.vertcat(*[ca.sum1(z * ca.sum2(C_all[:, n * n_b : (n + 1) * n_b] ** 2)) for n in range(N)])
-        b.minimize("effort", t_f * ca.dot(w, per_node), terms["effort"])
-    if "power" in terms:  # Eq. (22) / (52) as the true E|tau_i qdot_i| of the surrogate, by quadrature
-        if n_b > 1:
-            assert scn.gpc is not None
-            basis = scn.gpc.collocation.basis
-            xi_q, w_q = tensor_quadrature(basis.distributions, cfg.gpc.quadrature_points)
-            Psi = ca.DM(basis.evaluate(xi_q))  # (n_q, n_b)
-        else:
-            Psi, w_q = ca.DM.ones(1, 1), np.ones(1)
-        per_node = []
-        for n in range(N):
-            tau_q = ca.mtimes(Psi, C_all[:, n * n_b : (n + 1) * n_b].T)  # (n_q, nv): torque at quadrature points
-            prod = tau_q * ca.repmat(V[n, :], tau_q.shape[0], 1)
-            sabs = ca.sqrt(prod**2 + ABS_EPS**2) - ABS_EPS
-            per_node.append(ca.dot(ca.DM(w_q), ca.mtimes(sabs, ca.DM(z))))
-        b.minimize("power", t_f * ca.dot(w, ca.vertcat(*per_node)), terms["power"])
+        expected_effort(b, t_f, C, z, w, terms["effort"])
+    if "power" in terms:  # Eq. (22) / (52): the velocities are deterministic, the torques uncertain
+        psi, w_xi = scn.planning_quadrature
+        expected_power(b, t_f, C, [V.T], psi, w_xi, z, w, terms["power"])
     if "jerk" in terms:  # Eq. (23) / (53): E[taudot^2], taudot by the chain rule through RNEA
         J = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P) / t_f**3
-        qs, vs, as_, js = (ca.SX.sym(n, nv) for n in ("q", "v", "a", "j"))
-        Cn = coeff_fn(qs, vs, as_)
-        Cdot = ca.reshape(ca.jtimes(ca.reshape(Cn, -1, 1), ca.vertcat(qs, vs, as_), ca.vertcat(vs, as_, js)), nv, n_b)
-        rate = ca.Function("tau_coeffs_rate", [qs, vs, as_, js], [ca.sum1(z * ca.sum2(Cdot**2))])
-        per_node = rate.map(N)(Q.T, V.T, A.T, J.T)
-        b.minimize("jerk", t_f * ca.dot(w, per_node.T), terms["jerk"])
+        expected_jerk(b, t_f, coeff_fn, (Q, V, A, J), z, w, terms["jerk"])
 
     return InverseNLP(scn, b.build(), n_head, n_tail)
 
 
-def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None) -> tuple[Plan, Solution]:
+def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
     """Solve with IPOPT and return the plan.
+
+    Args:
+        warm_start: An inverse plan of the same robot and spline whose interior control
+            points start the NLP (default: the minimum-jerk guess).
 
     Raises:
         PlanningError: IPOPT failed (status, iterations, worst violation).
+        ConfigError: A warm start that does not fit.
     """
-    s = nlp.scenario.config.solver
-    sol = nlp.problem.solve(
-        max_iter=s.max_iter, tol=s.tol, acceptable_tol=s.acceptable_tol, print_level=s.print_level, linear_solver=s.linear_solver, progress=progress
-    )
+    x0 = None
+    if warm_start is not None:
+        scn = nlp.scenario
+        P = np.asarray(warm_start.control_points, dtype=float)
+        if warm_start.quantity != "q" or P.shape != (scn.spline.n_ctrl, scn.nv) or warm_start.joint_names != scn.robot.joint_names:
+            raise ConfigError("solver.warm_start", "the plan is not an inverse plan of this robot and spline")
+        x0 = nlp.problem.start_vector({"t_f": np.array([[warm_start.t_f]]), "P": P[nlp.n_head : P.shape[0] - nlp.n_tail]})
+    sol = nlp.problem.solve(x0=x0, progress=progress, **solver_options(nlp.scenario.config.solver))
     P, t_f = nlp.control_points(sol.values)
-    return Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), sol
+    return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), sol)

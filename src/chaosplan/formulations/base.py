@@ -1,0 +1,76 @@
+"""What every formulation provides, and the one result type its solve returns.
+
+A formulation (:data:`chaosplan.formulations.FORMULATIONS`) is a short declaration of
+what varies between the paper's problems: its decision variables and how every
+collocation point's trajectory is produced (inverse: regressor torques along the
+joint spline; forward: states through ABA; hybrid: the partitioned equations of
+motion). The objective and constraint terms come from :mod:`chaosplan.terms`, the
+state transcription from :mod:`chaosplan.transcription`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, TextIO
+
+from chaosplan.nlp import Solution
+from chaosplan.plan import Plan
+
+__all__ = ["Formulation", "PlanResult"]
+
+
+@dataclass
+class PlanResult:
+    """What a formulation's solve returns.
+
+    Attributes:
+        plan: The portable plan (:class:`~chaosplan.plan.Plan`).
+        solution: IPOPT's answer (objective, terms, status, iterations, times, margins).
+        states: The trajectories the NLP believes in (forward and hybrid plans), None for inverse plans.
+        starts: The starts tried and how each ended (hybrid plans), as dicts for ``result.json``.
+    """
+
+    plan: Plan
+    solution: Solution
+    states: Any = None
+    starts: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """One planning formulation, as the runner, the CLI, validation and the tests look it up.
+
+    Attributes:
+        name: ``inverse``, ``forward`` or ``hybrid`` (the config's ``formulation``).
+        build: ``build(scenario) -> nlp``: the NLP, inspectable, not solved (no start computed).
+        solve: ``solve(nlp, progress=None, warm_start=None) -> PlanResult``; ``warm_start`` is
+            a plan of the same robot that starts the NLP.
+        evaluate: ``evaluate(scenario, result, n_grid) -> Evaluation``: the plan replayed
+            independently of the NLP over the collocation points.
+        replayer: ``replayer(scenario, plan, t, rtol, atol) -> Replayer``: how one drawn
+            robot follows the plan (Monte Carlo validation).
+    """
+
+    name: str
+    build: Callable[..., Any]
+    solve: Callable[..., PlanResult]
+    evaluate: Callable[..., Any]
+    replayer: Callable[..., Any]
+
+    def run(self, scenario: Any, progress: TextIO | None = None, warm_start: Plan | None = None) -> tuple[Any, PlanResult]:
+        """Build and solve: ``(nlp, result)``."""
+        nlp = self.build(scenario)
+        return nlp, self.solve(nlp, progress=progress, warm_start=warm_start)
+
+
+def solver_options(solver_cfg: Any) -> dict[str, Any]:
+    """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver`` (every formulation alike)."""
+    return {
+        "max_iter": solver_cfg.max_iter,
+        "tol": solver_cfg.tol,
+        "acceptable_tol": solver_cfg.acceptable_tol,
+        "print_level": solver_cfg.print_level,
+        "linear_solver": solver_cfg.linear_solver,
+        "extra_options": {"ipopt.mu_strategy": solver_cfg.mu_strategy},
+    }
+

@@ -1,0 +1,128 @@
+"""How one robot follows a plan, independently of the NLP: one replayer per formulation.
+
+A replayer takes the robot of one parameter value (``UncertainInertia.model_at(theta)``)
+and returns its positions, velocities, accelerations and torques on a time grid,
+with Pinocchio's numeric algorithms (``pin.rnea`` for inverse plans) or an adaptive
+integrator (DOP853 of ``pin.aba`` for forward plans, of ``pin.crba`` and
+``pin.nonLinearEffects`` for hybrid plans). Evaluation runs the replayer over the
+collocation points (:mod:`chaosplan.evaluation`), Monte Carlo validation over draws of
+the declared distribution (:mod:`chaosplan.validation`); the formulation registry
+(:data:`chaosplan.formulations.FORMULATIONS`) names each formulation's replayer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import pinocchio as pin
+
+from chaosplan.errors import ConfigError
+from chaosplan.integrate import replay_forward, replay_hybrid
+from chaosplan.plan import Plan
+
+__all__ = ["DrawReplay", "Replayer", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
+
+#: Tolerances of the adaptive replays that serve as the reference of evaluation (DOP853).
+REPLAY_RTOL = 1e-10
+REPLAY_ATOL = 1e-10
+
+
+@dataclass
+class DrawReplay:
+    """One robot following the plan, on the replayer's grid.
+
+    Attributes:
+        q: Joint positions ``(n_t, nq)`` [rad or m].
+        v: Joint velocities ``(n_t, nv)``.
+        tau: Joint torques ``(n_t, nv)`` [N m] (actuated and, for a passive joint, the passive torque).
+        n_rhs: Dynamics evaluations the replay used (0 for a closed-form replay).
+        a: Joint accelerations ``(n_t, nv)`` where the replay knows them, else None.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    n_rhs: int = 0
+    a: np.ndarray | None = None
+
+
+@dataclass
+class Replayer:
+    """How a formulation's plan is replayed for one robot.
+
+    Attributes:
+        replay: ``replay(model) -> DrawReplay`` for the robot of one draw (read, not modified).
+        configuration_uncertain: Whether ``q(t)`` depends on the robot (forward and hybrid
+            plans). When False the geometry is evaluated once and shared by every robot.
+        method: One line for the reports (what was integrated, with what).
+        settings: Tolerances and the like, for the reports.
+        torque_deterministic: Whether the torques are the plan's own, the same for every robot
+            (forward plans).
+    """
+
+    replay: Callable[[pin.Model], DrawReplay]
+    configuration_uncertain: bool
+    method: str
+    settings: dict[str, Any] = field(default_factory=dict)
+    torque_deterministic: bool = False
+
+
+def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
+    """Replayer of an inverse plan (quantity ``q``): ``pin.rnea`` of each robot along the one q(t).
+
+    The configuration is deterministic (Eq. 50): every robot follows the spline, and
+    only its torques depend on the robot. ``rtol``/``atol`` are unused (no ODE).
+    """
+    if plan.quantity != "q":
+        raise ConfigError("plan.json", f"an inverse plan must parameterise q, it gives {plan.quantity!r}")
+    q, v, a = (plan.evaluate(t, k) for k in range(3))
+
+    def replay(model: pin.Model) -> DrawReplay:
+        data = model.createData()
+        tau = np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(t.size)])
+        return DrawReplay(q, v, tau, 0, a)
+
+    return Replayer(replay, False, "pin.rnea along the plan's q(t) (deterministic configuration)")
+
+
+def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
+    """Replayer of a forward plan (quantity ``tau``): adaptive integration of ``pin.aba`` (DOP853) from ``plan.q0``, ``plan.v0``."""
+    if plan.quantity != "tau":
+        raise ConfigError("plan.json", f"a forward plan must parameterise tau, it gives {plan.quantity!r}")
+    tau = plan.evaluate(t)  # (n_t, nv), the deterministic input
+    q0, v0 = plan.initial_state(scn)
+
+    def replay(model: pin.Model) -> DrawReplay:
+        r = replay_forward(model, plan, q0, v0, t, rtol=rtol, atol=atol)
+        return DrawReplay(r.q, r.v, tau, r.n_rhs)
+
+    return Replayer(
+        replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
+        {"rtol": rtol, "atol": atol}, torque_deterministic=True,
+    )
+
+
+def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
+    """Replayer of a hybrid plan: the driven joints follow the spline, the others are integrated (DOP853).
+
+    :func:`chaosplan.integrate.replay_hybrid` with ``pin.crba``/``pin.nonLinearEffects``
+    and the plan's passive torques; the actuated torques come from ``pin.rnea`` with
+    the integrated accelerations, so they are uncertain too.
+    """
+    if plan.quantity != "q":
+        raise ConfigError("plan.json", f"a hybrid plan must parameterise q of its driven joints, it gives {plan.quantity!r}")
+    q0, v0 = plan.initial_state(scn)
+    passive = plan.passive_torques(scn)
+
+    def replay(model: pin.Model) -> DrawReplay:
+        r = replay_hybrid(model, plan, q0, v0, t, passive=passive, rtol=rtol, atol=atol)
+        return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
+
+    return Replayer(
+        replay, True,
+        "scipy solve_ivp DOP853 of the unactuated joints (pin.crba, pin.nonLinearEffects) under the plan's driven-joint "
+        "spline, torques by pin.rnea (chaosplan.integrate.replay_hybrid)",
+        {"rtol": rtol, "atol": atol},
+    )

@@ -1,0 +1,32 @@
+r"""The effort objective: :math:`\int_0^{t_f} \sum_i z_i E[\tau_i^2]\,dt` (Eq. 21, 51).
+
+Two forms of one integral:
+
+* :func:`expected_effort`: the second moment :math:`E[\tau^2] = \sum_j c_j^2` (Eq. 51)
+  from the torques' gPC coefficients at quadrature times (uncertain torques: inverse
+  and hybrid plans);
+* :func:`spline_effort`: exactly, as quadratic forms with the spline's Gram matrix
+  (:func:`chaosplan.bspline.gram_matrix`), for a deterministic torque spline (forward
+  plans: there Eq. 51 equals Eq. 21 and no quadrature error is made).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+
+from chaosplan.nlp import NLPBuilder
+
+
+def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarray, w_time: np.ndarray, weight: float) -> None:
+    """Add the effort from ``coeffs``: ``n_b`` torque coefficients ``(n, m)`` at ``m`` times of weights ``w_time`` on [0, 1]."""
+    e2 = sum((c**2 for c in coeffs), ca.SX.zeros(*ca.SX(coeffs[0]).shape))  # E[tau^2], (n, m)
+    b.minimize("effort", t_f * ca.mtimes(ca.mtimes(ca.DM(np.asarray(z, dtype=float)[None, :]), e2), ca.DM(w_time)), weight)
+
+
+def spline_effort(b: NLPBuilder, t_f: Any, P: Any, gram: np.ndarray, z: np.ndarray, weight: float) -> None:
+    """Add the exact effort of a torque spline with control points ``P`` ``(n_ctrl, n)`` [N m]."""
+    G = ca.DM(gram)
+    b.minimize("effort", t_f * sum(float(z[i]) * ca.bilin(G, P[:, i], P[:, i]) for i in range(P.shape[1])), weight)

@@ -1,0 +1,37 @@
+r"""The jerk objective: :math:`\int_0^{t_f} \sum_i z_i E[\dot\tau_i^2]\,dt` (Eq. 23, 53).
+
+* :func:`expected_jerk`: :math:`\dot\tau` by the chain rule through the torques'
+  coefficient function (inverse plans: the torques depend on :math:`q, \dot q, \ddot q`);
+* :func:`spline_jerk`: exactly, with the Gram matrix of the spline's derivative
+  (a deterministic torque spline, forward plans).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from chaosplan.nlp import NLPBuilder
+
+
+def expected_jerk(
+    b: NLPBuilder, t_f: Any, coeff_fn: ca.Function, kinematics: tuple[Any, Any, Any, Any], z: np.ndarray, w_nodes: np.ndarray, weight: float
+) -> None:
+    """Add the jerk of torques ``coeff_fn(q, v, a) -> C (n, n_b)`` along ``kinematics = (Q, V, A, J)``, each ``(N, n)``."""
+    nv = coeff_fn.size_in(0)[0]
+    n_b = coeff_fn.size_out(0)[1]
+    qs, vs, as_, js = (ca.SX.sym(n, nv) for n in ("q", "v", "a", "j"))
+    Cn = coeff_fn(qs, vs, as_)
+    Cdot = ca.reshape(ca.jtimes(ca.reshape(Cn, -1, 1), ca.vertcat(qs, vs, as_), ca.vertcat(vs, as_, js)), nv, n_b)
+    rate = ca.Function("tau_coeffs_rate", [qs, vs, as_, js], [ca.sum1(z * ca.sum2(Cdot**2))])
+    Q, V, A, J = kinematics
+    per_node = rate.map(int(Q.shape[0]))(Q.T, V.T, A.T, J.T)
+    b.minimize("jerk", t_f * ca.dot(ca.DM(w_nodes), per_node.T), weight)
+
+
+def spline_jerk(b: NLPBuilder, t_f: Any, P: Any, gram_1: np.ndarray, z: np.ndarray, weight: float) -> None:
+    """Add the exact jerk of a torque spline: ``sum_i z_i P_i^T G_1 P_i / t_f``."""
+    G1 = ca.DM(gram_1)
+    b.minimize("jerk", sum(float(z[i]) * ca.bilin(G1, P[:, i], P[:, i]) for i in range(P.shape[1])) / t_f, weight)

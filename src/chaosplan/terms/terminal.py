@@ -1,0 +1,63 @@
+r"""Terminal conditions of the forward and hybrid plans (Eq. 43-45, 55-56).
+
+With :math:`e_k` the terminal error of collocation point :math:`k`'s trajectory
+(``terminal.error``: the joints, the joints and velocities, or a frame's position):
+
+* ``terminal.hard_mean``: :math:`E[x(t_f)] = x_f` (exactly :math:`x(t_f) = x_f` for one robot);
+* ``terminal_error``: :math:`J_{S1} = \|E[e]\|^2` (Eq. 44, squared so that it is smooth at zero);
+* ``terminal_variance``: :math:`J_{S2} = \sum_i \mathrm{Var}[e_i]` (Eq. 45, from j = 1);
+* ``terminal.variance_max``: :math:`\sum_i \mathrm{Var}[e_i] \le` the bound (Eq. 56).
+
+A mean condition alone is weak: the family may end far from the target on both sides of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+
+from chaosplan.nlp import NLPBuilder
+from chaosplan.pce.projection import mean_variance
+
+
+@dataclass(frozen=True)
+class TerminalConditions:
+    """The terminal constraint and objective terms a config names.
+
+    Attributes:
+        hard_mean: Impose the mean end state.
+        variance_max: Bound of the summed terminal-error variance (Eq. 56), or None.
+        error_weight: Weight of J_S1 in the objective, or None when not an objective term.
+        variance_weight: Weight of J_S2, or None.
+    """
+
+    hard_mean: bool
+    variance_max: float | None
+    error_weight: float | None
+    variance_weight: float | None
+
+    def apply(
+        self,
+        b: NLPBuilder,
+        x_end: Sequence[Any],
+        x_goal: np.ndarray,
+        errors: Sequence[Any],
+        projector: np.ndarray,
+        bound_variance: bool = True,
+    ) -> None:
+        """Add the terms for per-point end states ``x_end[k]`` and terminal errors ``errors[k]``.
+
+        ``bound_variance`` False leaves out Eq. 56 (a feasibility phase that minimises J_S2 instead).
+        """
+        if self.hard_mean:
+            b.constrain("terminal_mean", mean_variance(projector, x_end)[0] - ca.DM(x_goal), 0.0, 0.0)
+        e_mean, e_var = mean_variance(projector, errors)
+        if self.error_weight is not None:  # J_S1, Eq. (44), squared
+            b.minimize("terminal_error", ca.sumsqr(e_mean), self.error_weight)
+        if self.variance_weight is not None:  # J_S2, Eq. (45)
+            b.minimize("terminal_variance", ca.sum1(e_var), self.variance_weight)
+        if self.variance_max is not None and len(errors) > 1 and bound_variance:  # Eq. (56)
+            b.constrain("terminal_variance", ca.sum1(e_var), ub=float(self.variance_max))

@@ -1,0 +1,189 @@
+r"""Hermite-Simpson collocation of per-collocation-point state trajectories.
+
+The forward and hybrid formulations integrate the uncertain states inside the NLP:
+every collocation point :math:`{}_k\mu` of the LSCM has its own state trajectory
+:math:`x_k`, all driven by the one deterministic plan, with
+:math:`\dot x_k = f(x_k, t; \pi_k)`. :class:`HermiteSimpson` transcribes any such
+per-point dynamics (as Crocoddyl's ``IntegratedActionModelRK`` wraps any
+differential model): the states at the ``N`` uniform nodes :math:`t_n` (step
+:math:`h = t_f / (N - 1)`) and at the interval midpoints are decision variables, and
+on every interval (separated form)
+
+.. math::
+    x_{n+1/2} &= \tfrac12 (x_n + x_{n+1}) + \tfrac{h}{8} (f_n - f_{n+1}), \\
+    x_{n+1} &= x_n + \tfrac{h}{6} (f_n + 4 f_{n+1/2} + f_{n+1}).
+
+The separated form keeps every dynamics evaluation local to one node (a sparse,
+block-banded Jacobian). Hermite-Simpson is a fourth-order method: the local
+defect of an exact trajectory is :math:`O(h^5)` and the global state error
+:math:`O(h^4)`. The error is measured, not assumed: :func:`compare_with_replays`
+integrates the same plan adaptively for every point's robot.
+
+Layout: point ``k``'s node states are columns ``k N .. k N + N - 1`` of ``x``
+``(nx, n_cp N)``, its midpoint states columns ``k (N - 1) ..`` of ``x_mid``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+from chaosplan.errors import ChaosplanError, ConfigError
+from chaosplan.nlp import NLPBuilder
+
+__all__ = ["HermiteSimpson", "TranscribedStates", "compare_with_replays"]
+
+
+@dataclass
+class TranscribedStates:
+    """The state variables of every collocation point in the NLP.
+
+    Attributes:
+        x: Node states, ``(nx, n_cp N)``.
+        x_mid: Midpoint states, ``(nx, n_cp (N - 1))``.
+        nodes: Point ``k``'s node states, ``(nx, N)`` each.
+        mids: Point ``k``'s midpoint states, ``(nx, N - 1)`` each.
+    """
+
+    x: ca.SX
+    x_mid: ca.SX
+    nodes: list[ca.SX] = field(default_factory=list)
+    mids: list[ca.SX] = field(default_factory=list)
+
+    @property
+    def ends(self) -> list[ca.SX]:
+        """Every point's end state ``x_k(t_f)``, ``(nx, 1)`` each."""
+        return [x[:, -1] for x in self.nodes]
+
+
+class HermiteSimpson:
+    """Hermite-Simpson collocation (separated form) on uniform nodes.
+
+    Args:
+        s_nodes: Normalised node times on [0, 1], uniform, ``(N,)``.
+
+    Raises:
+        ConfigError: The nodes are not uniform (``trajectory.n_nodes``).
+    """
+
+    def __init__(self, s_nodes: np.ndarray) -> None:
+        s = np.asarray(s_nodes, dtype=float)
+        if s.size < 2 or not np.allclose(np.diff(s), 1.0 / (s.size - 1), rtol=0, atol=1e-12):
+            raise ConfigError("trajectory.n_nodes", "Hermite-Simpson here needs uniform nodes")
+        self.s = s
+        self.s_mid = 0.5 * (s[:-1] + s[1:])
+        self.N = int(s.size)
+        self.M = self.N - 1
+
+    @property
+    def simpson_weights(self) -> np.ndarray:
+        """Weights on [0, 1] of Simpson's rule on every interval, nodes then midpoints, ``(2N - 1,)``.
+
+        The time quadrature that matches the transcription.
+        """
+        N, M = self.N, self.M
+        return np.concatenate([np.r_[1.0, np.full(N - 2, 2.0), 1.0], np.full(M, 4.0)]) / (6.0 * M)
+
+    @property
+    def s_fine(self) -> np.ndarray:
+        """Nodes and midpoints in time order, ``(2N - 1,)``: nodes at even indices."""
+        return np.linspace(0.0, 1.0, 2 * self.N - 1)
+
+    def states(self, b: NLPBuilder, nx: int, n_cp: int, lower: np.ndarray, upper: np.ndarray, x_start: np.ndarray) -> TranscribedStates:
+        """Add the state variables of ``n_cp`` points, bounded by ``lower``/``upper`` ``(nx,)``, starting at ``x_start``."""
+        N, M = self.N, self.M
+        lbX, ubX = np.tile(lower[:, None], (1, n_cp * N)), np.tile(upper[:, None], (1, n_cp * N))
+        lbX[:, 0::N] = ubX[:, 0::N] = np.asarray(x_start, dtype=float)[:, None]  # x_k(0) = x_start for every point
+        X = b.variable("x", (nx, n_cp * N), lb=lbX, ub=ubX)
+        Xm = b.variable("x_mid", (nx, n_cp * M), lb=np.tile(lower[:, None], (1, n_cp * M)), ub=np.tile(upper[:, None], (1, n_cp * M)))
+        return TranscribedStates(X, Xm, [X[:, k * N : (k + 1) * N] for k in range(n_cp)], [Xm[:, k * M : (k + 1) * M] for k in range(n_cp)])
+
+    def defects(self, b: NLPBuilder, t_f: Any, states: TranscribedStates, f_nodes: Sequence[Any], f_mids: Sequence[Any]) -> None:
+        """Add the midpoint and Simpson defects of every point, given its state derivatives at the nodes and midpoints."""
+        h = t_f / self.M
+        mid, simpson = [], []
+        for X, Xm, F, Fm in zip(states.nodes, states.mids, f_nodes, f_mids):
+            mid.append(Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (F[:, :-1] - F[:, 1:]))
+            simpson.append(X[:, 1:] - X[:, :-1] - h / 6 * (F[:, :-1] + 4 * Fm + F[:, 1:]))
+        b.constrain("dynamics_midpoint", ca.horzcat(*mid), 0.0, 0.0)
+        b.constrain("dynamics_simpson", ca.horzcat(*simpson), 0.0, 0.0)
+
+    def guess(self, replays: Sequence[Callable[[np.ndarray], np.ndarray]], t_f: float, fallback: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Start values of ``x`` and ``x_mid`` from one replay per point.
+
+        Args:
+            replays: ``replay(t) -> states (len(t), nx)`` of every point's robot under the start plan.
+            t_f: The start's final time [s].
+            fallback: ``fallback(t) -> states`` for a point whose replay fails or is not finite.
+
+        Returns:
+            ``x`` ``(nx, n_cp N)`` and ``x_mid`` ``(nx, n_cp (N - 1))`` in the NLP's layout.
+        """
+        t_fine = self.s_fine * t_f
+        out = []
+        for replay in replays:
+            try:
+                x = replay(t_fine)
+                if not np.all(np.isfinite(x)):
+                    raise ChaosplanError("non-finite state")
+            except ChaosplanError:
+                x = fallback(t_fine)
+            out.append(x)
+        X = np.stack(out)  # (n_cp, 2N - 1, nx)
+        n_cp, _, nx = X.shape
+        return X[:, 0::2].transpose(2, 0, 1).reshape(nx, n_cp * self.N), X[:, 1::2].transpose(2, 0, 1).reshape(nx, n_cp * self.M)
+
+    def unpack(self, x: np.ndarray, x_mid: np.ndarray, n_cp: int) -> tuple[np.ndarray, np.ndarray]:
+        """Solution values of ``x``, ``x_mid`` as ``(n_cp, N, nx)`` and ``(n_cp, N - 1, nx)``."""
+        nx = int(np.asarray(x).shape[0])
+        X = np.asarray(x).reshape(nx, n_cp, self.N).transpose(1, 2, 0)
+        Xm = np.asarray(x_mid).reshape(nx, n_cp, self.M).transpose(1, 2, 0)
+        return X, Xm
+
+
+def compare_with_replays(
+    thetas: np.ndarray,
+    t: np.ndarray,
+    t_mid: np.ndarray,
+    q_nlp: tuple[np.ndarray, np.ndarray],
+    v_nlp: tuple[np.ndarray, np.ndarray],
+    replay: Callable[[np.ndarray, np.ndarray], Any],
+    tolerance: float,
+) -> dict[str, Any]:
+    """The NLP's states against ``replay(theta, t) -> (.q, .v)`` of every collocation point's robot.
+
+    Args:
+        thetas: The points' parameter values, ``(n_cp, n_params)``.
+        t: Node times [s], ``(N,)``; ``t_mid`` midpoint times, ``(N - 1,)``.
+        q_nlp: The NLP's positions at the nodes ``(n_cp, N, nv)`` and midpoints ``(n_cp, N - 1, nv)``.
+        v_nlp: Its velocities, likewise.
+        replay: An adaptive integration of the plan for the robot of one point.
+        tolerance: ``transcription.tolerance`` [rad].
+
+    Returns:
+        ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s], the same per point
+        (``per_point_*``), the ``tolerance``, ``within_tolerance``, ``n_nodes`` and
+        ``n_trajectories``.
+    """
+    tt = np.concatenate([t, t_mid])
+    order = np.argsort(tt, kind="stable")
+    q = np.concatenate(q_nlp, axis=1)[:, order]
+    v = np.concatenate(v_nlp, axis=1)[:, order]
+    eq, ev = [], []
+    for k, theta in enumerate(thetas):
+        r = replay(theta, tt[order])
+        eq.append(float(np.max(np.abs(r.q - q[k]))))
+        ev.append(float(np.max(np.abs(r.v - v[k]))))
+    return {
+        "n_nodes": int(t.size),
+        "n_trajectories": int(len(thetas)),
+        "max_abs_q_error": max(eq),
+        "max_abs_qdot_error": max(ev),
+        "per_point_max_abs_q_error": eq,
+        "per_point_max_abs_qdot_error": ev,
+        "tolerance": float(tolerance),
+        "within_tolerance": bool(max(eq) <= tolerance),
+    }

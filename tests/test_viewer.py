@@ -37,9 +37,12 @@ from chaosplan.output import write_json, write_npz
 from chaosplan.plan import Plan
 from chaosplan.robot import load_robot
 from chaosplan.scenario import build_scenario
+from chaosplan.trajectories import TipPath, Trajectories
 from chaosplan.viewer import (
     MeshNotFoundError,
+    RunFolderError,
     ViewerError,
+    ViewerOptions,
     _tube,
     choose_samples,
     end_effector_frame,
@@ -73,13 +76,17 @@ def scene() -> dict[str, Any]:
     return scene_dict(build_scenario(cfg, base))
 
 
-def _plan(robot: str = "planar_2link") -> Plan:
-    """An inverse plan of the arm: q0 -> qf with the elbow folded on the way."""
+def _plan(robot: str = "planar_2link", formulation: str = "inverse") -> Plan:
+    """An inverse plan of the arm: q0 -> qf with the elbow folded on the way.
+
+    With ``formulation="forward"`` the same spline labelled as a forward plan's (the
+    viewer reads its motion from trajectories.npz, never the spline of such a plan).
+    """
     n_ctrl = 10
     s = np.linspace(0.0, 1.0, n_ctrl)[:, None]
     control = Q0 + (QF - Q0) * s + np.array([-0.5, 1.5]) * np.sin(np.pi * s) ** 2
-    return Plan(formulation="inverse", mode="uncertain", quantity="q", joint_names=["joint1", "joint2"],
-                degree=5, control_points=control, t_f=T_F, robot=robot)
+    return Plan(formulation=formulation, mode="uncertain", quantity="q" if formulation == "inverse" else "tau",
+                joint_names=["joint1", "joint2"], degree=5, control_points=control, t_f=T_F, robot=robot)
 
 
 def _tip(q: np.ndarray) -> np.ndarray:
@@ -94,25 +101,40 @@ def _theta() -> np.ndarray:
     return masses[np.random.default_rng(0).permutation(N_CP)][:, None]
 
 
-def make_run(folder: Path, scene: dict[str, Any] | None, kind: str = "inverse", robot: str = "planar_2link") -> Path:
-    """Write a run folder: ``inverse`` (q deterministic), ``forward`` (with q_points) or ``band`` (q_std only)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    plan = _plan(robot)
+def make_trajectories(kind: str = "inverse") -> Trajectories:
+    """The arm's trajectories: ``inverse`` (q deterministic), ``forward`` (with q_points and the tip's
+    statistics) or ``band`` (q_std only: an inverse run's arrays with a spread in q, the viewer's
+    surface between mu_q +/- alpha sigma_q)."""
+    inverse = _plan()
     t = np.linspace(0.0, T_F, N_T)
-    q = plan.evaluate(t)
-    arrays: dict[str, Any] = {"t": t, "q": q, "q_mean": q, "q_std": np.zeros_like(q), "alpha": np.float64(1.0),
-                              "joint_names": np.array(plan.joint_names)}
-    if kind in ("forward", "band"):
-        theta = _theta()
-        growth = ((t / T_F) ** 2)[:, None] * np.array([0.3, -0.4])  # the spread grows with time
-        q_points = np.stack([q + (m - 1.0) * growth for m in theta[:, 0]])  # (n_cp, n_t, nq)
-        arrays.update(q_mean=q_points.mean(axis=0), q_std=q_points.std(axis=0), theta_points=theta,
-                      parameter_names=np.array(["payload_mass"]))
-        if kind == "forward":
-            tip = np.stack([_tip(qs) for qs in q_points])  # (n_cp, n_t, 3)
-            arrays.update(q_points=q_points, tip_frame=np.array("tip"), tip_mean=tip.mean(axis=0), tip_std=tip.std(axis=0))
-    write_npz(folder / "trajectories.npz", arrays)
-    write_json(folder / "plan.json", plan.to_dict())
+    q, v, a = (inverse.evaluate(t, k) for k in range(3))
+    zeros = np.zeros_like(q)
+    fields: dict[str, Any] = dict(
+        formulation="inverse", mode="uncertain", t=t, q=q, qdot=v, q_mean=q, q_std=zeros, qdot_mean=v, qdot_std=zeros,
+        tau_nominal=zeros, tau_mean=zeros, tau_std=zeros, tau_points=np.zeros((0, N_T, 2)), theta_points=np.zeros((0, 0)),
+        parameter_names=(), alpha=1.0, tau_lower=np.full(2, -10.0), tau_upper=np.full(2, 10.0),
+        joint_names=tuple(inverse.joint_names), q_goal=QF,
+    )
+    if kind == "inverse":
+        return Trajectories(**fields, qddot=a)
+    theta = _theta()
+    growth = ((t / T_F) ** 2)[:, None] * np.array([0.3, -0.4])  # the spread grows with time
+    q_points = np.stack([q + (m - 1.0) * growth for m in theta[:, 0]])  # (n_cp, n_t, nq)
+    fields.update(q_mean=q_points.mean(axis=0), q_std=q_points.std(axis=0), theta_points=theta,
+                  parameter_names=("payload_mass",))
+    if kind == "band":
+        return Trajectories(**fields, qddot=a)
+    tip = np.stack([_tip(qs) for qs in q_points])  # (n_cp, n_t, 3)
+    fields["formulation"] = "forward"
+    return Trajectories(**fields, tau=zeros, q_points=q_points, qdot_points=np.zeros_like(q_points),
+                        tip=TipPath("tip", _tip(q), tip.mean(axis=0), tip.std(axis=0), tip))
+
+
+def make_run(folder: Path, scene: dict[str, Any] | None, kind: str = "inverse", robot: str = "planar_2link") -> Path:
+    """Write a run folder (plan.json, trajectories.npz, scene.json) of :func:`make_trajectories` ``kind``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    make_trajectories(kind).to_npz(folder / "trajectories.npz")
+    write_json(folder / "plan.json", _plan(robot, "forward" if kind == "forward" else "inverse").to_dict())
     if scene is not None:
         write_json(folder / "scene.json", scene)
     return folder
@@ -194,13 +216,28 @@ def test_folder_without_scene_json_is_shown_without_obstacles(tmp_path: Path) ->
     assert any("scene.json" in n for n in run.notes)
 
 
-def test_bad_arrays_are_refused_by_name(tmp_path: Path, scene: dict[str, Any]) -> None:
+def test_bad_arrays_are_refused_by_name(tmp_path: Path, scene: dict[str, Any], capsys: pytest.CaptureFixture[str]) -> None:
     folder = make_run(tmp_path / "run", scene, "forward")
-    arrays = dict(np.load(folder / "trajectories.npz"))
-    arrays["q_points"] = arrays["q_points"][:, :-1]
-    write_npz(folder / "trajectories.npz", arrays)
-    with pytest.raises(ViewerError, match="q_points"):
-        load_run_folder(folder)
+    good = dict(np.load(folder / "trajectories.npz"))
+    npz = str(folder / "trajectories.npz")
+    for edit, words in (
+        (lambda a: a.update(q_points=a["q_points"][:, :-1]), ["q_points", "(9, 160, 2)", "n_t=161"]),
+        (lambda a: a.pop("q_goal"), ["no array 'q_goal'"]),
+        (lambda a: a.pop("tip_std"), ["'tip_std'"]),
+        (lambda a: a.update(q_extra=a["q"]), ["unknown array 'q_extra'"]),
+        (lambda a: a.update(joint_names=np.array(["a", "b"])), ["joint_names", "plan.json"]),
+    ):
+        arrays = dict(good)
+        edit(arrays)
+        write_npz(folder / "trajectories.npz", arrays)
+        with pytest.raises(RunFolderError) as info:
+            load_run_folder(folder)
+        assert str(info.value).startswith(npz) and all(w in str(info.value) for w in words), str(info.value)
+        # chaosplan view: the same as one line, exit status 2
+        assert main(["view", str(folder), "--html", str(tmp_path / "v.html")]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"chaosplan: error: {npz}") and err.count("\n") == 1
+    assert not (tmp_path / "v.html").exists()
 
 
 def test_relative_robot_path_is_found_beside_the_plan_or_in_the_cwd(tmp_path: Path, scene: dict[str, Any],
@@ -219,7 +256,7 @@ def test_relative_robot_path_is_found_beside_the_plan_or_in_the_cwd(tmp_path: Pa
     assert load_run_folder(folder).robot.urdf_path == (cwd / "arm" / "arm.urdf").resolve()
 
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(ViewerError, match="arm/arm.urdf"):
+    with pytest.raises(RunFolderError, match="arm/arm.urdf"):
         load_run_folder(folder)
 
 
@@ -398,9 +435,30 @@ def test_collision_shapes_instead_of_visuals(tmp_path: Path, scene: dict[str, An
     pytest.importorskip("meshcat")
     from chaosplan.viewer import scene_html
 
-    objects = _objects(_commands(scene_html(load_run_folder(make_run(tmp_path / "run", scene)), collision=True)))
-    robot = {p for p in objects if p.startswith("/meshcat/chaosplan/robot/")}
-    assert robot == {"/meshcat/chaosplan/robot/collisions/link1_0", "/meshcat/chaosplan/robot/collisions/link2_0"}
+    run = load_run_folder(make_run(tmp_path / "run", scene))
+    # The options as a record, or (as callers written before it do) as keywords: the same scene.
+    for page in (scene_html(run, ViewerOptions(collision=True)), scene_html(run, collision=True)):
+        objects = _objects(_commands(page))
+        robot = {p for p in objects if p.startswith("/meshcat/chaosplan/robot/")}
+        assert robot == {"/meshcat/chaosplan/robot/collisions/link1_0", "/meshcat/chaosplan/robot/collisions/link2_0"}
+
+
+def test_viewer_options_are_one_record(tmp_path: Path, scene: dict[str, Any]) -> None:
+    """Keywords replace fields of the record; a keyword that is not a field is refused by name, before anything runs."""
+    from chaosplan.viewer import LiveViewer, serve, write_html
+
+    assert ViewerOptions.of() == ViewerOptions() and ViewerOptions().n_ghosts == 5 and not ViewerOptions().collision
+    base = ViewerOptions(collision=True, t_display=0.5)
+    assert ViewerOptions.of(base, n_ghosts=2) == ViewerOptions(collision=True, n_ghosts=2, t_display=0.5)
+    assert ViewerOptions.of(base) is base
+    with pytest.raises(TypeError, match="ghosts.*ViewerOptions has collision, n_ghosts"):
+        ViewerOptions.of(base, ghosts=2)
+    run = load_run_folder(make_run(tmp_path / "run", scene))
+    for call in (lambda: write_html(run, tmp_path / "v.html", ghost=1), lambda: LiveViewer(run, colision=True),
+                 lambda: serve(run, zmq_url="tcp://127.0.0.1:9", nghosts=0)):
+        with pytest.raises(TypeError, match="unknown viewer option"):
+            call()
+    assert not (tmp_path / "v.html").exists()
 
 
 def test_ghosts_are_the_hulls_of_the_collision_shapes() -> None:

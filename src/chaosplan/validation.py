@@ -59,12 +59,13 @@ import numpy as np
 import pinocchio as pin
 from scipy import stats
 
-from chaosplan.config import load_config
-from chaosplan.errors import ChaosplanError, ConfigError
+from chaosplan.errors import ChaosplanError
 from chaosplan.integrate import replay_forward, replay_hybrid
 from chaosplan.output import write_json, write_npz
 from chaosplan.plan import Plan
-from chaosplan.scenario import Scenario, build_scenario
+from chaosplan.run_folder import RunFolder, RunFolderError, load_run_folder
+from chaosplan.scenario import Scenario
+from chaosplan.trajectories import Trajectories
 
 __all__ = [
     "REPLAYERS",
@@ -95,10 +96,6 @@ REPLAY_RTOL = 1e-10
 REPLAY_ATOL = 1e-10
 #: Trajectory bands compared when the run predicts them: npz prefix -> per-draw array.
 BANDS = ("tau", "q", "qdot", "tip")
-
-
-class RunFolderError(ChaosplanError):
-    """A run folder cannot be validated: a file is missing, unreadable or inconsistent."""
 
 
 # --------------------------------------------------------------------------- #
@@ -207,94 +204,35 @@ def rate_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, floa
 
 
 # --------------------------------------------------------------------------- #
-# The run folder
+# The run folder (read by chaosplan.run_folder)
 # --------------------------------------------------------------------------- #
-@dataclass
-class RunFolder:
-    """A run folder written by ``chaosplan run``, read back for validation.
-
-    Attributes:
-        path: The folder.
-        plan: ``plan.json``.
-        result: ``result.json`` (the predictions: ``terminal``, ``margins_family``).
-        arrays: ``trajectories.npz`` (the predicted bands and the time grid ``t``).
-        scenario: Rebuilt from ``config.yaml`` (distribution, constraints).
-    """
-
-    path: Path
-    plan: Plan
-    result: dict[str, Any]
-    arrays: dict[str, np.ndarray]
-    scenario: Scenario
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    import json
-
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise RunFolderError(f"cannot read {path}: {exc}") from None
-    if not isinstance(data, dict):
-        raise RunFolderError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
-
-
 def load_run(folder: str | Path) -> RunFolder:
-    """Read a finished run folder and rebuild its scenario from ``config.yaml``.
+    """Read a finished run folder, rebuild its scenario from ``config.yaml`` and check it declares a distribution.
+
+    :func:`chaosplan.run_folder.load_run_folder` with ``finished=True``.
 
     Raises:
         RunFolderError: The folder or one of ``plan.json``, ``result.json``,
-            ``trajectories.npz``, ``config.yaml`` is missing or unreadable, or they
-            do not fit together; the message names the file.
-        ConfigError, RobotError, DistributionError: ``config.yaml`` does not validate
-            (the message names the file).
+            ``trajectories.npz``, ``config.yaml`` is missing or unreadable, they
+            do not fit together, or the config declares no distribution to draw
+            robots from; the message names the file. ``config.yaml`` failing to
+            validate (ConfigError, RobotError, DistributionError) is one too.
     """
-    path = Path(folder)
-    if not path.is_dir():
-        raise RunFolderError(f"{path}: no such folder")
-    for name in ("plan.json", "result.json", "trajectories.npz"):
-        if not (path / name).is_file():
-            raise RunFolderError(f"{path}: no {name} (not a finished run folder written by 'chaosplan run')")
-    cfg_path = path / "config.yaml"
-    if not cfg_path.is_file():
-        raise RunFolderError(
-            f"{path}: no config.yaml (the folder was written before 'chaosplan run' kept a copy of the config); "
-            "run the config again with 'chaosplan run CONFIG --out DIR' to validate it"
-        )
-    try:
-        plan = Plan.from_dict(_read_json(path / "plan.json"))
-    except ConfigError as exc:
-        raise RunFolderError(f"{path / 'plan.json'}: {exc}") from None
-    result = _read_json(path / "result.json")
-    try:
-        with np.load(path / "trajectories.npz", allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise RunFolderError(f"cannot read {path / 'trajectories.npz'}: {exc}") from None
-    try:
-        cfg, base = load_config(cfg_path)
-        scn = build_scenario(cfg, base)
-    except ChaosplanError as exc:  # ConfigError, RobotError, DistributionError: name the file
-        text = str(exc)
-        raise RunFolderError(text if str(cfg_path) in text else f"{cfg_path}: {text}") from None
-    _check_consistent(path, plan, result, arrays, scn)
-    return RunFolder(path, plan, result, arrays, scn)
-
-
-def _check_consistent(path: Path, plan: Plan, result: dict[str, Any], arrays: dict[str, np.ndarray], scn: Scenario) -> None:
-    cfg = scn.config
-    if plan.formulation != cfg.formulation:
-        raise RunFolderError(f"{path}: plan.json is a {plan.formulation!r} plan but config.yaml says formulation {cfg.formulation!r}")
-    if list(plan.joint_names) != list(scn.robot.joint_names):
-        raise RunFolderError(f"{path}: plan.json's joints {plan.joint_names} are not config.yaml's robot's {scn.robot.joint_names}")
-    if "t" not in arrays or np.asarray(arrays["t"]).ndim != 1 or arrays["t"].size < 2:
-        raise RunFolderError(f"{path / 'trajectories.npz'}: no time grid 't'")
+    run = load_run_folder(folder, finished=True)
+    scn, _, _ = _finished(run)
     if not scn.inertia.n_params:
         raise RunFolderError(
-            f"{path / 'config.yaml'}: the config declares no distribution (uncertainty.parameters is empty): "
+            f"{run.path / 'config.yaml'}: the config declares no distribution (uncertainty.parameters is empty): "
             "there is nothing to draw robots from; declare the distribution to validate the plan over"
         )
+    return run
+
+
+def _finished(run: RunFolder) -> tuple[Scenario, dict[str, Any], Trajectories]:
+    """The scenario, ``result.json`` and trajectories of a run folder read by :func:`load_run`."""
+    if run.scenario is None or run.result is None or run.trajectories is None:
+        raise RunFolderError(f"{run.path}: not read as a finished run folder (use chaosplan.validation.load_run)")
+    return run.scenario, run.result, run.trajectories
 
 
 # --------------------------------------------------------------------------- #
@@ -405,10 +343,11 @@ REPLAYERS: dict[str, Callable[[Scenario, Plan, np.ndarray, float, float], Replay
 # --------------------------------------------------------------------------- #
 def _report_frame(run: RunFolder) -> str:
     """The frame of the ``tip_*`` bands (``trajectories.npz``'s ``tip_frame``), else the terminal or last frame."""
-    if "tip_frame" in run.arrays:
-        return str(np.asarray(run.arrays["tip_frame"]).item())
-    model = run.scenario.robot.model
-    return run.scenario.config.terminal.frame or model.frames[len(model.frames) - 1].name
+    scn, _, traj = _finished(run)
+    if traj.tip is not None:
+        return traj.tip.frame
+    model = scn.robot.model
+    return scn.config.terminal.frame or model.frames[len(model.frames) - 1].name
 
 
 def _half_space_keys(scn: Scenario) -> list[tuple[str, int, str]]:
@@ -673,13 +612,14 @@ def validate_run(
         raise ChaosplanError(f"grid_step must be >= 1, got {grid_step!r}")
     t_start = time.perf_counter()
     run = load_run(folder)
-    scn, plan, cfg = run.scenario, run.plan, run.scenario.config
+    scn, _, traj = _finished(run)
+    plan, cfg = run.plan, scn.config
     if plan.formulation not in REPLAYERS:
         raise ChaosplanError(
             f"no Monte Carlo replayer for formulation {plan.formulation!r} yet (chaosplan.validation.REPLAYERS has "
             f"{', '.join(sorted(REPLAYERS))})"
         )
-    t_full = np.asarray(run.arrays["t"], dtype=float)
+    t_full = traj.t
     idx = np.unique(np.concatenate([np.arange(0, t_full.size, grid_step), [t_full.size - 1]]))
     t = t_full[idx]
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
@@ -745,7 +685,8 @@ def _report(
     tol: float,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Statistics, comparisons and constraint rates from the per-draw arrays ``X`` (n, n_t, k)."""
-    scn, cfg, result = run.scenario, run.scenario.config, run.result
+    scn, result, traj = _finished(run)
+    cfg = scn.config
     n = thetas.shape[0]
     alpha = float(cfg.constraints.alpha)
     arrays: dict[str, np.ndarray] = {"t": t, "thetas": thetas, "parameter_names": np.array(scn.inertia.names, dtype=str)}
@@ -765,9 +706,10 @@ def _report(
     # Bands of trajectories.npz.
     bands = {}
     for key in BANDS:
-        if f"{key}_mean" not in run.arrays or f"{key}_std" not in run.arrays or key not in X:
+        band = traj.band(key)
+        if band is None or key not in X:
             continue
-        pm, ps = (np.asarray(run.arrays[f"{key}_{s}"], dtype=float)[idx] for s in ("mean", "std"))
+        pm, ps = (b[idx] for b in band)
         if pm.shape != st[key]["mean"].shape:
             continue
         bands[key] = _band_summary(pm, ps, st[key], t)
@@ -845,7 +787,8 @@ def _terminal(
     arrays: dict[str, np.ndarray],
 ) -> None:
     """Terminal state: predicted (``result.json`` terminal.family) vs MC; the terminal statistical constraints."""
-    scn, cfg = run.scenario, run.scenario.config
+    scn, _, _ = _finished(run)
+    cfg = scn.config
     qT, vT, pT = X["q"][:, -1], X["qdot"][:, -1], X["tip"][:, -1]
     term = cfg.terminal
     if term.error == "q":
@@ -906,7 +849,7 @@ def _constraint_entries(
     n: int,
 ) -> dict[str, Any]:
     """Per-draw rates and MC mu +/- alpha sigma margins of every configured constraint."""
-    scn, result = run.scenario, run.result
+    scn, result, _ = _finished(run)
     predicted = result.get("margins_family") or result.get("margins") or {}
     out: dict[str, Any] = {}
     for b in _bounds(scn):

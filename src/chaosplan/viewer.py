@@ -26,7 +26,12 @@ either connected to a meshcat server on loopback (:class:`LiveViewer`,
 :func:`serve`) or recording its commands (:func:`scene_html`,
 :func:`write_html`). The recorded commands are embedded, with meshcat's
 three.js bundle, in one self-contained HTML file replayed in order, so the file
-needs neither a server nor a network, and writing it starts no process.
+needs neither a server nor a network, and writing it starts no process. How
+the run is shown (collision shapes, ghosts, animation) is one
+:class:`ViewerOptions`.
+
+The run folder is read by :mod:`chaosplan.run_folder` (``load_run_folder``,
+``RunFolder``, ``Motion`` and ``scene_dict`` are importable from here too).
 
 meshcat is imported by this module only, and only when a scene is built: the
 planner, ``chaosplan run --no-html`` and the functions here that read a run
@@ -54,24 +59,32 @@ import sys
 import time
 import warnings
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from types import FrameType, ModuleType
-from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence, TextIO
+from typing import Any, Iterator, Mapping, Sequence, TextIO
 
 import coal
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.collision import Obstacle, convex_hull
+from chaosplan.collision import convex_hull
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import frame_path
 from chaosplan.output import atomic_write
-from chaosplan.plan import Plan
-from chaosplan.robot import Robot, load_robot
+from chaosplan.robot import Robot
 
-if TYPE_CHECKING:
-    from chaosplan.scenario import Scenario
+# Reading a run folder and scene.json's format live in chaosplan.run_folder; the
+# names are kept here for the callers that import them from the viewer.
+from chaosplan.run_folder import (
+    SCENE_FORMAT,
+    Motion,
+    RunFolder,
+    RunFolderError,
+    end_effector_frame,
+    load_run_folder,
+    scene_dict,
+)
 
 __all__ = [
     "SCENE_FORMAT",
@@ -80,6 +93,8 @@ __all__ = [
     "MeshcatNotInstalledError",
     "Motion",
     "RunFolder",
+    "RunFolderError",
+    "ViewerOptions",
     "PlanScene",
     "LiveViewer",
     "scene_dict",
@@ -94,8 +109,6 @@ __all__ = [
     "write_html",
     "serve",
 ]
-
-SCENE_FORMAT = "chaosplan.scene/1"
 
 #: Root of everything chaosplan draws, below meshcat's ``/meshcat``.
 ROOT = "chaosplan"
@@ -123,7 +136,10 @@ _MIN_SCENE_RADIUS = 0.1  # [m]
 # Errors
 # --------------------------------------------------------------------------- #
 class ViewerError(ChaosplanError):
-    """The viewer cannot show a run (no plan in the folder, arrays that do not fit, ...)."""
+    """The viewer cannot show a run (a shape meshcat cannot draw, no meshcat server, ...).
+
+    A run folder that cannot be read is a :class:`~chaosplan.run_folder.RunFolderError`.
+    """
 
 
 class MeshNotFoundError(ViewerError):
@@ -165,259 +181,44 @@ def _meshcat_visualizer_class() -> type:
 
 
 # --------------------------------------------------------------------------- #
-# scene.json: what the run's config says about the world
+# How a run is shown
 # --------------------------------------------------------------------------- #
-def end_effector_frame(model: pin.Model) -> str:
-    """The frame whose path the viewer draws: the last frame on the first leaf joint.
-
-    A leaf joint is one without children; its last frame in the model is the end
-    of the chain (``tip``, ``tool0``...), the same frame ``snapshots.png`` traces.
-    """
-    has_child = set(list(model.parents)[1:])
-    leaves = [j for j in range(1, model.njoints) if j not in has_child]
-    if not leaves:
-        return model.frames[len(model.frames) - 1].name
-    frames = [f.name for f in model.frames if f.parentJoint == leaves[0]]
-    return frames[-1]
-
-
-def scene_dict(scn: Scenario) -> dict[str, Any]:
-    """The contents of ``scene.json`` for a scenario (README, "Output files").
-
-    Args:
-        scn: The scenario the plan was made for.
-
-    Returns:
-        ``format``, ``robot_urdf`` (the URDF file loaded, absolute), ``ee_frame``,
-        ``obstacles`` (:meth:`Obstacle.to_dict`), ``half_spaces``
-        (``{frames, normal, offset}``: normal . p_frame >= offset).
-    """
-    return {
-        "format": SCENE_FORMAT,
-        "robot_urdf": str(scn.robot.urdf_path),
-        "ee_frame": end_effector_frame(scn.robot.model),
-        "obstacles": [o.to_dict() for o in scn.obstacles],
-        "half_spaces": [h.model_dump() for h in scn.config.constraints.half_spaces],
-    }
-
-
-# --------------------------------------------------------------------------- #
-# Reading a run folder
-# --------------------------------------------------------------------------- #
-@dataclass
-class Motion:
-    """The configurations a plan drives the robot through.
+@dataclass(frozen=True)
+class ViewerOptions:
+    """How a run is shown: the options of ``chaosplan view`` and of every function here that builds a scene.
 
     Attributes:
-        t: Time grid [s], (n_t,).
-        q_mean: Mean configuration :math:`\\mu_q(t)`, (n_t, nq) [rad | m]; the
-            planned q of an inverse-dynamics plan.
-        q_std: Its standard deviation :math:`\\sigma_q(t)`, (n_t, nq) (zeros when deterministic).
-        alpha: The :math:`\\alpha` of the :math:`\\mu \\pm \\alpha \\sigma` band.
-        q_samples: Configurations of every collocation point or Monte Carlo draw,
-            (n_s, n_t, nq), or None when the configuration is deterministic.
-        sample_prefix: ``"cp"`` (collocation points) or ``"mc"`` (Monte Carlo draws).
-        sample_key: A value per sample that orders them (the first uncertain
-            parameter at each collocation point), (n_s,), or None.
-        frame_stats: ``(frame, mean, std)``: the gPC mean and standard deviation of
-            a frame's world position, (n_t, 3) each [m] (``tip_frame``,
-            ``tip_mean``, ``tip_std`` of a forward plan's arrays), or None.
+        collision: Show the collision shapes instead of the visual meshes (``--collision``).
+        n_ghosts: Ghost robots for an uncertain configuration (``--ghosts``; 0 or less: none).
+        animate: Record the motion as a meshcat animation (playback controls).
+        play: Start playing it when the scene opens.
+        t_display: Time [s] at which the robots are placed before (or without) the animation.
     """
 
-    t: np.ndarray
-    q_mean: np.ndarray
-    q_std: np.ndarray
-    alpha: float = 1.0
-    q_samples: np.ndarray | None = None
-    sample_prefix: str = "cp"
-    sample_key: np.ndarray | None = None
-    frame_stats: tuple[str, np.ndarray, np.ndarray] | None = None
+    collision: bool = False
+    n_ghosts: int = DEFAULT_GHOSTS
+    animate: bool = True
+    play: bool = True
+    t_display: float = 0.0
 
-    @property
-    def t_f(self) -> float:
-        return float(self.t[-1])
+    @classmethod
+    def of(cls, options: ViewerOptions | None = None, **overrides: Any) -> ViewerOptions:
+        """``options`` (default: the defaults) with the fields named by keyword replaced.
 
-    @property
-    def n_samples(self) -> int:
-        return 0 if self.q_samples is None else int(self.q_samples.shape[0])
+        The functions of this module take ``options`` and, for the callers written
+        before it, the same fields as keywords (``write_html(run, path, n_ghosts=3)``).
 
-    @property
-    def has_band(self) -> bool:
-        """Whether :math:`\\sigma_q` is anywhere non-zero."""
-        return bool(np.any(self.q_std > 0.0))
-
-    def mean_at(self, t: np.ndarray) -> np.ndarray:
-        """:math:`\\mu_q` linearly interpolated at times ``t`` [s]: (len(t), nq)."""
-        return _interp(np.asarray(t, dtype=float), self.t, self.q_mean)
-
-    def samples_at(self, t: np.ndarray) -> np.ndarray:
-        """Every sample's configuration at times ``t``: (n_s, len(t), nq)."""
-        if self.q_samples is None:
-            return np.zeros((0, len(t), self.q_mean.shape[1]))
-        return np.stack([_interp(np.asarray(t, dtype=float), self.t, qs) for qs in self.q_samples])
-
-
-def _interp(t: np.ndarray, t_grid: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Column-wise linear interpolation of ``y`` (n_t, n) from ``t_grid`` to ``t``."""
-    return np.stack([np.interp(t, t_grid, y[:, j]) for j in range(y.shape[1])], axis=1)
-
-
-@dataclass
-class RunFolder:
-    """A run folder, read: the plan, the robot it is for, its motion and its world.
-
-    Attributes:
-        path: The folder.
-        plan: ``plan.json``.
-        robot: The robot of ``plan.json``'s ``robot`` and ``locked_joints``.
-        motion: From ``trajectories.npz`` (or the plan's spline without it).
-        obstacles: From ``scene.json``.
-        half_spaces: From ``scene.json``: ``{frames, normal, offset}`` mappings.
-        ee_frame: The frame whose path is drawn.
-        notes: What could not be read and was left out (an old folder without
-            ``scene.json``...), one line each.
-    """
-
-    path: Path
-    plan: Plan
-    robot: Robot
-    motion: Motion
-    obstacles: list[Obstacle] = field(default_factory=list)
-    half_spaces: list[dict[str, Any]] = field(default_factory=list)
-    ee_frame: str = ""
-    notes: list[str] = field(default_factory=list)
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ViewerError(f"cannot read {path}: {exc}") from None
-    if not isinstance(data, dict):
-        raise ViewerError(f"{path}: expected a JSON object")
-    return data
-
-
-def _is_path_name(name: str) -> bool:
-    return name.endswith(".urdf") or "/" in name or os.sep in name
-
-
-def _load_plan_robot(plan: Plan, folder: Path, recorded_urdf: str | None) -> Robot:
-    """The plan's robot; a relative URDF path is looked for beside the plan and in the cwd.
-
-    A robot named by path is relative to the config that named it, which the run
-    folder does not know; ``scene.json`` records the file that was loaded.
-    """
-    name = plan.robot
-    if not _is_path_name(name) or Path(name).is_absolute():
-        return load_robot(name, locked_joints=plan.locked_joints)
-    tried: list[Path] = []
-    for base in (folder, Path.cwd()):
-        if (base / name).is_file():
-            return load_robot(name, base_dir=base, locked_joints=plan.locked_joints)
-        tried.append(base / name)
-    if recorded_urdf and Path(recorded_urdf).is_file():
-        return load_robot(recorded_urdf, locked_joints=plan.locked_joints)
-    places = ", ".join(str(p) for p in tried + ([Path(recorded_urdf)] if recorded_urdf else []))
-    raise ViewerError(f"robot URDF {name!r} of {folder / 'plan.json'} not found; tried {places}")
-
-
-def _motion_from_arrays(arrays: Mapping[str, np.ndarray], plan: Plan, source: Path) -> Motion:
-    nq = len(plan.joint_names)
-
-    def get(key: str, shape: tuple[int | None, ...]) -> np.ndarray:
-        a = np.asarray(arrays[key], dtype=float)
-        if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape, strict=True)):
-            want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
-            raise ViewerError(f"{source}: array {key!r} has shape {a.shape}, expected {want}")
-        return a
-
-    if "t" not in arrays or ("q_mean" not in arrays and "q" not in arrays):
-        raise ViewerError(f"{source}: needs arrays 't' and 'q_mean' (or 'q')")
-    t = get("t", (None,))
-    n_t = t.shape[0]
-    q_mean = get("q_mean" if "q_mean" in arrays else "q", (n_t, nq))
-    q_std = get("q_std", (n_t, nq)) if "q_std" in arrays else np.zeros_like(q_mean)
-    alpha = float(np.asarray(arrays["alpha"])) if "alpha" in arrays else 1.0
-    samples, prefix, key = None, "cp", None
-    for name, pre in (("q_points", "cp"), ("q_samples", "mc")):
-        if name in arrays:
-            samples, prefix = get(name, (None, n_t, nq)), pre
-            break
-    if samples is not None and samples.shape[0] == 0:
-        samples = None
-    if samples is not None and prefix == "cp" and "theta_points" in arrays:
-        theta = np.asarray(arrays["theta_points"], dtype=float)
-        if theta.ndim == 2 and theta.shape[0] == samples.shape[0] and theta.shape[1] > 0:
-            key = theta[:, 0]
-    stats = None
-    if {"tip_frame", "tip_mean", "tip_std"} <= set(arrays):
-        stats = (str(np.asarray(arrays["tip_frame"])), get("tip_mean", (n_t, 3)), get("tip_std", (n_t, 3)))
-    return Motion(t=t, q_mean=q_mean, q_std=q_std, alpha=alpha, q_samples=samples, sample_prefix=prefix,
-                  sample_key=key, frame_stats=stats)
-
-
-def load_run_folder(path: str | Path, robot: Robot | None = None) -> RunFolder:
-    """Read a run folder written by ``chaosplan run``.
-
-    Args:
-        path: The folder (it must hold ``plan.json``; ``trajectories.npz`` and
-            ``scene.json`` are read when present).
-        robot: The robot, when the caller has it loaded already (``chaosplan run``);
-            otherwise it is loaded from ``plan.json``'s ``robot`` and ``locked_joints``.
-
-    Returns:
-        The :class:`RunFolder`.
-
-    Raises:
-        ViewerError: No ``plan.json``, unreadable files, arrays that do not fit the plan.
-        RobotError: The plan's robot cannot be loaded.
-    """
-    folder = Path(path)
-    plan_path = folder / "plan.json"
-    if not folder.is_dir():
-        raise ViewerError(f"{folder}: no such folder")
-    if not plan_path.is_file():
-        raise ViewerError(f"{folder}: no plan.json (not a folder written by 'chaosplan run')")
-    plan = Plan.from_dict(_read_json(plan_path))
-    notes: list[str] = []
-
-    scene_path = folder / "scene.json"
-    scene: dict[str, Any] = {}
-    if scene_path.is_file():
-        scene = _read_json(scene_path)
-        if scene.get("format") != SCENE_FORMAT:
-            raise ViewerError(f"{scene_path}: not a chaosplan scene "
-                              f"(expected format {SCENE_FORMAT!r}, got {scene.get('format')!r})")
-    else:
-        notes.append(f"{folder} has no scene.json: obstacles and half-spaces are not drawn")
-
-    if robot is None:
-        robot = _load_plan_robot(plan, folder, scene.get("robot_urdf"))
-    if robot.joint_names != plan.joint_names:
-        raise ViewerError(f"plan joints {plan.joint_names} do not match robot {robot.name!r}'s joints {robot.joint_names}")
-
-    npz_path = folder / "trajectories.npz"
-    if npz_path.is_file():
-        try:
-            with np.load(npz_path, allow_pickle=False) as npz:
-                arrays = {k: npz[k] for k in npz.files}
-        except (OSError, ValueError) as exc:
-            raise ViewerError(f"cannot read {npz_path}: {exc}") from None
-        motion = _motion_from_arrays(arrays, plan, npz_path)
-    elif plan.quantity == "q":
-        t = np.linspace(0.0, plan.t_f, 401)
-        q = plan.evaluate(t)
-        motion = Motion(t=t, q_mean=q, q_std=np.zeros_like(q))
-        notes.append(f"{folder} has no trajectories.npz: the motion is the plan's spline")
-    else:
-        raise ViewerError(f"{folder}: no trajectories.npz, and the plan's spline gives {plan.quantity!r}, not q")
-
-    obstacles = [Obstacle.from_dict(o, f"scene.json obstacles[{i}]") for i, o in enumerate(scene.get("obstacles", []))]
-    half_spaces = [dict(h) for h in scene.get("half_spaces", [])]
-    ee_frame = scene.get("ee_frame") or end_effector_frame(robot.model)
-    robot.frame_id(ee_frame)  # RobotError listing the frames if it does not exist
-    return RunFolder(folder, plan, robot, motion, obstacles, half_spaces, ee_frame, notes)
+        Raises:
+            TypeError: A keyword that is not a field (every such keyword is named).
+        """
+        base = cls() if options is None else options
+        if not isinstance(base, cls):
+            raise TypeError(f"options must be a ViewerOptions, got {type(base).__name__}")
+        unknown = sorted(set(overrides) - {f.name for f in fields(cls)})
+        if unknown:
+            raise TypeError(f"unknown viewer option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+                            f"ViewerOptions has {', '.join(f.name for f in fields(cls))}")
+        return replace(base, **overrides) if overrides else base
 
 
 # --------------------------------------------------------------------------- #
@@ -696,11 +497,9 @@ class PlanScene:
     Args:
         vis: A ``meshcat.Visualizer`` (connected to a server, or recording).
         run: The run folder, read.
-        collision: Show the collision shapes instead of the visual meshes.
-        n_ghosts: Ghost robots for an uncertain configuration (0: none).
-        animate: Record the motion as a meshcat animation (playback controls).
-        play: Start playing it when the scene opens.
-        t_display: Time [s] at which the robots are placed before (or without) the animation.
+        options: How to show it (:class:`ViewerOptions`; default: the defaults).
+        **overrides: Fields of :class:`ViewerOptions` to replace (``collision``,
+            ``n_ghosts``, ``animate``, ``play``, ``t_display``).
 
     Raises:
         MeshcatNotInstalledError: meshcat is missing.
@@ -711,22 +510,20 @@ class PlanScene:
         self,
         vis: Any,
         run: RunFolder,
-        *,
-        collision: bool = False,
-        n_ghosts: int = DEFAULT_GHOSTS,
-        animate: bool = True,
-        play: bool = True,
-        t_display: float = 0.0,
+        options: ViewerOptions | None = None,
+        **overrides: Any,
     ) -> None:
+        opts = ViewerOptions.of(options, **overrides)
         self._mc = _meshcat()
         self.vis = vis
         self.run = run
+        self.options = opts
         motion = run.motion
         model = run.robot.model
-        geom = robot_geometry(run.robot, collision=collision)
+        geom = robot_geometry(run.robot, collision=opts.collision)
 
-        self.robot = _RobotNodes(vis, model, geom, collision, f"{ROOT}/robot")
-        self.ghost_samples = choose_samples(motion.n_samples, n_ghosts, motion.sample_key)
+        self.robot = _RobotNodes(vis, model, geom, opts.collision, f"{ROOT}/robot")
+        self.ghost_samples = choose_samples(motion.n_samples, opts.n_ghosts, motion.sample_key)
         ranks = self._sample_ranks()
         ghost_geom = ghost_geometry(run.robot) if self.ghost_samples else None
         self.ghosts = [
@@ -742,9 +539,9 @@ class PlanScene:
         self._draw_half_spaces(centre, radius)
         self._draw_paths(paths, band, radius, ranks)
         self._set_camera(centre, radius)
-        self.display_time(t_display)
-        if animate:
-            self._animate(play)
+        self.display_time(opts.t_display)
+        if opts.animate:
+            self._animate(opts.play)
 
     # -- names and data ------------------------------------------------------ #
     def sample_name(self, i: int) -> str:
@@ -982,24 +779,16 @@ def _caption(run: RunFolder) -> str:
     return ", ".join(parts)
 
 
-def scene_html(
-    run: RunFolder,
-    *,
-    collision: bool = False,
-    n_ghosts: int = DEFAULT_GHOSTS,
-    animate: bool = True,
-    play: bool = True,
-    t_display: float = 0.0,
-) -> str:
+def scene_html(run: RunFolder, options: ViewerOptions | None = None, **overrides: Any) -> str:
     """The scene of a run as one self-contained HTML page (meshcat's three.js bundle inline).
 
     The scene's commands are recorded (no server is started) and replayed in
-    order by the page. Arguments as :class:`PlanScene`.
+    order by the page. ``options`` and ``overrides`` as :class:`PlanScene`.
     """
+    opts = ViewerOptions.of(options, **overrides)
     mc = _meshcat()
     window = _RecordingWindow()
-    PlanScene(mc.Visualizer(window=window), run, collision=collision, n_ghosts=n_ghosts,
-              animate=animate, play=play, t_display=t_display)
+    PlanScene(mc.Visualizer(window=window), run, opts)
     commands = json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands])
     return _HTML_TEMPLATE.format(
         title=html.escape(f"chaosplan: {run.path.resolve().name}"),
@@ -1012,21 +801,25 @@ def scene_html(
 def write_html(
     run: RunFolder | str | Path,
     path: str | Path,
-    **options: Any,
+    options: ViewerOptions | None = None,
+    **overrides: Any,
 ) -> Path:
     """Write the self-contained HTML of a run (atomically).
 
     Args:
         run: A :class:`RunFolder` or the folder's path.
         path: The HTML file to write.
-        **options: As :func:`scene_html` (``collision``, ``n_ghosts``, ``animate``, ``play``, ``t_display``).
+        options: How to show the run (:class:`ViewerOptions`; default: the defaults).
+        **overrides: Fields of :class:`ViewerOptions` to replace (``collision``,
+            ``n_ghosts``, ``animate``, ``play``, ``t_display``).
 
     Returns:
         ``path``.
     """
+    opts = ViewerOptions.of(options, **overrides)
     if not isinstance(run, RunFolder):
         run = load_run_folder(run)
-    text = scene_html(run, **options)
+    text = scene_html(run, opts)
     out = Path(path)
     atomic_write(out, lambda fh: fh.write(text))
     return out
@@ -1067,17 +860,20 @@ class LiveViewer:
     Args:
         run: The run folder, read.
         zmq_url: A running meshcat server's ZeroMQ address (``tcp://127.0.0.1:6000``).
-        **options: As :class:`PlanScene` (``collision``, ``n_ghosts``...).
+        options: How to show the run (:class:`ViewerOptions`).
+        **overrides: Fields of :class:`ViewerOptions` to replace, as :class:`PlanScene`.
     """
 
-    def __init__(self, run: RunFolder, zmq_url: str | None = None, **options: Any) -> None:
+    def __init__(self, run: RunFolder, zmq_url: str | None = None, options: ViewerOptions | None = None,
+                 **overrides: Any) -> None:
+        opts = ViewerOptions.of(options, **overrides)  # a bad option fails before a server is started
         mc = _meshcat()
         if zmq_url is not None:
             _check_server(zmq_url)
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we print ours
             self._vis = mc.Visualizer(zmq_url=zmq_url)
         try:
-            self.scene = PlanScene(self._vis, run, **options)
+            self.scene = PlanScene(self._vis, run, opts)
         except BaseException:
             self.close()
             raise
@@ -1130,7 +926,8 @@ def serve(
     *,
     zmq_url: str | None = None,
     out: TextIO | None = None,
-    **options: Any,
+    options: ViewerOptions | None = None,
+    **overrides: Any,
 ) -> None:
     """Show a run in a live meshcat viewer until Ctrl-C (SIGINT) or SIGTERM, then shut the server down.
 
@@ -1138,8 +935,10 @@ def serve(
         run: The run folder, read.
         zmq_url: Connect to a running meshcat server instead of starting one.
         out: Where the URL is printed (default: stdout).
-        **options: As :class:`PlanScene`.
+        options: How to show the run (:class:`ViewerOptions`).
+        **overrides: Fields of :class:`ViewerOptions` to replace, as :class:`PlanScene`.
     """
+    opts = ViewerOptions.of(options, **overrides)
     out = sys.stdout if out is None else out
 
     def stop(signum: int, frame: FrameType | None) -> None:
@@ -1148,7 +947,7 @@ def serve(
     # Handled explicitly: a shell starts background jobs with SIGINT ignored.
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with LiveViewer(run, zmq_url=zmq_url, **options) as viewer:
+        with LiveViewer(run, zmq_url=zmq_url, options=opts) as viewer:
             print(f"chaosplan: viewing {run.path} at {viewer.url} (Ctrl-C to stop)", file=out, flush=True)
             while True:
                 time.sleep(3600.0)

@@ -21,7 +21,7 @@ hybrid:
 uncertainty:
   parameters:
     - name: link2_mass
-      kind: link_mass        # mass changes, rotational inertia about the COM kept (DESIGN.md)
+      kind: link_mass        # mass changes, rotational inertia about the COM kept (docs/design.md)
       link: link2
       distribution: {type: uniform, mean: 1.0, std: 0.5}   # U[0.134, 1.866] kg
 gpc:

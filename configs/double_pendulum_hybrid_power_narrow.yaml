@@ -1,4 +1,4 @@
-# The paper's Sec. 5.3 result in kind (Eq. 55-56) on a narrower family than DESIGN.md's: link 2's mass uniform
+# The paper's Sec. 5.3 result in kind (Eq. 55-56) on a narrower family than docs/design.md's: link 2's mass uniform
 # with mean 1 kg and std 0.125 kg (U[0.783, 1.217] kg, a quarter of the declared spread; rotational inertia about
 # the COM kept). At the declared std 0.5 kg no plan inverts the family (double_pendulum_hybrid_power.yaml and
 # README "Feasibility diagnosis": the least terminal variance under the hard mean is 0.55 m^2 for the tip by Monte
@@ -18,7 +18,7 @@ hybrid:
 uncertainty:
   parameters:
     - name: link2_mass
-      kind: link_mass        # mass changes, rotational inertia about the COM kept (DESIGN.md)
+      kind: link_mass        # mass changes, rotational inertia about the COM kept (docs/design.md)
       link: link2
       distribution: {type: uniform, mean: 1.0, std: 0.125}   # U[0.783, 1.217] kg
 gpc:

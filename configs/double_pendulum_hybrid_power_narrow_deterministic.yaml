@@ -12,9 +12,9 @@ hybrid:
 uncertainty:
   parameters:
     - name: link2_mass
-      kind: link_mass        # mass changes, rotational inertia about the COM kept (DESIGN.md)
+      kind: link_mass        # mass changes, rotational inertia about the COM kept (docs/design.md)
       link: link2
-      distribution: {type: uniform, mean: 1.0, std: 0.125}   # U[0.783, 1.217] kg: a quarter of DESIGN.md's spread
+      distribution: {type: uniform, mean: 1.0, std: 0.125}   # U[0.783, 1.217] kg: a quarter of docs/design.md's spread
 gpc:
   order: 3                   # only for the evaluation over the distribution (margins_family)
   n_points: 8

@@ -35,7 +35,7 @@ transcription:
 objective:
   terms: {effort: 1.0}
 terminal:
-  # A mean condition alone is weak (DESIGN.md): the family may end far off target on both sides.
+  # A mean condition alone is weak (docs/design.md): the family may end far off target on both sides.
   # This run bounds the terminal variance (Eq. 56): sum_i Var[q_i(t_f)] <= 1 rad^2 together with the
   # hard mean E[q(t_f)] = qf, E[qdot(t_f)] = 0. With a deterministic torque the variance cannot be
   # made small (the variance-optimal plan reaches 0.88 rad^2, configs/pick_place_forward_variance.yaml).

@@ -2,7 +2,7 @@
 # planar 2-link arm in t_f = 1.5 s by forward dynamics, planned for the nominal payload (1 kg) with hard
 # terminal conditions q(t_f) = qf, qdot(t_f) = 0; the payload distribution below is not planned for, only
 # used afterwards to show what the family of robots does with this plan (margins_family, terminal.family).
-# Without the post this problem is DESIGN.md's reference (101.04-101.06 (N m)^2 s; this spline, with its control points bounded: 101.26).
+# Without the post this problem is docs/design.md's reference (101.04-101.06 (N m)^2 s; this spline, with its control points bounded: 101.26).
 name: pick_place_forward_effort_deterministic
 description: Effort-optimal 2-link pick-and-place by forward dynamics for the nominal payload of 1 kg, evaluated over U[0.134, 1.866] kg
 robot:
@@ -38,7 +38,7 @@ terminal:
 constraints:
   alpha: 1.0
   torque: {lower: [-10, -10], upper: [10, 10]}
-  # DESIGN.md puts the post near (1.6, 0). The effort-optimal transfer folds the elbow so far that a post
+  # docs/design.md puts the post near (1.6, 0). The effort-optimal transfer folds the elbow so far that a post
   # there is 0.45 m clear, and the problem is mirror-symmetric (q -> -q with time reversed), so a post off
   # the axis is dodged by the mirror-image plan unless both plans sweep it. This post stands where the
   # optimal plan and its mirror image both wind the arm up before the swing (the elbow passes it just

@@ -1,6 +1,6 @@
 # The paper's Sec. 5.2 case (Eq. 50, 54): time-optimal pick-and-place of the planar
 # 2-link arm with an uncertain payload at the tip, torques bounded on mu +/- alpha*sigma.
-# Paper: t_f = 1.2 s (uncertain) vs 1.12 s (deterministic). Geometry as DESIGN.md.
+# Paper: t_f = 1.2 s (uncertain) vs 1.12 s (deterministic). Geometry as docs/design.md.
 name: pick_place_inverse_time
 description: Time-optimal 2-link pick-and-place, uncertain payload mass U[0.134, 1.866] kg (mean 1, std 0.5)
 robot:

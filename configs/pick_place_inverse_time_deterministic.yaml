@@ -1,7 +1,7 @@
 # The deterministic twin (Eq. 18) of pick_place_inverse_time.yaml: time-optimal pick-and-place of the planar
 # 2-link arm planned for the nominal payload (1 kg) with |tau| <= 10 N m; the payload distribution
 # below is not planned for, only used afterwards to show what the family of robots does with this plan.
-# Paper: t_f = 1.2 s (uncertain) vs 1.12 s (deterministic). Geometry as DESIGN.md.
+# Paper: t_f = 1.2 s (uncertain) vs 1.12 s (deterministic). Geometry as docs/design.md.
 name: pick_place_inverse_time_deterministic
 description: Time-optimal 2-link pick-and-place for the nominal payload of 1 kg, evaluated over U[0.134, 1.866] kg
 robot:

@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         made = {p.name for p in make(Path(tmp))}
-    shown = set(re.findall(r"docs/images/([\w.-]+\.png)", (ROOT / "README.md").read_text()))
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    shown = {n for page in pages for n in re.findall(r"images/([\w.-]+\.png)", page.read_text())}
     made_here = shown - set(MADE_ELSEWHERE)
     missing = [n for n in sorted(shown) if (n in made_here and n not in made) or not (ROOT / "docs" / "images" / n).is_file()]
     if missing:

@@ -5,7 +5,7 @@ rotor, ``scipy.integrate.quad`` on ``scipy.interpolate.BSpline``, Pinocchio's ow
 ``pin.aba`` integrated adaptively by ``scipy.integrate.solve_ivp`` (through
 :func:`chaosplan.integrate.replay_forward`, itself checked against the closed form
 here), Monte Carlo over the payload on models built with ``pin.Inertia`` addition,
-and the reference optimum of DESIGN.md (101.04-101.06 (N m)^2 s for the
+and the reference optimum of docs/design.md (101.04-101.06 (N m)^2 s for the
 deterministic effort-optimal 1.5 s transfer without obstacle).
 
 Every test that solves an NLP is marked ``slow``.
@@ -38,7 +38,7 @@ from chaosplan.scenario import Scenario, build_scenario
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 FORWARD_CONFIGS = ["pick_place_forward_effort.yaml", "pick_place_forward_effort_deterministic.yaml", "pick_place_forward_variance.yaml"]
-REFERENCE_EFFORT = 101.04  # (N m)^2 s, DESIGN.md: deterministic, no obstacle, t_f = 1.5 s
+REFERENCE_EFFORT = 101.04  # (N m)^2 s, docs/design.md: deterministic, no obstacle, t_f = 1.5 s
 Q0 = np.array([math.pi / 6, math.pi / 6])
 QF = -Q0
 M_MEAN, M_STD = 1.0, 0.5
@@ -261,7 +261,7 @@ def _solve(d: dict[str, Any]) -> tuple[Scenario, Plan, Any, ForwardStates, Forwa
 
 @pytest.fixture(scope="module")
 def deterministic_free() -> tuple[Scenario, Plan, Any, ForwardStates, ForwardEvaluation]:
-    """The deterministic effort-optimal transfer without obstacle (the DESIGN.md reference problem)."""
+    """The deterministic effort-optimal transfer without obstacle (the docs/design.md reference problem)."""
     d = _config("pick_place_forward_effort_deterministic.yaml")
     d["constraints"]["obstacles"] = []
     return _solve(d)
@@ -378,7 +378,7 @@ def test_deterministic_plan_breaks_the_post_for_the_family_and_the_uncertain_one
 
 @pytest.mark.slow
 def test_free_final_time_reaches_the_time_optimal_reference() -> None:
-    """Time-optimal forward plan (t_f a decision variable): DESIGN.md's reference is t_f = 1.2431-1.2437 s.
+    """Time-optimal forward plan (t_f a decision variable): docs/design.md's reference is t_f = 1.2431-1.2437 s.
 
     A spline of bounded torques can only be slower than the bang-bang optimum; with 24 cubic
     control points it is within 1 %.

@@ -5,9 +5,9 @@ built in this file (the payload added with ``pin.Inertia`` at the parent joint o
 the ``tip`` frame), never chaosplan's uncertainty code; positions come from
 hand-written planar kinematics and ``pin.framesForwardKinematics``; distances from
 coal on shapes built by Pinocchio's URDF parser. Reference optima come from
-DESIGN.md (Crocoddyl, Drake and CasADi agree on them).
+docs/design.md (Crocoddyl, Drake and CasADi agree on them).
 
-Two facts make sharp checks possible (DESIGN.md, "Dynamics in CasADi"):
+Two facts make sharp checks possible (docs/design.md, "Dynamics in CasADi"):
 
 * the payload mass enters RNEA affinely while q(t) is deterministic, so for every
   time ``tau(m) = tau(1) + (m - 1) dtau/dm`` exactly: the mean over the payload law
@@ -323,7 +323,7 @@ def test_wall_and_obstacle_clearance_hold(which, uncertain_run, deterministic_ru
     assert res.result["margins"]["min_distance"] == pytest.approx(d.min(), abs=5e-3)
 
 
-# --------------------------------------------------------------------------- reference optima (DESIGN.md)
+# --------------------------------------------------------------------------- reference optima (docs/design.md)
 def _obstacle_free(d: dict) -> dict:
     d["constraints"]["obstacles"] = []
     d["trajectory"].update(n_ctrl=30, n_nodes=121)

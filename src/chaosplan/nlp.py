@@ -6,7 +6,7 @@ returns an inspectable :class:`Problem` (sizes, bounds, the CasADi expressions),
 can be looked at, counted or benchmarked without solving it.
 
 Everything symbolic is CasADi SX (expanded graphs are several times faster than MX
-here, DESIGN.md). Numeric callbacks (coal signed distances) cannot take SX inputs;
+here, docs/design.md). Numeric callbacks (coal signed distances) cannot take SX inputs;
 when there are any, the SX part is wrapped into one function ``nlp_core`` and
 called, together with the callbacks, from a small MX graph.
 """

@@ -187,7 +187,7 @@ def _write_config_yaml(path: Path, scn: Scenario) -> Path:
     """Write :func:`run_folder_config` as YAML, atomically."""
     text = (
         f"# The validated config of run {scn.config.name!r}, written by 'chaosplan run'\n"
-        "# ('chaosplan validate' rebuilds the scenario from it; see README, Output files).\n"
+        "# ('chaosplan validate' rebuilds the scenario from it; see docs/outputs.md).\n"
         + yaml.safe_dump(run_folder_config(scn), sort_keys=False, default_flow_style=None)
     )
     atomic_write(path, lambda fh: fh.write(text))

@@ -1,7 +1,7 @@
 """Uncertain inertial parameters and their effect on Pinocchio's dynamic parameters.
 
 Every uncertain quantity is a named scalar parameter with a distribution. What a
-parameter changes is explicit (DESIGN.md, item 2):
+parameter changes is explicit (docs/design.md, item 2):
 
 ``payload``
     A body of uncertain mass attached at a frame: a point mass, or a rigid body

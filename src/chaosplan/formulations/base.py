@@ -13,10 +13,43 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, TextIO
 
-from chaosplan.nlp import Solution
-from chaosplan.plan import Plan
+import numpy as np
 
-__all__ = ["Formulation", "PlanResult"]
+from chaosplan.nlp import Problem, Solution
+from chaosplan.plan import Plan
+from chaosplan.transcription import HermiteSimpson
+
+__all__ = ["Formulation", "PlanResult", "TranscribedNLP"]
+
+
+@dataclass
+class TranscribedNLP:
+    """What the NLPs that integrate states share (forward and hybrid).
+
+    Attributes:
+        scenario: The validated run.
+        problem: The NLP (inspect ``problem.n_x``, ``problem.n_g``, ``problem.group_slices``).
+        thetas: Parameter values of the state trajectories, ``(n_cp, n_params)``.
+        pi_points: Their dynamic parameters, ``(n_cp, n_pi)``.
+        projector: LSCM projector, ``(n_b, n_cp)`` (``[[1]]`` when deterministic).
+        transcription: The Hermite-Simpson transcription of the states.
+    """
+
+    scenario: Any
+    problem: Problem
+    thetas: np.ndarray
+    pi_points: np.ndarray
+    projector: np.ndarray
+    transcription: HermiteSimpson
+
+    @property
+    def n_cp(self) -> int:
+        return int(self.pi_points.shape[0])
+
+    @property
+    def s_mid(self) -> np.ndarray:
+        """Normalised midpoint times, ``(N - 1,)``."""
+        return self.transcription.s_mid
 
 
 @dataclass

@@ -83,9 +83,9 @@ import numpy as np
 from chaosplan.bspline import gram_matrix
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, solver_options
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, solver_options
 from chaosplan.integrate import replay_forward
-from chaosplan.nlp import NLPBuilder, Problem
+from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
@@ -150,33 +150,8 @@ class ForwardStates:
 
 
 @dataclass
-class ForwardNLP:
-    """The built forward-dynamics NLP and how to read its solution.
-
-    Attributes:
-        scenario: The validated run.
-        problem: The NLP (inspect ``problem.n_x``, ``problem.n_g``, ``problem.group_slices``).
-        thetas: Parameter values of the state trajectories, ``(n_cp, n_params)``.
-        pi_points: Their dynamic parameters, ``(n_cp, n_pi)``.
-        projector: LSCM projector, ``(n_b, n_cp)`` (``[[1]]`` when deterministic).
-        transcription: The Hermite-Simpson transcription of the states.
-    """
-
-    scenario: Scenario
-    problem: Problem
-    thetas: np.ndarray
-    pi_points: np.ndarray
-    projector: np.ndarray
-    transcription: HermiteSimpson
-
-    @property
-    def n_cp(self) -> int:
-        return int(self.pi_points.shape[0])
-
-    @property
-    def s_mid(self) -> np.ndarray:
-        """Normalised midpoint times, ``(N - 1,)``."""
-        return self.transcription.s_mid
+class ForwardNLP(TranscribedNLP):
+    """The built forward-dynamics NLP and how to read its solution (fields: :class:`TranscribedNLP`)."""
 
     def control_points(self, values: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
         """The torque spline's control points ``(n_ctrl, nv)`` [N m] and t_f [s] of a solution."""

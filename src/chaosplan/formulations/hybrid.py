@@ -81,10 +81,10 @@ import numpy as np
 
 from chaosplan.config import InitialGuess
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, solver_options
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, solver_options
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
-from chaosplan.nlp import NLPBuilder, Problem, Solution
+from chaosplan.nlp import NLPBuilder, Solution
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import HybridSplit, Scenario
@@ -215,16 +215,13 @@ class HybridStart:
 
 
 @dataclass
-class HybridNLP:
+class HybridNLP(TranscribedNLP):
     """The built hybrid-dynamics NLP and how to read its solution.
 
+    Besides the fields of :class:`~chaosplan.formulations.base.TranscribedNLP` (the
+    unactuated states' transcription):
+
     Attributes:
-        scenario: The validated run (``formulation: hybrid``).
-        problem: The NLP (inspect ``problem.n_x``, ``problem.n_g``, ``problem.group_slices``).
-        thetas: Parameter values of the unactuated trajectories, ``(n_cp, n_params)``.
-        pi_points: Their dynamic parameters, ``(n_cp, n_pi)``.
-        projector: LSCM projector ``(n_b, n_cp)`` (``[[1]]`` when deterministic).
-        transcription: The Hermite-Simpson transcription of the unactuated states.
         n_head: Fixed control points at the start of the actuated spline (end conditions).
         n_tail: Fixed control points at its end.
         torques: ``torques(t_f, P, x, x_mid) -> tau_a`` ``(n_a, n_cp N)`` at the nodes.
@@ -232,29 +229,15 @@ class HybridNLP:
         feasibility: Whether it is a feasibility stage (J_S2 alone, no variance bound).
     """
 
-    scenario: Scenario
-    problem: Problem
-    thetas: np.ndarray
-    pi_points: np.ndarray
-    projector: np.ndarray
-    transcription: HermiteSimpson
-    n_head: int
-    n_tail: int
-    torques: ca.Function
+    n_head: int = 2
+    n_tail: int = 2
+    torques: ca.Function | None = None
     spread: float = 1.0
     feasibility: bool = False
 
     @property
-    def n_cp(self) -> int:
-        return int(self.pi_points.shape[0])
-
-    @property
     def split(self) -> HybridSplit:
         return _split(self.scenario)
-
-    @property
-    def s_mid(self) -> np.ndarray:
-        return self.transcription.s_mid
 
     def _t_f(self, values: dict[str, np.ndarray]) -> float:
         return float(values["t_f"].reshape(-1)[0]) if "t_f" in values else self.scenario.t_f_initial
@@ -288,6 +271,7 @@ class HybridNLP:
         q, v = full(scn.s_nodes, X)
         qm, vm = full(self.s_mid, Xm)
         primary = [np.array([[t_f]]), values["P"], values["x"], values["x_mid"]]
+        assert self.torques is not None
         T = np.asarray(self.torques(*primary))  # (n_a, n_cp N)
         tau = np.zeros((n_cp, N, nv))
         tau[:, :, hs.actuated] = T.reshape(len(hs.actuated), n_cp, N).transpose(1, 2, 0)

@@ -1,8 +1,9 @@
 """Figures of a Monte Carlo validation (PNG), at the edge of the package.
 
-Reads a :class:`chaosplan.validation.ValidationReport` (its ``data``, what
-``validation.json`` holds, and its ``arrays``, what ``validation.npz`` holds) and
-writes, into the run folder:
+Reads a validation's ``data`` (what ``validation.json`` holds) and ``arrays``
+(what ``validation.npz`` holds): anything with those two attributes
+(:class:`ValidationData`, which :class:`chaosplan.validation.ValidationReport`
+is; this module does not import the validation), and writes, into the run folder:
 
 * ``validation_<X>.png`` for every uncertain band X of ``tau``, ``q``, ``qdot``,
   ``tip``: per component, the gPC band :math:`\\mu \\pm \\alpha\\sigma` of the run
@@ -21,8 +22,9 @@ Matplotlib's Agg canvas is used directly (``chaosplan.plots.new_figure``), never
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -32,9 +34,19 @@ from chaosplan.plots import DPI, new_figure
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from chaosplan.validation import ValidationReport
+__all__ = ["ValidationData", "plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
 
-__all__ = ["plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
+
+class ValidationData(Protocol):
+    """What the figures are drawn from (:class:`chaosplan.validation.ValidationReport` is one)."""
+
+    @property
+    def data(self) -> Mapping[str, Any]:
+        """What ``validation.json`` holds (README, "validation.json")."""
+
+    @property
+    def arrays(self) -> Mapping[str, np.ndarray]:
+        """What ``validation.npz`` holds."""
 
 _PRED, _MC = "tab:blue", "tab:red"
 _LABELS = {"tau": ("torque", "N m"), "q": ("joint position", "rad"), "qdot": ("joint velocity", "rad/s"), "tip": ("frame position", "m")}
@@ -46,7 +58,7 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def plot_bands(report: ValidationReport, key: str, path: Path) -> Path:
+def plot_bands(report: ValidationData, key: str, path: Path) -> Path:
     """gPC band vs Monte Carlo band of ``key`` (``tau``, ``q``, ``qdot``, ``tip``), one panel per component."""
     a, alpha = report.arrays, float(report.data["alpha"])
     t = a["t"]
@@ -80,7 +92,7 @@ def plot_bands(report: ValidationReport, key: str, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_terminal(report: ValidationReport, path: Path) -> Path:
+def plot_terminal(report: ValidationData, path: Path) -> Path:
     """Terminal-error histograms and the terminal frame positions of the draws, with the predicted mean +/- std."""
     a, d = report.arrays, report.data
     e = a["terminal_error"]
@@ -122,7 +134,7 @@ def plot_terminal(report: ValidationReport, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_constraints(report: ValidationReport, path: Path) -> Path:
+def plot_constraints(report: ValidationData, path: Path) -> Path:
     """Rate at which each per-draw constraint holds, with its Clopper-Pearson interval."""
     d = report.data
     entries: dict[str, Any] = d["constraints"]["per_draw"]
@@ -143,7 +155,7 @@ def plot_constraints(report: ValidationReport, path: Path) -> Path:
     return _save(fig, path)
 
 
-def write_validation_plots(report: ValidationReport, folder: str | Path) -> list[Path]:
+def write_validation_plots(report: ValidationData, folder: str | Path) -> list[Path]:
     """Write every validation figure that applies into ``folder``; returns the files."""
     out = Path(folder)
     written = []

@@ -1,8 +1,10 @@
 """Figures of a plan: torques, joint trajectories, arm snapshots, end-effector path (PNG).
 
-This module sits at the edge of the package: it reads the evaluated trajectory
-arrays (the ``trajectories.npz`` contract, see :mod:`chaosplan.evaluation`) and a
-``pin.Model``, and writes PNG files. Nothing in the core imports it.
+This module sits at the edge of the package: it reads the evaluated trajectories
+(a :class:`~chaosplan.trajectories.Trajectories`, the one definition of
+``trajectories.npz``, or a mapping of its keys to arrays: an evaluator's dict, an
+``np.load``-ed npz, or only the keys a figure needs) and a ``pin.Model``, and
+writes PNG files. Nothing in the core imports it.
 
 The figures follow the paper's Sec. 5.1-5.2:
 
@@ -44,6 +46,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
 from chaosplan.errors import ChaosplanError
+from chaosplan.trajectories import Trajectories
 
 __all__ = [
     "PlotDataError",
@@ -72,6 +75,15 @@ _ZERO_TORQUE = 1e-9
 
 class PlotDataError(ChaosplanError, ValueError):
     """The trajectory arrays handed to a plot are missing a key or have a wrong shape."""
+
+
+#: What the figures read: the record, or a mapping of ``trajectories.npz`` keys to arrays.
+TrajectoryArrays = Trajectories | Mapping[str, Any]
+
+
+def _arrays(traj: TrajectoryArrays) -> Mapping[str, Any]:
+    """The arrays of ``traj`` by ``trajectories.npz`` key (a record's absent fields left out)."""
+    return traj.arrays() if isinstance(traj, Trajectories) else traj
 
 
 # --------------------------------------------------------------------------- #
@@ -162,7 +174,7 @@ def _units(model: pin.Model | None, nv: int) -> list[str]:
 # --------------------------------------------------------------------------- #
 # Torques (Fig. 5-6)
 # --------------------------------------------------------------------------- #
-def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = None) -> None:
+def plot_torques(traj: TrajectoryArrays, path: str | Path, title: str | None = None) -> None:
     """Plot every joint's input torque over time, as the paper's Fig. 5-6.
 
     Per joint :math:`i`: the gPC mean :math:`\\mu_{\\tau_i}(t)` (solid) with the
@@ -188,6 +200,7 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
     Raises:
         PlotDataError: A key is missing or an array has the wrong shape.
     """
+    traj = _arrays(traj)
     t, names = _time_and_names(traj)
     n_t, nv = t.size, len(names)
     mean = _array(traj, "tau_mean", (n_t, nv))  # (n_t, nv) [N m]
@@ -274,7 +287,7 @@ def plot_torques(traj: Mapping[str, Any], path: str | Path, title: str | None = 
 # Joint trajectories
 # --------------------------------------------------------------------------- #
 def plot_joints(
-    traj: Mapping[str, Any],
+    traj: TrajectoryArrays,
     path: str | Path,
     title: str | None = None,
     model: pin.Model | None = None,
@@ -297,6 +310,7 @@ def plot_joints(
     Raises:
         PlotDataError: A key is missing or an array has the wrong shape.
     """
+    traj = _arrays(traj)
     t, names = _time_and_names(traj)
     n_t, nv = t.size, len(names)
     alpha = float(_scalar(traj, "alpha", 1.0))
@@ -645,7 +659,7 @@ def _uncertain_configurations(traj: Mapping[str, Any], q: np.ndarray) -> tuple[n
 
 def plot_snapshots(
     model: pin.Model,
-    traj: Mapping[str, Any],
+    traj: TrajectoryArrays,
     path: str | Path,
     obstacles: Iterable[Mapping[str, Any]] = (),
     half_spaces: Iterable[Mapping[str, Any]] = (),
@@ -693,6 +707,7 @@ def plot_snapshots(
     Raises:
         PlotDataError: Missing key, wrong shape, bad plane or obstacle.
     """
+    traj = _arrays(traj)
     t = _array(traj, "t", (None,))  # (n_t,) [s]
     q = _array(traj, "q", (t.size, None))  # (n_t, nq)
     spread = _uncertain_configurations(traj, q)
@@ -762,15 +777,16 @@ def _ellipse_polygons(centre: np.ndarray, semi: np.ndarray, n: int = 32) -> np.n
     return centre[:, None, :] + semi[:, None, :] * ring[None, :, :]
 
 
-def has_tip_family(traj: Mapping[str, Any]) -> bool:
+def has_tip_family(traj: TrajectoryArrays) -> bool:
     """Whether the arrays carry an end-effector family: a positive ``tip_std`` or some ``tip_points``."""
+    traj = _arrays(traj)
     std = np.asarray(traj["tip_std"]) if "tip_std" in traj else np.zeros(0)
     n_points = np.asarray(traj["tip_points"]).shape[0] if "tip_points" in traj else 0
     return _any_positive(std) or n_points > 0
 
 
 def _tip_figure(
-    traj: Mapping[str, Any],
+    traj: TrajectoryArrays,
     obstacles: Iterable[Mapping[str, Any]],
     half_spaces: Iterable[Mapping[str, Any]],
     plane: Sequence[str] | None,
@@ -779,6 +795,7 @@ def _tip_figure(
     n_ellipses: int,
 ) -> tuple[Figure, tuple[str, str]]:
     """The figure of :func:`plot_tip_path`, not yet saved, and the plane drawn."""
+    traj = _arrays(traj)
     t = _array(traj, "t", (None,))  # (n_t,) [s]
     n_t = t.size
     mean = _array(traj, "tip_mean", (n_t, 3))  # (n_t, 3) [m]
@@ -844,7 +861,7 @@ def _tip_figure(
 
 
 def plot_tip_path(
-    traj: Mapping[str, Any],
+    traj: TrajectoryArrays,
     path: str | Path,
     obstacles: Iterable[Mapping[str, Any]] = (),
     half_spaces: Iterable[Mapping[str, Any]] = (),
@@ -885,6 +902,7 @@ def plot_tip_path(
         PlotDataError: A key is missing, an array has the wrong shape, ``tip_std``
             is negative, or a bad plane or obstacle.
     """
+    traj = _arrays(traj)
     fig, plane_drawn = _tip_figure(traj, obstacles, half_spaces, plane,
                                    None if target is None else np.asarray(target, dtype=float), title, n_ellipses)
     _save(fig, path)
@@ -992,7 +1010,7 @@ def _goal_tip(model: pin.Model, traj: Mapping[str, Any], q_goal: Any = None) -> 
 
 def write_plots(
     out_dir: str | Path,
-    traj: Mapping[str, Any],
+    traj: TrajectoryArrays,
     model: pin.Model,
     obstacles: Iterable[Mapping[str, Any]] = (),
     half_spaces: Iterable[Mapping[str, Any]] = (),
@@ -1020,6 +1038,7 @@ def write_plots(
     Returns:
         The paths written, in that order.
     """
+    traj = _arrays(traj)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "torques.png", out / "joints.png", out / "snapshots.png"]

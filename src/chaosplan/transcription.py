@@ -122,7 +122,7 @@ class HermiteSimpson:
         Returns:
             ``x`` ``(nx, n_cp N)`` and ``x_mid`` ``(nx, n_cp (N - 1))`` in the NLP's layout.
         """
-        t_fine = self.s_fine * t_f
+        t_fine = np.linspace(0.0, t_f, 2 * self.N - 1)  # nodes (even indices) and midpoints (odd)
         out = []
         for replay in replays:
             try:

@@ -351,7 +351,7 @@ def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, P: ca.SX, Tn: ca.SX, st:
     if "power" in terms:  # Eq. (22) / (52): the velocities are uncertain, the torques not
         qdot = symbolic_coefficients(proj, [X[nv:, :] for X in st.nodes])  # n_b of (nv, N)
         psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, [Tn.T], qdot, psi, w_xi, z, scn.w_nodes, terms["power"])
+        expected_power(b, t_f, Tn.T, qdot, psi, w_xi, z, scn.w_nodes, terms["power"])
 
 
 def solve_forward(nlp: ForwardNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:

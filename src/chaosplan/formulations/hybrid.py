@@ -508,7 +508,7 @@ def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, terms: dict[str, float],
         expected_effort(b, t_f, C, z, w_time, terms["effort"])
     if "power" in terms:
         psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, C, [V_all], psi, w_xi, z, w_time, terms["power"])
+        expected_power(b, t_f, C, V_all, psi, w_xi, z, w_time, terms["power"])
 
 
 # --------------------------------------------------------------------------- solving

@@ -163,7 +163,7 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         expected_effort(b, t_f, C, z, w, terms["effort"])
     if "power" in terms:  # Eq. (22) / (52): the velocities are deterministic, the torques uncertain
         psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, C, [V.T], psi, w_xi, z, w, terms["power"])
+        expected_power(b, t_f, C, V.T, psi, w_xi, z, w, terms["power"])
     if "jerk" in terms:  # Eq. (23) / (53): E[taudot^2], taudot by the chain rule through RNEA
         J = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P) / t_f**3
         expected_jerk(b, t_f, coeff_fn, (Q, V, A, J), z, w, terms["jerk"])

@@ -20,25 +20,26 @@ import numpy as np
 from chaosplan.nlp import NLPBuilder
 
 
-def _at_quadrature(coeffs: Sequence[Any], psi_row: np.ndarray) -> Any:
-    """An expansion at one quadrature point: ``sum_j psi_j c_j`` (a deterministic factor as it is)."""
-    if len(coeffs) == 1:
-        return coeffs[0]
-    return sum(float(psi_row[j]) * coeffs[j] for j in range(len(coeffs)))
+def _at_quadrature(factor: Any, psi_row: np.ndarray) -> Any:
+    """A factor at one quadrature point: ``sum_j psi_j c_j`` of its coefficients, or a deterministic expression as it is."""
+    if isinstance(factor, (list, tuple)):
+        return sum(float(psi_row[j]) * factor[j] for j in range(len(factor)))
+    return factor
 
 
 def expected_power(
     b: NLPBuilder,
     t_f: Any,
-    tau: Sequence[Any],
-    qdot: Sequence[Any],
+    tau: Sequence[Any] | Any,
+    qdot: Sequence[Any] | Any,
     psi: np.ndarray,
     w_xi: np.ndarray,
     z: np.ndarray,
     w_time: np.ndarray,
     weight: float,
 ) -> None:
-    """Add the power from gPC coefficients of ``tau`` and ``qdot``, each ``(n, m)`` at ``m`` times.
+    """Add the power of ``tau`` and ``qdot`` at ``m`` times: each a list of its gPC coefficients
+    (``(n, m)`` each), or one ``(n, m)`` expression when it is deterministic.
 
     Args:
         psi: The basis at the quadrature points, ``(n_q, n_b)`` (``[[1]]`` for one robot).
@@ -46,7 +47,7 @@ def expected_power(
         z: Joint weights, ``(n,)``.
         w_time: Weights of the ``m`` times on [0, 1].
     """
-    n, m = ca.SX(tau[0]).shape
+    n, m = ca.SX(tau[0] if isinstance(tau, (list, tuple)) else tau).shape
     n_q = psi.shape[0]
     prod = ca.vertcat(*[_at_quadrature(tau, psi[i]) * _at_quadrature(qdot, psi[i]) for i in range(n_q)])  # (n_q n, m)
     slack = b.variable("power_slack", (n_q * n, m), lb=0.0, start=ca.fabs(prod) + 1e-3)

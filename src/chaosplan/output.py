@@ -1,5 +1,7 @@
 """Writing a run's outputs: result.json, plan.json, trajectories.npz (and plots, at the edge).
 
+What ``trajectories.npz`` holds is defined once, by :class:`chaosplan.trajectories.Trajectories`.
+
 Files are written to a temporary name in the output folder and renamed into place,
 so a run that fails part-way leaves no half-written file and never overwrites a
 previous run's file with a broken one. Every field is documented in README.md.
@@ -12,7 +14,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -65,8 +67,12 @@ def write_json(path: str | Path, data: dict[str, Any]) -> Path:
     return path
 
 
-def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write arrays to a compressed ``.npz`` atomically."""
+def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
+    """Write arrays to a compressed ``.npz`` atomically.
+
+    ``trajectories.npz`` is written by :meth:`chaosplan.trajectories.Trajectories.to_npz`.
+    """
     path = Path(path)
-    atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays), binary=True)
+    named: dict[str, Any] = dict(arrays)
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **named), binary=True)
     return path

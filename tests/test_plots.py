@@ -215,22 +215,121 @@ def test_missing_key_lists_the_keys(arm: pin.Model, tmp_path: Path) -> None:
         plot_torques(traj, tmp_path / "t.png")
 
 
-def test_ur5_does_not_crash(ur5: pin.Model, tmp_path: Path) -> None:
+def _figure_record(fig: Figure) -> dict[str, object]:
+    """What a saved figure shows, read before ``_save`` clears it: size, and per visible axes its
+    y label, titles, lines (label, x, y) and line collections' segments."""
+    axes = []
+    for ax in fig.axes:
+        if not ax.get_visible() or ax.get_label() == "<colorbar>":
+            continue
+        axes.append({
+            "ylabel": ax.get_ylabel(),
+            "title": ax.get_title(loc="right"),
+            "lines": [(ln.get_label(), np.asarray(ln.get_xdata(), dtype=float), np.asarray(ln.get_ydata(), dtype=float))
+                      for ln in ax.lines],
+            "segments": [np.asarray(seg) for c in ax.collections if isinstance(c, LineCollection) for seg in c.get_segments()],
+            "fills": [p.vertices.copy() for c in ax.collections
+                      if isinstance(c, PolyCollection) and not isinstance(c, LineCollection) for p in c.get_paths()],
+        })
+    return {"size": tuple(fig.get_size_inches()), "axes": axes}
+
+
+def _line(ax: dict, label: str) -> tuple[np.ndarray, np.ndarray]:
+    found = [(x, y) for name, x, y in ax["lines"] if name == label]
+    assert len(found) == 1, (label, [name for name, _, _ in ax["lines"]])
+    return found[0]
+
+
+def test_ur5_figures_show_its_joints_and_the_given_arrays(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """erd:ur5 (6 joints): a panel per joint named after it, drawing exactly the arrays given; PNGs of the figure's size.
+
+    torques.png: 3 x 2 panels (two columns beyond 3 joints), each with the mean, the nominal
+    robot, every collocation point and the mu +/- alpha sigma band of its joint; joints.png:
+    q and qdot per joint; snapshots.png: the tool0 path of mu_q, computed here by Pinocchio.
+    """
+    from chaosplan import plots
+    from chaosplan.plots import DPI
+    from chaosplan.robot import load_robot
+
+    robot = load_robot("erd:ur5")
+    model, names = robot.model, robot.joint_names
+    assert names == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+                     "wrist_3_joint"]
     rng = np.random.default_rng(3)
-    assert ur5.nv == 6
     q0 = rng.uniform(-1.0, 1.0, 6)
-    qf = q0 + rng.uniform(-0.8, 0.8, 6)
-    traj = _traj(ur5, q0, qf, bump=rng.uniform(-0.3, 0.3, 6), uncertain=True, t_f=2.0, n_t=61)
-    traj["tau_lower"] = -np.asarray(ur5.effortLimit)
+    traj = _traj(model, q0, q0 + rng.uniform(-0.8, 0.8, 6), bump=rng.uniform(-0.3, 0.3, 6), uncertain=True,
+                 t_f=2.0, n_t=61)
+    traj["joint_names"] = np.array(names)
+    traj["tau_lower"] = -np.asarray(model.effortLimit)
     traj["tau_upper"] = np.full(6, np.inf)  # an unbounded side is simply not drawn
+    traj["alpha"] = np.float64(2.0)
     # Uncertain states, as a forward-dynamics plan has them: drawn as bands.
     traj["q_std"] = 0.02 * np.sin(np.pi * traj["t"] / traj["t"][-1])[:, None] * np.ones(6)
     traj["qdot_std"] = 0.05 * np.abs(traj["qdot"])
-    obstacles = [{"name": "table", "shape": "box", "size": [1.0, 1.0, 0.05], "position": [0.0, 0.0, -0.05]}]
-    walls = [{"frames": ["tool0"], "normal": [0.0, 0.0, 1.0], "offset": 0.0}]
-    paths = write_plots(tmp_path, traj, ur5, obstacles, walls, "UR5")
-    for p in paths:
+    traj["q_mean"] = traj["q"] + traj["q_std"]
+    t, alpha = traj["t"], 2.0
+
+    figures: dict[str, dict[str, object]] = {}
+    original = plots._save
+
+    def record(fig: Figure, path: str | Path) -> Path:
+        figures[Path(path).name] = _figure_record(fig)
+        return original(fig, path)
+
+    monkeypatch.setattr(plots, "_save", record)
+    walls = [{"frames": ["tool0"], "normal": [0.0, 0.0, 1.0], "offset": -1.0}]
+    paths = write_plots(tmp_path, traj, model, half_spaces=walls, title="UR5")
+    assert [p.name for p in paths] == ["torques.png", "joints.png", "snapshots.png"]  # no tip arrays: no tip_path.png
+
+    torques = figures["torques.png"]
+    assert torques["size"] == (10.0, 0.6 + 2.2 * 3)
+    assert len(torques["axes"]) == 6
+    for i, ax in enumerate(torques["axes"]):
+        assert ax["ylabel"].split("\n")[0] == names[i]
+        for label, key in ((r"mean $\mu_\tau$", "tau_mean"), ("nominal robot", "tau_nominal")):
+            x, y = _line(ax, label)
+            np.testing.assert_array_equal(x, t)
+            np.testing.assert_array_equal(y, traj[key][:, i])
+        segments = np.stack(ax["segments"])  # (n_cp, n_t, 2): every collocation point's torque of this joint
+        np.testing.assert_array_equal(segments[:, :, 1], traj["tau_points"][:, :, i])
+        (band,) = ax["fills"]
+        upper = traj["tau_mean"][:, i] + alpha * traj["tau_std"][:, i]
+        lower = traj["tau_mean"][:, i] - alpha * traj["tau_std"][:, i]
+        np.testing.assert_allclose([band[:, 1].min(), band[:, 1].max()], [lower.min(), upper.max()], rtol=1e-12)
+        # the finite lower limit is either drawn or named as off scale
+        limit = traj["tau_lower"][i]
+        drawn = any(np.all(y == limit) for _, _, y in ax["lines"])
+        assert drawn != (f"lower {limit:g}" in ax["title"]), (names[i], ax["title"])
+
+    joints = figures["joints.png"]
+    assert joints["size"] == (10.0, 0.6 + 1.5 * 6)
+    assert len(joints["axes"]) == 12  # rows: joints; columns: q, qdot
+    for i in range(6):
+        for col, (key, unit) in enumerate((("q", "[rad]"), ("qdot", "[rad/s]"))):
+            ax = joints["axes"][2 * i + col]
+            assert ax["ylabel"].split("\n")[0] == names[i] and ax["ylabel"].endswith(unit)
+            np.testing.assert_array_equal(_line(ax, "plan")[1], traj[key][:, i])
+            np.testing.assert_array_equal(_line(ax, r"mean $\mu$")[1], traj[f"{key}_mean"][:, i])
+
+    # snapshots.png: the tool0 path of mu_q in the plane drawn, against Pinocchio's forward kinematics
+    data = model.createData()
+    fid = model.getFrameId("tool0")
+    tool0 = []
+    for qk in traj["q_mean"]:
+        pin.framesForwardKinematics(model, data, qk)
+        tool0.append(data.oMf[fid].translation.copy())
+    (snap,) = figures["snapshots.png"]["axes"]
+    x, y = _line(snap, r"tool0 path of $\mu_q$")
+    xyz = np.array(tool0)
+    matches = [(a, b) for a in range(3) for b in range(3)
+               if a != b and np.allclose(x, xyz[:, a], atol=1e-12) and np.allclose(y, xyz[:, b], atol=1e-12)]
+    assert len(matches) == 1
+
+    for p in paths:  # non-empty PNGs of exactly the figure's size at DPI
         _assert_png(p)
+        img = matplotlib.image.imread(p)
+        w, h = figures[p.name]["size"]
+        assert abs(img.shape[0] - h * DPI) < 1 and abs(img.shape[1] - w * DPI) < 1, (p.name, img.shape)
 
 
 def test_no_global_matplotlib_state_and_core_stays_headless() -> None:

@@ -390,3 +390,52 @@ def test_hybrid_plan_is_replayed_with_its_unactuated_joint_integrated(tmp_path: 
 
         sol = solve_ivp(rhs, (0.0, plan_d["t_f"]), [0.0, 0.0], method="LSODA", rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(q_end[1], sol.y[0, -1], atol=1e-4)
+
+
+# --------------------------------------------------------------------------- one reader, no cycles
+def test_validate_and_view_read_the_folder_with_the_one_reader(inverse_dir: Path, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """chaosplan.validation and chaosplan.viewer read a run folder with chaosplan.run_folder: the same record, the same errors."""
+    import shutil
+
+    from chaosplan import run_folder, viewer
+    from chaosplan.validation import RunFolder, RunFolderError, load_run
+
+    assert RunFolder is run_folder.RunFolder is viewer.RunFolder
+    assert RunFolderError is run_folder.RunFolderError is viewer.RunFolderError
+    run = load_run(inverse_dir)
+    assert run.scenario is not None and run.result is not None and run.trajectories is not None
+    assert run.trajectories.formulation == "inverse" and run.trajectories.tip is None
+    shown = viewer.load_run_folder(inverse_dir)
+    assert shown.scenario is None and shown.trajectories is not None
+    for key, value in run.trajectories.arrays().items():
+        np.testing.assert_array_equal(shown.trajectories.arrays()[key], value)
+
+    folder = tmp_path / "run"
+    shutil.copytree(inverse_dir, folder)
+    (folder / "plan.json").unlink()
+    for args in (["view", str(folder)], ["validate", str(folder), "--samples", "20"]):
+        rc, err = _cli(args, capsys)
+        assert rc == 2 and err.startswith(f"chaosplan: error: {folder}: no plan.json") and err.count("\n") == 1, err
+
+
+def test_modules_of_the_outputs_import_no_private_names_and_no_cycle() -> None:
+    """validation_plots does not import validation; the output modules take nothing private from another module."""
+    import ast
+    import subprocess
+    import sys
+
+    src = Path(__file__).resolve().parents[1] / "src" / "chaosplan"
+    mine = ["trajectories.py", "run_folder.py", "plots.py", "viewer.py", "validation.py", "validation_plots.py",
+            "output.py", "collision.py", "pce/statistics.py", "pce/collocation.py"]
+    private = []
+    for name in mine:
+        for node in ast.walk(ast.parse((src / name).read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("chaosplan"):
+                private += [f"{name}: from {node.module} import {a.name}" for a in node.names if a.name.startswith("_")]
+    assert private == []
+    code = ("import sys, chaosplan.validation_plots\n"
+            "assert 'chaosplan.validation' not in sys.modules, 'validation_plots imports chaosplan.validation'\n"
+            "import chaosplan.validation, chaosplan.viewer\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr

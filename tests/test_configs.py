@@ -39,16 +39,111 @@ def test_there_are_configs_and_robots() -> None:
 
 
 # --------------------------------------------------------------------------- shipped files
+def _limited_joints(model: Any, cfg: Any, joints: list[int]) -> tuple[int, int]:
+    """How many of ``joints`` have a position limit and a velocity limit the config keeps."""
+    lo, hi, vmax = (np.asarray(a, dtype=float) for a in (model.lowerPositionLimit, model.upperPositionLimit, model.velocityLimit))
+    n_q = sum(1 for i in joints if np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]) if cfg.constraints.joint_limits else 0
+    n_v = sum(1 for i in joints if np.isfinite(vmax[i]) and vmax[i] > 0) if cfg.constraints.velocity_limits else 0
+    return n_q, n_v
+
+
+def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
+    """``(n_x, {constraint group: size})`` of the NLP of a config, from the config and the robot.
+
+    Written from the formulations (inverse: the free control points of q and the
+    node constraints; forward and hybrid: Hermite-Simpson states of every
+    collocation point's robot at the N nodes and N - 1 midpoints), with N =
+    ``trajectory.n_nodes``, n_cp the collocation points of an uncertain plan (1 if
+    deterministic), nv the robot's joints. The variable names are left out: only
+    their total counts.
+    """
+    tr = cfg.trajectory
+    N, n_ctrl, M = tr.n_nodes, tr.n_ctrl, tr.n_nodes - 1
+    model = scn.robot.model
+    nv = model.nv
+    uncertain = cfg.mode == "uncertain"
+    n_cp = (cfg.gpc.n_points or scn.gpc.n_cp) if uncertain else 1
+    alpha = cfg.constraints.alpha
+    n_free = n_ctrl - 2 * (3 if tr.zero_end_acceleration else 2)  # control points fixed by q0, v0 (a0), qf, vf (af)
+    geometries = cfg.constraints.collision.geometries
+    n_pairs = len(cfg.constraints.obstacles) * (len(geometries) if geometries is not None else scn.robot.collision_model.ngeoms)
+    frames = [(i, f) for i, hs in enumerate(cfg.constraints.half_spaces) for f in hs.frames]
+    n_x = 1 if not isinstance(cfg.task.t_f, float) else 0  # a free t_f
+    g: dict[str, int] = {}
+    if cfg.formulation == "inverse":
+        n_x += n_free * nv
+        if uncertain:  # mu +/- alpha sigma of tau at every node, sigma an epigraph variable
+            n_x += nv * N
+            g.update(sigma_epigraph=nv * N, torque_upper=nv * N, torque_lower=nv * N)
+        else:
+            g["torque"] = nv * N
+        n_q, n_v = _limited_joints(model, cfg, list(range(nv)))
+        g.update({k: n * N for k, n in (("joint_limits", n_q), ("velocity_limits", n_v)) if n})
+        g.update({f"half_space[{i}]:{f}": N for i, f in frames})
+        if n_pairs:
+            g["collision"] = n_pairs * N
+    elif cfg.formulation == "forward":
+        n_x += n_ctrl * nv + 2 * nv * n_cp * (N + M)  # torque control points; states at nodes and midpoints
+        g.update(dynamics_midpoint=2 * nv * n_cp * M, dynamics_simpson=2 * nv * n_cp * M, torque=n_ctrl * nv)
+        if cfg.terminal.hard_mean:
+            g["terminal_mean"] = 2 * nv
+        if cfg.terminal.variance_max is not None and uncertain:
+            g["terminal_variance"] = 1
+        for i, f in frames:  # nodes 1 .. N-1, on mu - alpha sigma when uncertain
+            if uncertain and alpha > 0:
+                n_x += M
+                g[f"sigma_half_space_{i}_{f}:epigraph"] = M
+            g[f"half_space[{i}]:{f}"] = M
+        if n_pairs and not uncertain:
+            g["collision"] = n_pairs * M
+        elif n_pairs and (cfg.constraints.collision.form == "configuration" or alpha == 0):
+            k = 2 if alpha > 0 else 1  # the configurations mu_q + alpha sigma_q and mu_q - alpha sigma_q
+            n_x += nv * k * M
+            g.update({"q_collision:definition": nv * k * M, "collision": n_pairs * k * M})
+        elif n_pairs:
+            raise NotImplementedError("collision.form 'distance': extend expected_nlp_size")
+    else:
+        h = cfg.hybrid
+        n_a = len(h.actuated) if h.actuated is not None else nv - len(h.unactuated)
+        n_u = nv - n_a
+        n_x += n_free * n_a + 2 * n_u * n_cp * (N + M)  # actuated control points; unactuated states
+        g.update(dynamics_midpoint=2 * n_u * n_cp * M, dynamics_simpson=2 * n_u * n_cp * M)
+        T = n_a * (2 * N - 1)  # actuated torques at the nodes and midpoints
+        if uncertain and alpha > 0:
+            n_x += T
+            g.update({"sigma_tau:epigraph": T, "torque_upper": T, "torque_lower": T})
+        else:
+            g["torque"] = T
+        actuated = [i for i, n in enumerate(scn.robot.joint_names) if (n in h.actuated if h.actuated is not None else n not in h.unactuated)]
+        n_q, n_v = _limited_joints(model, cfg, actuated)
+        g.update({k: n * N for k, n in (("actuated_joint_limits", n_q), ("actuated_velocity_limits", n_v)) if n})
+        if cfg.terminal.hard_mean:
+            g["terminal_mean"] = 2 * n_u
+        if cfg.terminal.variance_max is not None and uncertain:
+            g["terminal_variance"] = 1
+        if "power" in cfg.objective.terms:  # |p| = slack >= +-p at every quadrature point
+            n_quad = cfg.gpc.quadrature_points ** len(cfg.uncertainty.parameters) if uncertain else 1
+            n_x += n_quad * T
+            g.update({"power_slack:upper": n_quad * T, "power_slack:lower": n_quad * T})
+    return n_x, g
+
+
 @pytest.mark.parametrize("path", CONFIG_FILES, ids=[p.name for p in CONFIG_FILES])
 def test_config_loads_validates_and_builds_its_nlp(path: Path, capsys) -> None:
     cfg, base = load_config(path)
     assert base == CONFIGS
     scn = build_scenario(cfg, base)
     problem = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}[cfg.formulation](scn).problem
-    assert problem.n_x > 0 and problem.n_g > 0
+    # The NLP has exactly the constraint groups the config asks for, of the sizes the
+    # transcription gives, and the variables' count (nodes, control points, n_cp, nv).
+    n_x, groups = expected_nlp_size(cfg, scn)
+    built = {name: sl.stop - sl.start for name, sl in problem.group_slices.items()}
+    assert built == groups
+    assert (problem.n_x, problem.n_g) == (n_x, sum(groups.values()))
     assert cli.main(["check", str(path)]) == 0
     out = capsys.readouterr().out
     assert out.startswith(f"{path}: ok")
+    assert f"NLP {n_x} variables, {sum(groups.values())} constraints" in out
 
 
 def _rpy_matrix(rpy: list[float]) -> np.ndarray:

@@ -128,3 +128,19 @@ def test_unknown_frame_joint_and_link_list_the_names() -> None:
 def test_missing_urdf_path_is_a_robot_error(tmp_path: Path) -> None:
     with pytest.raises(RobotError, match="not found"):
         load_robot(str(tmp_path / "nothere.urdf"))
+
+
+# --------------------------------------------------------------------------- checks on load
+def test_erd_robots_go_through_the_same_checks(tmp_path: Path, monkeypatch) -> None:
+    """A copy of UR5's URDF: its meshes are found only in the share folder; a broken mass is named."""
+    text = erd_robots()["ur5"].read_text()
+    copy = tmp_path / "ur5_copy.urdf"
+    copy.write_text(text)
+    with pytest.raises(RobotError) as err:
+        load_robot(str(copy))  # package folder: tmp_path, where package://example-robot-data/... is not
+    assert "collision mesh 'package://example-robot-data/robots/ur_description/meshes/ur5/collision/base.stl' of link 'base_link'" in str(err.value)
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(erd_share_dir()))  # where Pinocchio looks too
+    assert load_robot(str(copy)).model.nq == 6
+    copy.write_text(text.replace('<mass value="2.275"/>', '<mass value="-2.275"/>'))
+    with pytest.raises(RobotError, match="link 'forearm_link' in .*ur5_copy.urdf: mass -2.275 kg is negative"):
+        load_robot(str(copy))

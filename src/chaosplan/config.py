@@ -9,18 +9,29 @@ rejects unknown keys); its error locations become the key paths.
 
 Angles may be written as numbers or as arithmetic on ``pi`` (``"pi/6"``,
 ``"-2*pi/3"``).
+
+Every number must be finite: NaN and infinity (YAML ``.nan``, ``.inf``, or an
+expression such as ``"1e400"``) are refused by name wherever they appear, also in
+the free-form sections (``robot.payloads``, ``uncertainty.parameters``,
+``constraints.obstacles``), with one exception: a torque bound may be infinite on
+its own side (``constraints.torque.upper: [10, .inf]``, ``lower: [-10, -.inf]``: no
+bound on that joint). Two checks do this: :func:`parse_config` walks the mapping
+before the schema sees it (:func:`_refuse_non_finite`), and the schema itself
+refuses them (``allow_inf_nan=False`` on every model) for models built from Python.
 """
 
 from __future__ import annotations
 
 import ast
 import math
+import numbers
 import operator
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional, Union
+from typing import Annotated, Any, Literal, Mapping, Optional, Union
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic.types import AllowInfNan
 
 from chaosplan.errors import ChaosplanError, ConfigError
 
@@ -28,7 +39,7 @@ _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, as
 
 
 def _eval_number(text: str) -> float:
-    """Evaluate arithmetic on numbers and ``pi`` without ``eval``."""
+    """Evaluate arithmetic on numbers and ``pi`` without ``eval``; the result must be a finite real number."""
 
     def ev(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
@@ -44,23 +55,58 @@ def _eval_number(text: str) -> float:
             return _OPS[type(node.op)](ev(node.left), ev(node.right))
         raise ValueError(f"not a number or an expression in pi: {text!r}")
 
-    return ev(ast.parse(text, mode="eval"))
+    tree = ast.parse(text, mode="eval")
+    try:
+        value = ev(tree)
+    except OverflowError:  # 10.0**400
+        raise ArithmeticError(f"{text!r} overflows") from None
+    except ZeroDivisionError:
+        raise ArithmeticError(f"{text!r} divides by zero") from None
+    if not isinstance(value, float) or not math.isfinite(value):  # complex: (-1)**0.5; inf: 1e400, 1e200*1e200
+        raise ArithmeticError(f"{text!r} is not a finite real number")
+    return value
 
 
 def _number(value: Any) -> Any:
     if isinstance(value, str):
         try:
             return _eval_number(value)
-        except (SyntaxError, ValueError, ZeroDivisionError):
+        except ArithmeticError as exc:  # OverflowError (10.0**400), a non-finite or complex result
+            raise ValueError(f"must be a finite number: {exc}") from None
+        except (SyntaxError, ValueError, RecursionError):
             raise ValueError(f"not a number or an expression in pi: {value!r}") from None
     return value
 
 
 Number = Annotated[float, BeforeValidator(_number)]
 
+#: Where a config may hold an infinite number, and of which sign (list indices left out):
+#: a torque bound of ``.inf`` (``-.inf``) is no bound on that joint. Everywhere else
+#: every number must be finite, and NaN is refused everywhere.
+INFINITY_ALLOWED: dict[tuple[str, ...], float] = {
+    ("constraints", "torque", "upper"): math.inf,
+    ("constraints", "torque", "lower"): -math.inf,
+}
+
+
+def _bound_of_sign(infinity: float) -> Any:
+    """A torque bound: a finite number, or the infinity ``infinity`` (no bound)."""
+
+    def check(value: float) -> float:
+        if math.isnan(value) or (math.isinf(value) and value != infinity):
+            raise ValueError(f"must be a finite number or {'+' if infinity > 0 else '-'}infinity (no bound), got {value}")
+        return value
+
+    return Annotated[float, AllowInfNan(True), BeforeValidator(_number), AfterValidator(check)]
+
+
+UpperBound = _bound_of_sign(math.inf)
+LowerBound = _bound_of_sign(-math.inf)
+
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: every float of the schema is finite unless a field says otherwise (the torque bounds).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RobotConfig(_Strict):
@@ -99,9 +145,10 @@ class TaskConfig(_Strict):
 class TrajectoryConfig(_Strict):
     """``trajectory``: the B-spline and the time nodes where constraints are imposed."""
 
+    # The upper limits are far beyond what an NLP can hold; they refuse a size whose arrays alone would not fit in memory.
     degree: int = Field(default=5, ge=2, le=9)
-    n_ctrl: int = Field(default=12, ge=4)
-    n_nodes: int = Field(default=61, ge=5, description="time nodes (odd: composite Simpson quadrature)")
+    n_ctrl: int = Field(default=12, ge=4, le=1000)
+    n_nodes: int = Field(default=61, ge=5, le=10001, description="time nodes (odd: composite Simpson quadrature)")
     zero_end_acceleration: bool = False
 
 
@@ -109,11 +156,11 @@ class GpcConfig(_Strict):
     """``gpc``: the polynomial-chaos expansion and collocation (Sec. 4)."""
 
     order: int = Field(default=2, ge=1, le=10)
-    n_points: Optional[int] = Field(default=None, ge=1, description="n_cp; default 3 n_b")
+    n_points: Optional[int] = Field(default=None, ge=1, le=10000, description="n_cp; default 3 n_b")
     rule: Literal["roots", "hammersley", "halton", "sobol", "random"] = "roots"
     seed: int = 0
     dynamics_form: Literal["regressor", "per_sample"] = "regressor"
-    quadrature_points: int = Field(default=16, ge=2, description="per dimension, for nonlinear statistics")
+    quadrature_points: int = Field(default=16, ge=2, le=100, description="per dimension, for nonlinear statistics")
 
 
 class UncertaintyConfig(_Strict):
@@ -145,8 +192,10 @@ class ObjectiveConfig(_Strict):
 
 
 class TorqueBounds(_Strict):
-    lower: Optional[list[Number]] = None
-    upper: Optional[list[Number]] = None
+    """Per-joint torque bounds [N m]; a missing list is the URDF's effort limit, ``.inf`` (``-.inf``) no bound."""
+
+    lower: Optional[list[LowerBound]] = None
+    upper: Optional[list[UpperBound]] = None
 
 
 class CollisionConfig(_Strict):
@@ -168,6 +217,13 @@ class HalfSpace(_Strict):
     frames: list[str]
     normal: list[Number]
     offset: Number = 0.0
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero_3_vector(cls, normal: list[float]) -> list[float]:
+        if len(normal) != 3 or not any(normal):
+            raise ValueError("expected a non-zero 3-vector")
+        return normal
 
 
 class ConstraintsConfig(_Strict):
@@ -354,16 +410,44 @@ def _path(loc: tuple[Any, ...]) -> str:
     return out
 
 
+def _refuse_non_finite(data: Any, loc: tuple[Any, ...] = ()) -> None:
+    """Refuse every NaN and every infinity not in :data:`INFINITY_ALLOWED`, with its key path.
+
+    Walks the whole mapping, the free-form sections (payloads, uncertainty
+    parameters, obstacles) included, before the schema validates it.
+
+    Raises:
+        ConfigError: At the first non-finite number, e.g. ``task.qf[1]: must be a finite number, got nan``.
+    """
+    if isinstance(data, Mapping):
+        for key, value in data.items():
+            _refuse_non_finite(value, (*loc, key))
+    elif isinstance(data, (list, tuple)):
+        for i, value in enumerate(data):
+            _refuse_non_finite(value, (*loc, i))
+    elif isinstance(data, numbers.Real) and not isinstance(data, numbers.Integral):
+        value = float(data)
+        if math.isfinite(value):
+            return
+        allowed = INFINITY_ALLOWED.get(tuple(str(k) for k in loc if not isinstance(k, int)))
+        if allowed is not None and value == allowed:
+            return
+        if allowed is not None and not math.isnan(value):
+            raise ConfigError(_path(loc), f"must be a finite number or {'+' if allowed > 0 else '-'}infinity (no bound), got {value}")
+        raise ConfigError(_path(loc), f"must be a finite number, got {value}")
+
+
 def parse_config(data: Any, source: str = "config") -> RunConfig:
     """Validate a config mapping against the schema.
 
     Raises:
         ConfigError: With the dotted key path of the first problem found.
     """
-    if not isinstance(data, dict):
+    if not isinstance(data, Mapping):
         raise ConfigError("", f"{source}: the top level must be a mapping of keys, got {type(data).__name__}")
+    _refuse_non_finite(data)
     try:
-        cfg = RunConfig.model_validate(data)
+        cfg = RunConfig.model_validate(dict(data))
     except ValidationError as exc:
         errs = exc.errors()
         # Prefer the most specific message among union alternatives.
@@ -371,18 +455,34 @@ def parse_config(data: Any, source: str = "config") -> RunConfig:
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
+        elif err["type"] == "value_error" and "error" in err.get("ctx", {}):
+            msg = str(err["ctx"]["error"])  # our own validators' message, without pydantic's "Value error, "
         raise ConfigError(_path(tuple(err["loc"])), msg) from None
     _check_formulation(cfg)
     return cfg
 
 
-def load_config(path: str | Path) -> tuple[RunConfig, Path]:
-    """Read and validate a YAML config; returns it with the config's folder.
+def load_config(source: str | Path | Mapping[str, Any], base_dir: str | Path | None = None) -> tuple[RunConfig, Path]:
+    """Read and validate a config; returns it with the folder its relative paths are taken from.
+
+    Args:
+        source: A YAML file, or the config itself as a mapping (what the file would hold),
+            for the Python API: ``load_config({"name": ..., "robot": ..., ...}, base_dir=...)``.
+        base_dir: The folder relative paths in the config (``robot.urdf``, ``solver.warm_start``)
+            are taken from; default the config file's folder, or the current folder for a mapping.
+
+    Returns:
+        ``(config, base_dir)``: the same for a mapping as for a file holding it.
 
     Raises:
         ConfigError: The file is missing, is not YAML, or does not validate.
     """
-    path = Path(path)
+    if isinstance(source, Mapping):
+        base = Path(base_dir if base_dir is not None else ".").resolve()
+        return parse_config(source), base
+    if not isinstance(source, (str, Path)):
+        raise ConfigError("", f"expected a config file or a mapping, got {type(source).__name__}")
+    path = Path(source)
     if not path.is_file():
         raise ConfigError("", f"config file {str(path)!r} not found")
     try:
@@ -392,7 +492,8 @@ def load_config(path: str | Path) -> tuple[RunConfig, Path]:
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
         raise ConfigError("", f"{path} is not valid YAML{where}: {problem}") from None
-    return parse_config(data, str(path)), path.resolve().parent
+    base = Path(base_dir).resolve() if base_dir is not None else path.resolve().parent
+    return parse_config(data, str(path)), base
 
 
-__all__ = ["RunConfig", "load_config", "parse_config", "ChaosplanError", "OBJECTIVE_TERMS", "TERMINAL_TERMS"]
+__all__ = ["RunConfig", "load_config", "parse_config", "ChaosplanError", "INFINITY_ALLOWED", "OBJECTIVE_TERMS", "TERMINAL_TERMS"]

@@ -11,17 +11,29 @@ example-robot-data 6 on PyPI ships only data: its URDFs and meshes sit under the
 ``share`` folder of the cmeel prefix in site-packages. We find that folder from
 the installed distribution's file list, never from a hard-coded path, and pass it
 to Pinocchio as the package directory for ``package://`` meshes.
+
+A robot is checked when it loads, before Pinocchio reads it
+(:func:`check_urdf`): every link's inertial must be a physical rigid body (a
+finite mass >= 0, > 0 where the link has rotational inertia; a finite inertia
+matrix that is positive semi-definite with principal moments obeying the
+triangle inequality) and every collision and visual mesh file must exist, found
+the way Pinocchio finds it. The loaded model's body inertias are checked the
+same way (:func:`check_model_inertias`). Either gives a
+:class:`~chaosplan.errors.RobotError` naming the link (and the mesh file).
 """
 
 from __future__ import annotations
 
 import functools
 import importlib.metadata
+import math
 import os
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
+import numpy as np
 import pinocchio as pin
 
 from chaosplan.errors import RobotError, not_found
@@ -178,6 +190,167 @@ def resolve_robot(name: str, base_dir: str | Path | None = None) -> tuple[Path, 
     return robots[name], [str(robots[name].parent)]
 
 
+# --------------------------------------------------------------------------- checks
+#: Round-off allowed in the inertia checks [kg m^2]: absolute, and relative to the
+#: body's largest principal moment. URDFs written by CAD exporters hold entries of
+#: 1e-20 where they mean 0 and six significant digits elsewhere; a real violation
+#: (a negative moment, a + b < c) is a sizable fraction of the moments.
+INERTIA_ATOL = 1e-12
+INERTIA_RTOL = 1e-6
+
+_INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+def inertia_problem(mass: float, inertia: np.ndarray) -> str | None:
+    """What makes ``(mass, inertia about the COM)`` not a physical rigid body, or None.
+
+    A finite mass >= 0 (> 0 if there is rotational inertia); a finite, symmetric inertia
+    matrix whose principal moments a <= b <= c are >= 0 and obey a + b >= c (the
+    conditions under which the pseudo-inertia is positive semi-definite; Wensing,
+    Kim, Slotine 2017), up to :data:`INERTIA_ATOL` + :data:`INERTIA_RTOL` * c.
+    """
+    if not math.isfinite(mass):
+        return f"mass {mass} is not a finite number"
+    if mass < 0:
+        return f"mass {mass:g} kg is negative"
+    inertia = np.asarray(inertia, dtype=float)
+    if not np.all(np.isfinite(inertia)):
+        return f"inertia matrix {inertia.tolist()} has a non-finite entry"
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=INERTIA_ATOL + INERTIA_RTOL * float(np.abs(inertia).max())):
+        return f"inertia matrix {inertia.tolist()} is not symmetric"
+    a, b, c = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    tol = INERTIA_ATOL + INERTIA_RTOL * max(abs(a), abs(c))
+    moments = f"{a:.6g}, {b:.6g}, {c:.6g}"
+    if a < -tol:
+        return f"inertia matrix is not positive semi-definite (principal moments {moments} kg m^2)"
+    if a + b < c - tol:
+        return f"principal moments {moments} kg m^2 violate the triangle inequality (the two smaller must sum to at least the largest)"
+    if mass == 0 and c > tol:
+        return f"mass 0 with rotational inertia (principal moments {moments} kg m^2)"
+    return None
+
+
+def _ros_package_dirs() -> list[str]:
+    """The folders Pinocchio also searches for meshes: ``$ROS_PACKAGE_PATH`` and ``$AMENT_PREFIX_PATH``/share."""
+    dirs = [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    dirs += [str(Path(d) / "share") for d in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if d]
+    return dirs
+
+
+def mesh_dirs(urdf: Path, package_dirs: Sequence[str], kind: str) -> list[str]:
+    """The folders a ``collision`` or ``visual`` mesh of ``urdf`` is looked for in, in order.
+
+    Collision meshes: the package folders, then Pinocchio's own (``$ROS_PACKAGE_PATH``,
+    ``$AMENT_PREFIX_PATH``/share): what :func:`load_robot` builds the collision shapes
+    with. Visual meshes also: the URDF's folder and its three nearest ancestors (a
+    ``package://pkg/meshes/x.dae`` beside ``pkg/urdf/``), as the viewer finds them
+    (:func:`chaosplan.viewer.mesh_search_dirs`).
+    """
+    dirs = list(package_dirs)
+    if kind == "visual":
+        dirs = [str(urdf.parent), *dirs, *(str(p) for p in list(urdf.parent.parents)[:3])]
+    return list(dict.fromkeys([*dirs, *_ros_package_dirs()]))
+
+
+def resolve_mesh(filename: str, dirs: Sequence[str]) -> Path | None:
+    """The mesh file a URDF ``filename`` names, found as Pinocchio finds it, or None.
+
+    ``package://rest`` and relative paths are ``dir/rest`` for the first folder of
+    ``dirs`` where that is a file; ``file://path`` and absolute paths are taken as they are.
+    """
+    if filename.startswith("file://"):
+        path = Path(filename[len("file://"):])
+        return path if path.is_file() else None
+    rest = filename[len("package://"):] if filename.startswith("package://") else filename
+    if not filename.startswith("package://") and Path(rest).is_absolute():
+        return Path(rest) if Path(rest).is_file() else None
+    for d in dirs:
+        path = Path(f"{d}/{rest}")  # joined as text, as Pinocchio does: package:///pkg/mesh is dir/pkg/mesh
+        if path.is_file():
+            return path
+    return None
+
+
+def check_urdf(urdf: str | Path, package_dirs: Sequence[str] = (), visual_meshes: bool = True) -> None:
+    """Check a URDF's links before Pinocchio reads them.
+
+    Read with ``xml.etree`` (not yourdfpy: we need the raw attribute text of the
+    inertials and meshes, with no mesh loading and no repairs of its own): every
+    link's ``<inertial>`` must be a physical rigid body (:func:`inertia_problem`) and
+    every ``<collision>`` mesh (and, with ``visual_meshes``, every ``<visual>`` mesh)
+    must exist (:func:`resolve_mesh` in :func:`mesh_dirs`). Pinocchio would accept a
+    negative or NaN mass (urdfdom turns NaN into 0), and a negative inertia only
+    fails later, in ``pin.Inertia``, as a RuntimeError.
+
+    Raises:
+        RobotError: Naming the link, the URDF and what is wrong (for a mesh: the file
+            as the URDF writes it and the folders searched).
+    """
+    urdf = Path(urdf)
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise RobotError(f"cannot read URDF {urdf}: {exc}") from None
+    kinds = ("collision", "visual") if visual_meshes else ("collision",)
+    dirs = {kind: mesh_dirs(urdf, package_dirs, kind) for kind in kinds}
+    for link in root.findall("link"):  # the links urdfdom reads: children of <robot>
+        name = link.get("name", "?")
+        where = f"link {name!r} in {urdf}"
+        inertial = link.find("inertial")  # urdfdom reads the first one
+        if inertial is not None:
+            mass_el = inertial.find("mass")
+            mass = _attribute_float(mass_el, "value", f"{where}: inertial mass") if mass_el is not None else 0.0
+            inertia_el = inertial.find("inertia")
+            if inertia_el is not None:
+                ixx, iyy, izz, ixy, ixz, iyz = (
+                    _attribute_float(inertia_el, key, f"{where}: inertia {key}", default=0.0) for key in _INERTIA_KEYS
+                )
+                inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            else:
+                inertia = np.zeros((3, 3))
+            problem = inertia_problem(mass, inertia)
+            if problem is not None:
+                raise RobotError(f"{where}: {problem}")
+        for kind in kinds:
+            for shape in link.findall(kind):
+                for mesh in shape.findall("geometry/mesh"):
+                    filename = mesh.get("filename") or ""
+                    if not filename or resolve_mesh(filename, dirs[kind]) is None:
+                        raise RobotError(
+                            f"{kind} mesh {filename!r} of link {name!r} in {urdf} not found; searched {', '.join(dirs[kind]) or '(no folder)'}"
+                        )
+
+
+def _attribute_float(element: ET.Element, key: str, what: str, default: float | None = None) -> float:
+    text = element.get(key)
+    if text is None:
+        if default is not None:
+            return default
+        raise RobotError(f"{what}: missing attribute {key!r}")
+    try:
+        return float(text)
+    except ValueError:
+        raise RobotError(f"{what}: {text!r} is not a number") from None
+
+
+def check_model_inertias(model: pin.Model, robot: str) -> None:
+    """Check every body inertia of a loaded Pinocchio model (:func:`inertia_problem`).
+
+    The second line behind :func:`check_urdf`: a body is a joint's child link with
+    the links fixed to it merged in by Pinocchio.
+
+    Raises:
+        RobotError: Naming the joint and its link.
+    """
+    for j in range(1, model.njoints):
+        body = model.inertias[j]
+        problem = inertia_problem(float(body.mass), np.asarray(body.inertia))
+        if problem is not None:
+            links = [f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint == j]
+            link = f"link {links[0]!r}" if links else "its link"
+            raise RobotError(f"robot {robot}: the body of joint {model.names[j]!r} ({link}): {problem}")
+
+
 def _build_geometry(model: pin.Model, urdf: Path, kind: pin.GeometryType, package_dirs: Sequence[str]) -> pin.GeometryModel:
     try:
         return pin.buildGeomFromUrdf(model, str(urdf), kind, package_dirs=list(package_dirs))
@@ -185,7 +358,9 @@ def _build_geometry(model: pin.Model, urdf: Path, kind: pin.GeometryType, packag
         raise RobotError(f"cannot load the {kind.name.lower()} shapes of {urdf}: {exc}") from exc
 
 
-def load_robot(name: str, base_dir: str | Path | None = None, locked_joints: Mapping[str, float] | None = None) -> Robot:
+def load_robot(
+    name: str, base_dir: str | Path | None = None, locked_joints: Mapping[str, float] | None = None, check_visual_meshes: bool = True
+) -> Robot:
     """Load a robot's Pinocchio model and its collision shapes.
 
     Args:
@@ -193,18 +368,25 @@ def load_robot(name: str, base_dir: str | Path | None = None, locked_joints: Map
         base_dir: Folder a relative URDF path is taken from.
         locked_joints: Joints to lock at the given position (rad or m), removed
             from the model with ``pin.buildReducedModel`` (e.g. a gripper's fingers).
+        check_visual_meshes: Also check that every visual mesh file exists (the collision
+            meshes, the inertias and the model are always checked). False for a caller
+            that reports missing visual meshes itself.
 
     Returns:
         The :class:`Robot`.
 
     Raises:
-        RobotError: For a name that does not exist or a URDF Pinocchio cannot read.
+        RobotError: For a name that does not exist, a URDF Pinocchio cannot read, a link
+            that is not a physical rigid body, or a mesh file that does not exist (the
+            message names the link, and the file); see :func:`check_urdf`.
     """
     urdf, package_dirs = resolve_robot(name, base_dir)
+    check_urdf(urdf, package_dirs, visual_meshes=check_visual_meshes)
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError, OSError) as exc:
         raise RobotError(f"cannot read URDF {urdf}: {exc}") from exc
+    check_model_inertias(model, name)
     collision = _build_geometry(model, urdf, pin.COLLISION, package_dirs)
     if locked_joints:
         names = [str(n) for n in list(model.names)[1:]]

@@ -340,7 +340,7 @@ def test_package_and_relative_mesh_paths_resolve(tmp_path: Path) -> None:
 def test_missing_mesh_is_an_error_naming_the_file(tmp_path: Path, missing: str) -> None:
     urdf = _mesh_robot(tmp_path, "package://pkg/meshes/t.stl", missing)
     with pytest.raises(MeshNotFoundError, match="gone.stl") as info:
-        robot_geometry(load_robot(str(urdf)))
+        robot_geometry(load_robot(str(urdf), check_visual_meshes=False))  # the viewer's own check, not load_robot's
     assert info.value.filename == missing and "'arm'" in str(info.value)
 
 

@@ -235,18 +235,19 @@ def _load_plan_robot(plan: Plan, folder: Path, recorded_urdf: str | None) -> Rob
     """The plan's robot; a relative URDF path is looked for beside the plan and in the cwd.
 
     A robot named by path is relative to the config that named it, which the run
-    folder does not know; ``scene.json`` records the file that was loaded.
+    folder does not know; ``scene.json`` records the file that was loaded. Visual meshes
+    are left to the viewer, which names a missing one itself (``MeshNotFoundError``).
     """
     name = plan.robot
     if not _is_path_name(name) or Path(name).is_absolute():
-        return load_robot(name, locked_joints=plan.locked_joints)
+        return load_robot(name, locked_joints=plan.locked_joints, check_visual_meshes=False)
     tried: list[Path] = []
     for base in (folder, Path.cwd()):
         if (base / name).is_file():
-            return load_robot(name, base_dir=base, locked_joints=plan.locked_joints)
+            return load_robot(name, base_dir=base, locked_joints=plan.locked_joints, check_visual_meshes=False)
         tried.append(base / name)
     if recorded_urdf and Path(recorded_urdf).is_file():
-        return load_robot(recorded_urdf, locked_joints=plan.locked_joints)
+        return load_robot(recorded_urdf, locked_joints=plan.locked_joints, check_visual_meshes=False)
     places = ", ".join(str(p) for p in tried + ([Path(recorded_urdf)] if recorded_urdf else []))
     raise RunFolderError(f"robot URDF {name!r} of {folder / 'plan.json'} not found; tried {places}")
 

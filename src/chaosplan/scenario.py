@@ -268,19 +268,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
 
-    gpc = None
-    if params:
-        basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order)
-        try:
-            coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
-        except ChaosplanError as exc:
-            raise ConfigError("gpc", str(exc)) from None
-        pi_points = inertia.dynamic_parameters_at(coll.physical_points)
-        pi_coeffs = np.asarray(coll.coefficients(pi_points))
-        # Parameters that do not vary have higher coefficients of pure round-off (1e-17);
-        # zero them so they do not bloat the regressor products of the NLP.
-        pi_coeffs[1:][np.abs(pi_coeffs[1:]) <= 1e-12 * max(1.0, float(np.abs(pi_points).max()))] = 0.0
-        gpc = GpcSetup(coll, pi_points, pi_coeffs)
+    gpc = _gpc_setup(cfg, inertia) if params else None
 
     tr = cfg.trajectory
     spline = ClampedBSpline(tr.degree, tr.n_ctrl)
@@ -297,14 +285,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if not isinstance(task.t_f, float) and not task.t_f.lower < task.t_f.upper:
         raise ConfigError("task.t_f", "lower must be below upper")
 
-    lim = cfg.constraints.torque
-    effort = np.asarray(model.effortLimit, dtype=float)
-    tau_lower = _vector(lim.lower, nv, "constraints.torque.lower", np.nan)
-    tau_upper = _vector(lim.upper, nv, "constraints.torque.upper", np.nan)
-    tau_upper = np.where(np.isnan(tau_upper), np.where(effort > 0, effort, np.inf), tau_upper)
-    tau_lower = np.where(np.isnan(tau_lower), -tau_upper, tau_lower)
-    if np.any(tau_lower >= tau_upper):
-        raise ConfigError("constraints.torque", f"lower bounds {tau_lower} must be below upper bounds {tau_upper}")
+    tau_lower, tau_upper = _torque_bounds(cfg, model)
 
     if cfg.objective.joint_weights is not None:
         _vector(cfg.objective.joint_weights, nv, "objective.joint_weights")
@@ -363,6 +344,35 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         state_lower=state_lower,
         state_upper=state_upper,
     )
+
+
+def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:
+    """The LSCM of the declared parameters: basis, collocation points, dynamic parameters and their coefficients."""
+    basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order)
+    try:
+        coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
+    except ChaosplanError as exc:
+        raise ConfigError("gpc", str(exc)) from None
+    pi_points = inertia.dynamic_parameters_at(coll.physical_points)
+    pi_coeffs = np.asarray(coll.coefficients(pi_points))
+    # Parameters that do not vary have higher coefficients of pure round-off (1e-17);
+    # zero them so they do not bloat the regressor products of the NLP.
+    pi_coeffs[1:][np.abs(pi_coeffs[1:]) <= 1e-12 * max(1.0, float(np.abs(pi_points).max()))] = 0.0
+    return GpcSetup(coll, pi_points, pi_coeffs)
+
+
+def _torque_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``constraints.torque``, per joint [N m]; a joint not given takes the URDF's effort limit (none: unbounded)."""
+    nv = model.nv
+    lim = cfg.constraints.torque
+    effort = np.asarray(model.effortLimit, dtype=float)
+    tau_lower = _vector(lim.lower, nv, "constraints.torque.lower", np.nan)
+    tau_upper = _vector(lim.upper, nv, "constraints.torque.upper", np.nan)
+    tau_upper = np.where(np.isnan(tau_upper), np.where(effort > 0, effort, np.inf), tau_upper)
+    tau_lower = np.where(np.isnan(tau_lower), -tau_upper, tau_lower)
+    if np.any(tau_lower >= tau_upper):
+        raise ConfigError("constraints.torque", f"lower bounds {tau_lower} must be below upper bounds {tau_upper}")
+    return tau_lower, tau_upper
 
 
 def _state_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:

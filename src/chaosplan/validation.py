@@ -11,7 +11,8 @@ plan, and the adaptive DOP853 integration of ``pin.aba``
 (:func:`chaosplan.integrate.replay_forward`) under the torques of a forward plan.
 Nothing here uses CasADi or the NLP's transcription.
 
-Each formulation contributes one small *replayer* (:data:`REPLAYERS`): given a
+Each formulation contributes one small *replayer* (:mod:`chaosplan.replay`, named by
+the formulation registry and collected in :data:`REPLAYERS`): given a
 draw's ``pin.Model`` it returns the draw's joint positions, velocities and torques
 on the run's time grid (:class:`DrawReplay`). Everything else (frame positions,
 half-space values and coal distances at every draw's configurations, statistics,
@@ -51,7 +52,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -60,9 +61,9 @@ import pinocchio as pin
 from scipy import stats
 
 from chaosplan.errors import ChaosplanError
-from chaosplan.integrate import replay_forward, replay_hybrid
+from chaosplan.formulations import FORMULATIONS
 from chaosplan.output import write_json, write_npz
-from chaosplan.plan import Plan
+from chaosplan.replay import DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.run_folder import RunFolder, RunFolderError, load_run_folder
 from chaosplan.scenario import Scenario
 from chaosplan.trajectories import Trajectories
@@ -235,107 +236,10 @@ def _finished(run: RunFolder) -> tuple[Scenario, dict[str, Any], Trajectories]:
     return run.scenario, run.result, run.trajectories
 
 
-# --------------------------------------------------------------------------- #
-# Replayers: one per formulation
-# --------------------------------------------------------------------------- #
-@dataclass
-class DrawReplay:
-    """One draw's robot following the plan, on the validation grid.
-
-    Attributes:
-        q: Joint positions ``(n_t, nq)`` [rad or m].
-        v: Joint velocities ``(n_t, nv)``.
-        tau: Joint torques ``(n_t, nv)`` [N m] (actuated and, for a passive joint, zero).
-        n_rhs: Dynamics evaluations the replay used (0 for a closed-form replay).
-    """
-
-    q: np.ndarray
-    v: np.ndarray
-    tau: np.ndarray
-    n_rhs: int = 0
-
-
-@dataclass
-class Replayer:
-    """How a formulation's plan is replayed for one drawn robot.
-
-    Attributes:
-        replay: ``replay(model) -> DrawReplay`` for the robot of one draw
-            (``UncertainInertia.model_at(theta)``; read, not modified).
-        configuration_uncertain: Whether ``q(t)`` depends on the draw (forward and
-            hybrid plans). When False the geometry (frames, half-spaces, coal
-            distances) is evaluated once and shared by every draw.
-        method: One line for validation.json (what was integrated, with what).
-        settings: Tolerances and the like, for validation.json.
-    """
-
-    replay: Callable[[pin.Model], DrawReplay]
-    configuration_uncertain: bool
-    method: str
-    settings: dict[str, Any] = field(default_factory=dict)
-
-
-def inverse_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
-    """Replayer of an inverse plan (quantity ``q``): ``pin.rnea`` of each robot along the one q(t).
-
-    The configuration is deterministic (Eq. 50): every robot follows the spline, and
-    only its torques depend on the draw. ``rtol``/``atol`` are unused (no ODE).
-    """
-    if plan.quantity != "q":
-        raise RunFolderError(f"an inverse plan must parameterise q, plan.json gives {plan.quantity!r}")
-    q, v, a = (plan.evaluate(t, k) for k in range(3))
-
-    def replay(model: pin.Model) -> DrawReplay:
-        data = model.createData()
-        tau = np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(t.size)])
-        return DrawReplay(q, v, tau, 0)
-
-    return Replayer(replay, False, "pin.rnea along the plan's q(t) (deterministic configuration)")
-
-
-def forward_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
-    """Replayer of a forward plan (quantity ``tau``): adaptive integration of ``pin.aba`` (DOP853)."""
-    tau = plan.evaluate(t)  # (n_t, nv), the deterministic input
-
-    def replay(model: pin.Model) -> DrawReplay:
-        r = replay_forward(model, plan, scn.q0, scn.v0, t, rtol=rtol, atol=atol)
-        return DrawReplay(r.q, r.v, tau, r.n_rhs)
-
-    return Replayer(
-        replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
-        {"rtol": rtol, "atol": atol},
-    )
-
-
-def hybrid_replayer(scn: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Replayer:
-    """Replayer of a hybrid plan: the driven joints follow the spline, the others are integrated (DOP853).
-
-    :func:`chaosplan.integrate.replay_hybrid` with ``pin.crba``/``pin.nonLinearEffects``
-    and the config's passive torques; the actuated torques come from ``pin.rnea`` with
-    the integrated accelerations, so they are uncertain too.
-    """
-    if plan.quantity != "q":
-        raise RunFolderError(f"a hybrid plan must parameterise q of its driven joints, plan.json gives {plan.quantity!r}")
-    passive = scn.hybrid.passive_dict() if scn.hybrid is not None else None
-
-    def replay(model: pin.Model) -> DrawReplay:
-        r = replay_hybrid(model, plan, scn.q0, scn.v0, t, passive=passive, rtol=rtol, atol=atol)
-        return DrawReplay(r.q, r.v, r.tau, r.n_rhs)
-
-    return Replayer(
-        replay, True,
-        "scipy solve_ivp DOP853 of the unactuated joints (pin.crba, pin.nonLinearEffects) under the plan's driven-joint "
-        "spline, torques by pin.rnea (chaosplan.integrate.replay_hybrid)",
-        {"rtol": rtol, "atol": atol},
-    )
-
-
+# The replayers (one per formulation) live in chaosplan.replay and are named by the
+# formulation registry: validation runs them over draws, evaluation over the collocation points.
 #: Replayer factories by ``plan.formulation``: ``factory(scenario, plan, t, rtol, atol) -> Replayer``.
-REPLAYERS: dict[str, Callable[[Scenario, Plan, np.ndarray, float, float], Replayer]] = {
-    "inverse": inverse_replayer,
-    "forward": forward_replayer,
-    "hybrid": hybrid_replayer,
-}
+REPLAYERS: dict[str, Callable[..., Replayer]] = {name: f.replayer for name, f in FORMULATIONS.items()}
 
 
 # --------------------------------------------------------------------------- #

@@ -310,7 +310,7 @@ class Trajectories:
         """
         values = {str(k): v for k, v in arrays.items()}
         _check(values, source)
-        a = {k: _convert(k, v, source) for k, v in values.items()}
+        a = {k: _convert(k, v) for k, v in values.items()}
 
         def opt(key: str) -> Any:
             return a.get(key)
@@ -388,7 +388,7 @@ class Trajectories:
 # --------------------------------------------------------------------------- #
 # Checking and converting
 # --------------------------------------------------------------------------- #
-def _convert(key: str, value: Any, source: str) -> Any:
+def _convert(key: str, value: Any) -> Any:
     """An array of the file as the record's field type (str, tuple of str, float, float array)."""
     kind = _SPEC[key][0]
     a = np.asarray(value)

@@ -1,4 +1,4 @@
-r"""Monte Carlo validation of a run folder (DESIGN.md item 9, ``chaosplan validate``).
+r"""Monte Carlo validation of a run folder (docs/design.md, ``chaosplan validate``).
 
 A plan's gPC statistics are predictions made by a surrogate on a handful of
 collocation points, and its constraints were imposed by the NLP at its own nodes

@@ -116,10 +116,36 @@ def test_hybrid_dynamics_of_a_ur5_with_two_unactuated_joints_match_pinocchio_rne
     _check_against_rnea(scn, scn.inertia.nominal, np.random.default_rng(2))
 
 
-def test_the_ur5_builds_a_hybrid_nlp() -> None:
+def test_the_ur5_hybrid_nlp_has_its_sizes_and_pinocchios_torques_at_the_start() -> None:
+    """UR5 with two passive joints: the variable and constraint counts, and the NLP's actuated
+    torques at every node of the start equal pin.rnea with the passive accelerations from pin.crba."""
+    import pinocchio as pin
+
     scn = _scenario(_ur5_config())
     nlp = build_hybrid(scn)
-    assert nlp.problem.n_x > 0 and nlp.n_cp == 1
+    p, hs = nlp.problem, scn.hybrid
+    N, n_a, n_u = len(scn.s_nodes), len(hs.actuated), len(hs.unactuated)
+    assert nlp.n_cp == 1 and not scn.free_time
+    assert [(v.name, v.size) for v in p.variables] == [("P", (scn.spline.n_ctrl - 4) * n_a), ("x", 2 * n_u * N), ("x_mid", 2 * n_u * (N - 1))]
+    sizes = {k: s.stop - s.start for k, s in p.group_slices.items()}
+    assert sizes == {"dynamics_midpoint": 2 * n_u * (N - 1), "dynamics_simpson": 2 * n_u * (N - 1), "torque": n_a * (2 * N - 1),
+                     "actuated_joint_limits": n_a * N, "actuated_velocity_limits": n_a * N}
+    values = p.unpack(nlp.start_from_guess(scn.config.solver.initial_guess)[0])
+    st = nlp.states(values)
+    P, t_f = nlp.control_points(values)
+    a_act = scn.spline.basis(scn.s_nodes, 2) @ P / t_f**2  # (N, n_a)
+    model = scn.inertia.model_at(scn.inertia.nominal)
+    data = model.createData()
+    act, una = hs.actuated, hs.unactuated
+    for n in range(N):
+        q, v = st.q[0, n], st.v[0, n]
+        M, h = pin.crba(model, data, q).copy(), pin.nonLinearEffects(model, data, q, v).copy()
+        M = np.triu(M) + np.triu(M, 1).T
+        a = np.zeros(model.nv)
+        a[act] = a_act[n]
+        tau_u = -hs.stiffness * (q[una] - hs.rest) - hs.damping * v[una]  # the passive spring and damper
+        a[una] = np.linalg.solve(M[np.ix_(una, una)], tau_u - h[una] - M[np.ix_(una, act)] @ a_act[n])
+        np.testing.assert_allclose(st.tau[0, n, act], pin.rnea(model, data, q, v, a)[act], rtol=1e-9, atol=1e-9)
 
 
 def test_the_feasibility_phase_minimises_the_terminal_variance_without_its_bound() -> None:

@@ -49,7 +49,7 @@ def frame_path(model: pin.Model, frame_id: int, q: np.ndarray) -> np.ndarray:
 class Evaluation:
     """A plan replayed on a time grid.
 
-    ``arrays`` holds what ``trajectories.npz`` stores (see README); ``margins`` the
+    ``arrays`` holds what ``trajectories.npz`` stores (:class:`chaosplan.trajectories.Trajectories`, docs/outputs.md); ``margins`` the
     worst margin of every constraint (negative = violated) for the robot the plan
     was made for (the family for an uncertain plan, the nominal robot for a
     deterministic one); ``margins_family`` the same with the torque bounds taken on

@@ -20,10 +20,11 @@ from chaosplan.errors import ConfigError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import Solution
-from chaosplan.output import RESULT_FORMAT, atomic_write, write_json, write_npz
+from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
 from chaosplan.scenario import Scenario, build_scenario
+from chaosplan.trajectories import Trajectories
 
 
 @dataclass
@@ -207,7 +208,7 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = [
-        write_npz(out / "trajectories.npz", res.evaluation.arrays),
+        Trajectories.from_arrays(res.evaluation.arrays).to_npz(out / "trajectories.npz"),  # the one definition of the file
         write_json(out / "plan.json", res.plan.to_dict()),
         write_json(out / "scene.json", scene_dict(res.scenario)),
         _write_config_yaml(out / "config.yaml", res.scenario),

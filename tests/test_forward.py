@@ -14,6 +14,7 @@ Every test that solves an NLP is marked ``slow``.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -25,10 +26,10 @@ import scipy.integrate
 import yaml
 from scipy.interpolate import BSpline
 
-from chaosplan.bspline import ClampedBSpline
+from chaosplan import cli
+from chaosplan.bspline import ClampedBSpline, gram_matrix
 from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
-from chaosplan.bspline import gram_matrix
 from chaosplan.evaluation import ForwardEvaluation, evaluate_forward
 from chaosplan.formulations import ForwardNLP, ForwardStates, build_forward, solve_forward
 from chaosplan.integrate import replay_forward
@@ -423,3 +424,26 @@ def test_uncertain_collision_forms_hold_on_the_replays(form: str) -> None:
     mu_minus_sigma = c[0] - np.sqrt(np.sum(c[1:] ** 2, axis=0))
     if form == "distance":
         assert mu_minus_sigma.min() > -5e-3
+
+
+def test_a_plan_whose_replay_departs_beyond_the_tolerance_is_not_a_success(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """IPOPT converges, but the replay is further from the NLP's states than transcription.tolerance: exit 4,
+    the files written with success false and the failed check named (never Solve_Succeeded alone)."""
+    d = _small_deterministic(transcription={"tolerance": 1e-9})
+    d["trajectory"]["n_nodes"] = 11  # coarse: a replay error of about 1e-3 rad
+    path = tmp_path / "tight.yaml"
+    path.write_text(yaml.safe_dump(d))
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--quiet", "--no-plots", "--no-html"]) == cli.EXIT_CHECK
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("chaosplan: error: the plan fails its checks: transcription: max |q_NLP - q_replay| = ")
+    assert "against transcription.tolerance 1e-09 rad" in err[-1]
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "Solve_Succeeded" and result["success"] is False
+    assert result["checks"]["transcription"]["passed"] is False
+    assert result["transcription"]["max_abs_q_error"] > 1e-9 and result["peak_memory_mb"] > 0
+    # The same plan within a tolerance it meets is a success.
+    d["transcription"] = {"tolerance": 10 * result["transcription"]["max_abs_q_error"]}
+    path.write_text(yaml.safe_dump(d))
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "ok"), "--quiet", "--no-plots", "--no-html"]) == 0
+    assert json.loads((tmp_path / "ok" / "result.json").read_text())["success"] is True

@@ -12,15 +12,16 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from chaosplan.errors import ChaosplanError, PlanningError
+from chaosplan.errors import ChaosplanError, CheckFailedError, PlanningError
 
 EXIT_ERROR = 2  # bad input
 EXIT_SOLVER = 3  # the solver failed
+EXIT_CHECK = 4  # the solver found a plan that fails the run's own checks (e.g. its replay)
 
 
 def _run(args: argparse.Namespace) -> int:
     from chaosplan.config import load_config
-    from chaosplan.runner import run_scenario, write_outputs
+    from chaosplan.runner import failed_checks, run_scenario, write_outputs
     from chaosplan.scenario import build_scenario
 
     cfg, base = load_config(args.config)
@@ -43,12 +44,18 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
     if cfg.formulation == "hybrid":
         _print_hybrid(r, cfg.mode)
+    tr = r.get("transcription")
+    if tr is not None:
+        print(f"  transcription: max |q_NLP - q_adaptive| = {tr['max_abs_q_error']:.3g} rad (tolerance {tr['tolerance']:g})", file=sys.stderr)
     print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.out}", file=sys.stderr)
+    failed = failed_checks(r)
+    if failed:  # the files are written (result.json says success: false) so the plan can be inspected
+        raise CheckFailedError(failed)
     return 0
 
 
 def _print_hybrid(r: dict, mode: str) -> None:
-    """The hybrid run's starts, terminal statistics (replayed) and transcription error, on stderr."""
+    """The hybrid run's starts and terminal statistics (replayed), on stderr."""
     for s in r.get("starts", []):
         obj = "" if s["objective"] is None else f", objective {s['objective']:.6g}"
         print(f"  start {s['label']}: {s['status']} ({s['iterations']} iterations, {s['solve_time']:.1f} s{obj})", file=sys.stderr)
@@ -60,9 +67,6 @@ def _print_hybrid(r: dict, mode: str) -> None:
     if mode == "deterministic" and r["margins_family"] is not None and "terminal_variance" in r["margins_family"]:
         value = r["margins_family"]["terminal_variance"]
         print(f"  margin {'terminal_variance (family)':28s} {value: .4g}{'' if value >= -1e-6 else '   <-- violated'}", file=sys.stderr)
-    tr = r.get("transcription")
-    if tr is not None:
-        print(f"  transcription: max |q_NLP - q_adaptive| = {tr['max_abs_q_error']:.3g} rad (tolerance {tr['tolerance']:g})", file=sys.stderr)
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -188,6 +192,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PlanningError as exc:
         print(f"chaosplan: error: {exc}", file=sys.stderr)
         return EXIT_SOLVER
+    except CheckFailedError as exc:
+        print(f"chaosplan: error: {exc}", file=sys.stderr)
+        return EXIT_CHECK
     except ChaosplanError as exc:
         print(f"chaosplan: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

@@ -63,6 +63,22 @@ class PlanningError(ChaosplanError):
         super().__init__(msg)
 
 
+class CheckFailedError(ChaosplanError):
+    """IPOPT found a plan, but the plan fails one of the run's own independent checks.
+
+    For example a forward or hybrid plan whose adaptive replay departs from the states
+    the NLP believed by more than ``transcription.tolerance``: "Solve_Succeeded" is not
+    success when the plan is wrong.
+
+    Attributes:
+        failed: One line per failed check, naming the quantity and its tolerance.
+    """
+
+    def __init__(self, failed: Sequence[str]) -> None:
+        self.failed = list(failed)
+        super().__init__("the plan fails its checks: " + "; ".join(self.failed))
+
+
 def not_found(kind: str, name: str, available: Sequence[str]) -> str:
     """Message for a name that is not found, listing the names that exist.
 

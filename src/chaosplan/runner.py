@@ -142,9 +142,40 @@ def run_scenario(
     }
     if isinstance(ev, ForwardEvaluation):
         result.update(ev.result_fields())
-        if progress is not None and not result["transcription"].get("within_tolerance", True):
-            progress.write("  warning: the NLP's states differ from an adaptive integration by more than transcription.tolerance\n")
+    result["checks"] = run_checks(result)
+    result["success"] = all(c["passed"] for c in result["checks"].values())
+    result["peak_memory_mb"] = peak_memory_mb()
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
+
+
+def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The run's own checks of its plan, independent of the NLP: ``{name: {passed, detail}}``.
+
+    ``transcription`` (forward and hybrid plans): the adaptive replay of every
+    collocation point's robot stays within ``transcription.tolerance`` of the states
+    the NLP believed. A plan that fails a check is not a success, whatever IPOPT said.
+    """
+    checks: dict[str, dict[str, Any]] = {}
+    tr = result.get("transcription")
+    if tr is not None:
+        checks["transcription"] = {
+            "passed": bool(tr["within_tolerance"]),
+            "detail": f"max |q_NLP - q_replay| = {tr['max_abs_q_error']:.3g} rad against transcription.tolerance {tr['tolerance']:g} rad",
+        }
+    return checks
+
+
+def failed_checks(result: dict[str, Any]) -> list[str]:
+    """One line per failed check of ``result.json`` (empty when the plan passed them all)."""
+    return [f"{name}: {c['detail']}" for name, c in result.get("checks", {}).items() if not c["passed"]]
+
+
+def peak_memory_mb() -> float:
+    """This process's peak resident memory so far [MB] (``getrusage``; Linux reports KiB, macOS bytes)."""
+    import resource
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return float(rss) / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
 
 
 def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path | None:

@@ -38,7 +38,7 @@ the resulting motion (the actuated ones are the input the robot must supply).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -70,6 +70,12 @@ class Replay:
     n_rhs: int
 
 
+def _spline_in_seconds(plan: Plan) -> BSpline:
+    """The plan's spline as a ``scipy.interpolate.BSpline`` on its knots in seconds (no extrapolation)."""
+    knots = plan.spline.knots_seconds(plan.t_f)
+    return BSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
+
+
 def torque_spline(plan: Plan) -> BSpline:
     """The plan's torques :math:`\\tau(t)` [N m] as a ``scipy.interpolate.BSpline`` on its knots in seconds.
 
@@ -78,10 +84,69 @@ def torque_spline(plan: Plan) -> BSpline:
     """
     if plan.quantity != "tau":
         raise ChaosplanError(f"replay_forward needs a torque plan (quantity 'tau'), got quantity {plan.quantity!r}")
-    knots = plan.spline.knots_seconds(plan.t_f)
-    return BSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
+    return _spline_in_seconds(plan)
 
 
+# --------------------------------------------------------------------------- #
+# Shared by both replays: checks and the knot-span-wise integration
+# --------------------------------------------------------------------------- #
+def _check_nq_equals_nv(model: pin.Model, who: str) -> tuple[int, int]:
+    """``(nq, nv)`` of the model, refused unless equal (revolute/prismatic joints only)."""
+    nq, nv = int(model.nq), int(model.nv)
+    if nq != nv:
+        raise ChaosplanError(f"{who} supports nq == nv only (revolute/prismatic joints); model has nq={nq}, nv={nv}")
+    return nq, nv
+
+
+def _initial_state(q0: np.ndarray, v0: np.ndarray, nq: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """``q0`` ``(nq,)`` and ``v0`` ``(nv,)`` as flat float arrays, their sizes checked."""
+    q0 = np.asarray(q0, dtype=float).reshape(-1)
+    v0 = np.asarray(v0, dtype=float).reshape(-1)
+    if q0.size != nq or v0.size != nv:
+        raise ChaosplanError(f"initial state has sizes ({q0.size}, {v0.size}); the model needs ({nq}, {nv})")
+    return q0, v0
+
+
+def _checked_times(t_eval: np.ndarray, t_f: float) -> np.ndarray:
+    """Non-empty output times, checked non-decreasing within ``[0, t_f]`` (round-off allowed) and clipped onto it."""
+    if np.any(np.diff(t_eval) < 0) or t_eval[0] < -1e-12 or t_eval[-1] > t_f * (1 + 1e-12) + 1e-12:
+        raise ChaosplanError(f"t_eval must be non-decreasing within [0, t_f = {t_f:g}] s")
+    return np.clip(t_eval, 0.0, t_f)
+
+
+def _integrate_by_knot_span(
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    plan: Plan,
+    t_eval: np.ndarray,
+    rtol: float,
+    atol: float,
+    who: str,
+) -> np.ndarray:
+    """The states ``(len(t_eval), len(x0))`` at ``t_eval`` from DOP853, restarted at every knot of the plan.
+
+    Output times on a span boundary go to the span they end.
+    """
+    t_f = float(plan.t_f)
+    breaks = np.unique(np.concatenate([[0.0], plan.spline.knots_seconds(t_f), [t_f]]))
+    out = np.empty((t_eval.size, x0.size))
+    x = x0
+    done = t_eval <= 0.0
+    out[done] = x
+    for a, b in pairwise(breaks):
+        sel = (t_eval > a) & (t_eval <= b)
+        ts, where = np.unique(np.concatenate([t_eval[sel], [b]]), return_inverse=True)  # strictly increasing, ends at b
+        sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
+        if sol.status != 0 or sol.y.shape[1] != ts.size:
+            raise ChaosplanError(f"{who}: integration failed on [{a:g}, {b:g}] s: {sol.message}")
+        out[sel] = sol.y[:, where[:-1]].T
+        x = sol.y[:, -1]
+    return out
+
+
+# --------------------------------------------------------------------------- #
+# Forward replay
+# --------------------------------------------------------------------------- #
 def replay_forward(
     model: pin.Model,
     tau_plan: Plan,
@@ -111,22 +176,15 @@ def replay_forward(
         ChaosplanError: Wrong sizes, times outside the plan, or an integration failure
             (the message carries the solver's).
     """
-    nq, nv = int(model.nq), int(model.nv)
-    if nq != nv:
-        raise ChaosplanError(f"replay_forward supports nq == nv only (revolute/prismatic joints); model has nq={nq}, nv={nv}")
-    q0 = np.asarray(q0, dtype=float).reshape(-1)
-    v0 = np.asarray(v0, dtype=float).reshape(-1)
-    if q0.size != nq or v0.size != nv:
-        raise ChaosplanError(f"initial state has sizes ({q0.size}, {v0.size}); the model needs ({nq}, {nv})")
+    nq, nv = _check_nq_equals_nv(model, "replay_forward")
+    q0, v0 = _initial_state(q0, v0, nq, nv)
     if tau_plan.control_points.shape[1] != nv:
         raise ChaosplanError(f"the plan has {tau_plan.control_points.shape[1]} torque columns; the model has nv = {nv}")
     t_eval = np.asarray(t_eval, dtype=float).reshape(-1)
     t_f = float(tau_plan.t_f)
     if t_eval.size == 0:
         return Replay(t_eval, np.zeros((0, nq)), np.zeros((0, nv)), 0)
-    if np.any(np.diff(t_eval) < 0) or t_eval[0] < -1e-12 or t_eval[-1] > t_f * (1 + 1e-12) + 1e-12:
-        raise ChaosplanError(f"t_eval must be non-decreasing within [0, t_f = {t_f:g}] s")
-    t_eval = np.clip(t_eval, 0.0, t_f)
+    t_eval = _checked_times(t_eval, t_f)
 
     tau = torque_spline(tau_plan)
     data = model.createData()
@@ -138,23 +196,13 @@ def replay_forward(
         a = pin.aba(model, data, x[:nq], x[nq:], tau_t)
         return np.concatenate([x[nq:], a])
 
-    # Integrate knot span by knot span; output times on a span boundary go to the span they end.
-    breaks = np.unique(np.concatenate([[0.0], tau_plan.spline.knots_seconds(t_f), [t_f]]))
-    out = np.empty((t_eval.size, nq + nv))
-    x = np.concatenate([q0, v0])
-    done = t_eval <= 0.0
-    out[done] = x
-    for a, b in pairwise(breaks):
-        sel = (t_eval > a) & (t_eval <= b)
-        ts, where = np.unique(np.concatenate([t_eval[sel], [b]]), return_inverse=True)  # strictly increasing, ends at b
-        sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
-        if sol.status != 0 or sol.y.shape[1] != ts.size:
-            raise ChaosplanError(f"replay_forward: integration failed on [{a:g}, {b:g}] s: {sol.message}")
-        out[sel] = sol.y[:, where[:-1]].T
-        x = sol.y[:, -1]
+    out = _integrate_by_knot_span(rhs, np.concatenate([q0, v0]), tau_plan, t_eval, rtol, atol, "replay_forward")
     return Replay(t_eval, out[:, :nq].copy(), out[:, nq:].copy(), counter[0])
 
 
+# --------------------------------------------------------------------------- #
+# Hybrid replay
+# --------------------------------------------------------------------------- #
 @dataclass
 class HybridReplay:
     """A replayed hybrid plan: the actuated joints follow the spline, the unactuated ones are integrated.
@@ -185,8 +233,7 @@ def position_spline(plan: Plan) -> BSpline:
     """
     if plan.quantity != "q":
         raise ChaosplanError(f"replay_hybrid needs a joint-position plan (quantity 'q'), got quantity {plan.quantity!r}")
-    knots = plan.spline.knots_seconds(plan.t_f)
-    return BSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
+    return _spline_in_seconds(plan)
 
 
 def _passive_arrays(names: list[str], unactuated: list[int], passive: Mapping[str, Mapping[str, float]] | None) -> tuple[np.ndarray, ...]:
@@ -202,6 +249,80 @@ def _passive_arrays(names: list[str], unactuated: list[int], passive: Mapping[st
         i = una_names.index(name)
         k[i], r[i], d[i] = float(spec.get("stiffness", 0.0)), float(spec.get("rest", 0.0)), float(spec.get("damping", 0.0))
     return k, r, d
+
+
+def _joint_partition(model: pin.Model, plan: Plan) -> tuple[list[str], list[int], list[int]]:
+    """The model's joint names and the indices of the plan's driven (actuated) and of the other joints.
+
+    Raises:
+        ChaosplanError: The plan drives a joint the model lacks, every joint, or has a
+            spline column count other than its driven joints'.
+    """
+    names = [str(n) for n in list(model.names)[1:]]
+    act = []
+    for name in plan.driven:
+        if name not in names:
+            raise ChaosplanError(f"the plan drives joint {name!r}, which the model does not have; its joints: {names}")
+        act.append(names.index(name))
+    una = [i for i in range(int(model.nv)) if i not in act]
+    if not una:
+        raise ChaosplanError("replay_hybrid: the plan drives every joint (nothing to integrate); replay it kinematically")
+    if plan.control_points.shape[1] != len(act):
+        raise ChaosplanError(f"the plan has {plan.control_points.shape[1]} spline columns for {len(act)} driven joints")
+    return names, act, una
+
+
+class _HybridDynamics:
+    r"""The right-hand side of the unactuated joints' equation (Eq. 15-16) under a driven motion.
+
+    :math:`M_{uu}\,{}^u\ddot q = {}^u\tau - h_u - M_{ua}\,{}^a\ddot q(t)` with the passive torque
+    :math:`{}^u\tau = -k ({}^u q - q_{rest}) - d\,{}^u\dot q`; the state ``y`` is
+    :math:`({}^u q, {}^u\dot q)`. ``n_rhs`` counts the calls of :meth:`rhs`.
+    """
+
+    def __init__(self, model: pin.Model, qa_spl: BSpline, act: list[int], una: list[int],
+                 passive: tuple[np.ndarray, ...], t_f: float) -> None:
+        self.model, self.data = model, model.createData()
+        self.qa_spl, self.va_spl, self.aa_spl = qa_spl, qa_spl.derivative(1), qa_spl.derivative(2)
+        self.act, self.una, self.n_u = act, una, len(una)
+        self.k, self.r, self.d = passive
+        self.nq, self.nv = int(model.nq), int(model.nv)
+        self.t_f = t_f
+        self.n_rhs = 0
+
+    def full_state(self, t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every joint's q, v and the driven joints' acceleration (the others' 0) at time ``t``."""
+        act, una, n_u = self.act, self.una, self.n_u
+        tc = min(max(t, 0.0), self.t_f)
+        q, v, a = np.empty(self.nq), np.empty(self.nv), np.zeros(self.nv)
+        q[act], v[act], a[act] = self.qa_spl(tc), self.va_spl(tc), self.aa_spl(tc)
+        q[una], v[una] = y[:n_u], y[n_u:]
+        return q, v, a
+
+    def accel_u(self, q: np.ndarray, v: np.ndarray, a_act: np.ndarray) -> np.ndarray:
+        """The unactuated joints' acceleration, from ``pin.crba`` (symmetrised) and ``pin.nonLinearEffects``."""
+        model, data, act, una = self.model, self.data, self.act, self.una
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(model, data, q, v)
+        tau_u = -self.k * (q[una] - self.r) - self.d * v[una]
+        force = tau_u - h[una] - M[np.ix_(una, act)] @ a_act
+        return np.linalg.solve(M[np.ix_(una, una)], force)
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.n_rhs += 1
+        q, v, a = self.full_state(t, y)
+        return np.concatenate([y[self.n_u:], self.accel_u(q, v, a[self.act])])
+
+    def along(self, t_eval: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Every joint's q, v, a and the ``pin.rnea`` torques, ``(n_t, nv)`` each, at the integrated ``states``."""
+        Q, V, A, T = (np.empty((t_eval.size, self.nv)) for _ in range(4))
+        for i, (ti, yi) in enumerate(zip(t_eval, states)):
+            q, v, a = self.full_state(float(ti), yi)
+            a[self.una] = self.accel_u(q, v, a[self.act])
+            Q[i], V[i], A[i] = q, v, a
+            T[i] = pin.rnea(self.model, self.data, q, v, a)
+        return Q, V, A, T
 
 
 def replay_hybrid(
@@ -246,78 +367,17 @@ def replay_hybrid(
         ChaosplanError: Wrong sizes or names, times outside the plan, a plan that drives
             every joint or none, or an integration failure (the message carries the solver's).
     """
-    nq, nv = int(model.nq), int(model.nv)
-    if nq != nv:
-        raise ChaosplanError(f"replay_hybrid supports nq == nv only (revolute/prismatic joints); model has nq={nq}, nv={nv}")
+    nq, nv = _check_nq_equals_nv(model, "replay_hybrid")
     qa_spl = position_spline(plan)  # refuses a torque plan
-    names = [str(n) for n in list(model.names)[1:]]
-    act = []
-    for name in plan.driven:
-        if name not in names:
-            raise ChaosplanError(f"the plan drives joint {name!r}, which the model does not have; its joints: {names}")
-        act.append(names.index(name))
-    una = [i for i in range(nv) if i not in act]
-    if not una:
-        raise ChaosplanError("replay_hybrid: the plan drives every joint (nothing to integrate); replay it kinematically")
-    if plan.control_points.shape[1] != len(act):
-        raise ChaosplanError(f"the plan has {plan.control_points.shape[1]} spline columns for {len(act)} driven joints")
-    q0 = np.asarray(q0, dtype=float).reshape(-1)
-    v0 = np.asarray(v0, dtype=float).reshape(-1)
-    if q0.size != nq or v0.size != nv:
-        raise ChaosplanError(f"initial state has sizes ({q0.size}, {v0.size}); the model needs ({nq}, {nv})")
+    names, act, una = _joint_partition(model, plan)
+    q0, v0 = _initial_state(q0, v0, nq, nv)
     t_eval = np.asarray(t_eval, dtype=float).reshape(-1)
     t_f = float(plan.t_f)
     empty = np.zeros((0, nv))
     if t_eval.size == 0:
         return HybridReplay(t_eval, empty, empty, empty, empty, 0)
-    if np.any(np.diff(t_eval) < 0) or t_eval[0] < -1e-12 or t_eval[-1] > t_f * (1 + 1e-12) + 1e-12:
-        raise ChaosplanError(f"t_eval must be non-decreasing within [0, t_f = {t_f:g}] s")
-    t_eval = np.clip(t_eval, 0.0, t_f)
-    k, r, d = _passive_arrays(names, una, passive)
-
-    va_spl, aa_spl = qa_spl.derivative(1), qa_spl.derivative(2)
-    data = model.createData()
-    n_u = len(una)
-    counter = [0]
-
-    def full_state(t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        tc = min(max(t, 0.0), t_f)
-        q, v, a = np.empty(nq), np.empty(nv), np.zeros(nv)
-        q[act], v[act], a[act] = qa_spl(tc), va_spl(tc), aa_spl(tc)
-        q[una], v[una] = y[:n_u], y[n_u:]
-        return q, v, a
-
-    def accel_u(q: np.ndarray, v: np.ndarray, a_act: np.ndarray) -> np.ndarray:
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        h = pin.nonLinearEffects(model, data, q, v)
-        tau_u = -k * (q[una] - r) - d * v[una]
-        rhs = tau_u - h[una] - M[np.ix_(una, act)] @ a_act
-        return np.linalg.solve(M[np.ix_(una, una)], rhs)
-
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
-        counter[0] += 1
-        q, v, a = full_state(t, y)
-        return np.concatenate([y[n_u:], accel_u(q, v, a[act])])
-
-    breaks = np.unique(np.concatenate([[0.0], plan.spline.knots_seconds(t_f), [t_f]]))
-    out = np.empty((t_eval.size, 2 * n_u))
-    y = np.concatenate([q0[una], v0[una]])
-    done = t_eval <= 0.0
-    out[done] = y
-    for lo, hi in pairwise(breaks):
-        sel = (t_eval > lo) & (t_eval <= hi)
-        ts, where = np.unique(np.concatenate([t_eval[sel], [hi]]), return_inverse=True)
-        sol = solve_ivp(rhs, (lo, hi), y, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
-        if sol.status != 0 or sol.y.shape[1] != ts.size:
-            raise ChaosplanError(f"replay_hybrid: integration failed on [{lo:g}, {hi:g}] s: {sol.message}")
-        out[sel] = sol.y[:, where[:-1]].T
-        y = sol.y[:, -1]
-
-    Q, V, A, T = (np.empty((t_eval.size, nv)) for _ in range(4))
-    for i, (ti, yi) in enumerate(zip(t_eval, out)):
-        q, v, a = full_state(float(ti), yi)
-        a[una] = accel_u(q, v, a[act])
-        Q[i], V[i], A[i] = q, v, a
-        T[i] = pin.rnea(model, data, q, v, a)
-    return HybridReplay(t_eval, Q, V, A, T, counter[0])
+    t_eval = _checked_times(t_eval, t_f)
+    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), t_f)
+    states = _integrate_by_knot_span(dyn.rhs, np.concatenate([q0[una], v0[una]]), plan, t_eval, rtol, atol, "replay_hybrid")
+    Q, V, A, T = dyn.along(t_eval, states)
+    return HybridReplay(t_eval, Q, V, A, T, dyn.n_rhs)

@@ -382,34 +382,14 @@ class ClampedBSpline:
                 ``n_ctrl`` is smaller than the number of fixed control points.
             ChaosplanError: If the boundary values have different lengths.
         """
-        n_head = 3 if a0 is not None else 2
-        n_tail = 3 if af is not None else 2
-        if (a0 is not None or af is not None) and self._degree < 2:
-            raise ConfigError(
-                "degree",
-                f"imposing an end acceleration needs degree >= 2, got {self._degree}",
-            )
-        if self._n_ctrl < n_head + n_tail:
-            raise ConfigError(
-                "n_ctrl",
-                f"the end conditions fix {n_head} + {n_tail} control points, "
-                f"but the spline has only {self._n_ctrl}",
-            )
+        self._check_end_conditions_fit(a0 is not None, af is not None)
         use_ca = any(isinstance(x, _CASADI_TYPES) for x in (q0, v0, qf, vf, t_f, a0, af))
         vals = {"q0": q0, "v0": v0, "qf": qf, "vf": vf}
         if a0 is not None:
             vals["a0"] = a0
         if af is not None:
             vals["af"] = af
-        n_dim = max(_length(x) for x in vals.values())
-        vec = {}
-        for name, x in vals.items():
-            length = _length(x)
-            if length not in (1, n_dim):
-                raise ChaosplanError(
-                    f"end condition {name} has length {length}, expected {n_dim}"
-                )
-            vec[name] = _as_column(x, n_dim, use_ca)
+        vec = _end_condition_columns(vals, use_ca)
         if not use_ca:
             t_f = _positive_duration(t_f)
 
@@ -434,6 +414,22 @@ class ClampedBSpline:
         if use_ca:
             return EndControlPoints(ca.horzcat(*head).T, ca.horzcat(*tail).T)
         return EndControlPoints(np.stack(head), np.stack(tail))
+
+    def _check_end_conditions_fit(self, with_a0: bool, with_af: bool) -> None:
+        """Refuse end accelerations below degree 2, and more fixed control points than the spline has."""
+        n_head = 3 if with_a0 else 2
+        n_tail = 3 if with_af else 2
+        if (with_a0 or with_af) and self._degree < 2:
+            raise ConfigError(
+                "degree",
+                f"imposing an end acceleration needs degree >= 2, got {self._degree}",
+            )
+        if self._n_ctrl < n_head + n_tail:
+            raise ConfigError(
+                "n_ctrl",
+                f"the end conditions fix {n_head} + {n_tail} control points, "
+                f"but the spline has only {self._n_ctrl}",
+            )
 
     # ------------------------------------------------------------------ helpers
 
@@ -494,6 +490,24 @@ def _as_column(x: Any, n_dim: int, use_ca: bool) -> Any:
         return ca.repmat(col, n_dim, 1) if col.shape[0] == 1 and n_dim > 1 else col
     arr = np.asarray(x, dtype=float).reshape(-1)
     return np.broadcast_to(arr, (n_dim,)).copy()
+
+
+def _end_condition_columns(vals: Mapping[str, Any], use_ca: bool) -> dict[str, Any]:
+    """Boundary values by name as columns of the common length ``n_dim`` (scalars broadcast).
+
+    Raises:
+        ChaosplanError: A value is neither a scalar nor of the longest one's length.
+    """
+    n_dim = max(_length(x) for x in vals.values())
+    vec = {}
+    for name, x in vals.items():
+        length = _length(x)
+        if length not in (1, n_dim):
+            raise ChaosplanError(
+                f"end condition {name} has length {length}, expected {n_dim}"
+            )
+        vec[name] = _as_column(x, n_dim, use_ca)
+    return vec
 
 
 def evaluate_plan_dict(d: Mapping[str, Any], t: Any, derivative: int = 0) -> np.ndarray:

@@ -264,6 +264,87 @@ def _rebuild_scenario(cfg_path: Path) -> Scenario:
         raise RunFolderError(text if str(cfg_path) in text else f"{cfg_path}: {text}") from None
 
 
+def _check_files(folder: Path, finished: bool) -> Path:
+    """The folder holds the files a (finished) run folder needs; returns where ``config.yaml`` is or would be."""
+    if not folder.is_dir():
+        raise RunFolderError(f"{folder}: no such folder")
+    needed = ("plan.json", "result.json", "trajectories.npz") if finished else ("plan.json",)
+    for name in needed:
+        if not (folder / name).is_file():
+            kind = "finished run folder" if finished else "folder"
+            raise RunFolderError(f"{folder}: no {name} (not a {kind} written by 'chaosplan run')")
+    cfg_path = folder / "config.yaml"
+    if finished and not cfg_path.is_file():
+        raise RunFolderError(
+            f"{folder}: no config.yaml (the folder was written before 'chaosplan run' kept a copy of the config); "
+            "run the config again with 'chaosplan run CONFIG --out DIR' to validate it"
+        )
+    return cfg_path
+
+
+def _read_plan(folder: Path) -> Plan:
+    """``plan.json``."""
+    try:
+        return Plan.from_dict(_read_json(folder / "plan.json"))
+    except ConfigError as exc:
+        raise RunFolderError(f"{folder / 'plan.json'}: {exc}") from None
+
+
+def _read_scene(folder: Path, notes: list[str]) -> dict[str, Any]:
+    """``scene.json`` (its format checked), or ``{}`` with a note when there is none."""
+    scene_path = folder / "scene.json"
+    if not scene_path.is_file():
+        notes.append(f"{folder} has no scene.json: obstacles and half-spaces are not drawn")
+        return {}
+    scene = _read_json(scene_path)
+    if scene.get("format") != SCENE_FORMAT:
+        raise RunFolderError(f"{scene_path}: not a chaosplan scene "
+                             f"(expected format {SCENE_FORMAT!r}, got {scene.get('format')!r})")
+    return scene
+
+
+def _read_trajectories(npz_path: Path) -> Trajectories | None:
+    """``trajectories.npz``, or None when there is none."""
+    if not npz_path.is_file():
+        return None
+    try:
+        return Trajectories.from_npz(npz_path)
+    except TrajectoriesError as exc:
+        raise RunFolderError(str(exc)) from None
+
+
+def _plan_scenario(folder: Path, cfg_path: Path, plan: Plan) -> Scenario:
+    """The scenario rebuilt from ``config.yaml``, checked to be the plan's (formulation and joints)."""
+    scenario = _rebuild_scenario(cfg_path)
+    cfg = scenario.config
+    if plan.formulation != cfg.formulation:
+        raise RunFolderError(f"{folder}: plan.json is a {plan.formulation!r} plan but config.yaml says "
+                             f"formulation {cfg.formulation!r}")
+    if list(plan.joint_names) != list(scenario.robot.joint_names):
+        raise RunFolderError(f"{folder}: plan.json's joints {plan.joint_names} are not config.yaml's robot's "
+                             f"{scenario.robot.joint_names}")
+    return scenario
+
+
+def _motion(folder: Path, plan: Plan, robot: Robot, traj: Trajectories | None, notes: list[str]) -> Motion:
+    """The motion of ``trajectories.npz`` (checked against the plan and the robot), else of the plan's spline of q."""
+    npz_path = folder / "trajectories.npz"
+    if traj is not None:
+        if traj.formulation != plan.formulation:
+            raise RunFolderError(f"{npz_path}: a {traj.formulation!r} run's arrays beside a {plan.formulation!r} plan.json")
+        if list(traj.joint_names) != list(plan.joint_names):
+            raise RunFolderError(f"{npz_path}: joint_names {list(traj.joint_names)} are not plan.json's {plan.joint_names}")
+        if traj.q.shape[1] != robot.model.nq:
+            raise RunFolderError(f"{npz_path}: array 'q' has {traj.q.shape[1]} columns, robot {robot.name!r} "
+                                 f"has nq = {robot.model.nq}")
+        return Motion.from_trajectories(traj)
+    if plan.quantity == "q":
+        motion = Motion.from_plan(plan)
+        notes.append(f"{folder} has no trajectories.npz: the motion is the plan's spline")
+        return motion
+    raise RunFolderError(f"{folder}: no trajectories.npz, and the plan's spline gives {plan.quantity!r}, not q")
+
+
 def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: bool = False) -> RunFolder:
     """Read a run folder written by ``chaosplan run``.
 
@@ -288,75 +369,18 @@ def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: b
         ConfigError: An obstacle of ``scene.json`` is ill-formed.
     """
     folder = Path(path)
-    if not folder.is_dir():
-        raise RunFolderError(f"{folder}: no such folder")
-    needed = ("plan.json", "result.json", "trajectories.npz") if finished else ("plan.json",)
-    for name in needed:
-        if not (folder / name).is_file():
-            kind = "finished run folder" if finished else "folder"
-            raise RunFolderError(f"{folder}: no {name} (not a {kind} written by 'chaosplan run')")
-    cfg_path = folder / "config.yaml"
-    if finished and not cfg_path.is_file():
-        raise RunFolderError(
-            f"{folder}: no config.yaml (the folder was written before 'chaosplan run' kept a copy of the config); "
-            "run the config again with 'chaosplan run CONFIG --out DIR' to validate it"
-        )
+    cfg_path = _check_files(folder, finished)
     notes: list[str] = []
-
-    try:
-        plan = Plan.from_dict(_read_json(folder / "plan.json"))
-    except ConfigError as exc:
-        raise RunFolderError(f"{folder / 'plan.json'}: {exc}") from None
+    plan = _read_plan(folder)
     result = _read_json(folder / "result.json") if (folder / "result.json").is_file() else None
-
-    scene_path = folder / "scene.json"
-    scene: dict[str, Any] = {}
-    if scene_path.is_file():
-        scene = _read_json(scene_path)
-        if scene.get("format") != SCENE_FORMAT:
-            raise RunFolderError(f"{scene_path}: not a chaosplan scene "
-                                 f"(expected format {SCENE_FORMAT!r}, got {scene.get('format')!r})")
-    else:
-        notes.append(f"{folder} has no scene.json: obstacles and half-spaces are not drawn")
-
-    npz_path = folder / "trajectories.npz"
-    traj = None
-    if npz_path.is_file():
-        try:
-            traj = Trajectories.from_npz(npz_path)
-        except TrajectoriesError as exc:
-            raise RunFolderError(str(exc)) from None
-
-    scenario = None
-    if finished:
-        scenario = _rebuild_scenario(cfg_path)
-        cfg = scenario.config
-        if plan.formulation != cfg.formulation:
-            raise RunFolderError(f"{folder}: plan.json is a {plan.formulation!r} plan but config.yaml says "
-                                 f"formulation {cfg.formulation!r}")
-        if list(plan.joint_names) != list(scenario.robot.joint_names):
-            raise RunFolderError(f"{folder}: plan.json's joints {plan.joint_names} are not config.yaml's robot's "
-                                 f"{scenario.robot.joint_names}")
-
+    scene = _read_scene(folder, notes)
+    traj = _read_trajectories(folder / "trajectories.npz")
+    scenario = _plan_scenario(folder, cfg_path, plan) if finished else None
     if robot is None:
         robot = scenario.robot if scenario is not None else _load_plan_robot(plan, folder, scene.get("robot_urdf"))
     if list(robot.joint_names) != list(plan.joint_names):
         raise RunFolderError(f"plan joints {plan.joint_names} do not match robot {robot.name!r}'s joints {robot.joint_names}")
-
-    if traj is not None:
-        if traj.formulation != plan.formulation:
-            raise RunFolderError(f"{npz_path}: a {traj.formulation!r} run's arrays beside a {plan.formulation!r} plan.json")
-        if list(traj.joint_names) != list(plan.joint_names):
-            raise RunFolderError(f"{npz_path}: joint_names {list(traj.joint_names)} are not plan.json's {plan.joint_names}")
-        if traj.q.shape[1] != robot.model.nq:
-            raise RunFolderError(f"{npz_path}: array 'q' has {traj.q.shape[1]} columns, robot {robot.name!r} "
-                                 f"has nq = {robot.model.nq}")
-        motion = Motion.from_trajectories(traj)
-    elif plan.quantity == "q":
-        motion = Motion.from_plan(plan)
-        notes.append(f"{folder} has no trajectories.npz: the motion is the plan's spline")
-    else:
-        raise RunFolderError(f"{folder}: no trajectories.npz, and the plan's spline gives {plan.quantity!r}, not q")
+    motion = _motion(folder, plan, robot, traj, notes)
 
     obstacles = [Obstacle.from_dict(o, f"scene.json obstacles[{i}]") for i, o in enumerate(scene.get("obstacles", []))]
     half_spaces = [dict(h) for h in scene.get("half_spaces", [])]

@@ -210,24 +210,26 @@ class Problem:
         """IPOPT's start ``x0`` from the primary variables' values, clipped to the variable bounds.
 
         A primary variable missing from ``values`` takes its ``x0``; an auxiliary variable
-        (one declared with ``start``) takes its start evaluated at the primary values.
+        (one declared with ``start``) takes its start evaluated at the values of every
+        variable declared before it (so an auxiliary variable may follow from another).
         """
-        primary = [v for v in self.variables if v.start is None]
-        vals = {v.name: np.asarray(values.get(v.name, v.x0.reshape(v.sym.shape, order="F")), dtype=float) for v in primary}
-        exprs = [v for v in self.variables if isinstance(v.start, (ca.SX, ca.DM))]
-        if exprs:
-            if getattr(self, "_start_function", None) is None:
-                self._start_function = ca.Function("start", [v.sym for v in primary], [ca.SX(v.start) for v in exprs])
-            out = self._start_function(*[vals[v.name].reshape(v.sym.shape) for v in primary])
-            out = [out] if isinstance(out, ca.DM) else list(out)
-            vals.update({v.name: np.asarray(o) for v, o in zip(exprs, out)})
+        vals = {
+            v.name: np.asarray(values.get(v.name, v.x0.reshape(v.sym.shape, order="F")), dtype=float)
+            for v in self.variables
+            if v.start is None
+        }
+        known = [v for v in self.variables if v.start is None]
+
         def evaluate(expr: Any) -> np.ndarray:
-            fn = ca.Function("start_expr", [v.sym for v in primary], [ca.SX(expr)])
-            return np.asarray(fn(*[vals[v.name].reshape(v.sym.shape) for v in primary]))
+            fn = ca.Function("start_expr", [k.sym for k in known], [ca.SX(expr)])
+            return np.asarray(fn(*[vals[k.name].reshape(k.sym.shape) for k in known]))
 
         for v in self.variables:
-            if callable(v.start) and not isinstance(v.start, (ca.SX, ca.DM)):
-                vals[v.name] = np.asarray(v.start(evaluate), dtype=float)
+            if v.start is None:
+                continue
+            start = v.start if isinstance(v.start, (ca.SX, ca.DM)) else None
+            vals[v.name] = np.asarray(evaluate(start) if start is not None else v.start(evaluate), dtype=float)
+            known.append(v)
         x0 = np.concatenate([np.asarray(vals[v.name], dtype=float).reshape(v.sym.shape).reshape(-1, order="F") for v in self.variables])
         return np.clip(x0, self.lbx, self.ubx)
 

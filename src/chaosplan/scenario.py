@@ -13,6 +13,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from chaosplan.bspline import ClampedBSpline, quadrature_weights
@@ -22,7 +23,7 @@ from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
 from chaosplan.robot import Robot, load_robot
-from chaosplan.terms import HalfSpace
+from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
 
@@ -195,6 +196,55 @@ class Scenario:
         """``(lower, upper)`` of a free final time [s], None when it is fixed."""
         t_f = self.config.task.t_f
         return None if isinstance(t_f, float) else (float(t_f.lower), float(t_f.upper))
+
+    @property
+    def objective_terms(self) -> dict[str, float]:
+        """The objective's terms and weights (``objective.terms``)."""
+        return dict(self.config.objective.terms)
+
+    @property
+    def terminal(self) -> TerminalConditions:
+        """The terminal constraint and objective terms of forward and hybrid plans (Eq. 43-45, 56)."""
+        t, terms = self.config.terminal, self.config.objective.terms
+        return TerminalConditions(t.hard_mean, t.variance_max, terms.get("terminal_error"), terms.get("terminal_variance"))
+
+    @cached_property
+    def collision(self) -> Collision | None:
+        """The collision term (coal distances to the obstacles, margin, form), None without obstacles."""
+        if self.distance is None:
+            return None
+        c = self.config.constraints.collision
+        return Collision(self.distance, float(c.margin), c.form, self.alpha)
+
+    @property
+    def n_fixed_end(self) -> int:
+        """Control points fixed at each end of a joint spline by the hard end conditions (Eq. 19)."""
+        return 3 if self.config.trajectory.zero_end_acceleration else 2
+
+    def end_control_points(self, t_f: Any, joints: Any = None) -> tuple[Any, Any]:
+        """Head and tail control points of a joint spline from the end conditions (Eq. 19), for ``joints`` (default all).
+
+        Numpy arrays for a numeric ``t_f``, CasADi expressions for a symbolic one.
+        """
+        idx = slice(None) if joints is None else joints
+        zero = 0.0 if self.config.trajectory.zero_end_acceleration else None
+        ends = self.spline.end_control_points(self.q0[idx], self.v0[idx], self.qf[idx], self.vf[idx], t_f, a0=zero, af=zero)
+        if isinstance(t_f, (ca.SX, ca.MX)):
+            return ends.head, ends.tail
+        return np.asarray(ends.head, dtype=float), np.asarray(ends.tail, dtype=float)
+
+    @property
+    def solver_options(self) -> dict[str, Any]:
+        """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver``, the same for every formulation."""
+        s = self.config.solver
+        return {
+            "max_iter": s.max_iter,
+            "tol": s.tol,
+            "acceptable_tol": s.acceptable_tol,
+            "print_level": s.print_level,
+            "linear_solver": s.linear_solver,
+            "extra_options": {"ipopt.mu_strategy": s.mu_strategy},
+        }
 
     @property
     def alpha(self) -> float:

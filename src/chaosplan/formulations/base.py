@@ -19,7 +19,7 @@ from chaosplan.nlp import Problem, Solution
 from chaosplan.plan import Plan
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["Formulation", "PlanResult", "TranscribedNLP"]
+__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "fit_free_control_points"]
 
 
 @dataclass
@@ -96,14 +96,11 @@ class Formulation:
         return nlp, self.solve(nlp, progress=progress, warm_start=warm_start)
 
 
-def solver_options(solver_cfg: Any) -> dict[str, Any]:
-    """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver`` (every formulation alike)."""
-    return {
-        "max_iter": solver_cfg.max_iter,
-        "tol": solver_cfg.tol,
-        "acceptable_tol": solver_cfg.acceptable_tol,
-        "print_level": solver_cfg.print_level,
-        "linear_solver": solver_cfg.linear_solver,
-        "extra_options": {"ipopt.mu_strategy": solver_cfg.mu_strategy},
-    }
-
+def fit_free_control_points(spline: Any, s: np.ndarray, path: np.ndarray, head: np.ndarray, tail: np.ndarray) -> np.ndarray:
+    """The free control points of a joint spline fitted to ``path`` ``(len(s), n)`` by least squares,
+    with the end control points ``head`` and ``tail`` fixed (the hard end conditions, Eq. 19)."""
+    B = spline.basis(s)
+    n_head, n_tail = head.shape[0], tail.shape[0]
+    n_free = spline.n_ctrl - n_head - n_tail
+    rhs = path - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
+    return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]

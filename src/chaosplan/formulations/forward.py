@@ -83,13 +83,13 @@ import numpy as np
 from chaosplan.bspline import gram_matrix
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, solver_options
+from chaosplan.formulations.base import PlanResult, TranscribedNLP
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
-from chaosplan.terms import Collision, TerminalConditions, TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk
+from chaosplan.terms import TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
 
 __all__ = [
@@ -269,10 +269,9 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     Raises:
         ConfigError: An objective term or option that does not fit the run.
     """
-    cfg = scn.config
-    if cfg.formulation != "forward":
-        raise ConfigError("formulation", f"build_forward needs formulation 'forward', got {cfg.formulation!r}")
-    terms = cfg.objective.terms
+    if scn.config.formulation != "forward":
+        raise ConfigError("formulation", f"build_forward needs formulation 'forward', got {scn.config.formulation!r}")
+    terms = scn.objective_terms
     if "time" in terms and not scn.free_time:
         raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
     nv, nx, sp = scn.nv, 2 * scn.nv, scn.spline
@@ -296,16 +295,10 @@ def build_forward(scn: Scenario) -> ForwardNLP:
 
     # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull).
     TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, P, joint_axis=1)
-    _terminal(scn, terms).apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
+    scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
     _geometry(scn, b, st, proj)
     _objectives(scn, b, t_f, P, Tn, st, proj)
     return ForwardNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs)
-
-
-def _terminal(scn: Scenario, terms: dict[str, float]) -> TerminalConditions:
-    """The terminal terms of the config (``terminal``, ``objective.terms``)."""
-    t = scn.config.terminal
-    return TerminalConditions(t.hard_mean, t.variance_max, terms.get("terminal_error"), terms.get("terminal_variance"))
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
@@ -330,18 +323,16 @@ def _geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np.ndar
         for frame in h.frames:
             p = scn.dynamics.frame_placement(frame).map(n_cp * M)(Q_all)[0]  # (3, n_cp M)
             h.apply(b, frame, [p[:, k * M : (k + 1) * M] for k in range(n_cp)], proj, scn.alpha)
-    if scn.distance is not None:
-        c = scn.config.constraints.collision
-        coll = Collision(scn.distance, float(c.margin), c.form, scn.alpha)
+    if scn.collision is not None:
         if n_cp == 1:
-            coll.apply_one(b, Qk[0])
+            scn.collision.apply_one(b, Qk[0])
         else:
-            coll.apply_family(b, Qk, proj)
+            scn.collision.apply_family(b, Qk, proj)
 
 
 def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, P: ca.SX, Tn: ca.SX, st: TranscribedStates, proj: np.ndarray) -> None:
     """Time, effort and jerk (exact: the torques are a deterministic spline), power (E|tau qdot| by quadrature)."""
-    terms, z, nv = scn.config.objective.terms, scn.joint_weights, scn.nv
+    terms, z, nv = scn.objective_terms, scn.joint_weights, scn.nv
     if "time" in terms:
         minimize_time(b, t_f, terms["time"])
     if "effort" in terms:  # Eq. (21) = Eq. (51): the input is deterministic
@@ -365,6 +356,6 @@ def solve_forward(nlp: ForwardNLP, progress: TextIO | None = None, warm_start: P
         PlanningError: IPOPT failed (status, iterations, worst violation).
     """
     tau_guess = None if warm_start is None else nlp.torques_of(warm_start)
-    sol = nlp.problem.solve(x0=nlp.start(tau_guess), progress=progress, **solver_options(nlp.scenario.config.solver))
+    sol = nlp.problem.solve(x0=nlp.start(tau_guess), progress=progress, **nlp.scenario.solver_options)
     P, t_f = nlp.control_points(sol.values)
     return PlanResult(Plan.from_scenario(nlp.scenario, "forward", "tau", P, t_f), sol, nlp.states(sol.values))

@@ -73,7 +73,7 @@ feasibility phase (J_S2 alone, no variance bound; ``build_hybrid(feasibility=Tru
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 import casadi as ca
@@ -81,14 +81,14 @@ import numpy as np
 
 from chaosplan.config import InitialGuess
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, solver_options
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, fit_free_control_points
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import NLPBuilder, Solution
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import HybridSplit, Scenario
-from chaosplan.terms import JointBox, TerminalConditions, TorqueBounds, expected_effort, expected_power, minimize_time
+from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_power, minimize_time
 from chaosplan.transcription import HermiteSimpson
 
 __all__ = [
@@ -311,7 +311,7 @@ class HybridNLP(TranscribedNLP):
         """A start from an ``InitialGuess`` (pumping actuated path, integrated unactuated states); returns (x0, t_f0)."""
         scn = self.scenario
         t_f0 = float(guess.t_f) if guess.t_f is not None and scn.free_time else scn.t_f_initial
-        return self._start(t_f0, _guess_control_points(scn, guess, t_f0, self.n_head, self.n_tail)), t_f0
+        return self._start(t_f0, _guess_control_points(scn, guess, t_f0)), t_f0
 
     def _start(self, t_f: float, P_free: np.ndarray) -> np.ndarray:
         """The start of actuated control points ``P_free``: every point's robot driven by that motion."""
@@ -342,12 +342,7 @@ class HybridNLP(TranscribedNLP):
 
 def _end_points(scn: Scenario, t_f: Any) -> tuple[Any, Any]:
     """Head and tail control points of the actuated spline (hard actuated ICs and TCs, Eq. 19)."""
-    act = _split(scn).actuated
-    zero = 0.0 if scn.config.trajectory.zero_end_acceleration else None
-    ends = scn.spline.end_control_points(scn.q0[act], scn.v0[act], scn.qf[act], scn.vf[act], t_f, a0=zero, af=zero)
-    if isinstance(t_f, (ca.SX, ca.MX)):
-        return ends.head, ends.tail
-    return np.asarray(ends.head, dtype=float), np.asarray(ends.tail, dtype=float)
+    return scn.end_control_points(t_f, _split(scn).actuated)
 
 
 def _guess_path(scn: Scenario, guess: InitialGuess, s: np.ndarray) -> np.ndarray:
@@ -362,14 +357,10 @@ def _guess_path(scn: Scenario, guess: InitialGuess, s: np.ndarray) -> np.ndarray
     return q
 
 
-def _guess_control_points(scn: Scenario, guess: InitialGuess, t_f: float, n_head: int, n_tail: int) -> np.ndarray:
+def _guess_control_points(scn: Scenario, guess: InitialGuess, t_f: float) -> np.ndarray:
     """Free control points ``(n_free, n_a)`` fitted to the guess path by least squares, end control points fixed."""
     s = np.linspace(0.0, 1.0, max(201, 10 * scn.spline.n_ctrl))
-    head, tail = _end_points(scn, t_f)
-    B = scn.spline.basis(s)
-    n_free = scn.spline.n_ctrl - n_head - n_tail
-    rhs = _guess_path(scn, guess, s) - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
-    return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]
+    return fit_free_control_points(scn.spline, s, _guess_path(scn, guess, s), *_end_points(scn, t_f))
 
 
 def _unactuated_bounds(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -433,10 +424,10 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_a, n_u = len(act), len(una)
     sp = scn.spline
     tr = HermiteSimpson(scn.s_nodes)
-    terms = {"terminal_variance": 1.0} if feasibility else cfg.objective.terms
+    terms = {"terminal_variance": 1.0} if feasibility else scn.objective_terms
     thetas, pis, proj = _spread_points(scn, spread)
     n_cp = pis.shape[0]
-    n_head = n_tail = 3 if cfg.trajectory.zero_end_acceleration else 2
+    n_head = n_tail = scn.n_fixed_end
 
     b = NLPBuilder()
     bounds = scn.t_f_bounds
@@ -467,8 +458,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     JointBox("actuated_velocity_limits", scn.state_lower[nv + ia], scn.state_upper[nv + ia]).apply(b, Va)
 
     # Terminal conditions (Eq. 44-45, 55-56).
-    t = cfg.terminal
-    terminal = TerminalConditions(t.hard_mean, t.variance_max, terms.get("terminal_error"), terms.get("terminal_variance"))
+    terminal = replace(scn.terminal, error_weight=terms.get("terminal_error"), variance_weight=terms.get("terminal_variance"))
     terminal.apply(b, st.ends, np.concatenate([scn.qf[una], scn.vf[una]]), _terminal_errors(scn, st.ends), proj, bound_variance=not feasibility)
 
     # Objectives: Simpson on every interval with the midpoints, the quadrature of the transcription.
@@ -571,7 +561,7 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Pla
         PlanningError: No start converged (the status etc. of the last failure, with a
             summary of every start).
     """
-    options = solver_options(nlp.scenario.config.solver)
+    options = nlp.scenario.solver_options
     best: Solution | None = None
     last: PlanningError | None = None
     records: list[HybridStart] = []

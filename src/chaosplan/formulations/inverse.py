@@ -28,11 +28,11 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.errors import ConfigError
-from chaosplan.formulations.base import PlanResult, solver_options
+from chaosplan.formulations.base import PlanResult, fit_free_control_points
 from chaosplan.nlp import NLPBuilder, Problem
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
-from chaosplan.terms import Collision, JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
+from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
 
 __all__ = ["InverseNLP", "build_inverse", "solve_inverse", "torque_coefficient_function"]
 
@@ -57,14 +57,8 @@ class InverseNLP:
         """The full control points (n_ctrl, nv) and t_f [s] of a solution."""
         scn = self.scenario
         t_f = float(values["t_f"].reshape(-1)[0]) if "t_f" in values else scn.t_f_initial
-        head, tail = _end_points(scn, t_f)
-        return np.vstack([np.asarray(head, dtype=float), values["P"], np.asarray(tail, dtype=float)]), t_f
-
-
-def _end_points(scn: Scenario, t_f: object) -> tuple[object, object]:
-    zero = 0.0 if scn.config.trajectory.zero_end_acceleration else None
-    ends = scn.spline.end_control_points(scn.q0, scn.v0, scn.qf, scn.vf, t_f, a0=zero, af=zero)
-    return ends.head, ends.tail
+        head, tail = scn.end_control_points(t_f)
+        return np.vstack([head, values["P"], tail]), t_f
 
 
 def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Function:
@@ -90,8 +84,8 @@ def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Func
     return ca.Function("tau_coeffs", [q, v, a], [C], ["q", "v", "a"], ["C"])
 
 
-def _guess(scn: Scenario, t_f: float, n_head: int, n_tail: int) -> np.ndarray:
-    """Free control points of the initial guess.
+def _guess(scn: Scenario, t_f: float) -> np.ndarray:
+    """Free control points of the initial guess, fitted at the nodes.
 
     The minimum-jerk path along the straight joint-space line (zero end velocity and
     acceleration, so the guess asks for moderate torques) plus ``offset * sin(pi s)^2``.
@@ -101,11 +95,7 @@ def _guess(scn: Scenario, t_f: float, n_head: int, n_tail: int) -> np.ndarray:
     q_guess = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
     if offset is not None:
         q_guess = q_guess + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
-    head, tail = (np.asarray(x, dtype=float) for x in _end_points(scn, t_f))
-    B = scn.spline.basis(s)
-    n_free = scn.spline.n_ctrl - n_head - n_tail
-    rhs = q_guess - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
-    return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]
+    return fit_free_control_points(scn.spline, s, q_guess, *scn.end_control_points(t_f))
 
 
 def build_inverse(scn: Scenario) -> InverseNLP:
@@ -117,13 +107,12 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     velocity limits, half-spaces on frame positions (the wall), signed distance
     to the obstacles.
     """
-    cfg = scn.config
-    if cfg.formulation != "inverse":
-        raise ConfigError("formulation", f"build_inverse got a {cfg.formulation!r} config")
+    if scn.config.formulation != "inverse":
+        raise ConfigError("formulation", f"build_inverse got a {scn.config.formulation!r} config")
     nv, N = scn.nv, len(scn.s_nodes)
     sp = scn.spline
-    n_head = n_tail = 3 if cfg.trajectory.zero_end_acceleration else 2
-    terms = cfg.objective.terms
+    n_head = n_tail = scn.n_fixed_end
+    terms = scn.objective_terms
     if "time" in terms and not scn.free_time:
         raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
     if "jerk" in terms and sp.degree < 3:
@@ -132,8 +121,8 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     b = NLPBuilder()
     bounds = scn.t_f_bounds
     t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else ca.SX(scn.t_f_initial)
-    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, n_head, n_tail))
-    head, tail = _end_points(scn, t_f)
+    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial))
+    head, tail = scn.end_control_points(t_f)
     P = ca.vertcat(ca.SX(head), Pf, ca.SX(tail))  # (n_ctrl, nv)
     Q, V, A = (ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P) / t_f**k for k in range(3))  # (N, nv) each
 
@@ -151,10 +140,9 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     for h in scn.half_spaces:
         for frame in h.frames:
             h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
-    if scn.distance is not None:
-        c = cfg.constraints.collision
+    if scn.collision is not None:
         # Zero declared curvature: the exact Hessian of the rest sufficed here (0.8 s, 46 iterations past a box).
-        Collision(scn.distance, float(c.margin), c.form, scn.alpha).apply_one(b, Q.T, curvature=False)
+        scn.collision.apply_one(b, Q.T, curvature=False)
 
     z, w = scn.joint_weights, scn.w_nodes
     if "time" in terms:
@@ -189,6 +177,6 @@ def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: P
         if warm_start.quantity != "q" or P.shape != (scn.spline.n_ctrl, scn.nv) or warm_start.joint_names != scn.robot.joint_names:
             raise ConfigError("solver.warm_start", "the plan is not an inverse plan of this robot and spline")
         x0 = nlp.problem.start_vector({"t_f": np.array([[warm_start.t_f]]), "P": P[nlp.n_head : P.shape[0] - nlp.n_tail]})
-    sol = nlp.problem.solve(x0=x0, progress=progress, **solver_options(nlp.scenario.config.solver))
+    sol = nlp.problem.solve(x0=x0, progress=progress, **nlp.scenario.solver_options)
     P, t_f = nlp.control_points(sol.values)
     return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), sol)

@@ -477,6 +477,67 @@ def _draw_thetas(scn: Scenario, n: int, seed: int) -> np.ndarray:
     return np.stack([d.sample(n, rng) for d in scn.inertia.distributions], axis=1)
 
 
+def _check_arguments(n_samples: Any, confidence: float, grid_step: int) -> None:
+    """Refuse too few draws, a confidence outside (0, 1) and a grid step below 1."""
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < MIN_SAMPLES:
+        raise ChaosplanError(f"--samples must be an integer >= {MIN_SAMPLES}, got {n_samples!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ChaosplanError(f"--confidence must lie in (0, 1), got {confidence!r}")
+    if grid_step < 1:
+        raise ChaosplanError(f"grid_step must be >= 1, got {grid_step!r}")
+
+
+def _grid_indices(n_t: int, grid_step: int) -> np.ndarray:
+    """Every ``grid_step``-th index of a grid of ``n_t`` times, and the last one."""
+    return np.unique(np.concatenate([np.arange(0, n_t, grid_step), [n_t - 1]]))
+
+
+@dataclass
+class _Draws:
+    """What the replays of every draw produced: per-draw arrays ``X`` ``(n, n_t, k)`` and the effort spent."""
+
+    X: dict[str, np.ndarray]
+    n_rhs: int
+    seconds_replay: float
+    seconds_geometry: float
+    seconds_loop: float
+
+
+def _replay_draws(scn: Scenario, replayer: Replayer, thetas: np.ndarray, frame: str, bar: _Progress) -> _Draws:
+    """Replay the plan for every draw's robot and evaluate the geometry along its configurations.
+
+    With a deterministic configuration (an inverse plan) the geometry is evaluated once and shared.
+    """
+    per_draw: dict[str, list[np.ndarray]] = {}
+    shared_geometry = None
+    n_rhs = 0
+    t_replay = t_geom = 0.0
+    t_loop = time.perf_counter()
+    for k, theta in enumerate(thetas):
+        t0 = time.perf_counter()
+        try:
+            r = replayer.replay(scn.inertia.model_at(theta))
+        except ChaosplanError as exc:
+            raise ChaosplanError(f"draw {k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}") from None
+        t1 = time.perf_counter()
+        if replayer.configuration_uncertain or shared_geometry is None:
+            geo = _geometry(scn, r.q, frame)
+            if not replayer.configuration_uncertain:
+                shared_geometry = geo
+        else:
+            geo = shared_geometry
+        t_geom += time.perf_counter() - t1
+        t_replay += t1 - t0
+        n_rhs += r.n_rhs
+        for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
+            per_draw.setdefault(key, []).append(val)
+        bar.update(k + 1)
+    bar.close()
+    loop_seconds = time.perf_counter() - t_loop
+    X = {key: np.stack(vals) for key, vals in per_draw.items()}  # (n, n_t, k) each
+    return _Draws(X, n_rhs, t_replay, t_geom, loop_seconds)
+
+
 def validate_run(
     folder: str | Path,
     n_samples: int,
@@ -508,12 +569,7 @@ def validate_run(
         ChaosplanError: Bad arguments, a folder that cannot be validated
             (:class:`RunFolderError`), or a replay that fails.
     """
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < MIN_SAMPLES:
-        raise ChaosplanError(f"--samples must be an integer >= {MIN_SAMPLES}, got {n_samples!r}")
-    if not 0.0 < confidence < 1.0:
-        raise ChaosplanError(f"--confidence must lie in (0, 1), got {confidence!r}")
-    if grid_step < 1:
-        raise ChaosplanError(f"grid_step must be >= 1, got {grid_step!r}")
+    _check_arguments(n_samples, confidence, grid_step)
     t_start = time.perf_counter()
     run = load_run(folder)
     scn, _, traj = _finished(run)
@@ -523,44 +579,15 @@ def validate_run(
             f"no Monte Carlo replayer for formulation {plan.formulation!r} yet (chaosplan.validation.REPLAYERS has "
             f"{', '.join(sorted(REPLAYERS))})"
         )
-    t_full = traj.t
-    idx = np.unique(np.concatenate([np.arange(0, t_full.size, grid_step), [t_full.size - 1]]))
-    t = t_full[idx]
+    idx = _grid_indices(traj.t.size, grid_step)
+    t = traj.t[idx]
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
     frame = _report_frame(run)
     n = int(n_samples)
     thetas = _draw_thetas(scn, n, seed)
+    draws = _replay_draws(scn, replayer, thetas, frame, _Progress(progress, n, f"chaosplan: validate {cfg.name}"))
 
-    per_draw: dict[str, list[np.ndarray]] = {}
-    shared_geometry = None
-    n_rhs = 0
-    t_replay = t_geom = 0.0
-    bar = _Progress(progress, n, f"chaosplan: validate {cfg.name}")
-    t_loop = time.perf_counter()
-    for k, theta in enumerate(thetas):
-        t0 = time.perf_counter()
-        try:
-            r = replayer.replay(scn.inertia.model_at(theta))
-        except ChaosplanError as exc:
-            raise ChaosplanError(f"draw {k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}") from None
-        t1 = time.perf_counter()
-        if replayer.configuration_uncertain or shared_geometry is None:
-            geo = _geometry(scn, r.q, frame)
-            if not replayer.configuration_uncertain:
-                shared_geometry = geo
-        else:
-            geo = shared_geometry
-        t_geom += time.perf_counter() - t1
-        t_replay += t1 - t0
-        n_rhs += r.n_rhs
-        for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
-            per_draw.setdefault(key, []).append(val)
-        bar.update(k + 1)
-    bar.close()
-    loop_seconds = time.perf_counter() - t_loop
-    X = {key: np.stack(vals) for key, vals in per_draw.items()}  # (n, n_t, k) each
-
-    data, arrays = _report(run, replayer, X, thetas, t, idx, frame, confidence, tol)
+    data, arrays = _report(run, replayer, draws.X, thetas, t, idx, frame, confidence, tol)
     data.update(
         {
             "n_samples": n,
@@ -568,13 +595,88 @@ def validate_run(
             "confidence": float(confidence),
             "tolerance": float(tol),
             "seconds_total": time.perf_counter() - t_start,
-            "seconds_per_sample": loop_seconds / n,
-            "seconds_per_sample_replay": t_replay / n,
-            "seconds_per_sample_geometry": t_geom / n,
+            "seconds_per_sample": draws.seconds_loop / n,
+            "seconds_per_sample_replay": draws.seconds_replay / n,
+            "seconds_per_sample_geometry": draws.seconds_geometry / n,
         }
     )
-    data["replay"]["mean_rhs_evaluations"] = n_rhs / n
+    data["replay"]["mean_rhs_evaluations"] = draws.n_rhs / n
     return ValidationReport(run.path, data, arrays)
+
+
+def _parameter_entries(scn: Scenario, thetas: np.ndarray, confidence: float) -> dict[str, Any]:
+    """The draws themselves against the declared distribution: each parameter's mean and std with their intervals."""
+    params = {}
+    for j, (name, dist) in enumerate(zip(scn.inertia.names, scn.inertia.distributions)):
+        st = _mc_stats(thetas[:, j], confidence)
+        params[name] = {
+            "distribution": dist.to_dict(),
+            "mean": _scalar_entry(float(dist.mean), st["mean"], st["mean_low"], st["mean_high"]),
+            "std": _scalar_entry(float(dist.std), st["std"], st["std_low"], st["std_high"]),
+        }
+    return params
+
+
+def _band_entries(
+    traj: Trajectories,
+    X: dict[str, np.ndarray],
+    st: dict[str, dict[str, np.ndarray]],
+    t: np.ndarray,
+    idx: np.ndarray,
+    arrays: dict[str, np.ndarray],
+) -> dict[str, Any]:
+    """The bands of ``trajectories.npz`` on the report's grid beside the MC ones (their arrays added to ``arrays``)."""
+    bands = {}
+    for key in BANDS:
+        band = traj.band(key)
+        if band is None or key not in X:
+            continue
+        pm, ps = (b[idx] for b in band)
+        if pm.shape != st[key]["mean"].shape:
+            continue
+        bands[key] = _band_summary(pm, ps, st[key], t)
+        for stat, val in st[key].items():
+            arrays[f"mc_{key}_{stat}"] = val
+        arrays.update({f"mc_{key}_min": X[key].min(axis=0), f"mc_{key}_max": X[key].max(axis=0),
+                       f"pred_{key}_mean": pm, f"pred_{key}_std": ps})
+    return bands
+
+
+def _distance_entry(
+    scn: Scenario,
+    result: Mapping[str, Any],
+    X: dict[str, np.ndarray],
+    d: dict[str, np.ndarray],
+    t: np.ndarray,
+    confidence: float,
+    arrays: dict[str, np.ndarray],
+) -> dict[str, Any]:
+    """The MC band ``d`` of the signed distance: its smallest mean over time beside the prediction, the per-draw minima."""
+    i, j = np.unravel_index(int(np.argmin(d["mean"])), d["mean"].shape)
+    pred = (result.get("margins_family") or {}).get("min_distance_mean")
+    if pred is None:
+        pred = (result.get("margins") or {}).get("min_distance")
+    per_draw_min = X["distance"].min(axis=(1, 2))
+    m, lo, hi = mean_interval(per_draw_min, confidence)
+    distances = {
+        "pairs": scn.distance.pair_names if scn.distance is not None else [],
+        "min_over_time_of_mean": {"t": float(t[i]), "pair": int(j), **_scalar_entry(pred, d["mean"][i, j], d["mean_low"][i, j], d["mean_high"][i, j])},
+        "per_draw_min": {"mean": float(m), "ci": [float(lo), float(hi)], "min": float(per_draw_min.min()), "max": float(per_draw_min.max())},
+    }
+    for stat, val in d.items():
+        arrays[f"mc_distance_{stat}"] = val
+    return distances
+
+
+def _summary(scalars: dict[str, Any], constraints: dict[str, Any], statistical: dict[str, Any], n: int) -> dict[str, Any]:
+    """How many predictions lie inside their MC interval; the constraints some draw breaks; the failed ones."""
+    predicted_inside = [e["inside"] for e in scalars.values() if "inside" in e]
+    return {
+        "predictions_inside": int(sum(predicted_inside)),
+        "predictions_compared": len(predicted_inside),
+        "constraints_broken_by_some_draw": [k for k, e in constraints.items() if e["n_satisfied"] < n],
+        "statistical_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
+    }
 
 
 def _report(
@@ -595,32 +697,8 @@ def _report(
     alpha = float(cfg.constraints.alpha)
     arrays: dict[str, np.ndarray] = {"t": t, "thetas": thetas, "parameter_names": np.array(scn.inertia.names, dtype=str)}
     st = {key: _mc_stats(val, confidence) for key, val in X.items()}
-
-    # The draws themselves against the declared distribution.
-    params = {}
-    for j, (name, dist) in enumerate(zip(scn.inertia.names, scn.inertia.distributions)):
-        m, lo, hi = mean_interval(thetas[:, j], confidence)
-        s, slo, shi = std_interval(thetas[:, j], confidence)
-        params[name] = {
-            "distribution": dist.to_dict(),
-            "mean": _scalar_entry(float(dist.mean), m, lo, hi),
-            "std": _scalar_entry(float(dist.std), s, slo, shi),
-        }
-
-    # Bands of trajectories.npz.
-    bands = {}
-    for key in BANDS:
-        band = traj.band(key)
-        if band is None or key not in X:
-            continue
-        pm, ps = (b[idx] for b in band)
-        if pm.shape != st[key]["mean"].shape:
-            continue
-        bands[key] = _band_summary(pm, ps, st[key], t)
-        for stat, val in st[key].items():
-            arrays[f"mc_{key}_{stat}"] = val
-        arrays.update({f"mc_{key}_min": X[key].min(axis=0), f"mc_{key}_max": X[key].max(axis=0),
-                       f"pred_{key}_mean": pm, f"pred_{key}_std": ps})
+    params = _parameter_entries(scn, thetas, confidence)
+    bands = _band_entries(traj, X, st, t, idx, arrays)
     arrays.update(alpha=np.float64(alpha), tau_lower=scn.tau_lower, tau_upper=scn.tau_upper,
                   joint_names=np.array(scn.robot.joint_names, dtype=str))
     if "tip" in bands:
@@ -631,27 +709,8 @@ def _report(
     family = (result.get("terminal") or {}).get("family") if isinstance(result.get("terminal"), dict) else None
     if cfg.formulation != "inverse":
         _terminal(run, X, frame, confidence, tol, family, scalars, statistical, arrays)
-
-    # Distances: the MC band of the signed distance and its smallest mean over time.
-    distances = None
-    if "distance" in X:
-        d = st["distance"]
-        i, j = np.unravel_index(int(np.argmin(d["mean"])), d["mean"].shape)
-        pred = (result.get("margins_family") or {}).get("min_distance_mean")
-        if pred is None:
-            pred = (result.get("margins") or {}).get("min_distance")
-        per_draw_min = X["distance"].min(axis=(1, 2))
-        m, lo, hi = mean_interval(per_draw_min, confidence)
-        distances = {
-            "pairs": scn.distance.pair_names if scn.distance is not None else [],
-            "min_over_time_of_mean": {"t": float(t[i]), "pair": int(j), **_scalar_entry(pred, d["mean"][i, j], d["mean_low"][i, j], d["mean_high"][i, j])},
-            "per_draw_min": {"mean": float(m), "ci": [float(lo), float(hi)], "min": float(per_draw_min.min()), "max": float(per_draw_min.max())},
-        }
-        for stat, val in d.items():
-            arrays[f"mc_distance_{stat}"] = val
-
+    distances = _distance_entry(scn, result, X, st["distance"], t, confidence, arrays) if "distance" in X else None
     constraints = _constraint_entries(run, X, st, alpha, confidence, tol, arrays, n)
-    predicted_inside = [e["inside"] for e in scalars.values() if "inside" in e]
     data = {
         "format": VALIDATION_FORMAT,
         "name": cfg.name,
@@ -669,12 +728,7 @@ def _report(
         "parameters": params,
         "quantities": {"scalars": scalars, "bands": bands, "distance": distances},
         "constraints": {"per_draw": constraints, "statistical": statistical},
-        "summary": {
-            "predictions_inside": int(sum(predicted_inside)),
-            "predictions_compared": len(predicted_inside),
-            "constraints_broken_by_some_draw": [k for k, e in constraints.items() if e["n_satisfied"] < n],
-            "statistical_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
-        },
+        "summary": _summary(scalars, constraints, statistical, n),
     }
     return data, arrays
 
@@ -707,14 +761,15 @@ def _terminal(
     arrays.update(terminal_q=qT, terminal_qdot=vT, terminal_frame=pT, terminal_error=e)
     fam = dict(family or {})
     for name, vals in (("q", qT), ("qdot", vT), ("frame", pT), ("error", e)):
-        m, mlo, mhi = mean_interval(vals, confidence)
-        s, slo, shi = std_interval(vals, confidence)
+        st = _mc_stats(vals, confidence)
         pm = fam.get(f"{name}_mean")
         ps = fam.get(f"{name}_std")
         for i in range(vals.shape[1]):
-            scalars[f"terminal.{name}_mean[{i}]"] = _scalar_entry(None if pm is None else float(pm[i]), m[i], mlo[i], mhi[i])
+            scalars[f"terminal.{name}_mean[{i}]"] = _scalar_entry(None if pm is None else float(pm[i]),
+                                                                  st["mean"][i], st["mean_low"][i], st["mean_high"][i])
             if name != "error":
-                scalars[f"terminal.{name}_std[{i}]"] = _scalar_entry(None if ps is None else float(ps[i]), s[i], slo[i], shi[i])
+                scalars[f"terminal.{name}_std[{i}]"] = _scalar_entry(None if ps is None else float(ps[i]),
+                                                                     st["std"][i], st["std_low"][i], st["std_high"][i])
     S, slo_, shi_ = sum_variance_interval(e, confidence)
     scalars["terminal.error_variance"] = _scalar_entry(fam.get("error_variance"), S, slo_, shi_)
 

@@ -32,6 +32,7 @@ figure is garbage once the function returns (there is nothing to close).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -171,6 +172,16 @@ def _units(model: pin.Model | None, nv: int) -> list[str]:
     return units
 
 
+def _plan_kind(mode: str) -> str:
+    """``"<mode> plan"``, or ``"plan"`` without a mode, for the figures' titles."""
+    return f"{mode} plan" if mode else "plan"
+
+
+def _corner_note(ax: Any, text: str, color: str) -> None:
+    """A small note at the top right of ``ax``, in the place of its title."""
+    ax.set_title(text, loc="right", fontsize="x-small", color=color, pad=2.0)
+
+
 # --------------------------------------------------------------------------- #
 # Torques (Fig. 5-6)
 # --------------------------------------------------------------------------- #
@@ -200,87 +211,119 @@ def plot_torques(traj: TrajectoryArrays, path: str | Path, title: str | None = N
     Raises:
         PlotDataError: A key is missing or an array has the wrong shape.
     """
-    traj = _arrays(traj)
-    t, names = _time_and_names(traj)
-    n_t, nv = t.size, len(names)
-    mean = _array(traj, "tau_mean", (n_t, nv))  # (n_t, nv) [N m]
-    std = _array(traj, "tau_std", (n_t, nv))  # (n_t, nv) [N m]
-    nominal = _array(traj, "tau_nominal", (n_t, nv))  # (n_t, nv) [N m]
-    points = _array(traj, "tau_points", (None, n_t, nv))  # (n_cp, n_t, nv) [N m]
-    lower = _array(traj, "tau_lower", (nv,))  # (nv,) [N m]
-    upper = _array(traj, "tau_upper", (nv,))  # (nv,) [N m]
-    alpha = float(_scalar(traj, "alpha", 1.0))
-    mode = str(_scalar(traj, "mode", ""))
-    uncertain = _any_positive(std)
-    family = uncertain or points.shape[0] > 0
-    actuated = {str(n) for n in np.atleast_1d(traj["actuated"])} if "actuated" in traj else None
-    curves = [mean + alpha * std, mean - alpha * std, nominal, points.reshape(-1, nv)]
-    scale = max(float(np.max(np.abs(c))) for c in curves if c.size)  # largest torque drawn [N m]
-
+    d = _torque_data(_arrays(traj))
+    nv = len(d.names)
     rows, cols = _grid(nv)
     fig = new_figure(6.4 if cols == 1 else 10.0, 0.6 + 2.2 * rows)
     axes = _subplots(fig, nv, rows, cols)
     legend: dict[str, Any] = {}  # label -> handle, over all joints
     for i, ax in enumerate(axes):
-        handles: list[Any] = []
-        if points.shape[0] > 0:
-            segs = np.stack([np.column_stack([t, points[j, :, i]]) for j in range(points.shape[0])])
-            ax.add_collection(LineCollection(segs, colors="C0", linewidths=0.6, alpha=0.35, zorder=1))
-            handles.append(Line2D([], [], color="C0", lw=0.6, alpha=0.5, label=f"collocation points ({points.shape[0]})"))
-        if _any_positive(std[:, i]):  # a joint with a deterministic torque (unactuated: 0) has no band
-            ax.fill_between(t, mean[:, i] - alpha * std[:, i], mean[:, i] + alpha * std[:, i],
-                            color="C0", alpha=0.25, lw=0, zorder=2)
-            handles.append(Patch(color="C0", alpha=0.25, label=rf"$\mu \pm {alpha:g}\,\sigma$"))
-        (h,) = ax.plot(t, mean[:, i], color="C0", lw=1.6, zorder=3,
-                       label=r"mean $\mu_\tau$" if uncertain else r"$\tau$ (nominal robot)")
-        handles.append(h)
-        # With a family of robots the nominal one is always shown (for a torque affine in
-        # the uncertain parameters it lies on the mean); alone, only where it differs.
-        if family or not np.allclose(nominal[:, i], mean[:, i], rtol=1e-9, atol=1e-9):
-            (h,) = ax.plot(t, nominal[:, i], color="k", lw=1.1, ls=(0, (4, 3)), zorder=4, label="nominal robot")
-            handles.append(h)
-        # A limit far from the torques would squash them into a flat line: it is drawn
-        # only when it lies within 60 % of the torques' range, else named in a note.
-        shown = [mean[:, i] - alpha * std[:, i], mean[:, i] + alpha * std[:, i], nominal[:, i], points[:, :, i].ravel()]
-        lo, hi = min(float(np.min(a)) for a in shown if a.size), max(float(np.max(a)) for a in shown if a.size)
-        reach = 0.6 * (hi - lo)
-        bound_drawn, off_scale = False, []
-        for which, b in (("lower", lower[i]), ("upper", upper[i])):
-            if not np.isfinite(b):
-                continue
-            if lo - reach <= b <= hi + reach:
-                ax.axhline(b, color="C3", lw=1.0, ls=":", zorder=0)
-                bound_drawn = True
-            else:
-                off_scale.append(f"{which} {b:g}")
-        if bound_drawn:
-            handles.append(Line2D([], [], color="C3", lw=1.0, ls=":", label="torque limits"))
-        if off_scale:
-            ax.set_title("limits off scale: " + ", ".join(off_scale) + " N m", loc="right",
-                         fontsize="x-small", color="C3", pad=2.0)
-        ax.set_xlim(t[0], t[-1])
-        ax.autoscale_view(scalex=False)  # LineCollection does not autoscale by itself
-        ax.margins(y=0.08)
-        if max(abs(lo), abs(hi)) <= _ZERO_TORQUE * max(1.0, scale):
-            # Identically zero up to round-off (an unactuated joint of a hybrid plan): a fixed
-            # scale instead of magnified 1e-15 noise.
-            ax.set_ylim(-1.0, 1.0)
-            what = "unactuated" if actuated is not None and names[i] not in actuated else "zero torque"
-            ax.set_title(rf"{what}: $\tau$ = 0 (|$\tau$| $\leq$ {max(abs(lo), abs(hi)):.1e} N m)", loc="right",
-                         fontsize="x-small", color="0.35", pad=2.0)
-        ax.set_ylabel(rf"{names[i]}" "\n" r"$\tau$ [N m]", fontsize="medium" if nv <= 3 else "small")
-        ax.grid(True, lw=0.4, alpha=0.5)
-        for h in handles:
+        for h in _torque_panel(ax, d, i):
             legend.setdefault(h.get_label(), h)
     axes[0].legend(handles=list(legend.values()), fontsize="small", loc="best", framealpha=0.85)
     for ax in axes[-cols:]:
         ax.set_xlabel("t [s]")
         ax.xaxis.set_tick_params(labelbottom=True)
     if title is None:
-        kind = f"{mode} plan" if mode else "plan"
-        title = f"Input torques, {kind}" + (rf" ($\alpha$ = {alpha:g})" if uncertain else "")
+        title = f"Input torques, {_plan_kind(d.mode)}" + (rf" ($\alpha$ = {d.alpha:g})" if d.uncertain else "")
     fig.suptitle(title)
     _save(fig, path)
+
+
+@dataclass
+class _TorqueData:
+    """The arrays :func:`plot_torques` draws, checked, and what follows from them."""
+
+    t: np.ndarray  # (n_t,) [s]
+    names: list[str]  # (nv,)
+    mean: np.ndarray  # (n_t, nv) [N m]
+    std: np.ndarray  # (n_t, nv) [N m]
+    nominal: np.ndarray  # (n_t, nv) [N m]
+    points: np.ndarray  # (n_cp, n_t, nv) [N m]
+    lower: np.ndarray  # (nv,) [N m]
+    upper: np.ndarray  # (nv,) [N m]
+    alpha: float
+    mode: str
+    uncertain: bool  # some std is positive
+    family: bool  # a family of robots: uncertain, or collocation points
+    actuated: set[str] | None  # names of the actuated joints (hybrid plans)
+    scale: float  # largest torque drawn [N m]
+
+
+def _torque_data(traj: Mapping[str, Any]) -> _TorqueData:
+    """The torque arrays of ``traj``, checked against ``t`` and ``joint_names``."""
+    t, names = _time_and_names(traj)
+    n_t, nv = t.size, len(names)
+    mean = _array(traj, "tau_mean", (n_t, nv))
+    std = _array(traj, "tau_std", (n_t, nv))
+    nominal = _array(traj, "tau_nominal", (n_t, nv))
+    points = _array(traj, "tau_points", (None, n_t, nv))
+    lower = _array(traj, "tau_lower", (nv,))
+    upper = _array(traj, "tau_upper", (nv,))
+    alpha = float(_scalar(traj, "alpha", 1.0))
+    mode = str(_scalar(traj, "mode", ""))
+    uncertain = _any_positive(std)
+    family = uncertain or points.shape[0] > 0
+    actuated = {str(n) for n in np.atleast_1d(traj["actuated"])} if "actuated" in traj else None
+    curves = [mean + alpha * std, mean - alpha * std, nominal, points.reshape(-1, nv)]
+    scale = max(float(np.max(np.abs(c))) for c in curves if c.size)
+    return _TorqueData(t, names, mean, std, nominal, points, lower, upper, alpha, mode, uncertain, family, actuated, scale)
+
+
+def _torque_panel(ax: Any, d: _TorqueData, i: int) -> list[Any]:
+    """Draw joint ``i``'s torques on ``ax``; returns its legend handles."""
+    t, alpha, mean, std, nominal, points = d.t, d.alpha, d.mean[:, i], d.std[:, i], d.nominal[:, i], d.points
+    handles: list[Any] = []
+    if points.shape[0] > 0:
+        segs = np.stack([np.column_stack([t, points[j, :, i]]) for j in range(points.shape[0])])
+        ax.add_collection(LineCollection(segs, colors="C0", linewidths=0.6, alpha=0.35, zorder=1))
+        handles.append(Line2D([], [], color="C0", lw=0.6, alpha=0.5, label=f"collocation points ({points.shape[0]})"))
+    if _any_positive(std):  # a joint with a deterministic torque (unactuated: 0) has no band
+        ax.fill_between(t, mean - alpha * std, mean + alpha * std, color="C0", alpha=0.25, lw=0, zorder=2)
+        handles.append(Patch(color="C0", alpha=0.25, label=rf"$\mu \pm {alpha:g}\,\sigma$"))
+    (h,) = ax.plot(t, mean, color="C0", lw=1.6, zorder=3,
+                   label=r"mean $\mu_\tau$" if d.uncertain else r"$\tau$ (nominal robot)")
+    handles.append(h)
+    # With a family of robots the nominal one is always shown (for a torque affine in
+    # the uncertain parameters it lies on the mean); alone, only where it differs.
+    if d.family or not np.allclose(nominal, mean, rtol=1e-9, atol=1e-9):
+        (h,) = ax.plot(t, nominal, color="k", lw=1.1, ls=(0, (4, 3)), zorder=4, label="nominal robot")
+        handles.append(h)
+    shown = [mean - alpha * std, mean + alpha * std, nominal, points[:, :, i].ravel()]
+    lo, hi = min(float(np.min(a)) for a in shown if a.size), max(float(np.max(a)) for a in shown if a.size)
+    handles += _torque_limits(ax, d.lower[i], d.upper[i], lo, hi)
+    ax.set_xlim(t[0], t[-1])
+    ax.autoscale_view(scalex=False)  # LineCollection does not autoscale by itself
+    ax.margins(y=0.08)
+    if max(abs(lo), abs(hi)) <= _ZERO_TORQUE * max(1.0, d.scale):
+        # Identically zero up to round-off (an unactuated joint of a hybrid plan): a fixed
+        # scale instead of magnified 1e-15 noise.
+        ax.set_ylim(-1.0, 1.0)
+        what = "unactuated" if d.actuated is not None and d.names[i] not in d.actuated else "zero torque"
+        _corner_note(ax, rf"{what}: $\tau$ = 0 (|$\tau$| $\leq$ {max(abs(lo), abs(hi)):.1e} N m)", "0.35")
+    ax.set_ylabel(rf"{d.names[i]}" "\n" r"$\tau$ [N m]", fontsize="medium" if len(d.names) <= 3 else "small")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    return handles
+
+
+def _torque_limits(ax: Any, lower: float, upper: float, lo: float, hi: float) -> list[Any]:
+    """Draw the finite limits within 60 % of the torques' range ``[lo, hi]``, name the others; returns legend handles.
+
+    A limit far from the torques would squash them into a flat line, hence the note instead.
+    """
+    reach = 0.6 * (hi - lo)
+    bound_drawn, off_scale = False, []
+    for which, b in (("lower", lower), ("upper", upper)):
+        if not np.isfinite(b):
+            continue
+        if lo - reach <= b <= hi + reach:
+            ax.axhline(b, color="C3", lw=1.0, ls=":", zorder=0)
+            bound_drawn = True
+        else:
+            off_scale.append(f"{which} {b:g}")
+    if off_scale:
+        _corner_note(ax, "limits off scale: " + ", ".join(off_scale) + " N m", "C3")
+    return [Line2D([], [], color="C3", lw=1.0, ls=":", label="torque limits")] if bound_drawn else []
 
 
 # --------------------------------------------------------------------------- #
@@ -709,6 +752,48 @@ def plot_snapshots(
     """
     traj = _arrays(traj)
     t = _array(traj, "t", (None,))  # (n_t,) [s]
+    snap = _snapshot_points(model, traj, t, n_snapshots, plane, q_goal)
+    cmap = LinearSegmentedColormap.from_list("snapshots", [(_GREY_START,) * 3, (_GREY_END,) * 3])
+    norm = Normalize(vmin=float(t[0]), vmax=float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)
+    outlines, walls, xlim, ylim, span = _scene_view(
+        np.concatenate([snap.P2.reshape(-1, 2), snap.goal2] + [p.reshape(-1, 2) for p in snap.P2_pm]),
+        obstacles, half_spaces, snap.ij,
+    )
+    fig, ax = _plane_figure(xlim, ylim)
+    handles = _draw_scene(ax, outlines, walls, xlim, ylim, span)
+    handles += _draw_arms(ax, snap, [cmap(norm(t[k])) for k in snap.idx])
+    handles += _draw_end_paths(ax, snap, model.njoints)
+    _finish_plane(ax, snap.plane, xlim, ylim, handles)
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="t [s]", shrink=0.8, aspect=30)
+    ax.set_title(title or f"Configuration time history ({snap.plane[0]}-{snap.plane[1]} plane)")
+    _save(fig, path)
+    return snap.plane
+
+
+@dataclass
+class _Snapshots:
+    """The drawing points of :func:`plot_snapshots` in the plane (see :func:`arm_points`)."""
+
+    idx: np.ndarray  # (n_snap,) the time samples drawn
+    P2: np.ndarray  # (n_t, n_points, 2) [m]: of mu_q when uncertain, else of q
+    P2_pm: list[np.ndarray]  # (n_snap, n_points, 2) at mu + alpha sigma, mu - alpha sigma; [] when deterministic
+    goal2: np.ndarray  # (n_points, 2) [m] at the goal configuration
+    chains: list[list[int]]
+    ee_names: list[str]
+    plane: tuple[str, str]
+    ij: tuple[int, int]
+    alpha: float | None  # the alpha of the spread; None when deterministic
+
+
+def _snapshot_points(
+    model: pin.Model,
+    traj: Mapping[str, Any],
+    t: np.ndarray,
+    n_snapshots: int,
+    plane: Sequence[str] | None,
+    q_goal: Sequence[float] | np.ndarray | None,
+) -> _Snapshots:
+    """The arm's drawing points along the motion, at the snapshots' spread and at the goal, projected onto the plane."""
     q = _array(traj, "q", (t.size, None))  # (n_t, nq)
     spread = _uncertain_configurations(traj, q)
     n_snap = max(1, min(int(n_snapshots), t.size))
@@ -722,49 +807,44 @@ def plot_snapshots(
     plane, ij = _resolve_plane(plane, P)
     P2 = P[:, :, list(ij)]  # (n_t, n_points, 2) [m]
     P2_pm = [p[:, :, list(ij)] for p in P_pm]
-
-    cmap = LinearSegmentedColormap.from_list("snapshots", [(_GREY_START,) * 3, (_GREY_END,) * 3])
-    norm = Normalize(vmin=float(t[0]), vmax=float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)
     goal = _goal_configuration(traj, model.nq, q_goal)
     goal2 = (arm_points(model, goal[None, :])[0][0] if goal is not None else P[-1])[:, list(ij)]  # (n_points, 2)
-    outlines, walls, xlim, ylim, span = _scene_view(
-        np.concatenate([P2.reshape(-1, 2), goal2] + [p.reshape(-1, 2) for p in P2_pm]), obstacles, half_spaces, ij
-    )
-    fig, ax = _plane_figure(xlim, ylim)
-    handles = _draw_scene(ax, outlines, walls, xlim, ylim, span)
+    return _Snapshots(idx, P2, P2_pm, goal2, chains, ee_names, plane, ij, None if spread is None else spread[2])
 
-    for n, k in enumerate(idx):
-        colour = cmap(norm(t[k]))
-        for chain in chains:
-            xy = P2[k, chain]
+
+def _draw_arms(ax: Any, snap: _Snapshots, colours: list[Any]) -> list[Any]:
+    """Draw every snapshot's arm (and its mu_q +/- alpha sigma_q arms) in its colour; returns legend handles."""
+    idx = snap.idx
+    for n, (k, colour) in enumerate(zip(idx, colours)):
+        for chain in snap.chains:
+            xy = snap.P2[k, chain]
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.0, marker="o", ms=3.5,
                     solid_capstyle="round", zorder=3 + n / len(idx))
-            for p2, ls in zip(P2_pm, ((0, (4, 2)), (0, (1, 1.5)))):
+            for p2, ls in zip(snap.P2_pm, ((0, (4, 2)), (0, (1, 1.5)))):
                 xy = p2[n, chain]
                 ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, ls=ls, alpha=0.6, marker="o", ms=2.0,
                         zorder=2.5 + n / len(idx))
-    what = "arm" if spread is None else r"mean configuration $\mu_q$"
-    handles.append(Line2D([], [], color="0.35", lw=2.0, marker="o", ms=3.5, label=f"{what} ({len(idx)} snapshots)"))
-    if spread is not None:
-        a = spread[2]
+    what = "arm" if snap.alpha is None else r"mean configuration $\mu_q$"
+    handles = [Line2D([], [], color="0.35", lw=2.0, marker="o", ms=3.5, label=f"{what} ({len(idx)} snapshots)")]
+    if snap.alpha is not None:
+        a = snap.alpha
         handles.append(Line2D([], [], color="0.35", lw=1.2, ls=(0, (4, 2)), alpha=0.6, label=rf"$\mu_q + {a:g}\,\sigma_q$"))
         handles.append(Line2D([], [], color="0.35", lw=1.2, ls=(0, (1, 1.5)), alpha=0.6, label=rf"$\mu_q - {a:g}\,\sigma_q$"))
+    return handles
 
-    nj = model.njoints
-    for l, name in enumerate(ee_names):
-        ee = P2[:, nj + l]
+
+def _draw_end_paths(ax: Any, snap: _Snapshots, nj: int) -> list[Any]:
+    """Draw every end frame's path with 'x' at its start and goal; returns legend handles."""
+    handles: list[Any] = []
+    for l, name in enumerate(snap.ee_names):
+        ee = snap.P2[:, nj + l]
         (h,) = ax.plot(ee[:, 0], ee[:, 1], color="C0", lw=1.2, zorder=5,
-                       label=f"{name} path" + ("" if spread is None else r" of $\mu_q$"))
+                       label=f"{name} path" + ("" if snap.alpha is None else r" of $\mu_q$"))
         handles.append(h)
-        ends = np.array([ee[0], goal2[nj + l]])
+        ends = np.array([ee[0], snap.goal2[nj + l]])
         ax.plot(ends[:, 0], ends[:, 1], ls="none", marker="x", ms=9, mew=2.0, color="C3", zorder=7)
     handles.append(Line2D([], [], ls="none", marker="x", ms=8, mew=2.0, color="C3", label="start, goal"))
-
-    _finish_plane(ax, plane, xlim, ylim, handles)
-    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="t [s]", shrink=0.8, aspect=30)
-    ax.set_title(title or f"Configuration time history ({plane[0]}-{plane[1]} plane)")
-    _save(fig, path)
-    return plane
+    return handles
 
 
 # --------------------------------------------------------------------------- #
@@ -854,8 +934,7 @@ def _tip_figure(
 
     _finish_plane(ax, plane, xlim, ylim, handles)
     if title is None:
-        kind = f"{mode} plan" if mode else "plan"
-        title = f"{frame} path, {kind} ({plane[0]}-{plane[1]} plane)"
+        title = f"{frame} path, {_plan_kind(mode)} ({plane[0]}-{plane[1]} plane)"
     ax.set_title(title)
     return fig, plane
 
@@ -962,8 +1041,7 @@ def plot_pareto(
         ax.annotate(f"w = {w[k]:g}", (e[k], v[k]), xytext=(6, 5) if above else (-6, -5), textcoords="offset points",
                     ha="left" if above else "right", va="bottom" if above else "top", fontsize="small")
     if len(failed):
-        ax.set_title("failed: w = " + ", ".join(f"{x:g}" for x in failed), loc="right",
-                     fontsize="x-small", color="C3", pad=2.0)
+        _corner_note(ax, "failed: w = " + ", ".join(f"{x:g}" for x in failed), "C3")
     ax.set_xlabel(r"effort $\int\, \Sigma_i\, z_i \tau_i^2\,dt$ [(N m)$^2$ s]")
     ax.set_ylabel(variance_label)
     ax.margins(x=0.15, y=0.12)

@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import math
 import re
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import coal
@@ -33,6 +35,7 @@ import pinocchio as pin
 import pytest
 import scipy.integrate
 import scipy.stats
+import yaml
 from scipy.interpolate import BSpline
 from scipy.stats import qmc
 
@@ -565,3 +568,72 @@ def test_ur5_with_an_uncertain_payload_solves_and_its_mean_torque_is_rnea(solve)
 @pytest.mark.slow
 def test_ur5_with_its_urdf_limits_solves(solve) -> None:
     _check_ur5(solve(_ur5_config(), n_grid=41))
+
+
+# --------------------------------------------------------------------------- SX and MX builds
+
+
+def _ur5_inverse(symbolic: str, **changes: Any) -> dict:
+    d = {
+        "name": f"ur5_{symbolic}",
+        "robot": {"urdf": "erd:ur5"},
+        "formulation": "inverse",
+        "mode": "uncertain",
+        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tool0",
+                                        "distribution": {"type": "uniform", "mean": 2.0, "std": 0.5}}]},
+        "gpc": {"order": 1, "n_points": 3, "rule": "roots"},
+        "task": {"q0": [0.0, "-pi/2", 0.0, "-pi/2", 0.0, 0.0], "qf": ["pi/2", "-pi/3", "-pi/6", "-pi/2", "pi/4", "pi/4"],
+                 "t_f": {"free": True, "initial": 2.0, "lower": 0.3, "upper": 5.0}},
+        "trajectory": {"degree": 5, "n_ctrl": 9, "n_nodes": 15},
+        "objective": {"terms": {"time": 1.0, "effort": 1e-3}},
+        "constraints": {"alpha": 1.0, "half_spaces": [{"normal": [0, 0, 1], "offset": 0.05, "frames": ["tool0"]}],
+                        "obstacles": [{"name": "box", "shape": "box", "size": [0.2, 0.2, 0.2], "position": [0.5, 0.5, 0.2]}]},
+        "solver": {"symbolic": symbolic},
+    }
+    d.update(changes)
+    return d
+
+
+def test_the_mx_build_of_an_inverse_nlp_is_the_sx_build() -> None:
+    """A UR5 inverse NLP (free t_f, payload family, half-space, box): the MX build (mapped per-node
+    Functions) has the SX build's groups, bounds, objective, constraints and Jacobian at random points."""
+    import casadi as ca
+
+    from chaosplan.api import load_scenario
+    from chaosplan.formulations import build_inverse
+
+    sx, mx = (build_inverse(load_scenario(_ur5_inverse(k))) for k in ("sx", "mx"))
+    assert isinstance(mx.problem.nlp["x"], ca.MX) and isinstance(sx.problem.nlp["x"], ca.MX)  # SX + coal: MX wrapper
+    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
+    assert mx.problem.group_slices == sx.problem.group_slices
+    for key in ("lbx", "ubx", "lbg", "ubg", "x0"):
+        np.testing.assert_array_equal(getattr(mx.problem, key), getattr(sx.problem, key))
+    rng = np.random.default_rng(0)
+    funcs = []
+    for p in (sx.problem, mx.problem):
+        x = p.nlp["x"]
+        funcs.append(ca.Function("fg", [x], [p.nlp["f"], p.nlp["g"], ca.jacobian(p.nlp["g"], x)]))
+    for _ in range(3):
+        z = sx.problem.x0 + 0.05 * rng.standard_normal(sx.problem.n_x)
+        for a, b in zip(funcs[0](z), funcs[1](z)):
+            np.testing.assert_allclose(np.asarray(ca.DM(b)), np.asarray(ca.DM(a)), rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.slow
+def test_mx_and_sx_reach_the_same_ur5_optimum() -> None:
+    from chaosplan.api import solve
+
+    a, b = (solve(_ur5_inverse(k), n_grid=51).result for k in ("sx", "mx"))
+    assert a["status"] == b["status"] == "Solve_Succeeded"
+    assert b["objective"]["value"] == pytest.approx(a["objective"]["value"], rel=1e-6)
+    assert b["t_f"] == pytest.approx(a["t_f"], rel=1e-6)
+
+
+def test_mx_is_refused_where_it_is_not_implemented() -> None:
+    from chaosplan.config import parse_config
+    from chaosplan.errors import ConfigError
+
+    d = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "pick_place_forward_effort_deterministic.yaml").read_text())
+    d["solver"] = {**d.get("solver", {}), "symbolic": "mx"}
+    with pytest.raises(ConfigError, match="solver.symbolic"):
+        parse_config(d)

@@ -299,6 +299,14 @@ class SolverConfig(_Strict):
     print_level: int = Field(default=0, ge=0, le=12)
     linear_solver: str = "mumps"
     initial_guess: InitialGuess = Field(default_factory=InitialGuess)
+    symbolic: Literal["auto", "sx", "mx"] = Field(
+        default="auto",
+        description=(
+            "how the NLP is built: 'sx' expands it into one scalar graph (fastest for small robots), 'mx' keeps the "
+            "per-node dynamics and kinematics Functions mapped over the nodes so that derivatives are built once per "
+            "Function (6-7 DOF arms); 'auto': sx up to 4 joints, mx above"
+        ),
+    )
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         default="monotone", description="IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints"
     )
@@ -384,6 +392,8 @@ def _check_formulation(cfg: RunConfig) -> None:
         for key in ("amplitude", "cycles", "t_f"):
             if key in guess.model_fields_set:
                 raise ConfigError(f"solver.initial_guess.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+    if cfg.formulation != "inverse" and cfg.solver.symbolic == "mx":
+        raise ConfigError("solver.symbolic", f"'mx' is implemented for formulation 'inverse'; a {cfg.formulation!r} NLP is built in SX")
     if cfg.formulation == "inverse":
         if "terminal" in cfg.model_fields_set:
             raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")

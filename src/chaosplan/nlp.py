@@ -80,8 +80,18 @@ class ExternalConstraint:
         return int(self.fn.size_out(0)[0] * self.fn.size_out(0)[1])
 
 
-def _column(expr: Any) -> ca.SX:
-    expr = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+def symbolic(expr: Any, kind: type = ca.SX) -> Any:
+    """``expr`` as a CasADi matrix: an SX or MX expression as it is, a number or array as ``kind``."""
+    return expr if isinstance(expr, (ca.SX, ca.MX)) else kind(expr)
+
+
+def zeros_like(expr: Any) -> Any:
+    """Zeros of the shape and symbolic kind (SX or MX) of ``expr``."""
+    return (ca.MX if isinstance(expr, ca.MX) else ca.SX).zeros(*expr.shape)
+
+
+def _column(expr: Any, kind: type = ca.SX) -> Any:
+    expr = symbolic(expr, kind)
     return ca.reshape(expr, expr.numel(), 1)
 
 
@@ -92,9 +102,18 @@ def _bound(value: Any, n: int) -> np.ndarray:
 
 
 class NLPBuilder:
-    """Collects variables, constraints and objective terms of one NLP."""
+    """Collects variables, constraints and objective terms of one NLP.
 
-    def __init__(self) -> None:
+    Args:
+        kind: The symbolic type of the variables. ``ca.SX`` (the default) expands the
+            whole NLP into one scalar graph: fastest to evaluate for small robots. ``ca.MX``
+            keeps every per-node Function (dynamics, kinematics) as a call, mapped over
+            the nodes, so derivatives are generated once per Function and not for one
+            expanded graph: what a 6-7 DOF arm needs (see :func:`symbolic_kind`).
+    """
+
+    def __init__(self, kind: type = ca.SX) -> None:
+        self.kind = kind
         self.variables: list[Variable] = []
         self.constraints: list[ConstraintGroup] = []
         self.external: list[ExternalConstraint] = []
@@ -108,7 +127,7 @@ class NLPBuilder:
         ``start`` makes it an auxiliary variable whose start follows the primary ones
         (:meth:`Problem.start_vector`): an SX expression of them, or ``evaluate -> array``.
         """
-        sym = ca.SX.sym(name, *shape)
+        sym = self.kind.sym(name, *shape)
         n = shape[0] * shape[1]
         self.variables.append(Variable(name, sym, _bound(lb, n), _bound(ub, n), _bound(x0, n), start))
         return sym
@@ -128,7 +147,7 @@ class NLPBuilder:
             x0: A constant start; default :math:`\sqrt{\max(\mathrm{var}, 0)} + 10^{-3}` at the start
                 of the primary variables.
         """
-        var = ca.SX(var)
+        var = symbolic(var, self.kind)
         start = None if x0 is not None else ca.sqrt(ca.fmax(var, 0.0)) + 1e-3
         sym = self.variable(name, var.shape, lb=0.0, x0=0.0 if x0 is None else x0, start=start)
         self.constrain(group or f"{name}:epigraph", sym**2 - var, lb=0.0)
@@ -136,7 +155,7 @@ class NLPBuilder:
 
     def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
         """Add ``lb <= expr <= ub`` (bounds broadcast over the flattened expression)."""
-        e = _column(expr)
+        e = _column(expr, self.kind)
         n = int(e.numel())
         if n == 0:
             return
@@ -146,17 +165,23 @@ class NLPBuilder:
         self, name: str, fn: ca.Function, arg: Any, lb: Any = -np.inf, ub: Any = np.inf, hessian: ca.Function | None = None
     ) -> None:
         """Add ``lb <= fn(arg) <= ub`` for a numeric function of an SX expression (see :class:`ExternalConstraint`)."""
-        c = ExternalConstraint(name, fn, ca.SX(arg), np.empty(0), np.empty(0), hessian)
+        c = ExternalConstraint(name, fn, symbolic(arg, self.kind), np.empty(0), np.empty(0), hessian)
         c.lb, c.ub = _bound(lb, c.size), _bound(ub, c.size)
         self.external.append(c)
 
     def minimize(self, name: str, expr: Any, weight: float = 1.0) -> None:
         """Add ``weight * expr`` to the objective (kept by name for reporting)."""
-        self.objective_terms.append((name, float(weight), ca.SX(expr)))
+        self.objective_terms.append((name, float(weight), symbolic(expr, self.kind)))
+
+    def constant(self, value: float) -> Any:
+        """A constant of the builder's symbolic kind (e.g. a fixed final time)."""
+        return self.kind(value)
 
     def build(self, assemble_derivatives: bool = False) -> "Problem":
         """Assemble the NLP: a :class:`Problem`, or with ``assemble_derivatives`` an
         :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
+        if self.kind is ca.MX:
+            return Problem(self)  # the callbacks sit in the MX graph; CasADi derives through the mapped Functions
         return AssembledProblem(self) if assemble_derivatives else Problem(self)
 
 
@@ -175,16 +200,21 @@ class Problem:
         self.objective_terms = list(builder.objective_terms)
         x = ca.vertcat(*[ca.reshape(v.sym, v.size, 1) for v in self.variables])
         self._x_sx = x
-        f = sum((w * e for _, w, e in self.objective_terms), ca.SX(0))
-        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else ca.SX(0, 1)
-        self.term_function = ca.Function("objective_terms", [x], [ca.vertcat(*[e for _, _, e in self.objective_terms])], ["x"], ["terms"])
-        if builder.external:
+        kind = builder.kind
+        f = sum((w * e for _, w, e in self.objective_terms), kind(0))
+        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else kind(0, 1)
+        terms = ca.vertcat(*[e for _, _, e in self.objective_terms])
+        if kind is ca.MX:
+            self._init_mx(builder, f, g_sx, terms)
+        elif builder.external:
+            self.term_function = ca.Function("objective_terms", [x], [terms], ["x"], ["terms"])
             core = ca.Function("nlp_core", [x], [f, g_sx] + [c.arg for c in builder.external], ["x"], ["f", "g"] + [f"arg_{c.name}" for c in builder.external])
             xm = ca.MX.sym("x", x.numel())
             outs = core(xm)
             ext = [ca.reshape(c.fn(a), -1, 1) for c, a in zip(builder.external, outs[2:])]
             self.nlp = {"x": xm, "f": outs[0], "g": ca.vertcat(outs[1], *ext)}
         else:
+            self.term_function = ca.Function("objective_terms", [x], [terms], ["x"], ["terms"])
             self.nlp = {"x": x, "f": f, "g": g_sx}
         self.lbx = np.concatenate([v.lb for v in self.variables])
         self.ubx = np.concatenate([v.ub for v in self.variables])
@@ -197,6 +227,20 @@ class Problem:
             self.group_slices[c.name] = slice(start, start + c.size)
             start += c.size
         self.g_function = ca.Function("constraints", [self.nlp["x"]], [self.nlp["g"]], ["x"], ["g"])
+
+    def _init_mx(self, builder: NLPBuilder, f: Any, g: Any, terms: Any) -> None:
+        """The NLP in MX: one symbolic ``x`` split into the variables, the callbacks called in the graph."""
+        syms = [v.sym for v in self.variables]
+        ext = [ca.reshape(c.fn(c.arg), -1, 1) for c in builder.external]
+        body = ca.Function("nlp_body", syms, [f, ca.vertcat(g, *ext), terms])
+        xm = ca.MX.sym("x", sum(v.size for v in self.variables))
+        parts, start = [], 0
+        for v in self.variables:
+            parts.append(ca.reshape(xm[start : start + v.size], v.sym.shape[0], v.sym.shape[1]))
+            start += v.size
+        f_m, g_m, t_m = body(*parts)
+        self.nlp = {"x": xm, "f": f_m, "g": g_m}
+        self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
 
     @property
     def n_x(self) -> int:
@@ -221,13 +265,13 @@ class Problem:
         known = [v for v in self.variables if v.start is None]
 
         def evaluate(expr: Any) -> np.ndarray:
-            fn = ca.Function("start_expr", [k.sym for k in known], [ca.SX(expr)])
+            fn = ca.Function("start_expr", [k.sym for k in known], [symbolic(expr, type(known[0].sym))])
             return np.asarray(fn(*[vals[k.name].reshape(k.sym.shape) for k in known]))
 
         for v in self.variables:
             if v.start is None:
                 continue
-            start = v.start if isinstance(v.start, (ca.SX, ca.DM)) else None
+            start = v.start if isinstance(v.start, (ca.SX, ca.MX, ca.DM)) else None
             vals[v.name] = np.asarray(evaluate(start) if start is not None else v.start(evaluate), dtype=float)
             known.append(v)
         x0 = np.concatenate([np.asarray(vals[v.name], dtype=float).reshape(v.sym.shape).reshape(-1, order="F") for v in self.variables])

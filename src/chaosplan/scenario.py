@@ -234,6 +234,19 @@ class Scenario:
         return np.asarray(ends.head, dtype=float), np.asarray(ends.tail, dtype=float)
 
     @property
+    def symbolic_kind(self) -> type:
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: SX up to 4 joints, MX above).
+
+        An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
+        the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
+        the per-node Functions are mapped and differentiated once each.
+        """
+        setting = self.config.solver.symbolic
+        if self.config.formulation != "inverse" or setting == "sx":
+            return ca.SX  # forward and hybrid NLPs are built in SX (config refuses 'mx' for them)
+        return ca.MX if setting == "mx" or self.nv > 4 else ca.SX
+
+    @property
     def solver_options(self) -> dict[str, Any]:
         """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver``, the same for every formulation."""
         s = self.config.solver

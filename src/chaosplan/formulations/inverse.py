@@ -29,7 +29,7 @@ import numpy as np
 
 from chaosplan.errors import ConfigError
 from chaosplan.formulations.base import PlanResult, fit_free_control_points
-from chaosplan.nlp import NLPBuilder, Problem
+from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
 from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
@@ -118,12 +118,12 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     if "jerk" in terms and sp.degree < 3:
         raise ConfigError("objective.terms.jerk", "the jerk objective needs a spline of degree >= 3")
 
-    b = NLPBuilder()
+    b = NLPBuilder(scn.symbolic_kind)
     bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else ca.SX(scn.t_f_initial)
+    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial))
     head, tail = scn.end_control_points(t_f)
-    P = ca.vertcat(ca.SX(head), Pf, ca.SX(tail))  # (n_ctrl, nv)
+    P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)
     Q, V, A = (ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P) / t_f**k for k in range(3))  # (N, nv) each
 
     # The torques' gPC coefficients at every node from the shared regressor (Eq. 42).

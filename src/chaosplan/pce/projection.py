@@ -52,5 +52,5 @@ def mean_variance(projector: np.ndarray, values: Sequence[Any]) -> tuple[Any, An
     import casadi as ca  # only the NLP side needs it
 
     C = symbolic_coefficients(projector, values)
-    first = ca.SX(values[0])
-    return C[0], sum((c**2 for c in C[1:]), ca.SX.zeros(*first.shape))
+    first = values[0] if isinstance(values[0], (ca.SX, ca.MX)) else ca.SX(values[0])
+    return C[0], sum((c**2 for c in C[1:]), (ca.MX if isinstance(first, ca.MX) else ca.SX).zeros(*first.shape))

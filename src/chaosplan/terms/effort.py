@@ -17,12 +17,12 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 
-from chaosplan.nlp import NLPBuilder
+from chaosplan.nlp import NLPBuilder, symbolic, zeros_like
 
 
 def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarray, w_time: np.ndarray, weight: float) -> None:
     """Add the effort from ``coeffs``: ``n_b`` torque coefficients ``(n, m)`` at ``m`` times of weights ``w_time`` on [0, 1]."""
-    e2 = sum((c**2 for c in coeffs), ca.SX.zeros(*ca.SX(coeffs[0]).shape))  # E[tau^2], (n, m)
+    e2 = sum((c**2 for c in coeffs), zeros_like(symbolic(coeffs[0])))  # E[tau^2], (n, m)
     b.minimize("effort", t_f * ca.mtimes(ca.mtimes(ca.DM(np.asarray(z, dtype=float)[None, :]), e2), ca.DM(w_time)), weight)
 
 

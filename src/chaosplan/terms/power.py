@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 
-from chaosplan.nlp import NLPBuilder
+from chaosplan.nlp import NLPBuilder, symbolic
 
 
 def _at_quadrature(factor: Any, psi_row: np.ndarray) -> Any:
@@ -47,7 +47,7 @@ def expected_power(
         z: Joint weights, ``(n,)``.
         w_time: Weights of the ``m`` times on [0, 1].
     """
-    n, m = ca.SX(tau[0] if isinstance(tau, (list, tuple)) else tau).shape
+    n, m = symbolic(tau[0] if isinstance(tau, (list, tuple)) else tau).shape
     n_q = psi.shape[0]
     prod = ca.vertcat(*[_at_quadrature(tau, psi[i]) * _at_quadrature(qdot, psi[i]) for i in range(n_q)])  # (n_q n, m)
     slack = b.variable("power_slack", (n_q * n, m), lb=0.0, start=ca.fabs(prod) + 1e-3)

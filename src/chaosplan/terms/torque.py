@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from chaosplan.nlp import NLPBuilder
+from chaosplan.nlp import NLPBuilder, symbolic
 
 
 @dataclass(frozen=True)
@@ -58,7 +57,7 @@ class TorqueBounds:
             sigma_name: The epigraph variable's name; ``epigraph_group`` its constraint group.
             sigma_x0: A constant start of the epigraph variable (default: from the primary start).
         """
-        mean = ca.SX(mean)
+        mean = symbolic(mean)
         lb, ub = self.bounds(mean.shape, joint_axis)
         if var is None or self.alpha <= 0:
             b.constrain("torque", mean, lb=lb, ub=ub)

@@ -82,28 +82,8 @@ class Case:
     finding: str = ""  # non-finite accepted | crash | ""
 
 
-def key_path(loc: tuple[Any, ...]) -> str:
-    """``("task", "qf", 1)`` -> ``task.qf[1]`` (the form of ConfigError paths)."""
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
 
 
-def _is_number(value: Any) -> bool:
-    from chaosplan.config import _eval_number
-
-    if isinstance(value, bool):
-        return False
-    if isinstance(value, (int, float)):
-        return True
-    if isinstance(value, str):
-        try:
-            _eval_number(value)
-        except (SyntaxError, ValueError, ArithmeticError):
-            return False
-        return True
-    return False
 
 
 def leaves(data: Any, loc: tuple[Any, ...] = ()) -> Iterator[tuple[tuple[Any, ...], Any]]:
@@ -120,10 +100,10 @@ def leaves(data: Any, loc: tuple[Any, ...] = ()) -> Iterator[tuple[tuple[Any, ..
 
 def mutations(value: Any) -> list[tuple[str, Any]]:
     """The mutations of one leaf: ``(name, new value)``."""
-    if _is_number(value):
-        from chaosplan.config import _eval_number
+    from chaosplan.config import eval_number, is_number
 
-        v = _eval_number(value) if isinstance(value, str) else value
+    if is_number(value):
+        v = eval_number(value) if isinstance(value, str) else value
         huge: Any = 10**9 if isinstance(value, int) else 1e300
         negative: Any = -abs(v) if v != 0 else (-1 if isinstance(value, int) else -1.0)
         return [("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf), ("negative", negative),
@@ -213,6 +193,7 @@ def run_case(ctx: Any, data: dict[str, Any], timeout: float, memory_mb: int) -> 
 def campaign(paths: list[Path], timeout: float, memory_mb: int, verbose: bool) -> list[Case]:
     ctx = mp.get_context("fork")  # the children inherit the imported chaosplan, Pinocchio, CasADi
     import chaosplan.scenario  # noqa: F401 - import once, before forking
+    from chaosplan.config import key_path as config_key_path
 
     cases: list[Case] = []
     for path in paths:
@@ -222,7 +203,7 @@ def campaign(paths: list[Path], timeout: float, memory_mb: int, verbose: bool) -
             raise SystemExit(f"{path.name} itself does not validate: {outcome} {error}")
         for loc, value in leaves(base):
             for name, new in mutations(value):
-                case = Case(path.name, key_path(loc), name, repr(new))
+                case = Case(path.name, config_key_path(loc), name, repr(new))
                 case.outcome, case.error, case.seconds = run_case(ctx, with_value(base, loc, new), timeout, memory_mb)
                 if case.outcome == "accepted" and name in NON_FINITE and not _meaningful_infinity(loc, name):
                     case.finding = "non-finite accepted"

@@ -31,7 +31,7 @@ import yaml
 from pydantic import ValidationError
 
 from chaosplan import cli
-from chaosplan.config import INFINITY_ALLOWED, TaskConfig, TorqueBounds, _eval_number, load_config, parse_config
+from chaosplan.config import INFINITY_ALLOWED, TaskConfig, TorqueBounds, is_number, key_path, load_config, parse_config
 from chaosplan.errors import ConfigError, RobotError
 from chaosplan.robot import check_model_inertias, inertia_problem, load_robot
 
@@ -41,19 +41,6 @@ CONFIG_FILES = sorted(CONFIGS.glob("*.yaml"))
 NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
-def _is_number(value: Any) -> bool:
-    """A numeric leaf: an int or float (not a bool), or an angle expression such as ``pi/6``."""
-    if isinstance(value, bool):
-        return False
-    if isinstance(value, (int, float)):
-        return True
-    if isinstance(value, str):
-        try:
-            _eval_number(value)
-        except (SyntaxError, ValueError, ArithmeticError):
-            return False
-        return True
-    return False
 
 
 def numeric_leaves(data: Any, loc: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ...]]:
@@ -64,16 +51,10 @@ def numeric_leaves(data: Any, loc: tuple[Any, ...] = ()) -> Iterator[tuple[Any, 
     elif isinstance(data, list):
         for i, value in enumerate(data):
             yield from numeric_leaves(value, (*loc, i))
-    elif _is_number(data):
+    elif is_number(data):
         yield loc
 
 
-def key_path(loc: tuple[Any, ...]) -> str:
-    """``("task", "qf", 1)`` -> ``task.qf[1]``."""
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
 
 
 def with_value(d: dict[str, Any], loc: tuple[Any, ...], value: Any) -> dict[str, Any]:

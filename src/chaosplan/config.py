@@ -38,7 +38,22 @@ from chaosplan.errors import ChaosplanError, ConfigError
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv, ast.Pow: operator.pow}
 
 
-def _eval_number(text: str) -> float:
+def is_number(value: Any) -> bool:
+    """Whether a config leaf is a number: an int or float (not a bool), or an expression such as ``pi/6``."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return True
+    if isinstance(value, str):
+        try:
+            eval_number(value)
+        except (SyntaxError, ValueError, ArithmeticError):
+            return False
+        return True
+    return False
+
+
+def eval_number(text: str) -> float:
     """Evaluate arithmetic on numbers and ``pi`` without ``eval``; the result must be a finite real number."""
 
     def ev(node: ast.AST) -> float:
@@ -70,7 +85,7 @@ def _eval_number(text: str) -> float:
 def _number(value: Any) -> Any:
     if isinstance(value, str):
         try:
-            return _eval_number(value)
+            return eval_number(value)
         except ArithmeticError as exc:  # OverflowError (10.0**400), a non-finite or complex result
             raise ValueError(f"must be a finite number: {exc}") from None
         except (SyntaxError, ValueError, RecursionError):
@@ -408,7 +423,8 @@ def _check_formulation(cfg: RunConfig) -> None:
         raise ConfigError("terminal.hard_mean", "is false and the objective has no terminal_error term: nothing asks the plan to reach task.qf")
 
 
-def _path(loc: tuple[Any, ...]) -> str:
+def key_path(loc: tuple[Any, ...]) -> str:
+    """The dotted key path of a location in a config: ``("task", "qf", 1)`` -> ``task.qf[1]`` (the form of ConfigError paths)."""
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -443,8 +459,8 @@ def _refuse_non_finite(data: Any, loc: tuple[Any, ...] = ()) -> None:
         if allowed is not None and value == allowed:
             return
         if allowed is not None and not math.isnan(value):
-            raise ConfigError(_path(loc), f"must be a finite number or {'+' if allowed > 0 else '-'}infinity (no bound), got {value}")
-        raise ConfigError(_path(loc), f"must be a finite number, got {value}")
+            raise ConfigError(key_path(loc), f"must be a finite number or {'+' if allowed > 0 else '-'}infinity (no bound), got {value}")
+        raise ConfigError(key_path(loc), f"must be a finite number, got {value}")
 
 
 def parse_config(data: Any, source: str = "config") -> RunConfig:
@@ -467,7 +483,7 @@ def parse_config(data: Any, source: str = "config") -> RunConfig:
             msg = "unknown key"
         elif err["type"] == "value_error" and "error" in err.get("ctx", {}):
             msg = str(err["ctx"]["error"])  # our own validators' message, without pydantic's "Value error, "
-        raise ConfigError(_path(tuple(err["loc"])), msg) from None
+        raise ConfigError(key_path(tuple(err["loc"])), msg) from None
     _check_formulation(cfg)
     return cfg
 

@@ -350,19 +350,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
 
     tau_lower, tau_upper = _torque_bounds(cfg, model)
 
-    if cfg.objective.joint_weights is not None:
-        _vector(cfg.objective.joint_weights, nv, "objective.joint_weights")
-    for i, hs in enumerate(cfg.constraints.half_spaces):
-        if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
-            raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
-        for j, frame in enumerate(hs.frames):
-            try:
-                robot.frame_id(frame)
-            except RobotError as exc:
-                raise ConfigError(f"constraints.half_spaces[{i}].frames[{j}]", str(exc)) from None
-    if cfg.terminal.frame is not None:
-        robot.frame_id(cfg.terminal.frame)
-
+    _check_against_robot(cfg, robot)
     obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]") for i, o in enumerate(cfg.constraints.obstacles)]
     names = [o.name for o in obstacles]
     if len(set(names)) != len(names):
@@ -370,12 +358,6 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     distance = None
     if obstacles:
         distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries)
-    starts = [("solver.initial_guess", cfg.solver.initial_guess)]
-    starts += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
-    for path, g in starts:
-        for key in ("offset", "amplitude"):
-            if getattr(g, key) is not None:
-                _vector(getattr(g, key), nv, f"{path}.{key}")
     hybrid = _hybrid_split(cfg, list(robot.joint_names))
     state_lower, state_upper = _state_bounds(cfg, model)
 
@@ -407,6 +389,29 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         state_lower=state_lower,
         state_upper=state_upper,
     )
+
+
+def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
+    """Per-joint vectors of the right size and frame names that exist (with their key paths)."""
+    nv = robot.model.nv
+    if cfg.objective.joint_weights is not None:
+        _vector(cfg.objective.joint_weights, nv, "objective.joint_weights")
+    for i, hs in enumerate(cfg.constraints.half_spaces):
+        if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
+            raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
+        for j, frame in enumerate(hs.frames):
+            try:
+                robot.frame_id(frame)
+            except RobotError as exc:
+                raise ConfigError(f"constraints.half_spaces[{i}].frames[{j}]", str(exc)) from None
+    if cfg.terminal.frame is not None:
+        robot.frame_id(cfg.terminal.frame)
+    starts = [("solver.initial_guess", cfg.solver.initial_guess)]
+    starts += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
+    for path, g in starts:
+        for key in ("offset", "amplitude"):
+            if getattr(g, key) is not None:
+                _vector(getattr(g, key), nv, f"{path}.{key}")
 
 
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:

@@ -89,7 +89,7 @@ from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
-from chaosplan.terms import TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk
+from chaosplan.terms import TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk, terminal_errors
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
 
 __all__ = [
@@ -302,15 +302,10 @@ def build_forward(scn: Scenario) -> ForwardNLP:
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
-    """Every point's terminal error ``e_k`` of ``terminal.error`` (``q``, ``q_qdot`` or a frame's position)."""
-    term, nv = scn.config.terminal, scn.nv
-    if term.error == "q":
-        return [x[:nv] - ca.DM(scn.qf) for x in x_end]
-    if term.error == "q_qdot":
-        return [x - ca.DM(np.concatenate([scn.qf, scn.vf])) for x in x_end]
-    fk = scn.dynamics.frame_placement(str(term.frame))
-    target = np.asarray(fk(scn.qf)[0]).reshape(-1)
-    return [fk(x[:nv])[0] - ca.DM(target) for x in x_end]
+    """Every point's terminal error ``e_k`` of ``terminal.error`` (every joint is integrated)."""
+    term = scn.config.terminal
+    fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None
+    return terminal_errors(term.error, x_end, scn.qf, scn.vf, range(scn.nv), fk)
 
 
 def _geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np.ndarray) -> None:

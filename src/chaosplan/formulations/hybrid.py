@@ -88,7 +88,7 @@ from chaosplan.nlp import NLPBuilder, Solution
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import HybridSplit, Scenario
-from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_power, minimize_time
+from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
 from chaosplan.transcription import HermiteSimpson
 
 __all__ = [
@@ -470,21 +470,10 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
-    """Every point's terminal error of the unactuated joints (``terminal.error``: ``q``, ``q_qdot`` or a frame)."""
-    hs, term = _split(scn), scn.config.terminal
-    una, n_u = hs.unactuated, len(hs.unactuated)
-    if term.error == "q":
-        return [x[:n_u] - ca.DM(scn.qf[una]) for x in x_end]
-    if term.error == "q_qdot":
-        return [x - ca.DM(np.concatenate([scn.qf[una], scn.vf[una]])) for x in x_end]
-    fk = scn.dynamics.frame_placement(str(term.frame))
-    target = np.asarray(fk(scn.qf)[0]).reshape(-1)
-    err = []
-    for x in x_end:
-        q_end = ca.SX(scn.qf)
-        q_end[[int(i) for i in una]] = x[:n_u]
-        err.append(fk(q_end)[0] - ca.DM(target))
-    return err
+    """Every point's terminal error of the unactuated joints (the actuated ones meet their end conditions exactly)."""
+    term = scn.config.terminal
+    fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None
+    return terminal_errors(term.error, x_end, scn.qf, scn.vf, _split(scn).unactuated, fk)
 
 
 def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, terms: dict[str, float], T_all: list[ca.SX], V_all: ca.SX, proj: np.ndarray, w_time: np.ndarray) -> None:

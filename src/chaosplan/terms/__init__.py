@@ -12,7 +12,7 @@ Eq. 21, 51, effort                        :mod:`chaosplan.terms.effort`
 Eq. 22, 52, power (J_S4)                  :func:`~chaosplan.terms.power.expected_power`
 Eq. 23, 53, jerk                          :mod:`chaosplan.terms.jerk`
 Eq. 43-45, 55-56, terminal mean, J_S1,    :class:`~chaosplan.terms.terminal.TerminalConditions`
-J_S2, variance bound
+J_S2, variance bound                      and :func:`~chaosplan.terms.terminal.terminal_errors`
 Eq. 46, 48, 54, torque bounds             :class:`~chaosplan.terms.torque.TorqueBounds`
 Eq. 46, 48, 54, half-spaces               :class:`~chaosplan.terms.half_space.HalfSpace`
 Eq. 49, 54, collision                     :class:`~chaosplan.terms.collision.Collision`
@@ -31,7 +31,7 @@ from chaosplan.terms.half_space import HalfSpace
 from chaosplan.terms.jerk import expected_jerk, spline_jerk
 from chaosplan.terms.limits import JointBox
 from chaosplan.terms.power import expected_power
-from chaosplan.terms.terminal import TerminalConditions
+from chaosplan.terms.terminal import TerminalConditions, terminal_errors
 from chaosplan.terms.torque import TorqueBounds
 
 __all__ = [
@@ -46,4 +46,5 @@ __all__ = [
     "minimize_time",
     "spline_effort",
     "spline_jerk",
+    "terminal_errors",
 ]

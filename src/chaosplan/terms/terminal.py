@@ -23,6 +23,35 @@ from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_variance
 
 
+def terminal_errors(
+    error: str, x_end: Sequence[Any], q_goal: np.ndarray, v_goal: np.ndarray, joints: Sequence[int], fk: Any = None
+) -> list[Any]:
+    """Every point's terminal error :math:`e_k` (``terminal.error``) from its end state.
+
+    Args:
+        error: ``q`` (the joints' positions), ``q_qdot`` (positions and velocities) or
+            ``frame`` (the position of the frame ``fk`` computes, against its position at the goal).
+        x_end: Every point's end state ``(q_J, v_J)`` of the integrated ``joints``.
+        q_goal: The goal configuration of every joint, ``(nq,)``; ``v_goal`` its velocities.
+        joints: The joints the states hold (all of them for forward plans, the unactuated ones
+            for hybrid plans: the others meet their end conditions exactly).
+        fk: ``fk(q) -> (position, ...)`` of the frame, for ``frame``.
+    """
+    J = [int(j) for j in joints]
+    n = len(J)
+    if error == "q":
+        return [x[:n] - ca.DM(q_goal[J]) for x in x_end]
+    if error == "q_qdot":
+        return [x - ca.DM(np.concatenate([q_goal[J], v_goal[J]])) for x in x_end]
+    target = np.asarray(fk(q_goal)[0]).reshape(-1)
+    out = []
+    for x in x_end:
+        q_end = type(x)(q_goal)
+        q_end[J] = x[:n]
+        out.append(fk(q_end)[0] - ca.DM(target))
+    return out
+
+
 @dataclass(frozen=True)
 class TerminalConditions:
     """The terminal constraint and objective terms a config names.

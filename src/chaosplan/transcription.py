@@ -87,11 +87,6 @@ class HermiteSimpson:
         N, M = self.N, self.M
         return np.concatenate([np.r_[1.0, np.full(N - 2, 2.0), 1.0], np.full(M, 4.0)]) / (6.0 * M)
 
-    @property
-    def s_fine(self) -> np.ndarray:
-        """Nodes and midpoints in time order, ``(2N - 1,)``: nodes at even indices."""
-        return np.linspace(0.0, 1.0, 2 * self.N - 1)
-
     def states(self, b: NLPBuilder, nx: int, n_cp: int, lower: np.ndarray, upper: np.ndarray, x_start: np.ndarray) -> TranscribedStates:
         """Add the state variables of ``n_cp`` points, bounded by ``lower``/``upper`` ``(nx,)``, starting at ``x_start``."""
         N, M = self.N, self.M

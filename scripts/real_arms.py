@@ -6,7 +6,9 @@ constraint on the 401-point evaluation grid (``pin.rnea`` or adaptive replays), 
 for forward plans the transcription error against DOP853. The script prints one
 line per case and exits non-zero if a solve fails or a check does not hold.
 
-    python scripts/real_arms.py [--case NAME ...]
+    python scripts/real_arms.py [--case NAME ...] [--symbolic auto|sx|mx]
+
+Peak memory is the process's: run one case per process to read it per case.
 """
 
 from __future__ import annotations
@@ -57,6 +59,13 @@ CASES: dict[str, dict[str, Any]] = {
         "panda_inverse_uncertain", "erd:panda", "panda_hand_tcp", PANDA_Q0, PANDA_QF, "inverse", "uncertain",
         robot={"locked_joints": PANDA_LOCK},
     ),
+    "panda_time_sphere": _case(
+        "panda_time_sphere", "erd:panda", "panda_hand_tcp", PANDA_Q0, PANDA_QF, "inverse", "deterministic",
+        robot={"locked_joints": PANDA_LOCK}, trajectory={"n_ctrl": 14, "n_nodes": 61},
+        task={"t_f": {"free": True, "initial": 2.0, "lower": 0.3, "upper": 5.0}}, objective={"terms": {"time": 1.0}},
+        constraints={"half_spaces": [{"normal": [0, 0, 1], "offset": 0.1, "frames": ["panda_hand_tcp"]}],
+                     "obstacles": [{"name": "ball", "shape": "sphere", "radius": 0.12, "position": [0.45, 0.3, 0.45]}]},
+    ),
     "ur5_forward_deterministic": _case(
         "ur5_forward_deterministic", "erd:ur5", "tool0", UR5_Q0, UR5_QF, "forward", "deterministic",
         trajectory={"n_ctrl": 12, "n_nodes": 41}, terminal={"hard_mean": True, "error": "q"},
@@ -64,8 +73,10 @@ CASES: dict[str, dict[str, Any]] = {
 }
 
 
-def run(name: str) -> bool:
-    d = CASES[name]
+def run(name: str, symbolic: str | None = None) -> bool:
+    d = copy.deepcopy(CASES[name])
+    if symbolic is not None:
+        d.setdefault("solver", {})["symbolic"] = symbolic
     t0 = time.perf_counter()
     try:
         res = chaosplan.solve(d)
@@ -77,7 +88,7 @@ def run(name: str) -> bool:
     ok = worst[1] >= -1e-3
     line = (f"{name}: {r['status']}, {r['objective']['name']} = {r['objective']['value']:.5g}, t_f = {r['t_f']:.4f} s, "
             f"{r['iterations']} it, build {r['build_time']:.1f} s + setup {r['setup_time']:.1f} s + solve {r['solve_time']:.1f} s "
-            f"(wall {time.perf_counter() - t0:.1f} s); worst replayed margin {worst[0]} = {worst[1]:.3g}")
+            f"(wall {time.perf_counter() - t0:.1f} s, peak {r['peak_memory_mb']:.0f} MB); worst replayed margin {worst[0]} = {worst[1]:.3g}")
     tr = r.get("transcription")
     if tr is not None:
         ok = ok and bool(tr["within_tolerance"])
@@ -89,8 +100,9 @@ def run(name: str) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", action="append", choices=sorted(CASES), help="run only these cases")
+    ap.add_argument("--symbolic", choices=["auto", "sx", "mx"], help="solver.symbolic of every case (default: the config's, auto)")
     args = ap.parse_args(argv)
-    results = [run(name) for name in (args.case or list(CASES))]
+    results = [run(name, args.symbolic) for name in (args.case or list(CASES))]
     return 0 if all(results) else 1
 
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import re
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -35,7 +34,6 @@ import pinocchio as pin
 import pytest
 import scipy.integrate
 import scipy.stats
-import yaml
 from scipy.interpolate import BSpline
 from scipy.stats import qmc
 
@@ -629,11 +627,29 @@ def test_mx_and_sx_reach_the_same_ur5_optimum() -> None:
     assert b["t_f"] == pytest.approx(a["t_f"], rel=1e-6)
 
 
-def test_mx_is_refused_where_it_is_not_implemented() -> None:
-    from chaosplan.config import parse_config
-    from chaosplan.errors import ConfigError
+def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
+    """A UR5 forward NLP (payload family, Hermite-Simpson states, terminal variance bound): MX and SX agree."""
+    import casadi as ca
 
-    d = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "pick_place_forward_effort_deterministic.yaml").read_text())
-    d["solver"] = {**d.get("solver", {}), "symbolic": "mx"}
-    with pytest.raises(ConfigError, match="solver.symbolic"):
-        parse_config(d)
+    from chaosplan.api import load_scenario
+    from chaosplan.formulations import build_forward
+
+    def cfg(kind: str) -> dict:
+        d = _ur5_inverse(kind, formulation="forward", terminal={"hard_mean": True, "error": "q", "variance_max": 0.5})
+        d["task"]["t_f"] = 2.0
+        d["objective"] = {"terms": {"effort": 1.0, "terminal_variance": 10.0}}
+        d["constraints"] = {"alpha": 1.0, "half_spaces": d["constraints"]["half_spaces"]}
+        d["trajectory"] = {"degree": 5, "n_ctrl": 8, "n_nodes": 9}
+        return d
+
+    sx, mx = (build_forward(load_scenario(cfg(k))) for k in ("sx", "mx"))
+    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
+    assert mx.problem.group_slices == sx.problem.group_slices
+    x0 = sx.start()
+    np.testing.assert_allclose(mx.start(), x0, rtol=1e-12, atol=1e-12)
+    funcs = [ca.Function("fg", [p.nlp["x"]], [p.nlp["f"], p.nlp["g"], ca.jacobian(p.nlp["g"], p.nlp["x"])]) for p in (sx.problem, mx.problem)]
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        z = x0 + 0.01 * rng.standard_normal(x0.size)
+        for a, b in zip(funcs[0](z), funcs[1](z)):
+            np.testing.assert_allclose(np.asarray(ca.DM(b)), np.asarray(ca.DM(a)), rtol=1e-9, atol=1e-9)

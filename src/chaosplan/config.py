@@ -319,7 +319,7 @@ class SolverConfig(_Strict):
         description=(
             "how the NLP is built: 'sx' expands it into one scalar graph (fastest for small robots), 'mx' keeps the "
             "per-node dynamics and kinematics Functions mapped over the nodes so that derivatives are built once per "
-            "Function (6-7 DOF arms); 'auto': sx up to 4 joints, mx above"
+            "Function (6-7 DOF arms); 'auto': mx for inverse plans of more than 4 joints, sx otherwise"
         ),
     )
     mu_strategy: Literal["monotone", "adaptive"] = Field(
@@ -407,8 +407,6 @@ def _check_formulation(cfg: RunConfig) -> None:
         for key in ("amplitude", "cycles", "t_f"):
             if key in guess.model_fields_set:
                 raise ConfigError(f"solver.initial_guess.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
-    if cfg.formulation != "inverse" and cfg.solver.symbolic == "mx":
-        raise ConfigError("solver.symbolic", f"'mx' is implemented for formulation 'inverse'; a {cfg.formulation!r} NLP is built in SX")
     if cfg.formulation == "inverse":
         if "terminal" in cfg.model_fields_set:
             raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")

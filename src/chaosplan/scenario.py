@@ -235,16 +235,16 @@ class Scenario:
 
     @property
     def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: SX up to 4 joints, MX above).
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse plans of more than 4 joints, else SX).
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
         the per-node Functions are mapped and differentiated once each.
         """
         setting = self.config.solver.symbolic
-        if self.config.formulation != "inverse" or setting == "sx":
-            return ca.SX  # forward and hybrid NLPs are built in SX (config refuses 'mx' for them)
-        return ca.MX if setting == "mx" or self.nv > 4 else ca.SX
+        if setting == "auto":  # measured: MX wins on inverse plans of UR5 and Panda, SX on forward ones (fewer, cheaper iterations)
+            return ca.MX if self.nv > 4 and self.config.formulation == "inverse" else ca.SX
+        return ca.MX if setting == "mx" else ca.SX
 
     @property
     def solver_options(self) -> dict[str, Any]:

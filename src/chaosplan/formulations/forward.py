@@ -279,9 +279,9 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     thetas, pis, proj = scn.planning_points
     n_cp = pis.shape[0]
 
-    b = NLPBuilder()
+    b = NLPBuilder(scn.symbolic_kind)
     bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else ca.SX(scn.t_f_initial)
+    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
     P = b.variable("P", (sp.n_ctrl, nv))
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
 

@@ -84,7 +84,7 @@ from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.formulations.base import PlanResult, TranscribedNLP, fit_free_control_points
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
-from chaosplan.nlp import NLPBuilder, Solution
+from chaosplan.nlp import NLPBuilder, Solution, symbolic
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import HybridSplit, Scenario
@@ -429,12 +429,12 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_cp = pis.shape[0]
     n_head = n_tail = scn.n_fixed_end
 
-    b = NLPBuilder()
+    b = NLPBuilder(scn.symbolic_kind)
     bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else ca.SX(scn.t_f_initial)
+    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, n_a))
     head, tail = _end_points(scn, t_f)
-    P = ca.vertcat(ca.SX(head), Pf, ca.SX(tail))  # (n_ctrl, n_a)
+    P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, n_a)
     lo_x, hi_x = _unactuated_bounds(scn)
     st = tr.states(b, 2 * n_u, n_cp, lo_x, hi_x, np.concatenate([scn.q0[una], scn.v0[una]]))
 
@@ -464,7 +464,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     # Objectives: Simpson on every interval with the midpoints, the quadrature of the transcription.
     _objectives(scn, b, t_f, terms, T_all, ca.horzcat(Va.T, Vam.T), proj, tr.simpson_weights)
 
-    primary = [ca.reshape(t_f, 1, 1) if scn.free_time else ca.SX.sym("t_f_fixed", 1, 1), Pf, st.x, st.x_mid]
+    primary = [ca.reshape(t_f, 1, 1) if scn.free_time else b.kind.sym("t_f_fixed", 1, 1), Pf, st.x, st.x_mid]
     torques = ca.Function("hybrid_torques", primary, [ca.horzcat(*[Tn for _, Tn in at_nodes])], ["t_f", "P", "x", "x_mid"], ["tau_a"])
     return HybridNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, tr, n_head, n_tail, torques, spread, feasibility)
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -34,6 +35,7 @@ import pinocchio as pin
 import pytest
 import scipy.integrate
 import scipy.stats
+import yaml
 from scipy.interpolate import BSpline
 from scipy.stats import qmc
 
@@ -653,3 +655,38 @@ def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
         z = x0 + 0.01 * rng.standard_normal(x0.size)
         for a, b in zip(funcs[0](z), funcs[1](z)):
             np.testing.assert_allclose(np.asarray(ca.DM(b)), np.asarray(ca.DM(a)), rtol=1e-9, atol=1e-9)
+
+
+def test_an_inverse_multistart_keeps_the_best_start_and_says_so(tmp_path) -> None:
+    """The 2-link time-optimal transfer from the straight line ends at a local optimum (t_f 1.70 s); with
+    elbow-bent starts the run keeps the better one (1.2556 s with 30 control points) and result.json
+    records every start, the kept one marked."""
+    from chaosplan.api import solve
+
+    d = {
+        "name": "p0t", "robot": {"urdf": "planar_2link", "payloads": [{"frame": "tip", "mass": 1.0}]},
+        "formulation": "inverse", "mode": "deterministic",
+        "task": {"q0": ["pi/6", "pi/6"], "qf": ["-pi/6", "-pi/6"], "t_f": {"free": True, "initial": 2.5, "lower": 0.3, "upper": 5.0}},
+        "trajectory": {"degree": 5, "n_ctrl": 30, "n_nodes": 121},
+        "objective": {"terms": {"time": 1.0}},
+        "constraints": {"torque": {"lower": [-10, -10], "upper": [10, 10]}},
+    }
+    alone = solve(d, n_grid=51).result
+    assert "starts" not in alone and alone["t_f"] == pytest.approx(1.70099, abs=1e-4)
+    d["solver"] = {"multistart": [{"offset": [0.0, 1.0]}, {"offset": [0.0, -1.0]}]}
+    r = solve(d, n_grid=51).result
+    assert [s["label"] for s in r["starts"]] == ["initial_guess", "multistart[0]", "multistart[1]"]
+    assert r["starts"][0]["objective"] == pytest.approx(alone["t_f"], rel=1e-9)
+    kept = [s for s in r["starts"] if s["kept"]]
+    assert len(kept) == 1 and kept[0]["objective"] == pytest.approx(r["t_f"], rel=1e-12)
+    assert r["t_f"] == pytest.approx(1.25560, abs=1e-4) and r["t_f"] == min(s["objective"] for s in r["starts"])
+
+
+def test_multistart_is_refused_for_forward_plans() -> None:
+    from chaosplan.config import load_config
+    from chaosplan.errors import ConfigError
+
+    d = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "pick_place_forward_effort_deterministic.yaml").read_text())
+    d["solver"] = {**d.get("solver", {}), "multistart": [{"offset": [0.0, 1.0]}]}
+    with pytest.raises(ConfigError, match="solver.multistart"):
+        load_config(d)

@@ -327,7 +327,7 @@ class SolverConfig(_Strict):
     )
     multistart: list[InitialGuess] = Field(
         default_factory=list,
-        description="hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",
+        description="inverse and hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",
     )
     continuation: list[Annotated[float, Field(gt=0, lt=1)]] = Field(
         default_factory=list,
@@ -339,8 +339,9 @@ class SolverConfig(_Strict):
     warm_start: Optional[str] = Field(
         default=None,
         description=(
-            "hybrid: a config file (relative to this one, same robot and hybrid split) solved first; "
-            "its plan and states start this NLP instead of initial_guess/multistart"
+            "a config file (relative to this one, same formulation, robot and hybrid split) solved first; "
+            "its plan (and for forward and hybrid plans every point's states driven by it) starts this NLP "
+            "instead of initial_guess/multistart"
         ),
     )
 
@@ -400,13 +401,16 @@ def _check_formulation(cfg: RunConfig) -> None:
     if cfg.formulation != "hybrid":
         if cfg.hybrid is not None:
             raise ConfigError("hybrid", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
-        for key in ("multistart", "warm_start", "continuation"):
-            if key in cfg.solver.model_fields_set:
-                raise ConfigError(f"solver.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
-        guess = cfg.solver.initial_guess
-        for key in ("amplitude", "cycles", "t_f"):
-            if key in guess.model_fields_set:
-                raise ConfigError(f"solver.initial_guess.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        if "continuation" in cfg.solver.model_fields_set:
+            raise ConfigError("solver.continuation", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        if cfg.formulation == "forward" and "multistart" in cfg.solver.model_fields_set:
+            raise ConfigError("solver.multistart", "only for formulations 'inverse' and 'hybrid' (this config is 'forward')")
+        guesses = [("solver.initial_guess", cfg.solver.initial_guess)]
+        guesses += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
+        for path, guess in guesses:
+            for key in ("amplitude", "cycles", "t_f"):
+                if key in guess.model_fields_set:
+                    raise ConfigError(f"{path}.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
     if cfg.formulation == "inverse":
         if "terminal" in cfg.model_fields_set:
             raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")

@@ -193,22 +193,15 @@ class HybridEvaluation(ForwardEvaluation):
     Attributes:
         objective_replay: The objective terms recomputed from the replays (``power``
             and ``effort`` of the actuated torques, nominal and over the family).
-        starts: The starts the solve tried; empty if unknown.
         actuated: Names of the actuated joints.
     """
 
     objective_replay: dict[str, Any] = field(default_factory=dict)
-    starts: list[dict[str, Any]] = field(default_factory=list)
     actuated: list[str] = field(default_factory=list)
 
     def result_fields(self) -> dict[str, Any]:
-        """What ``result.json`` adds for a hybrid plan: ``transcription``, ``terminal``, ``objective_replay``, ``starts``, ``actuated_joints``."""
-        return {
-            **super().result_fields(),
-            "objective_replay": self.objective_replay,
-            "starts": self.starts,
-            "actuated_joints": self.actuated,
-        }
+        """What ``result.json`` adds for a hybrid plan: ``transcription``, ``terminal``, ``objective_replay``, ``actuated_joints``."""
+        return {**super().result_fields(), "objective_replay": self.objective_replay, "actuated_joints": self.actuated}
 
 
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
@@ -418,7 +411,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int 
     return ForwardEvaluation(arrays=arrays, **fields)
 
 
-def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401, starts: list[dict[str, Any]] | None = None) -> HybridEvaluation:
+def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> HybridEvaluation:
     """Replay a hybrid plan adaptively and measure its statistics, margins and transcription error.
 
     As :func:`evaluate_forward`, with :func:`chaosplan.replay.hybrid_replayer`; the torque
@@ -439,4 +432,4 @@ def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int =
     objective_replay: dict[str, Any] = {"nominal": objective_from_replays(scn, t, nom.tau[None][:, :, act], nom.v[:, act], act, None), "family": None}
     if fam.projector is not None:
         objective_replay["family"] = objective_from_replays(scn, t, fam.stack("tau")[:, :, act], nom.v[:, act], act, fam.projector)
-    return HybridEvaluation(arrays=arrays, **fields, objective_replay=objective_replay, starts=list(starts or []), actuated=scn.hybrid.actuated_names)
+    return HybridEvaluation(arrays=arrays, **fields, objective_replay=objective_replay, actuated=scn.hybrid.actuated_names)

@@ -142,6 +142,8 @@ def run_scenario(
     }
     if isinstance(ev, ForwardEvaluation):
         result.update(ev.result_fields())
+    if planned.starts:
+        result["starts"] = planned.starts  # every start tried and how it ended; the kept one has the least objective
     result["checks"] = run_checks(result)
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()

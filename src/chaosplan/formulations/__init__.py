@@ -46,7 +46,7 @@ def _evaluate_forward(scn, result, n_grid=401):  # type: ignore[no-untyped-def]
 
 
 def _evaluate_hybrid(scn, result, n_grid=401):  # type: ignore[no-untyped-def]
-    return evaluate_hybrid(scn, result.plan, result.states, n_grid, starts=result.starts)
+    return evaluate_hybrid(scn, result.plan, result.states, n_grid)
 
 
 #: Every formulation by its config name.

@@ -576,9 +576,9 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Pla
             continue
         rec.status, rec.objective, rec.solve_time = sol.status, sol.objective, time.perf_counter() - t0
         if best is None or sol.objective < best.objective:
-            best = sol
+            best, kept = sol, rec
     if best is None:
         assert last is not None
         summary = "; ".join(f"{r.label}: {r.status} after {r.iterations} iterations" for r in records)
         raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})")
-    return PlanResult(nlp.plan(best.values), best, nlp.states(best.values), [r.to_dict() for r in records])
+    return PlanResult(nlp.plan(best.values), best, nlp.states(best.values), [{**r.to_dict(), "kept": r is kept} for r in records])

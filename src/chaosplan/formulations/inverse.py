@@ -21,13 +21,14 @@ the coefficients; this is the variance of the expansion.)
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TextIO
 
 import casadi as ca
 import numpy as np
 
-from chaosplan.errors import ConfigError
+from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.formulations.base import PlanResult, fit_free_control_points
 from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
@@ -84,14 +85,13 @@ def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Func
     return ca.Function("tau_coeffs", [q, v, a], [C], ["q", "v", "a"], ["C"])
 
 
-def _guess(scn: Scenario, t_f: float) -> np.ndarray:
-    """Free control points of the initial guess, fitted at the nodes.
+def _guess(scn: Scenario, t_f: float, offset: list[float] | None = None) -> np.ndarray:
+    """Free control points of a start, fitted at the nodes.
 
     The minimum-jerk path along the straight joint-space line (zero end velocity and
     acceleration, so the guess asks for moderate torques) plus ``offset * sin(pi s)^2``.
     """
     s = scn.s_nodes
-    offset = scn.config.solver.initial_guess.offset
     q_guess = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
     if offset is not None:
         q_guess = q_guess + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
@@ -121,7 +121,7 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     b = NLPBuilder(scn.symbolic_kind)
     bounds = scn.t_f_bounds
     t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
-    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial))
+    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.config.solver.initial_guess.offset))
     head, tail = scn.end_control_points(t_f)
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)
     Q, V, A = (ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P) / t_f**k for k in range(3))  # (N, nv) each
@@ -159,24 +159,62 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     return InverseNLP(scn, b.build(), n_head, n_tail)
 
 
-def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-    """Solve with IPOPT and return the plan.
-
-    Args:
-        warm_start: An inverse plan of the same robot and spline whose interior control
-            points start the NLP (default: the minimum-jerk guess).
-
-    Raises:
-        PlanningError: IPOPT failed (status, iterations, worst violation).
-        ConfigError: A warm start that does not fit.
-    """
-    x0 = None
+def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[tuple[str, np.ndarray | None]]:
+    """The starts to solve: the warm start's plan, else ``solver.initial_guess`` and every ``solver.multistart`` entry."""
+    scn = nlp.scenario
     if warm_start is not None:
-        scn = nlp.scenario
         P = np.asarray(warm_start.control_points, dtype=float)
         if warm_start.quantity != "q" or P.shape != (scn.spline.n_ctrl, scn.nv) or warm_start.joint_names != scn.robot.joint_names:
             raise ConfigError("solver.warm_start", "the plan is not an inverse plan of this robot and spline")
         x0 = nlp.problem.start_vector({"t_f": np.array([[warm_start.t_f]]), "P": P[nlp.n_head : P.shape[0] - nlp.n_tail]})
-    sol = nlp.problem.solve(x0=x0, progress=progress, **nlp.scenario.solver_options)
-    P, t_f = nlp.control_points(sol.values)
-    return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), sol)
+        return [(f"warm_start:{scn.config.solver.warm_start or 'plan'}", x0)]
+    starts: list[tuple[str, np.ndarray | None]] = [("initial_guess", None)]  # the problem's own x0
+    for i, g in enumerate(scn.config.solver.multistart):
+        P = _guess(scn, scn.t_f_initial, g.offset)
+        starts.append((f"multistart[{i}]", nlp.problem.start_vector({"t_f": np.array([[scn.t_f_initial]]), "P": P})))
+    return starts
+
+
+def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+    """Solve every start with IPOPT and keep the converged one of least objective.
+
+    Args:
+        warm_start: An inverse plan of the same robot and spline whose interior control
+            points start the NLP (instead of ``solver.initial_guess`` and ``solver.multistart``).
+
+    Returns:
+        The plan of the best start; ``starts`` records every start's outcome when there
+        was more than one.
+
+    Raises:
+        PlanningError: No start converged (the last failure's status, with every start's).
+        ConfigError: A warm start that does not fit.
+    """
+    starts = _starts(nlp, warm_start)
+    best, records, last = None, [], None
+    t_f0 = nlp.scenario.t_f_initial if warm_start is None else float(warm_start.t_f)
+    for label, x0 in starts:
+        if progress is not None and len(starts) > 1:
+            progress.write(f"  start {label}\n")
+        rec = {"label": label, "t_f0": t_f0, "status": "not run", "objective": None, "iterations": 0, "solve_time": 0.0, "kept": False}
+        records.append(rec)
+        t0 = time.perf_counter()
+        try:
+            sol = nlp.problem.solve(x0=x0, progress=progress, **nlp.scenario.solver_options)
+        except PlanningError as exc:
+            rec.update(status=exc.status, iterations=exc.iterations, solve_time=time.perf_counter() - t0)
+            last = exc
+            continue
+        rec.update(status=sol.status, objective=sol.objective, iterations=sol.iterations, solve_time=time.perf_counter() - t0)
+        if best is None or sol.objective < best.objective:
+            best = sol
+            for r in records:
+                r["kept"] = r is rec
+    if best is None:
+        assert last is not None
+        if len(starts) == 1:
+            raise last
+        summary = "; ".join(f"{r['label']}: {r['status']} after {r['iterations']} iterations" for r in records)
+        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})")
+    P, t_f = nlp.control_points(best.values)
+    return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), best, starts=records if len(starts) > 1 else [])

@@ -8,12 +8,13 @@ The runner, the CLI, validation and the tests all go through :func:`get_formulat
 """
 
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import evaluate_forward, evaluate_hybrid, evaluate_plan
+from chaosplan.evaluation import Evaluation, evaluate_forward, evaluate_hybrid, evaluate_plan
 from chaosplan.formulations.base import Formulation, PlanResult
 from chaosplan.formulations.forward import ForwardNLP, ForwardStates, build_forward, guess_torques, solve_forward
 from chaosplan.formulations.hybrid import HybridNLP, HybridStart, HybridStates, build_hybrid, hybrid_dynamics_function, solve_hybrid
 from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
 from chaosplan.replay import forward_replayer, hybrid_replayer, inverse_replayer
+from chaosplan.scenario import Scenario
 
 __all__ = [
     "FORMULATIONS",
@@ -37,15 +38,15 @@ __all__ = [
 ]
 
 
-def _evaluate_inverse(scn, result, n_grid=401):  # type: ignore[no-untyped-def]
+def _evaluate_inverse(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
     return evaluate_plan(scn, result.plan, n_grid)
 
 
-def _evaluate_forward(scn, result, n_grid=401):  # type: ignore[no-untyped-def]
+def _evaluate_forward(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
     return evaluate_forward(scn, result.plan, result.states, n_grid)
 
 
-def _evaluate_hybrid(scn, result, n_grid=401):  # type: ignore[no-untyped-def]
+def _evaluate_hybrid(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
     return evaluate_hybrid(scn, result.plan, result.states, n_grid)
 
 

@@ -353,3 +353,16 @@ def test_inertia_problem() -> None:
     assert "not a finite" in inertia_problem(math.nan, rod)
     assert "non-finite" in inertia_problem(1.0, np.diag([math.inf, 1.0, 1.0]))
     assert "semi-definite" in inertia_problem(1.0, np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+
+
+@pytest.mark.parametrize(("key", "value", "path"), [
+    ("terms", {"effort": -1.0}, "objective.terms.effort"),
+    ("joint_weights", [1.0, -0.5], "objective.joint_weights"),
+])
+def test_a_negative_objective_weight_is_refused(key: str, value: Any, path: str) -> None:
+    """A negative weight would maximise its term: refused by name before anything is built."""
+    d = config_dict(UNCERTAIN_CONFIG)
+    d["objective"][key] = value
+    with pytest.raises(ConfigError) as err:
+        parse_config(d)
+    assert err.value.path == path and ">= 0" in str(err.value)

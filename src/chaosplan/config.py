@@ -203,6 +203,11 @@ class ObjectiveConfig(_Strict):
     def _nonempty(self) -> "ObjectiveConfig":
         if not self.terms:
             raise ValueError(f"needs at least one term of {', '.join(OBJECTIVE_TERMS)}")
+        for name, weight in self.terms.items():
+            if weight < 0:  # a negative weight would maximise the term
+                raise ConfigError(f"objective.terms.{name}", f"must be a weight >= 0, got {weight}")
+        if self.joint_weights is not None and any(z < 0 for z in self.joint_weights):
+            raise ConfigError("objective.joint_weights", f"must be weights >= 0, got {self.joint_weights}")
         return self
 
 

@@ -324,7 +324,7 @@ def objective_from_replays(scn: Scenario, t: np.ndarray, tau_a: np.ndarray, v_a:
     return {"power": float(simpson(abs_power @ z, x=t)), "effort": float(simpson(e2 @ z, x=t))}
 
 
-def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any, n_grid: int, torque_joints: np.ndarray) -> tuple[FamilyReplay, dict[str, Any], dict[str, Any]]:
+def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any, t: np.ndarray, torque_joints: np.ndarray) -> tuple[FamilyReplay, dict[str, Any], dict[str, Any]]:
     """What forward and hybrid evaluations share: the replays, ``trajectories.npz`` arrays and the result fields.
 
     Returns:
@@ -332,7 +332,6 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
         ``transcription`` and ``terminal`` of :class:`ForwardEvaluation`.
     """
     model = scn.robot.model
-    t = np.linspace(0.0, plan.t_f, n_grid)
     fam = replay_family(scn, replayer, t)
     nom = fam.nominal
     frame = report_frame(scn)
@@ -344,11 +343,11 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
         tip_points = np.stack([frame_path(model, fid, r.q) for r in fam.points])  # (n_cp, n_t, 3)
         (q_mean, q_std), (v_mean, v_std), (tip_mean, tip_std) = (mean_std(fam.projector, x) for x in (q_points, v_points, tip_points))
     else:
-        q_points, v_points, tip_points = (np.zeros((0, n_grid, d)) for d in (scn.nv, scn.nv, 3))
+        q_points, v_points, tip_points = (np.zeros((0, t.size, d)) for d in (scn.nv, scn.nv, 3))
         q_mean, v_mean, tip_mean = nom.q, nom.v, tip_nominal
         q_std, v_std, tip_std = np.zeros_like(nom.q), np.zeros_like(nom.v), np.zeros_like(tip_nominal)
     if replayer.torque_deterministic or fam.projector is None:
-        tau_points = np.zeros((0, n_grid, scn.nv))
+        tau_points = np.zeros((0, t.size, scn.nv))
         tau_mean, tau_std = nom.tau, np.zeros_like(nom.tau)
     else:
         tau_points = fam.stack("tau")
@@ -407,7 +406,7 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int 
     (n_cp, n_params); and with ``states`` the NLP's own ``nlp_*`` arrays.
     """
     t = np.linspace(0.0, plan.t_f, n_grid)
-    _, arrays, fields = _evaluate_states(scn, plan, forward_replayer(scn, plan, t), states, n_grid, np.arange(scn.nv))
+    _, arrays, fields = _evaluate_states(scn, plan, forward_replayer(scn, plan, t), states, t, np.arange(scn.nv))
     return ForwardEvaluation(arrays=arrays, **fields)
 
 
@@ -424,7 +423,7 @@ def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int =
     assert scn.hybrid is not None
     act = scn.hybrid.actuated
     t = np.linspace(0.0, plan.t_f, n_grid)
-    fam, arrays, fields = _evaluate_states(scn, plan, hybrid_replayer(scn, plan, t), states, n_grid, act)
+    fam, arrays, fields = _evaluate_states(scn, plan, hybrid_replayer(scn, plan, t), states, t, act)
     arrays["qddot"] = fam.nominal.a
     arrays["actuated"] = np.array(scn.hybrid.actuated_names, dtype=str)
     fields["terminal"] = {"error": fields["terminal"].pop("error"), "error_joints": scn.hybrid.unactuated_names, **fields["terminal"]}

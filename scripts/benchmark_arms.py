@@ -39,9 +39,9 @@ Peers (each also in a child process of its own, after the chaosplan case): Croco
 cases of the Panda, the UR5 and ``p0``; a hand-written CasADi/IPOPT direct multiple
 shooting (RK4, N = 100, zero-order-hold torques, closed-form dynamics) for ``p0``,
 ``p0_t`` (time-optimal) and ``p0_u`` (a 100-draw scenario NLP). Their formulations are
-copied from the peer scripts of /work/shared/anchors (``crocoddyl_panda.py``,
-``crocoddyl_p0.py``, ``casadi_p0u.py``, ``common.py``); those are not part of the
-project. Crocoddyl is an optional extra (``pip install -e .[bench]``); without it its
+written after the team's peer scripts (``crocoddyl_panda.py``, ``crocoddyl_p0.py``,
+``casadi_p0u.py``, ``common.py``), which are not part of the project: everything they
+do is written out here. Crocoddyl is an optional extra (``pip install -e .[bench]``); without it its
 rows are skipped with one line. The ratio table divides chaosplan's figures by each
 peer's: end-to-end wall time, solve time and objective (effort [(N m)^2 s], or t_f).
 
@@ -413,7 +413,7 @@ def _within_1pct(trace: list[tuple[float, float, float]]) -> dict[str, Any]:
 
 
 def _crocoddyl_arm(arm: Arm) -> dict[str, Any]:
-    """After /work/shared/anchors/crocoddyl_panda.py: FwdDynamics + RK4, N = 100 over 2 s, torque bounds of the URDF,
+    """After the peer script crocoddyl_panda.py: FwdDynamics + RK4, N = 100 over 2 s, torque bounds of the URDF,
     2 kg payload at the payload frame, cost 2 * 0.5 |u|^2 dt (= sum dt |u|^2), terminal state penalty 1e6,
     quasi-static (gravity-compensating) warm start on the joint-space line, th_stop 1e-9, at most 1000 iterations.
     No joint position or velocity limits (chaosplan imposes the URDF's)."""
@@ -481,7 +481,7 @@ def _first_note(first: dict[str, Any]) -> str:
 
 
 def _crocoddyl_p0() -> dict[str, Any]:
-    """After /work/shared/anchors/crocoddyl_p0.py: FwdDynamics + RK4, N = 100, dt = 0.015, BoxFDDP with |tau| <= 10,
+    """After the peer script crocoddyl_p0.py: FwdDynamics + RK4, N = 100, dt = 0.015, BoxFDDP with |tau| <= 10,
     terminal state via a quadratic penalty wT = 1e8, straight-line state / zero torque warm start, th_stop 1e-12.
     The arm is robots/planar_2link.urdf with the 1 kg payload added at ``tip`` (the anchors' p0_arm.urdf)."""
     import crocoddyl
@@ -542,7 +542,7 @@ def run_crocoddyl(case: Case) -> dict[str, Any]:
 
 
 def _p0_xdot(x: Any, u: Any, mp: Any = 1.0, ca: Any = None) -> Any:
-    """xdot of the P0 arm (copied from /work/shared/anchors/common.py: arm_xdot). numpy, or casadi with ca=casadi."""
+    """xdot of the P0 arm (as the peer scripts' common.py: arm_xdot). numpy, or casadi with ca=casadi."""
     import numpy as np
 
     cos, sin = (ca.cos, ca.sin) if ca else (np.cos, np.sin)
@@ -582,7 +582,7 @@ def _p0_resim(t: Any, U: Any, mp: float = 1.0) -> float:
 
 
 def run_casadi_p0(case: Case) -> dict[str, Any]:
-    """After /work/shared/anchors/casadi_p0u.py: direct multiple shooting, one RK4 step per interval, N = 100,
+    """After the peer script casadi_p0u.py: direct multiple shooting, one RK4 step per interval, N = 100,
     zero-order-hold torques, closed-form dynamics; K payload scenarios (stratum midpoints of U[1 - 0.866, 1 + 0.866])
     share one torque trajectory, the mean terminal state is pinned to x_f through lifted running sums, and with
     ``var_max`` the scenarios' Sum Var q(t_f) is bounded; ``min_time``: t_f is the objective (P0-T). The RK4 step is

@@ -72,7 +72,7 @@ from chaosplan.collision import convex_hull
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import frame_path
 from chaosplan.output import atomic_write
-from chaosplan.robot import Robot
+from chaosplan.robot import Robot, mesh_dirs, resolve_mesh
 
 # Reading a run folder and scene.json's format live in chaosplan.run_folder; the
 # names are kept here for the callers that import them from the viewer.
@@ -225,32 +225,15 @@ class ViewerOptions:
 # Meshes
 # --------------------------------------------------------------------------- #
 def mesh_search_dirs(robot: Robot) -> list[str]:
-    """Folders meshes are looked for in, in order.
+    """Folders visual meshes are looked for in, in order (:func:`chaosplan.robot.mesh_dirs`).
 
     The URDF's own folder (for relative paths), the robot's package folders, the
     URDF folder's ancestors (``package://pkg/meshes/x.stl`` with the URDF in
-    ``pkg/urdf/``) and ``$ROS_PACKAGE_PATH``.
+    ``pkg/urdf/``), ``$ROS_PACKAGE_PATH`` and ``$AMENT_PREFIX_PATH``/share: the folders
+    ``load_robot`` checks visual meshes in, so the two never disagree.
     """
-    urdf_dir = robot.urdf_path.parent
-    dirs = [str(urdf_dir), *robot.package_dirs, *(str(p) for p in list(urdf_dir.parents)[:3])]
-    dirs += [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    dirs = mesh_dirs(robot.urdf_path, robot.package_dirs, "visual")
     return list(dict.fromkeys(os.path.abspath(d) for d in dirs))
-
-
-def resolve_mesh(filename: str, dirs: Sequence[str]) -> Path | None:
-    """The file a URDF mesh name refers to, by Pinocchio's rules, or None.
-
-    ``package://PKG/REST`` is ``DIR/PKG/REST`` for a search folder ``DIR``;
-    ``file://`` is stripped; an absolute path is itself; a relative path is taken
-    from each search folder.
-    """
-    if filename.startswith("package://"):
-        rest = filename.removeprefix("package://")
-        candidates = [Path(d) / rest for d in dirs]
-    else:
-        p = Path(filename.removeprefix("file://"))
-        candidates = [p] if p.is_absolute() else [Path(d) / p for d in dirs]
-    return next((c.resolve() for c in candidates if c.is_file()), None)
 
 
 def _urdf_meshes(urdf: Path, kind: pin.GeometryType) -> list[tuple[str, str]]:

@@ -61,6 +61,7 @@ import pinocchio as pin
 from scipy import stats
 
 from chaosplan.errors import ChaosplanError
+from chaosplan.evaluation import report_frame
 from chaosplan.formulations import FORMULATIONS
 from chaosplan.output import write_json, write_npz
 from chaosplan.replay import DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
@@ -248,10 +249,7 @@ REPLAYERS: dict[str, Callable[..., Replayer]] = {name: f.replayer for name, f in
 def _report_frame(run: RunFolder) -> str:
     """The frame of the ``tip_*`` bands (``trajectories.npz``'s ``tip_frame``), else the terminal or last frame."""
     scn, _, traj = _finished(run)
-    if traj.tip is not None:
-        return traj.tip.frame
-    model = scn.robot.model
-    return scn.config.terminal.frame or model.frames[len(model.frames) - 1].name
+    return traj.tip.frame if traj.tip is not None else report_frame(scn)
 
 
 def _half_space_keys(scn: Scenario) -> list[tuple[str, int, str]]:

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import simpson
 
-from chaosplan.integrate import replay_forward, replay_hybrid
+from chaosplan.integrate import forward_transition, hybrid_transition, replay_forward, replay_hybrid
 from chaosplan.pce.projection import coefficients, mean_std
 from chaosplan.plan import Plan
 from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL, DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
@@ -205,29 +205,42 @@ class HybridEvaluation(ForwardEvaluation):
 
 
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
-    """How far the NLP's states are from an adaptive integration of the same plan.
+    r"""How far the NLP's states are from an adaptive integration of the same plan.
 
     Every state trajectory of the NLP (one per collocation point) is replayed with
     :func:`chaosplan.integrate.replay_forward` (forward plans) or
     :func:`~chaosplan.integrate.replay_hybrid` (hybrid plans) on
     ``UncertainInertia.model_at(theta)`` and compared at the nodes and midpoints
-    (:func:`chaosplan.transcription.compare_with_replays`).
+    (:func:`chaosplan.transcription.compare_with_replays`): once from the start state
+    (the replay error, which the tolerance judges), and interval by interval from the
+    NLP's own node states (the one-interval error). The open-loop gain
+    :math:`\|\partial x(t_f)/\partial x(0)\|_2` (:func:`~chaosplan.integrate.forward_transition`,
+    :func:`~chaosplan.integrate.hybrid_transition`) says how much the dynamics amplify
+    the one-interval errors into the replay error.
     """
     q0, v0 = plan.initial_state(scn)
     if plan.formulation == "hybrid":
         passive = plan.passive_torques(scn)
         info = {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol}
 
-        def replay(theta: np.ndarray, t: np.ndarray) -> Any:
-            return replay_hybrid(scn.inertia.model_at(theta), plan, q0, v0, t, passive, rtol=rtol, atol=atol)
+        def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
+            t_a, q_a, v_a = start or (0.0, q0, v0)
+            return replay_hybrid(scn.inertia.model_at(theta), plan, q_a, v_a, t, passive, rtol=rtol, atol=atol, t_start=t_a)
+
+        def gain(theta: np.ndarray) -> float:
+            return float(np.linalg.norm(hybrid_transition(scn.inertia.model_at(theta), plan, q0, v0, passive), 2))
     else:
         info = {"method": "DOP853", "rtol": rtol, "atol": atol}
 
-        def replay(theta: np.ndarray, t: np.ndarray) -> Any:
-            return replay_forward(scn.inertia.model_at(theta), plan, q0, v0, t, rtol=rtol, atol=atol)
+        def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
+            t_a, q_a, v_a = start or (0.0, q0, v0)
+            return replay_forward(scn.inertia.model_at(theta), plan, q_a, v_a, t, rtol=rtol, atol=atol, t_start=t_a)
+
+        def gain(theta: np.ndarray) -> float:
+            return float(np.linalg.norm(forward_transition(scn.inertia.model_at(theta), plan, q0, v0), 2))
 
     tr = scn.config.transcription
-    out = compare_with_replays(states.thetas, states.t, states.t_mid, (states.q, states.q_mid), (states.v, states.v_mid), replay, tr.tolerance)
+    out = compare_with_replays(states.thetas, states.t, states.t_mid, (states.q, states.q_mid), (states.v, states.v_mid), replay, tr.tolerance, gain)
     return {"method": tr.method, **out, "replay": info}
 
 

@@ -50,7 +50,16 @@ from scipy.interpolate import BSpline
 from chaosplan.errors import ChaosplanError
 from chaosplan.plan import Plan
 
-__all__ = ["HybridReplay", "Replay", "position_spline", "replay_forward", "replay_hybrid", "torque_spline"]
+__all__ = [
+    "HybridReplay",
+    "Replay",
+    "forward_transition",
+    "hybrid_transition",
+    "position_spline",
+    "replay_forward",
+    "replay_hybrid",
+    "torque_spline",
+]
 
 
 @dataclass
@@ -107,11 +116,14 @@ def _initial_state(q0: np.ndarray, v0: np.ndarray, nq: int, nv: int) -> tuple[np
     return q0, v0
 
 
-def _checked_times(t_eval: np.ndarray, t_f: float) -> np.ndarray:
-    """Non-empty output times, checked non-decreasing within ``[0, t_f]`` (round-off allowed) and clipped onto it."""
-    if np.any(np.diff(t_eval) < 0) or t_eval[0] < -1e-12 or t_eval[-1] > t_f * (1 + 1e-12) + 1e-12:
-        raise ChaosplanError(f"t_eval must be non-decreasing within [0, t_f = {t_f:g}] s")
-    return np.clip(t_eval, 0.0, t_f)
+def _checked_times(t_eval: np.ndarray, t_f: float, t_start: float = 0.0) -> np.ndarray:
+    """Non-empty output times, checked non-decreasing within ``[t_start, t_f]`` (round-off allowed) and clipped onto it."""
+    if not 0.0 <= t_start <= t_f:
+        raise ChaosplanError(f"t_start = {t_start:g} s is outside [0, t_f = {t_f:g}] s")
+    tol = 1e-12 * (1 + t_f)
+    if np.any(np.diff(t_eval) < 0) or t_eval[0] < t_start - tol or t_eval[-1] > t_f + tol:
+        raise ChaosplanError(f"t_eval must be non-decreasing within [t_start = {t_start:g}, t_f = {t_f:g}] s")
+    return np.clip(t_eval, t_start, t_f)
 
 
 def _integrate_by_knot_span(
@@ -122,18 +134,23 @@ def _integrate_by_knot_span(
     rtol: float,
     atol: float,
     who: str,
+    t_start: float = 0.0,
 ) -> np.ndarray:
     """The states ``(len(t_eval), len(x0))`` at ``t_eval`` from DOP853, restarted at every knot of the plan.
 
-    Output times on a span boundary go to the span they end.
+    ``x0`` is the state at ``t_start``; the integration stops at the end of the span
+    that holds the last output time. Output times on a span boundary go to the span they end.
     """
     t_f = float(plan.t_f)
-    breaks = np.unique(np.concatenate([[0.0], plan.spline.knots_seconds(t_f), [t_f]]))
+    knots = plan.spline.knots_seconds(t_f)
+    breaks = np.unique(np.concatenate([[t_start], knots[(knots > t_start) & (knots < t_f)], [t_f]]))
     out = np.empty((t_eval.size, x0.size))
     x = x0
-    done = t_eval <= 0.0
+    done = t_eval <= t_start
     out[done] = x
     for a, b in pairwise(breaks):
+        if a >= t_eval[-1]:
+            break
         sel = (t_eval > a) & (t_eval <= b)
         ts, where = np.unique(np.concatenate([t_eval[sel], [b]]), return_inverse=True)  # strictly increasing, ends at b
         sol = solve_ivp(rhs, (a, b), x, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
@@ -155,6 +172,7 @@ def replay_forward(
     t_eval: np.ndarray,
     rtol: float = 1e-10,
     atol: float = 1e-10,
+    t_start: float = 0.0,
 ) -> Replay:
     """Integrate the robot's forward dynamics under a torque plan.
 
@@ -163,11 +181,13 @@ def replay_forward(
             ``UncertainInertia.model_at(theta)``); it is read, not modified.
         tau_plan: A plan with ``quantity == "tau"`` (one column per joint, in the
             model's joint order).
-        q0: Initial joint positions, ``(nq,)``.
-        v0: Initial joint velocities, ``(nv,)``.
-        t_eval: Output times [s] in ``[0, t_f]``, non-decreasing.
+        q0: Joint positions at ``t_start``, ``(nq,)``.
+        v0: Joint velocities at ``t_start``, ``(nv,)``.
+        t_eval: Output times [s] in ``[t_start, t_f]``, non-decreasing.
         rtol: Relative tolerance of ``solve_ivp``.
         atol: Absolute tolerance of ``solve_ivp``.
+        t_start: The time [s] of the initial state (0: the plan's start; a later time
+            replays one stretch from a given state, e.g. one NLP interval).
 
     Returns:
         The states at ``t_eval``.
@@ -184,7 +204,7 @@ def replay_forward(
     t_f = float(tau_plan.t_f)
     if t_eval.size == 0:
         return Replay(t_eval, np.zeros((0, nq)), np.zeros((0, nv)), 0)
-    t_eval = _checked_times(t_eval, t_f)
+    t_eval = _checked_times(t_eval, t_f, t_start)
 
     tau = torque_spline(tau_plan)
     data = model.createData()
@@ -196,7 +216,7 @@ def replay_forward(
         a = pin.aba(model, data, x[:nq], x[nq:], tau_t)
         return np.concatenate([x[nq:], a])
 
-    out = _integrate_by_knot_span(rhs, np.concatenate([q0, v0]), tau_plan, t_eval, rtol, atol, "replay_forward")
+    out = _integrate_by_knot_span(rhs, np.concatenate([q0, v0]), tau_plan, t_eval, rtol, atol, "replay_forward", t_start)
     return Replay(t_eval, out[:, :nq].copy(), out[:, nq:].copy(), counter[0])
 
 
@@ -334,6 +354,7 @@ def replay_hybrid(
     passive: Mapping[str, Mapping[str, float]] | None = None,
     rtol: float = 1e-10,
     atol: float = 1e-10,
+    t_start: float = 0.0,
 ) -> HybridReplay:
     r"""Replay a hybrid plan: the driven joints follow its spline, the others are integrated (Eq. 15-16).
 
@@ -350,15 +371,16 @@ def replay_hybrid(
             names must contain the plan's ``driven`` joints.
         plan: A plan with ``quantity == "q"``; ``plan.driven`` names the actuated joints
             (one spline column each).
-        q0: Initial joint positions of every joint, ``(nq,)`` (the driven joints' entries
-            are not used: their motion is the spline's).
-        v0: Initial joint velocities, ``(nv,)`` (likewise).
-        t_eval: Output times [s] in ``[0, t_f]``, non-decreasing.
+        q0: Joint positions of every joint at ``t_start``, ``(nq,)`` (the driven joints'
+            entries are not used: their motion is the spline's).
+        v0: Joint velocities at ``t_start``, ``(nv,)`` (likewise).
+        t_eval: Output times [s] in ``[t_start, t_f]``, non-decreasing.
         passive: Passive torques of unactuated joints, ``{joint: {"stiffness": k [N m/rad],
             "rest": q_rest [rad], "damping": d [N m s/rad]}}``,
             :math:`\tau = -k (q - q_{rest}) - d \dot q`; None: zero torque.
         rtol: Relative tolerance of ``solve_ivp``.
         atol: Absolute tolerance of ``solve_ivp``.
+        t_start: The time [s] of the initial state (as in :func:`replay_forward`).
 
     Returns:
         Positions, velocities, accelerations and ``pin.rnea`` torques at ``t_eval``.
@@ -376,8 +398,106 @@ def replay_hybrid(
     empty = np.zeros((0, nv))
     if t_eval.size == 0:
         return HybridReplay(t_eval, empty, empty, empty, empty, 0)
-    t_eval = _checked_times(t_eval, t_f)
+    t_eval = _checked_times(t_eval, t_f, t_start)
     dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), t_f)
-    states = _integrate_by_knot_span(dyn.rhs, np.concatenate([q0[una], v0[una]]), plan, t_eval, rtol, atol, "replay_hybrid")
+    states = _integrate_by_knot_span(dyn.rhs, np.concatenate([q0[una], v0[una]]), plan, t_eval, rtol, atol, "replay_hybrid", t_start)
     Q, V, A, T = dyn.along(t_eval, states)
     return HybridReplay(t_eval, Q, V, A, T, dyn.n_rhs)
+
+
+# --------------------------------------------------------------------------- #
+# Open-loop sensitivity: the state-transition matrix of a replay
+# --------------------------------------------------------------------------- #
+def _transition(
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    jac: Callable[[float, np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    plan: Plan,
+    rtol: float,
+    atol: float,
+    who: str,
+) -> np.ndarray:
+    r""":math:`\Phi(t_f, 0) = \partial x(t_f) / \partial x(0)` from the variational equation
+    :math:`\dot\Phi = A(t)\,\Phi`, :math:`A = \partial f / \partial x` along the trajectory, :math:`\Phi(0) = I`."""
+    n = x0.size
+
+    def augmented(t: float, z: np.ndarray) -> np.ndarray:
+        x, phi = z[:n], z[n:].reshape(n, n)
+        return np.concatenate([rhs(t, x), (jac(t, x) @ phi).reshape(-1)])
+
+    z0 = np.concatenate([x0, np.eye(n).reshape(-1)])
+    z = _integrate_by_knot_span(augmented, z0, plan, np.array([float(plan.t_f)]), rtol, atol, who)[0]
+    return z[n:].reshape(n, n)
+
+
+def forward_transition(
+    model: pin.Model, tau_plan: Plan, q0: np.ndarray, v0: np.ndarray, rtol: float = 1e-8, atol: float = 1e-8
+) -> np.ndarray:
+    r"""How a torque plan's open-loop replay amplifies a change of the state: :math:`\Phi = \partial x(t_f) / \partial x(0)`.
+
+    :math:`x = (q, \dot q)`; the variational equation is integrated beside
+    :func:`replay_forward`'s trajectory, with Pinocchio's analytic ABA derivatives
+    (``pin.computeABADerivatives``): :math:`A = \begin{pmatrix} 0 & I \\ \partial\ddot q/\partial q & \partial\ddot q/\partial\dot q \end{pmatrix}`.
+    Its largest singular value bounds, to first order, how much a state error anywhere
+    early in the motion (an integration or transcription error, or a disturbance) grows by
+    :math:`t_f`: a plan whose :math:`\|\Phi\|_2` is :math:`10^8` cannot be replayed open loop.
+
+    Returns:
+        :math:`\Phi`, ``(2 nv, 2 nv)`` (rows and columns: ``q`` [rad] then ``v`` [rad/s]).
+
+    Raises:
+        ChaosplanError: As :func:`replay_forward`.
+    """
+    nq, nv = _check_nq_equals_nv(model, "forward_transition")
+    q0, v0 = _initial_state(q0, v0, nq, nv)
+    if tau_plan.control_points.shape[1] != nv:
+        raise ChaosplanError(f"the plan has {tau_plan.control_points.shape[1]} torque columns; the model has nv = {nv}")
+    tau, t_f = torque_spline(tau_plan), float(tau_plan.t_f)
+    data = model.createData()
+    top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[nq:], pin.aba(model, data, x[:nq], x[nq:], tau(min(max(t, 0.0), t_f)))])
+
+    def jac(t: float, x: np.ndarray) -> np.ndarray:
+        da_dq, da_dv, _ = pin.computeABADerivatives(model, data, x[:nq], x[nq:], tau(min(max(t, 0.0), t_f)))
+        return np.vstack([top, np.hstack([da_dq, da_dv])])
+
+    return _transition(rhs, jac, np.concatenate([q0, v0]), tau_plan, rtol, atol, "forward_transition")
+
+
+def hybrid_transition(
+    model: pin.Model,
+    plan: Plan,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    passive: Mapping[str, Mapping[str, float]] | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+) -> np.ndarray:
+    r""":math:`\Phi = \partial y(t_f) / \partial y(0)` of a hybrid plan's unactuated state :math:`y = ({}^u q, {}^u\dot q)`.
+
+    As :func:`forward_transition`, for :func:`replay_hybrid`'s equation. Pinocchio has
+    no derivatives of the partitioned equation :math:`M_{uu}\,{}^u\ddot q = \dots`, so
+    :math:`A = \partial f / \partial y` is a central difference of the right-hand side
+    (step :math:`10^{-6} (1 + |y_i|)`, relative error about :math:`10^{-10}`; ``2 n_u``
+    evaluations, with :math:`n_u` the few unactuated joints).
+
+    Returns:
+        :math:`\Phi`, ``(2 n_u, 2 n_u)``.
+    """
+    nq, nv = _check_nq_equals_nv(model, "hybrid_transition")
+    qa_spl = position_spline(plan)
+    names, act, una = _joint_partition(model, plan)
+    q0, v0 = _initial_state(q0, v0, nq, nv)
+    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), float(plan.t_f))
+
+    def jac(t: float, y: np.ndarray) -> np.ndarray:
+        cols = []
+        for i in range(y.size):
+            e = np.zeros(y.size)
+            e[i] = 1e-6 * (1.0 + abs(y[i]))
+            cols.append((dyn.rhs(t, y + e) - dyn.rhs(t, y - e)) / (2 * e[i]))
+        return np.column_stack(cols)
+
+    return _transition(dyn.rhs, jac, np.concatenate([q0[una], v0[una]]), plan, rtol, atol, "hybrid_transition")

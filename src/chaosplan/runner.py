@@ -160,10 +160,18 @@ def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
     checks: dict[str, dict[str, Any]] = {}
     tr = result.get("transcription")
     if tr is not None:
-        checks["transcription"] = {
-            "passed": bool(tr["within_tolerance"]),
-            "detail": f"max |q_NLP - q_replay| = {tr['max_abs_q_error']:.3g} rad against transcription.tolerance {tr['tolerance']:g} rad",
-        }
+        detail = f"max |q_NLP - q_replay| = {tr['max_abs_q_error']:.3g} rad against transcription.tolerance {tr['tolerance']:g} rad"
+        step = tr.get("max_abs_q_step_error")
+        if not tr["within_tolerance"] and step is not None:
+            if step <= tr["tolerance"]:
+                gain = tr.get("max_open_loop_gain")
+                detail += (f"; over one interval from the NLP's own states the error is {step:.3g} rad (within the tolerance)"
+                           + (f", but the open-loop dynamics amplify state errors by up to {gain:.3g}" if gain is not None else "")
+                           + ": the plan is right for the model, and only a controller tracking it (feedback) can follow it")
+            else:
+                detail += (f"; over one interval from the NLP's own states the error is {step:.3g} rad: the transcription "
+                           "is too coarse here (more trajectory.n_nodes)")
+        checks["transcription"] = {"passed": bool(tr["within_tolerance"]), "detail": detail}
     return checks
 
 

@@ -145,40 +145,78 @@ def compare_with_replays(
     t_mid: np.ndarray,
     q_nlp: tuple[np.ndarray, np.ndarray],
     v_nlp: tuple[np.ndarray, np.ndarray],
-    replay: Callable[[np.ndarray, np.ndarray], Any],
+    replay: Callable[..., Any],
     tolerance: float,
+    gain: Callable[[np.ndarray], float] | None = None,
 ) -> dict[str, Any]:
-    """The NLP's states against ``replay(theta, t) -> (.q, .v)`` of every collocation point's robot.
+    r"""The NLP's states against adaptive integrations of the same plan for every collocation point's robot.
+
+    Two measures, because an open-loop plan can be transcribed accurately and still not
+    be replayable:
+
+    * the **replay error**: one integration from the start state over the whole motion,
+      :math:`\max |q_{NLP} - q_{replay}|` at the nodes and midpoints. What a simulator (or a
+      robot without feedback) would do with the plan; ``within_tolerance`` judges it.
+    * the **one-interval error**: every interval integrated from the NLP's own state at its
+      first node, compared at the midpoint and the next node. The transcription's local
+      accuracy, which node refinement or a higher-order scheme would reduce.
+
+    Where the first is large and the second small, the dynamics amplify small errors
+    (``open_loop_gain``): the plan is right for the model but needs feedback to be followed.
 
     Args:
         thetas: The points' parameter values, ``(n_cp, n_params)``.
         t: Node times [s], ``(N,)``; ``t_mid`` midpoint times, ``(N - 1,)``.
         q_nlp: The NLP's positions at the nodes ``(n_cp, N, nv)`` and midpoints ``(n_cp, N - 1, nv)``.
         v_nlp: Its velocities, likewise.
-        replay: An adaptive integration of the plan for the robot of one point.
+        replay: ``replay(theta, t_eval, start=None) -> (.q, .v)``, an adaptive integration of
+            the plan for the robot of one point, from the plan's start state, or from
+            ``start = (t_a, q_a, v_a)``.
         tolerance: ``transcription.tolerance`` [rad].
+        gain: ``gain(theta)``, the point's open-loop gain :math:`\|\partial x(t_f)/\partial x(0)\|_2`
+            (:func:`chaosplan.integrate.forward_transition`); None: not reported.
 
     Returns:
-        ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s], the same per point
-        (``per_point_*``), the ``tolerance``, ``within_tolerance``, ``n_nodes`` and
-        ``n_trajectories``.
+        ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s] (replay), ``max_abs_q_step_error``
+        [rad], ``max_abs_qdot_step_error`` [rad/s] (one interval), the same per point
+        (``per_point_*``), ``max_open_loop_gain`` and ``per_point_open_loop_gain`` (with ``gain``),
+        the ``tolerance``, ``within_tolerance``, ``n_nodes`` and ``n_trajectories``.
     """
     tt = np.concatenate([t, t_mid])
     order = np.argsort(tt, kind="stable")
     q = np.concatenate(q_nlp, axis=1)[:, order]
     v = np.concatenate(v_nlp, axis=1)[:, order]
-    eq, ev = [], []
+    eq, ev, sq, sv, gains = [], [], [], [], []
     for k, theta in enumerate(thetas):
         r = replay(theta, tt[order])
         eq.append(float(np.max(np.abs(r.q - q[k]))))
         ev.append(float(np.max(np.abs(r.v - v[k]))))
-    return {
+        step_q, step_v = 0.0, 0.0
+        for n in range(t.size - 1):
+            s = replay(theta, np.array([t_mid[n], t[n + 1]]), start=(float(t[n]), q_nlp[0][k, n], v_nlp[0][k, n]))
+            nlp_q = np.stack([q_nlp[1][k, n], q_nlp[0][k, n + 1]])
+            nlp_v = np.stack([v_nlp[1][k, n], v_nlp[0][k, n + 1]])
+            step_q = max(step_q, float(np.max(np.abs(s.q - nlp_q))))
+            step_v = max(step_v, float(np.max(np.abs(s.v - nlp_v))))
+        sq.append(step_q)
+        sv.append(step_v)
+        if gain is not None:
+            gains.append(float(gain(theta)))
+    out: dict[str, Any] = {
         "n_nodes": int(t.size),
         "n_trajectories": int(len(thetas)),
         "max_abs_q_error": max(eq),
         "max_abs_qdot_error": max(ev),
         "per_point_max_abs_q_error": eq,
         "per_point_max_abs_qdot_error": ev,
+        "max_abs_q_step_error": max(sq),
+        "max_abs_qdot_step_error": max(sv),
+        "per_point_max_abs_q_step_error": sq,
+        "per_point_max_abs_qdot_step_error": sv,
         "tolerance": float(tolerance),
         "within_tolerance": bool(max(eq) <= tolerance),
     }
+    if gain is not None:
+        out["max_open_loop_gain"] = max(gains)
+        out["per_point_open_loop_gain"] = gains
+    return out

@@ -35,15 +35,38 @@ Cases (``--list`` prints them with their sizes and peers):
     state, Sum Var q(t_f) <= 1 rad^2.
 
 Peers (each also in a child process of its own, after the chaosplan case): Crocoddyl
-``SolverBoxFDDP`` (RK4, N = 100, terminal state penalty) for the deterministic forward
-cases of the Panda, the UR5 and ``p0``; a hand-written CasADi/IPOPT direct multiple
-shooting (RK4, N = 100, zero-order-hold torques, closed-form dynamics) for ``p0``,
-``p0_t`` (time-optimal) and ``p0_u`` (a 100-draw scenario NLP). Their formulations are
-written after the team's peer scripts (``crocoddyl_panda.py``, ``crocoddyl_p0.py``,
-``casadi_p0u.py``, ``common.py``), which are not part of the project: everything they
-do is written out here. Crocoddyl is an optional extra (``pip install -e .[bench]``); without it its
-rows are skipped with one line. The ratio table divides chaosplan's figures by each
-peer's: end-to-end wall time, solve time and objective (effort [(N m)^2 s], or t_f).
+``SolverBoxFDDP`` (RK4, N = 100, terminal state penalty, the URDF's torque limits as its
+box) for the deterministic forward cases of the Panda, the UR5 and ``p0``; a hand-written
+CasADi/IPOPT direct multiple shooting (RK4, N = 100, zero-order-hold torques, closed-form
+dynamics) for ``p0``, ``p0_t`` (time-optimal) and ``p0_u`` (a 100-draw scenario NLP). Their
+formulations are written after the team's peer scripts (``crocoddyl_panda.py``,
+``crocoddyl_p0.py``, ``casadi_p0u.py``, ``common.py``), which are not part of the project:
+everything they do is written out here. The ratio table divides chaosplan's figures by
+each peer's: end-to-end wall time, solve time and objective (effort [(N m)^2 s], or t_f).
+
+Crocoddyl on the arms, two rows per case: ``:crocoddyl`` solves the problem chaosplan
+solves as far as Crocoddyl allows: the URDF's joint position and velocity limits, which
+chaosplan imposes as hard bounds, are a running cost, a quadratic barrier on x = (q, v)
+(``ActivationModelQuadraticBarrier`` with the bounds (lowerPositionLimit, -velocityLimit)
+.. (upperPositionLimit, velocityLimit)) of weight 1e4 (``LIMIT_WEIGHT``);
+``:crocoddyl_nolimits`` has none, so the difference shows. Both report how far their
+nodes break the limits (``q_limit_violation`` [rad], ``v_limit_violation`` [rad/s],
+``v_over_limit`` = max |v| / v_max, the "worst margin" column) and their terminal error
+|x(t_f) - x_f| (column "x_f err").
+
+Before it reports anything a Crocoddyl peer checks its dynamics: the ``xout`` of its
+``DifferentialActionModelFreeFwdDynamics`` must equal ``pin.aba`` of the same model (1e-8
+relative) at q0 with v = 0, tau = 0 and at 5 random states. A crocoddyl built against
+another Pinocchio than the one it runs with fails that: crocoddyl 3.2.1's wheels are built
+against Pinocchio 4.0.0, pip pairs them with pin / libpinocchio 4.1.0, and with those the
+arm dynamics lose gravity (P0 is horizontal: not affected). Such a row says so in one line
+(status "wrong dynamics") and enters no ratio. The peer environment that works is a venv
+with ``pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0``, passed as
+``--peer-python VENV/bin/python``: the Crocoddyl children run with that interpreter and
+do not import chaosplan (the parent resolves the URDF, the locked joints, chaosplan's joint
+names and limits, and passes them in a spec file). Without crocoddyl there the rows are
+skipped with one line. Crocoddyl is also the optional extra ``bench`` (``pip install -e
+.[bench]``), which with today's pin 4.1 gives the wrong dynamics above.
 
 The children run with ``OMP_NUM_THREADS=1`` (``--threads``), like the peers' own
 like-for-like setting. Timings are one run on a noisy machine: compare the ratios of one
@@ -55,6 +78,7 @@ Usage::
     python scripts/benchmark_arms.py --quick                     # a few minutes
     python scripts/benchmark_arms.py --json rows.json            # everything (long)
     python scripts/benchmark_arms.py --case panda_fwd_effort_det --timeout 300
+    python scripts/benchmark_arms.py --case ur5_fwd_effort_det --peer-python VENV/bin/python
 
 The exit status is 1 if a chaosplan case did not solve (failed status, timeout or memory
 cap) unless ``--allow-fail``.
@@ -86,6 +110,7 @@ SPAWN_ENV = "CHAOSPLAN_BENCH_SPAWN_TIME"  # time.time() when the parent started 
 
 PAYLOAD_MEAN, PAYLOAD_STD = 2.0, 0.8  # [kg], the issue's U(mean 2, std 0.8) = U[0.614, 3.386]
 T_FORWARD = 2.0  # [s], the forward effort-optimal arm cases
+LIMIT_WEIGHT = 1.0e4  # the Crocoddyl arm peer's running barrier on the URDF's joint position and velocity limits
 
 
 @dataclass(frozen=True)
@@ -253,8 +278,12 @@ def _build_cases() -> dict[str, Case]:
                     )
                     add(Case(cfg["name"], "chaosplan", cfg["name"], cfg, quick=cfg["name"] in quick_arm, description=desc))
                     if formulation == "forward" and mode == "deterministic" and not obstacle:
-                        add(Case(f"{cfg['name']}:crocoddyl", "crocoddyl", cfg["name"], {"kind": "arm", "arm": arm.key},
-                                 quick=cfg["name"] in quick_arm, description=f"{arm.key}: Crocoddyl BoxFDDP, RK4, N = 100"))
+                        add(Case(f"{cfg['name']}:crocoddyl", "crocoddyl", cfg["name"], {"kind": "arm", "arm": arm.key, "limits": True},
+                                 quick=cfg["name"] in quick_arm,
+                                 description=f"{arm.key}: Crocoddyl BoxFDDP, RK4, N = 100, limit barrier (weight {LIMIT_WEIGHT:g})"))
+                        add(Case(f"{cfg['name']}:crocoddyl_nolimits", "crocoddyl", cfg["name"],
+                                 {"kind": "arm", "arm": arm.key, "limits": False}, quick=cfg["name"] in quick_arm,
+                                 description=f"{arm.key}: Crocoddyl BoxFDDP, RK4, N = 100, no position / velocity limits"))
     add(Case("p0", "chaosplan", "p0", p0_config("p0"), quick=True, description="P0: 2-link, forward effort-optimal 1.5 s"))
     add(Case("p0:crocoddyl", "crocoddyl", "p0", {"kind": "p0"}, quick=True, description="P0: Crocoddyl BoxFDDP, RK4, N = 100"))
     add(Case("p0:casadi", "casadi", "p0", {"K": 1, "min_time": False, "var_max": None}, quick=True,
@@ -382,6 +411,144 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- child: Crocoddyl peers
+#
+# A Crocoddyl child may run in another interpreter (--peer-python) where chaosplan is not installed: it imports
+# crocoddyl, pinocchio and numpy only, and takes the robot (URDF file, locked joints, joint names, limits) from the
+# spec the parent resolved with chaosplan (peer_spec).
+
+#: The peer environment that works: crocoddyl 3.2.1's wheels are built against Pinocchio 4.0.0, and pip pairs them
+#: with the newest pin / libpinocchio (4.1.0), whose ABI differs (Crocoddyl then computes the dynamics without gravity).
+CROCODDYL_FIX = ("a venv with `pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0`, passed as "
+                 "--peer-python VENV/bin/python")
+#: Peer statuses that enter no ratio: the peer did not run on the problem (or ran on wrong dynamics).
+PEER_UNUSABLE = ("skipped", "wrong dynamics", "wrong model", "error")
+
+
+class _PeerModelError(Exception):
+    """The peer's model of a robot is not chaosplan's (other joints)."""
+
+
+def _peer_versions() -> dict[str, str]:
+    """Versions of the peer's packages: pip's, or the module's ``__version__`` for a module pip does not know."""
+    import importlib
+    import importlib.metadata as md
+
+    out: dict[str, str] = {}
+    for dist, module in (("crocoddyl", "crocoddyl"), ("libcrocoddyl", None), ("pin", "pinocchio"), ("libpinocchio", None),
+                         ("numpy", "numpy")):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            if module is not None:
+                try:
+                    out[dist] = str(importlib.import_module(module).__version__)
+                except (ImportError, AttributeError):
+                    pass
+    return out
+
+
+def _versions_text(versions: dict[str, str]) -> str:
+    return ", ".join(f"{k} {versions[k]}" for k in ("crocoddyl", "libcrocoddyl", "pin", "libpinocchio") if k in versions)
+
+
+def _bounds(values: list[float | None], default: float) -> Any:
+    """A bound vector of the spec (None: unbounded) as numpy, None replaced by ``default``."""
+    import numpy as np
+
+    return np.array([default if x is None else float(x) for x in values])
+
+
+def _peer_model(spec: dict[str, Any]) -> Any:
+    """The peer's Pinocchio model: the spec's URDF, its locked joints, the payload point mass at its frame.
+    Its joints must be those of chaosplan's model (``joint_names``, resolved by the parent)."""
+    import numpy as np
+    import pinocchio as pin
+
+    full = pin.buildModelFromUrdf(spec["urdf"])
+    locked = spec.get("locked_joints") or {}
+    if locked:
+        q_ref = pin.neutral(full)
+        ids = []
+        for joint, value in locked.items():
+            jid = full.getJointId(joint)
+            q_ref[full.joints[jid].idx_q] = value
+            ids.append(jid)
+        model = pin.buildReducedModel(full, ids, q_ref)
+    else:
+        model = full
+    names = [str(n) for n in list(model.names)[1:]]
+    if names != list(spec["joint_names"]) or model.nq != model.nv:
+        raise _PeerModelError(f"the peer's model of {spec['urdf']} has the joints {names} (nq {model.nq}, nv {model.nv}), "
+                              f"chaosplan's {spec['joint_names']}")
+    f = model.frames[model.getFrameId(spec["payload_frame"])]
+    model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(
+        pin.Inertia(float(spec["payload_mass"]), np.zeros(3), np.zeros((3, 3))))
+    return model
+
+
+def _check_dynamics(model: Any, state: Any, act: Any, spec: dict[str, Any], n_random: int = 5, rtol: float = 1e-8) -> str | None:
+    """None if Crocoddyl's forward dynamics are Pinocchio's, else the one line that says why the peer is not run.
+
+    The ``xout`` of a ``DifferentialActionModelFreeFwdDynamics`` (no cost) must equal ``pin.aba`` of the same model,
+    to ``rtol`` relative to max(1, |aba|), at q0 with v = 0, tau = 0 and at ``n_random`` random states and torques within
+    the limits (seeded). A crocoddyl built against another Pinocchio than the one imported here reads the model with
+    another layout: crocoddyl 3.2.1 (built against 4.0.0) with pin 4.1.0 loses gravity (xout ~ 1e-310 at v = 0).
+    """
+    import crocoddyl
+    import numpy as np
+    import pinocchio as pin
+
+    nv = model.nv
+    dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, act, crocoddyl.CostModelSum(state, act.nu))
+    dad, data = dam.createData(), model.createData()
+    rng = np.random.default_rng(0)
+    q_lo, q_hi = _bounds(spec["q_lower"], -math.pi), _bounds(spec["q_upper"], math.pi)
+    v_max, tau_max = _bounds(spec["v_max"], 1.0), _bounds(spec["tau_max"], 1.0)
+    points = [("v = 0, tau = 0", np.array(spec["q0"], dtype=float), np.zeros(nv), np.zeros(nv))]
+    points += [("a random state", rng.uniform(q_lo, q_hi), rng.uniform(-v_max, v_max), rng.uniform(-tau_max, tau_max))
+               for _ in range(n_random)]
+    worst, where, lost_gravity = 0.0, "", False
+    for label, q, v, tau in points:
+        dam.calc(dad, np.r_[q, v], tau)
+        a_croc = np.array(dad.xout, dtype=float)
+        a_pin = np.array(pin.aba(model, data, q, v, tau), dtype=float)
+        err = float(np.linalg.norm(a_croc - a_pin)) / max(1.0, float(np.linalg.norm(a_pin)))
+        if not err <= worst:  # also NaN
+            worst, where = err, label
+        if label.startswith("v = 0") and np.linalg.norm(a_croc) < 1e-6 * np.linalg.norm(a_pin):
+            lost_gravity = True
+    if worst <= rtol:
+        return None
+    versions = _peer_versions()
+    built = " (crocoddyl 3.2.1 is built against Pinocchio 4.0.0)" if versions.get("crocoddyl") == "3.2.1" else ""
+    return (f"skipped: Crocoddyl's forward dynamics are not pin.aba's (relative error {worst:.2g} at {where}"
+            + (", where Crocoddyl's acceleration is ~0: no gravity" if lost_gravity else "")
+            + f") with {_versions_text(versions)}: a crocoddyl built against another Pinocchio{built}. Fix: {CROCODDYL_FIX}")
+
+
+def _limit_margins(X: Any, spec: dict[str, Any]) -> dict[str, Any]:
+    """How far a peer's states (the shooting nodes) keep within the joint position and velocity limits chaosplan
+    imposes: margins as chaosplan's (min over nodes and joints of the distance to the bound; negative: violated),
+    the violations [rad, rad/s] and max |v| / v_max."""
+    import numpy as np
+
+    nv = len(spec["joint_names"])
+    q, v = X[:, :nv], X[:, nv:]
+    q_lo, q_hi = _bounds(spec["q_lower"], -np.inf), _bounds(spec["q_upper"], np.inf)
+    v_max = _bounds(spec["v_max"], np.inf)
+    margins: dict[str, float] = {}
+    keep = np.isfinite(q_lo) & np.isfinite(q_hi)
+    if keep.any():
+        margins["joint_limits"] = float(np.min(np.minimum(q[:, keep] - q_lo[keep], q_hi[keep] - q[:, keep])))
+    keep_v = np.isfinite(v_max)
+    if keep_v.any():
+        margins["velocity_limits"] = float(np.min(v_max[keep_v] - np.abs(v[:, keep_v])))
+    worst = min(margins.items(), key=lambda kv: kv[1], default=(None, math.nan))
+    return {"margins": margins, "margins_family": "the peer's shooting nodes", "worst_margin_name": worst[0],
+            "worst_margin": worst[1],
+            "q_limit_violation": max(0.0, -margins.get("joint_limits", 0.0)),
+            "v_limit_violation": max(0.0, -margins.get("velocity_limits", 0.0)),
+            "v_over_limit": float(np.max(np.abs(v[:, keep_v]) / v_max[keep_v])) if keep_v.any() else math.nan}
 
 
 def _crocoddyl_trace(solver: Any, dt: float, xf: Any, t_start: float) -> list[tuple[float, float, float]]:
@@ -412,67 +579,6 @@ def _within_1pct(trace: list[tuple[float, float, float]]) -> dict[str, Any]:
     return {}
 
 
-def _crocoddyl_arm(arm: Arm) -> dict[str, Any]:
-    """After the peer script crocoddyl_panda.py: FwdDynamics + RK4, N = 100 over 2 s, torque bounds of the URDF,
-    2 kg payload at the payload frame, cost 2 * 0.5 |u|^2 dt (= sum dt |u|^2), terminal state penalty 1e6,
-    quasi-static (gravity-compensating) warm start on the joint-space line, th_stop 1e-9, at most 1000 iterations.
-    No joint position or velocity limits (chaosplan imposes the URDF's)."""
-    import crocoddyl
-    import numpy as np
-    import pinocchio as pin
-
-    from chaosplan.robot import resolve_robot
-
-    t0 = time.perf_counter()
-    urdf, _ = resolve_robot(arm.urdf)
-    full = pin.buildModelFromUrdf(str(urdf))
-    if arm.locked_joints:
-        q_ref = pin.neutral(full)
-        ids = []
-        for joint, value in arm.locked_joints.items():
-            jid = full.getJointId(joint)
-            q_ref[full.joints[jid].idx_q] = value
-            ids.append(jid)
-        model = pin.buildReducedModel(full, ids, q_ref)
-    else:
-        model = full
-    f = model.frames[model.getFrameId(arm.frame)]
-    model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(pin.Inertia(PAYLOAD_MEAN, np.zeros(3), np.zeros((3, 3))))
-    q0, qf = np.array(arm.q0), np.array(arm.qf)
-    nv = model.nv
-    N, T = 100, T_FORWARD
-    x0, xf = np.r_[q0, np.zeros(nv)], np.r_[qf, np.zeros(nv)]
-    state = crocoddyl.StateMultibody(model)
-    act = crocoddyl.ActuationModelFull(state)
-
-    def iam(terminal: bool) -> Any:
-        costs = crocoddyl.CostModelSum(state, act.nu)
-        if terminal:
-            costs.addCost("x", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelState(state, xf, act.nu)), 1e6)
-        else:
-            costs.addCost("u", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelControl(state, act.nu)), 2.0)
-        m = crocoddyl.IntegratedActionModelRK(crocoddyl.DifferentialActionModelFreeFwdDynamics(state, act, costs),
-                                              crocoddyl.RKType.four, 0.0 if terminal else T / N)
-        m.u_lb, m.u_ub = -model.effortLimit, model.effortLimit
-        return m
-
-    solver = crocoddyl.SolverBoxFDDP(crocoddyl.ShootingProblem(x0, [iam(False)] * N, iam(True)))
-    t1 = time.perf_counter()
-    trace = _crocoddyl_trace(solver, T / N, xf, t1)
-    xs = [x0 + s * (xf - x0) for s in np.linspace(0, 1, N + 1)]
-    us = list(solver.problem.quasiStatic(xs[:-1]))
-    solver.th_stop = 1e-9
-    ok = solver.solve(xs, us, 1000, False)
-    t2 = time.perf_counter()
-    U = np.array(solver.us)
-    term_err = float(np.linalg.norm(np.array(solver.xs[-1]) - xf))
-    first = _within_1pct(trace)
-    return dict(status="converged" if ok else "not converged", success=bool(ok), build_time=t1 - t0, solve_time=t2 - t1,
-                iterations=int(solver.iter), objective=float(np.sum(T / N * np.sum(U**2, 1))), objective_name="effort",
-                t_f=T, terminal_error=term_err, **first, note=f"|x(t_f) - x_f| = {term_err:.2e}, max|tau|/limit = "
-                f"{float(np.max(np.abs(U) / model.effortLimit)):.3f}" + _first_note(first))
-
-
 def _first_note(first: dict[str, Any]) -> str:
     if not first:
         return ""
@@ -480,62 +586,141 @@ def _first_note(first: dict[str, Any]) -> str:
             f"{first['solve_time_1pct']:.2f} s")
 
 
-def _crocoddyl_p0() -> dict[str, Any]:
-    """After the peer script crocoddyl_p0.py: FwdDynamics + RK4, N = 100, dt = 0.015, BoxFDDP with |tau| <= 10,
-    terminal state via a quadratic penalty wT = 1e8, straight-line state / zero torque warm start, th_stop 1e-12.
-    The arm is robots/planar_2link.urdf with the 1 kg payload added at ``tip`` (the anchors' p0_arm.urdf)."""
+def _crocoddyl_solve(spec: dict[str, Any], *, T: float, N: int, w_terminal: float, th_stop: float,
+                     limits: bool, quasi_static: bool) -> tuple[dict[str, Any], Any]:
+    """One Crocoddyl peer: FwdDynamics + RK4 (N steps over T), BoxFDDP with the spec's torque bounds, running cost
+    2 * 0.5 |u|^2 dt (= sum dt |u|^2), terminal state penalty ``w_terminal``, warm start on the joint-space line
+    (quasi-static torques, or zero), th_stop, at most 1000 iterations; ``limits``: plus the running barrier on the
+    joint position and velocity limits (weight LIMIT_WEIGHT). It checks its dynamics against pin.aba first
+    (_check_dynamics). Returns the row and the torques (None if it did not run)."""
     import crocoddyl
     import numpy as np
-    import pinocchio as pin
 
-    from chaosplan.robot import resolve_robot
-
-    N = 100
-    dt = P0_TF / N
-    x0, xf = np.r_[P0_Q0, 0.0, 0.0], np.r_[P0_QF, 0.0, 0.0]
     t0 = time.perf_counter()
-    urdf, _ = resolve_robot("planar_2link")
-    model = pin.buildModelFromUrdf(str(urdf))
-    f = model.frames[model.getFrameId("tip")]
-    model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(pin.Inertia(1.0, np.zeros(3), np.zeros((3, 3))))
+    versions = _peer_versions()
+    try:
+        model = _peer_model(spec)
+    except _PeerModelError as exc:
+        return {"status": "wrong model", "success": False, "note": str(exc), "peer_versions": versions}, None
+    nv = model.nv
+    q0, qf = np.array(spec["q0"], dtype=float), np.array(spec["qf"], dtype=float)
+    x0, xf = np.r_[q0, np.zeros(nv)], np.r_[qf, np.zeros(nv)]
+    tau_max = _bounds(spec["tau_max"], np.inf)
     state = crocoddyl.StateMultibody(model)
     act = crocoddyl.ActuationModelFull(state)
+    bad = _check_dynamics(model, state, act, spec)
+    if bad is not None:
+        return {"status": "wrong dynamics", "success": False, "note": bad, "peer_versions": versions}, None
+    # the barrier is 0 inside [lb, ub] and 0.5 |x - bound|^2 outside; an unbounded coordinate gets a bound it never meets
+    lb = np.r_[_bounds(spec["q_lower"], -1e10), -_bounds(spec["v_max"], 1e10)]
+    ub = np.r_[_bounds(spec["q_upper"], 1e10), _bounds(spec["v_max"], 1e10)]
 
-    def integrated(terminal: bool) -> Any:
+    def iam(terminal: bool) -> Any:
         costs = crocoddyl.CostModelSum(state, act.nu)
         if terminal:
-            res, w = crocoddyl.ResidualModelState(state, xf, act.nu), 1e8
+            costs.addCost("x", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelState(state, xf, act.nu)), w_terminal)
         else:
-            res, w = crocoddyl.ResidualModelControl(state, act.nu), 2.0
-        costs.addCost("c", crocoddyl.CostModelResidual(state, res), w)
-        dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, act, costs)
-        m = crocoddyl.IntegratedActionModelRK(dam, crocoddyl.RKType.four, 0.0 if terminal else dt)
-        m.u_lb, m.u_ub = -P0_UMAX * np.ones(2), P0_UMAX * np.ones(2)
+            costs.addCost("u", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelControl(state, act.nu)), 2.0)
+            if limits:
+                barrier = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub))
+                costs.addCost("limits", crocoddyl.CostModelResidual(
+                    state, barrier, crocoddyl.ResidualModelState(state, np.zeros(2 * nv), act.nu)), LIMIT_WEIGHT)
+        m = crocoddyl.IntegratedActionModelRK(crocoddyl.DifferentialActionModelFreeFwdDynamics(state, act, costs),
+                                              crocoddyl.RKType.four, 0.0 if terminal else T / N)
+        m.u_lb, m.u_ub = -tau_max, tau_max
         return m
 
-    solver = crocoddyl.SolverBoxFDDP(crocoddyl.ShootingProblem(x0, [integrated(False)] * N, integrated(True)))
+    solver = crocoddyl.SolverBoxFDDP(crocoddyl.ShootingProblem(x0, [iam(False)] * N, iam(True)))
     t1 = time.perf_counter()
-    trace = _crocoddyl_trace(solver, dt, xf, t1)
+    trace = _crocoddyl_trace(solver, T / N, xf, t1)
     xs = [x0 + s * (xf - x0) for s in np.linspace(0, 1, N + 1)]
-    solver.th_stop = 1e-12
-    ok = solver.solve(xs, [np.zeros(2)] * N, 1000, False)
+    us = list(solver.problem.quasiStatic(xs[:-1])) if quasi_static else [np.zeros(nv)] * N
+    solver.th_stop = th_stop
+    ok = solver.solve(xs, us, 1000, False)
     t2 = time.perf_counter()
-    U = np.array(solver.us)
-    t = np.linspace(0, P0_TF, N + 1)
-    term_err = float(np.linalg.norm(np.array(solver.xs[-1]) - xf))
+    X, U = np.array(solver.xs), np.array(solver.us)
+    term_err = float(np.linalg.norm(X[-1] - xf))
     first = _within_1pct(trace)
-    return dict(status="converged" if ok else "not converged", success=bool(ok), build_time=t1 - t0, solve_time=t2 - t1,
-                iterations=int(solver.iter), objective=_p0_effort(t, U), objective_name="effort", t_f=P0_TF,
-                terminal_error=term_err, resim_error=_p0_resim(t, U), **first,
-                note=f"|x(t_f) - x_f| = {term_err:.2e}" + _first_note(first))
+    lim = _limit_margins(X, spec)
+    note = (f"|x(t_f) - x_f| = {term_err:.2e}, max|tau|/limit = {float(np.max(np.abs(U) / tau_max)):.3f}, limits broken by "
+            f"{lim['q_limit_violation']:.3g} rad and {lim['v_limit_violation']:.3g} rad/s (max |v|/v_max "
+            f"{lim['v_over_limit']:.3g}) at its nodes")
+    row = dict(status="converged" if ok else "not converged", success=bool(ok), build_time=t1 - t0, solve_time=t2 - t1,
+               iterations=int(solver.iter), objective=float(np.sum(T / N * np.sum(U**2, 1))), objective_name="effort",
+               t_f=T, terminal_error=term_err, cost=float(solver.cost), limits=limits,
+               limit_weight=LIMIT_WEIGHT if limits else None, peer_versions=versions, dynamics_check="passed",
+               **lim, **first, note=note + _first_note(first))
+    return row, U
 
 
-def run_crocoddyl(case: Case) -> dict[str, Any]:
+def _crocoddyl_arm(spec: dict[str, Any]) -> dict[str, Any]:
+    """After the peer script crocoddyl_panda.py: FwdDynamics + RK4, N = 100 over 2 s, the URDF's torque limits as
+    BoxFDDP's bounds, 2 kg payload at the payload frame, cost 2 * 0.5 |u|^2 dt (= sum dt |u|^2), terminal state
+    penalty 1e6, quasi-static (gravity-compensating) warm start on the joint-space line, th_stop 1e-9, at most 1000
+    iterations. With ``limits`` (the ``:crocoddyl`` rows) the URDF's joint position and velocity limits, which
+    chaosplan imposes as hard bounds, are a running cost: a quadratic barrier on x = (q, v) with the bounds
+    (lowerPositionLimit, -velocityLimit) .. (upperPositionLimit, velocityLimit), weight LIMIT_WEIGHT = 1e4
+    (``CostModelResidual(state, ActivationModelQuadraticBarrier(ActivationBounds(lb, ub)), ResidualModelState(state,
+    0, nu))``); the ``:crocoddyl_nolimits`` rows have none. Either row reports how far its nodes break the limits."""
+    return _crocoddyl_solve(spec, T=T_FORWARD, N=100, w_terminal=1e6, th_stop=1e-9, limits=bool(spec["limits"]),
+                            quasi_static=True)[0]
+
+
+def _crocoddyl_p0(spec: dict[str, Any]) -> dict[str, Any]:
+    """After the peer script crocoddyl_p0.py: FwdDynamics + RK4, N = 100, dt = 0.015, BoxFDDP with |tau| <= 10,
+    terminal state via a quadratic penalty wT = 1e8, straight-line state / zero torque warm start, th_stop 1e-12,
+    no state limits (P0's plans do not meet them). The arm is robots/planar_2link.urdf with the 1 kg payload added
+    at ``tip`` (the anchors' p0_arm.urdf)."""
+    import numpy as np
+
+    row, U = _crocoddyl_solve(spec, T=P0_TF, N=100, w_terminal=1e8, th_stop=1e-12, limits=False, quasi_static=False)
+    if U is not None:
+        t = np.linspace(0, P0_TF, len(U) + 1)
+        row["objective"] = _p0_effort(t, U)
+        row["resim_error"] = _p0_resim(t, U)
+    return row
+
+
+def run_crocoddyl(case: Case, spec: dict[str, Any] | None) -> dict[str, Any]:
+    """A Crocoddyl peer, in whatever interpreter runs this child (``--peer-python``); ``spec``: the parent's peer_spec."""
     try:
         import crocoddyl  # noqa: F401
-    except ImportError:
-        return {"status": "skipped", "success": False, "note": "crocoddyl is not installed (pip install -e .[bench])"}
-    return _crocoddyl_p0() if case.spec["kind"] == "p0" else _crocoddyl_arm(ARMS[case.spec["arm"]])
+    except ImportError as exc:
+        return {"status": "skipped", "success": False,
+                "note": f"crocoddyl cannot be imported by {sys.executable} ({exc}); fix: {CROCODDYL_FIX}"}
+    if spec is None:
+        return {"status": "error", "success": False, "note": "no peer spec (the parent passes it with --spec)"}
+    return _crocoddyl_p0(spec) if spec["kind"] == "p0" else _crocoddyl_arm(spec)
+
+
+def peer_spec(case: Case) -> dict[str, Any]:
+    """What a Crocoddyl child needs, resolved here in the parent with chaosplan (the child may run in an interpreter
+    without it): the URDF file (chaosplan.robot.resolve_robot), the locked joints, chaosplan's joint names, the
+    payload, q0 / qf, and the limits chaosplan imposes (those of chaosplan's model: joint position limits where
+    finite, velocity limits where positive, torque limits; None: unbounded)."""
+    import numpy as np
+
+    from chaosplan.robot import load_robot
+
+    spec = dict(case.spec)
+    if spec["kind"] == "p0":
+        name, locked, frame, mass, q0, qf = "planar_2link", {}, "tip", 1.0, P0_Q0, P0_QF
+    else:
+        arm = ARMS[spec["arm"]]
+        name, locked, frame, mass, q0, qf = arm.urdf, dict(arm.locked_joints), arm.frame, PAYLOAD_MEAN, arm.q0, arm.qf
+    robot = load_robot(name, locked_joints=locked or None, check_visual_meshes=False)
+    model = robot.model
+    ql, qu = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)
+    keep = np.isfinite(ql) & np.isfinite(qu) & (ql < qu)
+    vmax = np.asarray(model.velocityLimit, dtype=float)
+    effort = np.asarray(model.effortLimit, dtype=float)
+    tau = [P0_UMAX] * model.nv if spec["kind"] == "p0" else [float(e) if e > 0 else None for e in effort]
+    spec.update(urdf=str(robot.urdf_path), locked_joints=locked, joint_names=robot.joint_names, payload_frame=frame,
+                payload_mass=mass, q0=list(q0), qf=list(qf),
+                q_lower=[float(a) if k else None for a, k in zip(ql, keep)],
+                q_upper=[float(b) if k else None for b, k in zip(qu, keep)],
+                v_max=[float(v) if math.isfinite(v) and v > 0 else None for v in vmax], tau_max=tau)
+    return spec
 
 
 # ---------------------------------------------------------------------------- child: CasADi peers of P0
@@ -571,13 +756,27 @@ def _p0_effort(t: Any, U: Any) -> float:
 
 
 def _p0_resim(t: Any, U: Any, mp: float = 1.0) -> float:
-    """|x(t_f) - x_f| of the zero-order-hold torques on the continuous dynamics, DOP853 rtol 1e-11 (common.py: resim)."""
+    """|x(t_f) - x_f| of the zero-order-hold torques on the continuous dynamics, DOP853 rtol 1e-11 (common.py: resim);
+    in an interpreter without scipy (a --peer-python venv), 200 RK4 steps per interval instead."""
     import numpy as np
-    from scipy.integrate import solve_ivp
 
     x = np.r_[P0_Q0, 0.0, 0.0]
+    try:
+        from scipy.integrate import solve_ivp
+    except ImportError:
+        solve_ivp = None
     for i in range(len(t) - 1):
-        x = solve_ivp(lambda s, y, i=i: _p0_xdot(y, U[i], mp), (t[i], t[i + 1]), x, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
+        if solve_ivp is not None:
+            x = solve_ivp(lambda s, y, i=i: _p0_xdot(y, U[i], mp), (t[i], t[i + 1]), x, method="DOP853", rtol=1e-11,
+                          atol=1e-12).y[:, -1]
+            continue
+        h = (t[i + 1] - t[i]) / 200
+        for _ in range(200):
+            k1 = _p0_xdot(x, U[i], mp)
+            k2 = _p0_xdot(x + h / 2 * k1, U[i], mp)
+            k3 = _p0_xdot(x + h / 2 * k2, U[i], mp)
+            k4 = _p0_xdot(x + h * k3, U[i], mp)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return float(np.linalg.norm(x - np.r_[P0_QF, 0.0, 0.0]))
 
 
@@ -664,12 +863,13 @@ def run_casadi_p0(case: Case) -> dict[str, Any]:
 # ---------------------------------------------------------------------------- child entry point
 
 
-def child_main(name: str, out: Path, progress: bool) -> int:
+def child_main(name: str, out: Path, progress: bool, spec_file: Path | None = None) -> int:
     t_spawn = float(os.environ.get(SPAWN_ENV, time.time()))
     case = CASES[name]
+    spec = json.loads(spec_file.read_text()) if spec_file is not None else None
     runner: dict[str, Callable[[], dict[str, Any]]] = {
         "chaosplan": lambda: run_chaosplan(case, t_spawn, progress),
-        "crocoddyl": lambda: run_crocoddyl(case),
+        "crocoddyl": lambda: run_crocoddyl(case, spec),
         "casadi": lambda: run_casadi_p0(case),
     }
     row = runner[case.tool]()
@@ -752,15 +952,25 @@ def _how_far(log: str) -> str:
     return f"in IPOPT, past iteration {it} at {it_stamp} s (NLP built at {stamp} s: {size}; setup {setup:.1f} s)"
 
 
-def run_in_child(case: Case, timeout: float, max_gb: float, threads: int, progress: bool, logdir: Path) -> dict[str, Any]:
+def run_in_child(case: Case, timeout: float, max_gb: float, threads: int, progress: bool, logdir: Path,
+                 peer_python: str | None = None) -> dict[str, Any]:
+    """Run one case in a child process (this script with ``--one``); a Crocoddyl case with ``peer_python`` (default:
+    this interpreter) and the robot resolved here (peer_spec, in ``--spec``)."""
     out = logdir / f"{case.name.replace(':', '__')}.json"
     log = logdir / f"{case.name.replace(':', '__')}.log"
     out.unlink(missing_ok=True)
+    python = sys.executable
+    extra: list[str] = []
+    if case.tool == "crocoddyl":
+        spec_file = logdir / f"{case.name.replace(':', '__')}.spec.json"
+        spec_file.write_text(json.dumps(peer_spec(case), indent=1))
+        extra = ["--spec", str(spec_file)]
+        python = peer_python or sys.executable
     env = dict(os.environ)
     env[SPAWN_ENV] = repr(time.time())
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         env[var] = str(threads)
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--one", case.name, "--out", str(out)]
+    cmd = [python, str(Path(__file__).resolve()), "--one", case.name, "--out", str(out), *extra]
     if not progress:
         cmd.append("--no-progress")
     load_before = os.getloadavg()[0]
@@ -819,7 +1029,7 @@ def _f(x: Any, spec: str) -> str:
 
 
 COLUMNS = [
-    ("case", 28, lambda r: r["case"]),
+    ("case", 39, lambda r: r["case"]),
     ("status", 18, lambda r: str(r.get("status"))[:18]),
     ("wall", 7, lambda r: _f(r.get("wall"), ".1f")),
     ("cpu", 7, lambda r: _f(r.get("cpu_time"), ".1f")),
@@ -832,6 +1042,7 @@ COLUMNS = [
     ("t_f", 6, lambda r: _f(r.get("t_f"), ".4f")),
     ("worst margin", 26, lambda r: "-" if r.get("worst_margin_name") is None else f"{r['worst_margin_name'][:16]} {r['worst_margin']:.2g}"),
     ("transcr", 8, lambda r: _f(r.get("transcription_error"), ".1e")),
+    ("x_f err", 7, lambda r: _f(r.get("terminal_error"), ".1e")),
     ("ok", 3, lambda r: _f(r.get("within_tolerance"), "")),
     ("sphere", 7, lambda r: _f(r.get("sphere_clearance"), ".3f")),
     ("load", 5, lambda r: _f(r.get("load_before"), ".1f")),
@@ -855,7 +1066,7 @@ def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for p in rows:
         c = mine.get(p["problem"])
-        if p["tool"] == "chaosplan" or c is None or p.get("status") == "skipped":
+        if p["tool"] == "chaosplan" or c is None or p.get("status") in PEER_UNUSABLE:
             continue
 
         def ratio(key: str) -> float:
@@ -873,12 +1084,12 @@ def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def format_ratios(ratios: list[dict[str, Any]]) -> str:
-    head = (f"{'problem':22s} {'peer':30s} {'wall':>7s} {'cpu':>7s} {'solve':>7s} {'solve1%':>7s} {'memory':>7s} {'objective':>10s}"
+    head = (f"{'problem':22s} {'peer':39s} {'wall':>7s} {'cpu':>7s} {'solve':>7s} {'solve1%':>7s} {'memory':>7s} {'objective':>10s}"
             "  (chaosplan / peer; objective: chaosplan vs peer)")
     lines = [head, "-" * len(head)]
     for q in ratios:
         obj = f"{_f(q['chaosplan_objective'], '.5g')} vs {_f(q['peer_objective'], '.5g')}"
-        lines.append(f"{q['problem']:22s} {q['peer']:30s} {_f(q['wall_ratio'], '.3g'):>7s} {_f(q['cpu_ratio'], '.3g'):>7s} "
+        lines.append(f"{q['problem']:22s} {q['peer']:39s} {_f(q['wall_ratio'], '.3g'):>7s} {_f(q['cpu_ratio'], '.3g'):>7s} "
                      f"{_f(q['solve_ratio'], '.3g'):>7s} {_f(q['solve_ratio_1pct'], '.3g'):>7s} "
                      f"{_f(q['memory_ratio'], '.3g'):>7s} {_f(q['objective_ratio'], '.4g'):>10s}  {q['objective_name']}: {obj}"
                      + ("" if q["chaosplan_status"] not in ("timeout", "memory cap", "crashed") else f" [chaosplan {q['chaosplan_status']}]"))
@@ -888,11 +1099,25 @@ def format_ratios(ratios: list[dict[str, Any]]) -> str:
 def list_cases() -> str:
     lines = []
     for c in CASES.values():
-        lines.append(f"{c.name:34s} {c.tool:10s} {'quick' if c.quick else '     '}  {c.description}")
+        lines.append(f"{c.name:40s} {c.tool:10s} {'quick' if c.quick else '     '}  {c.description}")
     return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------- main
+
+
+def _probe_peer(python: str) -> dict[str, Any]:
+    """Whether ``python`` imports crocoddyl, and the versions of its crocoddyl and Pinocchio (a few seconds)."""
+    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); import crocoddyl, benchmark_arms as b; "
+            "print(json.dumps(b._peer_versions()))")
+    try:
+        p = subprocess.run([python, "-c", code, str(Path(__file__).resolve().parent)], capture_output=True, text=True,
+                           timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return {"importable": False, "error": f"{type(exc).__name__}: {exc}"}
+    if p.returncode != 0:
+        return {"importable": False, "error": (p.stderr.strip().splitlines() or ["exit status %d" % p.returncode])[-1]}
+    return {"importable": True, "versions": json.loads(p.stdout.strip().splitlines()[-1])}
 
 
 def _git_commit() -> str:
@@ -914,13 +1139,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="OMP/OpenBLAS threads of the children (default 1)")
     ap.add_argument("--json", type=Path, metavar="FILE", help="write the rows (and ratios) to FILE")
     ap.add_argument("--allow-fail", action="store_true", help="exit 0 even if a chaosplan case does not solve")
+    ap.add_argument("--peer-python", metavar="PATH",
+                    help="the Python interpreter of the Crocoddyl peers (default: this one); chaosplan need not be "
+                    "installed there, e.g. a venv with crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0")
     ap.add_argument("--no-progress", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--one", metavar="NAME", help=argparse.SUPPRESS)  # child: run one case, write its row to --out
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--spec", type=Path, help=argparse.SUPPRESS)  # child: a peer's problem, resolved by the parent
     args = ap.parse_args(argv)
 
     if args.one:
-        return child_main(args.one, args.out, progress=not args.no_progress)
+        return child_main(args.one, args.out, progress=not args.no_progress, spec_file=args.spec)
     if args.list:
         print(list_cases())
         return 0
@@ -935,15 +1164,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.no_peers:
             names = [n for n in names if CASES[n].tool == "chaosplan"]
 
-    try:
-        import crocoddyl  # noqa: F401
-
-        have_crocoddyl = True
-    except ImportError:
-        have_crocoddyl = False
-        if any(CASES[n].tool == "crocoddyl" for n in names):
-            print("crocoddyl is not installed (pip install -e .[bench]): its peer rows are skipped", flush=True)
-        names = [n for n in names if CASES[n].tool != "crocoddyl"]
+    peer_python = args.peer_python or sys.executable
+    peer_info: dict[str, Any] = {"python": peer_python}
+    if any(CASES[n].tool == "crocoddyl" for n in names):
+        peer_info.update(_probe_peer(peer_python))
+        if not peer_info.get("importable"):
+            print(f"crocoddyl cannot be imported by {peer_python} ({peer_info.get('error')}): its peer rows are skipped; "
+                  f"fix: {CROCODDYL_FIX}", flush=True)
+            names = [n for n in names if CASES[n].tool != "crocoddyl"]
+        else:
+            print(f"Crocoddyl peers: {peer_python} ({_versions_text(peer_info['versions'])})", flush=True)
 
     t_start = time.time()
     rows: list[dict[str, Any]] = []
@@ -951,7 +1181,7 @@ def main(argv: list[str] | None = None) -> int:
         for k, name in enumerate(names, start=1):
             case = CASES[name]
             print(f"[{k:2d}/{len(names)}] {name} ({case.description}) ...", flush=True)
-            row = run_in_child(case, args.timeout, args.max_gb, args.threads, not args.no_progress, Path(tmp))
+            row = run_in_child(case, args.timeout, args.max_gb, args.threads, not args.no_progress, Path(tmp), peer_python)
             rows.append(row)
             print(f"        {row.get('status')}, wall {row['wall']:.1f} s, peak {row.get('peak_rss_gb', math.nan):.2f} GB"
                   + (f", objective {row['objective']:.6g}" if isinstance(row.get("objective"), (int, float)) else "")
@@ -966,8 +1196,8 @@ def main(argv: list[str] | None = None) -> int:
     print("times [s]: wall = child process start to result (imports, build, setup, solve, replays), cpu = the child's CPU time; "
           "build = NLP, setup = CasADi derivatives, solve = IPOPT (peers: their solver); GB = peak resident memory; "
           "~ = read from the progress log of a case stopped early or failed (setup: up to the first iteration); "
-          "worst margin = the plan's replay (negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] and "
-          "ok = within transcription.tolerance; sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "
+          "worst margin = the plan's replay (peers: their nodes; negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] and "
+          "ok = within transcription.tolerance; x_f err = a peer's |x(t_f) - x_f| (its terminal penalty); sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "
           "(negative on an obstacle-free row: the obstacle matters); "
           "load = 1-min load average when the case started")
     if any(r.get("tool") == "crocoddyl" for r in rows):
@@ -980,7 +1210,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps({
             "commit": _git_commit(), "host": platform.node(), "cores": os.cpu_count(), "threads": args.threads,
-            "timeout": args.timeout, "max_gb": args.max_gb, "crocoddyl": have_crocoddyl, "total_time": total,
+            "timeout": args.timeout, "max_gb": args.max_gb, "crocoddyl": peer_info, "total_time": total,
             "date": time.strftime("%Y-%m-%d %H:%M:%S"), "rows": rows, "ratios": ratios,
         }, indent=2, default=_json_default) + "\n")
         print(f"\nrows written to {args.json}")

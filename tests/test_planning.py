@@ -594,29 +594,59 @@ def _ur5_inverse(symbolic: str, **changes: Any) -> dict:
     return d
 
 
+def _assert_mx_is_sx(sx: Any, mx: Any, lifted: set[str], z0: np.ndarray, scale: float, tol: float) -> None:
+    """The MX build is the SX build once its lifted variables follow the others: the same variables
+    (but the lifted ones), groups, bounds, objective, constraints and (reduced) Jacobian at random
+    points near ``z0`` (the SX layout), and the lifting equalities hold there."""
+    assert isinstance(mx.problem.nlp["x"], ca.MX)
+    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
+    mx_vars, sx_vars = mx.problem.variables, sx.problem.variables
+    assert [v.name for v in mx_vars if v.name not in lifted] == [v.name for v in sx_vars]
+    assert {v.name for v in mx_vars} - {v.name for v in sx_vars} == lifted
+    assert set(mx.problem.group_slices) == set(sx.problem.group_slices) | {f"lift:{n}" for n in lifted}
+
+    # The MX problem's x as a function of the SX problem's: the lifted blocks from their start expressions.
+    z = ca.MX.sym("z", sx.problem.n_x)
+    parts, at = {}, 0
+    for v in sx_vars:
+        parts[v.name] = ca.reshape(z[at : at + v.size], *v.sym.shape)
+        at += v.size
+    others = [v for v in mx_vars if v.name not in lifted]
+    lift = ca.Function("lift", [v.sym for v in others], [v.start for v in mx_vars if v.name in lifted])
+    values = dict(zip([v.name for v in mx_vars if v.name in lifted], lift(*[parts[v.name] for v in others])))
+    x_of_z = ca.vertcat(*[ca.reshape(parts.get(v.name, values.get(v.name)), -1, 1) for v in mx_vars])
+
+    def fgj(problem: Any, x: Any) -> Any:
+        g = problem.g_function(x)
+        return ca.Function("fgj", [z], [ca.Function("f", [problem.nlp["x"]], [problem.nlp["f"]])(x), g, ca.jacobian(g, z)])
+
+    keep = np.concatenate([np.full(v.size, v.name not in lifted) for v in mx_vars])
+    for key in ("lbx", "ubx", "x0"):
+        np.testing.assert_array_equal(getattr(mx.problem, key)[keep], getattr(sx.problem, key))
+    f_sx, f_mx = fgj(sx.problem, z), fgj(mx.problem, x_of_z)
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        zz = np.clip(z0 + scale * rng.standard_normal(z0.size), sx.problem.lbx, sx.problem.ubx)
+        (fs, gs, js), (fm, gm, jm) = ([np.asarray(ca.DM(o)) for o in fn(zz)] for fn in (f_sx, f_mx))
+        np.testing.assert_allclose(fm, fs, rtol=tol, atol=tol)
+        for name, sl in sx.problem.group_slices.items():
+            ml = mx.problem.group_slices[name]
+            np.testing.assert_allclose(gm[ml], gs[sl], rtol=tol, atol=tol, err_msg=name)
+            np.testing.assert_allclose(jm[ml], js[sl], rtol=tol, atol=tol, err_msg=name)
+            for bound in ("lbg", "ubg"):
+                np.testing.assert_array_equal(getattr(mx.problem, bound)[ml], getattr(sx.problem, bound)[sl])
+        for name in lifted:
+            np.testing.assert_allclose(gm[mx.problem.group_slices[f"lift:{name}"]], 0.0, atol=1e-12)
+
+
 def test_the_mx_build_of_an_inverse_nlp_is_the_sx_build() -> None:
     """A UR5 inverse NLP (free t_f, payload family, half-space, box): the MX build (mapped per-node
-    Functions) has the SX build's groups, bounds, objective, constraints and Jacobian at random points."""
-    import casadi as ca
-
+    Functions, the node values q, v, a lifted into variables of their own) is the SX build."""
     from chaosplan.api import load_scenario
     from chaosplan.formulations import build_inverse
 
     sx, mx = (build_inverse(load_scenario(_ur5_inverse(k))) for k in ("sx", "mx"))
-    assert isinstance(mx.problem.nlp["x"], ca.MX) and isinstance(sx.problem.nlp["x"], ca.MX)  # SX + coal: MX wrapper
-    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
-    assert mx.problem.group_slices == sx.problem.group_slices
-    for key in ("lbx", "ubx", "lbg", "ubg", "x0"):
-        np.testing.assert_array_equal(getattr(mx.problem, key), getattr(sx.problem, key))
-    rng = np.random.default_rng(0)
-    funcs = []
-    for p in (sx.problem, mx.problem):
-        x = p.nlp["x"]
-        funcs.append(ca.Function("fg", [x], [p.nlp["f"], p.nlp["g"], ca.jacobian(p.nlp["g"], x)]))
-    for _ in range(3):
-        z = sx.problem.x0 + 0.05 * rng.standard_normal(sx.problem.n_x)
-        for a, b in zip(funcs[0](z), funcs[1](z)):
-            np.testing.assert_allclose(np.asarray(ca.DM(b)), np.asarray(ca.DM(a)), rtol=1e-10, atol=1e-10)
+    _assert_mx_is_sx(sx, mx, {"q_nodes", "v_nodes", "a_nodes"}, sx.problem.x0, 0.05, 1e-10)
 
 
 @pytest.mark.slow
@@ -630,9 +660,8 @@ def test_mx_and_sx_reach_the_same_ur5_optimum() -> None:
 
 
 def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
-    """A UR5 forward NLP (payload family, Hermite-Simpson states, terminal variance bound): MX and SX agree."""
-    import casadi as ca
-
+    """A UR5 forward NLP (payload family, Hermite-Simpson states, terminal variance bound): the MX build
+    (the torques at the nodes and midpoints lifted into variables of their own) is the SX build."""
     from chaosplan.api import load_scenario
     from chaosplan.formulations import build_forward
 
@@ -645,16 +674,10 @@ def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
         return d
 
     sx, mx = (build_forward(load_scenario(cfg(k))) for k in ("sx", "mx"))
-    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
-    assert mx.problem.group_slices == sx.problem.group_slices
     x0 = sx.start()
-    np.testing.assert_allclose(mx.start(), x0, rtol=1e-12, atol=1e-12)
-    funcs = [ca.Function("fg", [p.nlp["x"]], [p.nlp["f"], p.nlp["g"], ca.jacobian(p.nlp["g"], p.nlp["x"])]) for p in (sx.problem, mx.problem)]
-    rng = np.random.default_rng(1)
-    for _ in range(2):
-        z = x0 + 0.01 * rng.standard_normal(x0.size)
-        for a, b in zip(funcs[0](z), funcs[1](z)):
-            np.testing.assert_allclose(np.asarray(ca.DM(b)), np.asarray(ca.DM(a)), rtol=1e-9, atol=1e-9)
+    keep = np.concatenate([np.full(v.size, v.name not in ("tau_nodes", "tau_mid")) for v in mx.problem.variables])
+    np.testing.assert_allclose(mx.start()[keep], x0, rtol=1e-12, atol=1e-12)
+    _assert_mx_is_sx(sx, mx, {"tau_nodes", "tau_mid"}, x0, 0.01, 1e-9)
 
 
 def test_an_inverse_multistart_keeps_the_best_start_and_says_so(tmp_path) -> None:

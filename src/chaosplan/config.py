@@ -324,11 +324,15 @@ class SolverConfig(_Strict):
         description=(
             "how the NLP is built: 'sx' expands it into one scalar graph (fastest for small robots), 'mx' keeps the "
             "per-node dynamics and kinematics Functions mapped over the nodes so that derivatives are built once per "
-            "Function (6-7 DOF arms); 'auto': mx for inverse plans of more than 4 joints, sx otherwise"
+            "Function (6-7 DOF arms); 'auto': mx for inverse and forward plans of more than 4 joints, sx otherwise"
         ),
     )
-    mu_strategy: Literal["monotone", "adaptive"] = Field(
-        default="monotone", description="IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints"
+    mu_strategy: Literal["auto", "monotone", "adaptive"] = Field(
+        default="auto",
+        description=(
+            "IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints; 'auto': adaptive "
+            "where the NLP is built in MX (6-7 DOF inverse plans), monotone otherwise"
+        ),
     )
     multistart: list[InitialGuess] = Field(
         default_factory=list,

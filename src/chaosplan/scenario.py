@@ -235,15 +235,15 @@ class Scenario:
 
     @property
     def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse plans of more than 4 joints, else SX).
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse and forward plans of more than 4 joints, else SX).
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
         the per-node Functions are mapped and differentiated once each.
         """
         setting = self.config.solver.symbolic
-        if setting == "auto":  # measured: MX wins on inverse plans of UR5 and Panda, SX on forward ones (fewer, cheaper iterations)
-            return ca.MX if self.nv > 4 and self.config.formulation == "inverse" else ca.SX
+        if setting == "auto":  # measured on UR5 and Panda (docs/design.md); hybrid plans have no lifting in MX yet
+            return ca.MX if self.nv > 4 and self.config.formulation in ("inverse", "forward") else ca.SX
         return ca.MX if setting == "mx" else ca.SX
 
     @property
@@ -256,8 +256,21 @@ class Scenario:
             "acceptable_tol": s.acceptable_tol,
             "print_level": s.print_level,
             "linear_solver": s.linear_solver,
-            "extra_options": {"ipopt.mu_strategy": s.mu_strategy},
+            "extra_options": {"ipopt.mu_strategy": self.mu_strategy},
         }
+
+    @property
+    def mu_strategy(self) -> str:
+        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an NLP in MX, else monotone).
+
+        Measured on the inverse time-optimal UR5 and Panda plans (lifted, in MX), with a
+        sphere and a half-space or without, deterministic or uncertain: adaptive took
+        20-78 iterations, monotone 30-268.
+        """
+        setting = self.config.solver.mu_strategy
+        if setting == "auto":
+            return "adaptive" if self.symbolic_kind is ca.MX else "monotone"
+        return setting
 
     @property
     def alpha(self) -> float:

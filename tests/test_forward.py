@@ -298,7 +298,7 @@ def test_transcription_matches_adaptive_integration(deterministic_free: Any, unc
         assert ev.transcription["within_tolerance"], ev.transcription
         assert 0 < ev.transcription["max_abs_q_error"] <= tol
         assert 0 < ev.transcription["max_abs_q_step_error"] <= tol  # the local accuracy, interval by interval
-        assert 1.0 < ev.transcription["max_open_loop_gain"] < 1e4  # a planar arm in the horizontal plane: no blow-up
+        assert 1.0 < ev.transcription["open_loop_gain"] < 1e4  # a planar arm in the horizontal plane: no blow-up
         # Independently of evaluate_forward: replay the trajectory of the first point at the nodes.
         model = scn.inertia.model_at(states.thetas[0])
         r = replay_forward(model, plan, Q0, np.zeros(2), states.t)

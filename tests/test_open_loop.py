@@ -140,7 +140,7 @@ def test_a_replay_refuses_times_before_its_start() -> None:
 
 
 def _transcription(replay_error: float, step_error: float, gain: float) -> dict:
-    return {"transcription": {"max_abs_q_error": replay_error, "max_abs_q_step_error": step_error, "max_open_loop_gain": gain,
+    return {"transcription": {"max_abs_q_error": replay_error, "max_abs_q_step_error": step_error, "open_loop_gain": gain,
                               "tolerance": 1e-3, "within_tolerance": replay_error <= 1e-3}}
 
 

@@ -164,7 +164,7 @@ def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
         step = tr.get("max_abs_q_step_error")
         if not tr["within_tolerance"] and step is not None:
             if step <= tr["tolerance"]:
-                gain = tr.get("max_open_loop_gain")
+                gain = tr.get("open_loop_gain")
                 detail += (f"; over one interval from the NLP's own states the error is {step:.3g} rad (within the tolerance)"
                            + (f", but the open-loop dynamics amplify state errors by up to {gain:.3g}" if gain is not None else "")
                            + ": the plan is right for the model, and only a controller tracking it (feedback) can follow it")

@@ -163,6 +163,9 @@ def compare_with_replays(
 
     Where the first is large and the second small, the dynamics amplify small errors
     (``open_loop_gain``): the plan is right for the model but needs feedback to be followed.
+    The one-interval error and the gain are measured on the point whose replay departs most
+    (``diagnosed_point``): an interval-by-interval replay costs about as much as N - 1
+    whole ones, too much to repeat for every point of a family on every run (P0-U: 2.5 s).
 
     Args:
         thetas: The points' parameter values, ``(n_cp, n_params)``.
@@ -177,31 +180,26 @@ def compare_with_replays(
             (:func:`chaosplan.integrate.forward_transition`); None: not reported.
 
     Returns:
-        ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s] (replay), ``max_abs_q_step_error``
-        [rad], ``max_abs_qdot_step_error`` [rad/s] (one interval), the same per point
-        (``per_point_*``), ``max_open_loop_gain`` and ``per_point_open_loop_gain`` (with ``gain``),
+        ``max_abs_q_error`` [rad], ``max_abs_qdot_error`` [rad/s] (replay) and the same per point
+        (``per_point_*``); ``diagnosed_point`` and its ``max_abs_q_step_error`` [rad],
+        ``max_abs_qdot_step_error`` [rad/s] (one interval) and ``open_loop_gain`` (with ``gain``);
         the ``tolerance``, ``within_tolerance``, ``n_nodes`` and ``n_trajectories``.
     """
     tt = np.concatenate([t, t_mid])
     order = np.argsort(tt, kind="stable")
     q = np.concatenate(q_nlp, axis=1)[:, order]
     v = np.concatenate(v_nlp, axis=1)[:, order]
-    eq, ev, sq, sv, gains = [], [], [], [], []
+    eq, ev = [], []
     for k, theta in enumerate(thetas):
         r = replay(theta, tt[order])
         eq.append(float(np.max(np.abs(r.q - q[k]))))
         ev.append(float(np.max(np.abs(r.v - v[k]))))
-        step_q, step_v = 0.0, 0.0
-        for n in range(t.size - 1):
-            s = replay(theta, np.array([t_mid[n], t[n + 1]]), start=(float(t[n]), q_nlp[0][k, n], v_nlp[0][k, n]))
-            nlp_q = np.stack([q_nlp[1][k, n], q_nlp[0][k, n + 1]])
-            nlp_v = np.stack([v_nlp[1][k, n], v_nlp[0][k, n + 1]])
-            step_q = max(step_q, float(np.max(np.abs(s.q - nlp_q))))
-            step_v = max(step_v, float(np.max(np.abs(s.v - nlp_v))))
-        sq.append(step_q)
-        sv.append(step_v)
-        if gain is not None:
-            gains.append(float(gain(theta)))
+    k = int(np.argmax(eq))
+    step_q, step_v = 0.0, 0.0
+    for n in range(t.size - 1):
+        s = replay(thetas[k], np.array([t_mid[n], t[n + 1]]), start=(float(t[n]), q_nlp[0][k, n], v_nlp[0][k, n]))
+        step_q = max(step_q, float(np.max(np.abs(s.q - np.stack([q_nlp[1][k, n], q_nlp[0][k, n + 1]])))))
+        step_v = max(step_v, float(np.max(np.abs(s.v - np.stack([v_nlp[1][k, n], v_nlp[0][k, n + 1]])))))
     out: dict[str, Any] = {
         "n_nodes": int(t.size),
         "n_trajectories": int(len(thetas)),
@@ -209,14 +207,12 @@ def compare_with_replays(
         "max_abs_qdot_error": max(ev),
         "per_point_max_abs_q_error": eq,
         "per_point_max_abs_qdot_error": ev,
-        "max_abs_q_step_error": max(sq),
-        "max_abs_qdot_step_error": max(sv),
-        "per_point_max_abs_q_step_error": sq,
-        "per_point_max_abs_qdot_step_error": sv,
+        "diagnosed_point": k,
+        "max_abs_q_step_error": step_q,
+        "max_abs_qdot_step_error": step_v,
         "tolerance": float(tolerance),
         "within_tolerance": bool(max(eq) <= tolerance),
     }
     if gain is not None:
-        out["max_open_loop_gain"] = max(gains)
-        out["per_point_open_loop_gain"] = gains
+        out["open_loop_gain"] = float(gain(thetas[k]))
     return out

@@ -331,7 +331,7 @@ class SolverConfig(_Strict):
         default="auto",
         description=(
             "IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints; 'auto': adaptive "
-            "where the NLP is built in MX (6-7 DOF inverse plans), monotone otherwise"
+            "for inverse NLPs built in MX (6-7 DOF arms), monotone otherwise"
         ),
     )
     multistart: list[InitialGuess] = Field(

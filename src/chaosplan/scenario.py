@@ -261,15 +261,16 @@ class Scenario:
 
     @property
     def mu_strategy(self) -> str:
-        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an NLP in MX, else monotone).
+        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an inverse NLP in MX, else monotone).
 
         Measured on the inverse time-optimal UR5 and Panda plans (lifted, in MX), with a
         sphere and a half-space or without, deterministic or uncertain: adaptive took
-        20-78 iterations, monotone 30-268.
+        20-78 iterations, monotone 30-268. On the forward effort plans of the same arms
+        (MX) monotone took 35-43 iterations against adaptive's 63-70, to the same optima.
         """
         setting = self.config.solver.mu_strategy
         if setting == "auto":
-            return "adaptive" if self.symbolic_kind is ca.MX else "monotone"
+            return "adaptive" if self.symbolic_kind is ca.MX and self.config.formulation == "inverse" else "monotone"
         return setting
 
     @property

@@ -570,6 +570,31 @@ def test_ur5_with_its_urdf_limits_solves(solve) -> None:
     _check_ur5(solve(_ur5_config(), n_grid=41))
 
 
+@pytest.mark.slow
+def test_inverse_velocity_limits_hold_between_the_nodes_on_ur5_and_panda() -> None:
+    """Time-optimal plans ride their velocity limits; bounded on the velocity spline's control points
+    (convex hull), the plan's velocity on a 4001-point grid stays within the URDF's limits, which the
+    same bounds at the nodes only did not achieve (0.005-0.007 rad/s over between the nodes)."""
+    from chaosplan.api import solve
+
+    for urdf, q0, qf, locked in (
+        ("erd:ur5", UR5_Q0, UR5_QF, None),
+        ("erd:panda", [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], [1.6, -0.3, 0.0, -1.9, 0.0, 1.6, 0.785],
+         {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}),
+    ):
+        d = {"name": "vel", "robot": {"urdf": urdf, **({"locked_joints": locked} if locked else {})},
+             "formulation": "inverse", "mode": "deterministic",
+             "task": {"q0": q0, "qf": qf, "t_f": {"free": True, "initial": 2.0, "lower": 0.1, "upper": 5.0}},
+             "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21}, "objective": {"terms": {"time": 1.0}}}
+        res = solve(d, n_grid=51)
+        assert res.result["status"] in SUCCESS
+        plan, scn = res.plan, res.scenario
+        v = plan.evaluate(np.linspace(0.0, plan.t_f, 4001), derivative=1)
+        v_max = scn.state_upper[scn.nv :]
+        assert np.max(np.abs(v) - v_max) <= 1e-6, urdf
+        assert np.max(np.abs(v) / v_max) > 0.99, urdf  # the limits are what sets t_f
+
+
 # --------------------------------------------------------------------------- SX and MX builds
 
 

@@ -571,10 +571,10 @@ def test_ur5_with_its_urdf_limits_solves(solve) -> None:
 
 
 @pytest.mark.slow
-def test_inverse_velocity_limits_hold_between_the_nodes_on_ur5_and_panda() -> None:
-    """Time-optimal plans ride their velocity limits; bounded on the velocity spline's control points
-    (convex hull), the plan's velocity on a 4001-point grid stays within the URDF's limits, which the
-    same bounds at the nodes only did not achieve (0.005-0.007 rad/s over between the nodes)."""
+def test_inverse_joint_and_velocity_limits_hold_between_the_nodes_on_ur5_and_panda() -> None:
+    """Time-optimal plans ride their velocity limits; bounded on the control points of the position and
+    velocity splines (convex hull), the plan on a 4001-point grid stays within the URDF's limits, which
+    the same bounds at the nodes only did not achieve (0.27 rad/s over between these 21 nodes)."""
     from chaosplan.api import solve
 
     for urdf, q0, qf, locked in (
@@ -592,6 +592,8 @@ def test_inverse_velocity_limits_hold_between_the_nodes_on_ur5_and_panda() -> No
         v = plan.evaluate(np.linspace(0.0, plan.t_f, 4001), derivative=1)
         v_max = scn.state_upper[scn.nv :]
         assert np.max(np.abs(v) - v_max) <= 1e-6, urdf
+        q = plan.evaluate(np.linspace(0.0, plan.t_f, 4001))
+        assert np.all(q >= scn.state_lower[: scn.nv] - 1e-9) and np.all(q <= scn.state_upper[: scn.nv] + 1e-9), urdf
         assert np.max(np.abs(v) / v_max) > 0.99, urdf  # the limits are what sets t_f
 
 

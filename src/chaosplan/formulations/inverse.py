@@ -126,10 +126,10 @@ def build_inverse(scn: Scenario) -> InverseNLP:
 
     Decision variables: the free control points ``P`` and, for a free final
     time, ``t_f``. Constraints at every node: torque bounds (on
-    :math:`\mu \pm \alpha\sigma`, Eq. 48/54, when uncertain), joint position
-    limits, half-spaces on frame positions (the wall), signed distance to the
-    obstacles. Velocity limits on the control points of the velocity spline, so
-    that they hold between the nodes too (convex hull).
+    :math:`\mu \pm \alpha\sigma`, Eq. 48/54, when uncertain), half-spaces on frame
+    positions (the wall), signed distance to the obstacles. Joint position and velocity
+    limits on the control points of the position and velocity splines, so that they
+    hold between the nodes too (convex hull).
     """
     if scn.config.formulation != "inverse":
         raise ConfigError("formulation", f"build_inverse got a {scn.config.formulation!r} config")
@@ -159,10 +159,11 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)]) if n_b > 1 else None
     TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
 
-    JointBox("joint_limits", scn.state_lower[:nv], scn.state_upper[:nv]).apply(b, Q)
-    # Velocity limits on the derivative spline's control points: by the convex hull they hold at every
-    # instant, not only at the nodes (at the nodes the Panda's and UR5's time-optimal plans passed the
-    # limits by 0.005-0.007 rad/s in between; the hull costs them 0.45 % of t_f).
+    # Joint and velocity limits on the control points of the position and velocity splines: by the
+    # convex hull they hold at every instant, not only at the nodes (at the nodes the Panda's and UR5's
+    # time-optimal plans passed the velocity limits by 0.005-0.007 rad/s in between, and an uncertain
+    # Panda effort plan a joint limit by 0.002 rad; the hull costs the time-optimal ones 0.45 % of t_f).
+    JointBox("joint_limits", scn.state_lower[:nv], scn.state_upper[:nv]).apply(b, P)
     JointBox("velocity_limits", scn.state_lower[nv:], scn.state_upper[nv:]).apply_hull(b, sp.derivative_control_points(P, 1, 1.0), t_f)
     for h in scn.half_spaces:
         for frame in h.frames:

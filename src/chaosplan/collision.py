@@ -29,6 +29,17 @@ frame and ``o_j`` its origin. In penetration ``-n`` still points into the
 direction that increases ``d`` (pulling the robot out along the normal), so the
 same formula holds.
 
+Self-collision pairs (two of the robot's own collision objects, ``a`` and ``b``,
+on parent joints ``j_a`` and ``j_b``) are the same query with the second shape
+moving too: with ``p_1`` fixed to ``j_a`` and ``p_2`` fixed to ``j_b``,
+
+.. math::
+    \\frac{\\partial d}{\\partial q} = -n^T \\left(J_{p_1}(q) - J_{p_2}(q)\\right).
+
+Which pairs to check is :func:`self_collision_pairs`'s business (the SRDF's
+``disable_collisions`` through ``pin.removeCollisionPairs``, or adjacency and the
+start configuration).
+
 Pitfall: a flat box in a planar problem can make EPA choose the out-of-plane
 normal, whose gradient is zero in the plane; give obstacles real depth.
 """
@@ -38,6 +49,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from numbers import Real
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import casadi as ca
@@ -47,7 +59,12 @@ import pinocchio as pin
 
 from chaosplan.errors import ConfigError, RobotError, not_found
 
-__all__ = ["Obstacle", "SignedDistance", "convex_hull", "obstacles_from_config", "SHAPE_PARAMETERS"]
+__all__ = [
+    "Obstacle", "SelfCollisionPairs", "SignedDistance", "convex_hull", "obstacles_from_config", "self_collision_pairs", "SHAPE_PARAMETERS",
+]
+
+#: Separator of the two names in a pair name (``"<robot geometry>~<obstacle or robot geometry>"``).
+PAIR_SEPARATOR = "~"
 
 #: The parameters each obstacle shape takes (besides name, shape, position, rpy).
 SHAPE_PARAMETERS: dict[str, tuple[str, ...]] = {
@@ -311,7 +328,8 @@ class SignedDistance:
     ``d_k(q)`` is the separation distance [m] of pair ``k`` when apart and minus
     the penetration depth when overlapping (coal GJK/EPA). Pairs are ordered
     robot-geometry-major: pair ``r * n_obstacles + o`` is robot geometry ``r``
-    against obstacle ``o``.
+    against obstacle ``o``; the self-collision pairs (``self_pairs``) follow, in
+    the order given, named ``"<geometry a>~<geometry b>"``.
 
     Robot meshes (``BVHModel``) are replaced by their convex hulls by default: a
     triangle soup has no inside, so coal cannot report a penetration depth for
@@ -331,10 +349,15 @@ class SignedDistance:
         convex_hull_meshes: Use the convex hull of every mesh collision object
             (``True``, default) or the raw triangle mesh (``False``: only
             separation distances are meaningful).
+        self_pairs: Pairs of the robot's own collision objects (by name) to check
+            as well, e.g. from :func:`self_collision_pairs`; the obstacles may be
+            empty then.
 
     Raises:
-        RobotError: If a name in ``robot_geometries`` is not a collision object
-            of ``geom_model`` (the message lists those that exist).
+        RobotError: If a name in ``robot_geometries`` or ``self_pairs`` is not a
+            collision object of ``geom_model`` (the message lists those that
+            exist), or a self pair names one object twice or two objects on the
+            same joint (their distance never changes).
         ConfigError: If two obstacles share a name.
     """
 
@@ -345,6 +368,7 @@ class SignedDistance:
         obstacles: Sequence[Obstacle],
         robot_geometries: Sequence[str] | None = None,
         convex_hull_meshes: bool = True,
+        self_pairs: Sequence[tuple[str, str]] = (),
     ) -> None:
         self._model = model
         self._geom_model = geom_model
@@ -373,7 +397,18 @@ class SignedDistance:
             if dupes:
                 raise RobotError(f"collision geometries listed more than once: {', '.join(dupes)}")
         self._robot_names: tuple[str, ...] = tuple(names)
-        self._geom_ids = [geom_model.getGeometryId(n) for n in names]
+        # Self pairs: both objects move; each gets a slot in the robot-geometry tables.
+        self_pairs = [tuple(p) for p in self_pairs]
+        for a, b in self_pairs:
+            for name in (a, b):
+                if name not in all_names:
+                    raise RobotError(not_found("collision geometry", name, all_names) + " (self-collision pair)")
+            ja = geom_model.geometryObjects[geom_model.getGeometryId(a)].parentJoint
+            jb = geom_model.geometryObjects[geom_model.getGeometryId(b)].parentJoint
+            if a == b or ja == jb:
+                raise RobotError(f"self-collision pair {a}~{b}: both shapes move with joint {model.names[ja]!r}; their distance never changes")
+        slots = list(names) + [n for n in dict.fromkeys(x for p in self_pairs for x in p) if n not in names]
+        self._geom_ids = [geom_model.getGeometryId(n) for n in slots]
 
         # Cached coal objects (coal's ComputeDistance holds raw pointers to the
         # geometries: keep the Python objects alive here).
@@ -394,18 +429,33 @@ class SignedDistance:
 
         # Pair tables, robot-geometry-major.
         self._pair_robot: list[int] = []  # index into self._geom_ids
-        self._pair_obstacle: list[int] = []
+        self._pair_obstacle: list[int] = []  # index into self._obstacles, or -1 for a self pair
+        self._pair_other: list[int] = []  # self pairs: the second shape's index into self._geom_ids, else -1
         self._solvers: list[coal.ComputeDistance] = []
         self._pair_names: list[str] = []
         for r, rname in enumerate(self._robot_names):
             for o, ob in enumerate(self._obstacles):
                 self._pair_robot.append(r)
                 self._pair_obstacle.append(o)
+                self._pair_other.append(-1)
                 self._solvers.append(coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o]))
-                self._pair_names.append(f"{rname}~{ob.name}")
+                self._pair_names.append(f"{rname}{PAIR_SEPARATOR}{ob.name}")
+        self._self_pairs: tuple[tuple[str, str], ...] = tuple((str(a), str(b)) for a, b in self_pairs)
+        for a, b in self._self_pairs:
+            ra, rb = slots.index(a), slots.index(b)
+            self._pair_robot.append(ra)
+            self._pair_obstacle.append(-1)
+            self._pair_other.append(rb)
+            self._solvers.append(coal.ComputeDistance(self._robot_shapes[ra], self._robot_shapes[rb]))
+            self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
         self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
-        self._smooth_pairs = np.array([self._obstacles[o].shape in SMOOTH_SHAPES for o in self._pair_obstacle], dtype=bool)
+        smooth_robot = [isinstance(g, (coal.Sphere, coal.Capsule)) for g in self._robot_shapes]
+        self._smooth_pairs = np.array(
+            [self._obstacles[o].shape in SMOOTH_SHAPES if o >= 0 else (smooth_robot[r] and smooth_robot[other])
+             for r, o, other in zip(self._pair_robot, self._pair_obstacle, self._pair_other)],
+            dtype=bool,
+        )
 
         # casadi.Callback objects by n_nodes (CasADi does not own them).
         self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
@@ -424,8 +474,18 @@ class SignedDistance:
 
     @property
     def robot_geometries(self) -> list[str]:
-        """Names of the robot collision objects that are checked."""
+        """Names of the robot collision objects that are checked against the obstacles."""
         return list(self._robot_names)
+
+    @property
+    def self_pairs(self) -> list[tuple[str, str]]:
+        """The self-collision pairs (two robot collision objects), in output order after the obstacle pairs."""
+        return list(self._self_pairs)
+
+    @property
+    def n_obstacle_pairs(self) -> int:
+        """Number of (robot geometry, obstacle) pairs: the first rows of the output."""
+        return len(self._robot_names) * len(self._obstacles)
 
     @property
     def obstacles(self) -> list[Obstacle]:
@@ -440,8 +500,11 @@ class SignedDistance:
     def _support_mask(self) -> np.ndarray:
         model = self._model
         mask = np.zeros((self.n_pairs, model.nv), dtype=bool)
-        for k, r in enumerate(self._pair_robot):
-            for j in model.supports[self._parent_joints[r]]:
+        for k, (r, other) in enumerate(zip(self._pair_robot, self._pair_other)):
+            joints = set(model.supports[self._parent_joints[r]])
+            if other >= 0:  # a self pair: the joints that move one shape and not the other
+                joints ^= set(model.supports[self._parent_joints[other]])
+            for j in joints:
                 if j == 0:
                     continue
                 jm = model.joints[j]
@@ -457,12 +520,12 @@ class SignedDistance:
 
     def _pair_query(self, k: int) -> coal.DistanceResult:
         """Run coal on pair k with the current geometry placements."""
-        r = self._pair_robot[k]
+        r, o = self._pair_robot[k], self._pair_obstacle[k]
         res = self._result
         res.clear()
         self._solvers[k](
             self._geom_data.oMg[self._geom_ids[r]],  # pin.SE3 converts implicitly to coal.Transform3s
-            self._obstacle_tfs[self._pair_obstacle[k]],
+            self._obstacle_tfs[o] if o >= 0 else self._geom_data.oMg[self._geom_ids[self._pair_other[k]]],
             self._request,
             res,
         )
@@ -539,23 +602,32 @@ class SignedDistance:
         pin.computeJointJacobians(model, data, q)
         pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
         joint_jacobians: dict[int, np.ndarray] = {}
-        for k in range(self.n_pairs):
-            res = self._pair_query(k)
-            d[k] = res.min_distance
-            j = self._parent_joints[self._pair_robot[k]]
-            if j == 0:  # attached to the universe: does not move
-                continue
+
+        def point_row(j: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+            """n^T J_p for the point p fixed to joint j != 0."""
             J = joint_jacobians.get(j)
             if J is None:
                 J = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)  # (6, nv)
                 joint_jacobians[j] = J
-            n = res.normal  # (3,)
-            r = res.getNearestPoint1() - data.oMi[j].translation  # (3,) lever arm
+            r = p - data.oMi[j].translation  # (3,) lever arm
             # n . (v + w x r) = n . v + (r x n) . w   (np.cross is slow on 3-vectors)
             rxn = np.array(
                 (r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0])
             )
-            jac[k] = -(n @ J[:3] + rxn @ J[3:])
+            return n @ J[:3] + rxn @ J[3:]
+
+        for k in range(self.n_pairs):
+            res = self._pair_query(k)
+            d[k] = res.min_distance
+            n = res.normal  # (3,)
+            j = self._parent_joints[self._pair_robot[k]]
+            row = point_row(j, res.getNearestPoint1(), n) if j != 0 else np.zeros(model.nv)  # 0: the universe, still
+            other = self._pair_other[k]
+            if other >= 0:  # a self pair: the second witness point moves with its own joint
+                j2 = self._parent_joints[other]
+                if j2 != 0:
+                    row = row - point_row(j2, res.getNearestPoint2(), n)
+            jac[k] = -row
 
     def hessians(self, q: np.ndarray, step: float = HESSIAN_STEP) -> np.ndarray:
         r"""Second derivatives of every pair's signed distance at ``q``, by central differences of the gradient.
@@ -849,3 +921,126 @@ class _DistanceHessianCallback(ca.Callback):
             Hi = np.tensordot(lam[:, i], owner._node_hessians(np.ascontiguousarray(Q[:, i]), HESSIAN_STEP), axes=1)
             H[i * nq : (i + 1) * nq, i * nq : (i + 1) * nq] = Hi
         return [ca.project(ca.DM(H), self._sp)]
+
+
+# --------------------------------------------------------------------------- #
+# Self-collision pairs
+# --------------------------------------------------------------------------- #
+@dataclass(frozen=True)
+class SelfCollisionPairs:
+    """Which pairs of the robot's own collision objects are checked, and why the others are not.
+
+    Attributes:
+        kept: The pairs checked, ``(a, b)`` with ``a`` before ``b`` in the geometry model.
+        rule: ``"srdf"`` (the SRDF's ``disable_collisions`` removed) or ``"default"``
+            (adjacent links and pairs in contact at the start removed).
+        srdf: The SRDF file for rule ``"srdf"``, else None.
+        n_candidates: Pairs of collision objects on different joints (Pinocchio's
+            ``addAllCollisionPairs``).
+        dropped_srdf: Pairs the SRDF disables (rule ``"srdf"``).
+        dropped_adjacent: Pairs on a joint and its parent joint (rule ``"default"``).
+        dropped_in_contact: Pairs within the margin at a fixed end configuration
+            (``task.q0`` or ``task.qf``), with their distance [m] there: a constraint on them
+            could not hold at that node.
+    """
+
+    kept: tuple[tuple[str, str], ...]
+    rule: str
+    srdf: str | None = None
+    n_candidates: int = 0
+    dropped_srdf: tuple[tuple[str, str], ...] = ()
+    dropped_adjacent: tuple[tuple[str, str], ...] = ()
+    dropped_in_contact: tuple[tuple[str, str, float], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``self_collision`` entry of result.json (pairs as ``"a~b"`` names)."""
+        name = PAIR_SEPARATOR.join
+        return {
+            "rule": self.rule,
+            "srdf": self.srdf,
+            "n_candidates": self.n_candidates,
+            "n_kept": len(self.kept),
+            "kept": [name(p) for p in self.kept],
+            "dropped_srdf": [name(p) for p in self.dropped_srdf],
+            "dropped_adjacent": [name(p) for p in self.dropped_adjacent],
+            "dropped_in_contact": [{"pair": name((a, b)), "distance": d} for a, b, d in self.dropped_in_contact],
+        }
+
+
+def self_collision_pairs(
+    model: pin.Model,
+    geom_model: pin.GeometryModel,
+    srdf: str | Path | None = None,
+    end_configurations: Sequence[np.ndarray] = (),
+    margin: float = 0.0,
+) -> SelfCollisionPairs:
+    """The self-collision pairs to check: the SRDF's rule, or the default one without an SRDF.
+
+    Candidates are every pair of collision objects on different joints (Pinocchio's
+    ``GeometryModel.addAllCollisionPairs``; two shapes on one joint never move
+    apart). With an SRDF, Pinocchio's ``removeCollisionPairs`` drops its
+    ``disable_collisions`` (link names, which Pinocchio maps to the links' shapes).
+    Without one, the default drops pairs on adjacent links (a joint and its parent
+    joint: they touch at the joint by construction). Either way, pairs within
+    ``margin`` at a fixed end configuration are dropped as well (the constraint could
+    not hold there); their distance is that of :class:`SignedDistance` (mesh convex
+    hulls), and a warning names them.
+
+    Args:
+        model: The robot's kinematic model (after any locked joints are removed).
+        geom_model: Its collision geometry model (not modified: a copy gets the pairs).
+        srdf: The SRDF file, or None for the default rule.
+        end_configurations: The configurations the plan is fixed at (start, goal).
+        margin: The least distance [m] the constraint asks for.
+
+    Raises:
+        RobotError: If Pinocchio cannot read the SRDF.
+    """
+    import warnings
+
+    gm = geom_model.copy()
+    gm.addAllCollisionPairs()
+    names = [go.name for go in geom_model.geometryObjects]
+
+    def pairs_of(g: pin.GeometryModel) -> list[tuple[str, str]]:
+        return [(names[p.first], names[p.second]) for p in g.collisionPairs]
+
+    candidates = pairs_of(gm)
+    dropped_srdf: list[tuple[str, str]] = []
+    dropped_adjacent: list[tuple[str, str]] = []
+    if srdf is not None:
+        try:
+            pin.removeCollisionPairs(model, gm, str(srdf))
+        except (ValueError, RuntimeError, OSError) as exc:
+            raise RobotError(f"cannot read SRDF {srdf}: {exc}") from exc
+        kept = pairs_of(gm)
+        dropped_srdf = [p for p in candidates if p not in set(kept)]
+    else:
+        kept = []
+        for a, b in candidates:
+            ja = geom_model.geometryObjects[geom_model.getGeometryId(a)].parentJoint
+            jb = geom_model.geometryObjects[geom_model.getGeometryId(b)].parentJoint
+            (dropped_adjacent if model.parents[ja] == jb or model.parents[jb] == ja else kept).append((a, b))
+    in_contact: dict[tuple[str, str], float] = {}
+    if kept and len(end_configurations):
+        sd = SignedDistance(model, geom_model, [], robot_geometries=[], self_pairs=kept)
+        for q in end_configurations:
+            for pair, d in zip(kept, sd.distances(q)):
+                if d <= margin:
+                    in_contact[pair] = min(float(d), in_contact.get(pair, math.inf))
+    if in_contact:
+        warnings.warn(
+            "self-collision: not checking "
+            + ", ".join(f"{PAIR_SEPARATOR.join(p)} ({d:.3g} m)" for p, d in in_contact.items())
+            + f": within the margin {margin:g} m already at the start or goal configuration",
+            stacklevel=2,
+        )
+    return SelfCollisionPairs(
+        kept=tuple(p for p in kept if p not in in_contact),
+        rule="srdf" if srdf is not None else "default",
+        srdf=str(srdf) if srdf is not None else None,
+        n_candidates=len(candidates),
+        dropped_srdf=tuple(dropped_srdf),
+        dropped_adjacent=tuple(dropped_adjacent),
+        dropped_in_contact=tuple((a, b, d) for (a, b), d in in_contact.items()),
+    )

@@ -231,6 +231,20 @@ class CollisionConfig(_Strict):
     )
 
 
+class SelfCollisionConfig(_Strict):
+    """``constraints.self_collision``: the robot's own collision pairs at least ``constraints.collision.margin`` apart."""
+
+    enabled: bool = False
+    srdf: str = Field(
+        default="auto",
+        description=(
+            "which pairs: 'auto' the robot's SRDF if one is found beside its URDF (../srdf/<name>.srdf, as "
+            "example-robot-data ships them), else the default rule; a path (relative to the config) to an SRDF whose "
+            "disable_collisions are removed; 'none' the default rule (all pairs minus adjacent links)"
+        ),
+    )
+
+
 class HalfSpace(_Strict):
     """Keep frame positions in ``normal . p >= offset`` (the wall, Eq. 54)."""
 
@@ -253,6 +267,7 @@ class ConstraintsConfig(_Strict):
     velocity_limits: bool = True
     obstacles: list[dict[str, Any]] = Field(default_factory=list)
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
+    self_collision: SelfCollisionConfig = Field(default_factory=SelfCollisionConfig)
     half_spaces: list[HalfSpace] = Field(default_factory=list)
 
 

@@ -351,6 +351,23 @@ def check_model_inertias(model: pin.Model, robot: str) -> None:
             raise RobotError(f"robot {robot}: the body of joint {model.names[j]!r} ({link}): {problem}")
 
 
+def find_srdf(urdf: str | Path) -> Path | None:
+    """The SRDF of a URDF, where ROS description packages and example-robot-data keep it, or None.
+
+    Looked for as ``<package>/srdf/<stem>.srdf`` beside ``<package>/urdf/<stem>.urdf``, then
+    with a ``_robot`` suffix of the stem dropped (example-robot-data's ``ur5_robot.urdf``
+    has ``ur5.srdf``), then ``<stem>.srdf`` next to the URDF.
+    """
+    urdf = Path(urdf)
+    stems = [urdf.stem] + ([urdf.stem[: -len("_robot")]] if urdf.stem.endswith("_robot") else [])
+    for folder in (urdf.parent.parent / "srdf", urdf.parent):
+        for stem in stems:
+            path = folder / f"{stem}.srdf"
+            if path.is_file():
+                return path
+    return None
+
+
 def _build_geometry(model: pin.Model, urdf: Path, kind: pin.GeometryType, package_dirs: Sequence[str]) -> pin.GeometryModel:
     try:
         return pin.buildGeomFromUrdf(model, str(urdf), kind, package_dirs=list(package_dirs))

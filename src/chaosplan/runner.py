@@ -135,6 +135,7 @@ def run_scenario(
         "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes)},
         "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,
         "alpha": float(cfg.constraints.alpha),
+        "self_collision": scn.self_collision.to_dict() if scn.self_collision is not None else None,
         "margins_nlp": sol.margins,
         "margins": ev.margins,
         "margins_family": ev.margins_family,

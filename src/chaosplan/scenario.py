@@ -17,12 +17,12 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.bspline import ClampedBSpline, quadrature_weights
-from chaosplan.collision import Obstacle, SignedDistance
+from chaosplan.collision import Obstacle, SelfCollisionPairs, SignedDistance, self_collision_pairs
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
-from chaosplan.robot import Robot, load_robot
+from chaosplan.robot import Robot, find_srdf, load_robot
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
@@ -172,6 +172,7 @@ class Scenario:
     joint_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))  # z_i of Eq. (51)-(53), (nv,)
     state_lower: np.ndarray = field(default_factory=lambda: np.zeros(0))  # bounds on x = (q, v), (2 nv,); -inf: none
     state_upper: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    self_collision: SelfCollisionPairs | None = None  # the robot's own pairs in ``distance`` (constraints.self_collision)
 
     @property
     def uncertain(self) -> bool:
@@ -210,7 +211,7 @@ class Scenario:
 
     @cached_property
     def collision(self) -> Collision | None:
-        """The collision term (coal distances to the obstacles, margin, form), None without obstacles."""
+        """The collision term (coal distances to the obstacles and of the self-collision pairs, margin, form), None without either."""
         if self.distance is None:
             return None
         c = self.config.constraints.collision
@@ -370,8 +371,10 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if len(set(names)) != len(names):
         raise ConfigError("constraints.obstacles", f"obstacle names must be unique, got {names}")
     distance = None
-    if obstacles:
-        distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries)
+    self_pairs = _self_collision_pairs(cfg, robot, base_dir, q0, qf)
+    if obstacles or (self_pairs is not None and self_pairs.kept):
+        distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries,
+                                  self_pairs=self_pairs.kept if self_pairs is not None else ())
     hybrid = _hybrid_split(cfg, list(robot.joint_names))
     state_lower, state_upper = _state_bounds(cfg, model)
 
@@ -402,7 +405,27 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         joint_weights=_vector(cfg.objective.joint_weights, nv, "objective.joint_weights", 1.0),
         state_lower=state_lower,
         state_upper=state_upper,
+        self_collision=self_pairs,
     )
+
+
+def _self_collision_pairs(cfg: RunConfig, robot: Robot, base_dir: Path, q0: np.ndarray, qf: np.ndarray) -> SelfCollisionPairs | None:
+    """``constraints.self_collision``: the robot's own pairs (SRDF or default rule), None when off."""
+    sc = cfg.constraints.self_collision
+    if not sc.enabled:
+        return None
+    if sc.srdf == "auto":
+        srdf = find_srdf(robot.urdf_path)
+    elif sc.srdf == "none":
+        srdf = None
+    else:
+        srdf = Path(sc.srdf) if Path(sc.srdf).is_absolute() else base_dir / sc.srdf
+        if not srdf.is_file():
+            raise ConfigError("constraints.self_collision.srdf", f"SRDF file {str(srdf)!r} not found")
+    try:
+        return self_collision_pairs(robot.model, robot.collision_model, srdf, [q0, qf], float(cfg.constraints.collision.margin))
+    except RobotError as exc:
+        raise ConfigError("constraints.self_collision.srdf", str(exc)) from None
 
 
 def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:

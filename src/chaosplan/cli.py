@@ -142,6 +142,14 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from chaosplan.export import export_run
+
+    path = export_run(args.dir, args.rate, args.format, args.out)
+    print(f"chaosplan: wrote {path} ({args.format}, {args.rate:g} Hz)", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chaosplan", description="Optimal motion planning of robots with uncertain dynamics.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -182,6 +190,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--run-plots", action="store_true", help="also write each run folder's PNG plots")
     sw.add_argument("--quiet", action="store_true", help="no per-weight progress lines")
     sw.set_defaults(func=_sweep)
+    ex = sub.add_parser("export", help="write a run's plan sampled at a fixed rate (q, qdot, qddot, torque mean/std) as CSV or "
+                                       "ROS JointTrajectory-shaped JSON")
+    ex.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
+    ex.add_argument("--rate", type=float, required=True, metavar="HZ", help="samples per second, e.g. 125 (UR) or 1000 (Panda)")
+    ex.add_argument("--format", choices=("csv", "json"), default="json", help="csv or json (default json)")
+    ex.add_argument("--out", type=Path, metavar="FILE", help="output file (default DIR/trajectory_<HZ>hz.<format>)")
+    ex.set_defaults(func=_export)
     return p
 
 

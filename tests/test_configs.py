@@ -50,8 +50,8 @@ def _limited_joints(model: Any, cfg: Any, joints: list[int]) -> tuple[int, int]:
 def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     """``(n_x, {constraint group: size})`` of the NLP of a config, from the config and the robot.
 
-    Written from the formulations (inverse: the free control points of q and the
-    node constraints; forward and hybrid: Hermite-Simpson states of every
+    Written from the formulations (inverse: the free control points of q, the
+    node constraints and the joint and velocity bounds on the control points; forward and hybrid: Hermite-Simpson states of every
     collocation point's robot at the N nodes and N - 1 midpoints), with N =
     ``trajectory.n_nodes``, n_cp the collocation points of an uncertain plan (1 if
     deterministic), nv the robot's joints. The variable names are left out: only
@@ -78,7 +78,8 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         else:
             g["torque"] = nv * N
         n_q, n_v = _limited_joints(model, cfg, list(range(nv)))
-        g.update({k: n * N for k, n in (("joint_limits", n_q), ("velocity_limits", n_v)) if n})
+        # On the control points (convex hull): every one of q; the n_ctrl - 1 of dq/ds, above and below.
+        g.update({k: n for k, n in (("joint_limits", n_q * n_ctrl), ("velocity_limits", 2 * n_v * (n_ctrl - 1))) if n})
         g.update({f"half_space[{i}]:{f}": N for i, f in frames})
         if n_pairs:
             g["collision"] = n_pairs * N

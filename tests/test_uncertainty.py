@@ -146,6 +146,33 @@ def test_payload_with_inertia_and_com_on_a_rotated_frame(arm) -> None:
         assert_body(bodies[1], combine(link_body(L2), (mass, t + R @ com, R @ I_f @ R.T)))
 
 
+def test_payload_com_moves_the_payload_along_its_axis_with_its_mass(arm) -> None:
+    """Mass and COM of one payload uncertain together: the body is the link plus a point of mass m at
+    t + R (com + d axis), built by hand with the parallel-axis theorem."""
+    com, axis = np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.0, 1.0])
+    mass = param("payload", {"type": "uniform", "low": 0.5, "high": 1.5}, frame="tool", com=com.tolist())
+    shift = parameter_from_dict({"name": "p_com", "kind": "payload_com", "frame": "tool", "axis": "z",
+                                 "distribution": {"type": "uniform", "low": -0.02, "high": 0.08}}, "uncertainty.parameters[1]")
+    ui = UncertainInertia(arm, [mass, shift])
+    R, t = rpy(TOOL["rpy"]), np.array(TOOL["xyz"])
+    for m, d in ((0.5, -0.02), (1.2, 0.0), (1.5, 0.08)):
+        bodies = ui.body_inertias([m, d])
+        assert_body(bodies[0], link_body(L1))
+        assert_body(bodies[1], combine(link_body(L2), (m, t + R @ (com + d * axis), np.zeros((3, 3)))))
+    assert ui.to_dict()["parameters"][1] == {"name": "p_com", "kind": "payload_com", "frame": "tool", "axis": [0.0, 0.0, 1.0],
+                                             "distribution": shift.distribution.to_dict()}
+
+
+def test_payload_com_of_a_known_payload_and_without_one(arm) -> None:
+    shift = param("payload_com", {"type": "uniform", "low": 0.0, "high": 0.1}, frame="tool", axis=[1, 0, 0])
+    known = payload_from_dict({"frame": "tool", "mass": 2.0}, "robot.payloads[0]")
+    ui = UncertainInertia(arm, [shift], [known])
+    R, t = rpy(TOOL["rpy"]), np.array(TOOL["xyz"])
+    assert_body(ui.body_inertias([0.1])[1], combine(link_body(L2), (2.0, t + R @ np.array([0.1, 0.0, 0.0]), np.zeros((3, 3)))))
+    with pytest.raises(RobotError, match="no payload is attached there"):
+        UncertainInertia(arm, [shift])
+
+
 def test_link_mass_keeps_com_and_rotational_inertia(arm) -> None:
     ui = UncertainInertia(arm, [param("link_mass", {"type": "uniform", "low": 1.0, "high": 3.0}, link="l1")])
     m, c, I_c = link_body(L1)

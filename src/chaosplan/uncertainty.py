@@ -15,6 +15,12 @@ parameter changes is explicit (docs/design.md, item 2):
 ``com_offset``
     A displacement [m] of a link's COM along an axis of the link frame; mass and
     rotational inertia about the COM are kept.
+``payload_com``
+    A displacement [m] of a payload's COM along an axis of its frame (e.g. how far
+    out along the tool axis the grasped object sits): the payload at ``frame``, an
+    uncertain ``payload`` parameter or a known ``robot.payloads`` entry, keeps its mass
+    and rotational inertia. Together with an uncertain payload mass the body's
+    parameters are bilinear in the two (m c), which the collocation points carry.
 
 The dynamics take, for every body, the 10 dynamic parameters of
 ``pin.Inertia.toDynamicParameters()`` (m, m c, I about the body frame origin),
@@ -39,7 +45,7 @@ import pinocchio as pin
 from chaosplan.errors import ConfigError, DistributionError, RobotError, not_found
 from chaosplan.pce import Distribution, distribution_from_dict
 
-KINDS = ("payload", "link_mass", "link_scale", "com_offset")
+KINDS = ("payload", "link_mass", "link_scale", "com_offset", "payload_com")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
@@ -64,9 +70,9 @@ class UncertainParameter:
         name: Unique name, used in outputs.
         kind: One of ``payload``, ``link_mass``, ``link_scale``, ``com_offset``.
         distribution: The law of the parameter's physical value (kg, factor, or m).
-        frame: For ``payload``: the frame the payload is attached at.
+        frame: For ``payload`` and ``payload_com``: the frame the payload is attached at.
         link: For the link kinds: the URDF link.
-        axis: For ``com_offset``: unit vector in the link frame.
+        axis: For ``com_offset`` and ``payload_com``: unit vector in the link's or the payload's frame.
         com: For ``payload``: COM in the frame [m].
         inertia: For ``payload``: rotational inertia about its COM [kg m^2] (kept fixed).
     """
@@ -89,9 +95,11 @@ class UncertainParameter:
         d: dict[str, Any] = {"name": self.name, "kind": self.kind, "distribution": self.distribution.to_dict()}
         if self.kind == "payload":
             d.update(frame=self.frame, com=list(self.com), inertia=[list(r) for r in self.inertia])
+        elif self.kind == "payload_com":
+            d["frame"] = self.frame
         else:
             d["link"] = self.link
-        if self.kind == "com_offset":
+        if self.kind in ("com_offset", "payload_com"):
             d["axis"] = list(self.axis)
         return d
 
@@ -151,8 +159,9 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
     if kind not in KINDS:
         raise ConfigError(f"{path}.kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
     common = ["name", "kind", "distribution"]
-    extra = {"payload": ["frame", "com", "inertia"], "link_mass": ["link"], "link_scale": ["link"], "com_offset": ["link", "axis"]}[kind]
-    required = common + (["frame"] if kind == "payload" else ["link"])
+    extra = {"payload": ["frame", "com", "inertia"], "link_mass": ["link"], "link_scale": ["link"], "com_offset": ["link", "axis"],
+             "payload_com": ["frame", "axis"]}[kind]
+    required = common + (["frame"] if kind in ("payload", "payload_com") else ["link"])
     _check_keys(d, common + extra, required, path)
     try:
         dist = distribution_from_dict(d["distribution"])
@@ -163,9 +172,11 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
         kw["frame"] = str(d["frame"])
         kw["com"] = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
         kw["inertia"] = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
+    elif kind == "payload_com":
+        kw["frame"] = str(d["frame"])
     else:
         kw["link"] = str(d["link"])
-    if kind == "com_offset":
+    if kind in ("com_offset", "payload_com"):
         axis = d.get("axis", "x")
         vec = np.array(_AXES[axis] if isinstance(axis, str) and axis in _AXES else _vector(axis, f"{path}.axis"))
         if np.linalg.norm(vec) == 0:
@@ -224,6 +235,14 @@ class UncertainInertia:
         for p in self.parameters:
             if p.kind == "payload":
                 self._frame(p.frame or "")
+            elif p.kind == "payload_com":
+                frames = [q.frame for q in parameters if q.kind == "payload"] + [pl.frame for pl in payloads]
+                if p.frame not in frames:
+                    raise RobotError(
+                        f"uncertain parameter {p.name!r} (payload_com) moves the COM of a payload at frame {p.frame!r}, "
+                        f"but no payload is attached there (payload frames: {sorted(set(map(str, frames)))}); declare "
+                        "the payload as an uncertain 'payload' parameter or in robot.payloads"
+                    )
             else:
                 if p.link not in bodies:
                     raise RobotError(not_found("link", str(p.link), bodies) + f" (uncertain parameter {p.name!r})")
@@ -288,9 +307,11 @@ class UncertainInertia:
         out = [pin.Inertia(b.mass, b.com, b.inertia) for b in self._bodies(theta)]
         attachments = [(p.frame, v, p.com, p.inertia) for p, v in zip(self.parameters, theta) if p.kind == "payload"]
         attachments += [(pl.frame, pl.mass, pl.com, pl.inertia) for pl in self.payloads]
+        shifts = [(p.frame, float(v) * np.asarray(p.axis)) for p, v in zip(self.parameters, theta) if p.kind == "payload_com"]
         for frame, mass, com, inertia in attachments:
             f = self.model.frames[self._frame(str(frame))]
-            local = pin.Inertia(float(mass), np.asarray(com, dtype=float), np.asarray(inertia, dtype=float))
+            com = np.asarray(com, dtype=float) + sum((d for fr, d in shifts if fr == frame), np.zeros(3))
+            local = pin.Inertia(float(mass), com, np.asarray(inertia, dtype=float))
             out[f.parentJoint - 1] = out[f.parentJoint - 1] + f.placement.act(local)
         return out
 
@@ -337,6 +358,8 @@ class UncertainInertia:
         for theta in [tuple(self.nominal)] + corners:
             bodies = self._bodies(np.asarray(theta))
             for p in self.parameters:
+                if p.kind == "payload_com":
+                    continue  # a point moved: the payload's mass and inertia about its COM are kept
                 if p.kind == "payload":
                     if not is_physically_consistent(1.0, np.asarray(p.inertia)):
                         raise DistributionError(f"uncertain parameter {p.name!r}: payload inertia is not physically consistent")

@@ -48,18 +48,23 @@ paper's Fig. 10-11 argument); a config without one is refused.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 import pinocchio as pin
+import yaml
 from scipy import stats
 
+from chaosplan.distributed import Engine, SerialEngine
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import report_frame
 from chaosplan.formulations import FORMULATIONS
@@ -72,7 +77,11 @@ from chaosplan.trajectories import Trajectories
 __all__ = [
     "REPLAYERS",
     "VALIDATION_FORMAT",
+    "CHUNKS",
+    "ChunkResult",
+    "DrawChunk",
     "DrawReplay",
+    "ReplaySpec",
     "Replayer",
     "RunFolder",
     "RunFolderError",
@@ -80,10 +89,14 @@ __all__ = [
     "forward_replayer",
     "hybrid_replayer",
     "inverse_replayer",
+    "check_arguments",
+    "chunk_size_for",
+    "draw_chunks",
     "load_run",
     "mean_interval",
     "print_summary",
     "rate_interval",
+    "replay_chunk",
     "std_interval",
     "sum_variance_interval",
     "validate_run",
@@ -98,6 +111,16 @@ REPLAY_RTOL = 1e-10
 REPLAY_ATOL = 1e-10
 #: Trajectory bands compared when the run predicts them: npz prefix -> per-draw array.
 BANDS = ("tau", "q", "qdot", "tip")
+#: The draws are split into chunks, each with its own random stream (:func:`draw_chunks`).
+#: The chunk size follows from N alone, never from the number of workers, so that the
+#: draws do not depend on where they run: about :data:`CHUNKS` chunks (enough to keep
+#: any number of workers up to a few dozen busy to the end), of at least
+#: :data:`MIN_CHUNK` draws (a task's overhead, about a millisecond, against 1-3 ms per
+#: draw of an inverse plan) and at most :data:`MAX_CHUNK` (a hybrid plan's draws cost
+#: 0.1-0.3 s: a chunk reports progress every few seconds).
+CHUNKS = 64
+MIN_CHUNK = 4
+MAX_CHUNK = 100
 
 
 # --------------------------------------------------------------------------- #
@@ -469,13 +492,71 @@ class ValidationReport:
         return self.data["quantities"]["bands"]
 
 
-def _draw_thetas(scn: Scenario, n: int, seed: int) -> np.ndarray:
-    """``n`` independent draws of the declared parameters, ``(n, n_params)``, one generator seeded ``seed``."""
-    rng = np.random.default_rng(seed)
-    return np.stack([d.sample(n, rng) for d in scn.inertia.distributions], axis=1)
+@dataclass(frozen=True)
+class ReplaySpec:
+    """What a worker needs to replay draws of a run: the validated config, the plan, the grid, the settings.
+
+    Plain data (no robot, no scenario), so it travels to Dask workers as it is; each
+    worker rebuilds the scenario and the replayer from it once (:func:`_setup`).
+    """
+
+    config: dict[str, Any]
+    base_dir: str
+    plan: dict[str, Any]
+    t: np.ndarray
+    frame: str
+    rtol: float
+    atol: float
+
+    @property
+    def token(self) -> str:
+        """A digest of everything here: the key of a worker's cached set-up."""
+        text = json.dumps([self.config, self.base_dir, self.plan, self.frame, self.rtol, self.atol], sort_keys=True, default=str)
+        return hashlib.sha256(text.encode() + np.ascontiguousarray(self.t, dtype=float).tobytes()).hexdigest()
 
 
-def _check_arguments(n_samples: Any, confidence: float, grid_step: int) -> None:
+@dataclass(frozen=True)
+class DrawChunk:
+    """Draws ``start .. stop - 1`` of a validation, drawn from their own stream ``seed_sequence``.
+
+    The streams are ``numpy.random.SeedSequence(seed).spawn(n_chunks)``, one per chunk of
+    :func:`chunk_size_for` draws: the draws, and so the report, are the same whether the
+    chunks run one after another here or on any number of workers.
+    """
+
+    index: int
+    start: int
+    stop: int
+    seed_sequence: np.random.SeedSequence
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+
+def chunk_size_for(n: int) -> int:
+    """The default chunk size of ``n`` draws: ``ceil(n / CHUNKS)`` within ``[MIN_CHUNK, MAX_CHUNK]``."""
+    return int(min(MAX_CHUNK, max(MIN_CHUNK, -(-int(n) // CHUNKS))))
+
+
+def draw_chunks(n: int, seed: int, chunk_size: int | None = None) -> list[DrawChunk]:
+    """The chunks of ``n`` draws: ``ceil(n / chunk_size)`` of them, each with its child of ``SeedSequence(seed)``.
+
+    ``chunk_size`` defaults to :func:`chunk_size_for` ``(n)``.
+    """
+    size = int(chunk_size) if chunk_size is not None else chunk_size_for(n)
+    count = -(-int(n) // size)
+    streams = np.random.SeedSequence(int(seed)).spawn(count)
+    return [DrawChunk(i, i * size, min(n, (i + 1) * size), streams[i]) for i in range(count)]
+
+
+def _draw_thetas(scn: Scenario, chunk: DrawChunk) -> np.ndarray:
+    """The chunk's draws of the declared parameters, ``(size, n_params)``: each parameter in turn from the chunk's stream."""
+    rng = np.random.default_rng(chunk.seed_sequence)
+    return np.stack([d.sample(chunk.size, rng) for d in scn.inertia.distributions], axis=1)
+
+
+def check_arguments(n_samples: Any, confidence: float, grid_step: int) -> None:
     """Refuse too few draws, a confidence outside (0, 1) and a grid step below 1."""
     if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < MIN_SAMPLES:
         raise ChaosplanError(f"--samples must be an integer >= {MIN_SAMPLES}, got {n_samples!r}")
@@ -491,21 +572,53 @@ def _grid_indices(n_t: int, grid_step: int) -> np.ndarray:
 
 
 @dataclass
-class _Draws:
-    """What the replays of every draw produced: per-draw arrays ``X`` ``(n, n_t, k)`` and the effort spent."""
+class ChunkResult:
+    """What the replays of one chunk's draws produced: per-draw arrays ``X`` ``(size, n_t, k)`` and the effort spent.
 
-    X: dict[str, np.ndarray]
-    n_rhs: int
-    seconds_replay: float
-    seconds_geometry: float
-    seconds_loop: float
-
-
-def _replay_draws(scn: Scenario, replayer: Replayer, thetas: np.ndarray, frame: str, bar: _Progress) -> _Draws:
-    """Replay the plan for every draw's robot and evaluate the geometry along its configurations.
-
-    With a deterministic configuration (an inverse plan) the geometry is evaluated once and shared.
+    ``error`` names the draw whose replay failed (then the arrays are empty).
     """
+
+    index: int
+    thetas: np.ndarray
+    X: dict[str, np.ndarray]
+    n_rhs: int = 0
+    seconds_replay: float = 0.0
+    seconds_geometry: float = 0.0
+    seconds_loop: float = 0.0
+    error: str | None = None
+
+
+#: A worker's set-ups by :attr:`ReplaySpec.token` (a few at most). Dask keeps no state
+#: of ours between tasks; a module-level cache per worker process is its usual idiom.
+_SETUPS: dict[str, tuple[Scenario, Replayer]] = {}
+
+
+def _setup(spec: ReplaySpec) -> tuple[Scenario, Replayer]:
+    """The scenario rebuilt from ``spec.config`` and the plan's replayer, once per process and spec."""
+    key = spec.token
+    if key not in _SETUPS:
+        from chaosplan.config import load_config
+        from chaosplan.plan import Plan
+        from chaosplan.scenario import build_scenario
+
+        cfg, base = load_config(spec.config, base_dir=spec.base_dir)
+        scn = build_scenario(cfg, base)
+        plan = Plan.from_dict(spec.plan)
+        while len(_SETUPS) >= 4:
+            _SETUPS.pop(next(iter(_SETUPS)))
+        _SETUPS[key] = (scn, REPLAYERS[plan.formulation](scn, plan, spec.t, spec.rtol, spec.atol))
+    return _SETUPS[key]
+
+
+def replay_chunk(spec: ReplaySpec, chunk: DrawChunk, on_draw: Callable[[int], None] | None = None) -> ChunkResult:
+    """Draw a chunk's robots, replay the plan for each and evaluate the geometry along its configurations.
+
+    The one function that replays draws, here (serially) and on Dask workers alike.
+    With a deterministic configuration (an inverse plan) the geometry is evaluated
+    once per chunk and shared. ``on_draw(k)`` is called after the chunk's ``k``-th draw.
+    """
+    scn, replayer = _setup(spec)
+    thetas = _draw_thetas(scn, chunk)
     per_draw: dict[str, list[np.ndarray]] = {}
     shared_geometry = None
     n_rhs = 0
@@ -516,10 +629,11 @@ def _replay_draws(scn: Scenario, replayer: Replayer, thetas: np.ndarray, frame: 
         try:
             r = replayer.replay(scn.inertia.model_at(theta))
         except ChaosplanError as exc:
-            raise ChaosplanError(f"draw {k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}") from None
+            draw = f"draw {chunk.start + k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}"
+            return ChunkResult(chunk.index, thetas, {}, error=draw)
         t1 = time.perf_counter()
         if replayer.configuration_uncertain or shared_geometry is None:
-            geo = _geometry(scn, r.q, frame)
+            geo = _geometry(scn, r.q, spec.frame)
             if not replayer.configuration_uncertain:
                 shared_geometry = geo
         else:
@@ -529,11 +643,59 @@ def _replay_draws(scn: Scenario, replayer: Replayer, thetas: np.ndarray, frame: 
         n_rhs += r.n_rhs
         for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
             per_draw.setdefault(key, []).append(val)
-        bar.update(k + 1)
+        if on_draw is not None:
+            on_draw(k + 1)
+    X = {key: np.stack(vals) for key, vals in per_draw.items()}  # (size, n_t, k) each
+    return ChunkResult(chunk.index, thetas, X, n_rhs, t_replay, t_geom, time.perf_counter() - t_loop)
+
+
+def _replay_task(spec: ReplaySpec, chunk: DrawChunk) -> ChunkResult:
+    """:func:`replay_chunk` as an engine task (``fn(shared, item)``)."""
+    return replay_chunk(spec, chunk)
+
+
+@dataclass
+class _Draws:
+    """Every chunk's replays, in draw order, and how they were run."""
+
+    thetas: np.ndarray
+    X: dict[str, np.ndarray]
+    n_rhs: int
+    seconds_replay: float
+    seconds_geometry: float
+    seconds_loop: float
+    seconds_wall: float
+    rescheduled: list[dict[str, Any]]
+
+
+def _replay_draws(spec: ReplaySpec, chunks: list[DrawChunk], engine: Engine, bar: _Progress) -> _Draws:
+    """Run every chunk on the engine (in this process: with per-draw progress) and join them in draw order."""
+    results: list[ChunkResult | None] = [None] * len(chunks)
+    done = 0
+    t0 = time.perf_counter()
+
+    def tick(k: int) -> None:
+        bar.update(done + k)
+
+    task = partial(_local_task, tick) if engine.local else _replay_task
+    for i, res in engine.map(task, chunks, shared=spec, name="chaosplan-validate"):
+        if res.error is not None:
+            raise ChaosplanError(res.error)
+        results[i] = res
+        done += chunks[i].size
+        bar.update(done)
     bar.close()
-    loop_seconds = time.perf_counter() - t_loop
-    X = {key: np.stack(vals) for key, vals in per_draw.items()}  # (n, n_t, k) each
-    return _Draws(X, n_rhs, t_replay, t_geom, loop_seconds)
+    wall = time.perf_counter() - t0
+    ok = [r for r in results if r is not None]
+    X = {key: np.concatenate([r.X[key] for r in ok]) for key in ok[0].X}  # (n, n_t, k) each, draw order
+    rescheduled = [{"chunk": r.index, "draws": [chunks[r.index].start, chunks[r.index].stop - 1],
+                    "attempts": r.attempts, "reason": r.reason} for r in engine.rescheduled()]
+    return _Draws(np.concatenate([r.thetas for r in ok]), X, sum(r.n_rhs for r in ok), sum(r.seconds_replay for r in ok),
+                  sum(r.seconds_geometry for r in ok), sum(r.seconds_loop for r in ok), wall, rescheduled)
+
+
+def _local_task(tick: Callable[[int], None], spec: ReplaySpec, chunk: DrawChunk) -> ChunkResult:
+    return replay_chunk(spec, chunk, on_draw=tick)
 
 
 def validate_run(
@@ -546,19 +708,29 @@ def validate_run(
     atol: float = REPLAY_ATOL,
     tol: float = 1e-6,
     grid_step: int = 1,
+    engine: Engine | None = None,
+    chunk_size: int | None = None,
 ) -> ValidationReport:
     """Replay the plan in ``folder`` over ``n_samples`` draws of its declared distribution.
+
+    The draws are split into chunks of ``chunk_size``, each drawn from its own stream
+    (:func:`draw_chunks`: ``numpy.random.SeedSequence(seed).spawn``) and replayed by
+    :func:`replay_chunk`, in this process or on the workers of ``engine``: the report
+    is the same, bit for bit, whatever runs the chunks.
 
     Args:
         folder: A run folder written by ``chaosplan run`` (with ``config.yaml``).
         n_samples: Number of Monte Carlo draws N (at least :data:`MIN_SAMPLES`).
-        seed: Seed of ``np.random.default_rng`` the draws come from.
+        seed: Seed of the ``SeedSequence`` the chunks' streams are spawned from.
         confidence: Coverage of every interval, in (0, 1).
         progress: Stream for the progress bar (None: silent).
         rtol: Relative tolerance of the adaptive replay (forward plans).
         atol: Absolute tolerance of the adaptive replay.
         tol: A margin >= -tol counts as satisfied [N m, rad, rad/s, m].
         grid_step: Use every ``grid_step``-th time of the run's grid (the last always).
+        engine: Where the chunks run (:func:`chaosplan.distributed.open_engine`); default: here, one after another.
+        chunk_size: Draws per chunk, default :func:`chunk_size_for` ``(n_samples)`` (part of
+            what the draws are: the same seed with another chunk size gives other draws).
 
     Returns:
         The :class:`ValidationReport` (nothing is written; see :func:`write_validation`).
@@ -567,7 +739,10 @@ def validate_run(
         ChaosplanError: Bad arguments, a folder that cannot be validated
             (:class:`RunFolderError`), or a replay that fails.
     """
-    _check_arguments(n_samples, confidence, grid_step)
+    check_arguments(n_samples, confidence, grid_step)
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise ChaosplanError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    engine = engine if engine is not None else SerialEngine()
     t_start = time.perf_counter()
     run = load_run(folder)
     scn, _, traj = _finished(run)
@@ -582,17 +757,22 @@ def validate_run(
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
     frame = _report_frame(run)
     n = int(n_samples)
-    thetas = _draw_thetas(scn, n, seed)
-    draws = _replay_draws(scn, replayer, thetas, frame, _Progress(progress, n, f"chaosplan: validate {cfg.name}"))
+    spec = _replay_spec(run, t, frame, rtol, atol)
+    chunks = draw_chunks(n, seed, chunk_size)
+    draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, f"chaosplan: validate {cfg.name}"))
 
-    data, arrays = _report(run, replayer, draws.X, thetas, t, idx, frame, confidence, tol)
+    data, arrays = _report(run, replayer, draws.X, draws.thetas, t, idx, frame, confidence, tol)
     data.update(
         {
             "n_samples": n,
             "seed": int(seed),
+            "draws": {"chunk_size": chunks[0].size, "n_chunks": len(chunks),
+                      "streams": f"numpy.random.SeedSequence({int(seed)}).spawn({len(chunks)})"},
+            "engine": {**engine.to_dict(), "rescheduled_chunks": draws.rescheduled},
             "confidence": float(confidence),
             "tolerance": float(tol),
             "seconds_total": time.perf_counter() - t_start,
+            "seconds_draws": draws.seconds_wall,
             "seconds_per_sample": draws.seconds_loop / n,
             "seconds_per_sample_replay": draws.seconds_replay / n,
             "seconds_per_sample_geometry": draws.seconds_geometry / n,
@@ -600,6 +780,18 @@ def validate_run(
     )
     data["replay"]["mean_rhs_evaluations"] = draws.n_rhs / n
     return ValidationReport(run.path, data, arrays)
+
+
+def _replay_spec(run: RunFolder, t: np.ndarray, frame: str, rtol: float, atol: float) -> ReplaySpec:
+    """The run as the workers rebuild it: ``config.yaml`` and ``plan.json`` as read by :func:`load_run`."""
+    assert run.config_path is not None
+    try:
+        config = yaml.safe_load(run.config_path.read_text())
+        plan = json.loads((run.path / "plan.json").read_text())
+    except (OSError, ValueError, yaml.YAMLError) as exc:  # load_run read them a moment ago
+        raise RunFolderError(f"{run.path}: cannot read the run again: {exc}") from None
+    return ReplaySpec(config, str(run.config_path.resolve().parent), plan, np.asarray(t, dtype=float), frame,
+                      float(rtol), float(atol))
 
 
 def _parameter_entries(scn: Scenario, thetas: np.ndarray, confidence: float) -> dict[str, Any]:
@@ -889,6 +1081,13 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
         f"chaosplan: validated {d['name']} ({d['formulation']}, {d['mode']}) over {d['n_samples']} draws, "
         f"{1e3 * d['seconds_per_sample']:.1f} ms per draw\n"
     )
+    eng = d.get("engine") or {}
+    if eng.get("kind", "serial") != "serial":
+        stream.write(f"  on {eng['description']}: {d['draws']['n_chunks']} chunks of {d['draws']['chunk_size']} draws "
+                     f"in {d['seconds_draws']:.1f} s\n")
+    for r in eng.get("rescheduled_chunks", []):
+        stream.write(f"  chunk {r['chunk']} (draws {r['draws'][0]}-{r['draws'][1]}) was run again ({r['reason']}; "
+                     f"started {r['attempts']} times): its draws are complete\n")
     stream.writelines(f"  {name:26s} holds in {100 * e['rate']:6.2f} % of draws (CI {100 * e['rate_ci'][0]:.2f}-{100 * e['rate_ci'][1]:.2f} %), "
             f"worst margin {e['worst_margin']: .4g}; mu +/- alpha sigma margin {e['alpha_margin_mc']: .4g} ({e['verdict']})\n" for name, e in d["constraints"]["per_draw"].items())
     for name, e in d["constraints"]["statistical"].items():

@@ -14,7 +14,13 @@ variance (rad^2 for ``terminal.error: q``).
 
 The weights are solved in increasing order, each warm-started from the torques of
 the last weight that succeeded (``run_scenario(warm_start=plan)``): a continuation
-along the front. Every plan is then replayed adaptively
+along the front. On Dask (``--workers K`` / ``--scheduler ADDRESS``,
+:mod:`chaosplan.distributed`) the chain is replaced by a star: the smallest weight is
+solved first, from the formulation's own guess, then every other weight at once, each
+warm-started from the smallest weight's plan (from the guess if it failed). The star
+does not depend on the number of workers, so a parallel sweep gives the same front on
+any cluster; it can differ from a serial sweep's where the continuation led IPOPT to
+another local optimum. Every plan is then replayed adaptively
 (:func:`chaosplan.evaluation.evaluate_forward`), and the front is
 reported from the replays' gPC statistics (``terminal.family``), not from the
 NLP's transcribed states (those are kept beside them as ``terminal_variance_nlp``).
@@ -43,10 +49,12 @@ from typing import Any, Sequence, TextIO
 import numpy as np
 
 from chaosplan.config import ObjectiveConfig, RunConfig
+from chaosplan.distributed import Engine, read_folder_files, write_folder_files
 from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import ForwardEvaluation, report_frame
 from chaosplan.output import atomic_write, write_json
-from chaosplan.runner import RunResult, run_scenario
+from chaosplan.plan import Plan
+from chaosplan.runner import RunResult, run_folder_config, run_scenario
 from chaosplan.scenario import Scenario
 
 __all__ = [
@@ -285,6 +293,7 @@ def run_sweep(
     run_plots: bool = False,
     progress: TextIO | None = None,
     n_grid: int = 401,
+    engine: Engine | None = None,
 ) -> SweepResult:
     """Solve every weight of ``effort + w * terminal_variance``, warm-started along the front.
 
@@ -302,6 +311,9 @@ def run_sweep(
         run_plots: Also write each run folder's PNG plots.
         progress: Stream for one line per weight (None: quiet).
         n_grid: Time samples of the replay.
+        engine: Where the weights are solved (:func:`chaosplan.distributed.open_engine`); default
+            (or a serial engine): here, the chain of warm starts; a Dask engine: the star
+            (module docstring), the run folders made on the workers and written here.
 
     Returns:
         The points, in increasing weight.
@@ -315,6 +327,9 @@ def run_sweep(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     sweep = SweepResult(scn.config.name, scn.config.terminal.error, report_frame(scn), scn.robot.joint_names, [])
+    if engine is not None and not engine.local:
+        _run_star(scn, weights, sweep, out, engine, runs, run_plots, progress, n_grid)
+        return sweep
     warm = None
     for w in weights:
         scn_w = pareto_scenario(scn, w)
@@ -339,6 +354,89 @@ def run_sweep(
     if out is not None:
         write_front_plot(sweep, out / "pareto.png")  # also when every weight failed: it names them
     return sweep
+
+
+@dataclass(frozen=True)
+class _SweepSpec:
+    """What a worker needs to solve weights: the validated config (self-contained) and the options."""
+
+    config: dict[str, Any]
+    base_dir: str
+    n_grid: int
+    runs: bool
+    run_plots: bool
+
+
+@dataclass
+class _Solved:
+    """A weight solved on a worker: its point (without the run), its plan, its run folder's files."""
+
+    point: ParetoPoint
+    plan: Plan | None
+    files: dict[str, bytes]
+
+
+#: A worker's scenarios by config (Dask keeps no state of ours between tasks).
+_SCENARIOS: dict[str, Scenario] = {}
+
+
+def _solve_weight(spec: _SweepSpec, item: tuple[float, Plan | None]) -> _Solved:
+    """Solve one weight on a worker (a :class:`chaosplan.distributed.Engine` task)."""
+    import json
+    import tempfile
+
+    from chaosplan.config import load_config
+    from chaosplan.runner import write_outputs
+    from chaosplan.scenario import build_scenario
+
+    weight, warm = item
+    key = json.dumps([spec.config, spec.base_dir], sort_keys=True, default=str)
+    if key not in _SCENARIOS:
+        _SCENARIOS.clear()
+        cfg, base = load_config(spec.config, base_dir=spec.base_dir)
+        _SCENARIOS[key] = build_scenario(cfg, base)
+    t0 = time.perf_counter()
+    try:
+        res = run_scenario(pareto_scenario(_SCENARIOS[key], weight), n_grid=spec.n_grid, warm_start=warm)
+    except PlanningError as exc:
+        return _Solved(ParetoPoint(weight, exc.status, False, exc.iterations, time.perf_counter() - t0,
+                                   max_violation=exc.max_violation), None, {})
+    point = _point(weight, res)
+    files: dict[str, bytes] = {}
+    if spec.runs:
+        with tempfile.TemporaryDirectory(prefix="chaosplan-sweep-") as tmp:
+            write_outputs(res, tmp, plots=spec.run_plots, html=False)
+            files = read_folder_files(tmp)
+    point.run = None  # the run (NLP, CasADi functions) stays on the worker; its folder comes back as files
+    return _Solved(point, res.plan, files)
+
+
+def _run_star(
+    scn: Scenario, weights: list[float], sweep: SweepResult, out: Path | None, engine: Engine, runs: bool,
+    run_plots: bool, progress: TextIO | None, n_grid: int,
+) -> None:
+    """The smallest weight first, then every other one at once from its plan (module docstring)."""
+    spec = _SweepSpec(run_folder_config(scn), str(scn.base_dir), int(n_grid), bool(runs and out is not None), bool(run_plots))
+    if progress is not None:
+        progress.write(f"  on {engine.description}: w = {weights[0]:g} first, then "
+                       f"{len(weights) - 1} weight(s) at once, warm-started from its plan\n")
+    warm: Plan | None = None
+    for batch in ([weights[0]], weights[1:]):
+        items = [(w, warm) for w in batch]
+        for _, solved in engine.map(_solve_weight, items, shared=spec, name="chaosplan-sweep"):
+            point = solved.point
+            if point.weight == weights[0] and solved.plan is not None:
+                warm = solved.plan
+            sweep.points = sorted([*sweep.points, point], key=lambda p: p.weight)
+            _mark_front(sweep)
+            if progress is not None:
+                progress.write(_progress_line(point) + "\n")
+            if out is not None:
+                if solved.files:
+                    write_folder_files(out / _run_folder(point.weight), solved.files)
+                write_front_tables(sweep, out)
+    if out is not None:
+        write_front_plot(sweep, out / "pareto.png")
 
 
 def _mark_front(sweep: SweepResult) -> None:

@@ -1,8 +1,10 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``.
 
 Every subcommand returns an exit status; errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
-non-zero status, never a traceback.
+non-zero status, never a traceback. ``validate``, ``sweep`` and ``batch`` take
+``--workers K`` (a Dask LocalCluster on this machine) or ``--scheduler ADDRESS`` (a
+Dask cluster that runs already); their input is checked before a cluster is started.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from chaosplan.errors import ChaosplanError, CheckFailedError, PlanningError
 EXIT_ERROR = 2  # bad input
 EXIT_SOLVER = 3  # the solver failed
 EXIT_CHECK = 4  # the solver found a plan that fails the run's own checks (e.g. its replay)
+EXIT_BATCH = 5  # some cases of a batch failed (batch.csv says which and why); the others ran
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -110,16 +113,19 @@ def _view(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from chaosplan.config import load_config
+    from chaosplan.distributed import open_engine
     from chaosplan.scenario import build_scenario
-    from chaosplan.sweep import parse_weights, run_sweep
+    from chaosplan.sweep import pareto_scenario, parse_weights, run_sweep
 
     weights = parse_weights(args.weights)  # bad weights fail before the config is loaded
     cfg, base = load_config(args.config)
     scn = build_scenario(cfg, base)
+    pareto_scenario(scn, weights[0])  # a config without a terminal variance fails before a cluster starts
     print(f"chaosplan: {cfg.name}: Pareto sweep of effort + w * terminal_variance over w = "
           f"{', '.join(f'{w:g}' for w in weights)}", file=sys.stderr)
-    res = run_sweep(scn, weights, args.out, runs=not args.no_runs, run_plots=args.run_plots,
-                    progress=None if args.quiet else sys.stderr)
+    with open_engine(args.workers, args.scheduler) as engine:
+        res = run_sweep(scn, weights, args.out, runs=not args.no_runs, run_plots=args.run_plots,
+                        progress=None if args.quiet else sys.stderr, engine=engine)
     front = [f"{p.weight:g}" for p in res.points if p.non_dominated]
     print(f"chaosplan: wrote pareto.csv, pareto.json, pareto.png to {args.out}; non-dominated: w = {', '.join(front) or '(none)'}",
           file=sys.stderr)
@@ -131,15 +137,47 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from chaosplan.validation import print_summary, validate_run, write_validation
+    from chaosplan.distributed import open_engine
+    from chaosplan.validation import check_arguments, load_run, print_summary, validate_run, write_validation
 
-    report = validate_run(args.dir, args.samples, seed=args.seed, confidence=args.confidence,
-                          progress=None if args.quiet else sys.stderr)
+    check_arguments(args.samples, args.confidence, 1)  # bad input fails before a cluster starts
+    load_run(args.dir)
+    with open_engine(args.workers, args.scheduler) as engine:
+        report = validate_run(args.dir, args.samples, seed=args.seed, confidence=args.confidence,
+                              progress=None if args.quiet else sys.stderr, engine=engine)
     written = write_validation(report, plots=not args.no_plots)
     if not args.quiet:
         print_summary(report, sys.stderr)
     print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.dir}", file=sys.stderr)
     return 0
+
+
+def _batch(args: argparse.Namespace) -> int:
+    from chaosplan.batch import plan_cases, run_batch, summary
+    from chaosplan.distributed import open_engine
+
+    cases = plan_cases(args.configs, args.sets)  # bad --set input fails here, before any case runs
+    print(f"chaosplan: batch of {len(cases)} case{'s' if len(cases) != 1 else ''} "
+          f"({len(args.configs)} config{'s' if len(args.configs) != 1 else ''}"
+          + "".join(f" x {s.split('=', 1)[0]}" for s in args.sets) + f") into {args.out}", file=sys.stderr)
+    with open_engine(args.workers, args.scheduler) as engine:
+        batch = run_batch(args.configs, args.out, args.sets, engine=engine, plots=not args.no_plots,
+                          html=not args.no_html, progress=None if args.quiet else sys.stderr, cases=cases)
+    print(f"chaosplan: wrote batch.csv, batch.json and the case folders to {args.out}: {summary(batch)}", file=sys.stderr)
+    if batch.failed:
+        print(f"chaosplan: error: {len(batch.failed)} of {len(batch.records)} cases failed (batch.csv: status, message)",
+              file=sys.stderr)
+        return EXIT_BATCH
+    return 0
+
+
+def _engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers K`` | ``--scheduler ADDRESS`` (Dask; without either: serially, in this process)."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, metavar="K",
+                   help="run on a Dask LocalCluster of K worker processes on this machine (needs chaosplan[distributed])")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask cluster of the scheduler at ADDRESS, e.g. tcp://HOST:8786 (needs chaosplan[distributed])")
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -181,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     va.add_argument("--confidence", type=float, default=0.95, help="coverage of every interval (default 0.95)")
     va.add_argument("--no-plots", action="store_true", help="skip the validation_*.png figures")
     va.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    _engine_arguments(va)
     va.set_defaults(func=_validate)
     sw = sub.add_parser("sweep", help="Pareto sweep of a forward config: effort + w * terminal variance over a list of weights")
     sw.add_argument("config", type=Path, help="a forward, uncertain config (its objective is replaced)")
@@ -189,7 +228,20 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-runs", action="store_true", help="skip the per-weight run folders w_<w>/")
     sw.add_argument("--run-plots", action="store_true", help="also write each run folder's PNG plots")
     sw.add_argument("--quiet", action="store_true", help="no per-weight progress lines")
+    _engine_arguments(sw)
     sw.set_defaults(func=_sweep)
+    ba = sub.add_parser("batch", help="run many configs, or configs over grids of --set overrides: one run folder per case, "
+                                      "batch.csv and batch.json; resumable")
+    ba.add_argument("configs", type=Path, nargs="+", metavar="CONFIG")
+    ba.add_argument("--out", type=Path, required=True, help="output folder (created): <case>/, batch.csv, batch.json")
+    ba.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY.PATH=V1,V2,...",
+                    help="run every config with KEY.PATH set to each value, e.g. "
+                         "uncertainty.parameters[0].distribution.std=0.1,0.2,0.5 (repeat: every combination)")
+    ba.add_argument("--no-plots", action="store_true", help="skip each run's PNG plots")
+    ba.add_argument("--no-html", action="store_true", help="skip each run's plan.html")
+    ba.add_argument("--quiet", action="store_true", help="no per-case lines")
+    _engine_arguments(ba)
+    ba.set_defaults(func=_batch)
     ex = sub.add_parser("export", help="write a run's plan sampled at a fixed rate (q, qdot, qddot, torque mean/std) as CSV or "
                                        "ROS JointTrajectory-shaped JSON")
     ex.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")

@@ -60,7 +60,7 @@ import pinocchio as pin
 from chaosplan.errors import ConfigError, RobotError, not_found
 
 __all__ = [
-    "Obstacle", "SelfCollisionPairs", "SignedDistance", "convex_hull", "obstacles_from_config", "self_collision_pairs", "SHAPE_PARAMETERS",
+    "mesh_hull", "Obstacle", "SelfCollisionPairs", "SignedDistance", "convex_hull", "obstacles_from_config", "self_collision_pairs", "SHAPE_PARAMETERS",
 ]
 
 #: Separator of the two names in a pair name (``"<robot geometry>~<obstacle or robot geometry>"``).
@@ -72,9 +72,13 @@ SHAPE_PARAMETERS: dict[str, tuple[str, ...]] = {
     "sphere": ("radius",),
     "cylinder": ("radius", "length"),
     "capsule": ("radius", "length"),
+    "mesh": ("file", "scale"),
 }
+#: Parameters a shape may leave out (with their default).
+_OPTIONAL_PARAMETERS = {"scale": (1.0, 1.0, 1.0)}
+_PARAMETER_KEYS = ("size", "radius", "length", "file", "scale")
 _POSE_KEYS = ("position", "rpy")
-_ALL_KEYS = ("name", "shape", "size", "radius", "length") + _POSE_KEYS
+_ALL_KEYS = ("name", "shape") + _PARAMETER_KEYS + _POSE_KEYS
 
 # GJK/EPA tolerances [m]. coal's defaults (1e-6) make finite differences of the
 # distance noisy and the IPOPT Jacobian inconsistent with the values at that level.
@@ -128,7 +132,11 @@ class Obstacle:
     * ``"sphere"``: ``radius``;
     * ``"cylinder"``: ``radius`` and ``length``, axis = the obstacle's z axis;
     * ``"capsule"``: ``radius`` and ``length`` of the cylindrical part (the
-      hemispherical caps add ``radius`` at each end), axis = z.
+      hemispherical caps add ``radius`` at each end), axis = z;
+    * ``"mesh"``: ``file`` (an STL, OBJ or DAE file, read by coal's assimp loader;
+      absolute here, relative to the config's folder in a config) and ``scale``
+      (per axis, applied in the mesh's frame). The obstacle is the mesh's convex
+      hull (:func:`mesh_hull`), with a warning when the mesh is not convex.
 
     The pose is ``T_world_obstacle`` with translation ``position`` [m] and
     rotation ``rpy`` [rad] (URDF convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``).
@@ -145,6 +153,8 @@ class Obstacle:
         size: Full extents of a box [m].
         radius: Radius of a sphere, cylinder or capsule [m].
         length: Length of a cylinder or of a capsule's cylindrical part [m].
+        file: The mesh file of a ``"mesh"`` obstacle (absolute path).
+        scale: The mesh's scale per axis (default 1).
     """
 
     name: str
@@ -154,12 +164,16 @@ class Obstacle:
     size: tuple[float, float, float] | None = None
     radius: float | None = None
     length: float | None = None
+    file: str | None = None
+    scale: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         path = f"obstacle {self.name!r}" if isinstance(self.name, str) else "obstacle"
         _check_name_and_shape(self.name, self.shape, path)
         params = SHAPE_PARAMETERS[self.shape]
-        for key in ("size", "radius", "length"):
+        if self.shape == "mesh" and self.scale is None:
+            object.__setattr__(self, "scale", _OPTIONAL_PARAMETERS["scale"])
+        for key in _PARAMETER_KEYS:
             value = getattr(self, key)
             if key in params and value is None:
                 raise ConfigError(f"{path}.{key}", f"missing (required for shape {self.shape!r})")
@@ -177,9 +191,14 @@ class Obstacle:
             object.__setattr__(self, "radius", _positive(self.radius, f"{path}.radius"))
         if self.length is not None:
             object.__setattr__(self, "length", _positive(self.length, f"{path}.length"))
+        if self.scale is not None:
+            object.__setattr__(self, "scale", _scale(self.scale, f"{path}.scale"))
+        if self.file is not None:
+            object.__setattr__(self, "file", _mesh_file(self.file, None, f"{path}.file"))
+            mesh_hull(self.file, self.scale, f"{path}.file")  # unreadable: ConfigError now, not in the solver
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], path: str = "obstacles[0]") -> "Obstacle":
+    def from_dict(cls, d: Mapping[str, Any], path: str = "obstacles[0]", base_dir: str | Path | None = None) -> "Obstacle":
         """Build an obstacle from a configuration mapping, validating every key.
 
         Example::
@@ -192,6 +211,8 @@ class Obstacle:
                 (see :data:`SHAPE_PARAMETERS`), ``position`` and optionally ``rpy``.
             path: Key path of ``d`` in the configuration, used in error messages
                 (e.g. ``"task.obstacles[0]"``).
+            base_dir: The folder a relative mesh ``file`` is relative to (the
+                config's folder); the current folder when None.
 
         Returns:
             The obstacle.
@@ -211,8 +232,8 @@ class Obstacle:
         _check_name_and_shape(d["name"], d["shape"], path, keyed=True)
         shape = d["shape"]
         params = SHAPE_PARAMETERS[shape]
-        for key in ("size", "radius", "length"):
-            if key in params and key not in d:
+        for key in _PARAMETER_KEYS:
+            if key in params and key not in d and key not in _OPTIONAL_PARAMETERS:
                 raise ConfigError(f"{path}.{key}", f"missing (required for shape {shape!r})")
             if key not in params and key in d:
                 raise ConfigError(
@@ -229,6 +250,11 @@ class Obstacle:
             kwargs["radius"] = _positive(d["radius"], f"{path}.radius")
         if "length" in d:
             kwargs["length"] = _positive(d["length"], f"{path}.length")
+        if "scale" in d:
+            kwargs["scale"] = _scale(d["scale"], f"{path}.scale")
+        if "file" in d:
+            kwargs["file"] = _mesh_file(d["file"], base_dir, f"{path}.file")
+            mesh_hull(kwargs["file"], kwargs.get("scale", _OPTIONAL_PARAMETERS["scale"]), f"{path}.file")
         return cls(name=d["name"], shape=shape, **kwargs)
 
     def to_dict(self) -> dict[str, Any]:
@@ -240,6 +266,10 @@ class Obstacle:
             out["radius"] = self.radius
         if self.length is not None:
             out["length"] = self.length
+        if self.file is not None:
+            out["file"] = self.file
+        if self.scale is not None:
+            out["scale"] = list(self.scale)
         out["position"] = list(self.position)
         out["rpy"] = list(self.rpy)
         return out
@@ -253,6 +283,9 @@ class Obstacle:
             return coal.Sphere(self.radius)
         if self.shape == "cylinder":
             return coal.Cylinder(self.radius, self.length)
+        if self.shape == "mesh":
+            assert self.file is not None and self.scale is not None
+            return mesh_hull(self.file, self.scale)
         return coal.Capsule(self.radius, self.length)
 
     @property
@@ -272,12 +305,88 @@ def _check_name_and_shape(name: Any, shape: Any, path: str, keyed: bool = False)
         )
 
 
-def obstacles_from_config(items: Any, path: str = "obstacles") -> list[Obstacle]:
+def _scale(value: Any, path: str) -> tuple[float, float, float]:
+    """A mesh scale: a positive finite number (every axis) or three of them."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if _is_number(value):
+        s = _positive(value, path)
+        return (s, s, s)
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(path, f"expected a positive number or a list of 3, got {value!r}")
+    return _vector3(value, path, positive=True)
+
+
+def _mesh_file(value: Any, base_dir: str | Path | None, path: str) -> str:
+    """The absolute path of a mesh file (relative to ``base_dir``), which must exist."""
+    if not isinstance(value, (str, Path)) or not str(value):
+        raise ConfigError(path, f"expected a mesh file path (STL, OBJ or DAE), got {value!r}")
+    f = Path(value).expanduser()
+    if not f.is_absolute():
+        f = (Path(base_dir) if base_dir is not None else Path.cwd()) / f
+    if not f.is_file():
+        raise ConfigError(path, f"mesh file {str(f)!r} not found")
+    return str(f.resolve())
+
+
+_HULLS: dict[tuple[str, tuple[float, float, float]], coal.ConvexBase] = {}
+
+
+def mesh_hull(file: str, scale: Sequence[float] = (1.0, 1.0, 1.0), path: str = "file") -> coal.ConvexBase:
+    """The convex hull of a mesh file (coal's assimp loader, then qhull), scale applied, in the mesh's frame.
+
+    What a ``shape: mesh`` obstacle is checked as (a triangle soup has no inside,
+    so coal could not report a penetration depth). A mesh that is not convex
+    (trimesh's ``is_convex`` of the loaded triangles) warns that the hull is used
+    and by how much it is larger. Hulls are cached by (file, scale) and kept alive
+    (coal's distance solvers hold raw pointers to them).
+
+    Raises:
+        ConfigError: ``path`` names the key, if the file cannot be read as a mesh
+            or has no volume.
+    """
+    import warnings
+
+    key = (str(file), tuple(float(x) for x in scale))
+    hull = _HULLS.get(key)
+    if hull is not None:
+        return hull
+    try:
+        bvh = coal.MeshLoader().load(str(file), np.asarray(key[1], dtype=float))
+    except (ValueError, RuntimeError) as exc:
+        msg = str(exc).split("message:")[-1].strip().replace("\n", " ")
+        raise ConfigError(path, f"cannot read mesh {str(file)!r}: {msg}") from None
+    if bvh.num_vertices < 4 or bvh.num_tris < 1:
+        raise ConfigError(path, f"mesh {str(file)!r} has {bvh.num_vertices} vertices and {bvh.num_tris} triangles: no volume")
+    try:
+        hull = convex_hull(bvh)
+    except (ValueError, RuntimeError) as exc:
+        raise ConfigError(path, f"mesh {str(file)!r} has no convex hull (flat or degenerate?): {exc}") from None
+    import trimesh
+
+    vertices = np.asarray(bvh.vertices(), dtype=float)
+    faces = np.array([[bvh.tri_indices(i)[j] for j in range(3)] for i in range(bvh.num_tris)], dtype=np.int64)
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    if not mesh.is_convex:
+        hull_volume = float(trimesh.Trimesh(vertices).convex_hull.volume)
+        mesh_volume = abs(float(mesh.volume)) if mesh.is_watertight else float("nan")
+        warnings.warn(
+            f"{path}: mesh {Path(file).name!r} is not convex; its convex hull is used (coal signed distances need a "
+            f"closed convex shape): hull volume {hull_volume:.4g} m^3"
+            + (f" vs mesh {mesh_volume:.4g} m^3" if math.isfinite(mesh_volume) else " (the mesh is not closed)"),
+            stacklevel=3,
+        )
+    _HULLS[key] = hull
+    return hull
+
+
+def obstacles_from_config(items: Any, path: str = "obstacles", base_dir: str | Path | None = None) -> list[Obstacle]:
     """Build a list of obstacles from a configuration list.
 
     Args:
         items: A list of obstacle mappings (see :meth:`Obstacle.from_dict`).
         path: Key path of the list, e.g. ``"task.obstacles"``.
+        base_dir: The folder relative mesh files are relative to.
 
     Returns:
         The obstacles, in order.
@@ -288,7 +397,7 @@ def obstacles_from_config(items: Any, path: str = "obstacles") -> list[Obstacle]
     """
     if not isinstance(items, (list, tuple)):
         raise ConfigError(path, f"expected a list of obstacles, got {type(items).__name__}")
-    obstacles = [Obstacle.from_dict(item, f"{path}[{i}]") for i, item in enumerate(items)]
+    obstacles = [Obstacle.from_dict(item, f"{path}[{i}]", base_dir) for i, item in enumerate(items)]
     seen: dict[str, int] = {}
     for i, ob in enumerate(obstacles):
         if ob.name in seen:

@@ -545,8 +545,13 @@ def obstacle_outline(obstacle: Mapping[str, Any], axes: tuple[int, int]) -> tupl
             a = np.linspace(0.0, 2.0 * np.pi, _N_CIRCLE, endpoint=False)
             ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
             local = np.vstack([np.column_stack([ring, np.full(len(a), z)]) for z in (-h, h)])
+        elif shape == "mesh":  # the convex hull coal checks (an absolute file, as in scene.json)
+            from chaosplan.collision import mesh_hull
+
+            scale = d.get("scale", (1.0, 1.0, 1.0))
+            local = np.asarray(mesh_hull(str(d["file"]), np.broadcast_to(np.asarray(scale, dtype=float), (3,))).points(), dtype=float)
         else:
-            raise PlotDataError(f"obstacle {name!r}: unknown shape {shape!r}; known: box, sphere, cylinder, capsule")
+            raise PlotDataError(f"obstacle {name!r}: unknown shape {shape!r}; known: box, sphere, cylinder, capsule, mesh")
     except KeyError as e:
         raise PlotDataError(f"obstacle {name!r} (shape {shape!r}) has no {e.args[0]!r}") from None
     world = local @ R.T + position  # (n, 3) [m]

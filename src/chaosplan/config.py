@@ -260,12 +260,35 @@ class HalfSpace(_Strict):
         return normal
 
 
+class ScenePose(_Strict):
+    """Where a scene URDF's root link is in the world."""
+
+    position: list[Number] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: list[Number] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("position", "rpy")
+    @classmethod
+    def _3_vector(cls, v: list[float]) -> list[float]:
+        if len(v) != 3:
+            raise ValueError("expected 3 numbers")
+        return v
+
+
+class SceneConfig(_Strict):
+    """``constraints.scene``: a static URDF whose links' collision geometry becomes obstacles (:mod:`chaosplan.scene`)."""
+
+    urdf: str
+    name: Optional[str] = None
+    pose: ScenePose = Field(default_factory=ScenePose)
+
+
 class ConstraintsConfig(_Strict):
     alpha: Number = Field(default=1.0, ge=0, description="mu +/- alpha sigma (Eq. 48, 54)")
     torque: TorqueBounds = Field(default_factory=TorqueBounds)
     joint_limits: bool = True
     velocity_limits: bool = True
     obstacles: list[dict[str, Any]] = Field(default_factory=list)
+    scene: Union[SceneConfig, list[SceneConfig], None] = None
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     self_collision: SelfCollisionConfig = Field(default_factory=SelfCollisionConfig)
     half_spaces: list[HalfSpace] = Field(default_factory=list)

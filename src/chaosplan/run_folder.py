@@ -76,7 +76,10 @@ def scene_dict(scn: Scenario) -> dict[str, Any]:
 
     Returns:
         ``format``, ``robot_urdf`` (the URDF file loaded, absolute), ``ee_frame``,
-        ``obstacles`` (:meth:`Obstacle.to_dict`), ``half_spaces``
+        ``obstacles`` (:meth:`Obstacle.to_dict`: mesh obstacles with their absolute
+        ``file`` and ``scale``, a scene URDF's collision shapes as ``SCENE/LINK[/i]``),
+        ``scenes`` (:meth:`chaosplan.scene.Scene.to_dict`: ``{name, urdf, pose,
+        obstacles}``, the scene URDFs those came from), ``half_spaces``
         (``{frames, normal, offset}``: normal . p_frame >= offset).
     """
     return {
@@ -84,6 +87,7 @@ def scene_dict(scn: Scenario) -> dict[str, Any]:
         "robot_urdf": str(scn.robot.urdf_path),
         "ee_frame": end_effector_frame(scn.robot.model),
         "obstacles": [o.to_dict() for o in scn.obstacles],
+        "scenes": [sc.to_dict() for sc in scn.scenes],
         "half_spaces": [h.model_dump() for h in scn.config.constraints.half_spaces],
     }
 

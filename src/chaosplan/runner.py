@@ -223,6 +223,14 @@ def run_folder_config(scn: Scenario) -> dict[str, Any]:
     is_path = not name.startswith("erd:") and (name.endswith(".urdf") or os.sep in name or "/" in name)
     if is_path and not Path(name).is_absolute():
         data["robot"]["urdf"] = str(scn.robot.urdf_path)
+    # Mesh obstacles' files and scene URDFs, relative to the config's folder, become absolute too.
+    cons = data.get("constraints", {})
+    for i, ob in enumerate(cons.get("obstacles", [])):
+        if isinstance(ob, dict) and ob.get("shape") == "mesh" and "file" in ob:
+            ob["file"] = scn.obstacles[i].file
+    scene = cons.get("scene")
+    for entry, sc in zip(scene if isinstance(scene, list) else [scene] if scene else [], scn.scenes):
+        entry["urdf"] = sc.urdf
     return data
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from chaosplan.bspline import ClampedBSpline, quadrature_weights
 from chaosplan.collision import Obstacle, SelfCollisionPairs, SignedDistance, self_collision_pairs
+from chaosplan.scene import Scene, scenes_from_config
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
@@ -173,6 +174,7 @@ class Scenario:
     state_lower: np.ndarray = field(default_factory=lambda: np.zeros(0))  # bounds on x = (q, v), (2 nv,); -inf: none
     state_upper: np.ndarray = field(default_factory=lambda: np.zeros(0))
     self_collision: SelfCollisionPairs | None = None  # the robot's own pairs in ``distance`` (constraints.self_collision)
+    scenes: list[Scene] = field(default_factory=list)  # constraints.scene; their obstacles are in ``obstacles`` too
 
     @property
     def uncertain(self) -> bool:
@@ -366,10 +368,13 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     tau_lower, tau_upper = _torque_bounds(cfg, model)
 
     _check_against_robot(cfg, robot)
-    obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]") for i, o in enumerate(cfg.constraints.obstacles)]
+    obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]", base_dir) for i, o in enumerate(cfg.constraints.obstacles)]
+    scenes = scenes_from_config(cfg.constraints.scene, base_dir)
+    obstacles += [o for sc in scenes for o in sc.obstacles]
     names = [o.name for o in obstacles]
     if len(set(names)) != len(names):
-        raise ConfigError("constraints.obstacles", f"obstacle names must be unique, got {names}")
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        raise ConfigError("constraints.obstacles", f"obstacle names must be unique (scene obstacles included), got {', '.join(dupes)} twice")
     distance = None
     self_pairs = _self_collision_pairs(cfg, robot, base_dir, q0, qf)
     if obstacles or (self_pairs is not None and self_pairs.kept):
@@ -406,6 +411,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         state_lower=state_lower,
         state_upper=state_upper,
         self_collision=self_pairs,
+        scenes=scenes,
     )
 
 

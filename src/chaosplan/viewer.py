@@ -581,8 +581,12 @@ class PlanScene:
         centre = 0.5 * (pts_all.min(axis=0) + pts_all.max(axis=0))
         radius = float(np.max(np.linalg.norm(pts_all - centre, axis=1)))
         for ob in self.run.obstacles:
-            size = ob.size if ob.size is not None else (2.0 * (ob.radius or 0.0) + (ob.length or 0.0),) * 3
-            radius = max(radius, float(np.linalg.norm(np.array(ob.position) - centre)) + 0.5 * float(np.linalg.norm(size)))
+            if ob.shape == "mesh":  # the hull's farthest vertex from the mesh's frame
+                half = float(np.max(np.linalg.norm(np.asarray(ob.geometry().points(), dtype=float), axis=1)))
+            else:
+                size = ob.size if ob.size is not None else (2.0 * (ob.radius or 0.0) + (ob.length or 0.0),) * 3
+                half = 0.5 * float(np.linalg.norm(size))
+            radius = max(radius, float(np.linalg.norm(np.array(ob.position) - centre)) + half)
         return centre, max(radius, _MIN_SCENE_RADIUS)
 
     # -- drawing ------------------------------------------------------------- #
@@ -596,6 +600,10 @@ class PlanScene:
         self.vis["/Background"].set_property("bottom_color", list(_BACKGROUND_BOTTOM))
 
     def _draw_obstacles(self) -> None:
+        """Every obstacle as coal checks it: primitives, and mesh obstacles (scene URDF meshes too) as their convex hulls.
+
+        A scene URDF's obstacles are named ``SCENE/LINK[/i]``: meshcat nests them under ``obstacles/SCENE``.
+        """
         for ob in self.run.obstacles:
             shape = pin.GeometryObject(ob.name, 0, pin.SE3.Identity(), ob.geometry())
             node = self.vis[f"{ROOT}/obstacles/{ob.name}"]

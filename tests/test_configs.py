@@ -17,6 +17,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -67,11 +68,17 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     n_free = n_ctrl - 2 * (3 if tr.zero_end_acceleration else 2)  # control points fixed by q0, v0 (a0), qf, vf (af)
     geometries = cfg.constraints.collision.geometries
     n_pairs = len(cfg.constraints.obstacles) * (len(geometries) if geometries is not None else scn.robot.collision_model.ngeoms)
+    if scn.self_collision is not None:  # the robot's own pairs (the SRDF's rule, tested in test_self_collision.py)
+        n_pairs += len(scn.self_collision.kept)
+    lifted = scn.symbolic_kind is ca.MX  # arms of more than 4 joints: node values lifted into variables
     frames = [(i, f) for i, hs in enumerate(cfg.constraints.half_spaces) for f in hs.frames]
     n_x = 1 if not isinstance(cfg.task.t_f, float) else 0  # a free t_f
     g: dict[str, int] = {}
     if cfg.formulation == "inverse":
         n_x += n_free * nv
+        if lifted:  # q, v, a at the nodes in normalised time
+            n_x += 3 * N * nv
+            g.update({f"lift:{k}_nodes": N * nv for k in "qva"})
         if uncertain:  # mu +/- alpha sigma of tau at every node, sigma an epigraph variable
             n_x += nv * N
             g.update(sigma_epigraph=nv * N, torque_upper=nv * N, torque_lower=nv * N)
@@ -86,6 +93,9 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     elif cfg.formulation == "forward":
         n_x += n_ctrl * nv + 2 * nv * n_cp * (N + M)  # torque control points; states at nodes and midpoints
         g.update(dynamics_midpoint=2 * nv * n_cp * M, dynamics_simpson=2 * nv * n_cp * M, torque=n_ctrl * nv)
+        if lifted:  # the torques at the nodes and midpoints
+            n_x += nv * (N + M)
+            g.update({"lift:tau_nodes": N * nv, "lift:tau_mid": M * nv})
         if cfg.terminal.hard_mean:
             g["terminal_mean"] = 2 * nv
         if cfg.terminal.variance_max is not None and uncertain:

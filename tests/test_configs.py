@@ -67,7 +67,8 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     alpha = cfg.constraints.alpha
     n_free = n_ctrl - 2 * (3 if tr.zero_end_acceleration else 2)  # control points fixed by q0, v0 (a0), qf, vf (af)
     geometries = cfg.constraints.collision.geometries
-    n_pairs = len(cfg.constraints.obstacles) * (len(geometries) if geometries is not None else scn.robot.collision_model.ngeoms)
+    # The configured obstacles and those of constraints.scene (its links' collision elements, tested in test_scene.py).
+    n_pairs = len(scn.obstacles) * (len(geometries) if geometries is not None else scn.robot.collision_model.ngeoms)
     if scn.self_collision is not None:  # the robot's own pairs (the SRDF's rule, tested in test_self_collision.py)
         n_pairs += len(scn.self_collision.kept)
     lifted = scn.symbolic_kind is ca.MX  # arms of more than 4 joints: node values lifted into variables

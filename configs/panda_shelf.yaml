@@ -1,0 +1,32 @@
+# A Panda workcell (issue 11): time-optimal reach from the "ready" pose into the upper
+# compartment of a shelf (robots/scenes/shelf.urdf, loaded with yourdfpy: boards at
+# z = 0.2, 0.5 and 0.8 m, front at x = 0.55 m), holding a payload of uncertain mass, with
+# self-collision on (the Panda's SRDF pairs) and the URDF's torque and velocity limits.
+name: panda_shelf
+description: Panda time-optimal reach into a shelf, payload mass U(mean 1.5, std 0.5) kg at the hand
+robot:
+  urdf: erd:panda
+  locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
+formulation: inverse
+mode: uncertain
+uncertainty:
+  parameters:
+    - {name: payload_mass, kind: payload, frame: panda_hand_tcp, distribution: {type: uniform, mean: 1.5, std: 0.5}}
+gpc:
+  order: 2            # the torques are affine in the mass: order 1 would be exact
+  rule: roots
+task:
+  q0: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]                  # "ready": the hand above (0.31, 0, 0.49), pointing down
+  qf: [-0.0157, 0.0118, 0.0157, -1.9912, 0.0011, 3.5736, 0.785]     # the hand at (0.68, 0, 0.65) pointing into the shelf
+  t_f: {free: true, initial: 2.0, lower: 0.3, upper: 5.0}
+trajectory:
+  degree: 5
+  n_ctrl: 12
+  n_nodes: 61
+objective:
+  terms: {time: 1.0}
+constraints:
+  alpha: 1.0
+  scene: {urdf: ../robots/scenes/shelf.urdf}
+  collision: {margin: 0.01}
+  self_collision: {enabled: true}

@@ -61,8 +61,10 @@ DASK_HINT = 'pip install "chaosplan[distributed]"'
 #: A task on a worker that dies is rescheduled by the scheduler itself, up to its
 #: ``distributed.scheduler.allowed-failures`` (3 by default), then fails with ``KilledWorker``.
 RETRIES = 3
-#: Seconds to wait for a user's scheduler to answer, and for its first worker.
-CONNECT_TIMEOUT = 30.0
+#: Seconds to wait for a user's scheduler to answer, and for its first worker (workers started by a
+#: batch system may take a while).
+CONNECT_TIMEOUT = 10.0
+WORKER_TIMEOUT = 60.0
 
 
 class DistributedError(ChaosplanError):
@@ -323,9 +325,9 @@ def _require_dask(flag: str) -> None:
 def _check_workers(client: Any, where: str) -> None:
     """Every worker imports the same chaosplan as this process (else its tasks would fail one by one)."""
     try:
-        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+        client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
     except Exception as exc:  # noqa: BLE001 - TimeoutError, OSError
-        raise DistributedError(f"{where} has no worker after {CONNECT_TIMEOUT:g} s ({exc}); start one with "
+        raise DistributedError(f"{where} has no worker after {WORKER_TIMEOUT:g} s ({exc}); start one with "
                                "'dask worker ADDRESS'") from None
     ours = importlib.metadata.version("chaosplan")
     versions = client.run(importlib.metadata.version, "chaosplan", on_error="return")

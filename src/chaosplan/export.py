@@ -3,11 +3,28 @@
 ``chaosplan export DIR --rate HZ --format csv|json`` reads a run folder
 (:func:`chaosplan.run_folder.load_run_folder`) and writes, at times ``t_k``:
 
-* ``q``, ``qdot``, ``qddot`` of every joint, from the plan's B-spline and its
-  derivatives (exact, not interpolated): inverse plans, whose spline is the joint path;
-* the torque's mean and standard deviation of every joint where the run folder has
-  them (``trajectories.npz``'s ``tau_mean``, ``tau_std`` on its evaluation grid,
-  linearly interpolated to ``t_k``; the std is zero for a deterministic robot).
+* **inverse** plans (the spline is every joint's path): ``q``, ``qdot``, ``qddot`` of every
+  joint from the plan's B-spline and its derivatives (exact, not interpolated); the torque's
+  mean and standard deviation where the run folder has them (``trajectories.npz``'s
+  ``tau_mean``, ``tau_std`` on its evaluation grid, linearly interpolated to ``t_k``; the std
+  is zero for a deterministic robot).
+* **forward** plans (``quantity == "tau"``: the torques are the plan): ``q``, ``qdot`` from
+  the adaptive open-loop replay of the plan for the **nominal robot**
+  (:func:`chaosplan.integrate.replay_forward`, DOP853 at rtol = atol = 1e-10, from
+  ``plan.initial_state``), ``qddot`` = ``pin.aba`` at those states and torques; the effort is
+  the planned torque spline itself (exact) and its std zero (the input is deterministic).
+  The motion is what the nominal robot does without feedback: the header carries the run's
+  ``result.json`` ``transcription`` replay error (``max_abs_q_error``) and ``open_loop_gain``.
+* **hybrid** plans (``quantity == "q"`` with ``driven_joints``): ``q``, ``qdot``, ``qddot`` of
+  every joint and the effort (``pin.rnea``) from :func:`chaosplan.integrate.replay_hybrid` for
+  the nominal robot with the plan's passive torques: the driven joints follow the spline, the
+  others are integrated. The std is ``trajectories.npz``'s ``tau_std`` (the family's spread,
+  zero for a deterministic run), else zero.
+
+The nominal robot of a forward or hybrid plan is rebuilt from the folder's ``config.yaml``
+(the scenario's inertias at the nominal parameters, payloads included), as
+``chaosplan validate`` does; a folder without one falls back to ``plan.json``'s robot, and the
+header says so.
 
 Rate and duration: the samples are ``t_k = k / rate`` for every ``k`` with
 ``t_k < t_f`` (less 1 ns), then ``t_f`` itself: the last sample is exactly the end of the
@@ -18,8 +35,13 @@ first and last positions are the spline's end control points, which are ``task.q
 The JSON has the shape of ROS ``trajectory_msgs/JointTrajectory`` (``joint_names``,
 ``points[]`` with ``positions``, ``velocities``, ``accelerations``, ``effort`` (the mean
 torque) and ``time_from_start: {sec, nanosec}``) plus ``effort_std`` per point and a
-``chaosplan`` header; it loads with :mod:`json` alone. The CSV has one row per sample:
-``t``, then ``q_J``, ``qdot_J``, ``qddot_J``, ``tau_mean_J``, ``tau_std_J`` per joint ``J``.
+``chaosplan`` header (``formulation``, ``motion``: how the samples were made, ``robot``,
+and for forward/hybrid plans ``transcription``); it loads with :mod:`json` alone. The CSV has
+one row per sample: ``t``, then ``q_J``, ``qdot_J``, ``qddot_J``, ``tau_mean_J``,
+``tau_std_J`` per joint ``J`` (``tau_mean`` is the effort above). A forward or hybrid plan's
+CSV starts with ``#`` comment lines carrying the same header as ``key: value`` (read it with
+``numpy.loadtxt(..., delimiter=",", skiprows=...)``, ``pandas.read_csv(..., comment="#")``,
+or skip the lines that start with ``#``).
 """
 
 from __future__ import annotations
@@ -27,7 +49,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +77,8 @@ class SampledTrajectory:
         q, qdot, qddot: Joint positions [rad | m], velocities, accelerations, ``(n, nv)``.
         tau_mean, tau_std: Torque mean and std [N m], ``(n, nv)``, or None without trajectories.
         rate: The requested rate [Hz].
+        info: The ``chaosplan`` header's extra entries (``formulation``, ``motion``, ``robot``,
+            ``transcription``...).
     """
 
     joint_names: list[str]
@@ -65,6 +89,7 @@ class SampledTrajectory:
     tau_mean: np.ndarray | None
     tau_std: np.ndarray | None
     rate: float
+    info: dict[str, Any] = field(default_factory=dict)
 
 
 def _check_rate(rate: Any) -> float:
@@ -89,20 +114,29 @@ def sample_run(folder: str | Path, rate: float) -> SampledTrajectory:
     """Sample a run folder's plan at ``rate`` [Hz].
 
     Raises:
-        ExportError: A bad rate, or a plan whose spline is not the joint path (forward plans).
-        RunFolderError: The folder cannot be read.
+        ExportError: A bad rate, or a plan of an unknown quantity.
+        RunFolderError: The folder cannot be read (or its config.yaml is not the plan's).
+        ChaosplanError: The replay of a forward or hybrid plan failed.
     """
     from chaosplan.run_folder import load_run_folder
 
     rate = _check_rate(rate)
     run = load_run_folder(folder)
     plan = run.plan
-    if plan.quantity != "q" or list(plan.driven) != list(plan.joint_names):
-        raise ExportError(
-            f"plan of {folder}: only plans whose spline is every joint's path (inverse) can be exported; "
-            f"this one is a {plan.formulation!r} plan of {plan.quantity!r}"
-        )
     t = sample_times(plan.t_f, rate)
+    if plan.quantity == "q" and list(plan.driven) == list(plan.joint_names):
+        return _sample_inverse(run, t, rate)
+    if plan.quantity not in ("q", "tau"):
+        raise ExportError(f"plan of {folder}: cannot export a plan of {plan.quantity!r}")
+    return _sample_replayed(run, t, rate)
+
+
+def _interp_columns(t: np.ndarray, tg: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(t, tg, y[:, j]) for j in range(y.shape[1])], axis=1)
+
+
+def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
+    plan = run.plan
     q, qd, qdd = (plan.evaluate(t, k) for k in range(3))
     P = np.asarray(plan.control_points, dtype=float)
     q[0], q[-1] = P[0], P[-1]  # the clamped ends, exactly
@@ -110,10 +144,70 @@ def sample_run(folder: str | Path, rate: float) -> SampledTrajectory:
     traj = run.trajectories
     if traj is not None and getattr(traj, "tau_mean", None) is not None:
         tg = np.asarray(traj.t, dtype=float)
-        tau_mean = np.stack([np.interp(t, tg, traj.tau_mean[:, j]) for j in range(q.shape[1])], axis=1)
+        tau_mean = _interp_columns(t, tg, traj.tau_mean)
         std = traj.tau_std if getattr(traj, "tau_std", None) is not None else np.zeros_like(traj.tau_mean)
-        tau_std = np.stack([np.interp(t, tg, std[:, j]) for j in range(q.shape[1])], axis=1)
-    return SampledTrajectory(list(plan.joint_names), t, q, qd, qdd, tau_mean, tau_std, rate)
+        tau_std = _interp_columns(t, tg, std)
+    info = {"formulation": plan.formulation, "motion": "the plan's joint spline and its derivatives (exact)",
+            "effort": "trajectories.npz tau_mean / tau_std, linearly interpolated" if tau_mean is not None else "none"}
+    return SampledTrajectory(list(plan.joint_names), t, q, qd, qdd, tau_mean, tau_std, rate, info)
+
+
+def _nominal_model(run: Any) -> tuple[Any, Any, str]:
+    """``(model, scenario or None, description)`` of the nominal robot of a run folder."""
+    from chaosplan.run_folder import _plan_scenario
+
+    if run.config_path is not None:
+        scn = _plan_scenario(run.path, run.config_path, run.plan)
+        return (scn.inertia.model_at(scn.inertia.nominal), scn,
+                "nominal robot of config.yaml (inertias and payloads at the nominal parameters)")
+    return run.robot.model, None, "plan.json's robot as loaded (no config.yaml: payloads and inertia changes not applied)"
+
+
+def _transcription_header(run: Any) -> dict[str, Any] | None:
+    tr = (run.result or {}).get("transcription")
+    if not isinstance(tr, dict):
+        return None
+    keys = ("max_abs_q_error", "max_abs_qdot_error", "max_abs_q_step_error", "open_loop_gain", "tolerance", "within_tolerance")
+    return {k: tr[k] for k in keys if k in tr}
+
+
+def _sample_replayed(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
+    """A forward or hybrid plan: the nominal robot's adaptive replay at ``t``."""
+    import pinocchio as pin
+
+    from chaosplan.integrate import replay_forward, replay_hybrid
+    from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL
+
+    plan = run.plan
+    model, scn, robot = _nominal_model(run)
+    q0, v0 = plan.initial_state(scn)
+    info: dict[str, Any] = {"formulation": plan.formulation, "robot": robot,
+                            "replay": {"method": "scipy solve_ivp DOP853", "rtol": REPLAY_RTOL, "atol": REPLAY_ATOL}}
+    if plan.quantity == "tau":
+        r = replay_forward(model, plan, q0, v0, t, rtol=REPLAY_RTOL, atol=REPLAY_ATOL)
+        tau = plan.evaluate(t, 0)
+        data = model.createData()
+        qdd = np.stack([pin.aba(model, data, r.q[k], r.v[k], tau[k]).copy() for k in range(t.size)])
+        q, qd, tau_std = r.q, r.v, np.zeros_like(tau)
+        info["motion"] = ("open-loop replay of the planned torques for the nominal robot "
+                          "(chaosplan.integrate.replay_forward); qddot = pin.aba; a real robot needs feedback to follow it")
+        info["effort"] = "the planned torque spline (exact); effort_std 0: the input is deterministic"
+    else:
+        r = replay_hybrid(model, plan, q0, v0, t, passive=plan.passive_torques(scn), rtol=REPLAY_RTOL, atol=REPLAY_ATOL)
+        q, qd, qdd, tau = r.q, r.v, r.a, r.tau
+        traj = run.trajectories
+        if traj is not None and getattr(traj, "tau_std", None) is not None:
+            tau_std = _interp_columns(t, np.asarray(traj.t, dtype=float), traj.tau_std)
+        else:
+            tau_std = np.zeros_like(tau)
+        info["motion"] = ("replay for the nominal robot (chaosplan.integrate.replay_hybrid): the driven joints "
+                          f"{list(plan.driven)} follow the spline, the others are integrated open loop")
+        info["driven_joints"] = list(plan.driven)
+        info["effort"] = "pin.rnea along the replay; effort_std from trajectories.npz tau_std (0 without it)"
+    tr = _transcription_header(run)
+    info["transcription"] = tr
+    return SampledTrajectory(list(plan.joint_names), np.asarray(t, dtype=float), np.asarray(q), np.asarray(qd),
+                             np.asarray(qdd), np.asarray(tau), tau_std, rate, info)
 
 
 def _time_from_start(t: float) -> dict[str, int]:
@@ -140,7 +234,7 @@ def to_joint_trajectory(s: SampledTrajectory) -> dict[str, Any]:
         "joint_names": list(s.joint_names),
         "points": points,
         "chaosplan": {"format": EXPORT_FORMAT, "rate": s.rate, "t_f": float(s.t[-1]), "n_points": len(s.t),
-                      "t": s.t.tolist()},
+                      **s.info, "t": s.t.tolist()},
     }
 
 
@@ -160,6 +254,9 @@ def write_csv(s: SampledTrajectory, path: str | Path) -> Path:
         cols += [s.tau_mean, s.tau_std]
     rows = np.hstack(cols)
     with path.open("w", newline="") as f:
+        if s.info.get("formulation") not in (None, "inverse"):
+            for key, value in s.info.items():
+                f.write(f"# {key}: {json.dumps(value) if isinstance(value, (dict, list)) else value}\n")
         w = csv.writer(f)
         w.writerow(header)
         for row in rows:

@@ -130,6 +130,9 @@ class RobotConfig(_Strict):
     urdf: str = Field(description="robots/ name, erd:NAME, or a URDF path relative to the config file")
     locked_joints: dict[str, Number] = Field(default_factory=dict)
     payloads: list[dict[str, Any]] = Field(default_factory=list, description="known payloads: frame, mass, com, inertia")
+    package_dirs: list[str] = Field(
+        default_factory=list, description="more folders to find package://NAME mesh packages in, relative to the config file"
+    )
 
 
 class FreeTime(_Strict):

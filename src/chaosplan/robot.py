@@ -17,7 +17,11 @@ A robot is checked when it loads, before Pinocchio reads it
 finite mass >= 0, > 0 where the link has rotational inertia; a finite inertia
 matrix that is positive semi-definite with principal moments obeying the
 triangle inequality) and every collision and visual mesh file must exist, found
-the way Pinocchio finds it. The loaded model's body inertias are checked the
+the way Pinocchio finds it. A ``package://NAME/...`` mesh is found as ROS tools
+and yourdfpy find it: a folder ``NAME`` among the URDF's folder and its ancestors
+(``ws/src/NAME/urdf/robot.urdf``, or a sibling package ``ws/src/NAME``), then in
+the config's ``robot.package_dirs`` and ``$ROS_PACKAGE_PATH``
+(:func:`find_package`); no environment variable is needed. The loaded model's body inertias are checked the
 same way (:func:`check_model_inertias`). Either gives a
 :class:`~chaosplan.errors.RobotError` naming the link (and the mesh file).
 """
@@ -237,6 +241,87 @@ def _ros_package_dirs() -> list[str]:
     return dirs
 
 
+def _package_xml_name(folder: Path) -> str | None:
+    """The ``<name>`` of ``folder/package.xml``, or None."""
+    try:
+        el = ET.parse(folder / "package.xml").getroot().find("name")
+    except (ET.ParseError, OSError):
+        return None
+    return el.text.strip() if el is not None and el.text else None
+
+
+def urdf_package_names(urdf: str | Path) -> list[str]:
+    """The package names the ``package://NAME/...`` mesh filenames of a URDF name, in order."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (ET.ParseError, OSError):
+        return []
+    names = []
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename") or ""
+        if filename.startswith("package://"):
+            name = filename[len("package://"):].lstrip("/").split("/", 1)[0]
+            if name:
+                names.append(name)
+    return list(dict.fromkeys(names))
+
+
+def package_search_roots(urdf: str | Path, extra_dirs: Sequence[str | Path] = ()) -> list[tuple[str, list[Path]]]:
+    """Where a ``package://NAME`` folder is looked for, as ``(where, folders)`` in order.
+
+    The URDF's folder and its ancestors (a package holding the URDF, or a sibling of
+    one: ``ws/src/NAME``), then ``extra_dirs`` (``robot.package_dirs``), then
+    ``$ROS_PACKAGE_PATH`` and ``$AMENT_PREFIX_PATH``/share.
+    """
+    here = Path(urdf).resolve().parent
+    return [
+        ("the URDF's folder and its ancestors", [here, *here.parents]),
+        ("robot.package_dirs", [Path(d) for d in extra_dirs]),
+        ("ROS_PACKAGE_PATH / AMENT_PREFIX_PATH", [Path(d) for d in _ros_package_dirs()]),
+    ]
+
+
+def find_package(name: str, urdf: str | Path, extra_dirs: Sequence[str | Path] = ()) -> Path | None:
+    """The folder of ROS package ``name`` for a URDF's ``package://name/...`` meshes, or None.
+
+    As ROS tools and yourdfpy find it: in each folder ``F`` of
+    :func:`package_search_roots`, in order, ``F`` itself if it is named ``name`` and
+    ``F/name`` if that is a folder. A candidate whose ``package.xml`` names ``name``
+    is preferred over one that is merely named so (the first of either wins).
+    """
+    named: Path | None = None
+    for _, folders in package_search_roots(urdf, extra_dirs):
+        for folder in folders:
+            for cand in (folder, folder / name) if folder.name == name else (folder / name,):
+                if cand.is_dir():
+                    if _package_xml_name(cand) == name:
+                        return cand
+                    named = named or cand
+    return named
+
+
+def resolve_package_dirs(urdf: str | Path, extra_dirs: Sequence[str | Path] = ()) -> tuple[list[str], dict[str, str]]:
+    """Pinocchio package folders for every ``package://NAME`` a URDF uses, and the packages not found.
+
+    Returns:
+        ``(dirs, missing)``: ``dirs`` holds the parent of each package folder found
+        (:func:`find_package`; Pinocchio reads ``package://NAME/rest`` as ``dir/NAME/rest``);
+        ``missing`` maps each package not found to a description of the folders searched.
+    """
+    dirs: list[str] = []
+    missing: dict[str, str] = {}
+    for name in urdf_package_names(urdf):
+        pkg = find_package(name, urdf, extra_dirs)
+        if pkg is not None:
+            dirs.append(str(pkg.parent))
+        else:
+            roots = package_search_roots(urdf, extra_dirs)
+            missing[name] = "; ".join(
+                f"{where}: {', '.join(str(f) for f in folders) if folders else '(none)'}" for where, folders in roots
+            )
+    return list(dict.fromkeys(dirs)), missing
+
+
 def mesh_dirs(urdf: Path, package_dirs: Sequence[str], kind: str) -> list[str]:
     """The folders a ``collision`` or ``visual`` mesh of ``urdf`` is looked for in, in order.
 
@@ -271,26 +356,33 @@ def resolve_mesh(filename: str, dirs: Sequence[str]) -> Path | None:
     return None
 
 
-def check_urdf(urdf: str | Path, package_dirs: Sequence[str] = (), visual_meshes: bool = True) -> None:
+def check_urdf(
+    urdf: str | Path, package_dirs: Sequence[str] = (), visual_meshes: bool = True, extra_package_dirs: Sequence[str | Path] = ()
+) -> None:
     """Check a URDF's links before Pinocchio reads them.
 
     Read with ``xml.etree`` (not yourdfpy: we need the raw attribute text of the
     inertials and meshes, with no mesh loading and no repairs of its own): every
     link's ``<inertial>`` must be a physical rigid body (:func:`inertia_problem`) and
     every ``<collision>`` mesh (and, with ``visual_meshes``, every ``<visual>`` mesh)
-    must exist (:func:`resolve_mesh` in :func:`mesh_dirs`). Pinocchio would accept a
+    must exist (:func:`resolve_mesh` in :func:`mesh_dirs`, with the ``package://``
+    packages found by :func:`resolve_package_dirs` from the URDF's ancestors,
+    ``extra_package_dirs`` and ``$ROS_PACKAGE_PATH``). Pinocchio would accept a
     negative or NaN mass (urdfdom turns NaN into 0), and a negative inertia only
     fails later, in ``pin.Inertia``, as a RuntimeError.
 
     Raises:
         RobotError: Naming the link, the URDF and what is wrong (for a mesh: the file
-            as the URDF writes it and the folders searched).
+            as the URDF writes it and the folders searched; for a package not found,
+            the folders searched for it).
     """
     urdf = Path(urdf)
     try:
         root = ET.parse(urdf).getroot()
     except (ET.ParseError, OSError) as exc:
         raise RobotError(f"cannot read URDF {urdf}: {exc}") from None
+    found, missing = resolve_package_dirs(urdf, extra_package_dirs)
+    package_dirs = list(dict.fromkeys([*package_dirs, *found]))
     kinds = ("collision", "visual") if visual_meshes else ("collision",)
     dirs = {kind: mesh_dirs(urdf, package_dirs, kind) for kind in kinds}
     for link in root.findall("link"):  # the links urdfdom reads: children of <robot>
@@ -316,6 +408,13 @@ def check_urdf(urdf: str | Path, package_dirs: Sequence[str] = (), visual_meshes
                 for mesh in shape.findall("geometry/mesh"):
                     filename = mesh.get("filename") or ""
                     if not filename or resolve_mesh(filename, dirs[kind]) is None:
+                        package = filename[len("package://"):].lstrip("/").split("/", 1)[0] if filename.startswith("package://") else ""
+                        if package in missing:
+                            raise RobotError(
+                                f"{kind} mesh {filename!r} of link {name!r} in {urdf} not found: no folder of package "
+                                f"{package!r} (a folder named so, ideally with a package.xml naming it) in {missing[package]}; "
+                                "add the folder holding it to robot.package_dirs or $ROS_PACKAGE_PATH"
+                            )
                         raise RobotError(
                             f"{kind} mesh {filename!r} of link {name!r} in {urdf} not found; searched {', '.join(dirs[kind]) or '(no folder)'}"
                         )
@@ -351,6 +450,11 @@ def check_model_inertias(model: pin.Model, robot: str) -> None:
             raise RobotError(f"robot {robot}: the body of joint {model.names[j]!r} ({link}): {problem}")
 
 
+def continuous_joints(model: pin.Model) -> list[str]:
+    """Names of the continuous (revolute unbounded: nq = 2, nv = 1) joints of a model."""
+    return [str(model.names[j]) for j in range(1, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1]
+
+
 def find_srdf(urdf: str | Path) -> Path | None:
     """The SRDF of a URDF, where ROS description packages and example-robot-data keep it, or None.
 
@@ -376,7 +480,11 @@ def _build_geometry(model: pin.Model, urdf: Path, kind: pin.GeometryType, packag
 
 
 def load_robot(
-    name: str, base_dir: str | Path | None = None, locked_joints: Mapping[str, float] | None = None, check_visual_meshes: bool = True
+    name: str,
+    base_dir: str | Path | None = None,
+    locked_joints: Mapping[str, float] | None = None,
+    check_visual_meshes: bool = True,
+    package_dirs: Sequence[str | Path] = (),
 ) -> Robot:
     """Load a robot's Pinocchio model and its collision shapes.
 
@@ -388,6 +496,9 @@ def load_robot(
         check_visual_meshes: Also check that every visual mesh file exists (the collision
             meshes, the inertias and the model are always checked). False for a caller
             that reports missing visual meshes itself.
+        package_dirs: More folders to look for ``package://NAME`` packages in (each is
+            a package folder named NAME or holds one), searched after the URDF's
+            ancestors and before ``$ROS_PACKAGE_PATH`` (:func:`find_package`).
 
     Returns:
         The :class:`Robot`.
@@ -397,8 +508,10 @@ def load_robot(
             that is not a physical rigid body, or a mesh file that does not exist (the
             message names the link, and the file); see :func:`check_urdf`.
     """
-    urdf, package_dirs = resolve_robot(name, base_dir)
-    check_urdf(urdf, package_dirs, visual_meshes=check_visual_meshes)
+    urdf, dirs = resolve_robot(name, base_dir)
+    extra = [str(Path(d)) for d in package_dirs]
+    check_urdf(urdf, dirs, visual_meshes=check_visual_meshes, extra_package_dirs=extra)
+    package_dirs = list(dict.fromkeys([*dirs, *resolve_package_dirs(urdf, extra)[0]]))
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError, OSError) as exc:
@@ -413,9 +526,13 @@ def load_robot(
             if joint not in names:
                 raise RobotError(not_found("joint", joint, names) + f" (locked_joints of robot {name})")
             jid = model.getJointId(joint)
-            if model.joints[jid].nq != 1:
-                raise RobotError(f"locked joint {joint!r} has {model.joints[jid].nq} coordinates; only 1-coordinate joints can be locked")
-            q_ref[model.joints[jid].idx_q] = float(value)
+            jm = model.joints[jid]
+            if jm.nq == 1:
+                q_ref[jm.idx_q] = float(value)
+            elif jm.nq == 2 and jm.nv == 1:  # continuous: (cos, sin) of the angle
+                q_ref[jm.idx_q : jm.idx_q + 2] = [math.cos(float(value)), math.sin(float(value))]
+            else:
+                raise RobotError(f"locked joint {joint!r} has {jm.nq} coordinates; only 1-coordinate and continuous joints can be locked")
             ids.append(jid)
         model, collision = pin.buildReducedModel(model, collision, ids, q_ref)
     return Robot(name=name, urdf_path=urdf, model=model, collision_model=collision, package_dirs=package_dirs)

@@ -23,7 +23,7 @@ from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
-from chaosplan.robot import Robot, find_srdf, load_robot
+from chaosplan.robot import Robot, continuous_joints, find_srdf, load_robot
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
@@ -335,8 +335,17 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         DistributionError: An unphysical uncertainty declaration.
     """
     base_dir = Path(base_dir)
-    robot = load_robot(cfg.robot.urdf, base_dir=base_dir, locked_joints=cfg.robot.locked_joints)
+    package_dirs = [str(base_dir / d) for d in cfg.robot.package_dirs]  # an absolute d stays d
+    robot = load_robot(cfg.robot.urdf, base_dir=base_dir, locked_joints=cfg.robot.locked_joints, package_dirs=package_dirs)
     model = robot.model
+    continuous = continuous_joints(model)
+    if continuous:
+        raise RobotError(
+            f"robot {robot.name!r}: joint{'s' if len(continuous) > 1 else ''} {', '.join(repr(j) for j in continuous)} "
+            f"{'are' if len(continuous) > 1 else 'is'} continuous (URDF type=\"continuous\": Pinocchio gives it 2 coordinates for 1 DoF), which the planner, the "
+            "replay and the exporter do not support (they take one angle per joint); make it type=\"revolute\" with "
+            "limits in the URDF, or lock it with robot.locked_joints"
+        )
     if model.nq != model.nv:
         raise RobotError(f"robot {robot.name!r} has nq={model.nq} != nv={model.nv}; only joints with one coordinate per DoF are supported")
     dynamics = CasadiDynamics(model)

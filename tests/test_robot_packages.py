@@ -1,0 +1,144 @@
+"""A user's own URDF in a ROS package layout, and robots with continuous joints (issue 11).
+
+The workspace is built from example-robot-data's UR5 (its URDF and meshes copied, the
+mesh filenames rewritten to ``package://my_ur_description/meshes/...``) as a new user
+would lay it out: ``ws/src/my_ur_description/{package.xml, urdf/ur5.urdf, meshes/}``.
+References: the file tree the test writes, Pinocchio's ``nq``/``nv`` of the loaded model.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from chaosplan import cli
+from chaosplan.errors import RobotError
+from chaosplan.robot import find_package, load_robot, resolve_robot
+
+PKG = "my_ur_description"
+UR5_TASK = {
+    "formulation": "inverse", "mode": "deterministic",
+    "task": {"q0": [0, -1.5, 1.5, -1.0, -1.5, 0], "qf": [1.0, -1.0, 1.0, -1.5, -1.5, 0.5], "t_f": 2.0},
+    "trajectory": {"degree": 5, "n_ctrl": 8, "n_nodes": 11},
+    "objective": {"terms": {"effort": 1.0}},
+}
+
+
+@pytest.fixture(autouse=True)
+def _no_ros_env(monkeypatch):
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+
+
+def make_package(root: Path, name: str = PKG, continuous: tuple[str, ...] = ()) -> Path:
+    """``root/name`` as a ROS description package of the ERD UR5; returns its URDF."""
+    erd_urdf, _ = resolve_robot("erd:ur5")
+    ur_desc = erd_urdf.parent.parent  # .../robots/ur_description
+    pkg = root / name
+    (pkg / "urdf").mkdir(parents=True)
+    shutil.copytree(ur_desc / "meshes" / "ur5", pkg / "meshes" / "ur5")
+    (pkg / "package.xml").write_text(f'<?xml version="1.0"?>\n<package format="3"><name>{name}</name><version>0.1.0</version></package>\n')
+    text = erd_urdf.read_text().replace("package://example-robot-data/robots/ur_description/meshes/", f"package://{name}/meshes/")
+    for joint in continuous:
+        text, n = re.subn(rf'(<joint name="{joint}" type=)"revolute"', r'\1"continuous"', text)
+        assert n == 1, joint
+    assert "example-robot-data" not in text
+    urdf = pkg / "urdf" / "ur5.urdf"
+    urdf.write_text(text)
+    return urdf
+
+
+def write_config(path: Path, urdf: str, **robot) -> Path:
+    path.write_text(yaml.safe_dump({"name": "my_ur5", "robot": {"urdf": urdf, **robot}, **UR5_TASK}))
+    return path
+
+
+def test_package_in_the_urdfs_ancestors_needs_no_ros_package_path(tmp_path, capsys) -> None:
+    urdf = make_package(tmp_path / "ws" / "src")
+    assert find_package(PKG, urdf) == urdf.parent.parent
+    robot = load_robot(str(urdf))
+    assert robot.model.nq == 6 and robot.collision_model.ngeoms >= 7
+    assert str(tmp_path / "ws" / "src") in robot.package_dirs
+    assert len(robot.visual_model().geometryObjects) >= 7
+    # As the issue's user tried it: a config beside the workspace, `chaosplan check`.
+    cfg = write_config(tmp_path / "ws" / "my_ur5.yaml", "src/my_ur_description/urdf/ur5.urdf")
+    assert cli.main(["check", str(cfg)]) == 0, capsys.readouterr().err
+    assert "ok" in capsys.readouterr().out
+
+
+def test_package_outside_the_ancestors_via_package_dirs(tmp_path, capsys) -> None:
+    # The URDF in one folder, its meshes' package somewhere else (a shared description workspace).
+    make_package(tmp_path / "shared" / "src")
+    robot_dir = tmp_path / "project" / "robots"
+    robot_dir.mkdir(parents=True)
+    urdf = robot_dir / "ur5.urdf"
+    shutil.move(str(tmp_path / "shared" / "src" / PKG / "urdf" / "ur5.urdf"), urdf)
+
+    with pytest.raises(RobotError) as exc:
+        load_robot(str(urdf))
+    msg = str(exc.value)
+    assert f"package {PKG!r}" in msg and "robot.package_dirs" in msg
+    for folder in (robot_dir, tmp_path / "project", tmp_path):  # the ancestors it searched
+        assert str(folder) in msg
+
+    robot = load_robot(str(urdf), package_dirs=[str(tmp_path / "shared" / "src")])
+    assert robot.model.nq == 6 and robot.collision_model.ngeoms >= 7
+    # The package folder itself works too.
+    assert load_robot(str(urdf), package_dirs=[str(tmp_path / "shared" / "src" / PKG)]).model.nq == 6
+
+    # The config key, relative to the config's folder; without it `check` fails naming the folders.
+    bad = write_config(tmp_path / "project" / "bad.yaml", "robots/ur5.urdf")
+    assert cli.main(["check", str(bad)]) != 0
+    err = capsys.readouterr().err
+    assert PKG in err and str(robot_dir) in err
+    good = write_config(tmp_path / "project" / "good.yaml", "robots/ur5.urdf", package_dirs=["../shared/src"])
+    assert cli.main(["check", str(good)]) == 0, capsys.readouterr().err
+
+
+def test_ros_package_path_still_extends_the_search(tmp_path, monkeypatch) -> None:
+    make_package(tmp_path / "shared")
+    urdf = tmp_path / "elsewhere" / "ur5.urdf"
+    urdf.parent.mkdir()
+    shutil.move(str(tmp_path / "shared" / PKG / "urdf" / "ur5.urdf"), urdf)
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "shared"))
+    assert load_robot(str(urdf)).model.nq == 6
+
+
+def test_package_xml_is_preferred_to_a_folder_merely_named_so(tmp_path) -> None:
+    urdf = make_package(tmp_path / "ws" / "src")
+    decoy = tmp_path / "ws" / "src" / PKG / "urdf" / PKG  # nearer the URDF, no package.xml
+    decoy.mkdir()
+    assert find_package(PKG, urdf) == tmp_path / "ws" / "src" / PKG
+
+
+def test_continuous_joints_are_refused_by_name_or_can_be_locked(tmp_path, capsys) -> None:
+    urdf = make_package(tmp_path / "ws" / "src", continuous=("wrist_2_joint", "wrist_3_joint"))
+    robot = load_robot(str(urdf))
+    assert (robot.model.nq, robot.model.nv) == (8, 6)  # Pinocchio: (cos, sin) per continuous joint
+    cfg = write_config(tmp_path / "ws" / "c.yaml", "src/my_ur_description/urdf/ur5.urdf")
+    assert cli.main(["check", str(cfg)]) != 0
+    err = capsys.readouterr().err
+    assert "'wrist_2_joint', 'wrist_3_joint' are continuous" in err and "revolute" in err
+
+    # Locked continuous joints leave a planner-ready model (nq == nv) at the locked angle.
+    locked = load_robot(str(urdf), locked_joints={"wrist_3_joint": 0.5})
+    assert (locked.model.nq, locked.model.nv) == (6, 5)
+    q = pin.neutral(robot.model)
+    q[robot.model.joints[robot.joint_id("wrist_3_joint")].idx_q :][:2] = [math.cos(0.5), math.sin(0.5)]
+    tool = "tool0" if robot.model.existFrame("tool0") else robot.frame_names[-1]
+    full, part = robot.model.createData(), locked.model.createData()
+    pin.framesForwardKinematics(robot.model, full, q)
+    pin.framesForwardKinematics(locked.model, part, pin.neutral(locked.model))
+    assert np.allclose(full.oMf[robot.frame_id(tool)].homogeneous, part.oMf[locked.frame_id(tool)].homogeneous, atol=1e-12)
+    data = dict(UR5_TASK, task={"q0": [0, -1.5, 1.5, -1.0], "qf": [1.0, -1.0, 1.0, -1.5], "t_f": 2.0})
+    path = tmp_path / "ws" / "locked.yaml"
+    path.write_text(yaml.safe_dump({"name": "locked", "robot": {"urdf": "src/my_ur_description/urdf/ur5.urdf",
+                                    "locked_joints": {"wrist_2_joint": 0.0, "wrist_3_joint": 0.5}}, **{k: v for k, v in data.items()}}))
+    assert cli.main(["check", str(path)]) == 0, capsys.readouterr().err

@@ -142,3 +142,30 @@ def test_continuous_joints_are_refused_by_name_or_can_be_locked(tmp_path, capsys
     path.write_text(yaml.safe_dump({"name": "locked", "robot": {"urdf": "src/my_ur_description/urdf/ur5.urdf",
                                     "locked_joints": {"wrist_2_joint": 0.0, "wrist_3_joint": 0.5}}, **{k: v for k, v in data.items()}}))
     assert cli.main(["check", str(path)]) == 0, capsys.readouterr().err
+
+
+def test_a_run_folders_config_keeps_the_package_dirs_and_srdf_from_anywhere(tmp_path) -> None:
+    """run_folder_config makes robot.package_dirs and a self-collision SRDF path absolute, so a run
+    folder's config.yaml rebuilds the same robot wherever it is read from."""
+    from chaosplan.config import parse_config
+    from chaosplan.runner import run_folder_config
+    from chaosplan.scenario import build_scenario
+
+    make_package(tmp_path / "shared" / "src")
+    robot_dir = tmp_path / "project" / "robots"
+    robot_dir.mkdir(parents=True)
+    shutil.move(str(tmp_path / "shared" / "src" / PKG / "urdf" / "ur5.urdf"), robot_dir / "ur5.urdf")
+    srdf = resolve_robot("erd:ur5")[0].parents[1] / "srdf" / "ur5.srdf"
+    shutil.copy(srdf, tmp_path / "project" / "ur5.srdf")
+    cfg = write_config(tmp_path / "project" / "c.yaml", "robots/ur5.urdf", package_dirs=["../shared/src"])
+    d = yaml.safe_load(cfg.read_text())
+    d["constraints"] = {"self_collision": {"enabled": True, "srdf": "ur5.srdf"}}
+    scn = build_scenario(parse_config(d), tmp_path / "project")
+    data = run_folder_config(scn)
+    assert data["robot"]["package_dirs"] == [str((tmp_path / "shared" / "src").resolve())]
+    assert data["constraints"]["self_collision"]["srdf"] == str((tmp_path / "project" / "ur5.srdf").resolve())
+    elsewhere = tmp_path / "run"
+    elsewhere.mkdir()
+    again = build_scenario(parse_config(data), elsewhere)
+    assert again.self_collision is not None and again.self_collision.kept == scn.self_collision.kept
+    assert again.robot.collision_model.ngeoms == scn.robot.collision_model.ngeoms

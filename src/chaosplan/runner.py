@@ -231,6 +231,13 @@ def run_folder_config(scn: Scenario) -> dict[str, Any]:
     scene = cons.get("scene")
     for entry, sc in zip(scene if isinstance(scene, list) else [scene] if scene else [], scn.scenes):
         entry["urdf"] = sc.urdf
+    # So do the package folders and an SRDF named by path.
+    robot = data.get("robot", {})
+    if robot.get("package_dirs"):
+        robot["package_dirs"] = [str((Path(scn.base_dir) / d).resolve()) for d in robot["package_dirs"]]
+    sc_cfg = cons.get("self_collision")
+    if isinstance(sc_cfg, dict) and sc_cfg.get("srdf") not in (None, "auto", "none"):
+        sc_cfg["srdf"] = str((Path(scn.base_dir) / sc_cfg["srdf"]).resolve())
     return data
 
 

@@ -1,4 +1,4 @@
-"""Make the images README.md shows: the Sec. 5.1 and 5.2 case studies' plots.
+"""Make the images README.md shows: the Sec. 5.1 and 5.2 case studies' plots and the real-arm workcells'.
 
 Runs the configs named in ``IMAGES`` (``configs/<name>.yaml``: the inverse
 time-optimal pick-and-place and its deterministic twin, the forward effort-optimal
@@ -31,6 +31,9 @@ IMAGES = [
     # Sec. 5.1, Fig. 2-4: the uncertain effort-optimal plan and the deterministic one, both over the family.
     ("pick_place_forward_effort", "tip_path"),
     ("pick_place_forward_effort_deterministic", "tip_path"),
+    # The real-arm workcells: the UR5's torques over its payload family, the Panda reaching into the shelf.
+    ("ur5_pick_place", "torques"),
+    ("panda_shelf", "snapshots"),
 ]
 #: README images another script makes (and checks with its own --check): name -> script.
 MADE_ELSEWHERE = {

@@ -16,11 +16,12 @@ an *engine*, which runs ``fn(shared, item)`` for every item and yields
   that raised), and :meth:`DaskEngine.rescheduled` reads from the scheduler's
   transition log (``Client.story``) which tasks were run again and why, for the reports.
 
-The ``shared`` argument is submitted once, as a task of its own that every item's task
-depends on: the scheduler sends it to each worker once, and a worker that dies with
-it is not a loss (the scheduler recomputes it from its task, which scattered data
-would not allow). Chaosplan's own errors raised by a task are returned as values and
-raised again here with their type (they are not retried: a bad config stays bad).
+The ``shared`` argument goes with every task. It is small (a config, a plan: about
+6 kB pickled), and a future of its own that every task depended on made the
+scheduler place every task on the worker holding it (measured: 2 workers no faster
+than 1); scattered data would also be lost with its worker. Chaosplan's own errors
+raised by a task are returned as values and raised again here with their type (they
+are not retried: a bad config stays bad).
 
 Dask is the optional extra ``distributed`` (``pip install "chaosplan[distributed]"``);
 only this module imports it, and only when a Dask engine is opened.
@@ -137,10 +138,6 @@ def _call(fn: Callable[[Any, Any], Any], shared: Any, item: Any) -> Any:
         return _Raised.of(exc)
 
 
-def _identity(x: Any) -> Any:
-    return x
-
-
 #: What every worker imports when the engine opens (Pinocchio, CasADi, coal: about a
 #: second), all workers at once, so that the first tasks do not each pay for it.
 WARM_MODULES = ("chaosplan.validation", "chaosplan.runner")
@@ -175,7 +172,7 @@ class Engine:
         Args:
             fn: A module-level function (it is pickled by reference for the workers).
             items: One per task.
-            shared: Passed to every call (sent to each worker once).
+            shared: Passed to every call (sent with every task: keep it small).
             name: Prefix of the tasks' keys (seen on the Dask dashboard).
             raise_errors: Raise a task's error here (the remaining tasks are cancelled);
                 False: yield a :class:`TaskFailed` in its place and go on.
@@ -241,8 +238,7 @@ class DaskEngine(Engine):
         token = uuid.uuid4().hex[:10]
         self._keys = [f"{name}-{token}-{i}" for i in range(len(items))]
         self._rescheduled = None
-        shared_f = self.client.submit(_identity, shared, key=f"{name}-{token}-shared", pure=False, retries=self.retries)
-        futures = [self.client.submit(_call, fn, shared_f, item, key=key, pure=False, retries=self.retries)
+        futures = [self.client.submit(_call, fn, shared, item, key=key, pure=False, retries=self.retries)
                    for key, item in zip(self._keys, items)]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
@@ -267,7 +263,6 @@ class DaskEngine(Engine):
                 yield i, value
         finally:
             self.client.cancel([f for f in futures if not f.done()])
-            shared_f.release()
 
     def rescheduled(self) -> list[Rescheduled]:
         if self._rescheduled is None:
@@ -378,7 +373,11 @@ def open_engine(workers: int | None = None, scheduler: str | None = None) -> Ite
         # Dask's statistical profiler samples every worker's stack every 10 ms; on a replay
         # (scipy's DOP853 calling a Python right-hand side, deep stacks) that doubled the
         # cost of a draw (measured: 0.19 s against 0.08 s per chunk of 4 forward draws).
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # The event loop's 20 ms tick and 0.5 s system monitor take the GIL from the task
+        # too: at 1 s and 5 s a chunk of 8 hybrid draws took 0.96 s instead of 1.07 s.
+        quiet = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s"}
+        with dask.config.set(quiet):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                    silence_logs=logging.ERROR)
         client = Client(cluster)

@@ -83,7 +83,7 @@ class Rescheduled:
 
     Attributes:
         index: The item's index in :meth:`Engine.map`.
-        attempts: Times the task was started on a worker.
+        attempts: Times the scheduler gave the task to a worker (to run, or queued there).
         reason: ``worker lost`` (its worker died or left while it was assigned there) or
             ``raised`` (it raised and was retried), from the scheduler's transition log.
     """

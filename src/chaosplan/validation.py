@@ -1087,7 +1087,7 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
                      f"in {d['seconds_draws']:.1f} s\n")
     for r in eng.get("rescheduled_chunks", []):
         stream.write(f"  chunk {r['chunk']} (draws {r['draws'][0]}-{r['draws'][1]}) was run again ({r['reason']}; "
-                     f"started {r['attempts']} times): its draws are complete\n")
+                     f"given to a worker {r['attempts']} times): its draws are complete\n")
     stream.writelines(f"  {name:26s} holds in {100 * e['rate']:6.2f} % of draws (CI {100 * e['rate_ci'][0]:.2f}-{100 * e['rate_ci'][1]:.2f} %), "
             f"worst margin {e['worst_margin']: .4g}; mu +/- alpha sigma margin {e['alpha_margin_mc']: .4g} ({e['verdict']})\n" for name, e in d["constraints"]["per_draw"].items())
     for name, e in d["constraints"]["statistical"].items():

@@ -154,10 +154,10 @@ def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
 
 def _nominal_model(run: Any) -> tuple[Any, Any, str]:
     """``(model, scenario or None, description)`` of the nominal robot of a run folder."""
-    from chaosplan.run_folder import _plan_scenario
+    from chaosplan.run_folder import plan_scenario
 
     if run.config_path is not None:
-        scn = _plan_scenario(run.path, run.config_path, run.plan)
+        scn = plan_scenario(run.path, run.config_path, run.plan)
         return (scn.inertia.model_at(scn.inertia.nominal), scn,
                 "nominal robot of config.yaml (inertias and payloads at the nominal parameters)")
     return run.robot.model, None, "plan.json's robot as loaded (no config.yaml: payloads and inertia changes not applied)"

@@ -41,6 +41,7 @@ __all__ = [
     "RunFolderError",
     "end_effector_frame",
     "load_run_folder",
+    "plan_scenario",
     "scene_dict",
 ]
 
@@ -317,7 +318,7 @@ def _read_trajectories(npz_path: Path) -> Trajectories | None:
         raise RunFolderError(str(exc)) from None
 
 
-def _plan_scenario(folder: Path, cfg_path: Path, plan: Plan) -> Scenario:
+def plan_scenario(folder: Path, cfg_path: Path, plan: Plan) -> Scenario:
     """The scenario rebuilt from ``config.yaml``, checked to be the plan's (formulation and joints)."""
     scenario = _rebuild_scenario(cfg_path)
     cfg = scenario.config
@@ -379,7 +380,7 @@ def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: b
     result = _read_json(folder / "result.json") if (folder / "result.json").is_file() else None
     scene = _read_scene(folder, notes)
     traj = _read_trajectories(folder / "trajectories.npz")
-    scenario = _plan_scenario(folder, cfg_path, plan) if finished else None
+    scenario = plan_scenario(folder, cfg_path, plan) if finished else None
     if robot is None:
         robot = scenario.robot if scenario is not None else _load_plan_robot(plan, folder, scene.get("robot_urdf"))
     if list(robot.joint_names) != list(plan.joint_names):

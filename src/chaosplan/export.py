@@ -56,6 +56,8 @@ from typing import Any
 import numpy as np
 
 from chaosplan.errors import ChaosplanError
+from chaosplan.output import atomic_write
+from chaosplan.run_folder import interp_columns, load_run_folder, plan_scenario
 
 __all__ = ["ExportError", "SampledTrajectory", "sample_times", "sample_run", "write_csv", "write_json", "export_run"]
 
@@ -118,7 +120,6 @@ def sample_run(folder: str | Path, rate: float) -> SampledTrajectory:
         RunFolderError: The folder cannot be read (or its config.yaml is not the plan's).
         ChaosplanError: The replay of a forward or hybrid plan failed.
     """
-    from chaosplan.run_folder import load_run_folder
 
     rate = _check_rate(rate)
     run = load_run_folder(folder)
@@ -131,10 +132,6 @@ def sample_run(folder: str | Path, rate: float) -> SampledTrajectory:
     return _sample_replayed(run, t, rate)
 
 
-def _interp_columns(t: np.ndarray, tg: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.stack([np.interp(t, tg, y[:, j]) for j in range(y.shape[1])], axis=1)
-
-
 def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
     plan = run.plan
     q, qd, qdd = (plan.evaluate(t, k) for k in range(3))
@@ -144,9 +141,9 @@ def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
     traj = run.trajectories
     if traj is not None and getattr(traj, "tau_mean", None) is not None:
         tg = np.asarray(traj.t, dtype=float)
-        tau_mean = _interp_columns(t, tg, traj.tau_mean)
+        tau_mean = interp_columns(t, tg, traj.tau_mean)
         std = traj.tau_std if getattr(traj, "tau_std", None) is not None else np.zeros_like(traj.tau_mean)
-        tau_std = _interp_columns(t, tg, std)
+        tau_std = interp_columns(t, tg, std)
     info = {"formulation": plan.formulation, "motion": "the plan's joint spline and its derivatives (exact)",
             "effort": "trajectories.npz tau_mean / tau_std, linearly interpolated" if tau_mean is not None else "none"}
     return SampledTrajectory(list(plan.joint_names), t, q, qd, qdd, tau_mean, tau_std, rate, info)
@@ -154,8 +151,6 @@ def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
 
 def _nominal_model(run: Any) -> tuple[Any, Any, str]:
     """``(model, scenario or None, description)`` of the nominal robot of a run folder."""
-    from chaosplan.run_folder import plan_scenario
-
     if run.config_path is not None:
         scn = plan_scenario(run.path, run.config_path, run.plan)
         return (scn.inertia.model_at(scn.inertia.nominal), scn,
@@ -197,7 +192,7 @@ def _sample_replayed(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
         q, qd, qdd, tau = r.q, r.v, r.a, r.tau
         traj = run.trajectories
         if traj is not None and getattr(traj, "tau_std", None) is not None:
-            tau_std = _interp_columns(t, np.asarray(traj.t, dtype=float), traj.tau_std)
+            tau_std = interp_columns(t, np.asarray(traj.t, dtype=float), traj.tau_std)
         else:
             tau_std = np.zeros_like(tau)
         info["motion"] = ("replay for the nominal robot (chaosplan.integrate.replay_hybrid): the driven joints "
@@ -239,8 +234,10 @@ def to_joint_trajectory(s: SampledTrajectory) -> dict[str, Any]:
 
 
 def write_json(s: SampledTrajectory, path: str | Path) -> Path:
+    """Write :func:`to_joint_trajectory` as JSON, atomically."""
     path = Path(path)
-    path.write_text(json.dumps(to_joint_trajectory(s)))
+    text = json.dumps(to_joint_trajectory(s))
+    atomic_write(path, lambda fh: fh.write(text))
     return path
 
 
@@ -253,7 +250,8 @@ def write_csv(s: SampledTrajectory, path: str | Path) -> Path:
         header += [f"{kind}_{j}" for kind in ("tau_mean", "tau_std") for j in names]
         cols += [s.tau_mean, s.tau_std]
     rows = np.hstack(cols)
-    with path.open("w", newline="") as f:
+
+    def write(f: Any) -> None:
         if s.info.get("formulation") not in (None, "inverse"):
             for key, value in s.info.items():
                 f.write(f"# {key}: {json.dumps(value) if isinstance(value, (dict, list)) else value}\n")
@@ -261,6 +259,8 @@ def write_csv(s: SampledTrajectory, path: str | Path) -> Path:
         w.writerow(header)
         for row in rows:
             w.writerow([repr(float(x)) for x in row])  # repr: the shortest text that reads back bit for bit
+
+    atomic_write(path, write)
     return path
 
 

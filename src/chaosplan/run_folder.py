@@ -40,6 +40,7 @@ __all__ = [
     "RunFolder",
     "RunFolderError",
     "end_effector_frame",
+    "interp_columns",
     "load_run_folder",
     "plan_scenario",
     "scene_dict",
@@ -163,16 +164,16 @@ class Motion:
 
     def mean_at(self, t: np.ndarray) -> np.ndarray:
         """:math:`\\mu_q` linearly interpolated at times ``t`` [s]: (len(t), nq)."""
-        return _interp(np.asarray(t, dtype=float), self.t, self.q_mean)
+        return interp_columns(np.asarray(t, dtype=float), self.t, self.q_mean)
 
     def samples_at(self, t: np.ndarray) -> np.ndarray:
         """Every sample's configuration at times ``t``: (n_s, len(t), nq)."""
         if self.q_samples is None:
             return np.zeros((0, len(t), self.q_mean.shape[1]))
-        return np.stack([_interp(np.asarray(t, dtype=float), self.t, qs) for qs in self.q_samples])
+        return np.stack([interp_columns(np.asarray(t, dtype=float), self.t, qs) for qs in self.q_samples])
 
 
-def _interp(t: np.ndarray, t_grid: np.ndarray, y: np.ndarray) -> np.ndarray:
+def interp_columns(t: np.ndarray, t_grid: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Column-wise linear interpolation of ``y`` (n_t, n) from ``t_grid`` to ``t``."""
     return np.stack([np.interp(t, t_grid, y[:, j]) for j in range(y.shape[1])], axis=1)
 

@@ -153,6 +153,24 @@ class NLPBuilder:
         self.constrain(group or f"{name}:epigraph", sym**2 - var, lb=0.0)
         return sym
 
+    def lift(self, name: str, expr: Any) -> Any:
+        """In MX: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it starts at
+        ``expr``); in SX: ``expr`` itself.
+
+        For per-node values that are linear in shared variables (a spline's values at the nodes:
+        ``B P``). Lifted, every node's nonlinear terms depend on their own variables only, so the
+        Hessian of the Lagrangian is block-diagonal and CasADi colours it with a few directions per
+        node instead of one per shared variable; the equalities are linear, so IPOPT's Newton steps
+        are those of the unlifted problem. Measured on the Panda, time-optimal around a sphere: the
+        Hessian 0.26 -> 0.05 s per iteration. In SX the graph is expanded and differentiated as a
+        whole, and lifting would only add variables.
+        """
+        if self.kind is not ca.MX:
+            return expr
+        var = self.variable(name, expr.shape, start=expr)
+        self.constrain(f"lift:{name}", var - expr, 0.0, 0.0)
+        return var
+
     def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
         """Add ``lb <= expr <= ub`` (bounds broadcast over the flattened expression)."""
         e = _column(expr, self.kind)

@@ -286,7 +286,8 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
 
     # Every point's robot driven by the one torque spline, at the nodes and midpoints.
-    Tn, Tm = _spline_torques(b, sp.basis_casadi, hs, P)  # (N, nv), (N-1, nv) [N m]
+    # (N, nv), (N-1, nv) [N m]; in MX lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
+    Tn, Tm = (b.lift(name, ca.mtimes(sp.basis_casadi(s, 0), P)) for name, s in (("tau_nodes", hs.s), ("tau_mid", hs.s_mid)))
     f = state_derivative_function(scn)
     fN, fM = f.map(hs.N), f.map(hs.M)
     hs.defects(b, t_f, st, [fN(X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
@@ -298,25 +299,6 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     _geometry(scn, b, st, proj)
     _objectives(scn, b, t_f, P, Tn, st, proj)
     return ForwardNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs)
-
-
-def _spline_torques(b: NLPBuilder, basis: Any, hs: HermiteSimpson, P: Any) -> tuple[Any, Any]:
-    """The torques at the nodes and midpoints, ``(N, nv)`` and ``(N - 1, nv)``: :math:`B P`.
-
-    In MX they are lifted into variables of their own (``tau_nodes``, ``tau_mid``, tied by
-    linear equalities), so that every node's ABA depends on its own state and torque only and
-    the Hessian of the Lagrangian is block-diagonal: CasADi colours it with a few directions
-    per node instead of one per torque control point (as the inverse formulation's node values).
-    """
-    out = []
-    for name, s in (("tau_nodes", hs.s), ("tau_mid", hs.s_mid)):
-        E = ca.mtimes(basis(s, 0), P)
-        if b.kind is ca.MX:
-            L = b.variable(name, E.shape, start=E)
-            b.constrain(f"lift:{name}", L - E, 0.0, 0.0)
-            E = L
-        out.append(E)
-    return out[0], out[1]
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, TextIO
+from typing import TextIO
 
 import casadi as ca
 import numpy as np
@@ -98,29 +98,6 @@ def _guess(scn: Scenario, t_f: float, offset: list[float] | None = None) -> np.n
     return fit_free_control_points(scn.spline, s, q_guess, *scn.end_control_points(t_f))
 
 
-def _node_path(b: NLPBuilder, basis: Any, s_nodes: np.ndarray, P: Any, t_f: Any) -> tuple[Any, Any, Any]:
-    r"""Positions, velocities and accelerations at the nodes, ``(N, nv)`` each: :math:`B^{(k)} P / t_f^k`.
-
-    In MX the derivatives in normalised time :math:`B^{(k)} P` are lifted into variables
-    of their own (``q_nodes``, ``v_nodes``, ``a_nodes``, tied by linear equalities, so
-    IPOPT's Newton steps are those of the unlifted problem). Every node's torques then
-    depend on its own 3 nv variables and t_f instead of on every control point, and the
-    Hessian of the Lagrangian is block-diagonal plus the t_f row: CasADi colours it with
-    about 3 nv + 1 directions instead of one per free control point. Measured on the Panda,
-    time-optimal with a sphere: the Hessian 0.26 -> 0.05 s per iteration. In SX the graph is
-    expanded and differentiated as a whole, and lifting would only add variables.
-    """
-    derivs = [ca.mtimes(basis(s_nodes, k), P) for k in range(3)]
-    if b.kind is ca.MX:
-        lifted = []
-        for name, E in zip(("q_nodes", "v_nodes", "a_nodes"), derivs):
-            L = b.variable(name, E.shape, start=E)
-            b.constrain(f"lift:{name}", L - E, 0.0, 0.0)
-            lifted.append(L)
-        derivs = lifted
-    return derivs[0], derivs[1] / t_f, derivs[2] / t_f**2
-
-
 def build_inverse(scn: Scenario) -> InverseNLP:
     r"""Build the NLP of Eq. (18) (``mode: deterministic``) or Eq. (50) (``mode: uncertain``).
 
@@ -148,7 +125,9 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.config.solver.initial_guess.offset))
     head, tail = scn.end_control_points(t_f)
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)
-    Q, V, A = _node_path(b, sp.basis_casadi, scn.s_nodes, P, t_f)  # (N, nv) each
+    # (N, nv) each; in MX the derivatives in normalised time are lifted (NLPBuilder.lift)
+    Q, V, A = (b.lift(name, ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P)) / t_f**k
+               for k, name in enumerate(("q_nodes", "v_nodes", "a_nodes")))
 
     # The torques' gPC coefficients at every node from the shared regressor (Eq. 42).
     pi_coeffs = scn.planning_pi_coeffs()

@@ -1,4 +1,4 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
 
 Every subcommand returns an exit status; errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
@@ -20,6 +20,7 @@ EXIT_ERROR = 2  # bad input
 EXIT_SOLVER = 3  # the solver failed
 EXIT_CHECK = 4  # the solver found a plan that fails the run's own checks (e.g. its replay)
 EXIT_BATCH = 5  # some cases of a batch failed (batch.csv says which and why); the others ran
+EXIT_UNCERTIFIED = 6  # certify: a claim cannot be certified (certificate.json and the message name it)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -152,6 +153,30 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _certify(args: argparse.Namespace) -> int:
+    from chaosplan.certify import certify, print_certificate
+    from chaosplan.config import load_config
+    from chaosplan.distributed import open_engine
+    from chaosplan.validation import check_arguments
+
+    check_arguments(args.samples, args.confidence, 1)  # bad input fails before a cluster starts
+    if args.max_rounds < 1:
+        raise ChaosplanError(f"--max-rounds must be an integer >= 1, got {args.max_rounds}")
+    cfg, _ = load_config(args.config)
+    print(f"chaosplan: certify {cfg.name}: {cfg.formulation} dynamics, {cfg.mode}; {args.samples} draws per round at "
+          f"{100 * args.confidence:g} %, at most {args.max_rounds} rounds", file=sys.stderr)
+    with open_engine(args.workers, args.scheduler) as engine:
+        cert = certify(args.config, args.out, args.samples, confidence=args.confidence, max_rounds=args.max_rounds,
+                       seed=args.seed, engine=engine, progress=None if args.quiet else sys.stderr,
+                       plots=not args.no_plots, html=not args.no_html)
+    print_certificate(cert, sys.stderr)
+    print(f"chaosplan: wrote certificate.json, the plan and round_*/ to {args.out}", file=sys.stderr)
+    if not cert.certified:
+        print(f"chaosplan: error: not certified: {cert.reason}", file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    return 0
+
+
 def _batch(args: argparse.Namespace) -> int:
     from chaosplan.batch import plan_cases, run_batch, summary
     from chaosplan.distributed import open_engine
@@ -242,6 +267,19 @@ def build_parser() -> argparse.ArgumentParser:
     ba.add_argument("--quiet", action="store_true", help="no per-case lines")
     _engine_arguments(ba)
     ba.set_defaults(func=_batch)
+    ce = sub.add_parser("certify", help="plan, validate by Monte Carlo, tighten what fails and re-plan until every claim holds "
+                                         "at the confidence: certificate.json")
+    ce.add_argument("config", type=Path)
+    ce.add_argument("--out", type=Path, required=True, help="output folder (created): the plan, certificate.json, round_<k>/")
+    ce.add_argument("--samples", type=int, required=True, metavar="N", help="Monte Carlo draws per round (>= 10)")
+    ce.add_argument("--confidence", type=float, default=0.95, help="coverage of every interval (default 0.95)")
+    ce.add_argument("--max-rounds", type=int, default=4, metavar="R", help="rounds (solve + validation) at most (default 4)")
+    ce.add_argument("--seed", type=int, default=0, help="round k draws with seed S + k (default 0)")
+    ce.add_argument("--no-plots", action="store_true", help="skip the final plan's PNG plots")
+    ce.add_argument("--no-html", action="store_true", help="skip the final plan's plan.html")
+    ce.add_argument("--quiet", action="store_true", help="no per-round lines")
+    _engine_arguments(ce)
+    ce.set_defaults(func=_certify)
     ex = sub.add_parser("export", help="write a run's plan sampled at a fixed rate (q, qdot, qddot, torque mean/std) as CSV or "
                                        "ROS JointTrajectory-shaped JSON")
     ex.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")

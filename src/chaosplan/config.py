@@ -285,16 +285,37 @@ class SceneConfig(_Strict):
     pose: ScenePose = Field(default_factory=ScenePose)
 
 
+class ChanceConfig(_Strict):
+    r"""``constraints.chance``: the constraints stated as probabilities; alpha is derived (:mod:`chaosplan.certify`).
+
+    ``cantelli``: :math:`\alpha = \sqrt{p / (1 - p)}` (Cantelli's one-sided bound, any distribution);
+    ``surrogate``: the standardized p-quantile of the first-order gPC surrogate of every parameter
+    (exact for a quantity affine in one parameter), the largest over the parameters.
+    """
+
+    probability: Number = Field(gt=0, lt=1, description="p: each constraint holds with probability >= p")
+    method: Literal["cantelli", "surrogate"] = "cantelli"
+
+
 class ConstraintsConfig(_Strict):
     alpha: Number = Field(default=1.0, ge=0, description="mu +/- alpha sigma (Eq. 48, 54)")
+    chance: Optional[ChanceConfig] = None
     torque: TorqueBounds = Field(default_factory=TorqueBounds)
     joint_limits: bool = True
     velocity_limits: bool = True
+    joint_limit_margin: Number = Field(default=0.0, ge=0, description="[rad or m] the NLP keeps q this far inside the URDF limits")
+    velocity_limit_margin: Number = Field(default=0.0, ge=0, description="[rad/s or m/s] the NLP keeps qdot this far inside the URDF limits")
     obstacles: list[dict[str, Any]] = Field(default_factory=list)
     scene: Union[SceneConfig, list[SceneConfig], None] = None
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     self_collision: SelfCollisionConfig = Field(default_factory=SelfCollisionConfig)
     half_spaces: list[HalfSpace] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _alpha_or_chance(self) -> "ConstraintsConfig":
+        if self.chance is not None and "alpha" in self.model_fields_set:
+            raise ConfigError("constraints.alpha", "is derived from constraints.chance: give one of them")
+        return self
 
 
 class TerminalConfig(_Strict):

@@ -356,6 +356,12 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     inertia = UncertainInertia(model, params, payloads)
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
+    if cfg.constraints.chance is not None:  # alpha derived from the probability (constraints.chance)
+        from chaosplan.certify import chance_alpha
+
+        cons = cfg.constraints.model_copy()
+        object.__setattr__(cons, "alpha", chance_alpha(cfg.constraints.chance, [p.distribution for p in params]))  # not "set": config.yaml keeps chance alone
+        cfg = cfg.model_copy(update={"constraints": cons})
 
     gpc = _gpc_setup(cfg, inertia) if params else None
 
@@ -502,9 +508,15 @@ def _state_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:
     if cfg.constraints.joint_limits:
         ql, qu = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)
         keep = np.isfinite(ql) & np.isfinite(qu) & (ql < qu)
-        lo[:nv][keep], hi[:nv][keep] = ql[keep], qu[keep]
+        m = float(cfg.constraints.joint_limit_margin)  # the NLP's limits this far inside the URDF's (certify)
+        if np.any(ql[keep] + m >= qu[keep] - m):
+            raise ConfigError("constraints.joint_limit_margin", f"{m:g} closes a joint's range (URDF limits {ql[keep]} .. {qu[keep]})")
+        lo[:nv][keep], hi[:nv][keep] = ql[keep] + m, qu[keep] - m
     if cfg.constraints.velocity_limits:
         vmax = np.asarray(model.velocityLimit, dtype=float)
         keep = np.isfinite(vmax) & (vmax > 0)
-        lo[nv:][keep], hi[nv:][keep] = -vmax[keep], vmax[keep]
+        m = float(cfg.constraints.velocity_limit_margin)
+        if np.any(vmax[keep] <= m):
+            raise ConfigError("constraints.velocity_limit_margin", f"{m:g} closes a joint's velocity range (URDF limits {vmax[keep]})")
+        lo[nv:][keep], hi[nv:][keep] = -vmax[keep] + m, vmax[keep] - m
     return lo, hi

@@ -121,6 +121,17 @@ def test_a_variance_bound_that_would_close_is_uncertifiable() -> None:
         _tighten_variance({}, Cfg, claim)
 
 
+def test_std_interval_of_a_deterministic_quantity_is_zero() -> None:
+    """10000 equal draws (an inverse plan's joint velocity): round-off once gave an interval up to 2.6e6."""
+    from chaosplan.validation import std_interval
+
+    s, lo, hi = std_interval(np.full((10000, 3), 1.819774715151912))
+    assert np.all(s == 0.0) and np.all(lo == 0.0) and np.all(hi == 0.0)
+    x = np.random.default_rng(1).uniform(size=(400, 2)) * 1e-9 + 5.0  # a real (if small) spread keeps its interval
+    s, lo, hi = std_interval(x)
+    assert np.all(lo < s) and np.all(s < hi) and np.all(s > 1e-10)
+
+
 # --------------------------------------------------------------------------- the loop (NLP solves)
 def _small_config(tmp_path: Path, n_nodes: int = 31) -> Path:
     """Sec. 5.2 with a short spline and few nodes: a second to solve, milliseconds a draw."""

@@ -181,7 +181,10 @@ def std_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, n
     s = np.sqrt(var)
     m = stats.trim_mean(x, 1.0 / (2.0 * math.sqrt(n - 4)), axis=0)
     ss = np.sum((x - x.mean(axis=0)) ** 2, axis=0)
-    spread = var > 1e-300
+    # Zero spread up to round-off (a deterministic quantity: the sums leave variances of ~1e-32, and the
+    # kurtosis of round-off, a ratio of two such sums, can be anything: std intervals of 1e6 were seen).
+    spread = var > (1e-12 * np.maximum(1.0, np.abs(x.mean(axis=0)))) ** 2
+    s = np.where(spread, s, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         gamma4 = np.where(spread, n * np.sum((x - m) ** 4, axis=0) / np.where(spread, ss, 1.0) ** 2, 0.0)
         c = n / (n - z)

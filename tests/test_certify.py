@@ -132,6 +132,22 @@ def test_std_interval_of_a_deterministic_quantity_is_zero() -> None:
     assert np.all(lo < s) and np.all(s < hi) and np.all(s > 1e-10)
 
 
+def test_a_terminal_mean_off_the_goal_refines_the_transcription_or_raises_the_order() -> None:
+    """More nodes where the run's transcription check failed (the NLP's states are the error), else a higher gPC order."""
+    from chaosplan.certify import _repairs
+    from chaosplan.runner import run_folder_config
+
+    scn = build_scenario(parse_config(config_dict(UNCERTAIN_CONFIG)), UNCERTAIN_CONFIG.parent)  # order 2, 9 roots, 121 nodes
+    claim = {"name": "terminal_mean", "kind": "statistical", "verdict": "fail"}
+    for passed, key, to in ((False, "trajectory.n_nodes", 241), (True, "gpc.order, gpc.n_points", [3, 12])):
+        planned = run_folder_config(scn)
+        result = {"checks": {"transcription": {"passed": passed, "detail": "max |q_NLP - q_replay| = 0.004 rad"}}}
+        state = {"node_doublings": 0, "order_raises": 0}
+        changes = _repairs([claim], planned, scn, scn, None, result, state, 1e-6)
+        assert [c["key"] for c in changes] == [key] and changes[0]["to"] == to
+        assert parse_config(planned)  # the repaired config validates
+
+
 # --------------------------------------------------------------------------- the loop (NLP solves)
 def _small_config(tmp_path: Path, n_nodes: int = 31) -> Path:
     """Sec. 5.2 with a short spline and few nodes: a second to solve, milliseconds a draw."""

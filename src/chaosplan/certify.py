@@ -27,9 +27,12 @@ each against the truth and repairs what fails:
      margin on the fine grid below the NLP's node margin), the nodes are doubled
      (``trajectory.n_nodes`` to ``2 n - 1``, at most :data:`MAX_NODE_DOUBLINGS` times)
      and the bound is tightened only by the rest of the excess;
-   * where the surrogate itself is the error (the terminal mean off the goal, or the
-     gPC terminal variance outside its Monte Carlo interval), ``gpc.order`` is raised
-     by one and ``gpc.n_points`` with it (at most :data:`MAX_ORDER_RAISES` times);
+   * where a terminal statistic is off (the terminal mean off the goal, or the gPC
+     terminal variance outside its Monte Carlo interval), the transcription is the error
+     if the run's own check says so (its NLP states leave the adaptive replay by more than
+     ``transcription.tolerance``): the nodes are doubled; otherwise the surrogate is, and
+     ``gpc.order`` is raised by one and ``gpc.n_points`` with it (at most
+     :data:`MAX_ORDER_RAISES` times);
 
 4. stop when every claim passes, or after ``max_rounds`` rounds, or when a repair is
    impossible (the tightened NLP fails, a bound would close). The claims are always
@@ -339,7 +342,20 @@ def _repairs(
         changes.append({"claims": [c["name"] for c in between], "key": "trajectory.n_nodes", "from": n, "to": 2 * n - 1,
                         "how": "broken between the nodes: surrogate margin at the nodes "
                                + ", ".join(f"{c['between_nodes']['node_margin']:.3g} and on the fine grid {c['between_nodes']['grid_margin']:.3g}" for c in between)})
-    raise_order = any(c["kind"] == "statistical" and (c["name"] == "terminal_mean" or c.get("surrogate_outside_interval")) for c in failing)
+    surrogate_wrong = [c for c in failing if c["kind"] == "statistical" and (c["name"] == "terminal_mean" or c.get("surrogate_outside_interval"))]
+    # A terminal statistic off: the transcription is the error where the run's own check says so (the NLP's states
+    # leave the adaptive replay of its collocation points), then more nodes; else the surrogate, a higher order.
+    transcription = (result.get("checks") or {}).get("transcription")
+    if surrogate_wrong and transcription is not None and not transcription["passed"] and state["node_doublings"] < MAX_NODE_DOUBLINGS:
+        if not refine:
+            n = int(cfg.trajectory.n_nodes)
+            _set(planned, ("trajectory", "n_nodes"), 2 * n - 1)
+            state["node_doublings"] += 1
+            refine = True
+            changes.append({"claims": [c["name"] for c in surrogate_wrong], "key": "trajectory.n_nodes", "from": n, "to": 2 * n - 1,
+                            "how": f"the transcription is the error: {transcription['detail']}"})
+        surrogate_wrong = []
+    raise_order = bool(surrogate_wrong)
     raised = False
     if raise_order:
         if state["order_raises"] >= MAX_ORDER_RAISES or int(cfg.gpc.order) >= 10:
@@ -352,7 +368,7 @@ def _repairs(
             raised = True
     for c in claims:
         if c["kind"] == "statistical":
-            if c in failing and c["name"] == "terminal_variance" and not (raised and c.get("surrogate_outside_interval")):  # the new surrogate first
+            if c in failing and c["name"] == "terminal_variance" and not ((raised or refine) and c.get("surrogate_outside_interval")):  # the new surrogate first
                 changes.append(_tighten_variance(planned, scn, c))
             continue
         if c["kind"] == "chance" and c not in failing:

@@ -292,7 +292,7 @@ def test_hybrid_keys_are_refused_elsewhere_and_required_here() -> None:
     for key, value in (("hybrid", {"actuated": ["joint1"]}),):
         bad = copy.deepcopy(inv)
         bad[key] = value
-        with pytest.raises(ConfigError, match=f"^{key}: only for formulation 'hybrid'"):
+        with pytest.raises(ConfigError, match=f"^{key}: only for formulations 'hybrid' and 'closed_loop'"):
             parse_config(bad)
     bad = copy.deepcopy(inv)
     bad.setdefault("solver", {})["multistart"] = [{"amplitude": [1, 0]}]

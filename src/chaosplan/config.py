@@ -187,7 +187,7 @@ class UncertaintyConfig(_Strict):
     parameters: list[dict[str, Any]] = Field(default_factory=list)
 
 
-OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance")
+OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking")
 #: Terms that only forward and hybrid plans have: their end state is uncertain (Eq. 44-45).
 TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 
@@ -199,7 +199,7 @@ class ObjectiveConfig(_Strict):
     ``formulation: forward`` and ``hybrid`` only; what the terminal error is, is set in ``terminal``.
     """
 
-    terms: dict[Literal["time", "effort", "power", "jerk", "terminal_error", "terminal_variance"], Number]
+    terms: dict[Literal["time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking"], Number]
     joint_weights: Optional[list[Number]] = Field(default=None, description="z_i of Eq. (51)-(53)")
 
     @model_validator(mode="after")
@@ -445,13 +445,65 @@ class HybridConfig(_Strict):
         return self
 
 
+class GainBounds(_Strict):
+    """Elementwise bounds of decision-variable gains (``controller.kp_bounds``, ``kd_bounds``)."""
+
+    lower: Number
+    upper: Number
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "GainBounds":
+        if self.lower > self.upper:
+            raise ValueError(f"lower ({self.lower:g}) is above upper ({self.upper:g})")
+        return self
+
+
+GainSpec = Union[list[Number], list[list[Number]]]
+
+
+class ControllerConfig(_Strict):
+    r"""``controller``: the tracking controller of ``formulation: closed_loop`` (every robot of the family runs it).
+
+    ``law: pd``: :math:`\tau_a = \tau_{ff}(t) + K_p(t)\,(q_{ref}(t) - q) + K_d(t)\,(\dot q_{ref}(t) - \dot q)`
+    on the actuated joints (gains in N m/rad, N m s/rad). ``law: computed_torque`` (every joint
+    actuated): :math:`\tau = \tau_{ff} + \mathrm{RNEA}_{nominal}(q, \dot q, \ddot q_{ref} + K_p e + K_d \dot e)`,
+    the nominal model's inverse dynamics (gains in 1/s^2, 1/s). ``kp``/``kd``: one number per
+    actuated joint (a diagonal gain on that joint's own error), or a matrix with a row per
+    actuated joint and a column per joint (full-state feedback, e.g. of an underactuated robot).
+    """
+
+    law: Literal["pd", "computed_torque"] = "pd"
+    kp: GainSpec
+    kd: GainSpec
+    feedforward: Literal["spline", "zero", "nominal"] = Field(
+        default="spline",
+        description="tau_ff: a B-spline of trajectory.n_ctrl control points, zero, or the nominal model's inverse dynamics along the reference",
+    )
+    optimize_gains: bool = Field(default=False, description="the gains are decision variables (kp/kd their start) within kp_bounds/kd_bounds")
+    kp_bounds: Optional[GainBounds] = None
+    kd_bounds: Optional[GainBounds] = None
+    gain_points: int = Field(default=1, ge=1, le=50, description="1: constant gains; n >= 2: linear in time between n equally spaced points")
+
+    @model_validator(mode="after")
+    def _bounds_given(self) -> "ControllerConfig":
+        if self.optimize_gains:
+            for key in ("kp_bounds", "kd_bounds"):
+                if getattr(self, key) is None:
+                    raise ConfigError(f"controller.{key}", "is needed with optimize_gains: true (elementwise {lower, upper} of the gains)")
+        else:
+            for key in ("kp_bounds", "kd_bounds", "gain_points"):
+                if key in self.model_fields_set:
+                    raise ConfigError(f"controller.{key}", "only with optimize_gains: true (fixed gains are given by kp and kd)")
+        return self
+
+
 class RunConfig(_Strict):
     """A whole run."""
 
     name: str = "run"
     description: str = ""
     robot: RobotConfig
-    formulation: Literal["inverse", "forward", "hybrid"] = "inverse"
+    formulation: Literal["inverse", "forward", "hybrid", "closed_loop"] = "inverse"
     mode: Literal["deterministic", "uncertain"] = "uncertain"
     uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
     gpc: GpcConfig = Field(default_factory=GpcConfig)
@@ -463,19 +515,26 @@ class RunConfig(_Strict):
     terminal: TerminalConfig = Field(default_factory=TerminalConfig)
     transcription: TranscriptionConfig = Field(default_factory=TranscriptionConfig)
     hybrid: Optional[HybridConfig] = None
+    controller: Optional[ControllerConfig] = None
 
 
 def _check_formulation(cfg: RunConfig) -> None:
     """Keys that belong to one formulation only (raised with their key path)."""
     if cfg.formulation == "hybrid" and cfg.hybrid is None:
         raise ConfigError("hybrid", "formulation 'hybrid' needs a hybrid section naming the actuated (or unactuated) joints")
+    if cfg.formulation == "closed_loop" and cfg.controller is None:
+        raise ConfigError("controller", "formulation 'closed_loop' needs a controller section (law, kp, kd)")
+    if cfg.formulation != "closed_loop" and cfg.controller is not None:
+        raise ConfigError("controller", f"only for formulation 'closed_loop' (this config is {cfg.formulation!r})")
+    if cfg.formulation != "closed_loop" and "tracking" in cfg.objective.terms:
+        raise ConfigError("objective.terms.tracking", f"only for formulation 'closed_loop' (this config is {cfg.formulation!r}: no controller tracks a reference)")
     if cfg.formulation != "hybrid":
-        if cfg.hybrid is not None:
-            raise ConfigError("hybrid", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        if cfg.hybrid is not None and cfg.formulation != "closed_loop":  # closed_loop: the actuated joints of the controller
+            raise ConfigError("hybrid", f"only for formulations 'hybrid' and 'closed_loop' (this config is {cfg.formulation!r})")
         if "continuation" in cfg.solver.model_fields_set:
             raise ConfigError("solver.continuation", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
-        if cfg.formulation == "forward" and "multistart" in cfg.solver.model_fields_set:
-            raise ConfigError("solver.multistart", "only for formulations 'inverse' and 'hybrid' (this config is 'forward')")
+        if cfg.formulation in ("forward", "closed_loop") and "multistart" in cfg.solver.model_fields_set:
+            raise ConfigError("solver.multistart", f"only for formulations 'inverse' and 'hybrid' (this config is {cfg.formulation!r})")
         guesses = [("solver.initial_guess", cfg.solver.initial_guess)]
         guesses += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
         for path, guess in guesses:

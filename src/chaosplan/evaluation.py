@@ -2,7 +2,7 @@
 
 The NLP imposes its constraints at its time nodes with the CasADi transcription.
 Here the formulation's replayer (:mod:`chaosplan.replay`: ``pin.rnea`` along an
-inverse plan, adaptive integration of a forward or hybrid plan) runs on a finer time
+inverse plan, adaptive integration of a forward, hybrid or closed-loop plan) runs on a finer time
 grid for the nominal robot and for every collocation point's robot, the gPC
 statistics are formed from those replays with the LSCM projector
 (:mod:`chaosplan.pce.projection`), and every constraint's worst margin is measured on
@@ -21,10 +21,26 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import simpson
 
-from chaosplan.integrate import forward_transition, hybrid_transition, replay_forward, replay_hybrid
+from chaosplan.integrate import (
+    closed_loop_transition,
+    forward_transition,
+    hybrid_transition,
+    replay_closed_loop,
+    replay_forward,
+    replay_hybrid,
+)
 from chaosplan.pce.projection import coefficients, mean_std
 from chaosplan.plan import Plan
-from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL, DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
+from chaosplan.replay import (
+    REPLAY_ATOL,
+    REPLAY_RTOL,
+    DrawReplay,
+    Replayer,
+    closed_loop_replayer,
+    forward_replayer,
+    hybrid_replayer,
+    inverse_replayer,
+)
 from chaosplan.scenario import Scenario
 from chaosplan.transcription import compare_with_replays
 
@@ -216,10 +232,23 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     NLP's own node states (the one-interval error). The open-loop gain
     :math:`\|\partial x(t_f)/\partial x(0)\|_2` (:func:`~chaosplan.integrate.forward_transition`,
     :func:`~chaosplan.integrate.hybrid_transition`) says how much the dynamics amplify
-    the one-interval errors into the replay error.
+    the one-interval errors into the replay error; for a closed-loop plan
+    (:func:`~chaosplan.integrate.replay_closed_loop`, :func:`~chaosplan.integrate.closed_loop_transition`)
+    it is the gain of the loop the controller closes.
     """
     q0, v0 = plan.initial_state(scn)
-    if plan.formulation == "hybrid":
+    if plan.formulation == "closed_loop":
+        passive = plan.passive_torques(scn)
+        nominal = scn.inertia.model_at(scn.inertia.nominal) if plan.controller is not None and plan.controller.needs_nominal else None
+        info = {"method": "DOP853", "integrator": "replay_closed_loop", "rtol": rtol, "atol": atol}
+
+        def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
+            t_a, q_a, v_a = start or (0.0, q0, v0)
+            return replay_closed_loop(scn.inertia.model_at(theta), plan, q_a, v_a, t, nominal, passive, rtol=rtol, atol=atol, t_start=t_a)
+
+        def gain(theta: np.ndarray) -> float:
+            return float(np.linalg.norm(closed_loop_transition(scn.inertia.model_at(theta), plan, q0, v0, nominal, passive), 2))
+    elif plan.formulation == "hybrid":
         passive = plan.passive_torques(scn)
         info = {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol}
 
@@ -320,20 +349,22 @@ def objective_from_replays(scn: Scenario, t: np.ndarray, tau_a: np.ndarray, v_a:
 
     Args:
         tau_a: Torques of ``joints``, ``(n_cp, n_t, n_a)`` (one row without a family).
-        v_a: Their velocities ``(n_t, n_a)`` (deterministic).
+        v_a: Their velocities ``(n_t, n_a)`` when deterministic, else per point ``(n_cp, n_t, n_a)``.
         joints: The joints' indices (their weights ``objective.joint_weights``).
         projector: LSCM projector, None for a single robot.
     """
     z = scn.joint_weights[joints]
+    v_pts = v_a if v_a.ndim == 3 else v_a[None]
     if projector is None:
-        tau_q, w_q = tau_a, np.ones(1)
+        tau_q, v_q, w_q = tau_a, v_pts, np.ones(1)
         e2 = tau_a[0] ** 2
     else:
         c = coefficients(projector, tau_a)  # (n_b, n_t, n_a)
         psi, w_q = scn.quadrature
         tau_q = np.tensordot(psi, c, axes=(1, 0))  # (n_q, n_t, n_a)
+        v_q = np.tensordot(psi, coefficients(projector, v_pts), axes=(1, 0)) if v_a.ndim == 3 else v_pts
         e2 = np.sum(c**2, axis=0)
-    abs_power = np.tensordot(w_q, np.abs(tau_q * v_a[None]), axes=(0, 0))  # (n_t, n_a)
+    abs_power = np.tensordot(w_q, np.abs(tau_q * v_q), axes=(0, 0))  # (n_t, n_a)
     return {"power": float(simpson(abs_power @ z, x=t)), "effort": float(simpson(e2 @ z, x=t))}
 
 
@@ -445,3 +476,57 @@ def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int =
     if fam.projector is not None:
         objective_replay["family"] = objective_from_replays(scn, t, fam.stack("tau")[:, :, act], nom.v[:, act], act, fam.projector)
     return HybridEvaluation(arrays=arrays, **fields, objective_replay=objective_replay, actuated=scn.hybrid.actuated_names)
+
+
+# --------------------------------------------------------------------------- closed-loop plans
+
+
+@dataclass
+class ClosedLoopEvaluation(HybridEvaluation):
+    r"""A closed-loop plan replayed adaptively under its controller (:func:`evaluate_closed_loop`).
+
+    Attributes:
+        tracking: The tracking error :math:`q - q_{ref}` [rad] per joint over the grid:
+            ``nominal_max_abs`` (the nominal robot), ``mean_max_abs`` (:math:`\max_t |E[q] - q_{ref}|`
+            over the family) and ``std_max`` (:math:`\max_t \sigma_q`); the family's are None without a distribution.
+        controller: The law, the actuated joints and the range of the gains.
+    """
+
+    tracking: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=dict)
+
+    def result_fields(self) -> dict[str, Any]:
+        """``result.json``'s additions: those of a hybrid plan, plus ``tracking`` and ``controller``."""
+        return {**super().result_fields(), "tracking": self.tracking, "controller": self.controller}
+
+
+def evaluate_closed_loop(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> ClosedLoopEvaluation:
+    """Replay a closed-loop plan under its controller and measure its statistics, margins and transcription error.
+
+    As :func:`evaluate_hybrid`, with :func:`chaosplan.replay.closed_loop_replayer`: the
+    torque bounds are on ``mu +/- alpha sigma`` of the applied actuated torques (feedback
+    included); ``arrays`` adds ``q_ref``, ``qdot_ref``, ``qddot_ref`` (the reference, (n_t, nv)),
+    ``tau_ff`` (n_t, n_a), ``qddot`` (the nominal robot's accelerations) and ``actuated``.
+    """
+    ctrl = plan.controller
+    if ctrl is None:
+        raise ValueError("evaluate_closed_loop needs a closed-loop plan (plan.controller)")
+    act = ctrl.actuated
+    t = np.linspace(0.0, plan.t_f, n_grid)
+    fam, arrays, fields = _evaluate_states(scn, plan, closed_loop_replayer(scn, plan, t), states, t, act)
+    ref = [plan.evaluate(t, k) for k in range(3)]
+    names = [scn.robot.joint_names[i] for i in act]
+    arrays.update(q_ref=ref[0], qdot_ref=ref[1], qddot_ref=ref[2], tau_ff=ctrl.feedforward_at(t, plan.t_f, tuple(ref), scn.inertia.model_at(scn.inertia.nominal) if ctrl.needs_nominal else None), qddot=fam.nominal.a,
+                  actuated=np.array(names, dtype=str))
+    fields["terminal"] = {"error": fields["terminal"].pop("error"), "error_joints": list(scn.robot.joint_names), **fields["terminal"]}
+    nom = fam.nominal
+    objective_replay: dict[str, Any] = {"nominal": objective_from_replays(scn, t, nom.tau[None][:, :, act], nom.v[:, act], act, None), "family": None}
+    tracking: dict[str, Any] = {"joints": list(scn.robot.joint_names), "nominal_max_abs": np.abs(nom.q - ref[0]).max(axis=0).tolist(),
+                                "mean_max_abs": None, "std_max": None}
+    if fam.projector is not None:
+        objective_replay["family"] = objective_from_replays(scn, t, fam.stack("tau")[:, :, act], fam.stack("v")[:, :, act], act, fam.projector)
+        tracking["mean_max_abs"] = np.abs(arrays["q_mean"] - ref[0]).max(axis=0).tolist()
+        tracking["std_max"] = arrays["q_std"].max(axis=0).tolist()
+    controller = {"law": ctrl.law, "actuated_joints": names, "gain_points": ctrl.n_g, "feedforward": ctrl.feedforward is not None,
+                  "kp_abs_max": float(np.abs(ctrl.kp).max()), "kd_abs_max": float(np.abs(ctrl.kd).max())}
+    return ClosedLoopEvaluation(arrays=arrays, **fields, objective_replay=objective_replay, actuated=names, tracking=tracking, controller=controller)

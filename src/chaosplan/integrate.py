@@ -34,6 +34,13 @@ joints, Eq. 15-16) prescribes the actuated joints' motion :math:`{}^a q(t)`;
 with ``pin.crba`` and ``pin.nonLinearEffects`` (the partitioned
 :math:`M(q)\ddot q + h = S\tau`), and reports the torques ``pin.rnea`` needs for
 the resulting motion (the actuated ones are the input the robot must supply).
+
+A closed-loop plan (``Plan.formulation == "closed_loop"``) is the reference
+:math:`q_{ref}(t)` of a tracking controller (``Plan.controller``,
+:class:`chaosplan.controller.Controller`); :func:`replay_closed_loop` integrates
+``pin.aba`` under the torque the controller applies to the robot's own state,
+:math:`\tau(t, q, \dot q)`, with ``pin.rnea`` of the nominal model for
+``computed_torque``, and :func:`closed_loop_transition` its state-transition matrix.
 """
 
 from __future__ import annotations
@@ -47,15 +54,19 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 from scipy.interpolate import BSpline
 
+from chaosplan.bspline import ClampedBSpline
 from chaosplan.errors import ChaosplanError
 from chaosplan.plan import Plan
 
 __all__ = [
+    "ClosedLoopReplay",
     "HybridReplay",
     "Replay",
+    "closed_loop_transition",
     "forward_transition",
     "hybrid_transition",
     "position_spline",
+    "replay_closed_loop",
     "replay_forward",
     "replay_hybrid",
     "torque_spline",
@@ -135,14 +146,18 @@ def _integrate_by_knot_span(
     atol: float,
     who: str,
     t_start: float = 0.0,
+    extra_breaks: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The states ``(len(t_eval), len(x0))`` at ``t_eval`` from DOP853, restarted at every knot of the plan.
+    """The states ``(len(t_eval), len(x0))`` at ``t_eval`` from DOP853, restarted at every knot of the plan
+    (and at ``extra_breaks`` [s], e.g. the kinks of piecewise-linear gains).
 
     ``x0`` is the state at ``t_start``; the integration stops at the end of the span
     that holds the last output time. Output times on a span boundary go to the span they end.
     """
     t_f = float(plan.t_f)
     knots = plan.spline.knots_seconds(t_f)
+    if extra_breaks is not None:
+        knots = np.concatenate([knots, np.asarray(extra_breaks, dtype=float)])
     breaks = np.unique(np.concatenate([[t_start], knots[(knots > t_start) & (knots < t_f)], [t_f]]))
     out = np.empty((t_eval.size, x0.size))
     x = x0
@@ -416,6 +431,7 @@ def _transition(
     rtol: float,
     atol: float,
     who: str,
+    extra_breaks: np.ndarray | None = None,
 ) -> np.ndarray:
     r""":math:`\Phi(t_f, 0) = \partial x(t_f) / \partial x(0)` from the variational equation
     :math:`\dot\Phi = A(t)\,\Phi`, :math:`A = \partial f / \partial x` along the trajectory, :math:`\Phi(0) = I`."""
@@ -426,7 +442,7 @@ def _transition(
         return np.concatenate([rhs(t, x), (jac(t, x) @ phi).reshape(-1)])
 
     z0 = np.concatenate([x0, np.eye(n).reshape(-1)])
-    z = _integrate_by_knot_span(augmented, z0, plan, np.array([float(plan.t_f)]), rtol, atol, who)[0]
+    z = _integrate_by_knot_span(augmented, z0, plan, np.array([float(plan.t_f)]), rtol, atol, who, extra_breaks=extra_breaks)[0]
     return z[n:].reshape(n, n)
 
 
@@ -501,3 +517,169 @@ def hybrid_transition(
         return np.column_stack(cols)
 
     return _transition(dyn.rhs, jac, np.concatenate([q0[una], v0[una]]), plan, rtol, atol, "hybrid_transition")
+
+
+# --------------------------------------------------------------------------- #
+# Closed-loop replay: the robot under its tracking controller
+# --------------------------------------------------------------------------- #
+@dataclass
+class ClosedLoopReplay:
+    """A replayed closed-loop plan.
+
+    Attributes:
+        t: Times [s], ``(n_t,)``.
+        q: Joint positions ``(n_t, nq)``; ``v`` velocities ``(n_t, nv)``; ``a`` accelerations (``pin.aba``).
+        tau: The torque applied to every joint ``(n_t, nv)`` [N m]: the controller's on the
+            actuated joints, the passive one on the others.
+        n_rhs: Number of right-hand-side evaluations.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    n_rhs: int
+
+
+class _ClosedLoop:
+    r"""The closed loop :math:`\ddot q = \mathrm{ABA}(q, \dot q, \tau(t, q, \dot q))` of a plan and one robot.
+
+    The reference and feed-forward are ``scipy.interpolate.BSpline`` on the plan's knots;
+    the controller law is :meth:`chaosplan.controller.Controller.torque`.
+    """
+
+    def __init__(self, model: pin.Model, plan: Plan, nominal: pin.Model | None, passive: Mapping[str, Mapping[str, float]] | None) -> None:
+        if plan.controller is None:
+            raise ChaosplanError("replay_closed_loop needs a closed-loop plan (plan.controller is missing)")
+        self.nq, self.nv = _check_nq_equals_nv(model, "replay_closed_loop")
+        ctrl = plan.controller
+        names = [str(n) for n in list(model.names)[1:]]
+        if list(ctrl.joint_names) != names or plan.control_points.shape[1] != self.nv:
+            raise ChaosplanError(f"the plan's controller is for joints {ctrl.joint_names}; the model has {names}")
+        if ctrl.needs_nominal and nominal is None:
+            raise ChaosplanError(f"replay_closed_loop: the plan's controller ({ctrl.law}{', nominal feed-forward' if ctrl.nominal_feedforward else ''}) needs the nominal model")
+        self.model, self.data, self.ctrl, self.t_f = model, model.createData(), ctrl, float(plan.t_f)
+        self.nominal = None if nominal is None else (nominal, nominal.createData())
+        ref = position_spline(plan)
+        self.ref = (ref, ref.derivative(1), ref.derivative(2))
+        self.ff = None
+        if ctrl.feedforward is not None:
+            spl = ClampedBSpline(ctrl.degree, ctrl.feedforward.shape[0])
+            self.ff = BSpline(spl.knots_seconds(self.t_f), ctrl.feedforward, ctrl.degree, extrapolate=False)
+        self.act = ctrl.actuated
+        self.una = np.array([i for i in range(self.nv) if i not in set(ctrl.actuated.tolist())], dtype=int)
+        self.k, self.rest, self.d = _passive_arrays(names, self.una.tolist(), passive)
+        self.breaks = np.linspace(0.0, self.t_f, ctrl.n_g)[1:-1] if ctrl.n_g > 1 else None
+        self.n_rhs = 0
+
+    def _at(self, t: float) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray, np.ndarray]:
+        tc = min(max(t, 0.0), self.t_f)
+        ref = tuple(np.asarray(r(tc), dtype=float) for r in self.ref)
+        ff = np.zeros(self.act.size) if self.ff is None else np.asarray(self.ff(tc), dtype=float)
+        if self.ctrl.n_g == 1:
+            kp, kd = self.ctrl.kp[0], self.ctrl.kd[0]
+        else:
+            kp, kd = (K[0] for K in self.ctrl.gains_at(np.array([tc]), self.t_f))
+        return ref, ff, kp, kd
+
+    def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        ref, ff, kp, kd = self._at(t)
+        tau = np.zeros(self.nv)
+        tau[self.act] = self.ctrl.torque(q, v, ref, ff, kp, kd, self.nominal)
+        tau[self.una] = -self.k * (q[self.una] - self.rest) - self.d * v[self.una]
+        return tau
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.n_rhs += 1
+        q, v = x[: self.nq], x[self.nq :]
+        return np.concatenate([v, pin.aba(self.model, self.data, q, v, self.torque(t, q, v))])
+
+    def jac(self, t: float, x: np.ndarray) -> np.ndarray:
+        r"""``d(q̇, q̈)/d(q, v)``: ABA's derivatives (``pin.computeABADerivatives``) and the law's,
+        :math:`\partial\ddot q/\partial x + M^{-1}\,\partial\tau/\partial x` (``pin.computeRNEADerivatives``
+        of the nominal model for ``computed_torque``)."""
+        q, v = x[: self.nq], x[self.nq :]
+        nv = self.nv
+        da_dq, da_dv, minv = (np.array(m) for m in pin.computeABADerivatives(self.model, self.data, q, v, self.torque(t, q, v)))
+        minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle of M^-1
+        ref, _, kp, kd = self._at(t)
+        dtau_dq, dtau_dv = np.zeros((nv, nv)), np.zeros((nv, nv))
+        if self.ctrl.law == "pd":
+            dtau_dq[self.act], dtau_dv[self.act] = -kp, -kd
+        else:
+            assert self.nominal is not None
+            model, data = self.nominal
+            a_cmd = ref[2] + kp @ (ref[0] - q) + kd @ (ref[1] - v)
+            dr_dq, dr_dv, dr_da = (np.array(m) for m in pin.computeRNEADerivatives(model, data, q, v, a_cmd))
+            dr_da = np.triu(dr_da) + np.triu(dr_da, 1).T
+            dtau_dq[self.act] = (dr_dq - dr_da @ kp)[self.act]
+            dtau_dv[self.act] = (dr_dv - dr_da @ kd)[self.act]
+        dtau_dq[self.una, self.una] = -self.k
+        dtau_dv[self.una, self.una] = -self.d
+        top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
+        return np.vstack([top, np.hstack([da_dq + minv @ dtau_dq, da_dv + minv @ dtau_dv])])
+
+
+def replay_closed_loop(
+    model: pin.Model,
+    plan: Plan,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    t_eval: np.ndarray,
+    nominal: pin.Model | None = None,
+    passive: Mapping[str, Mapping[str, float]] | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    t_start: float = 0.0,
+) -> ClosedLoopReplay:
+    """Integrate the robot under the plan's tracking controller (DOP853, restarted at every knot).
+
+    Args:
+        model: The robot at one value of its uncertain parameters (read, not modified).
+        plan: A closed-loop plan (``plan.controller`` set; its spline is the reference of every joint).
+        q0, v0: The state at ``t_start``.
+        t_eval: Output times [s] in ``[t_start, t_f]``, non-decreasing.
+        nominal: The nominal robot (the model a ``computed_torque`` controller knows).
+        passive: Passive torques of the unactuated joints (``plan.passive``).
+
+    Returns:
+        States, accelerations and the applied torques at ``t_eval``.
+
+    Raises:
+        ChaosplanError: Not a closed-loop plan, wrong sizes, or an integration failure.
+    """
+    loop = _ClosedLoop(model, plan, nominal, passive)
+    q0, v0 = _initial_state(q0, v0, loop.nq, loop.nv)
+    t_eval = np.asarray(t_eval, dtype=float).reshape(-1)
+    if t_eval.size == 0:
+        z = np.zeros((0, loop.nv))
+        return ClosedLoopReplay(t_eval, z, z, z, z, 0)
+    t_eval = _checked_times(t_eval, loop.t_f, t_start)
+    out = _integrate_by_knot_span(loop.rhs, np.concatenate([q0, v0]), plan, t_eval, rtol, atol, "replay_closed_loop", t_start, loop.breaks)
+    n_rhs = loop.n_rhs
+    Q, V = out[:, : loop.nq].copy(), out[:, loop.nq :].copy()
+    T = np.stack([loop.torque(float(t), q, v) for t, q, v in zip(t_eval, Q, V)])
+    A = np.stack([pin.aba(model, loop.data, q, v, tau) for q, v, tau in zip(Q, V, T)])
+    return ClosedLoopReplay(t_eval, Q, V, A, T, n_rhs)
+
+
+def closed_loop_transition(
+    model: pin.Model,
+    plan: Plan,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    nominal: pin.Model | None = None,
+    passive: Mapping[str, Mapping[str, float]] | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+) -> np.ndarray:
+    r""":math:`\Phi = \partial x(t_f) / \partial x(0)` of the closed loop (as :func:`forward_transition`).
+
+    The feedback enters :math:`A = \partial f/\partial x` through the law's derivatives
+    (:meth:`_ClosedLoop.jac`): gains that stabilise the motion make :math:`\|\Phi\|_2` small
+    where the open-loop plan's is large.
+    """
+    loop = _ClosedLoop(model, plan, nominal, passive)
+    q0, v0 = _initial_state(q0, v0, loop.nq, loop.nv)
+    return _transition(loop.rhs, loop.jac, np.concatenate([q0, v0]), plan, rtol, atol, "closed_loop_transition", loop.breaks)

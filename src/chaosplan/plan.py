@@ -7,7 +7,10 @@ order, the joints the spline drives (``driven_joints``: its columns; a hybrid pl
 drives only the actuated joints, the others move passively), the robot and the
 uncertainty declaration with every distribution's parameters in SI units, the
 initial state ``q0``, ``v0`` every robot starts from, and (hybrid plans) the
-``passive`` spring/damper torques of the unactuated joints: everything a replay needs.
+``passive`` spring/damper torques of the unactuated joints, and (closed-loop plans) the
+``controller`` every robot runs: its law, gains and feed-forward
+(:class:`chaosplan.controller.Controller`): everything a replay needs. A closed-loop
+plan's spline is the reference :math:`q_{ref}(t)` of every joint.
 A plan written without ``driven_joints`` drives every joint; one written without
 ``q0``/``v0`` (before they were recorded) is replayed from its config's ``task``.
 Replaying it needs only ``scipy.interpolate.BSpline(knots, control_points, degree)``.
@@ -23,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from chaosplan.bspline import ClampedBSpline
+from chaosplan.controller import Controller
 from chaosplan.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -36,7 +40,8 @@ class Plan:
     """A solved plan.
 
     Attributes:
-        formulation: ``"inverse"`` (Eq. 18/50), ``"forward"`` (Eq. 17/43) or ``"hybrid"`` (Eq. 19/55).
+        formulation: ``"inverse"`` (Eq. 18/50), ``"forward"`` (Eq. 17/43), ``"hybrid"`` (Eq. 19/55) or
+            ``"closed_loop"`` (the reference of a tracking controller, :mod:`chaosplan.formulations.closed_loop`).
         mode: ``"deterministic"`` or ``"uncertain"``.
         quantity: What the spline parameterises: ``"q"`` (joint positions, rad or m) or ``"tau"`` (torques, N m).
         joint_names: The robot's joints, in the model's order.
@@ -53,6 +58,7 @@ class Plan:
         v0: Initial joint velocities ``(nv,)``; None: unknown.
         passive: Passive torques of unactuated joints, ``{joint: {stiffness, rest, damping}}``
             (N m/rad, rad, N m s/rad): tau = -k (q - q_rest) - d qdot.
+        controller: The tracking controller of a closed-loop plan (None otherwise).
     """
 
     formulation: str
@@ -69,6 +75,7 @@ class Plan:
     q0: np.ndarray | None = None
     v0: np.ndarray | None = None
     passive: dict[str, dict[str, float]] = field(default_factory=dict)
+    controller: Controller | None = None
 
     def initial_state(self, scn: "Scenario | None" = None) -> tuple[np.ndarray, np.ndarray]:
         """``(q0, v0)`` of a replay: the plan's own, else (an older plan) the scenario's.
@@ -117,7 +124,8 @@ class Plan:
 
     @classmethod
     def from_scenario(
-        cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float, driven_joints: list[str] | None = None
+        cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float, driven_joints: list[str] | None = None,
+        controller: Controller | None = None,
     ) -> "Plan":
         """A plan of ``scn``'s robot: control points ``P`` (n_ctrl, n_driven), duration ``t_f`` [s]."""
         cfg = scn.config
@@ -136,6 +144,7 @@ class Plan:
             q0=np.asarray(scn.q0, dtype=float),
             v0=np.asarray(scn.v0, dtype=float),
             passive=scn.hybrid.passive_dict() if scn.hybrid is not None else {},
+            controller=controller,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -156,6 +165,7 @@ class Plan:
             "q0": None if self.q0 is None else np.asarray(self.q0, dtype=float).tolist(),
             "v0": None if self.v0 is None else np.asarray(self.v0, dtype=float).tolist(),
             "passive": dict(self.passive),
+            "controller": None if self.controller is None else self.controller.to_dict(self.t_f),
         }
 
     @classmethod
@@ -178,6 +188,7 @@ class Plan:
                 q0=None if d.get("q0") is None else np.asarray(d["q0"], dtype=float),
                 v0=None if d.get("v0") is None else np.asarray(d["v0"], dtype=float),
                 passive={k: {n: float(x) for n, x in v.items()} for k, v in (d.get("passive") or {}).items()},
+                controller=None if d.get("controller") is None else Controller.from_dict(d["controller"], list(d["joint_names"])),
             )
         except KeyError as exc:
             raise ConfigError(str(exc.args[0]), "missing from plan") from None

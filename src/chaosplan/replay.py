@@ -4,7 +4,8 @@ A replayer takes the robot of one parameter value (``UncertainInertia.model_at(t
 and returns its positions, velocities, accelerations and torques on a time grid,
 with Pinocchio's numeric algorithms (``pin.rnea`` for inverse plans) or an adaptive
 integrator (DOP853 of ``pin.aba`` for forward plans, of ``pin.crba`` and
-``pin.nonLinearEffects`` for hybrid plans). Evaluation runs the replayer over the
+``pin.nonLinearEffects`` for hybrid plans, of ``pin.aba`` under the plan's controller for
+closed-loop plans). Evaluation runs the replayer over the
 collocation points (:mod:`chaosplan.evaluation`), Monte Carlo validation over draws of
 the declared distribution (:mod:`chaosplan.validation`); the formulation registry
 (:data:`chaosplan.formulations.FORMULATIONS`) names each formulation's replayer.
@@ -19,10 +20,10 @@ import numpy as np
 import pinocchio as pin
 
 from chaosplan.errors import ConfigError
-from chaosplan.integrate import replay_forward, replay_hybrid
+from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.plan import Plan
 
-__all__ = ["DrawReplay", "Replayer", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
+__all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
 
 #: Tolerances of the adaptive replays that serve as the reference of evaluation (DOP853).
 REPLAY_RTOL = 1e-10
@@ -124,5 +125,28 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
         replay, True,
         "scipy solve_ivp DOP853 of the unactuated joints (pin.crba, pin.nonLinearEffects) under the plan's driven-joint "
         "spline, torques by pin.rnea (chaosplan.integrate.replay_hybrid)",
+        {"rtol": rtol, "atol": atol},
+    )
+
+
+def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
+    """Replayer of a closed-loop plan: each robot runs the plan's controller (DOP853 of ``pin.aba``).
+
+    :func:`chaosplan.integrate.replay_closed_loop`; the torques are the ones the controller
+    applies to that robot's state, so they are uncertain. A ``computed_torque`` controller
+    uses the nominal robot of the plan's uncertainty declaration.
+    """
+    if plan.controller is None:
+        raise ConfigError("plan.json", "a closed-loop plan must carry its controller")
+    q0, v0 = plan.initial_state(scn)
+    passive = plan.passive_torques(scn)
+    nominal = scn.inertia.model_at(scn.inertia.nominal) if plan.controller.needs_nominal else None
+
+    def replay(model: pin.Model) -> DrawReplay:
+        r = replay_closed_loop(model, plan, q0, v0, t, nominal, passive, rtol=rtol, atol=atol)
+        return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
+
+    return Replayer(
+        replay, True, f"scipy solve_ivp DOP853 of pin.aba under the plan's {plan.controller.law} controller (chaosplan.integrate.replay_closed_loop)",
         {"rtol": rtol, "atol": atol},
     )

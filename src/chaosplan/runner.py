@@ -60,12 +60,16 @@ def objective_name(cfg: RunConfig) -> str:
     return "+".join(f"{w:g}*{n}" for n, w in terms.items())
 
 
-def warm_start_plan(scn: Scenario, progress: TextIO | None = None) -> Plan | None:
+def warm_start_plan(scn: Scenario, progress: TextIO | None = None, _chain: tuple[Path, ...] = ()) -> Plan | None:
     """The plan of the config named by ``solver.warm_start`` (relative to this config), solved first; None without one.
 
+    The named config is of the same formulation and robot (and hybrid split), or, for a
+    ``closed_loop`` run, any plan of the same robot (the controller then tracks that plan's
+    motion). Its own warm start is solved before it (a chain, e.g. hybrid -> deterministic
+    closed loop -> uncertain closed loop).
+
     Raises:
-        ConfigError: The named config does not load, is of another formulation, robot or
-            hybrid split, or has a warm start of its own (chains are not followed).
+        ConfigError: The named config does not load, does not fit, or the chain is a cycle.
         PlanningError: Its solve failed.
     """
     name = scn.config.solver.warm_start
@@ -74,18 +78,23 @@ def warm_start_plan(scn: Scenario, progress: TextIO | None = None) -> Plan | Non
     path = Path(str(name))
     if not path.is_absolute():
         path = scn.base_dir / path
+    if path.resolve() in _chain:
+        raise ConfigError("solver.warm_start", f"{path} is in a cycle of warm starts ({' -> '.join(p.name for p in _chain)} -> {path.name})")
     try:
         cfg, base = load_config(path)
     except ConfigError as exc:
         raise ConfigError("solver.warm_start", str(exc)) from None
     own = scn.config
-    if cfg.formulation != own.formulation or cfg.robot != own.robot or cfg.hybrid != own.hybrid:
+    if own.formulation == "closed_loop":
+        if cfg.robot != own.robot:
+            raise ConfigError("solver.warm_start", f"{path} must be a config of the same robot")
+    elif cfg.formulation != own.formulation or cfg.robot != own.robot or cfg.hybrid != own.hybrid:
         raise ConfigError("solver.warm_start", f"{path} must be a {own.formulation} config of the same robot" + (" and hybrid split" if own.hybrid else ""))
-    if cfg.solver.warm_start is not None:
-        raise ConfigError("solver.warm_start", f"{path} has a warm start of its own (chains are not followed)")
+    inner = build_scenario(cfg, base)
+    before = warm_start_plan(inner, progress, _chain + (path.resolve(),))
     if progress is not None:
         progress.write(f"  warm start: solving {path.name} first\n")
-    return get_formulation(cfg.formulation).run(build_scenario(cfg, base), progress=progress)[1].plan
+    return get_formulation(cfg.formulation).run(inner, progress=progress, warm_start=before)[1].plan
 
 
 def run_scenario(
@@ -106,7 +115,7 @@ def run_scenario(
         ConfigError: A warm start that does not fit.
     """
     form = get_formulation(scn.config.formulation)
-    if warm_start is not None and warm_start.formulation != form.name:
+    if warm_start is not None and warm_start.formulation != form.name and form.name != "closed_loop":
         raise ConfigError("solver.warm_start", f"a {warm_start.formulation!r} plan cannot start this {form.name!r} run")
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)

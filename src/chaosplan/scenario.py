@@ -18,6 +18,7 @@ import numpy as np
 
 from chaosplan.bspline import ClampedBSpline, quadrature_weights
 from chaosplan.collision import Obstacle, SelfCollisionPairs, SignedDistance, self_collision_pairs
+from chaosplan.controller import ControllerSpec, controller_from_config
 from chaosplan.scene import Scene, scenes_from_config
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
@@ -106,7 +107,7 @@ class HybridSplit:
 def _hybrid_split(cfg: RunConfig, names: list[str]) -> HybridSplit | None:
     """Validate the ``hybrid`` section against the robot's joint names."""
     h = cfg.hybrid
-    if cfg.formulation != "hybrid" or h is None:
+    if cfg.formulation not in ("hybrid", "closed_loop") or h is None:
         return None
     available = ", ".join(names)
     for key, listed in (("actuated", h.actuated), ("unactuated", h.unactuated)):
@@ -130,7 +131,8 @@ def _hybrid_split(cfg: RunConfig, names: list[str]) -> HybridSplit | None:
     if not act:
         raise ConfigError("hybrid.unactuated" if h.actuated is None else "hybrid.actuated", "every joint is unactuated: nothing drives the robot (use formulation 'forward' for torque plans)")
     if not una:
-        raise ConfigError("hybrid.actuated" if h.actuated is not None else "hybrid.unactuated", "every joint is actuated: use formulation 'inverse'")
+        hint = "omit the hybrid section (every joint is then actuated)" if cfg.formulation == "closed_loop" else "use formulation 'inverse'"
+        raise ConfigError("hybrid.actuated" if h.actuated is not None else "hybrid.unactuated", f"every joint is actuated: {hint}")
     una_names = [names[i] for i in una]
     for name in h.passive:
         if name not in una_names:
@@ -175,6 +177,7 @@ class Scenario:
     state_upper: np.ndarray = field(default_factory=lambda: np.zeros(0))
     self_collision: SelfCollisionPairs | None = None  # the robot's own pairs in ``distance`` (constraints.self_collision)
     scenes: list[Scene] = field(default_factory=list)  # constraints.scene; their obstacles are in ``obstacles`` too
+    controller: ControllerSpec | None = None  # the tracking controller (formulation 'closed_loop' only)
 
     @property
     def uncertain(self) -> bool:
@@ -238,7 +241,7 @@ class Scenario:
 
     @property
     def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse and forward plans of more than 4 joints, else SX).
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse, forward and closed-loop plans of more than 4 joints, else SX).
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
@@ -246,7 +249,7 @@ class Scenario:
         """
         setting = self.config.solver.symbolic
         if setting == "auto":  # measured on UR5 and Panda (docs/design.md); hybrid plans have no lifting in MX yet
-            return ca.MX if self.nv > 4 and self.config.formulation in ("inverse", "forward") else ca.SX
+            return ca.MX if self.nv > 4 and self.config.formulation in ("inverse", "forward", "closed_loop") else ca.SX
         return ca.MX if setting == "mx" else ca.SX
 
     @property
@@ -397,6 +400,9 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
                                   self_pairs=self_pairs.kept if self_pairs is not None else ())
     hybrid = _hybrid_split(cfg, list(robot.joint_names))
     state_lower, state_upper = _state_bounds(cfg, model)
+    controller = None
+    if cfg.controller is not None:
+        controller = controller_from_config(cfg, list(robot.joint_names), hybrid.actuated if hybrid is not None else np.arange(nv))
 
     return Scenario(
         config=cfg,
@@ -427,6 +433,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         state_upper=state_upper,
         self_collision=self_pairs,
         scenes=scenes,
+        controller=controller,
     )
 
 

@@ -42,7 +42,7 @@ __all__ = [
 ]
 
 #: The formulations whose arrays this record defines.
-FORMULATIONS = ("inverse", "forward", "hybrid")
+FORMULATIONS = ("inverse", "forward", "hybrid", "closed_loop")
 
 
 class TrajectoriesError(ChaosplanError, ValueError):
@@ -114,6 +114,10 @@ _SPEC: dict[str, tuple[str, tuple[str, ...]]] = {
     "nlp_tau_points": (_FLOAT, ("*", "N", "nv")),
     "nlp_tau_mean": (_FLOAT, ("N", "nv")),
     "nlp_tau_std": (_FLOAT, ("N", "nv")),
+    "q_ref": (_FLOAT, ("n_t", "nq")),
+    "qdot_ref": (_FLOAT, ("n_t", "nv")),
+    "qddot_ref": (_FLOAT, ("n_t", "nv")),
+    "tau_ff": (_FLOAT, ("n_t", "*")),
 }
 
 #: Every key of ``trajectories.npz``, in the order :meth:`Trajectories.arrays` gives them.
@@ -124,18 +128,20 @@ REQUIRED_KEYS: tuple[str, ...] = KEYS[: KEYS.index("q_goal") + 1]
 _TIP_KEYS = ("tip_frame", "tip_nominal", "tip_mean", "tip_std", "tip_points")
 _NLP_KEYS = ("nlp_t", "nlp_q_points", "nlp_qdot_points", "nlp_q_mean", "nlp_q_std", "nlp_qdot_mean", "nlp_qdot_std")
 _NLP_TAU_KEYS = ("nlp_tau_points", "nlp_tau_mean", "nlp_tau_std")
+_REFERENCE_KEYS = ("q_ref", "qdot_ref", "qddot_ref", "tau_ff")
 
 # The optional groups: keys present all together or not at all; the formulations that
 # write them; whether those always do (else: only sometimes, see the rule below).
 _ALL = frozenset(FORMULATIONS)
 _GROUPS: dict[str, tuple[tuple[str, ...], frozenset[str], bool]] = {
-    "qddot": (("qddot",), frozenset({"inverse", "hybrid"}), True),
-    "tau": (("tau",), frozenset({"forward", "hybrid"}), True),
-    "points": (("q_points", "qdot_points"), frozenset({"forward", "hybrid"}), True),
-    "tip": (_TIP_KEYS, frozenset({"forward", "hybrid"}), True),
-    "actuated": (("actuated",), frozenset({"hybrid"}), True),
-    "nlp": (_NLP_KEYS, frozenset({"forward", "hybrid"}), False),  # with the NLP's states
-    "nlp_tau": (_NLP_TAU_KEYS, frozenset({"hybrid"}), False),  # with nlp, always for hybrid
+    "qddot": (("qddot",), frozenset({"inverse", "hybrid", "closed_loop"}), True),
+    "tau": (("tau",), frozenset({"forward", "hybrid", "closed_loop"}), True),
+    "points": (("q_points", "qdot_points"), frozenset({"forward", "hybrid", "closed_loop"}), True),
+    "tip": (_TIP_KEYS, frozenset({"forward", "hybrid", "closed_loop"}), True),
+    "actuated": (("actuated",), frozenset({"hybrid", "closed_loop"}), True),
+    "nlp": (_NLP_KEYS, frozenset({"forward", "hybrid", "closed_loop"}), False),  # with the NLP's states
+    "nlp_tau": (_NLP_TAU_KEYS, frozenset({"hybrid", "closed_loop"}), False),  # with nlp, always for hybrid and closed_loop
+    "reference": (_REFERENCE_KEYS, frozenset({"closed_loop"}), True),
     "q_samples": (("q_samples",), _ALL, False),  # never written by 'chaosplan run'
 }
 assert set(REQUIRED_KEYS) | {k for keys, _, _ in _GROUPS.values() for k in keys} == set(KEYS)
@@ -213,7 +219,7 @@ class Trajectories:
     Required (every formulation writes them):
 
     Attributes:
-        formulation: ``"inverse"``, ``"forward"`` or ``"hybrid"``.
+        formulation: ``"inverse"``, ``"forward"``, ``"hybrid"`` or ``"closed_loop"``.
         mode: ``"uncertain"`` or ``"deterministic"`` (what the plan was made for).
         t: Time grid ``(n_t,)`` [s], at least 2 times.
         q: The nominal robot's joint positions ``(n_t, nq)`` [rad | m]: the planned
@@ -244,19 +250,24 @@ class Trajectories:
     always unless said otherwise, and by no other; a group's arrays come together):
 
     Attributes:
-        qddot: Inverse and hybrid: the nominal robot's joint accelerations ``(n_t, nv)``
+        qddot: Inverse, hybrid and closed-loop: the nominal robot's joint accelerations ``(n_t, nv)``
             [rad/s^2 | m/s^2].
-        tau: Forward and hybrid: the planned torques ``(n_t, nv)`` [N m] (forward: the
-            deterministic input; hybrid: the nominal robot's).
-        q_points: Forward and hybrid, with ``qdot_points``: every collocation point's
+        tau: Forward, hybrid and closed-loop: the planned torques ``(n_t, nv)`` [N m] (forward: the
+            deterministic input; hybrid and closed-loop: the nominal robot's).
+        q_points: Forward, hybrid and closed-loop, with ``qdot_points``: every collocation point's
             replayed joint positions ``(n_cp, n_t, nq)`` [rad | m] (what the viewer's
             ghosts follow).
         qdot_points: Their velocities ``(n_cp, n_t, nv)``.
-        tip: Forward and hybrid: the ``tip_*`` arrays, :class:`TipPath`.
-        actuated: Hybrid: the joints the spline drives ``(n_a,)``.
-        nlp: Forward and hybrid, when the NLP's states were recorded (a solved run
+        tip: Forward, hybrid and closed-loop: the ``tip_*`` arrays, :class:`TipPath`.
+        actuated: Hybrid: the joints the spline drives; closed-loop: the joints the controller drives ``(n_a,)``.
+        nlp: Forward, hybrid and closed-loop, when the NLP's states were recorded (a solved run
             always records them): the ``nlp_*`` arrays, :class:`NlpTrajectories`
-            (with ``tau_*`` for hybrid runs, and only for them).
+            (with ``tau_*`` for hybrid and closed-loop runs, and only for them).
+        q_ref: Closed-loop, with ``qdot_ref``, ``qddot_ref``, ``tau_ff``: the controller's
+            reference ``(n_t, nq)`` [rad | m] (the plan's spline).
+        qdot_ref: Its velocity ``(n_t, nv)``.
+        qddot_ref: Its acceleration ``(n_t, nv)``.
+        tau_ff: The feed-forward torque of the actuated joints ``(n_t, n_a)`` [N m] (zeros without one).
         q_samples: Any formulation, never written by ``chaosplan run``: the joint
             positions of Monte Carlo draws ``(n_s, n_t, nq)`` [rad | m], drawn by the
             viewer like ``q_points`` when ``q_points`` is absent.
@@ -290,6 +301,10 @@ class Trajectories:
     actuated: tuple[str, ...] | None = None
     nlp: NlpTrajectories | None = None
     q_samples: np.ndarray | None = None
+    q_ref: np.ndarray | None = None
+    qdot_ref: np.ndarray | None = None
+    qddot_ref: np.ndarray | None = None
+    tau_ff: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _check(self.arrays(), "trajectories")
@@ -325,6 +340,7 @@ class Trajectories:
                 **{k: a[k] for k in REQUIRED_KEYS},
                 qddot=opt("qddot"), tau=opt("tau"), q_points=opt("q_points"), qdot_points=opt("qdot_points"),
                 tip=tip, actuated=opt("actuated"), nlp=nlp, q_samples=opt("q_samples"),
+                **{k: opt(k) for k in _REFERENCE_KEYS},
             )
         except TrajectoriesError as exc:  # checked already: a safety net that names the source
             raise exc.at(source) from None

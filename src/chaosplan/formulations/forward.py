@@ -96,8 +96,10 @@ __all__ = [
     "ForwardNLP",
     "ForwardStates",
     "build_forward",
+    "guess_path",
     "guess_torques",
     "solve_forward",
+    "state_geometry",
     "state_derivative_function",
 ]
 
@@ -207,7 +209,7 @@ class ForwardNLP(TranscribedNLP):
             return states
 
         def fallback(t: np.ndarray) -> np.ndarray:
-            q, v, _ = _guess_path(scn, t / t_f0, t_f0)
+            q, v, _ = guess_path(scn, t / t_f0, t_f0)
             return np.clip(np.hstack([q, v]), scn.state_lower, scn.state_upper)
 
         X0, Xm0 = self.transcription.guess([replay(th) for th in self.thetas], t_f0, fallback)
@@ -227,7 +229,7 @@ def state_derivative_function(scn: Scenario) -> ca.Function:
     return ca.Function("state_derivative", [x, tau, pi], [ca.vertcat(x[nv:], a)], ["x", "tau", "pi"], ["xdot"])
 
 
-def _guess_path(scn: Scenario, s: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def guess_path(scn: Scenario, s: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2``: q, v, a at ``s`` (as the inverse guess)."""
     dq = scn.qf - scn.q0
     off = np.asarray(scn.config.solver.initial_guess.offset or np.zeros(scn.nv), dtype=float)
@@ -247,7 +249,7 @@ def guess_torques(scn: Scenario, t_f: float) -> np.ndarray:
     the bounds, and only the terminal conditions (and geometry) are violated.
     """
     s = np.linspace(0.0, 1.0, max(201, 10 * scn.spline.n_ctrl))
-    q, v, a = _guess_path(scn, s, t_f)
+    q, v, a = guess_path(scn, s, t_f)
     tau = rnea_trajectory(scn.inertia.model_at(scn.inertia.nominal), q, v, a)
     P = np.linalg.lstsq(scn.spline.basis(s), tau, rcond=None)[0]
     # Control points within the torque bounds keep the whole spline within them (convex hull).
@@ -296,7 +298,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull).
     TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, P, joint_axis=1)
     scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
-    _geometry(scn, b, st, proj)
+    state_geometry(scn, b, st, proj)
     _objectives(scn, b, t_f, P, Tn, st, proj)
     return ForwardNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs)
 
@@ -308,7 +310,7 @@ def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
     return terminal_errors(term.error, x_end, scn.qf, scn.vf, range(scn.nv), fk)
 
 
-def _geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np.ndarray) -> None:
+def state_geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np.ndarray) -> None:
     """Half-spaces and collision on every point's configurations at nodes 1 .. N-1 (node 0 is the fixed start)."""
     nv, n_cp = scn.nv, proj.shape[1]
     Qk = [X[:nv, 1:] for X in st.nodes]  # (nv, N-1) each

@@ -20,10 +20,14 @@ import numpy as np
 from chaosplan.nlp import NLPBuilder, symbolic, zeros_like
 
 
-def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarray, w_time: np.ndarray, weight: float) -> None:
-    """Add the effort from ``coeffs``: ``n_b`` torque coefficients ``(n, m)`` at ``m`` times of weights ``w_time`` on [0, 1]."""
+def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarray, w_time: np.ndarray, weight: float, name: str = "effort") -> None:
+    r"""Add the effort from ``coeffs``: ``n_b`` torque coefficients ``(n, m)`` at ``m`` times of weights ``w_time`` on [0, 1].
+
+    The same integral of another uncertain quantity's second moment is added under ``name``
+    (the closed-loop ``tracking`` term: :math:`\int E\|q - q_{ref}\|^2 dt`).
+    """
     e2 = sum((c**2 for c in coeffs), zeros_like(symbolic(coeffs[0])))  # E[tau^2], (n, m)
-    b.minimize("effort", t_f * ca.mtimes(ca.mtimes(ca.DM(np.asarray(z, dtype=float)[None, :]), e2), ca.DM(w_time)), weight)
+    b.minimize(name, t_f * ca.mtimes(ca.mtimes(ca.DM(np.asarray(z, dtype=float)[None, :]), e2), ca.DM(w_time)), weight)
 
 
 def spline_effort(b: NLPBuilder, t_f: Any, P: Any, gram: np.ndarray, z: np.ndarray, weight: float) -> None:

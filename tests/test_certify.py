@@ -210,6 +210,27 @@ def test_fine_grid_catches_a_coarse_node_grid_and_repairs_it(tmp_path: Path) -> 
 
 
 @pytest.mark.slow
+def test_chance_constraints_are_certified_with_the_probability_measured_beside_the_target(tmp_path: Path) -> None:
+    d = yaml.safe_load(_small_config(tmp_path).read_text())
+    del d["constraints"]["alpha"]
+    d["constraints"]["chance"] = {"probability": 0.8, "method": "surrogate"}
+    (tmp_path / "chance.yaml").write_text(yaml.safe_dump(d))
+    cert = certify(tmp_path / "chance.yaml", tmp_path / "out", samples=300, max_rounds=6, seed=5)
+    assert cert.certified, cert.reason
+    data = cert.data
+    assert data["chance"] == {"probability": 0.8, "method": "surrogate", "alpha": pytest.approx(0.3 * math.sqrt(12.0))}
+    chance = [c for c in data["claims"] if c["kind"] == "chance"]
+    bounds = [c for c in data["claims"] if c["kind"] == "bound"]
+    assert len(chance) == len(bounds) and {c["of"] for c in chance} == {c["name"] for c in bounds}
+    for c in chance:
+        assert c["probability_target"] == 0.8 and c["probability_ci"][0] >= 0.8 and c["verdict"] == "pass"
+    # independently: a fresh, larger draw of robots keeps each torque bound in at least 80 % of them
+    rep = validate_run(tmp_path / "out", 1000, seed=777)
+    for name in ("torque_upper", "torque_lower"):
+        assert rep.data["constraints"]["per_draw"][name]["rate_ci"][0] >= 0.8
+
+
+@pytest.mark.slow
 def test_uncertifiable_claim_gives_its_exit_status(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     code = main(["certify", str(_small_config(tmp_path, n_nodes=11)), "--out", str(out), "--samples", "100",

@@ -444,8 +444,11 @@ def _tighten_bound(planned: dict[str, Any], scn: Any, scn_claims: Any, report: A
         return []
     new = old + _step(delta, scale)
     if name.startswith("half_space["):
-        _get(planned, ("constraints", "half_spaces"))[i]["offset"] = new
+        hs = _get(planned, ("constraints", "half_spaces"))[i]
+        new = max(new, float(hs.get("offset", 0.0)))  # a bound and its chance claim: the larger tightening, not the sum
+        hs["offset"] = new
     else:
+        new = max(new, float(_get(planned, tuple(key.split(".")), 0.0)))
         _set(planned, tuple(key.split(".")), new)
     return [{"claims": [c["name"]], "key": key, "from": old, "to": new, "how": how}]
 
@@ -464,10 +467,11 @@ def _tighten_torque(planned: dict[str, Any], scn: Any, report: Any, result: dict
                     gain: float, passing: bool = False) -> dict[str, Any] | None:
     """Per joint from the bands of ``validation.npz`` (gPC ``pred_tau_*``, Monte Carlo ``mc_tau_*``), else every bounded joint alike."""
     upper = name == "torque_upper"
-    lo, hi = np.array(scn.tau_lower, dtype=float), np.array(scn.tau_upper, dtype=float)
-    done = _get(planned, ("constraints", "torque"))  # the other side may have been tightened a moment ago
+    lo, hi = np.array(scn.tau_lower, dtype=float), np.array(scn.tau_upper, dtype=float)  # what the round solved
+    cur_lo, cur_hi = lo.copy(), hi.copy()
+    done = _get(planned, ("constraints", "torque"))  # this round's repairs so far (the other side; this bound's other claim)
     if isinstance(done, dict) and all(isinstance(done.get(k), list) and len(done[k]) == lo.size for k in ("lower", "upper")):
-        lo, hi = np.array(done["lower"], dtype=float), np.array(done["upper"], dtype=float)
+        cur_lo, cur_hi = np.array(done["lower"], dtype=float), np.array(done["upper"], dtype=float)
     a = report.arrays
     claimed = np.asarray(a["tau_upper" if upper else "tau_lower"], dtype=float)
     alpha = float(report.data["alpha"])
@@ -509,10 +513,11 @@ def _tighten_torque(planned: dict[str, Any], scn: Any, report: Any, result: dict
         move = np.where(finite, _step(d, float(np.max(np.abs(claimed[finite]))) if finite.any() else 1.0), 0.0)
     if not np.any(move > 0):
         return None
-    new = old - move if upper else old + move
-    if np.any((new <= lo) if upper else (new >= hi)):
-        raise _Uncertifiable(f"{name}: the tightened torque bounds would close ({_floats(new)} against {_floats(lo if upper else hi)})")
-    torque = {"lower": _floats(lo), "upper": _floats(hi)}
+    # a bound and its chance claim: the larger tightening, not the sum
+    new = np.minimum(old - move, cur_hi) if upper else np.maximum(old + move, cur_lo)
+    if np.any((new <= cur_lo) if upper else (new >= cur_hi)):
+        raise _Uncertifiable(f"{name}: the tightened torque bounds would close ({_floats(new)} against {_floats(cur_lo if upper else cur_hi)})")
+    torque = {"lower": _floats(cur_lo), "upper": _floats(cur_hi)}
     torque["upper" if upper else "lower"] = _floats(new)
     _set(planned, ("constraints", "torque"), torque)
     return {"claims": [c["name"]], "key": f"constraints.torque.{'upper' if upper else 'lower'}", "from": _floats(old), "to": _floats(new), "how": how}

@@ -17,7 +17,8 @@ each against the truth and repairs what fails:
    confidence ``C``: ``pass`` when the pessimistic end of the interval satisfies it,
    ``fail`` when even the optimistic one does not, else ``inconclusive``;
 3. for every claim that is not ``pass``, change the NLP and re-plan warm-started from
-   the previous plan:
+   the previous plan (a config's ``solver.warm_start`` is solved for round 0 only; its
+   ``solver.continuation`` stages run again in every round, from the previous plan):
 
    * a bound (torque per joint, half-space offset, collision margin, joint and
      velocity limit margins, the terminal-variance bound) is tightened by the measured

@@ -22,6 +22,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import scipy.linalg
 from numpy.polynomial import legendre
@@ -35,7 +36,9 @@ from chaosplan.formulations.closed_loop import closed_loop_derivative
 from chaosplan.formulations.forward import state_derivative_function
 from chaosplan.integrate import closed_loop_transition, replay_closed_loop
 from chaosplan.plan import Plan
-from chaosplan.runner import run_scenario
+from chaosplan.export import export_run
+from chaosplan.runner import run_scenario, write_outputs
+from chaosplan.validation import validate_run
 from chaosplan.scenario import build_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -178,9 +181,10 @@ def test_zero_gains_reproduce_the_open_loop_forward_formulation() -> None:
 
 
 @pytest.mark.slow
-def test_closed_loop_plan_transcription_and_statistics_hold() -> None:
+def test_closed_loop_plan_transcription_and_statistics_hold(tmp_path: Path) -> None:
     """An uncertain closed-loop plan: every point's NLP states match the adaptive replay of its controller, the
-    nominal robot tracks the reference exactly (nominal feed-forward), and the gains shrink the terminal spread."""
+    nominal robot tracks the reference exactly (nominal feed-forward), and the gains shrink the terminal spread.
+    Its run folder validates by Monte Carlo and exports the reference, the feed-forward and the gains."""
     d = planar(optimize_gains=True, kp_bounds={"lower": 0, "upper": 400}, kd_bounds={"lower": 0, "upper": 40})
     d["terminal"]["variance_max"] = 1e-3
     res = run_scenario(scenario(d), n_grid=201)
@@ -193,6 +197,27 @@ def test_closed_loop_plan_transcription_and_statistics_hold() -> None:
     assert r["transcription"]["open_loop_gain"] < 0.1  # ... held by a contracting loop
     ctrl = res.plan.controller
     assert ctrl.kp.max() > 60  # the gains were raised from their start to meet the variance bound
+
+    write_outputs(res, tmp_path, plots=False, html=False)
+    report = validate_run(tmp_path, n_samples=200, seed=1, progress=None)
+    term = report.data["quantities"]["scalars"]["terminal.error_variance"]
+    # The bound holds by Monte Carlo (its interval's upper end below it); the order-2 surrogate on 3 roots is
+    # conservative here (it said 1.00e-3, 200 draws 8.6e-4 [7.5e-4, 9.9e-4]).
+    assert term["ci"][1] <= 1e-3 and term["mc"] == pytest.approx(term["predicted"], rel=0.25), term
+
+    out = export_run(tmp_path, 125, "csv", tmp_path / "traj.csv")
+    lines = [line for line in out.read_text().splitlines() if not line.startswith("#")]
+    names = lines[0].split(",")
+    table = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    rows = {n: table[:, i] for i, n in enumerate(names)}
+    t = rows["t"]
+    np.testing.assert_allclose(np.c_[rows["q_joint1"], rows["q_joint2"]], res.plan.evaluate(t), atol=1e-12)
+    nominal = res.scenario.inertia.model_at(res.scenario.inertia.nominal)
+    data = nominal.createData()
+    ff = np.stack([pin.rnea(nominal, data, *(res.plan.evaluate(np.array([tk]), k)[0] for k in range(3))) for tk in t])
+    np.testing.assert_allclose(np.c_[rows["tau_ff_joint1"], rows["tau_ff_joint2"]], ff, atol=1e-9)
+    np.testing.assert_allclose(rows["kp_joint1_joint1"], ctrl.kp[0, 0, 0])
+    assert "kp_joint1_joint2" not in rows  # a diagonal gain: only its entries
 
 
 @pytest.mark.slow

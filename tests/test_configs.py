@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 from chaosplan import cli
 from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, DistributionError, RobotError
-from chaosplan.formulations import build_forward, build_hybrid, build_inverse
+from chaosplan.formulations import get_formulation
 from chaosplan.robot import load_robot
 from chaosplan.scenario import build_scenario
 
@@ -114,6 +114,31 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
             g.update({"q_collision:definition": nv * k * M, "collision": n_pairs * k * M})
         elif n_pairs:
             raise NotImplementedError("collision.form 'distance': extend expected_nlp_size")
+    elif cfg.formulation == "closed_loop":
+        c = cfg.controller
+        h = cfg.hybrid
+        n_a = nv if h is None else (len(h.actuated) if h.actuated is not None else nv - len(h.unactuated))
+        n_x += n_free * nv + 2 * nv * n_cp * (N + M)  # the reference's free control points; every point's states
+        n_x += n_ctrl * n_a if c.feedforward == "spline" else 0
+        if c.optimize_gains:  # the free entries (diagonal: one per actuated joint; a matrix: every entry) per gain point
+            n_x += sum((n_a if not isinstance(k[0], list) else n_a * nv) * c.gain_points for k in (c.kp, c.kd))
+        g.update(dynamics_midpoint=2 * nv * n_cp * M, dynamics_simpson=2 * nv * n_cp * M)
+        if lifted:  # the reference (q, v, a), the feed-forward and every point's applied torques at nodes and midpoints
+            n_x += 3 * nv * (N + M) + (n_a * (N + M) if c.feedforward == "spline" else 0) + n_a * n_cp * (N + M)
+            g.update({f"lift:ref{k}_{w}": n * nv for k in range(3) for w, n in (("nodes", N), ("mid", M))})
+            if c.feedforward == "spline":
+                g.update({"lift:ff_nodes": N * n_a, "lift:ff_mid": M * n_a})
+            g.update({f"lift:tau_{w}_{k}": n * n_a for k in range(n_cp) for w, n in (("nodes", N), ("mid", M))})
+        T = n_a * (2 * N - 1)  # the applied torques at the nodes and midpoints
+        if uncertain and alpha > 0:
+            n_x += T
+            g.update({"sigma_tau:epigraph": T, "torque_upper": T, "torque_lower": T})
+        else:
+            g["torque"] = T
+        if cfg.terminal.hard_mean:
+            g["terminal_mean"] = 2 * nv
+        if cfg.terminal.variance_max is not None and uncertain:
+            g["terminal_variance"] = 1
     else:
         h = cfg.hybrid
         n_a = len(h.actuated) if h.actuated is not None else nv - len(h.unactuated)
@@ -145,7 +170,7 @@ def test_config_loads_validates_and_builds_its_nlp(path: Path, capsys) -> None:
     cfg, base = load_config(path)
     assert base == CONFIGS
     scn = build_scenario(cfg, base)
-    problem = {"forward": build_forward, "hybrid": build_hybrid, "inverse": build_inverse}[cfg.formulation](scn).problem
+    problem = get_formulation(cfg.formulation).build(scn).problem
     # The NLP has exactly the constraint groups the config asks for, of the sizes the
     # transcription gives, and the variables' count (nodes, control points, n_cp, nv).
     n_x, groups = expected_nlp_size(cfg, scn)
@@ -214,7 +239,7 @@ def _set(d: dict[str, Any], dotted: str, value: Any) -> None:
 
 def _load_check(d: dict[str, Any]) -> None:
     """What ``chaosplan check`` does with a config."""
-    build_inverse(build_scenario(parse_config(d), CONFIGS))
+    get_formulation("inverse").build(build_scenario(parse_config(d), CONFIGS))
 
 
 # (edit, value, expected error type, expected key path or None, words the message must contain)

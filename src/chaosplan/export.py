@@ -15,6 +15,12 @@
   the planned torque spline itself (exact) and its std zero (the input is deterministic).
   The motion is what the nominal robot does without feedback: the header carries the run's
   ``result.json`` ``transcription`` replay error (``max_abs_q_error``) and ``open_loop_gain``.
+* **closed-loop** plans (``plan.controller``): the controller's reference ``q``, ``qdot``,
+  ``qddot`` (the spline, exact, as an inverse plan), the applied torque's mean and std over the
+  family from ``trajectories.npz`` (feedback included), and what the controller adds to the
+  reference: the feed-forward ``tau_ff`` of every joint (zero on unactuated ones; the nominal
+  robot's ``pin.rnea`` along the reference for ``feedforward: nominal``) and, in the header,
+  ``controller`` as ``plan.json`` has it (law, actuated joints, gains at their times).
 * **hybrid** plans (``quantity == "q"`` with ``driven_joints``): ``q``, ``qdot``, ``qddot`` of
   every joint and the effort (``pin.rnea``) from :func:`chaosplan.integrate.replay_hybrid` for
   the nominal robot with the plan's passive torques: the driven joints follow the spline, the
@@ -34,11 +40,14 @@ first and last positions are the spline's end control points, which are ``task.q
 
 The JSON has the shape of ROS ``trajectory_msgs/JointTrajectory`` (``joint_names``,
 ``points[]`` with ``positions``, ``velocities``, ``accelerations``, ``effort`` (the mean
-torque) and ``time_from_start: {sec, nanosec}``) plus ``effort_std`` per point and a
+torque) and ``time_from_start: {sec, nanosec}``) plus ``effort_std`` (and, closed loop,
+``effort_feedforward``) per point and a
 ``chaosplan`` header (``formulation``, ``motion``: how the samples were made, ``robot``,
 and for forward/hybrid plans ``transcription``); it loads with :mod:`json` alone. The CSV has
 one row per sample: ``t``, then ``q_J``, ``qdot_J``, ``qddot_J``, ``tau_mean_J``,
-``tau_std_J`` per joint ``J`` (``tau_mean`` is the effort above). A forward or hybrid plan's
+``tau_std_J`` per joint ``J`` (``tau_mean`` is the effort above), and for a closed-loop plan
+``tau_ff_J`` per joint and ``kp_A_J``, ``kd_A_J`` for every gain entry (actuated joint ``A``,
+joint ``J``) that is not zero throughout. A forward or hybrid plan's
 CSV starts with ``#`` comment lines carrying the same header as ``key: value`` (read it with
 ``numpy.loadtxt(..., delimiter=",", skiprows=...)``, ``pandas.read_csv(..., comment="#")``,
 or skip the lines that start with ``#``).
@@ -81,6 +90,8 @@ class SampledTrajectory:
         rate: The requested rate [Hz].
         info: The ``chaosplan`` header's extra entries (``formulation``, ``motion``, ``robot``,
             ``transcription``...).
+        feedforward: Closed loop: the feed-forward torque of every joint ``(n, nv)`` [N m], else None.
+        columns: Closed loop: further CSV columns by name (the gain entries), ``(n,)`` each.
     """
 
     joint_names: list[str]
@@ -92,6 +103,8 @@ class SampledTrajectory:
     tau_std: np.ndarray | None
     rate: float
     info: dict[str, Any] = field(default_factory=dict)
+    feedforward: np.ndarray | None = None
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _check_rate(rate: Any) -> float:
@@ -125,6 +138,8 @@ def sample_run(folder: str | Path, rate: float) -> SampledTrajectory:
     run = load_run_folder(folder)
     plan = run.plan
     t = sample_times(plan.t_f, rate)
+    if plan.controller is not None:
+        return _sample_closed_loop(run, t, rate)
     if plan.quantity == "q" and list(plan.driven) == list(plan.joint_names):
         return _sample_inverse(run, t, rate)
     if plan.quantity not in ("q", "tau"):
@@ -147,6 +162,29 @@ def _sample_inverse(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
     info = {"formulation": plan.formulation, "motion": "the plan's joint spline and its derivatives (exact)",
             "effort": "trajectories.npz tau_mean / tau_std, linearly interpolated" if tau_mean is not None else "none"}
     return SampledTrajectory(list(plan.joint_names), t, q, qd, qdd, tau_mean, tau_std, rate, info)
+
+
+def _sample_closed_loop(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
+    """A closed-loop plan: the reference (exact), the family's applied torque, the feed-forward and the gains."""
+    plan = run.plan
+    ctrl = plan.controller
+    s = _sample_inverse(run, t, rate)
+    model = _nominal_model(run)[0] if ctrl.needs_nominal else None
+    ff = np.zeros((t.size, len(plan.joint_names)))
+    ff[:, ctrl.actuated] = ctrl.feedforward_at(t, plan.t_f, (s.q, s.qdot, s.qddot), model)
+    kp, kd = ctrl.gains_at(t, plan.t_f)  # (n, n_a, nv)
+    names = list(plan.joint_names)
+    columns = {}
+    for key, K in (("kp", kp), ("kd", kd)):
+        for i, a in enumerate(ctrl.actuated):
+            for j, name in enumerate(names):
+                if np.any(K[:, i, j] != 0.0):
+                    columns[f"{key}_{names[a]}_{name}"] = K[:, i, j]
+    s.info.update(motion="the controller's reference q_ref(t) and its derivatives (exact); the robot tracks it under the controller",
+                  effort="the applied torque over the family, feedback included: trajectories.npz tau_mean / tau_std, linearly interpolated"
+                  if s.tau_mean is not None else "none", controller=ctrl.to_dict(plan.t_f), transcription=_transcription_header(run))
+    s.feedforward, s.columns = ff, columns
+    return s
 
 
 def _nominal_model(run: Any) -> tuple[Any, Any, str]:
@@ -223,6 +261,8 @@ def to_joint_trajectory(s: SampledTrajectory) -> dict[str, Any]:
         }
         if s.tau_std is not None:
             p["effort_std"] = s.tau_std[k].tolist()
+        if s.feedforward is not None:
+            p["effort_feedforward"] = s.feedforward[k].tolist()
         points.append(p)
     return {
         "header": {"frame_id": ""},
@@ -249,6 +289,9 @@ def write_csv(s: SampledTrajectory, path: str | Path) -> Path:
     if s.tau_mean is not None and s.tau_std is not None:
         header += [f"{kind}_{j}" for kind in ("tau_mean", "tau_std") for j in names]
         cols += [s.tau_mean, s.tau_std]
+    if s.feedforward is not None:
+        header += [f"tau_ff_{j}" for j in names] + list(s.columns)
+        cols += [s.feedforward] + [c[:, None] for c in s.columns.values()]
     rows = np.hstack(cols)
 
     def write(f: Any) -> None:

@@ -415,11 +415,12 @@ def _bounds(scn: Scenario) -> list[_Bound]:
     forward = cfg.formulation != "inverse"
     uncertain = scn.uncertain
     nominal = "nominal robot only (deterministic plan)"
+    fixed_input = cfg.formulation == "forward"  # hybrid and closed-loop torques depend on the robot
     out = [
         _Bound("torque_upper", "tau", -np.inf, scn.tau_upper,
-               "mu + alpha sigma (Eq. 54)" if uncertain and not forward else ("deterministic input" if forward else nominal)),
+               "deterministic input" if fixed_input else ("mu + alpha sigma (Eq. 54)" if uncertain else nominal)),
         _Bound("torque_lower", "tau", scn.tau_lower, np.inf,
-               "mu - alpha sigma (Eq. 54)" if uncertain and not forward else ("deterministic input" if forward else nominal)),
+               "deterministic input" if fixed_input else ("mu - alpha sigma (Eq. 54)" if uncertain else nominal)),
     ]
     state_form = ("every collocation point" if uncertain else nominal) if forward else "deterministic configuration"
     lo, hi = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)

@@ -31,7 +31,7 @@ from chaosplan.bspline import gram_matrix
 from chaosplan.config import parse_config
 from chaosplan.controller import Controller, gain_weights, torque_function
 from chaosplan.errors import ConfigError
-from chaosplan.formulations import build_closed_loop, build_forward, get_formulation
+from chaosplan.formulations import build_closed_loop, get_formulation
 from chaosplan.formulations.closed_loop import closed_loop_derivative
 from chaosplan.formulations.forward import state_derivative_function
 from chaosplan.integrate import closed_loop_transition, replay_closed_loop

@@ -523,23 +523,10 @@ def hybrid_transition(
 # Closed-loop replay: the robot under its tracking controller
 # --------------------------------------------------------------------------- #
 @dataclass
-class ClosedLoopReplay:
-    """A replayed closed-loop plan.
-
-    Attributes:
-        t: Times [s], ``(n_t,)``.
-        q: Joint positions ``(n_t, nq)``; ``v`` velocities ``(n_t, nv)``; ``a`` accelerations (``pin.aba``).
-        tau: The torque applied to every joint ``(n_t, nv)`` [N m]: the controller's on the
-            actuated joints, the passive one on the others.
-        n_rhs: Number of right-hand-side evaluations.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    tau: np.ndarray
-    n_rhs: int
+class ClosedLoopReplay(HybridReplay):
+    """A replayed closed-loop plan: the fields of :class:`HybridReplay`, with ``a`` from ``pin.aba`` and
+    ``tau`` the torque applied to every joint (the controller's on the actuated joints, the
+    passive one on the others); ``n_rhs`` counts the right-hand-side evaluations."""
 
 
 class _ClosedLoop:

@@ -19,7 +19,7 @@ from chaosplan.nlp import Problem, Solution
 from chaosplan.plan import Plan
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "fit_free_control_points"]
+__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "final_time", "fit_free_control_points"]
 
 
 @dataclass
@@ -104,3 +104,9 @@ def fit_free_control_points(spline: Any, s: np.ndarray, path: np.ndarray, head: 
     n_free = spline.n_ctrl - n_head - n_tail
     rhs = path - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
     return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]
+
+
+def final_time(b: Any, scn: Any) -> Any:
+    """``t_f`` of an NLP: the variable ``t_f`` within ``task.t_f``'s bounds when free, else the constant."""
+    bounds = scn.t_f_bounds
+    return b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)

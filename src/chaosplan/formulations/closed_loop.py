@@ -64,16 +64,17 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
-from chaosplan.controller import Controller, ControllerSpec, gain_weights, torque_function
+from chaosplan.controller import ControllerSpec, gain_weights, torque_function
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points
 from chaosplan.formulations.forward import guess_path, state_geometry
 from chaosplan.formulations.hybrid import HybridStates
 from chaosplan.integrate import replay_closed_loop
 from chaosplan.nlp import NLPBuilder, symbolic
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
+from chaosplan.replay import forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.scenario import Scenario
 from chaosplan.terms import TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
 from chaosplan.transcription import HermiteSimpson
@@ -302,8 +303,6 @@ def _values_of_open_loop(nlp: ClosedLoopNLP, plan: Plan, t_f: float) -> dict[str
     torques; the reference is fitted to the motion (end control points fixed by ``task``), the
     feed-forward spline to the actuated torques; the gains are the configured ones.
     """
-    from chaosplan.replay import forward_replayer, hybrid_replayer, inverse_replayer  # the replayers of the other formulations
-
     scn, spec = nlp.scenario, nlp.spec
     replayers = {"inverse": inverse_replayer, "forward": forward_replayer, "hybrid": hybrid_replayer}
     if plan.formulation not in replayers:
@@ -377,8 +376,7 @@ def build_closed_loop(scn: Scenario) -> ClosedLoopNLP:
     n_cp = pis.shape[0]
 
     b = NLPBuilder(scn.symbolic_kind)
-    bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
+    t_f = final_time(b, scn)
     n_fix = scn.n_fixed_end
     Pf = b.variable("P", (sp.n_ctrl - 2 * n_fix, nv))
     head, tail = scn.end_control_points(t_f)

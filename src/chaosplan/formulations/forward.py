@@ -83,7 +83,7 @@ import numpy as np
 from chaosplan.bspline import gram_matrix
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
@@ -282,8 +282,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     n_cp = pis.shape[0]
 
     b = NLPBuilder(scn.symbolic_kind)
-    bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
+    t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
 

@@ -81,7 +81,7 @@ import numpy as np
 
 from chaosplan.config import InitialGuess
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import NLPBuilder, Solution, symbolic
@@ -430,8 +430,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_head = n_tail = scn.n_fixed_end
 
     b = NLPBuilder(scn.symbolic_kind)
-    bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
+    t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, n_a))
     head, tail = _end_points(scn, t_f)
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, n_a)

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, final_time, fit_free_control_points
 from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
@@ -120,8 +120,7 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         raise ConfigError("objective.terms.jerk", "the jerk objective needs a spline of degree >= 3")
 
     b = NLPBuilder(scn.symbolic_kind)
-    bounds = scn.t_f_bounds
-    t_f = b.variable("t_f", (1, 1), lb=bounds[0], ub=bounds[1], x0=scn.t_f_initial) if bounds else b.constant(scn.t_f_initial)
+    t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.config.solver.initial_guess.offset))
     head, tail = scn.end_control_points(t_f)
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)

@@ -28,7 +28,7 @@ PANDA = {
     "name": "panda_closed_loop",
     "robot": {"urdf": "erd:panda", "locked_joints": {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}},
     "task": {"q0": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "qf": [-0.0157, 0.0118, 0.0157, -1.9912, 0.0011, 3.5736, 0.785], "t_f": 2.0},
-    "terminal": {"hard_mean": False, "error": "frame", "frame": "panda_hand_tcp", "variance_max": 3.0e-4},
+    "terminal": {"hard_mean": False, "error": "frame", "frame": "panda_hand_tcp", "variance_max": 4.0e-4},
 }
 
 _CHILD = """

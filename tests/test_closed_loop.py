@@ -100,6 +100,30 @@ def test_symbolic_law_is_the_numeric_one(robot: str, law: str, feedforward: str)
         np.testing.assert_allclose(symbolic, numeric, rtol=1e-10, atol=1e-9)
 
 
+def test_free_gains_enter_the_nlp_in_the_order_they_are_read_back() -> None:
+    """A full gain matrix of decision variables: the NLP's gains at the nodes are the matrix the plan records."""
+    import casadi as ca
+
+    from chaosplan.formulations.closed_loop import _free_gains, _gain_variables, _gains_at
+    from chaosplan.nlp import NLPBuilder
+
+    K = np.array([[1.0, 2.0], [3.0, 4.0]])
+    scn = scenario(planar(kp=K.tolist(), kd=(2 * K).tolist(), optimize_gains=True, gain_points=2,
+                          kp_bounds={"lower": -30, "upper": 30}, kd_bounds={"lower": -30, "upper": 30}, feedforward="spline"))
+    spec = scn.controller
+    b = NLPBuilder(ca.SX)
+    G = _gain_variables(b, spec)
+    s = np.array([0.0, 0.5, 1.0])
+    kp = np.stack([K, 3 * K])  # two gain points
+    free = _free_gains(spec, kp, 2 * kp)
+    at = ca.Function("g", [G["kp"]], [_gains_at(spec, G, "kp", s)])(free["kp"])
+    np.testing.assert_allclose(np.asarray(at)[:, 1].reshape(2, 2, order="F"), 2 * K)  # halfway: the mean of K and 3K
+    np.testing.assert_allclose(np.asarray(at)[:, 0].reshape(2, 2, order="F"), K)
+    nlp = build_closed_loop(scn)
+    back, _ = nlp.gains({"kp": free["kp"], "kd": free["kd"]})
+    np.testing.assert_array_equal(back, kp)
+
+
 def test_gain_weights_interpolate_linearly() -> None:
     w = gain_weights(np.array([0.0, 0.25, 0.5, 1.0]), 3)
     np.testing.assert_allclose(w, [[1, 0, 0], [0.5, 0.5, 0], [0, 1, 0], [0, 0, 1]])

@@ -337,9 +337,9 @@ def _gains_at(spec: ControllerSpec, G: dict[str, Any], key: str, s: np.ndarray) 
     K, mask = (spec.kp, spec.kp_mask) if key == "kp" else (spec.kd, spec.kd_mask)
     if key not in G:
         return ca.DM(np.repeat(K.reshape(-1, order="F")[:, None], s.size, axis=1))
-    flat = np.flatnonzero(mask.reshape(-1, order="F"))
-    scatter = np.zeros((mask.size, flat.size))
-    scatter[flat, np.arange(flat.size)] = 1.0
+    rows, cols = np.nonzero(mask)  # the free entries in the order of K[mask] (row-major), as ClosedLoopNLP.gains reads them
+    scatter = np.zeros((mask.size, rows.size))
+    scatter[cols * mask.shape[0] + rows, np.arange(rows.size)] = 1.0  # into the column-major flattened gain
     return ca.mtimes(ca.mtimes(ca.DM(scatter), G[key]), ca.DM(gain_weights(s, spec.gain_points).T))
 
 

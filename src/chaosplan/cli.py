@@ -51,7 +51,8 @@ def _run(args: argparse.Namespace) -> int:
     tr = r.get("transcription")
     if tr is not None:
         print(f"  transcription: max |q_NLP - q_adaptive| = {tr['max_abs_q_error']:.3g} rad (tolerance {tr['tolerance']:g}); "
-              f"over one interval {tr['max_abs_q_step_error']:.3g} rad; open-loop gain {tr['open_loop_gain']:.3g}", file=sys.stderr)
+              f"over one interval {tr['max_abs_q_step_error']:.3g} rad; {'closed' if cfg.formulation == 'closed_loop' else 'open'}-loop gain "
+              f"{tr['open_loop_gain']:.3g}", file=sys.stderr)
     print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.out}", file=sys.stderr)
     failed = failed_checks(r)
     if failed:  # the files are written (result.json says success: false) so the plan can be inspected

@@ -337,3 +337,22 @@ def test_computed_torque_needs_every_joint_actuated() -> None:
         scenario(d)
     d["controller"] = {"law": "pd", "kp": [1.0], "kd": [1.0]}  # a diagonal gain on the actuated joint: fine
     assert scenario(d).controller.kp.shape == (1, 2)
+
+
+@pytest.mark.slow
+def test_continuation_in_the_spread_solves_the_declared_problem_from_a_narrower_one() -> None:
+    """solver.continuation: the stage's robots sit at the fraction of the declared spread, and the declared
+    problem is then solved from the stage's solution (a converged plan that meets the variance bound)."""
+    import io
+
+    d = planar(feedforward="nominal")
+    d["terminal"]["variance_max"] = 2e-3
+    d["solver"] = {"continuation": [0.5]}
+    scn = scenario(d)
+    half, full = build_closed_loop(scn, 0.5), build_closed_loop(scn)
+    nominal = scn.inertia.nominal
+    np.testing.assert_allclose(half.thetas, nominal + 0.5 * (full.thetas - nominal))
+    log = io.StringIO()
+    res = get_formulation("closed_loop").run(scn, progress=log)[1]
+    assert log.getvalue().count("IPOPT: Solve_Succeeded") == 2 and "continuation: spread 0.5" in log.getvalue()
+    assert res.states.mean_std(res.states.q[:, -1])[1] @ res.states.mean_std(res.states.q[:, -1])[1] <= 2e-3 * (1 + 1e-4)

@@ -403,7 +403,7 @@ class SolverConfig(_Strict):
     continuation: list[Annotated[float, Field(gt=0, lt=1)]] = Field(
         default_factory=list,
         description=(
-            "hybrid, uncertain: increasing fractions of the declared spread; every start is solved first with the "
+            "hybrid and closed_loop, uncertain: increasing fractions of the declared spread; every start is solved first with the "
             "collocation points moved to nominal + fraction * (point - nominal), each stage starting from the last"
         ),
     )
@@ -531,8 +531,8 @@ def _check_formulation(cfg: RunConfig) -> None:
     if cfg.formulation != "hybrid":
         if cfg.hybrid is not None and cfg.formulation != "closed_loop":  # closed_loop: the actuated joints of the controller
             raise ConfigError("hybrid", f"only for formulations 'hybrid' and 'closed_loop' (this config is {cfg.formulation!r})")
-        if "continuation" in cfg.solver.model_fields_set:
-            raise ConfigError("solver.continuation", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+        if "continuation" in cfg.solver.model_fields_set and cfg.formulation != "closed_loop":
+            raise ConfigError("solver.continuation", f"only for formulations 'hybrid' and 'closed_loop' (this config is {cfg.formulation!r})")
         if cfg.formulation in ("forward", "closed_loop") and "multistart" in cfg.solver.model_fields_set:
             raise ConfigError("solver.multistart", f"only for formulations 'inverse' and 'hybrid' (this config is {cfg.formulation!r})")
         guesses = [("solver.initial_guess", cfg.solver.initial_guess)]

@@ -297,6 +297,16 @@ class Scenario:
             return np.asarray(coll.physical_points, dtype=float), np.asarray(self.gpc.pi_points, dtype=float), np.asarray(coll.projector)
         return self.inertia.nominal[None, :], self.pi_nominal[None, :], np.ones((1, 1))
 
+    def spread_points(self, spread: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`planning_points` with the parameters moved to ``nominal + spread * (theta_k - nominal)``
+        (``solver.continuation``: a fraction of the declared spread)."""
+        thetas, pis, proj = self.planning_points
+        if spread == 1.0 or thetas.shape[0] == 1:
+            return thetas, pis, proj
+        nominal = np.asarray(self.inertia.nominal, dtype=float)
+        thetas = nominal + float(spread) * (thetas - nominal)
+        return thetas, np.asarray(self.inertia.dynamic_parameters_at(thetas), dtype=float), proj
+
     @cached_property
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
         """The rule of the nonlinear statistics (E|tau qdot|) over the declared distribution: the basis at

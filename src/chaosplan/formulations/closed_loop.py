@@ -53,7 +53,8 @@ the feed-forward the nominal robot's ``pin.rnea`` along it (zero for computed to
 which has it built in), the gains the configured ones, and every point's states its
 robot replayed under that controller (:func:`chaosplan.integrate.replay_closed_loop`):
 a dynamically consistent start. ``solver.warm_start`` names a closed-loop config (for
-example the deterministic twin) whose plan starts this one.
+example the deterministic twin, or an open-loop plan to track) whose plan starts this one;
+``solver.continuation`` solves it first at fractions of the declared spread.
 """
 
 from __future__ import annotations
@@ -351,7 +352,7 @@ def _check_supported(scn: Scenario) -> None:
         raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
 
 
-def build_closed_loop(scn: Scenario) -> ClosedLoopNLP:
+def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     r"""Build the closed-loop NLP (deterministic: the nominal robot; uncertain: every collocation point).
 
     Decision variables: ``t_f`` when free; the reference's free control points ``P``
@@ -360,7 +361,8 @@ def build_closed_loop(scn: Scenario) -> ClosedLoopNLP:
     (``controller.optimize_gains``); every point's states at the nodes ``x`` and midpoints
     ``x_mid`` (:class:`~chaosplan.transcription.HermiteSimpson`); the epigraph variables of
     the torques' standard deviations and the power slacks. No start is computed here
-    (:meth:`ClosedLoopNLP.start`).
+    (:meth:`ClosedLoopNLP.start`). ``spread`` < 1 moves the collocation points to that fraction of
+    the declared spread (``solver.continuation``).
 
     Raises:
         ConfigError: A term the formulation does not support, or a config that is not ``formulation: closed_loop``.
@@ -372,7 +374,7 @@ def build_closed_loop(scn: Scenario) -> ClosedLoopNLP:
     act = spec.actuated
     n_a = act.size
     hs = HermiteSimpson(scn.s_nodes)
-    thetas, pis, proj = scn.planning_points
+    thetas, pis, proj = scn.spread_points(spread)
     n_cp = pis.shape[0]
 
     b = NLPBuilder(scn.symbolic_kind)
@@ -438,5 +440,13 @@ def solve_closed_loop(nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_s
         PlanningError: IPOPT failed (status, iterations, worst violation).
         ConfigError: A warm start that does not fit.
     """
-    sol = nlp.problem.solve(x0=nlp.start(warm_start), progress=progress, **nlp.scenario.solver_options)
+    scn = nlp.scenario
+    x0 = nlp.start(warm_start)
+    # solver.continuation: the same NLP at fractions of the declared spread first, each stage from the last
+    # (the variables are the same at every spread, so a stage's solution is the next one's start).
+    for spread in (scn.config.solver.continuation if nlp.n_cp > 1 else []):
+        if progress is not None:
+            progress.write(f"  continuation: spread {spread:g}\n")
+        x0 = build_closed_loop(scn, spread).problem.solve(x0=x0, progress=progress, **scn.solver_options).x
+    sol = nlp.problem.solve(x0=x0, progress=progress, **scn.solver_options)
     return PlanResult(nlp.plan(sol.values), sol, nlp.states(sol.values))

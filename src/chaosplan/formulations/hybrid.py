@@ -383,16 +383,6 @@ def _check_supported(scn: Scenario) -> None:
         raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
 
 
-def _spread_points(scn: Scenario, spread: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Trajectory points with the parameters moved to ``nominal + spread * (theta_k - nominal)`` (continuation)."""
-    thetas, pis, proj = scn.planning_points
-    if spread == 1.0 or thetas.shape[0] == 1:
-        return thetas, pis, proj
-    nominal = np.asarray(scn.inertia.nominal, dtype=float)
-    thetas = nominal + float(spread) * (thetas - nominal)
-    return thetas, np.asarray(scn.inertia.dynamic_parameters_at(thetas), dtype=float), proj
-
-
 # --------------------------------------------------------------------------- the NLP
 
 
@@ -425,7 +415,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     sp = scn.spline
     tr = HermiteSimpson(scn.s_nodes)
     terms = {"terminal_variance": 1.0} if feasibility else scn.objective_terms
-    thetas, pis, proj = _spread_points(scn, spread)
+    thetas, pis, proj = scn.spread_points(spread)
     n_cp = pis.shape[0]
     n_head = n_tail = scn.n_fixed_end
 

@@ -32,7 +32,7 @@ from chaosplan.config import parse_config
 from chaosplan.controller import Controller, gain_weights, torque_function
 from chaosplan.errors import ConfigError
 from chaosplan.formulations import build_closed_loop, get_formulation
-from chaosplan.formulations.closed_loop import closed_loop_derivative
+from chaosplan.formulations.closed_loop import actuated_dynamics
 from chaosplan.formulations.forward import state_derivative_function
 from chaosplan.integrate import closed_loop_transition, replay_closed_loop
 from chaosplan.plan import Plan
@@ -182,11 +182,12 @@ def test_zero_gains_reproduce_the_open_loop_forward_formulation() -> None:
     fwd["formulation"] = "forward"
     del fwd["controller"]
     scn_f = scenario(fwd)
-    cl_f, fw_f = closed_loop_derivative(scn), state_derivative_function(scn_f)
+    law, aba, fw_f = torque_function(scn.controller, scn.dynamics, scn.pi_nominal), actuated_dynamics(scn), state_derivative_function(scn_f)
     rng = np.random.default_rng(1)
     for _ in range(5):
         x, tau, ref = rng.normal(size=4), rng.normal(size=2), rng.normal(size=6)
-        xdot, tau_a = cl_f(x, ref, tau, np.zeros(4), np.zeros(4), scn.pi_nominal)
+        tau_a = law(x, ref, tau, np.zeros(4), np.zeros(4))
+        xdot = aba(x, tau_a, scn.pi_nominal)
         np.testing.assert_allclose(np.asarray(xdot).ravel(), np.asarray(fw_f(x, tau, scn.pi_nominal)).ravel(), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.asarray(tau_a).ravel(), tau, rtol=0, atol=0)
     # Solved: the same optimum. The forward formulation integrates the effort of its deterministic spline exactly

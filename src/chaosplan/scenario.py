@@ -95,6 +95,13 @@ class HybridSplit:
     def unactuated_names(self) -> list[str]:
         return [self.joint_names[i] for i in self.unactuated]
 
+    def passive_torque(self, q_u: Any, v_u: Any) -> Any:
+        r""":math:`-k (q_u - q_{rest}) - d\,\dot q_u` of the unactuated joints: numpy ``(..., n_u)`` arrays,
+        or CasADi ``(n_u, 1)`` expressions."""
+        if isinstance(q_u, (ca.SX, ca.MX)):
+            return -ca.DM(self.stiffness) * (q_u - ca.DM(self.rest)) - ca.DM(self.damping) * v_u
+        return -self.stiffness * (q_u - self.rest) - self.damping * v_u
+
     def passive_dict(self) -> dict[str, dict[str, float]]:
         """The passive torques as ``{joint: {stiffness, rest, damping}}`` (what :func:`chaosplan.integrate.replay_hybrid` takes)."""
         return {

@@ -80,7 +80,7 @@ from chaosplan.scenario import Scenario
 from chaosplan.terms import TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "closed_loop_derivative", "solve_closed_loop"]
+__all__ = ["ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "solve_closed_loop"]
 
 _UNSUPPORTED_TERMS = {"jerk": "the jerk objective is not implemented for formulation 'closed_loop'"}
 
@@ -97,7 +97,9 @@ def _unactuated(scn: Scenario) -> np.ndarray:
 
 def actuated_dynamics(scn: Scenario) -> ca.Function:
     """``actuated_dynamics(x, tau_a, pi) -> xdot``: ABA of one robot under actuated torques ``tau_a``
-    (``(n_a,)``), the unactuated joints with their passive torque."""
+    (``(n_a,)``), the unactuated joints with their passive torque. The NLP feeds it the controller's torque
+    (:func:`chaosplan.controller.torque_function`), lifted in MX: a computed-torque law inside ABA has a
+    second derivative 100 times the size of either."""
     spec, nv = _spec(scn), scn.nv
     act, una = [int(i) for i in spec.actuated], [int(i) for i in _unactuated(scn)]
     x, tau_a, pi = ca.SX.sym("x", 2 * nv), ca.SX.sym("tau_a", len(act)), ca.SX.sym("pi", scn.dynamics.n_params)
@@ -106,29 +108,9 @@ def actuated_dynamics(scn: Scenario) -> ca.Function:
     if una:
         h = scn.hybrid
         assert h is not None
-        tau[una] = -ca.DM(h.stiffness) * (x[una] - ca.DM(h.rest)) - ca.DM(h.damping) * x[[nv + j for j in una]]
+        tau[una] = h.passive_torque(x[una], x[[nv + j for j in una]])
     a = scn.dynamics.aba(x[:nv], x[nv:], tau, pi)
     return ca.Function("actuated_dynamics", [x, tau_a, pi], [ca.vertcat(x[nv:], a)], ["x", "tau_a", "pi"], ["xdot"])
-
-
-def closed_loop_derivative(scn: Scenario) -> ca.Function:
-    """``closed_loop_derivative(x, ref, ff, kp, kd, pi) -> (xdot, tau_a)`` of one robot under the controller.
-
-    ``x = (q, v)``; ``ref = (q_ref, v_ref, a_ref)``; ``kp``, ``kd`` flattened column-major
-    ``(n_a nv,)`` (:func:`chaosplan.controller.torque_function`); the unactuated joints get
-    their passive torque; ``ABA`` with the point's parameters ``pi`` (:func:`actuated_dynamics`).
-    The NLP applies the two parts separately, the torque lifted in MX (a computed-torque law
-    inside ABA has a second derivative 100 times the size of either).
-    """
-    spec, nv = _spec(scn), scn.nv
-    law = torque_function(spec, scn.dynamics, scn.pi_nominal)
-    x, ref = ca.SX.sym("x", 2 * nv), ca.SX.sym("ref", 3 * nv)
-    n_a = spec.actuated.size
-    ff, kp, kd = ca.SX.sym("ff", n_a), ca.SX.sym("kp", n_a * nv), ca.SX.sym("kd", n_a * nv)
-    pi = ca.SX.sym("pi", scn.dynamics.n_params)
-    tau_a = law(x, ref, ff, kp, kd)
-    return ca.Function("closed_loop_derivative", [x, ref, ff, kp, kd, pi], [actuated_dynamics(scn)(x, tau_a, pi), tau_a],
-                       ["x", "ref", "ff", "kp", "kd", "pi"], ["xdot", "tau_a"])
 
 
 # --------------------------------------------------------------------------- the NLP's read-out
@@ -187,15 +169,15 @@ class ClosedLoopNLP(TranscribedNLP):
         assert ctrl is not None
         ref = np.hstack([plan.evaluate(t, k) for k in range(3)]).T  # (3 nv, N)
         kp, kd = (K.reshape(N, -1, order="C") for K in (np.swapaxes(G, 1, 2) for G in ctrl.gains_at(t, t_f)))  # column-major per node
-        law = closed_loop_derivative(scn).map(N)
+        law = torque_function(self.spec, scn.dynamics, scn.pi_nominal).map(N)
+        ff = ctrl.spline_feedforward_at(t, t_f).T
         tau = np.zeros((n_cp, N, nv))
         for k in range(n_cp):
-            _, T = law(X[k].T, ref, ctrl.spline_feedforward_at(t, t_f).T, kp.T, kd.T, self.pi_points[k])
-            tau[k][:, act] = np.asarray(T).T
+            tau[k][:, act] = np.asarray(law(X[k].T, ref, ff, kp.T, kd.T)).T
         if una.size:
             h = scn.hybrid
             assert h is not None
-            tau[:, :, una] = -h.stiffness * (X[:, :, una] - h.rest) - h.damping * X[:, :, nv + una]
+            tau[:, :, una] = h.passive_torque(X[:, :, una], X[:, :, nv + una])
         return HybridStates(t=scn.s_nodes * t_f, t_mid=self.s_mid * t_f, thetas=self.thetas, q=X[:, :, :nv], v=X[:, :, nv:],
                             q_mid=Xm[:, :, :nv], v_mid=Xm[:, :, nv:], projector=self.projector, tau=tau)
 

@@ -137,7 +137,7 @@ def hybrid_dynamics_function(scn: Scenario) -> ca.Function:
     pi = ca.SX.sym("pi", dyn.n_params)
     M = dyn.crba(q, pi)
     h = dyn.nle(q, v, pi)
-    tau_u = -ca.DM(hs.stiffness) * (q[una] - ca.DM(hs.rest)) - ca.DM(hs.damping) * v[una]
+    tau_u = hs.passive_torque(q[una], v[una])
     rhs = tau_u - h[una] - ca.mtimes(M[una, act], a_act)
     M_uu = M[una, una]
     a_u = rhs / M_uu if len(una) == 1 else ca.solve(M_uu, rhs)
@@ -275,7 +275,7 @@ class HybridNLP(TranscribedNLP):
         T = np.asarray(self.torques(*primary))  # (n_a, n_cp N)
         tau = np.zeros((n_cp, N, nv))
         tau[:, :, hs.actuated] = T.reshape(len(hs.actuated), n_cp, N).transpose(1, 2, 0)
-        tau[:, :, hs.unactuated] = -hs.stiffness * (q[:, :, hs.unactuated] - hs.rest) - hs.damping * v[:, :, hs.unactuated]
+        tau[:, :, hs.unactuated] = hs.passive_torque(q[:, :, hs.unactuated], v[:, :, hs.unactuated])
         return HybridStates(
             t=scn.s_nodes * t_f, t_mid=self.s_mid * t_f, thetas=self.thetas, q=q, v=v, q_mid=qm, v_mid=vm, projector=self.projector, tau=tau
         )

@@ -37,6 +37,7 @@ from chaosplan.replay import (
     DrawReplay,
     Replayer,
     closed_loop_replayer,
+    controller_nominal,
     forward_replayer,
     hybrid_replayer,
     inverse_replayer,
@@ -239,7 +240,7 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     q0, v0 = plan.initial_state(scn)
     if plan.formulation == "closed_loop":
         passive = plan.passive_torques(scn)
-        nominal = scn.inertia.model_at(scn.inertia.nominal) if plan.controller is not None and plan.controller.needs_nominal else None
+        nominal = controller_nominal(scn, plan)
         info = {"method": "DOP853", "integrator": "replay_closed_loop", "rtol": rtol, "atol": atol}
 
         def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
@@ -516,7 +517,7 @@ def evaluate_closed_loop(scn: Scenario, plan: Plan, states: Any = None, n_grid: 
     fam, arrays, fields = _evaluate_states(scn, plan, closed_loop_replayer(scn, plan, t), states, t, act)
     ref = [plan.evaluate(t, k) for k in range(3)]
     names = [scn.robot.joint_names[i] for i in act]
-    arrays.update(q_ref=ref[0], qdot_ref=ref[1], qddot_ref=ref[2], tau_ff=ctrl.feedforward_at(t, plan.t_f, tuple(ref), scn.inertia.model_at(scn.inertia.nominal) if ctrl.needs_nominal else None), qddot=fam.nominal.a,
+    arrays.update(q_ref=ref[0], qdot_ref=ref[1], qddot_ref=ref[2], tau_ff=ctrl.feedforward_at(t, plan.t_f, tuple(ref), controller_nominal(scn, plan)), qddot=fam.nominal.a,
                   actuated=np.array(names, dtype=str))
     fields["terminal"] = {"error": fields["terminal"].pop("error"), "error_joints": list(scn.robot.joint_names), **fields["terminal"]}
     nom = fam.nominal

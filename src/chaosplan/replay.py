@@ -23,7 +23,7 @@ from chaosplan.errors import ConfigError
 from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.plan import Plan
 
-__all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
+__all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "controller_nominal", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
 
 #: Tolerances of the adaptive replays that serve as the reference of evaluation (DOP853).
 REPLAY_RTOL = 1e-10
@@ -129,6 +129,11 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
     )
 
 
+def controller_nominal(scn: Any, plan: Plan) -> pin.Model | None:
+    """The nominal robot a closed-loop plan's controller uses (computed torque, nominal feed-forward), else None."""
+    return scn.inertia.model_at(scn.inertia.nominal) if plan.controller is not None and plan.controller.needs_nominal else None
+
+
 def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
     """Replayer of a closed-loop plan: each robot runs the plan's controller (DOP853 of ``pin.aba``).
 
@@ -140,7 +145,7 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
         raise ConfigError("plan.json", "a closed-loop plan must carry its controller")
     q0, v0 = plan.initial_state(scn)
     passive = plan.passive_torques(scn)
-    nominal = scn.inertia.model_at(scn.inertia.nominal) if plan.controller.needs_nominal else None
+    nominal = controller_nominal(scn, plan)
 
     def replay(model: pin.Model) -> DrawReplay:
         r = replay_closed_loop(model, plan, q0, v0, t, nominal, passive, rtol=rtol, atol=atol)

@@ -75,7 +75,7 @@ from chaosplan.integrate import replay_closed_loop
 from chaosplan.nlp import NLPBuilder, symbolic
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
-from chaosplan.replay import forward_replayer, hybrid_replayer, inverse_replayer
+from chaosplan.replay import controller_nominal, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.scenario import Scenario
 from chaosplan.terms import TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
 from chaosplan.transcription import HermiteSimpson
@@ -185,14 +185,14 @@ class ClosedLoopNLP(TranscribedNLP):
         """IPOPT's start: a warm-start plan's reference, feed-forward and gains, else the guess of the module
         docstring; every point's states its robot replayed under that controller (on the reference when
         the warm start is an open-loop plan to be tracked)."""
-        scn, spec = self.scenario, self.spec
+        scn = self.scenario
         if warm_start is not None:
             values = _values_of_plan(self, warm_start)
         else:
             values = _guess_values(self)
         t_f = float(values["t_f"][0, 0])
         plan = self.plan(values)
-        nominal = scn.inertia.model_at(scn.inertia.nominal) if spec.law == "computed_torque" or spec.nominal_feedforward else None
+        nominal = controller_nominal(scn, plan)
         passive = plan.passive_torques(scn)
 
         def replay(theta: np.ndarray) -> Any:

@@ -8,6 +8,7 @@ References: the file tree the test writes, Pinocchio's ``nq``/``nv`` of the load
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import shutil
@@ -118,30 +119,71 @@ def test_package_xml_is_preferred_to_a_folder_merely_named_so(tmp_path) -> None:
     assert find_package(PKG, urdf) == tmp_path / "ws" / "src" / PKG
 
 
-def test_continuous_joints_are_refused_by_name_or_can_be_locked(tmp_path, capsys) -> None:
+def test_continuous_joints_are_unbounded_revolute_joints_of_one_angle(tmp_path) -> None:
+    """A continuous joint is planned as one angle without position limits; its kinematics and
+    dynamics are Pinocchio's continuous joint's at (cos, sin) of that angle."""
     urdf = make_package(tmp_path / "ws" / "src", continuous=("wrist_2_joint", "wrist_3_joint"))
     robot = load_robot(str(urdf))
-    assert (robot.model.nq, robot.model.nv) == (8, 6)  # Pinocchio: (cos, sin) per continuous joint
-    cfg = write_config(tmp_path / "ws" / "c.yaml", "src/my_ur_description/urdf/ur5.urdf")
-    assert cli.main(["check", str(cfg)]) != 0
-    err = capsys.readouterr().err
-    assert "'wrist_2_joint', 'wrist_3_joint' are continuous" in err and "revolute" in err
+    model = robot.model
+    assert (model.nq, model.nv) == (6, 6) and robot.continuous_joints == ["wrist_2_joint", "wrist_3_joint"]
+    ref = pin.buildModelFromUrdf(str(urdf))  # Pinocchio's own reading: (cos, sin) per continuous joint
+    assert (ref.nq, ref.nv) == (8, 6)
+    cont = [model.joints[robot.joint_id(j)].idx_q for j in robot.continuous_joints]
+    assert np.all(np.isinf(model.lowerPositionLimit[cont])) and np.all(np.isinf(model.upperPositionLimit[cont]))
+    assert np.all(np.isfinite(model.lowerPositionLimit[:4]))  # the revolute joints keep theirs
+    assert np.array_equal(model.velocityLimit, ref.velocityLimit) and np.array_equal(model.effortLimit, ref.effortLimit)
 
-    # Locked continuous joints leave a planner-ready model (nq == nv) at the locked angle.
+    rng = np.random.default_rng(3)
+    theta = rng.uniform(-8.0, 8.0, 6)  # past +-2 pi on the continuous joints
+    v, a = rng.normal(size=6), rng.normal(size=6)
+    q_ref = np.concatenate([theta[:4], [math.cos(theta[4]), math.sin(theta[4]), math.cos(theta[5]), math.sin(theta[5])]])
+    data, data_ref = model.createData(), ref.createData()
+    assert np.allclose(pin.rnea(model, data, theta, v, a), pin.rnea(ref, data_ref, q_ref, v, a), atol=1e-10)
+    pin.framesForwardKinematics(model, data, theta)
+    pin.framesForwardKinematics(ref, data_ref, q_ref)
+    tool = robot.frame_id("tool0")
+    assert np.allclose(data.oMf[tool].homogeneous, data_ref.oMf[tool].homogeneous, atol=1e-12)
+    assert robot.collision_model.ngeoms >= 7 and len(robot.visual_model().geometryObjects) >= 7
+
+    # A continuous joint without <limit>: unbounded effort and velocity too, as urdfdom reads it.
+    text = urdf.read_text()
+    bare = re.sub(r'(<joint name="wrist_3_joint" type="continuous">.*?)<limit[^>]*/>', r"\1", text, count=1, flags=re.S)
+    assert bare != text
+    urdf.write_text(bare)
+    last = load_robot(str(urdf)).model
+    assert np.isinf(last.effortLimit[5]) and np.isinf(last.velocityLimit[5]) and np.isfinite(last.effortLimit[4])
+
+    # Locking a continuous joint still works: the angle, one coordinate.
     locked = load_robot(str(urdf), locked_joints={"wrist_3_joint": 0.5})
-    assert (locked.model.nq, locked.model.nv) == (6, 5)
-    q = pin.neutral(robot.model)
-    q[robot.model.joints[robot.joint_id("wrist_3_joint")].idx_q :][:2] = [math.cos(0.5), math.sin(0.5)]
-    tool = "tool0" if robot.model.existFrame("tool0") else robot.frame_names[-1]
-    full, part = robot.model.createData(), locked.model.createData()
-    pin.framesForwardKinematics(robot.model, full, q)
-    pin.framesForwardKinematics(locked.model, part, pin.neutral(locked.model))
-    assert np.allclose(full.oMf[robot.frame_id(tool)].homogeneous, part.oMf[locked.frame_id(tool)].homogeneous, atol=1e-12)
-    data = dict(UR5_TASK, task={"q0": [0, -1.5, 1.5, -1.0], "qf": [1.0, -1.0, 1.0, -1.5], "t_f": 2.0})
-    path = tmp_path / "ws" / "locked.yaml"
-    path.write_text(yaml.safe_dump({"name": "locked", "robot": {"urdf": "src/my_ur_description/urdf/ur5.urdf",
-                                    "locked_joints": {"wrist_2_joint": 0.0, "wrist_3_joint": 0.5}}, **{k: v for k, v in data.items()}}))
-    assert cli.main(["check", str(path)]) == 0, capsys.readouterr().err
+    assert (locked.model.nq, locked.model.nv) == (5, 5) and locked.continuous_joints == ["wrist_2_joint"]
+
+
+def test_a_plan_winds_a_continuous_joint_past_two_pi_and_exports_it(tmp_path, capsys) -> None:
+    """A UR5 whose wrist 3 is continuous plans a turn of 7 rad in 4 s (its revolute URDF allows +-2 pi; 3.2 rad/s),
+    and the exported trajectory ends at the goal angle."""
+    urdf = make_package(tmp_path / "ws" / "src", continuous=("wrist_3_joint",))
+    data = dict(UR5_TASK, task={"q0": [0, -1.5, 1.5, -1.0, -1.5, 0.0], "qf": [1.0, -1.0, 1.0, -1.5, -1.5, 7.0], "t_f": 4.0},
+                constraints={"joint_limits": True, "velocity_limits": True})
+    cfg = tmp_path / "ws" / "c.yaml"
+    cfg.write_text(yaml.safe_dump({"name": "cont", "robot": {"urdf": "src/my_ur_description/urdf/ur5.urdf"}, **data}))
+    assert cli.main(["check", str(cfg)]) == 0, capsys.readouterr().err
+    assert "wrist_3_joint continuous: unbounded angles" in capsys.readouterr().out
+    out = tmp_path / "run"
+    assert cli.main(["run", str(cfg), "--out", str(out), "--quiet", "--no-plots", "--no-html"]) == 0, capsys.readouterr().err
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "Solve_Succeeded"
+    assert cli.main(["export", str(out), "--rate", "125", "--format", "json", "--out", str(tmp_path / "t.json")]) == 0
+    traj = json.loads((tmp_path / "t.json").read_text())
+    assert traj["joint_names"][-1] == "wrist_3_joint"
+    assert traj["points"][-1]["positions"][-1] == pytest.approx(7.0, abs=1e-12)
+    assert max(p["positions"][-1] for p in traj["points"]) > 2 * math.pi
+    # With the revolute joint's +-2 pi limit the same goal is refused.
+    plain = make_package(tmp_path / "plain" / "src")
+    cfg2 = tmp_path / "plain" / "c.yaml"
+    cfg2.write_text(yaml.safe_dump({"name": "rev", "robot": {"urdf": "src/my_ur_description/urdf/ur5.urdf"}, **data}))
+    assert cli.main(["check", str(cfg2)]) != 0
+    err = capsys.readouterr().err
+    assert "task.qf[5]" in err and "'wrist_3_joint' is outside its limits" in err
 
 
 def test_a_run_folders_config_keeps_the_package_dirs_and_srdf_from_anywhere(tmp_path) -> None:

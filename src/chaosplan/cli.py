@@ -86,7 +86,9 @@ def _check(args: argparse.Namespace) -> int:
         scn = build_scenario(cfg, base)
         problem = get_formulation(cfg.formulation).build(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
-        print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{gpc}; "
+        cont = scn.robot.continuous_joints
+        cont = f" ({', '.join(cont)} continuous: unbounded angles)" if cont else ""
+        print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{cont}{gpc}; "
               f"NLP {problem.n_x} variables, {problem.n_g} constraints)")
     return 0
 

@@ -74,6 +74,9 @@ class Robot:
         model: Pinocchio kinematic/dynamic model.
         collision_model: coal collision shapes (Pinocchio ``GeometryModel``).
         package_dirs: Folders searched for ``package://`` mesh paths.
+        continuous_joints: The joints the URDF declares ``type="continuous"``, which
+            the model holds as revolute joints without position limits (one angle each;
+            see :func:`load_robot`).
     """
 
     name: str
@@ -81,6 +84,7 @@ class Robot:
     model: pin.Model
     collision_model: pin.GeometryModel
     package_dirs: list[str] = field(default_factory=list)
+    continuous_joints: list[str] = field(default_factory=list)
 
     @property
     def joint_names(self) -> list[str]:
@@ -450,9 +454,36 @@ def check_model_inertias(model: pin.Model, robot: str) -> None:
             raise RobotError(f"robot {robot}: the body of joint {model.names[j]!r} ({link}): {problem}")
 
 
-def continuous_joints(model: pin.Model) -> list[str]:
-    """Names of the continuous (revolute unbounded: nq = 2, nv = 1) joints of a model."""
-    return [str(model.names[j]) for j in range(1, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1]
+#: The limits written into a continuous joint made revolute (urdfdom reads no ``inf``);
+#: in the loaded model they are -inf / +inf.
+_UNBOUNDED = 1e300
+
+
+def _continuous_as_revolute(urdf: Path) -> tuple[str | None, list[str]]:
+    """The URDF's text with every continuous joint made revolute, and those joints' names.
+
+    Pinocchio gives a continuous joint two coordinates, ``(cos, sin)`` of its angle
+    (``JointModelRUBX``); every part of chaosplan that takes one angle per joint (the
+    B-spline plan, the replays, the limits, the export) would need a map for it. A
+    revolute joint of unbounded range is the same joint with one coordinate: the same
+    kinematics and dynamics at ``theta`` as the continuous one at ``(cos, sin)(theta)``,
+    and an angle that may wind past 2 pi, as ROS takes a continuous joint's position.
+    Its ``<limit>`` keeps the effort and velocity (none given: unbounded, as urdfdom
+    reads a continuous joint without one). None when the URDF has no continuous joint.
+    """
+    root = ET.parse(urdf).getroot()
+    names = []
+    for joint in root.findall("joint"):  # the joints urdfdom reads: children of <robot>
+        if joint.get("type") != "continuous":
+            continue
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", effort=f"{_UNBOUNDED:g}", velocity=f"{_UNBOUNDED:g}")
+        limit.set("lower", f"{-_UNBOUNDED:g}")
+        limit.set("upper", f"{_UNBOUNDED:g}")
+        names.append(str(joint.get("name")))
+    return (ET.tostring(root, encoding="unicode") if names else None), names
 
 
 def find_srdf(urdf: str | Path) -> Path | None:
@@ -501,7 +532,9 @@ def load_robot(
             ancestors and before ``$ROS_PACKAGE_PATH`` (:func:`find_package`).
 
     Returns:
-        The :class:`Robot`.
+        The :class:`Robot`. A joint the URDF declares continuous is a revolute joint of
+        the model, of unbounded range (:func:`_continuous_as_revolute`), listed in
+        :attr:`Robot.continuous_joints`.
 
     Raises:
         RobotError: For a name that does not exist, a URDF Pinocchio cannot read, a link
@@ -512,10 +545,16 @@ def load_robot(
     extra = [str(Path(d)) for d in package_dirs]
     check_urdf(urdf, dirs, visual_meshes=check_visual_meshes, extra_package_dirs=extra)
     package_dirs = list(dict.fromkeys([*dirs, *resolve_package_dirs(urdf, extra)[0]]))
+    revolute_text, continuous = _continuous_as_revolute(urdf)
     try:
-        model = pin.buildModelFromUrdf(str(urdf))
+        model = pin.buildModelFromXML(revolute_text) if continuous else pin.buildModelFromUrdf(str(urdf))
     except (ValueError, RuntimeError, OSError) as exc:
         raise RobotError(f"cannot read URDF {urdf}: {exc}") from exc
+    if continuous:
+        for key in ("lowerPositionLimit", "upperPositionLimit", "effortLimit", "velocityLimit"):
+            limit = np.array(getattr(model, key), dtype=float)
+            limit[np.abs(limit) >= _UNBOUNDED] *= np.inf
+            setattr(model, key, limit)
     check_model_inertias(model, name)
     collision = _build_geometry(model, urdf, pin.COLLISION, package_dirs)
     if locked_joints:
@@ -527,12 +566,13 @@ def load_robot(
                 raise RobotError(not_found("joint", joint, names) + f" (locked_joints of robot {name})")
             jid = model.getJointId(joint)
             jm = model.joints[jid]
-            if jm.nq == 1:
-                q_ref[jm.idx_q] = float(value)
-            elif jm.nq == 2 and jm.nv == 1:  # continuous: (cos, sin) of the angle
-                q_ref[jm.idx_q : jm.idx_q + 2] = [math.cos(float(value)), math.sin(float(value))]
-            else:
-                raise RobotError(f"locked joint {joint!r} has {jm.nq} coordinates; only 1-coordinate and continuous joints can be locked")
+            if jm.nq != 1:
+                raise RobotError(f"locked joint {joint!r} has {jm.nq} coordinates; only joints of one coordinate can be locked")
+            q_ref[jm.idx_q] = float(value)
             ids.append(jid)
         model, collision = pin.buildReducedModel(model, collision, ids, q_ref)
-    return Robot(name=name, urdf_path=urdf, model=model, collision_model=collision, package_dirs=package_dirs)
+    locked = set(locked_joints or ())
+    return Robot(
+        name=name, urdf_path=urdf, model=model, collision_model=collision, package_dirs=package_dirs,
+        continuous_joints=[j for j in continuous if j not in locked],
+    )

@@ -24,7 +24,7 @@ from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
-from chaosplan.robot import Robot, continuous_joints, find_srdf, load_robot
+from chaosplan.robot import Robot, find_srdf, load_robot
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
@@ -358,14 +358,6 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     package_dirs = [str(base_dir / d) for d in cfg.robot.package_dirs]  # an absolute d stays d
     robot = load_robot(cfg.robot.urdf, base_dir=base_dir, locked_joints=cfg.robot.locked_joints, package_dirs=package_dirs)
     model = robot.model
-    continuous = continuous_joints(model)
-    if continuous:
-        raise RobotError(
-            f"robot {robot.name!r}: joint{'s' if len(continuous) > 1 else ''} {', '.join(repr(j) for j in continuous)} "
-            f"{'are' if len(continuous) > 1 else 'is'} continuous (URDF type=\"continuous\": Pinocchio gives it 2 coordinates for 1 DoF), which the planner, the "
-            "replay and the exporter do not support (they take one angle per joint); make it type=\"revolute\" with "
-            "limits in the URDF, or lock it with robot.locked_joints"
-        )
     if model.nq != model.nv:
         raise RobotError(f"robot {robot.name!r} has nq={model.nq} != nv={model.nv}; only joints with one coordinate per DoF are supported")
     dynamics = CasadiDynamics(model)
@@ -417,6 +409,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
                                   self_pairs=self_pairs.kept if self_pairs is not None else ())
     hybrid = _hybrid_split(cfg, list(robot.joint_names))
     state_lower, state_upper = _state_bounds(cfg, model)
+    _check_end_states(robot, state_lower, state_upper, q0, v0, qf, vf)
     controller = None
     if cfg.controller is not None:
         controller = controller_from_config(cfg, list(robot.joint_names), hybrid.actuated if hybrid is not None else np.arange(nv))
@@ -523,6 +516,20 @@ def _torque_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:
     if np.any(tau_lower >= tau_upper):
         raise ConfigError("constraints.torque", f"lower bounds {tau_lower} must be below upper bounds {tau_upper}")
     return tau_lower, tau_upper
+
+
+def _check_end_states(robot: Robot, lower: np.ndarray, upper: np.ndarray, *ends: np.ndarray) -> None:
+    """An end condition outside the joint or velocity limits the plan is held to makes the NLP
+    infeasible before it starts: refuse it, naming the key, the joint and the limits."""
+    nv = robot.model.nv
+    for key, x, lo, hi in zip(("task.q0", "task.v0", "task.qf", "task.vf"), ends,
+                              (lower[:nv], lower[nv:]) * 2, (upper[:nv], upper[nv:]) * 2):
+        bad = np.flatnonzero((x < lo - 1e-12) | (x > hi + 1e-12))
+        if bad.size:
+            i = int(bad[0])
+            what = "constraints.joint_limits" if key.endswith(("q0", "qf")) else "constraints.velocity_limits"
+            raise ConfigError(f"{key}[{i}]", f"{x[i]:g} of joint {robot.joint_names[i]!r} is outside its limits "
+                              f"[{lo[i]:g}, {hi[i]:g}] ({what}, with its margin)")
 
 
 def _state_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:

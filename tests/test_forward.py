@@ -32,7 +32,8 @@ from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.evaluation import ForwardEvaluation, evaluate_forward
 from chaosplan.formulations import ForwardNLP, ForwardStates, build_forward, solve_forward
-from chaosplan.integrate import replay_forward
+from chaosplan.integrate import replay_closed_loop, replay_forward
+from chaosplan.replay import controller_nominal
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario, build_scenario
 
@@ -449,3 +450,79 @@ def test_a_plan_whose_replay_departs_beyond_the_tolerance_is_not_a_success(tmp_p
     path.write_text(yaml.safe_dump(d))
     assert cli.main(["run", str(path), "--out", str(tmp_path / "ok"), "--quiet", "--no-plots", "--no-html"]) == 0
     assert json.loads((tmp_path / "ok" / "result.json").read_text())["success"] is True
+
+
+def test_hard_mean_of_the_terminal_error() -> None:
+    """``terminal.hard_mean: error`` is E[e(t_f)] = 0 of ``terminal.error``: the frame's mean position
+    (the planar arm's constant height left out), or the joints' mean positions without the velocities."""
+    d = _config("pick_place_forward_effort.yaml")
+    d["trajectory"]["n_nodes"] = 11
+    d["constraints"]["obstacles"] = []
+    d["terminal"] = {"hard_mean": "error", "error": "frame", "frame": "tip", "variance_max": 1.0}
+    assert parse_config(d).terminal.hard_mean == "error"
+    problem = build_forward(_scenario(d)).problem
+    sl = problem.group_slices["terminal_mean"]
+    assert sl.stop - sl.start == 2  # x and y of the tip
+    d["terminal"] = {"hard_mean": "error", "error": "q"}
+    sl = build_forward(_scenario(d)).problem.group_slices["terminal_mean"]
+    assert sl.stop - sl.start == 2  # q only; hard_mean true also bounds the velocities
+    d["terminal"] = {"hard_mean": True}
+    sl = build_forward(_scenario(d)).problem.group_slices["terminal_mean"]
+    assert sl.stop - sl.start == 4
+    d["terminal"] = {"hard_mean": "frame"}
+    with pytest.raises(ConfigError, match="terminal.hard_mean"):
+        parse_config(d)
+
+
+@pytest.mark.slow
+def test_a_plan_with_the_tips_hard_mean_meets_it_by_monte_carlo(tmp_path: Path) -> None:
+    """Solved with E[p_tip(t_f)] = p_goal and a tip variance bound, the plan's Monte Carlo mean of the
+    tip is at the goal within its interval (validation's terminal_mean claim on the error). The plan
+    is closed-loop (PD): open loop, the planar family's mean tip cannot reach this goal under
+    |tau| <= 10 (its spread pulls the mean inwards; IPOPT: infeasible, 0.15 m short)."""
+    d = {
+        "name": "tip_mean", "robot": {"urdf": "planar_2link"}, "formulation": "closed_loop", "mode": "uncertain",
+        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip",
+                                        "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
+        "gpc": {"order": 4, "rule": "roots"},
+        "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
+        "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 51},
+        "objective": {"terms": {"effort": 1.0}},
+        "terminal": {"hard_mean": "error", "error": "frame", "frame": "tip", "variance_max": 1e-4},
+        "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal"},
+        "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}},
+    }
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    out = tmp_path / "run"
+    assert cli.main(["run", str(cfg), "--out", str(out), "--quiet", "--no-plots", "--no-html"]) == 0
+    fam = json.loads((out / "result.json").read_text())["terminal"]["family"]
+    model = build_scenario(*load_config(cfg)).robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.array([-0.5, -0.5]))
+    np.testing.assert_allclose(fam["frame_mean"], data.oMf[model.getFrameId("tip")].translation, atol=1e-4)  # replayed: 3e-6
+    assert fam["error_variance"] <= 1e-4 * (1 + 1e-3)  # replayed, not the NLP's own states
+    assert np.max(np.abs(np.asarray(fam["q_mean"]) - [-0.5, -0.5])) > 1e-6  # the joints' mean is free
+    # Independently of the gPC: Gauss-Legendre quadrature (16 points) of the replayed tip over the uniform mass.
+    scn = build_scenario(*load_config(cfg))
+    plan = Plan.load(out / "plan.json")
+    lo, hi = 1.0 - math.sqrt(3) * 0.5, 1.0 + math.sqrt(3) * 0.5
+    nodes, weights = np.polynomial.legendre.leggauss(16)
+    tips = []
+    for m in lo + (nodes + 1) / 2 * (hi - lo):
+        r = replay_closed_loop(scn.inertia.model_at([m]), plan, np.array([0.5, 0.5]), np.zeros(2), np.array([plan.t_f]),
+                               controller_nominal(scn, plan))
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, r.q[-1])
+        tips.append(data.oMf[model.getFrameId("tip")].translation.copy())
+    tips = np.array(tips)
+    mean = weights @ tips / 2
+    goal = fam["frame_mean"] - np.asarray(fam["error_mean"])
+    np.testing.assert_allclose(mean, goal, atol=2e-5)
+    assert weights @ np.sum((tips - mean) ** 2, axis=1) / 2 <= 1e-4 * (1 + 1e-2)
+    # Validation states the claim on the error, and its Monte Carlo mean is at the goal within noise.
+    assert cli.main(["validate", str(out), "--samples", "200", "--no-plots", "--quiet"]) == 0
+    claim = json.loads((out / "validation.json").read_text())["constraints"]["statistical"]["terminal_mean"]
+    assert claim["constraint"] == "E[e(t_f)] = 0 (error 'frame')"
+    half = (np.asarray(claim["ci_high"]) - np.asarray(claim["ci_low"])) / 2
+    assert np.all(np.abs(claim["mc"]) <= 2.5 * half + 1e-12), claim  # 4.8 standard errors: not a 5 % coin flip

@@ -331,7 +331,11 @@ class TerminalConfig(_Strict):
     (J_S2) and ``variance_max`` (Eq. 56) are on :math:`\sum_i \mathrm{Var}[e_i]`.
     """
 
-    hard_mean: bool = Field(default=True, description="E[q(t_f)] = qf and E[qdot(t_f)] = vf as equality constraints")
+    hard_mean: Union[Literal["error"], bool] = Field(
+        default=True,
+        description="true: E[q(t_f)] = qf and E[qdot(t_f)] = vf as equality constraints; 'error': E[e(t_f)] = 0 of "
+                    "terminal.error (with error 'frame' the frame's mean position at its goal, the joints free)",
+    )
     error: Literal["q", "q_qdot", "frame"] = "q"
     frame: Optional[str] = Field(default=None, description="the output frame for error 'frame'; also the frame whose terminal std is reported")
     variance_max: Optional[Number] = Field(default=None, gt=0, description="sum_i Var[e_i(t_f)] <= variance_max (Eq. 56)")

@@ -968,11 +968,12 @@ def _terminal(
     scalars["terminal.error_variance"] = _scalar_entry(fam.get("error_variance"), S, slo_, shi_)
 
     if term.hard_mean:
-        x_end = np.hstack([qT - scn.qf, vT - scn.vf])
-        m, lo, hi = mean_interval(x_end, confidence)
+        of_error = term.hard_mean == "error"
+        m, lo, hi = mean_interval(e if of_error else np.hstack([qT - scn.qf, vT - scn.vf]), confidence)
         inside = (lo - tol <= 0.0) & (0.0 <= hi + tol)
         statistical["terminal_mean"] = {
-            "constraint": "E[q(t_f)] = qf, E[qdot(t_f)] = vf" + ("" if scn.uncertain else " (planned for the nominal robot only)"),
+            "constraint": (f"E[e(t_f)] = 0 (error {term.error!r})" if of_error else "E[q(t_f)] = qf, E[qdot(t_f)] = vf")
+                          + ("" if scn.uncertain else " (planned for the nominal robot only)"),
             "mc": m,
             "ci_low": lo,
             "ci_high": hi,

@@ -4,6 +4,9 @@ With :math:`e_k` the terminal error of collocation point :math:`k`'s trajectory
 (``terminal.error``: the joints, the joints and velocities, or a frame's position):
 
 * ``terminal.hard_mean``: :math:`E[x(t_f)] = x_f` (exactly :math:`x(t_f) = x_f` for one robot);
+  ``hard_mean: error`` imposes :math:`E[e] = 0` instead: with ``error: frame`` the frame's mean
+  position at its goal, three equalities however many joints (a closed loop whose family's
+  mean lags the nominal robot meets them by shaping the reference);
 * ``terminal_error``: :math:`J_{S1} = \|E[e]\|^2` (Eq. 44, squared so that it is smooth at zero);
 * ``terminal_variance``: :math:`J_{S2} = \sum_i \mathrm{Var}[e_i]` (Eq. 45, from j = 1);
 * ``terminal.variance_max``: :math:`\sum_i \mathrm{Var}[e_i] \le` the bound (Eq. 56).
@@ -57,13 +60,13 @@ class TerminalConditions:
     """The terminal constraint and objective terms a config names.
 
     Attributes:
-        hard_mean: Impose the mean end state.
+        hard_mean: True: impose the mean end state; ``"error"``: the mean terminal error zero.
         variance_max: Bound of the summed terminal-error variance (Eq. 56), or None.
         error_weight: Weight of J_S1 in the objective, or None when not an objective term.
         variance_weight: Weight of J_S2, or None.
     """
 
-    hard_mean: bool
+    hard_mean: bool | str
     variance_max: float | None
     error_weight: float | None
     variance_weight: float | None
@@ -81,9 +84,14 @@ class TerminalConditions:
 
         ``bound_variance`` False leaves out Eq. 56 (a feasibility phase that minimises J_S2 instead).
         """
-        if self.hard_mean:
-            b.constrain("terminal_mean", mean_variance(projector, x_end)[0] - ca.DM(x_goal), 0.0, 0.0)
         e_mean, e_var = mean_variance(projector, errors)
+        if self.hard_mean == "error":
+            # A component no decision variable moves (a planar arm's frame height) is no condition
+            # of the plan; as an equality of zero gradient it would only make the NLP degenerate.
+            moved = [i for i in range(e_mean.numel()) if ca.symvar(e_mean[i])]
+            b.constrain("terminal_mean", e_mean[moved], 0.0, 0.0)
+        elif self.hard_mean:
+            b.constrain("terminal_mean", mean_variance(projector, x_end)[0] - ca.DM(x_goal), 0.0, 0.0)
         if self.error_weight is not None:  # J_S1, Eq. (44), squared
             b.minimize("terminal_error", ca.sumsqr(e_mean), self.error_weight)
         if self.variance_weight is not None:  # J_S2, Eq. (45)

@@ -39,6 +39,10 @@ def _run(args: argparse.Namespace) -> int:
           f"{r['iterations']} iterations, {r['solve_time']:.2f} s", file=sys.stderr)
     for name, value in r["margins"].items():
         flag = "" if value >= -1e-6 else "   <-- violated"
+        key = {"joint_limits": "joint_limit_margin", "velocity_limits": "velocity_limit_margin"}.get(name)
+        inset = float(getattr(cfg.constraints, key)) if key else 0.0  # the margins are of the NLP's bounds, this far inside the URDF's
+        if value < -1e-6 and value + inset >= -1e-6:
+            flag = f"   <-- inside the URDF's limits by {value + inset:.4g}, not by constraints.{key} = {inset:g}"
         print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
     if r["margins_family"] is not None and cfg.mode == "deterministic":
         print("  over the declared distribution (mu +/- alpha sigma):", file=sys.stderr)

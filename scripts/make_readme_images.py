@@ -8,6 +8,7 @@ one and its deterministic twin) and copies the plots listed there into
 
 Usage:
     python scripts/make_readme_images.py          # regenerate docs/images/
+    python scripts/make_readme_images.py --only panda_shelf_closed_loop   # one config's images
     python scripts/make_readme_images.py --check  # regenerate into a temporary folder;
                                                   # fail if a README image is missing or
                                                   # a run fails
@@ -34,6 +35,8 @@ IMAGES = [
     # The real-arm workcells: the UR5's torques over its payload family, the Panda reaching into the shelf.
     ("ur5_pick_place", "torques"),
     ("panda_shelf", "snapshots"),
+    # The Panda's closed-loop twin: the applied torque (feedback included) over the family.
+    ("panda_shelf_closed_loop", "torques"),
 ]
 #: README images another script makes (and checks with its own --check): name -> script.
 MADE_ELSEWHERE = {
@@ -45,20 +48,20 @@ SWEEPS = [
 ]
 
 
-def make(dest: Path) -> list[Path]:
+def make(dest: Path, only: str | None = None) -> list[Path]:
     from chaosplan.runner import run_config
 
     dest.mkdir(parents=True, exist_ok=True)
     out = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name in dict.fromkeys(c for c, _ in IMAGES):
+        for name in dict.fromkeys(c for c, _ in IMAGES if only in (None, c)):
             run_dir = Path(tmp) / name
             run_config(ROOT / "configs" / f"{name}.yaml", run_dir)
             for plot in (p for c, p in IMAGES if c == name):
                 target = dest / f"{name}_{plot}.png"
                 shutil.copyfile(run_dir / f"{plot}.png", target)
                 out.append(target)
-        for name, weights in SWEEPS:
+        for name, weights in (s for s in SWEEPS if only in (None, s[0])):
             out.append(_sweep(name, weights, Path(tmp) / f"{name}_sweep", dest))
     return out
 
@@ -82,9 +85,13 @@ def _sweep(name: str, weights: list[float], run_dir: Path, dest: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--check", action="store_true")
+    names = sorted({c for c, _ in IMAGES} | {c for c, _ in SWEEPS})
+    parser.add_argument("--only", metavar="CONFIG", choices=names, help="regenerate the images of this config only")
     args = parser.parse_args(argv)
+    if args.check and args.only:
+        parser.error("--check regenerates every image; it takes no --only")
     if not args.check:
-        for p in make(ROOT / "docs" / "images"):
+        for p in make(ROOT / "docs" / "images", args.only):
             print(f"wrote {p.relative_to(ROOT)}")
         return 0
     with tempfile.TemporaryDirectory() as tmp:

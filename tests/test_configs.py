@@ -75,6 +75,35 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     frames = [(i, f) for i, hs in enumerate(cfg.constraints.half_spaces) for f in hs.frames]
     n_x = 1 if not isinstance(cfg.task.t_f, float) else 0  # a free t_f
     g: dict[str, int] = {}
+
+    def terminal(n_j: int) -> dict[str, int]:
+        """The terminal groups of ``n_j`` integrated joints: the mean end state (``hard_mean: error``: the mean
+        terminal error, 3 for a frame of a spatial arm) and the variance bound."""
+        out = {}
+        term = cfg.terminal
+        if term.hard_mean:
+            out["terminal_mean"] = {"q": n_j, "q_qdot": 2 * n_j, "frame": 3}[term.error] if term.hard_mean == "error" else 2 * n_j
+        if term.variance_max is not None and uncertain:
+            out["terminal_variance"] = 1
+        return out
+
+    def geometry(groups: dict[str, int]) -> int:
+        """Add the half-space and collision groups of a plan whose states are integrated; returns their variables."""
+        extra = 0
+        for i, f in frames:  # nodes 1 .. N-1, on mu - alpha sigma when uncertain
+            if uncertain and alpha > 0:
+                extra += M
+                groups[f"sigma_half_space_{i}_{f}:epigraph"] = M
+            groups[f"half_space[{i}]:{f}"] = M
+        if n_pairs and not uncertain:
+            groups["collision"] = n_pairs * M
+        elif n_pairs and (cfg.constraints.collision.form == "configuration" or alpha == 0):
+            k = 2 if alpha > 0 else 1  # the configurations mu_q + alpha sigma_q and mu_q - alpha sigma_q
+            extra += nv * k * M
+            groups.update({"q_collision:definition": nv * k * M, "collision": n_pairs * k * M})
+        elif n_pairs:
+            raise NotImplementedError("collision.form 'distance': extend expected_nlp_size")
+        return extra
     if cfg.formulation == "inverse":
         n_x += n_free * nv
         if lifted:  # q, v, a at the nodes in normalised time
@@ -97,23 +126,8 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         if lifted:  # the torques at the nodes and midpoints
             n_x += nv * (N + M)
             g.update({"lift:tau_nodes": N * nv, "lift:tau_mid": M * nv})
-        if cfg.terminal.hard_mean:
-            g["terminal_mean"] = 2 * nv
-        if cfg.terminal.variance_max is not None and uncertain:
-            g["terminal_variance"] = 1
-        for i, f in frames:  # nodes 1 .. N-1, on mu - alpha sigma when uncertain
-            if uncertain and alpha > 0:
-                n_x += M
-                g[f"sigma_half_space_{i}_{f}:epigraph"] = M
-            g[f"half_space[{i}]:{f}"] = M
-        if n_pairs and not uncertain:
-            g["collision"] = n_pairs * M
-        elif n_pairs and (cfg.constraints.collision.form == "configuration" or alpha == 0):
-            k = 2 if alpha > 0 else 1  # the configurations mu_q + alpha sigma_q and mu_q - alpha sigma_q
-            n_x += nv * k * M
-            g.update({"q_collision:definition": nv * k * M, "collision": n_pairs * k * M})
-        elif n_pairs:
-            raise NotImplementedError("collision.form 'distance': extend expected_nlp_size")
+        g.update(terminal(nv))
+        n_x += geometry(g)
     elif cfg.formulation == "closed_loop":
         c = cfg.controller
         h = cfg.hybrid
@@ -135,10 +149,8 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
             g.update({"sigma_tau:epigraph": T, "torque_upper": T, "torque_lower": T})
         else:
             g["torque"] = T
-        if cfg.terminal.hard_mean:
-            g["terminal_mean"] = 2 * nv
-        if cfg.terminal.variance_max is not None and uncertain:
-            g["terminal_variance"] = 1
+        g.update(terminal(nv))
+        n_x += geometry(g)
     else:
         h = cfg.hybrid
         n_a = len(h.actuated) if h.actuated is not None else nv - len(h.unactuated)
@@ -154,10 +166,7 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         actuated = [i for i, n in enumerate(scn.robot.joint_names) if (n in h.actuated if h.actuated is not None else n not in h.unactuated)]
         n_q, n_v = _limited_joints(model, cfg, actuated)
         g.update({k: n * N for k, n in (("actuated_joint_limits", n_q), ("actuated_velocity_limits", n_v)) if n})
-        if cfg.terminal.hard_mean:
-            g["terminal_mean"] = 2 * n_u
-        if cfg.terminal.variance_max is not None and uncertain:
-            g["terminal_variance"] = 1
+        g.update(terminal(n_u))
         if "power" in cfg.objective.terms:  # |p| = slack >= +-p at every quadrature point
             n_quad = cfg.gpc.quadrature_points ** len(cfg.uncertainty.parameters) if uncertain else 1
             n_x += n_quad * T

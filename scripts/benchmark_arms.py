@@ -223,7 +223,10 @@ def p0_config(kind: str) -> dict[str, Any]:
         cfg.update(formulation="inverse", mode="deterministic")
         cfg["robot"]["payloads"] = [{"frame": "tip", "mass": 1.0}]
         cfg["task"]["t_f"] = {"free": True, "initial": 2.5, "lower": 0.3, "upper": 5.0}
-        cfg["trajectory"] = {"degree": 5, "n_ctrl": 14, "n_nodes": 121}
+        # The default start (solver.effort_start), no hand-set guess; 45 control points: the spline's best
+        # is within 0.2 % of the peer's 1.2431 s (14 of them: 7 %).
+        del cfg["solver"]
+        cfg["trajectory"] = {"degree": 5, "n_ctrl": 45, "n_nodes": 121}
         cfg["objective"] = {"terms": {"time": 1.0}}
         return cfg
     cfg["formulation"] = "forward"

@@ -707,23 +707,28 @@ def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
     _assert_mx_is_sx(sx, mx, {"tau_nodes", "tau_mid"}, x0, 0.01, 1e-9)
 
 
+def _p0_t(**solver: Any) -> dict[str, Any]:
+    """The planar arm's time-optimal transfer (1 kg payload, |tau| <= 10) with 30 control points, no hand-set guess."""
+    return {
+        "name": "p0_t", "robot": {"urdf": "planar_2link", "payloads": [{"frame": "tip", "mass": 1.0}]},
+        "formulation": "inverse", "mode": "deterministic",
+        "task": {"q0": list(Q0), "qf": list(QF), "t_f": {"free": True, "initial": 2.5, "lower": 0.3, "upper": 5.0}},
+        "trajectory": {"degree": 5, "n_ctrl": 30, "n_nodes": 121}, "objective": {"terms": {"time": 1.0}},
+        "constraints": {"torque": {"lower": [-TAU_MAX] * 2, "upper": [TAU_MAX] * 2}},
+        **({"solver": solver} if solver else {}),
+    }
+
+
 def test_an_inverse_multistart_keeps_the_best_start_and_says_so(tmp_path) -> None:
     """The 2-link time-optimal transfer from the straight line ends at a local optimum (t_f 1.70 s); with
     elbow-bent starts the run keeps the better one (1.2556 s with 30 control points) and result.json
     records every start, the kept one marked."""
     from chaosplan.api import solve
 
-    d = {
-        "name": "p0t", "robot": {"urdf": "planar_2link", "payloads": [{"frame": "tip", "mass": 1.0}]},
-        "formulation": "inverse", "mode": "deterministic",
-        "task": {"q0": ["pi/6", "pi/6"], "qf": ["-pi/6", "-pi/6"], "t_f": {"free": True, "initial": 2.5, "lower": 0.3, "upper": 5.0}},
-        "trajectory": {"degree": 5, "n_ctrl": 30, "n_nodes": 121},
-        "objective": {"terms": {"time": 1.0}},
-        "constraints": {"torque": {"lower": [-10, -10], "upper": [10, 10]}},
-    }
+    d = _p0_t(effort_start="off")  # the straight line as the first start (the default start: test below)
     alone = solve(d, n_grid=51).result
     assert "starts" not in alone and alone["t_f"] == pytest.approx(1.70099, abs=1e-4)
-    d["solver"] = {"multistart": [{"offset": [0.0, 1.0]}, {"offset": [0.0, -1.0]}]}
+    d["solver"]["multistart"] = [{"offset": [0.0, 1.0]}, {"offset": [0.0, -1.0]}]
     r = solve(d, n_grid=51).result
     assert [s["label"] for s in r["starts"]] == ["initial_guess", "multistart[0]", "multistart[1]"]
     assert r["starts"][0]["objective"] == pytest.approx(alone["t_f"], rel=1e-9)
@@ -740,3 +745,42 @@ def test_multistart_is_refused_for_forward_plans() -> None:
     d["solver"] = {**d.get("solver", {}), "multistart": [{"offset": [0.0, 1.0]}]}
     with pytest.raises(ConfigError, match="solver.multistart"):
         load_config(d)
+
+
+@pytest.mark.slow
+def test_the_default_start_of_a_time_optimal_plan_is_the_effort_optimal_plan() -> None:
+    """From a straight joint line the time-optimal NLP stops at t_f = 1.70 s; started from the
+    effort-optimal plan (solver.effort_start, on by default without a hand-set initial_guess) it reaches
+    1.2548 s, within 1 % of 1.2431 s, the best known of this problem (a hand-written multiple-shooting
+    NLP; the spline's 30 control points cost the difference). The run's starts say which start won."""
+    from chaosplan.api import solve
+
+    line = solve(_p0_t(effort_start="off"), n_grid=51)
+    assert line.result["status"] in SUCCESS and line.plan.t_f > 1.6
+    assert line.result.get("starts", []) == []
+    best = solve(_p0_t(), n_grid=51)
+    assert best.result["status"] in SUCCESS
+    assert 1.2431 <= best.plan.t_f <= 1.2431 * 1.01
+    (start,) = best.result["starts"]
+    assert start["label"] == "effort_start" and start["kept"] and start["effort_status"] in SUCCESS
+    # The torque bound holds at the nodes: the effort start changed the path, not the constraints.
+    assert best.result["margins_nlp"]["torque"] >= -1e-6
+    # A hand-set initial_guess is used as given ('auto'), unless asked for.
+    guessed = solve(_p0_t(initial_guess={"offset": [0.0, 0.0]}), n_grid=51)
+    assert guessed.plan.t_f > 1.6 and guessed.result.get("starts", []) == []
+    assert solve(_p0_t(initial_guess={"offset": [0.0, 0.0]}, effort_start="on"), n_grid=51).plan.t_f < 1.26
+
+
+def test_effort_start_is_refused_where_it_means_nothing() -> None:
+    from chaosplan.config import parse_config
+    from chaosplan.errors import ConfigError
+
+    d = _p0_t(effort_start="on")
+    d["task"]["t_f"] = 2.0
+    with pytest.raises(ConfigError, match="solver.effort_start.*free task.t_f"):
+        parse_config(d)
+    d = _p0_t(effort_start="off")
+    d.update(formulation="forward", objective={"terms": {"effort": 1.0}})
+    d["task"]["t_f"] = 1.5
+    with pytest.raises(ConfigError, match="solver.effort_start.*only for formulation 'inverse'"):
+        parse_config(d)

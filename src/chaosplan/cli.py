@@ -52,6 +52,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
     if cfg.formulation == "hybrid":
         _print_hybrid(r, cfg.mode)
+    elif r.get("starts"):
+        _print_starts(r)
     tr = r.get("transcription")
     if tr is not None:
         print(f"  transcription: max |q_NLP - q_adaptive| = {tr['max_abs_q_error']:.3g} rad (tolerance {tr['tolerance']:g}); "
@@ -64,11 +66,19 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_hybrid(r: dict, mode: str) -> None:
-    """The hybrid run's starts and terminal statistics (replayed), on stderr."""
+def _print_starts(r: dict) -> None:
+    """Every start the solve tried and how it ended (the kept one marked), on stderr."""
     for s in r.get("starts", []):
         obj = "" if s["objective"] is None else f", objective {s['objective']:.6g}"
-        print(f"  start {s['label']}: {s['status']} ({s['iterations']} iterations, {s['solve_time']:.1f} s{obj})", file=sys.stderr)
+        effort = (f"; from the effort-optimal plan: {s['effort_status']} after {s['effort_iterations']} iterations"
+                  if "effort_status" in s else "")
+        print(f"  start {s['label']}: {s['status']} ({s['iterations']} iterations, {s['solve_time']:.1f} s{obj}{effort})"
+              + ("   <-- kept" if s.get("kept") else ""), file=sys.stderr)
+
+
+def _print_hybrid(r: dict, mode: str) -> None:
+    """The hybrid run's starts and terminal statistics (replayed), on stderr."""
+    _print_starts(r)
     term = r["terminal"]
     for who in ("nominal", "family"):
         if term.get(who) is not None:

@@ -400,6 +400,16 @@ class SolverConfig(_Strict):
             "for inverse NLPs built in MX (6-7 DOF arms), monotone otherwise"
         ),
     )
+    effort_start: Literal["auto", "on", "off"] = Field(
+        default="auto",
+        description=(
+            "inverse plans with a free t_f and a time term: start from the effort-optimal plan at t_f = task.t_f.initial, "
+            "solved first (from initial_guess, same constraints); a time-optimal NLP started on a straight joint line can "
+            "end in a slow local optimum (the planar arm: t_f 1.70 s against 1.25). 'auto': for robots of at most 4 joints "
+            "when solver.initial_guess is not set (on 6-7 DOF arms it found the same t_f at 1.5-4x the time); a failed "
+            "effort solve falls back to initial_guess"
+        ),
+    )
     multistart: list[InitialGuess] = Field(
         default_factory=list,
         description="inverse and hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",
@@ -545,6 +555,10 @@ def _check_formulation(cfg: RunConfig) -> None:
             for key in ("amplitude", "cycles", "t_f"):
                 if key in guess.model_fields_set:
                     raise ConfigError(f"{path}.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
+    if cfg.formulation != "inverse" and "effort_start" in cfg.solver.model_fields_set:
+        raise ConfigError("solver.effort_start", f"only for formulation 'inverse' (this config is {cfg.formulation!r})")
+    if cfg.solver.effort_start == "on" and (isinstance(cfg.task.t_f, float) or "time" not in cfg.objective.terms):
+        raise ConfigError("solver.effort_start", "'on' needs a free task.t_f and a time term in objective.terms")
     if cfg.formulation == "inverse":
         if "terminal" in cfg.model_fields_set:
             raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")

@@ -21,9 +21,10 @@ the coefficients; this is the variance of the expansion.)
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
-from typing import TextIO
+from typing import Callable, TextIO
 
 import casadi as ca
 import numpy as np
@@ -165,8 +166,59 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     return InverseNLP(scn, b.build(), n_head, n_tail)
 
 
-def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[tuple[str, np.ndarray | None]]:
-    """The starts to solve: the warm start's plan, else ``solver.initial_guess`` and every ``solver.multistart`` entry."""
+_Start = np.ndarray | Callable[[TextIO | None], tuple[np.ndarray, dict]]
+
+
+#: ``solver.effort_start: auto`` is on for robots of at most this many joints. Measured: on the planar
+#: arm the effort start finds the best optimum where the straight line stops 35-42 % slower; on the UR5
+#: and the Panda (t_f set by their velocity limits) both reach the same t_f, and the effort start cost
+#: 1.5-2x the time (the UR5 workcell with self-collision: 243 iterations, 49 s, against 98, 11 s).
+EFFORT_START_AUTO_MAX_JOINTS = 4
+
+
+def uses_effort_start(scn: Scenario) -> bool:
+    """Whether the solve starts from the effort-optimal plan (``solver.effort_start``)."""
+    s = scn.config.solver
+    if s.effort_start == "off" or not scn.free_time or "time" not in scn.objective_terms:
+        return False
+    return s.effort_start == "on" or ("initial_guess" not in s.model_fields_set and scn.nv <= EFFORT_START_AUTO_MAX_JOINTS)
+
+
+def _effort_start(nlp: InverseNLP, progress: TextIO | None) -> tuple[np.ndarray, dict]:
+    """The start from the effort-optimal plan of the same constraints at t_f = ``task.t_f.initial``.
+
+    A homotopy, not a guess of our own: the effort-optimal path is smooth and unique enough
+    to be found from a straight joint line, and it already takes the shape (on the planar
+    arm: the folded elbow) that the time-optimal one needs; started on the line, the
+    time-optimal NLP of the planar arm stops at t_f = 1.70 s, from the effort plan at 1.25 s
+    (the best known with 30 control points). The effort plan is solved to the run's own
+    tolerance: stopped at 1e-4 it left the planar arm in the slow basin. Falls back to
+    ``initial_guess`` when the effort plan does not converge (a t_f too short for the torque
+    limits), saying so in the record.
+    """
+    scn = nlp.scenario
+    t_f0 = scn.t_f_initial
+    cfg = scn.config
+    sub = dataclasses.replace(scn, config=cfg.model_copy(update={
+        "objective": cfg.objective.model_copy(update={"terms": {"effort": 1.0}}),
+        "task": cfg.task.model_copy(update={"t_f": t_f0}),
+    }))
+    aux = build_inverse(sub)
+    if progress is not None:
+        progress.write(f"  effort-optimal plan at t_f = {t_f0:g} s (the time-optimal NLP's start)\n")
+    t0 = time.perf_counter()
+    try:
+        sol = aux.problem.solve(x0=aux.problem.start_vector({}), progress=progress, **sub.solver_options)
+    except PlanningError as exc:
+        info = {"effort_status": exc.status, "effort_iterations": exc.iterations, "effort_solve_time": time.perf_counter() - t0}
+        return nlp.problem.start_vector({}), info
+    info = {"effort_status": sol.status, "effort_iterations": sol.iterations, "effort_solve_time": time.perf_counter() - t0}
+    return nlp.problem.start_vector({"t_f": np.array([[t_f0]]), "P": np.asarray(sol.values["P"])}), info
+
+
+def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[tuple[str, _Start]]:
+    """The starts to solve: the warm start's plan, else ``solver.initial_guess`` (or the effort-optimal plan,
+    :func:`uses_effort_start`) and every ``solver.multistart`` entry."""
     scn = nlp.scenario
     if warm_start is not None:
         P = np.asarray(warm_start.control_points, dtype=float)
@@ -175,7 +227,9 @@ def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[tuple[str, np.ndar
         x0 = nlp.problem.start_vector({"t_f": np.array([[warm_start.t_f]]), "P": P[nlp.n_head : P.shape[0] - nlp.n_tail]})
         return [(f"warm_start:{scn.config.solver.warm_start or 'plan'}", x0)]
     # The problem's own x0, with the auxiliary variables (lifted node values, epigraph slacks) following from it.
-    starts: list[tuple[str, np.ndarray | None]] = [("initial_guess", nlp.problem.start_vector({}))]
+    first: tuple[str, _Start] = (("effort_start", lambda progress: _effort_start(nlp, progress)) if uses_effort_start(scn)
+                                 else ("initial_guess", nlp.problem.start_vector({})))
+    starts: list[tuple[str, _Start]] = [first]
     for i, g in enumerate(scn.config.solver.multistart):
         P = _guess(scn, scn.t_f_initial, g.offset)
         starts.append((f"multistart[{i}]", nlp.problem.start_vector({"t_f": np.array([[scn.t_f_initial]]), "P": P})))
@@ -207,6 +261,9 @@ def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: P
         records.append(rec)
         t0 = time.perf_counter()
         try:
+            if callable(x0):  # a start that is itself solved for (the effort-optimal plan)
+                x0, info = x0(progress)
+                rec.update(info)
             sol = nlp.problem.solve(x0=x0, progress=progress, **nlp.scenario.solver_options)
         except PlanningError as exc:
             rec.update(status=exc.status, iterations=exc.iterations, solve_time=time.perf_counter() - t0)
@@ -224,4 +281,5 @@ def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: P
         summary = "; ".join(f"{r['label']}: {r['status']} after {r['iterations']} iterations" for r in records)
         raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})")
     P, t_f = nlp.control_points(best.values)
-    return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), best, starts=records if len(starts) > 1 else [])
+    told = len(starts) > 1 or starts[0][0] == "effort_start"  # the run says which start won, and how the effort plan ended
+    return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), best, starts=records if told else [])

@@ -249,11 +249,16 @@ class ControllerSpec:
     feedforward: bool
     nominal_feedforward: bool = False
 
+    def given_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """The given ``kp``, ``kd`` at every gain point (constant in time), ``(n_g, n_a, nv)`` each."""
+        return np.repeat(self.kp[None], self.gain_points, axis=0), np.repeat(self.kd[None], self.gain_points, axis=0)
+
     def controller(self, joint_names: list[str], kp: np.ndarray | None = None, kd: np.ndarray | None = None,
                    feedforward: np.ndarray | None = None, degree: int = 5) -> Controller:
         """The numeric controller with gains ``(n_g, n_a, nv)`` (default: the given ones, constant)."""
-        kp = np.repeat(self.kp[None], self.gain_points, axis=0) if kp is None else kp
-        kd = np.repeat(self.kd[None], self.gain_points, axis=0) if kd is None else kd
+        given = self.given_gains()
+        kp = given[0] if kp is None else kp
+        kd = given[1] if kd is None else kd
         return Controller(self.law, list(joint_names), self.actuated, kp, kd, feedforward if self.feedforward else None, degree,
                           self.nominal_feedforward)
 

@@ -271,6 +271,12 @@ def position_spline(plan: Plan) -> BSpline:
     return _spline_in_seconds(plan)
 
 
+def _passive_torque(k: np.ndarray, rest: np.ndarray, d: np.ndarray, q_u: np.ndarray, v_u: np.ndarray) -> np.ndarray:
+    """The unactuated joints' spring/damper torque ``-k (q_u - rest) - d v_u`` (the replays' copy of
+    ``HybridSplit.passive_torque``: a plan file carries these arrays, not a scenario)."""
+    return -k * (q_u - rest) - d * v_u
+
+
 def _passive_arrays(names: list[str], unactuated: list[int], passive: Mapping[str, Mapping[str, float]] | None) -> tuple[np.ndarray, ...]:
     """Stiffness, rest and damping of the unactuated joints from ``{joint: {stiffness, rest, damping}}``."""
     k, r, d = (np.zeros(len(unactuated)) for _ in range(3))
@@ -340,7 +346,7 @@ class _HybridDynamics:
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         h = pin.nonLinearEffects(model, data, q, v)
-        tau_u = -self.k * (q[una] - self.r) - self.d * v[una]
+        tau_u = _passive_torque(self.k, self.r, self.d, q[una], v[una])
         force = tau_u - h[una] - M[np.ix_(una, act)] @ a_act
         return np.linalg.solve(M[np.ix_(una, una)], force)
 
@@ -574,7 +580,7 @@ class _ClosedLoop:
         ref, ff, kp, kd = self._at(t)
         tau = np.zeros(self.nv)
         tau[self.act] = self.ctrl.torque(q, v, ref, ff, kp, kd, self.nominal)
-        tau[self.una] = -self.k * (q[self.una] - self.rest) - self.d * v[self.una]
+        tau[self.una] = _passive_torque(self.k, self.rest, self.d, q[self.una], v[self.una])
         return tau
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:

@@ -130,17 +130,15 @@ class ClosedLoopNLP(TranscribedNLP):
     def gains(self, values: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """``K_p``, ``K_d`` at the gain points, ``(n_g, n_a, nv)`` each, of a solution (the fixed ones if not free)."""
         spec, nv = self.spec, self.scenario.nv
-        n_a = spec.actuated.size
+        if not spec.optimize:
+            return spec.given_gains()
         out = []
-        for key, K, mask in (("kp", spec.kp, spec.kp_mask), ("kd", spec.kd, spec.kd_mask)):
-            if spec.optimize:
-                free = np.asarray(values[key], dtype=float).reshape(int(mask.sum()), spec.gain_points)
-                G = np.zeros((spec.gain_points, n_a, nv))
-                for j in range(spec.gain_points):
-                    G[j][mask] = free[:, j]
-                out.append(G)
-            else:
-                out.append(np.repeat(K[None], spec.gain_points, axis=0))
+        for key, mask in (("kp", spec.kp_mask), ("kd", spec.kd_mask)):
+            free = np.asarray(values[key], dtype=float).reshape(int(mask.sum()), spec.gain_points)
+            G = np.zeros((spec.gain_points, spec.actuated.size, nv))
+            for j in range(spec.gain_points):
+                G[j][mask] = free[:, j]
+            out.append(G)
         return out[0], out[1]
 
     def feedforward(self, values: dict[str, np.ndarray]) -> np.ndarray | None:
@@ -239,8 +237,7 @@ def _guess_values(nlp: ClosedLoopNLP) -> dict[str, np.ndarray]:
             values["F"] = np.clip(np.linalg.lstsq(scn.spline.basis(s), tau, rcond=None)[0], scn.tau_lower[spec.actuated], scn.tau_upper[spec.actuated])
         else:
             values["F"] = np.zeros((scn.spline.n_ctrl, spec.actuated.size))
-    K = [np.repeat(k[None], spec.gain_points, axis=0) for k in (spec.kp, spec.kd)]
-    values.update(_free_gains(spec, *K))
+    values.update(_free_gains(spec, *spec.given_gains()))
     return values
 
 
@@ -296,7 +293,7 @@ def _values_of_open_loop(nlp: ClosedLoopNLP, plan: Plan, t_f: float) -> dict[str
     values: dict[str, np.ndarray] = {"t_f": np.array([[t_f]]), "P": fit_free_control_points(scn.spline, s, r.q, head, tail)}
     if spec.feedforward:
         values["F"] = np.linalg.lstsq(scn.spline.basis(s), r.tau[:, spec.actuated], rcond=None)[0]
-    values.update(_free_gains(spec, *[np.repeat(k[None], spec.gain_points, axis=0) for k in (spec.kp, spec.kd)]))
+    values.update(_free_gains(spec, *spec.given_gains()))
     return values
 
 

@@ -558,9 +558,6 @@ class SignedDistance:
             self._solvers.append(coal.ComputeDistance(self._robot_shapes[ra], self._robot_shapes[rb]))
             self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
-        # Per pair: the joint carrying the robot-side witness point, and (self pairs) the other one; 0 = none.
-        self._pair_joint1 = np.array([self._parent_joints[r] for r in self._pair_robot], dtype=int)
-        self._pair_joint2 = np.array([self._parent_joints[o] if o >= 0 else 0 for o in self._pair_other], dtype=int)
         self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
         smooth_robot = [isinstance(g, (coal.Sphere, coal.Capsule)) for g in self._robot_shapes]
         self._smooth_pairs = np.array(
@@ -708,38 +705,38 @@ class SignedDistance:
         return d, jac
 
     def _node(self, q: np.ndarray, d: np.ndarray, jac: np.ndarray) -> None:
-        """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration.
-
-        coal is queried pair by pair; the gradient rows are then formed for every pair at
-        once with numpy (measured on the Panda shelf's 146 pairs: 1.46 ms per node against
-        1.79 with a Python row per pair; the coal queries are most of what is left).
-        """
+        """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration."""
         model, data = self._model, self._data
         # One kinematics pass per node: computeJointJacobians runs forward kinematics.
         pin.computeJointJacobians(model, data, q)
         pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
-        K = self.n_pairs
-        p1, p2, n = np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3))
-        for k in range(K):
+        joint_jacobians: dict[int, np.ndarray] = {}
+
+        def point_row(j: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+            """n^T J_p for the point p fixed to joint j != 0."""
+            J = joint_jacobians.get(j)
+            if J is None:
+                J = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)  # (6, nv)
+                joint_jacobians[j] = J
+            r = p - data.oMi[j].translation  # (3,) lever arm
+            # n . (v + w x r) = n . v + (r x n) . w   (np.cross is slow on 3-vectors)
+            rxn = np.array(
+                (r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0])
+            )
+            return n @ J[:3] + rxn @ J[3:]
+
+        for k in range(self.n_pairs):
             res = self._pair_query(k)
             d[k] = res.min_distance
-            n[k] = res.normal
-            p1[k] = res.getNearestPoint1()
-            p2[k] = res.getNearestPoint2()
-        used = np.unique(np.concatenate([self._pair_joint1, self._pair_joint2]))
-        J = np.zeros((model.njoints, 6, model.nv))  # joint 0 (the universe, still) keeps zero rows
-        origin = np.zeros((model.njoints, 3))
-        for j in used[used > 0]:
-            J[j] = pin.getJointJacobian(model, data, int(j), pin.LOCAL_WORLD_ALIGNED)
-            origin[j] = data.oMi[int(j)].translation
-
-        def point_rows(joints: np.ndarray, p: np.ndarray) -> np.ndarray:
-            """n_k^T J_{p_k} for the points p_k fixed to joints j_k: n . (v + w x r) = n . v + (r x n) . w."""
-            rxn = np.cross(p - origin[joints], n)
-            return np.einsum("ki,kiv->kv", n, J[joints, :3]) + np.einsum("ki,kiv->kv", rxn, J[joints, 3:])
-
-        # A self pair's second witness point moves with its own joint (joint 0 for an obstacle: zero rows).
-        jac[:] = point_rows(self._pair_joint2, p2) - point_rows(self._pair_joint1, p1)
+            n = res.normal  # (3,)
+            j = self._parent_joints[self._pair_robot[k]]
+            row = point_row(j, res.getNearestPoint1(), n) if j != 0 else np.zeros(model.nv)  # 0: the universe, still
+            other = self._pair_other[k]
+            if other >= 0:  # a self pair: the second witness point moves with its own joint
+                j2 = self._parent_joints[other]
+                if j2 != 0:
+                    row = row - point_row(j2, res.getNearestPoint2(), n)
+            jac[k] = -row
 
     def hessians(self, q: np.ndarray, step: float = HESSIAN_STEP) -> np.ndarray:
         r"""Second derivatives of every pair's signed distance at ``q``, by central differences of the gradient.

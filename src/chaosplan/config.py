@@ -385,7 +385,7 @@ class SolverConfig(_Strict):
     print_level: int = Field(default=0, ge=0, le=12)
     linear_solver: str = "mumps"
     initial_guess: InitialGuess = Field(default_factory=InitialGuess)
-    symbolic: Literal["auto", "sx", "mx"] = Field(
+    symbolic: Literal["auto", "sx", "mx", "kernels"] = Field(
         default="auto",
         description=(
             "how the NLP is built: 'sx' expands it into one scalar graph (fastest for small robots), 'mx' keeps the "

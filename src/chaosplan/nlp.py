@@ -80,6 +80,21 @@ class ExternalConstraint:
         return int(self.fn.size_out(0)[0] * self.fn.size_out(0)[1])
 
 
+@dataclass
+class KernelCall:
+    """``fn`` evaluated once per column of ``args`` (``fn.map(n)``), kept out of the expanded graph.
+
+    ``out`` is a placeholder symbol ``(sum of fn's output rows, n)`` that the rest of the NLP
+    uses in place of the outputs; :class:`KernelProblem` evaluates ``fn`` and its derivatives
+    mapped over the columns and assembles the NLP's derivatives from them.
+    """
+
+    fn: ca.Function
+    args: list[Any]  # (rows_j, n) SX or DM
+    out: ca.SX
+    n: int
+
+
 def symbolic(expr: Any, kind: type = ca.SX) -> Any:
     """``expr`` as a CasADi matrix: an SX or MX expression as it is, a number or array as ``kind``."""
     return expr if isinstance(expr, (ca.SX, ca.MX)) else kind(expr)
@@ -112,8 +127,10 @@ class NLPBuilder:
             expanded graph: what a 6-7 DOF arm needs (see :func:`symbolic_kind`).
     """
 
-    def __init__(self, kind: type = ca.SX) -> None:
+    def __init__(self, kind: type = ca.SX, kernels: bool = False) -> None:
         self.kind = kind
+        self.kernels = kernels and kind is ca.SX
+        self.calls: list[KernelCall] = []
         self.variables: list[Variable] = []
         self.constraints: list[ConstraintGroup] = []
         self.external: list[ExternalConstraint] = []
@@ -153,6 +170,32 @@ class NLPBuilder:
         self.constrain(group or f"{name}:epigraph", sym**2 - var, lb=0.0)
         return sym
 
+    def call(self, fn: ca.Function, *args: Any) -> Any:
+        """``fn`` column by column over ``args`` (each ``(rows, n)``, or ``(rows, 1)`` for every column): its
+        outputs ``(rows_i, n)`` (a tuple when ``fn`` has several).
+
+        With ``kernels`` (SX only) the outputs are placeholders and ``fn`` stays one Function, mapped
+        over the columns and differentiated once (:class:`KernelProblem`); its arguments must be
+        affine in the variables. Otherwise ``fn.map(n)`` is called in the graph (expanded in SX).
+        """
+        n = max(int(a.shape[1]) for a in args if hasattr(a, "shape"))
+        if not self.kernels:
+            out = fn.map(n)(*args)
+            return out
+        rows = [int(fn.size_out(i)[0]) for i in range(fn.n_out())]
+        if any(int(fn.size_out(i)[1]) != 1 for i in range(fn.n_out())):
+            raise ChaosplanError(f"kernel {fn.name()!r}: every output must be a column")
+        cols = []
+        for j, a in enumerate(args):
+            a = symbolic(a, ca.SX)
+            if a.shape != (int(fn.size_in(j)[0]), n) and a.shape != (int(fn.size_in(j)[0]), 1):
+                raise ChaosplanError(f"kernel {fn.name()!r}: argument {j} is {a.shape}, expected ({fn.size_in(j)[0]}, {n})")
+            cols.append(a if a.shape[1] == n else ca.repmat(a, 1, n))
+        ph = ca.SX.sym(f"{fn.name()}_{len(self.calls)}", sum(rows), n)
+        self.calls.append(KernelCall(fn, cols, ph, n))
+        outs = ca.vertsplit(ph, list(np.cumsum([0] + rows)))
+        return outs[0] if len(outs) == 1 else tuple(outs)
+
     def lift(self, name: str, expr: Any) -> Any:
         """In MX: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it starts at
         ``expr``); in SX: ``expr`` itself.
@@ -163,9 +206,10 @@ class NLPBuilder:
         node instead of one per shared variable; the equalities are linear, so IPOPT's Newton steps
         are those of the unlifted problem. Measured on the Panda, time-optimal around a sphere: the
         Hessian 0.26 -> 0.05 s per iteration. In SX the graph is expanded and differentiated as a
-        whole, and lifting would only add variables.
+        whole, and lifting would only add variables; with ``kernels`` a kernel's outputs are lifted (another
+        kernel may take them: its arguments must be affine in the variables), other expressions are not.
         """
-        if self.kind is not ca.MX:
+        if self.kind is not ca.MX and not (self.kernels and self.calls and ca.depends_on(expr, ca.vertcat(*[ca.vec(c.out) for c in self.calls]))):
             return expr
         var = self.variable(name, expr.shape, start=expr)
         self.constrain(f"lift:{name}", var - expr, 0.0, 0.0)
@@ -200,6 +244,8 @@ class NLPBuilder:
         :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
         if self.kind is ca.MX:
             return Problem(self)  # the callbacks sit in the MX graph; CasADi derives through the mapped Functions
+        if self.calls:
+            return KernelProblem(self)
         return AssembledProblem(self) if assemble_derivatives else Problem(self)
 
 
@@ -224,16 +270,8 @@ class Problem:
         terms = ca.vertcat(*[e for _, _, e in self.objective_terms])
         if kind is ca.MX:
             self._init_mx(builder, f, g_sx, terms)
-        elif builder.external:
-            self.term_function = ca.Function("objective_terms", [x], [terms], ["x"], ["terms"])
-            core = ca.Function("nlp_core", [x], [f, g_sx] + [c.arg for c in builder.external], ["x"], ["f", "g"] + [f"arg_{c.name}" for c in builder.external])
-            xm = ca.MX.sym("x", x.numel())
-            outs = core(xm)
-            ext = [ca.reshape(c.fn(a), -1, 1) for c, a in zip(builder.external, outs[2:])]
-            self.nlp = {"x": xm, "f": outs[0], "g": ca.vertcat(outs[1], *ext)}
         else:
-            self.term_function = ca.Function("objective_terms", [x], [terms], ["x"], ["terms"])
-            self.nlp = {"x": x, "f": f, "g": g_sx}
+            self._init_sx(builder, x, f, g_sx, terms)
         self.lbx = np.concatenate([v.lb for v in self.variables])
         self.ubx = np.concatenate([v.ub for v in self.variables])
         self.x0 = np.concatenate([v.x0 for v in self.variables])
@@ -245,6 +283,18 @@ class Problem:
             self.group_slices[c.name] = slice(start, start + c.size)
             start += c.size
         self.g_function = ca.Function("constraints", [self.nlp["x"]], [self.nlp["g"]], ["x"], ["g"])
+
+    def _init_sx(self, builder: NLPBuilder, x: Any, f: Any, g: Any, terms: Any) -> None:
+        """The NLP of an expanded SX graph (with the callbacks, a small MX graph around it)."""
+        self.term_function = ca.Function("objective_terms", [x], [terms], ["x"], ["terms"])
+        if not builder.external:
+            self.nlp = {"x": x, "f": f, "g": g}
+            return
+        core = ca.Function("nlp_core", [x], [f, g] + [c.arg for c in builder.external], ["x"], ["f", "g"] + [f"arg_{c.name}" for c in builder.external])
+        xm = ca.MX.sym("x", x.numel())
+        outs = core(xm)
+        ext = [ca.reshape(c.fn(a), -1, 1) for c, a in zip(builder.external, outs[2:])]
+        self.nlp = {"x": xm, "f": outs[0], "g": ca.vertcat(outs[1], *ext)}
 
     def _init_mx(self, builder: NLPBuilder, f: Any, g: Any, terms: Any) -> None:
         """The NLP in MX: one symbolic ``x`` split into the variables, the callbacks called in the graph."""
@@ -259,6 +309,10 @@ class Problem:
         f_m, g_m, t_m = body(*parts)
         self.nlp = {"x": xm, "f": f_m, "g": g_m}
         self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
+
+    def _in_variables(self, expr: Any) -> Any:
+        """``expr`` as an expression of the decision variables alone (see :class:`KernelProblem`)."""
+        return expr
 
     @property
     def n_x(self) -> int:
@@ -283,7 +337,7 @@ class Problem:
         known = [v for v in self.variables if v.start is None]
 
         def evaluate(expr: Any) -> np.ndarray:
-            fn = ca.Function("start_expr", [k.sym for k in known], [symbolic(expr, type(known[0].sym))])
+            fn = ca.Function("start_expr", [k.sym for k in known], [self._in_variables(symbolic(expr, type(known[0].sym)))])
             return np.asarray(fn(*[vals[k.name].reshape(k.sym.shape) for k in known]))
 
         for v in self.variables:
@@ -498,23 +552,8 @@ class AssembledProblem(Problem):
         lam_fm, lam_gm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         f_m, g_m, J_m = core(xm)
         hess_m = hess_sx(xm, lam_fm, lam_gm)
-        g_ext, J_ext = [], []
-        row = n_sx
-        for c in builder.external:
-            idx = selection_indices(c.arg, x)
-            if idx is None:
-                raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
-            shape = c.arg.shape
-            e = ca.reshape(c.fn(ca.reshape(xm[idx], shape[0], shape[1])), -1, 1)
-            g_ext.append(e)
-            J_ext.append(ca.jacobian(e, xm))
-            if c.hessian is not None:
-                out = c.fn.size_out(0)
-                lam_c = ca.reshape(lam_gm[row : row + c.size], out[0], out[1])
-                H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), lam_c)  # over vec(arg)
-                S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
-                hess_m = hess_m + ca.triu(ca.mtimes([S.T, H_c, S]))
-            row += c.size
+        g_ext, J_ext, H_ext = _external_rows(builder, x, xm, lam_gm, n_sx)
+        hess_m = hess_m + sum(H_ext, ca.MX(n_x, n_x))
         self._options["hess_lag"] = ca.Function(
             "nlp_hess_l", [xm, pm, lam_fm, lam_gm], [hess_m], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
         )
@@ -527,11 +566,168 @@ class AssembledProblem(Problem):
         return super().solve(extra_options=extra, **kwargs)
 
 
+def _external_rows(builder: NLPBuilder, x: ca.SX, xm: ca.MX, lam_gm: ca.MX, row: int) -> tuple[list[Any], list[Any], list[Any]]:
+    """The callbacks' rows of ``g`` at ``xm``, their Jacobians and their upper-triangular curvature
+    (multipliers from row ``row`` of ``lam_gm``); every callback's argument must select variables."""
+    n_x = int(x.numel())
+    g_ext, J_ext, H_ext = [], [], []
+    for c in builder.external:
+        idx = selection_indices(c.arg, x)
+        if idx is None:
+            raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
+        shape = c.arg.shape
+        e = ca.reshape(c.fn(ca.reshape(xm[idx], shape[0], shape[1])), -1, 1)
+        g_ext.append(e)
+        J_ext.append(ca.jacobian(e, xm))
+        if c.hessian is not None:
+            out = c.fn.size_out(0)
+            lam_c = ca.reshape(lam_gm[row : row + c.size], out[0], out[1])
+            H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), lam_c)  # over vec(arg)
+            S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
+            H_ext.append(ca.triu(ca.mtimes([S.T, H_c, S])))
+        row += c.size
+    return g_ext, J_ext, H_ext
+
+
+class KernelProblem(AssembledProblem):
+    r"""A :class:`Problem` whose per-node Functions (:meth:`NLPBuilder.call`) stay Functions.
+
+    Expanded, the NLP of a 7-DOF arm's ABA at every node and collocation point is one SX
+    graph whose exact Hessian CasADi builds symbolically: tens of seconds and gigabytes on
+    the arms, 4.4 s for the 2-link P0-U (15 points, 81 nodes). Kept as MX calls of the mapped
+    Functions, CasADi colours the whole graph's Hessian with one direction per coupled
+    variable and evaluates it through the MX virtual machine (P0-U: 0.5 s setup, 5.6 s solve).
+    Here the rest of the NLP is an SX graph in the variables :math:`x` and placeholders
+    :math:`F` of the kernels' outputs, and the derivatives follow the chain rule through
+    :math:`F = k(z)`, :math:`z = A x + c` (every kernel argument affine in :math:`x`):
+
+    .. math::
+        
+abla^2 \mathcal{L} = L_{xx} + L_{xF} J + J^T L_{Fx} + J^T L_{FF} J
+        + A^T \operatorname{blockdiag}_i 
+abla_z^2 (w_i^T k)(z_i)\, A,
+        \qquad J = \operatorname{blockdiag}_i 
+abla_z k(z_i)\, A, \quad w = L_F,
+
+    with :math:`L(x, F) = \lambda_f f + \lambda^T g` differentiated symbolically on the small
+    outer graph, and each kernel's Jacobian and weighted Hessian generated once, for one
+    column, and evaluated mapped. The callbacks (coal) enter as in :class:`AssembledProblem`.
+    """
+
+    def __init__(self, builder: NLPBuilder) -> None:
+        self._options = {}
+        Problem.__init__(self, builder)
+
+    def _init_sx(self, builder: NLPBuilder, x: Any, f: Any, g: Any, terms: Any) -> None:
+        n_x, n_sx = int(x.numel()), int(g.numel())
+        groups: dict[int, list[KernelCall]] = {}
+        for c in builder.calls:  # every call of one Function becomes one map over all its columns
+            groups.setdefault(id(c.fn), []).append(c)
+        F = ca.vertcat(*[ca.reshape(ca.horzcat(*[c.out for c in cs]), -1, 1) for cs in groups.values()])
+        inner = ca.vertcat(x, F)
+        for c in builder.external:
+            if ca.depends_on(c.arg, F):
+                raise ChaosplanError(f"external constraint {c.name!r}: its argument depends on a kernel's output")
+        xm, pm = ca.MX.sym("x", n_x), ca.MX.sym("p", 0)
+        lam_fm, lam_gm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g_total(builder))
+        # The kernels: their arguments at x, outputs, Jacobians J_k = D_k A_k and the weighted-Hessian maps.
+        args_sx, kernels = [], []
+        for cs in groups.values():
+            fn = cs[0].fn
+            n = sum(c.n for c in cs)
+            Z = [ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())]
+            var = [j for j in range(fn.n_in()) if ca.depends_on(Z[j], x)]
+            Zv = ca.reshape(ca.vertcat(*[Z[j] for j in var]), -1, 1)  # column by column
+            if not ca.is_linear(Zv, x):
+                raise ChaosplanError(f"kernel {fn.name()!r}: its arguments must be affine in the decision variables")
+            A = ca.Function("kernel_map", [x], [ca.jacobian(Zv, x)])(ca.DM.zeros(n_x))
+            ins = [ca.SX.sym(f"in{j}", *fn.size_in(j)) for j in range(fn.n_in())]
+            out = ca.vertcat(*fn.call(ins))
+            zv = ca.vertcat(*[ins[j] for j in var])
+            w = ca.SX.sym("w", out.numel())
+            jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
+            hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
+            args_sx += Z
+            kernels.append((fn, n, len(Z), A, jac, hes, int(out.numel())))
+        args_fn = ca.Function("kernel_args", [x], args_sx)(xm)
+        args_m = args_fn if isinstance(args_fn, (list, tuple)) else [args_fn]
+        F_m, J_blocks, at = [], [], 0
+        for fn, n, k, A, jac, hes, n_out in kernels:
+            a = args_m[at : at + k]
+            F_m.append(ca.reshape(ca.vertcat(*fn.map(n)(*a)) if fn.n_out() > 1 else fn.map(n)(*a), -1, 1))
+            D = _block_diagonal(jac.map(n)(*a), jac.sparsity_out(0), n)
+            J_blocks.append(ca.mtimes(D, A))
+            at += k
+        F_all = ca.vertcat(*F_m)
+        J = ca.vertcat(*J_blocks)  # dF/dx
+        # The outer graph and its derivatives in (x, F).
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_sx)
+        L = lam_f * f + ca.dot(lam_g, g)
+        H, dL = ca.hessian(L, inner)
+        m_x = slice(0, n_x)
+        m_F = slice(n_x, n_x + int(F.numel()))
+        Jg, df = ca.jacobian(g, inner), ca.gradient(f, inner)
+        outer = ca.Function("nlp_outer", [x, F], [f, g, terms, df[m_x], df[m_F], Jg[:, m_x], Jg[:, m_F]])
+        outer_h = ca.Function("nlp_outer_hess", [x, F, lam_f, lam_g], [H[m_x, m_x], H[m_x, m_F], H[m_F, m_F], dL[m_F]])
+        f_m, g_m, t_m, fx, fF, gx, gF = outer(xm, F_all)
+        if not ca.depends_on(f, F):  # IPOPT asks for f alone: without the kernels when it does not need them
+            f_m, fx = ca.Function("nlp_f", [x], [f, ca.gradient(f, x)])(xm)
+        Lxx, LxF, LFF, LF = outer_h(xm, F_all, lam_fm, lam_gm[:n_sx])
+        hess = Lxx
+        if LxF.nnz():
+            cross = ca.mtimes(LxF, J)
+            hess = hess + cross + cross.T
+        if LFF.nnz():
+            hess = hess + ca.mtimes([J.T, LFF, J])
+        at, off = 0, 0
+        for fn, n, k, A, jac, hes, n_out in kernels:
+            a = args_m[at : at + k]
+            W = ca.reshape(LF[off : off + n_out * n], n_out, n)
+            Hk = _block_diagonal(hes.map(n)(*a, W), hes.sparsity_out(0), n)
+            hess = hess + ca.mtimes([A.T, Hk, A])
+            at, off = at + k, off + n_out * n
+        g_ext, J_ext, H_ext = _external_rows(builder, x, xm, lam_gm, n_sx)
+        hess = ca.triu(hess) + sum(H_ext, ca.MX(n_x, n_x))
+        g_all = ca.vertcat(g_m, *g_ext)
+        grad = fx + ca.mtimes(J.T, fF) if ca.depends_on(f, F) else fx  # J costs a kernel Jacobian per column
+        self._options["grad_f"] = ca.Function("nlp_grad_f", [xm, pm], [f_m, grad], ["x", "p"], ["f", "grad_f_x"])
+        self._options["jac_g"] = ca.Function("nlp_jac_g", [xm, pm], [g_all, ca.vertcat(gx + ca.mtimes(gF, J), *J_ext)], ["x", "p"], ["g", "jac_g_x"])
+        self._options["hess_lag"] = ca.Function("nlp_hess_l", [xm, pm, lam_fm, lam_gm], [hess], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        self.nlp = {"x": xm, "f": f_m, "g": g_all}
+        self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
+        self._kernels = (F, groups)
+
+    def _in_variables(self, expr: Any) -> Any:
+        """``expr`` with the kernels' placeholders replaced by the kernels expanded in SX (for the starts of
+        auxiliary variables, evaluated once)."""
+        F, groups = self._kernels
+        if not isinstance(expr, ca.SX) or not ca.depends_on(expr, F):
+            return expr
+        outs = []
+        for cs in groups.values():
+            fn, n = cs[0].fn, sum(c.n for c in cs)
+            r = fn.map(n)(*[ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())])
+            outs.append(ca.reshape(ca.vertcat(*r) if fn.n_out() > 1 else r, -1, 1))
+        return ca.substitute(expr, F, ca.vertcat(*outs))
+
+    @staticmethod
+    def n_g_total(builder: NLPBuilder) -> int:
+        return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
+
+
+def _block_diagonal(stacked: ca.MX, block: ca.Sparsity, n: int) -> ca.MX:
+    """A mapped Function's ``n`` outputs (stacked side by side, each of sparsity ``block``) as the
+    block-diagonal matrix of them: read column by column, both have the same nonzeros."""
+    return ca.sparsity_cast(stacked, ca.diagcat(*[block] * n))
+
+
 __all__ = [
     "AssembledProblem",
     "ConstraintGroup",
     "ExternalConstraint",
     "NLPBuilder",
+    "KernelCall",
+    "KernelProblem",
     "Problem",
     "Solution",
     "Variable",

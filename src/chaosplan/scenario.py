@@ -256,8 +256,15 @@ class Scenario:
         """
         setting = self.config.solver.symbolic
         if setting == "auto":  # measured on UR5 and Panda (docs/design.md); hybrid plans have no lifting in MX yet
-            return ca.MX if self.nv > 4 and self.config.formulation in ("inverse", "forward", "closed_loop") else ca.SX
+            return ca.MX if self.nv > 4 and self.config.formulation == "inverse" else ca.SX
         return ca.MX if setting == "mx" else ca.SX
+
+    @property
+    def kernels(self) -> bool:
+        """Whether the SX NLP keeps its per-node Functions as mapped kernels (``solver.symbolic: kernels``;
+        :class:`chaosplan.nlp.KernelProblem`)."""
+        setting = self.config.solver.symbolic
+        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop"))
 
     @property
     def solver_options(self) -> dict[str, Any]:

@@ -113,6 +113,18 @@ def actuated_dynamics(scn: Scenario) -> ca.Function:
     return ca.Function("actuated_dynamics", [x, tau_a, pi], [ca.vertcat(x[nv:], a)], ["x", "tau_a", "pi"], ["xdot"])
 
 
+def _scaled_law(law: ca.Function) -> ca.Function:
+    """``law(x, r0, r1, r2, t_f, ff, kp, kd) -> tau_a``: the controller's law on the reference spline's
+    derivatives in normalised time (``r_k`` = d^k q_ref / ds^k), scaled by ``t_f`` inside, so that a kernel's
+    arguments stay affine in the variables when ``t_f`` is free."""
+    x, ff, kp, kd = (ca.SX.sym(n, *law.size_in(n)) for n in ("x", "ff", "kp", "kd"))
+    nv = int(law.size_in("ref")[0]) // 3
+    r = [ca.SX.sym(f"r{k}", nv) for k in range(3)]
+    t_f = ca.SX.sym("t_f")
+    tau = law(x, ca.vertcat(r[0], r[1] / t_f, r[2] / t_f**2), ff, kp, kd)
+    return ca.Function("controller_torque_s", [x, *r, t_f, ff, kp, kd], [tau], ["x", "r0", "r1", "r2", "t_f", "ff", "kp", "kd"], ["tau_a"])
+
+
 # --------------------------------------------------------------------------- the NLP's read-out
 
 
@@ -356,7 +368,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     thetas, pis, proj = scn.spread_points(spread)
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
     t_f = final_time(b, scn)
     n_fix = scn.n_fixed_end
     Pf = b.variable("P", (sp.n_ctrl - 2 * n_fix, nv))
@@ -366,22 +378,24 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     G = _gain_variables(b, spec)
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
 
-    def inputs(name: str, s: np.ndarray) -> tuple[Any, Any, Any, Any]:
-        """Reference ``(3 nv, m)``, feed-forward ``(n_a, m)``, gains ``(n_a nv, m)`` at ``s`` (lifted in MX)."""
-        R = [b.lift(f"ref{k}_{name}", ca.mtimes(sp.basis_casadi(s, k), P)) for k in range(3)]  # normalised time
-        ref = ca.vertcat(R[0].T, R[1].T / t_f, R[2].T / t_f**2)
+    def inputs(name: str, s: np.ndarray) -> tuple[list[Any], Any, Any, Any]:
+        """The reference spline's values and derivatives in normalised time ``(nv, m)`` each, feed-forward
+        ``(n_a, m)``, gains ``(n_a nv, m)`` at ``s`` (lifted in MX)."""
+        R = [b.lift(f"ref{k}_{name}", ca.mtimes(sp.basis_casadi(s, k), P)).T for k in range(3)]
         ff = b.lift(f"ff_{name}", ca.mtimes(sp.basis_casadi(s, 0), F)).T if F is not None else ca.DM.zeros(n_a, s.size)
-        return ref, ff, _gains_at(spec, G, "kp", s), _gains_at(spec, G, "kd", s)
+        return R, ff, _gains_at(spec, G, "kp", s), _gains_at(spec, G, "kd", s)
 
-    law, f = torque_function(spec, scn.dynamics, scn.pi_nominal), actuated_dynamics(scn)
-    rN, ffN, kpN, kdN = inputs("nodes", hs.s)
-    rM, ffM, kpM, kdM = inputs("mid", hs.s_mid)
-    # Every point's applied torques (lifted in MX: the law and ABA are differentiated apart), then its dynamics.
-    Tn = [b.lift(f"tau_nodes_{k}", law.map(hs.N)(X, rN, ffN, kpN, kdN)) for k, X in enumerate(st.nodes)]  # (n_a, N) each
-    Tm = [b.lift(f"tau_mid_{k}", law.map(hs.M)(Xm, rM, ffM, kpM, kdM)) for k, Xm in enumerate(st.mids)]
-    fN, fM = f.map(hs.N), f.map(hs.M)
-    hs.defects(b, t_f, st, [fN(X, T, ca.DM(pk)) for X, T, pk in zip(st.nodes, Tn, pis)],
-               [fM(Xm, T, ca.DM(pk)) for Xm, T, pk in zip(st.mids, Tm, pis)])
+    law, f = _scaled_law(torque_function(spec, scn.dynamics, scn.pi_nominal)), actuated_dynamics(scn)
+    RN, ffN, kpN, kdN = inputs("nodes", hs.s)
+    RM, ffM, kpM, kdM = inputs("mid", hs.s_mid)
+    rN, rM = RN[0], RM[0]  # q_ref (nv, m)
+    # Every point's applied torques (lifted in MX and with kernels: the law and ABA are differentiated apart),
+    # then its dynamics.
+    t_f_arg = ca.reshape(t_f, 1, 1)
+    Tn = [b.lift(f"tau_nodes_{k}", b.call(law, X, *RN, t_f_arg, ffN, kpN, kdN)) for k, X in enumerate(st.nodes)]  # (n_a, N) each
+    Tm = [b.lift(f"tau_mid_{k}", b.call(law, Xm, *RM, t_f_arg, ffM, kpM, kdM)) for k, Xm in enumerate(st.mids)]
+    hs.defects(b, t_f, st, [b.call(f, X, T, ca.DM(pk)) for X, T, pk in zip(st.nodes, Tn, pis)],
+               [b.call(f, Xm, T, ca.DM(pk)) for Xm, T, pk in zip(st.mids, Tm, pis)])
 
     # The applied torque, feedback included: mu +/- alpha sigma at the nodes and midpoints (Eq. 48, 56).
     T_all = [ca.horzcat(a, m) for a, m in zip(Tn, Tm)]  # (n_a, 2N - 1) per point

@@ -281,7 +281,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     thetas, pis, proj = scn.planning_points
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
     t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
@@ -290,9 +290,8 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     # (N, nv), (N-1, nv) [N m]; in MX lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
     Tn, Tm = (b.lift(name, ca.mtimes(sp.basis_casadi(s, 0), P)) for name, s in (("tau_nodes", hs.s), ("tau_mid", hs.s_mid)))
     f = state_derivative_function(scn)
-    fN, fM = f.map(hs.N), f.map(hs.M)
-    hs.defects(b, t_f, st, [fN(X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
-               [fM(Xm, Tm.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)])
+    hs.defects(b, t_f, st, [b.call(f, X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
+               [b.call(f, Xm, Tm.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)])
 
     # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull).
     TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, P, joint_axis=1)

@@ -1,0 +1,198 @@
+"""Per-node kernels (``solver.symbolic: kernels``, :class:`chaosplan.nlp.KernelProblem`).
+
+The NLP's derivatives are assembled from every kernel's own Jacobian and weighted Hessian
+by the chain rule. The reference is CasADi's symbolic differentiation of the same NLP
+expanded into one SX graph (``solver.symbolic: sx``): the same variables, so the objective,
+constraints, gradient, constraint Jacobian and Hessian of the Lagrangian must agree, value
+and sparsity, at random points and multipliers. A finite difference of the Lagrangian's
+gradient checks the Hessian a second way.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from chaosplan.errors import ChaosplanError
+from chaosplan.formulations import build_forward, solve_forward
+from chaosplan.nlp import AssembledProblem, KernelProblem, NLPBuilder, Problem
+from chaosplan.scenario import build_scenario
+from chaosplan.config import parse_config
+from pathlib import Path
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _planar(uncertain: bool, free_time: bool) -> dict[str, Any]:
+    cfg: dict[str, Any] = {
+        "name": "kernels_planar",
+        "robot": {"urdf": "planar_2link"},
+        "formulation": "forward",
+        "mode": "uncertain" if uncertain else "deterministic",
+        "task": {"q0": [math.pi / 6, math.pi / 6], "qf": [-math.pi / 6, -math.pi / 6], "t_f": 1.5},
+        "trajectory": {"degree": 5, "n_ctrl": 8, "n_nodes": 9},
+        "objective": {"terms": {"effort": 1.0}},
+        "terminal": {"hard_mean": True, "error": "q"},
+        "constraints": {"torque": {"lower": [-10, -10], "upper": [10, 10]}},
+    }
+    if uncertain:
+        cfg["uncertainty"] = {"parameters": [{"name": "m", "kind": "payload", "frame": "tip", "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]}
+        cfg["gpc"] = {"order": 2, "n_points": 4, "rule": "roots"}
+        cfg["terminal"]["variance_max"] = 1.0
+    else:
+        cfg["robot"]["payloads"] = [{"frame": "tip", "mass": 1.0}]
+    if free_time:
+        cfg["task"]["t_f"] = {"free": True, "initial": 1.5, "lower": 0.5, "upper": 3.0}
+        cfg["objective"]["terms"]["time"] = 10.0
+    return cfg
+
+
+def _ur5_sphere() -> dict[str, Any]:
+    """The UR5, an uncertain payload, a sphere (coal distances: the callbacks' rows) and a half-space."""
+    return {
+        "name": "kernels_ur5",
+        "robot": {"urdf": "erd:ur5"},
+        "formulation": "forward",
+        "mode": "uncertain",
+        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tool0", "distribution": {"type": "uniform", "mean": 2.0, "std": 0.8}}]},
+        "gpc": {"order": 1, "n_points": 3, "rule": "roots"},
+        "task": {"q0": [-0.785, -1.571, 1.571, -1.571, -1.571, 0.0], "qf": [2.356, -2.094, 2.094, -1.571, -1.571, 1.571], "t_f": 2.0},
+        "trajectory": {"degree": 3, "n_ctrl": 6, "n_nodes": 5},
+        "objective": {"terms": {"effort": 1.0}},
+        "terminal": {"hard_mean": True, "error": "q"},
+        "constraints": {
+            "obstacles": [{"name": "sphere", "shape": "sphere", "radius": 0.12, "position": [0.2, 0.35, 0.42]}],
+            "collision": {"margin": 0.0},
+            "half_spaces": [{"frames": ["tool0"], "normal": [0, 0, 1], "offset": 0.1}],
+        },
+    }
+
+
+def _built(cfg: dict[str, Any], symbolic: str) -> Any:
+    d = copy.deepcopy(cfg)
+    d.setdefault("solver", {})["symbolic"] = symbolic
+    return build_forward(build_scenario(parse_config(d), CONFIGS))
+
+
+def _reference(problem: Problem) -> dict[str, ca.Function]:
+    """The SX NLP's derivatives: CasADi's symbolic ones, or those AssembledProblem hands to IPOPT."""
+    if isinstance(problem, AssembledProblem) and problem._options:
+        return problem._options
+    x, f, g = problem.nlp["x"], problem.nlp["f"], problem.nlp["g"]
+    lam_f, lam_g, p = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel()), ca.SX.sym("p", 0)
+    hess = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
+    return {
+        "grad_f": ca.Function("grad_f", [x, p], [f, ca.gradient(f, x)]),
+        "jac_g": ca.Function("jac_g", [x, p], [g, ca.jacobian(g, x)]),
+        "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [hess]),
+    }
+
+
+def _compare(cfg: dict[str, Any], n_points: int = 3) -> KernelProblem:
+    ref_nlp, ker_nlp = _built(cfg, "sx"), _built(cfg, "kernels")
+    ref, ker = ref_nlp.problem, ker_nlp.problem
+    assert isinstance(ker, KernelProblem) and not isinstance(ref, KernelProblem)
+    assert (ref.n_x, ref.n_g) == (ker.n_x, ker.n_g)
+    R, K = _reference(ref), ker._options
+    rng = np.random.default_rng(0)
+    x0 = ker_nlp.start()
+    for i in range(n_points):
+        x = x0 + 0.05 * rng.standard_normal(ker.n_x) * (i > 0)
+        lam_f, lam_g = rng.uniform(0.5, 2.0), rng.standard_normal(ker.n_g)
+        for name, args in (("grad_f", [x, []]), ("jac_g", [x, []]), ("hess_lag", [x, [], lam_f, lam_g])):
+            r, k = R[name](*args), K[name](*args)
+            r, k = (r if isinstance(r, (list, tuple)) else [r]), (k if isinstance(k, (list, tuple)) else [k])
+            for a, b in zip(r, k):
+                a, b = ca.DM(a), ca.DM(b)
+                scale = max(1.0, float(ca.norm_inf(a)))
+                assert float(ca.norm_inf(a - b)) <= 1e-9 * scale, (name, float(ca.norm_inf(a - b)), scale)
+        # The sparsity is the expanded graph's, or a little more: a kernel takes its inertial parameters as
+        # an input, where the expanded graph drops the terms of a parameter that is zero at every point.
+        for name, out in (("hess_lag", 0), ("jac_g", 1)):
+            sk, sr = K[name].sparsity_out(out), R[name].sparsity_out(out)
+            assert sk.unite(sr).nnz() == sk.nnz() and sk.nnz() <= 1.01 * sr.nnz(), (name, sk.nnz(), sr.nnz())
+        # f and g as IPOPT evaluates them (the MX graph of the mapped kernels).
+        fg_k = ca.Function("fg", [ker.nlp["x"]], [ker.nlp["f"], ker.nlp["g"]])(x)
+        fg_r = ca.Function("fg", [ref.nlp["x"]], [ref.nlp["f"], ref.nlp["g"]])(x)
+        assert float(ca.norm_inf(fg_k[1] - fg_r[1])) <= 1e-10 * max(1.0, float(ca.norm_inf(fg_r[1])))
+        assert abs(float(fg_k[0]) - float(fg_r[0])) <= 1e-10 * max(1.0, abs(float(fg_r[0])))
+    return ker
+
+
+@pytest.mark.parametrize("uncertain, free_time", [(False, False), (True, False), (True, True)])
+def test_planar_derivatives_equal_the_expanded_graphs(uncertain: bool, free_time: bool) -> None:
+    _compare(_planar(uncertain, free_time))
+
+
+def test_arm_with_coal_distances_equals_the_expanded_graph() -> None:
+    _compare(_ur5_sphere(), n_points=2)
+
+
+def test_hessian_against_finite_differences_of_the_gradient() -> None:
+    """d/de grad L(x + e d) = H d, by central differences of the assembled gradient and Jacobian."""
+    nlp = _built(_planar(True, True), "kernels")
+    K = nlp.problem._options
+    rng = np.random.default_rng(1)
+    x = nlp.start() + 0.01 * rng.standard_normal(nlp.problem.n_x)
+    lam_f, lam_g = 1.3, rng.standard_normal(nlp.problem.n_g)
+    d = rng.standard_normal(nlp.problem.n_x)
+
+    def grad_l(y: np.ndarray) -> np.ndarray:
+        gf = np.asarray(K["grad_f"](y, [])[1]).reshape(-1)
+        J = K["jac_g"](y, [])[1]
+        return lam_f * gf + np.asarray(ca.mtimes(J.T, ca.DM(lam_g))).reshape(-1)
+
+    eps = 1e-6
+    fd = (grad_l(x + eps * d) - grad_l(x - eps * d)) / (2 * eps)
+    H = K["hess_lag"](x, [], lam_f, lam_g)
+    H = H + H.T - ca.diag(ca.diag(H))  # IPOPT gets the upper triangle
+    Hd = np.asarray(ca.mtimes(H, ca.DM(d))).reshape(-1)
+    assert np.max(np.abs(fd - Hd)) <= 1e-5 * max(1.0, np.max(np.abs(Hd)))
+
+
+@pytest.mark.slow
+def test_solve_reaches_the_expanded_graphs_optimum() -> None:
+    """Same NLP, same IPOPT: the same iterations' optimum to round-off."""
+    cfg = _planar(True, False)
+    cfg["trajectory"] = {"degree": 5, "n_ctrl": 12, "n_nodes": 31}
+    cfg["solver"] = {"initial_guess": {"offset": [-0.5, 1.5]}, "mu_strategy": "adaptive"}
+    a, b = solve_forward(_built(cfg, "sx")), solve_forward(_built(cfg, "kernels"))
+    assert a.solution.status == b.solution.status == "Solve_Succeeded"
+    assert b.solution.objective == pytest.approx(a.solution.objective, rel=1e-8)
+    np.testing.assert_allclose(b.plan.control_points, a.plan.control_points, atol=1e-6)
+
+
+def test_kernel_arguments_must_be_affine_and_outputs_columns() -> None:
+    x = ca.SX.sym("x")
+    fn = ca.Function("sq", [x], [x**2])
+    b = NLPBuilder(ca.SX, kernels=True)
+    v = b.variable("v", (1, 3))
+    out = b.call(fn, v**2)  # not affine in v
+    b.constrain("c", out, 0.0, 1.0)
+    with pytest.raises(ChaosplanError, match="affine"):
+        b.build()
+    b2 = NLPBuilder(ca.SX, kernels=True)
+    w = b2.variable("w", (2, 3))
+    a = ca.SX.sym("a", 2)
+    row = ca.Function("row", [a], [a.T])
+    with pytest.raises(ChaosplanError, match="column"):
+        b2.call(row, w)
+    with pytest.raises(ChaosplanError, match="argument 0"):
+        b2.call(fn, w)
+
+
+def test_without_kernels_a_call_is_the_mapped_function() -> None:
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("f", [x], [ca.vertcat(x[0] * x[1], ca.sin(x[0]))])
+    b = NLPBuilder(ca.SX)
+    v = b.variable("v", (2, 4))
+    out = b.call(fn, v)
+    vals = np.arange(8.0).reshape(2, 4, order="F")
+    got = ca.Function("g", [v], [out])(vals)
+    np.testing.assert_allclose(np.asarray(got), np.vstack([vals[0] * vals[1], np.sin(vals[0])]))
+    assert not b.calls

@@ -143,6 +143,9 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
             if c.feedforward == "spline":
                 g.update({"lift:ff_nodes": N * n_a, "lift:ff_mid": M * n_a})
             g.update({f"lift:tau_{w}_{k}": n * n_a for k in range(n_cp) for w, n in (("nodes", N), ("mid", M))})
+        elif scn.kernels:  # the controller law's torques, which ABA's kernel takes
+            n_x += n_a * n_cp * (N + M)
+            g.update({f"lift:tau_{w}_{k}": n * n_a for k in range(n_cp) for w, n in (("nodes", N), ("mid", M))})
         T = n_a * (2 * N - 1)  # the applied torques at the nodes and midpoints
         if uncertain and alpha > 0:
             n_x += T

@@ -388,9 +388,11 @@ class SolverConfig(_Strict):
     symbolic: Literal["auto", "sx", "mx", "kernels"] = Field(
         default="auto",
         description=(
-            "how the NLP is built: 'sx' expands it into one scalar graph (fastest for small robots), 'mx' keeps the "
-            "per-node dynamics and kinematics Functions mapped over the nodes so that derivatives are built once per "
-            "Function (6-7 DOF arms); 'auto': mx for inverse and forward plans of more than 4 joints, sx otherwise"
+            "how the NLP is built: 'sx' expands it into one scalar graph, 'mx' keeps the per-node dynamics and "
+            "kinematics Functions mapped over the nodes so that derivatives are built once per Function (6-7 DOF "
+            "arms), 'kernels' keeps them mapped in an SX NLP and assembles its derivatives from each Function's own "
+            "(forward, hybrid and closed-loop plans); 'auto': kernels for forward, hybrid and closed-loop plans, mx "
+            "for inverse plans of more than 4 joints, sx otherwise"
         ),
     )
     mu_strategy: Literal["auto", "monotone", "adaptive"] = Field(

@@ -310,8 +310,8 @@ class Problem:
         self.nlp = {"x": xm, "f": f_m, "g": g_m}
         self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
 
-    def _in_variables(self, expr: Any) -> Any:
-        """``expr`` as an expression of the decision variables alone (see :class:`KernelProblem`)."""
+    def in_variables(self, expr: Any) -> Any:
+        """``expr`` (of the builder's) as an expression of the decision variables alone (see :class:`KernelProblem`)."""
         return expr
 
     @property
@@ -337,7 +337,7 @@ class Problem:
         known = [v for v in self.variables if v.start is None]
 
         def evaluate(expr: Any) -> np.ndarray:
-            fn = ca.Function("start_expr", [k.sym for k in known], [self._in_variables(symbolic(expr, type(known[0].sym)))])
+            fn = ca.Function("start_expr", [k.sym for k in known], [self.in_variables(symbolic(expr, type(known[0].sym)))])
             return np.asarray(fn(*[vals[k.name].reshape(k.sym.shape) for k in known]))
 
         for v in self.variables:
@@ -697,7 +697,7 @@ abla_z k(z_i)\, A, \quad w = L_F,
         self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
         self._kernels = (F, groups)
 
-    def _in_variables(self, expr: Any) -> Any:
+    def in_variables(self, expr: Any) -> Any:
         """``expr`` with the kernels' placeholders replaced by the kernels expanded in SX (for the starts of
         auxiliary variables, evaluated once)."""
         F, groups = self._kernels

@@ -248,23 +248,25 @@ class Scenario:
 
     @property
     def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse, forward and closed-loop plans of more than 4 joints, else SX).
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse plans of more than 4 joints, else SX).
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
-        the per-node Functions are mapped and differentiated once each.
+        the per-node Functions are mapped and differentiated once each; the forward, hybrid and closed-loop
+        plans keep them as kernels of an SX NLP instead (:attr:`kernels`).
         """
         setting = self.config.solver.symbolic
-        if setting == "auto":  # measured on UR5 and Panda (docs/design.md); hybrid plans have no lifting in MX yet
+        if setting == "auto":  # measured on UR5 and Panda (docs/design.md)
             return ca.MX if self.nv > 4 and self.config.formulation == "inverse" else ca.SX
         return ca.MX if setting == "mx" else ca.SX
 
     @property
     def kernels(self) -> bool:
-        """Whether the SX NLP keeps its per-node Functions as mapped kernels (``solver.symbolic: kernels``;
-        :class:`chaosplan.nlp.KernelProblem`)."""
+        """Whether the SX NLP keeps its per-node Functions as mapped kernels (``solver.symbolic: kernels``, and
+        ``auto`` for forward, hybrid and closed-loop plans; :class:`chaosplan.nlp.KernelProblem`). Measured
+        against MX and SX in docs/design.md: the expanded graph's iterations without building its derivatives."""
         setting = self.config.solver.symbolic
-        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop"))
+        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop", "hybrid"))
 
     @property
     def solver_options(self) -> dict[str, Any]:

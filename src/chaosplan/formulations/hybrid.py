@@ -167,6 +167,15 @@ def _unactuated_derivative(scn: Scenario) -> ca.Function:
     )
 
 
+def _scaled(f: ca.Function) -> ca.Function:
+    """``f(x_u, s0, s1, s2, t_f, pi)``: :func:`_unactuated_derivative` on the actuated spline's derivatives in
+    normalised time (``s_k`` = d^k q_a / ds^k), scaled by ``t_f`` inside."""
+    x, pi, t_f = ca.SX.sym("x_u", *f.size_in(0)), ca.SX.sym("pi", *f.size_in(4)), ca.SX.sym("t_f")
+    r = [ca.SX.sym(f"s{k}", *f.size_in(1)) for k in range(3)]
+    out = f(x, r[0], r[1] / t_f, r[2] / t_f**2, pi)
+    return ca.Function("unactuated_derivative_s", [x, *r, t_f, pi], list(out), ["x_u", "s0", "s1", "s2", "t_f", "pi"], ["xdot_u", "tau_a"])
+
+
 # --------------------------------------------------------------------------- results
 
 
@@ -419,7 +428,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_cp = pis.shape[0]
     n_head = n_tail = scn.n_fixed_end
 
-    b = NLPBuilder(scn.symbolic_kind)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
     t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, n_a))
     head, tail = _end_points(scn, t_f)
@@ -430,10 +439,13 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     # Actuated kinematics from the spline at the nodes and midpoints (Eq. 6-9, derivatives scale with 1/t_f).
     Qa, Va, Aa = (ca.mtimes(sp.basis_casadi(tr.s, k), P) / t_f**k for k in range(3))  # (N, n_a) each
     Qam, Vam, Aam = (ca.mtimes(sp.basis_casadi(tr.s_mid, k), P) / t_f**k for k in range(3))  # (N - 1, n_a)
-    f = _unactuated_derivative(scn)
-    fN, fM = f.map(tr.N), f.map(tr.M)
-    at_nodes = [fN(X, Qa.T, Va.T, Aa.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)]  # (xdot_u, tau_a) per point
-    at_mids = [fM(Xm, Qam.T, Vam.T, Aam.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)]
+    # Every point's unactuated derivatives and actuated torques, (xdot_u, tau_a) per point; the kernel takes the
+    # spline's derivatives in normalised time and t_f, so that its arguments are affine in the variables.
+    f = _scaled(_unactuated_derivative(scn))
+    t_f_arg = ca.reshape(t_f, 1, 1)
+    Sn, Sm = ([ca.mtimes(sp.basis_casadi(s, k), P).T for k in range(3)] for s in (tr.s, tr.s_mid))
+    at_nodes = [b.call(f, X, *Sn, t_f_arg, ca.DM(pk)) for X, pk in zip(st.nodes, pis)]
+    at_mids = [b.call(f, Xm, *Sm, t_f_arg, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)]
     tr.defects(b, t_f, st, [F for F, _ in at_nodes], [F for F, _ in at_mids])
 
     # Torque bounds on mu +/- alpha sigma of the actuated torques, nodes and midpoints (Eq. 48, 56).
@@ -454,8 +466,10 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     _objectives(scn, b, t_f, terms, T_all, ca.horzcat(Va.T, Vam.T), proj, tr.simpson_weights)
 
     primary = [ca.reshape(t_f, 1, 1) if scn.free_time else b.kind.sym("t_f_fixed", 1, 1), Pf, st.x, st.x_mid]
-    torques = ca.Function("hybrid_torques", primary, [ca.horzcat(*[Tn for _, Tn in at_nodes])], ["t_f", "P", "x", "x_mid"], ["tau_a"])
-    return HybridNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, tr, n_head, n_tail, torques, spread, feasibility)
+    problem = b.build(assemble_derivatives=True)
+    tau_nodes = problem.in_variables(ca.horzcat(*[Tn for _, Tn in at_nodes]))
+    torques = ca.Function("hybrid_torques", primary, [tau_nodes], ["t_f", "P", "x", "x_mid"], ["tau_a"])
+    return HybridNLP(scn, problem, thetas, pis, proj, tr, n_head, n_tail, torques, spread, feasibility)
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:

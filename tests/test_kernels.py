@@ -196,3 +196,48 @@ def test_without_kernels_a_call_is_the_mapped_function() -> None:
     got = ca.Function("g", [v], [out])(vals)
     np.testing.assert_allclose(np.asarray(got), np.vstack([vals[0] * vals[1], np.sin(vals[0])]))
     assert not b.calls
+
+
+# --------------------------------------------------------------------------- compiled kernels
+
+
+needs_cc = pytest.mark.skipif(__import__("chaosplan.compiled", fromlist=["compiler"]).compiler() is None, reason="no C compiler")
+
+
+@needs_cc
+def test_compiled_kernels_equal_the_virtual_machines(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """solver.compile: 'auto' with an empty cache compiles nothing; 'on' builds the libraries (whole files only),
+    and their derivatives equal the virtual machine's; 'auto' then uses them."""
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path))
+    cfg = _planar(True, True)
+    vm = _built(cfg, "kernels").problem
+    cfg["solver"] = {"compile": "auto"}
+    assert not list(tmp_path.iterdir()) and _built(cfg, "kernels") is not None and not list(tmp_path.iterdir())
+    cfg["solver"] = {"compile": "on"}
+    on = _built(cfg, "kernels").problem
+    libs = sorted(p.name for p in tmp_path.iterdir())
+    assert len(libs) == 2 and all(n.endswith(".so") and n.startswith("state_derivative_") for n in libs), libs
+    rng = np.random.default_rng(2)
+    x, lam = rng.standard_normal(vm.n_x), rng.standard_normal(vm.n_g)
+    for name, args in (("jac_g", [x, []]), ("hess_lag", [x, [], 1.0, lam])):
+        a, b = vm._options[name](*args), on._options[name](*args)
+        a, b = (a[1], b[1]) if name == "jac_g" else (a, b)
+        assert float(ca.norm_inf(a - b)) <= 1e-12 * max(1.0, float(ca.norm_inf(a)))
+    cfg["solver"] = {"compile": "auto"}
+    again = _built(cfg, "kernels").problem
+    assert on.compiled == again.compiled == ["state_derivative"] and not vm.compiled
+    assert sorted(p.name for p in tmp_path.iterdir()) == libs
+
+
+def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path))
+    cfg = _planar(False, False)
+    cfg["solver"] = {"compile": "on"}
+    monkeypatch.setenv("CC", "no-such-compiler-here")
+    assert isinstance(_built(cfg, "kernels").problem, KernelProblem)
+    assert "no C compiler" in capsys.readouterr().err
+    monkeypatch.setenv("CC", "false")  # a compiler that fails
+    with pytest.raises(ChaosplanError, match="compiling kernel"):
+        _built(cfg, "kernels")
+    assert not list(tmp_path.iterdir())  # nothing half-written

@@ -704,8 +704,8 @@ class SignedDistance:
         self._node(q, d, jac)
         return d, jac
 
-    def _node(self, q: np.ndarray, d: np.ndarray, jac: np.ndarray) -> None:
-        """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration."""
+    def _node(self, q: np.ndarray, d: np.ndarray, jac: np.ndarray, pairs: Any = None) -> None:
+        """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration (only the rows of ``pairs``, when given)."""
         model, data = self._model, self._data
         # One kinematics pass per node: computeJointJacobians runs forward kinematics.
         pin.computeJointJacobians(model, data, q)
@@ -725,7 +725,7 @@ class SignedDistance:
             )
             return n @ J[:3] + rxn @ J[3:]
 
-        for k in range(self.n_pairs):
+        for k in range(self.n_pairs) if pairs is None else pairs:
             res = self._pair_query(k)
             d[k] = res.min_distance
             n = res.normal  # (3,)
@@ -766,16 +766,18 @@ class SignedDistance:
 
     def _node_hessians(self, q: np.ndarray, step: float) -> np.ndarray:
         nv = self._model.nv
+        H = np.zeros((self.n_pairs, nv, nv))
+        smooth = np.flatnonzero(self._smooth_pairs)  # the others have no curvature: no queries for them
+        if smooth.size == 0:
+            return H
         d = np.empty(self.n_pairs)
         jp, jm = np.zeros((self.n_pairs, nv)), np.zeros((self.n_pairs, nv))
-        H = np.empty((self.n_pairs, nv, nv))
         for m in range(nv):
             e = np.zeros(nv)
             e[m] = step
-            self._node(q + e, d, jp)
-            self._node(q - e, d, jm)
-            H[:, m, :] = (jp - jm) / (2.0 * step)
-        H[~self._smooth_pairs] = 0.0
+            self._node(q + e, d, jp, smooth)
+            self._node(q - e, d, jm, smooth)
+            H[smooth, m, :] = ((jp - jm) / (2.0 * step))[smooth]
         return 0.5 * (H + np.transpose(H, (0, 2, 1)))
 
     def _evaluate_nodes(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

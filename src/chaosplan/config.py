@@ -395,6 +395,15 @@ class SolverConfig(_Strict):
             "for inverse plans of more than 4 joints, sx otherwise"
         ),
     )
+    compile: Literal["auto", "on", "off"] = Field(
+        default="auto",
+        description=(
+            "the per-node kernels (solver.symbolic 'kernels') as C compiled by the system's compiler and cached on disk "
+            "(CHAOSPLAN_CACHE): 'on' compiles what the cache lacks (about a minute for a 7-DOF arm's kernels, once), "
+            "'auto' uses the compiled kernels when the cache holds them, 'off' never; without a C compiler the kernels "
+            "run in CasADi's virtual machine"
+        ),
+    )
     mu_strategy: Literal["auto", "monotone", "adaptive"] = Field(
         default="auto",
         description=(

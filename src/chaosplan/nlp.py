@@ -13,6 +13,7 @@ called, together with the callbacks, from a small MX graph.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, TextIO
@@ -127,9 +128,10 @@ class NLPBuilder:
             expanded graph: what a 6-7 DOF arm needs (see :func:`symbolic_kind`).
     """
 
-    def __init__(self, kind: type = ca.SX, kernels: bool = False) -> None:
+    def __init__(self, kind: type = ca.SX, kernels: bool = False, compile: str = "off") -> None:
         self.kind = kind
         self.kernels = kernels and kind is ca.SX
+        self.compile = compile  # the kernels' C: "on" (built and cached), "auto" (when cached), "off"
         self.calls: list[KernelCall] = []
         self.variables: list[Variable] = []
         self.constraints: list[ConstraintGroup] = []
@@ -616,6 +618,7 @@ abla_z k(z_i)\, A, \quad w = L_F,
 
     def __init__(self, builder: NLPBuilder) -> None:
         self._options = {}
+        self.compiled: list[str] = []  # the kernels whose derivatives run compiled (solver.compile)
         Problem.__init__(self, builder)
 
     def _init_sx(self, builder: NLPBuilder, x: Any, f: Any, g: Any, terms: Any) -> None:
@@ -648,11 +651,14 @@ abla_z k(z_i)\, A, \quad w = L_F,
             jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
             hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
             args_sx += Z
-            kernels.append((fn, n, len(Z), A, jac, hes, int(out.numel())))
+            jac_hes = _compiled(builder.compile, jac, hes)
+            if jac_hes[0] is not jac:
+                self.compiled.append(fn.name())
+            kernels.append((fn, *jac_hes, n, len(Z), A, int(out.numel())))
         args_fn = ca.Function("kernel_args", [x], args_sx)(xm)
         args_m = args_fn if isinstance(args_fn, (list, tuple)) else [args_fn]
         F_m, J_blocks, at = [], [], 0
-        for fn, n, k, A, jac, hes, n_out in kernels:
+        for fn, jac, hes, n, k, A, n_out in kernels:
             a = args_m[at : at + k]
             F_m.append(ca.reshape(ca.vertcat(*fn.map(n)(*a)) if fn.n_out() > 1 else fn.map(n)(*a), -1, 1))
             D = _block_diagonal(jac.map(n)(*a), jac.sparsity_out(0), n)
@@ -680,7 +686,7 @@ abla_z k(z_i)\, A, \quad w = L_F,
         if LFF.nnz():
             hess = hess + ca.mtimes([J.T, LFF, J])
         at, off = 0, 0
-        for fn, n, k, A, jac, hes, n_out in kernels:
+        for fn, jac, hes, n, k, A, n_out in kernels:
             a = args_m[at : at + k]
             W = ca.reshape(LF[off : off + n_out * n], n_out, n)
             Hk = _block_diagonal(hes.map(n)(*a, W), hes.sparsity_out(0), n)
@@ -713,6 +719,22 @@ abla_z k(z_i)\, A, \quad w = L_F,
     @staticmethod
     def n_g_total(builder: NLPBuilder) -> int:
         return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
+
+
+def _compiled(mode: str, *fns: ca.Function) -> tuple[ca.Function, ...]:
+    """A kernel's Jacobian and weighted Hessian, compiled (``mode`` "on": built when missing; "auto": when the
+    cache holds both) or as they are (:mod:`chaosplan.compiled`). The kernel itself stays in the NLP's graph as it
+    is: CasADi differentiates that graph once in ``nlpsol`` (a compiled Function has no derivatives)."""
+    if mode == "off":
+        return fns
+    from chaosplan.compiled import compiled, compiler
+
+    if compiler() is None:
+        if mode == "on":
+            print("chaosplan: solver.compile is 'on' but there is no C compiler (set CC): the kernels run in CasADi's virtual machine", file=sys.stderr)
+        return fns
+    out = [compiled(f, build=mode == "on") for f in fns]
+    return fns if any(o is None for o in out) else tuple(out)
 
 
 def _block_diagonal(stacked: ca.MX, block: ca.Sparsity, n: int) -> ca.MX:

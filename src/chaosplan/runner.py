@@ -13,13 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import casadi as ca
 import yaml
 
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
-from chaosplan.nlp import Solution
+from chaosplan.nlp import KernelProblem, Solution
 from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
@@ -141,7 +142,8 @@ def run_scenario(
         "solve_time": sol.solve_time,
         "setup_time": sol.setup_time,
         "build_time": build_time,
-        "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes)},
+        "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes),
+                "symbolic": _symbolic(nlp.problem), "compiled_kernels": list(getattr(nlp.problem, "compiled", []))},
         "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,
         "alpha": float(cfg.constraints.alpha),
         "self_collision": scn.self_collision.to_dict() if scn.self_collision is not None else None,
@@ -158,6 +160,13 @@ def run_scenario(
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
+
+
+def _symbolic(problem: Any) -> str:
+    """How the NLP was built (``solver.symbolic`` resolved): ``kernels``, ``mx`` or ``sx``."""
+    if isinstance(problem, KernelProblem):
+        return "kernels"
+    return "mx" if isinstance(problem.variables[0].sym, ca.MX) else "sx"
 
 
 def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:

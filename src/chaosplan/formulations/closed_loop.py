@@ -368,7 +368,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     thetas, pis, proj = scn.spread_points(spread)
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
     t_f = final_time(b, scn)
     n_fix = scn.n_fixed_end
     Pf = b.variable("P", (sp.n_ctrl - 2 * n_fix, nv))

@@ -281,7 +281,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     thetas, pis, proj = scn.planning_points
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
     t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
     st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))

@@ -428,7 +428,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_cp = pis.shape[0]
     n_head = n_tail = scn.n_fixed_end
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
     t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, n_a))
     head, tail = _end_points(scn, t_f)

@@ -365,8 +365,10 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
     import chaosplan
 
     row: dict[str, Any] = {"import_time": time.time() - t_spawn}
+    spec = copy.deepcopy(case.spec)
+    spec.setdefault("solver", {})["compile"] = os.environ.get("CHAOSPLAN_BENCH_COMPILE", "auto")  # --compile
     try:
-        res = chaosplan.solve(copy.deepcopy(case.spec), progress=_StampedStream(t_spawn) if progress else None)
+        res = chaosplan.solve(spec, progress=_StampedStream(t_spawn) if progress else None)
     except chaosplan.PlanningError as exc:
         row.update(status=exc.status, success=False, iterations=exc.iterations,
                    note=f"IPOPT failed, worst violation {exc.max_violation:.3g}")
@@ -393,6 +395,8 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
         worst_margin=worst[1],
         n_variables=(r.get("nlp") or {}).get("n_variables"),
         n_constraints=(r.get("nlp") or {}).get("n_constraints"),
+        symbolic=(r.get("nlp") or {}).get("symbolic"),
+        compiled_kernels=(r.get("nlp") or {}).get("compiled_kernels"),
     )
     # the rest of the wall time: imports, scenario, the replays of the evaluation
     tr = r.get("transcription")
@@ -1145,6 +1149,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--peer-python", metavar="PATH",
                     help="the Python interpreter of the Crocoddyl peers (default: this one); chaosplan need not be "
                     "installed there, e.g. a venv with crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0")
+    ap.add_argument("--compile", choices=("auto", "on", "off"), default="auto",
+                    help="solver.compile of the chaosplan cases (default auto: the compiled kernels the cache holds; "
+                    "on: compile what the cache lacks, inside the case's time; off: CasADi's virtual machine)")
     ap.add_argument("--no-progress", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--one", metavar="NAME", help=argparse.SUPPRESS)  # child: run one case, write its row to --out
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
@@ -1153,6 +1160,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.one:
         return child_main(args.one, args.out, progress=not args.no_progress, spec_file=args.spec)
+    os.environ["CHAOSPLAN_BENCH_COMPILE"] = args.compile  # the children inherit it
     if args.list:
         print(list_cases())
         return 0

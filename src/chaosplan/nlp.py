@@ -638,7 +638,7 @@ abla_z k(z_i)\, A, \quad w = L_F,
         for cs in groups.values():
             fn = cs[0].fn
             n = sum(c.n for c in cs)
-            Z = [ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())]
+            fn, Z = _fold_constants(fn, [ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())], x)
             var = [j for j in range(fn.n_in()) if ca.depends_on(Z[j], x)]
             Zv = ca.reshape(ca.vertcat(*[Z[j] for j in var]), -1, 1)  # column by column
             if not ca.is_linear(Zv, x):
@@ -719,6 +719,30 @@ abla_z k(z_i)\, A, \quad w = L_F,
     @staticmethod
     def n_g_total(builder: NLPBuilder) -> int:
         return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
+
+
+def _fold_constants(fn: ca.Function, Z: list[Any], x: ca.SX) -> tuple[ca.Function, list[Any]]:
+    """``fn`` with the arguments that are the same constant in every column (a deterministic plan's inertial
+    parameters) folded in, and the remaining arguments.
+
+    Folded, the kernel's derivatives drop the terms of the parameters that are zero, as the expanded graph does, so
+    the NLP's sparsity is the expanded graph's and IPOPT factorises the same pattern. (With the parameters as an
+    input, a UR5 forward plan around a sphere had 121 more Hessian entries, equal to zero; round-off on another
+    pivot order took it to another local optimum, 474.8 against 376.1.)
+    """
+    fixed = {}
+    for j, z in enumerate(Z):
+        if not ca.depends_on(z, x) and z.is_constant():
+            v = np.asarray(ca.DM(z))
+            if np.all(v == v[:, :1]):
+                fixed[j] = ca.DM(v[:, :1])
+    if not fixed:
+        return fn, Z
+    ins = [ca.SX.sym(fn.name_in(j), *fn.size_in(j)) for j in range(fn.n_in()) if j not in fixed]
+    it = iter(ins)
+    outs = fn.call([fixed[j] if j in fixed else next(it) for j in range(fn.n_in())])
+    names = [fn.name_in(j) for j in range(fn.n_in()) if j not in fixed]
+    return ca.Function(fn.name(), ins, outs, names, fn.name_out()), [z for j, z in enumerate(Z) if j not in fixed]
 
 
 def _compiled(mode: str, *fns: ca.Function) -> tuple[ca.Function, ...]:

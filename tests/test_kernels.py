@@ -17,9 +17,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import pytest
+import yaml
 
 from chaosplan.errors import ChaosplanError
-from chaosplan.formulations import build_forward, solve_forward
+from chaosplan.formulations import get_formulation, solve_forward
 from chaosplan.nlp import AssembledProblem, KernelProblem, NLPBuilder, Problem
 from chaosplan.scenario import build_scenario
 from chaosplan.config import parse_config
@@ -76,7 +77,16 @@ def _ur5_sphere() -> dict[str, Any]:
 def _built(cfg: dict[str, Any], symbolic: str) -> Any:
     d = copy.deepcopy(cfg)
     d.setdefault("solver", {})["symbolic"] = symbolic
-    return build_forward(build_scenario(parse_config(d), CONFIGS))
+    return get_formulation(d["formulation"]).build(build_scenario(parse_config(d), CONFIGS))
+
+
+def _from_config(name: str, **changes: Any) -> dict[str, Any]:
+    """A bundled config, made small (``trajectory`` and ``gpc`` from ``changes``)."""
+    d = yaml.safe_load((CONFIGS / name).read_text())
+    for key, value in changes.items():
+        d[key] = {**d.get(key, {}), **value}
+    d["solver"] = {k: v for k, v in d.get("solver", {}).items() if k not in ("warm_start", "continuation", "multistart")}
+    return d
 
 
 def _reference(problem: Problem) -> dict[str, ca.Function]:
@@ -93,14 +103,32 @@ def _reference(problem: Problem) -> dict[str, ca.Function]:
     }
 
 
-def _compare(cfg: dict[str, Any], n_points: int = 3) -> KernelProblem:
-    ref_nlp, ker_nlp = _built(cfg, "sx"), _built(cfg, "kernels")
-    ref, ker = ref_nlp.problem, ker_nlp.problem
-    assert isinstance(ker, KernelProblem) and not isinstance(ref, KernelProblem)
-    assert (ref.n_x, ref.n_g) == (ker.n_x, ker.n_g)
-    R, K = _reference(ref), ker._options
+def _ad_reference(problem: KernelProblem) -> dict[str, ca.Function]:
+    """CasADi's own derivatives of the kernel problem's MX graph (the mapped kernels called in it)."""
+    x, f, g = problem.nlp["x"], problem.nlp["f"], problem.nlp["g"]
+    lam_f, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel()), ca.MX.sym("p", 0)
+    return {
+        "grad_f": ca.Function("grad_f", [x, p], [f, ca.gradient(f, x)]),
+        "jac_g": ca.Function("jac_g", [x, p], [g, ca.jacobian(g, x)]),
+        "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])]),
+    }
+
+
+def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> KernelProblem:
+    """The kernel problem's derivatives against the SX build's (``reference`` "sx": same variables) or against
+    CasADi's differentiation of its own MX graph ("ad": for a problem whose kernels lift variables of their own)."""
+    ker_nlp = _built(cfg, "kernels")
+    ker = ker_nlp.problem
+    assert isinstance(ker, KernelProblem)
+    if reference == "sx":
+        ref = _built(cfg, "sx").problem
+        assert not isinstance(ref, KernelProblem) and (ref.n_x, ref.n_g) == (ker.n_x, ker.n_g)
+        R = _reference(ref)
+    else:
+        ref, R = ker, _ad_reference(ker)
+    K = ker._options
     rng = np.random.default_rng(0)
-    x0 = ker_nlp.start()
+    x0 = ker_nlp.start() if hasattr(ker_nlp, "start") else np.clip(ker.x0 + 0.1, ker.lbx, ker.ubx)
     for i in range(n_points):
         x = x0 + 0.05 * rng.standard_normal(ker.n_x) * (i > 0)
         lam_f, lam_g = rng.uniform(0.5, 2.0), rng.standard_normal(ker.n_g)
@@ -131,6 +159,16 @@ def test_planar_derivatives_equal_the_expanded_graphs(uncertain: bool, free_time
 
 def test_arm_with_coal_distances_equals_the_expanded_graph() -> None:
     _compare(_ur5_sphere(), n_points=2)
+
+
+def test_hybrid_double_pendulum_equals_the_expanded_graph() -> None:
+    """The hybrid kernel takes the spline's derivatives in normalised time and t_f (free here)."""
+    _compare(_from_config("double_pendulum_hybrid_power_narrow.yaml", trajectory={"n_nodes": 9}, gpc={"order": 2, "n_points": 3}))
+
+
+def test_closed_loop_with_free_gains_equals_the_expanded_graph() -> None:
+    """Two kernels, the controller law's torques lifted into variables that ABA's kernel takes."""
+    _compare(_from_config("ur5_closed_loop.yaml", trajectory={"n_nodes": 5}), n_points=2, reference="ad")
 
 
 def test_hessian_against_finite_differences_of_the_gradient() -> None:

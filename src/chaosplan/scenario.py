@@ -252,7 +252,7 @@ class Scenario:
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
-        the per-node Functions are mapped and differentiated once each; the forward, hybrid and closed-loop
+        the per-node Functions are mapped and differentiated once each; the forward and closed-loop
         plans keep them as kernels of an SX NLP instead (:attr:`kernels`).
         """
         setting = self.config.solver.symbolic
@@ -263,10 +263,12 @@ class Scenario:
     @property
     def kernels(self) -> bool:
         """Whether the SX NLP keeps its per-node Functions as mapped kernels (``solver.symbolic: kernels``, and
-        ``auto`` for forward, hybrid and closed-loop plans; :class:`chaosplan.nlp.KernelProblem`). Measured
+        ``auto`` for forward and closed-loop plans; :class:`chaosplan.nlp.KernelProblem`). Measured
         against MX and SX in docs/design.md: the expanded graph's iterations without building its derivatives."""
         setting = self.config.solver.symbolic
-        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop", "hybrid"))
+        # auto: not for hybrid plans (the planar double pendulum's expanded graph is cheap, and with every point's
+        # parameters as a kernel input its narrow-family plan took another path, 29.70 J against 29.47)
+        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop"))
 
     @property
     def solver_options(self) -> dict[str, Any]:

@@ -5,8 +5,9 @@
 # An open-loop torque plan cannot serve this family in gravity (docs/case_studies.md, "A UR5 under its controller").
 # The hand's mean position is held at its goal (terminal.hard_mean: error, three equalities), its spread bounded,
 # and the applied torque (feedback included) bounded on mu +/- sigma by the URDF's limits.
-# Measured (docs/case_studies.md): 177 iterations, ~9 min on 2 cores, 0.65 GB; Monte Carlo over 1000 draws: the
-# hand's Sum Var 1.93e-5 [1.82e-5, 2.04e-5] m^2, every constraint (shelf and self-collision too) in 100 % of draws.
+# Measured (docs/case_studies.md): 261 iterations, 283 s on the shared 2-core machine, 0.55 GB; Monte Carlo over
+# 1000 draws: the hand's Sum Var 1.53e-5 [1.45e-5, 1.62e-5] m^2 and its mean at the goal, every constraint (shelf and
+# self-collision too) in 100 % of draws.
 name: panda_shelf_closed_loop
 description: Panda reach into a shelf under computed-torque control, payload mass U(mean 1.5, std 0.5) kg, hand mean and variance bounded
 robot:
@@ -18,7 +19,9 @@ uncertainty:
   parameters:
     - {name: payload_mass, kind: payload, frame: panda_hand_tcp, distribution: {type: uniform, mean: 1.5, std: 0.5}}
 gpc:
-  order: 2
+  # Order 3 (4 points): with order 2 the hand's Monte Carlo mean was 8e-6 m off the goal in y, outside its
+  # interval [-9.0e-6, -7.3e-6] (that coordinate barely varies), so the hard mean failed validation.
+  order: 3
   rule: roots
 task:
   q0: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]

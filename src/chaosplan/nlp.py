@@ -5,8 +5,10 @@ returns an inspectable :class:`Problem` (sizes, bounds, the CasADi expressions),
 :meth:`Problem.solve` runs IPOPT on it. The two steps are separate so that a problem
 can be looked at, counted or benchmarked without solving it.
 
-Everything symbolic is CasADi SX (expanded graphs are several times faster than MX
-here, docs/design.md). Numeric callbacks (coal signed distances) cannot take SX inputs;
+The NLP is CasADi SX (expanded graphs are several times faster than MX here,
+docs/design.md), MX for the inverse plans of arms (mapped per-node Functions), or SX
+around per-node kernels (:meth:`NLPBuilder.call`, :class:`KernelProblem`: the forward and
+closed-loop plans). Numeric callbacks (coal signed distances) cannot take SX inputs;
 when there are any, the SX part is wrapped into one function ``nlp_core`` and
 called, together with the callbacks, from a small MX graph.
 """
@@ -604,12 +606,9 @@ class KernelProblem(AssembledProblem):
     :math:`F = k(z)`, :math:`z = A x + c` (every kernel argument affine in :math:`x`):
 
     .. math::
-        
-abla^2 \mathcal{L} = L_{xx} + L_{xF} J + J^T L_{Fx} + J^T L_{FF} J
-        + A^T \operatorname{blockdiag}_i 
-abla_z^2 (w_i^T k)(z_i)\, A,
-        \qquad J = \operatorname{blockdiag}_i 
-abla_z k(z_i)\, A, \quad w = L_F,
+        \nabla^2 \mathcal{L} = L_{xx} + L_{xF} J + J^T L_{Fx} + J^T L_{FF} J
+        + A^T \operatorname{blockdiag}_i \nabla_z^2 (w_i^T k)(z_i)\, A,
+        \qquad J = \operatorname{blockdiag}_i \nabla_z k(z_i)\, A, \quad w = L_F,
 
     with :math:`L(x, F) = \lambda_f f + \lambda^T g` differentiated symbolically on the small
     outer graph, and each kernel's Jacobian and weighted Hessian generated once, for one

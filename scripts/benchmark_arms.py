@@ -367,6 +367,9 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
     row: dict[str, Any] = {"import_time": time.time() - t_spawn}
     spec = copy.deepcopy(case.spec)
     spec.setdefault("solver", {})["compile"] = os.environ.get("CHAOSPLAN_BENCH_COMPILE", "auto")  # --compile
+    reach = os.environ.get("CHAOSPLAN_BENCH_BROAD_PHASE")  # --broad-phase
+    if reach and spec.get("constraints", {}).get("obstacles"):
+        spec["constraints"].setdefault("collision", {})["broad_phase"] = float(reach)
     try:
         res = chaosplan.solve(spec, progress=_StampedStream(t_spawn) if progress else None)
     except chaosplan.PlanningError as exc:
@@ -398,6 +401,9 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
         symbolic=(r.get("nlp") or {}).get("symbolic"),
         compiled_kernels=(r.get("nlp") or {}).get("compiled_kernels"),
     )
+    bp = r.get("broad_phase")
+    if bp is not None:
+        row.update(pairs_kept=bp["pairs_kept"], pairs_total=bp["pairs_total"], broad_phase_rounds=len(bp["rounds"]))
     # the rest of the wall time: imports, scenario, the replays of the evaluation
     tr = r.get("transcription")
     if tr is not None:
@@ -1052,6 +1058,7 @@ COLUMNS = [
     ("x_f err", 7, lambda r: _f(r.get("terminal_error"), ".1e")),
     ("ok", 3, lambda r: _f(r.get("within_tolerance"), "")),
     ("sphere", 7, lambda r: _f(r.get("sphere_clearance"), ".3f")),
+    ("pairs", 9, lambda r: f"{r['pairs_kept']}/{r['pairs_total']}:{r['broad_phase_rounds']}" if r.get("pairs_total") else "-"),
     ("load", 5, lambda r: _f(r.get("load_before"), ".1f")),
 ]
 
@@ -1152,6 +1159,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compile", choices=("auto", "on", "off"), default="auto",
                     help="solver.compile of the chaosplan cases (default auto: the compiled kernels the cache holds; "
                     "on: compile what the cache lacks, inside the case's time; off: CasADi's virtual machine)")
+    ap.add_argument("--broad-phase", type=float, metavar="M",
+                    help="constraints.collision.broad_phase of the chaosplan cases with obstacles [m] (default: off, every "
+                    "pair); the pairs column then reads kept/total:solves")
     ap.add_argument("--no-progress", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--one", metavar="NAME", help=argparse.SUPPRESS)  # child: run one case, write its row to --out
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
@@ -1161,6 +1171,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.one:
         return child_main(args.one, args.out, progress=not args.no_progress, spec_file=args.spec)
     os.environ["CHAOSPLAN_BENCH_COMPILE"] = args.compile  # the children inherit it
+    if args.broad_phase is not None:
+        if not (math.isfinite(args.broad_phase) and args.broad_phase > 0):
+            ap.error(f"--broad-phase must be a positive distance in metres, got {args.broad_phase}")
+        os.environ["CHAOSPLAN_BENCH_BROAD_PHASE"] = repr(args.broad_phase)
     if args.list:
         print(list_cases())
         return 0
@@ -1209,7 +1223,7 @@ def main(argv: list[str] | None = None) -> int:
           "~ = read from the progress log of a case stopped early or failed (setup: up to the first iteration); "
           "worst margin = the plan's replay (peers: their nodes; negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] and "
           "ok = within transcription.tolerance; x_f err = a peer's |x(t_f) - x_f| (its terminal penalty); sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "
-          "(negative on an obstacle-free row: the obstacle matters); "
+          "(negative on an obstacle-free row: the obstacle matters); pairs = collision pairs in the NLP / all : solves (--broad-phase); "
           "load = 1-min load average when the case started")
     if any(r.get("tool") == "crocoddyl" for r in rows):
         print("ratios: solve1% = chaosplan's solve time / the time the peer took to come within 1 % of its final objective")

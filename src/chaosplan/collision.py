@@ -46,6 +46,7 @@ normal, whose gradient is zero in the plane; give obstacles real depth.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from numbers import Real
@@ -438,7 +439,8 @@ class SignedDistance:
     the penetration depth when overlapping (coal GJK/EPA). Pairs are ordered
     robot-geometry-major: pair ``r * n_obstacles + o`` is robot geometry ``r``
     against obstacle ``o``; the self-collision pairs (``self_pairs``) follow, in
-    the order given, named ``"<geometry a>~<geometry b>"``.
+    the order given, named ``"<geometry a>~<geometry b>"``. A :meth:`subset` keeps
+    some of the pairs, in that order.
 
     Robot meshes (``BVHModel``) are replaced by their convex hulls by default: a
     triangle soup has no inside, so coal cannot report a penetration depth for
@@ -547,7 +549,7 @@ class SignedDistance:
                 self._pair_robot.append(r)
                 self._pair_obstacle.append(o)
                 self._pair_other.append(-1)
-                self._solvers.append(coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o]))
+                self._solvers.append(self._new_solver(r, o, -1))
                 self._pair_names.append(f"{rname}{PAIR_SEPARATOR}{ob.name}")
         self._self_pairs: tuple[tuple[str, str], ...] = tuple((str(a), str(b)) for a, b in self_pairs)
         for a, b in self._self_pairs:
@@ -555,7 +557,7 @@ class SignedDistance:
             self._pair_robot.append(ra)
             self._pair_obstacle.append(-1)
             self._pair_other.append(rb)
-            self._solvers.append(coal.ComputeDistance(self._robot_shapes[ra], self._robot_shapes[rb]))
+            self._solvers.append(self._new_solver(ra, -1, rb))
             self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
         self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
@@ -594,7 +596,39 @@ class SignedDistance:
     @property
     def n_obstacle_pairs(self) -> int:
         """Number of (robot geometry, obstacle) pairs: the first rows of the output."""
-        return len(self._robot_names) * len(self._obstacles)
+        return sum(1 for o in self._pair_obstacle if o >= 0)
+
+    def subset(self, keep: Sequence[int]) -> "SignedDistance":
+        """The same evaluator on the pairs ``keep`` only (indices into :attr:`pair_names`).
+
+        The pairs keep their order and names; the view has its own Pinocchio data,
+        coal solvers and CasADi callbacks (the broad phase, :mod:`chaosplan.broad_phase`,
+        gives the NLP this view while the evaluation checks every pair).
+
+        Raises:
+            ValueError: An index is not a pair of this evaluator.
+        """
+        idx = sorted({int(k) for k in keep})
+        bad = [k for k in idx if not 0 <= k < self.n_pairs]
+        if bad:
+            raise ValueError(f"pair indices {bad} out of range: this evaluator has {self.n_pairs} pairs")
+        sub = copy.copy(self)
+        sub._data = self._model.createData()
+        sub._geom_data = pin.GeometryData(self._geom_model)
+        for name in ("_pair_robot", "_pair_obstacle", "_pair_other", "_pair_names"):
+            setattr(sub, name, [getattr(self, name)[k] for k in idx])
+        sub._solvers = [self._new_solver(self._pair_robot[k], self._pair_obstacle[k], self._pair_other[k]) for k in idx]
+        names = set(sub._pair_names)
+        sub._self_pairs = tuple(p for p in self._self_pairs if f"{p[0]}{PAIR_SEPARATOR}{p[1]}" in names)
+        sub._jacobian_mask = self._jacobian_mask[idx]
+        sub._smooth_pairs = self._smooth_pairs[idx]
+        sub._callbacks = {}
+        sub._cache = _Cache()
+        return sub
+
+    def _new_solver(self, r: int, o: int, other: int) -> coal.ComputeDistance:
+        """coal's distance solver of robot shape ``r`` and obstacle ``o`` (``o < 0``: robot shape ``other``)."""
+        return coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o] if o >= 0 else self._robot_shapes[other])
 
     @property
     def obstacles(self) -> list[Obstacle]:

@@ -232,6 +232,16 @@ class CollisionConfig(_Strict):
             "mu_d - alpha sigma_d >= margin, the statistics of the distance over the collocation points"
         ),
     )
+    broad_phase: Optional[Number] = Field(
+        default=None,
+        gt=0,
+        description=(
+            "[m] only the pairs that come within margin + broad_phase of the start's configurations enter the NLP; "
+            "after the solve every pair is checked on the plan's configurations, and those that came within that "
+            "distance are added and the NLP solved again from the plan, until none comes (result.json broad_phase); "
+            "null (default): every pair"
+        ),
+    )
 
 
 class SelfCollisionConfig(_Strict):

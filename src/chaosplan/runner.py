@@ -16,6 +16,7 @@ from typing import Any, TextIO
 import casadi as ca
 import yaml
 
+from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
@@ -120,13 +121,30 @@ def run_scenario(
         raise ConfigError("solver.warm_start", f"a {warm_start.formulation!r} plan cannot start this {form.name!r} run")
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
-    t0 = time.perf_counter()
-    nlp = form.build(scn)
-    build_time = time.perf_counter() - t0
-    if progress is not None:
-        progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints (built in {build_time:.2f} s)\n")
-    planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+    broad = BroadPhase.of(scn, warm_start)
+    build_time = 0.0
+    while True:
+        t0 = time.perf_counter()
+        nlp = form.build(broad.scenario(scn) if broad is not None else scn)
+        round_build = time.perf_counter() - t0
+        build_time += round_build
+        if progress is not None:
+            pairs = f", {int(broad.kept.sum())} of {broad.kept.size} collision pairs (broad phase)" if broad is not None else ""
+            progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints{pairs} (built in {round_build:.2f} s)\n")
+        planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+        if broad is None:
+            break
+        added, broken = broad.update(scn, planned, round_build)
+        if not added:
+            break
+        if progress is not None:
+            progress.write(f"  broad phase: {len(added)} pairs left out came within {broad.threshold:g} m of the plan "
+                           f"({', '.join(added[:4])}{', ...' if len(added) > 4 else ''}): solving again from "
+                           f"{'the same start (the plan went through one)' if broken else 'the plan'}\n")
+        if not broken:
+            warm_start = planned.plan
     plan, sol = planned.plan, planned.solution
+    rounds = broad.rounds if broad is not None else []
     ev = form.evaluate(scn, planned, n_grid)
     cfg = scn.config
     result = {
@@ -138,15 +156,16 @@ def run_scenario(
         "mode": cfg.mode,
         "objective": {"name": objective_name(cfg), "value": sol.objective, "terms": sol.terms},
         "t_f": plan.t_f,
-        "iterations": sol.iterations,
-        "solve_time": sol.solve_time,
-        "setup_time": sol.setup_time,
+        "iterations": sum(r["iterations"] for r in rounds) if rounds else sol.iterations,
+        "solve_time": sum(r["solve_time"] for r in rounds) if rounds else sol.solve_time,
+        "setup_time": sum(r["setup_time"] for r in rounds) if rounds else sol.setup_time,
         "build_time": build_time,
         "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes),
                 "symbolic": _symbolic(nlp.problem), "compiled_kernels": list(getattr(nlp.problem, "compiled", []))},
         "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,
         "alpha": float(cfg.constraints.alpha),
         "self_collision": scn.self_collision.to_dict() if scn.self_collision is not None else None,
+        "broad_phase": broad.to_dict() if broad is not None else None,
         "margins_nlp": sol.margins,
         "margins": ev.margins,
         "margins_family": ev.margins_family,

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from chaosplan.collision import SignedDistance
+from chaosplan.formulations.base import joint_line
 
 #: Inverse plans: the joint path is checked on this many times the nodes' grid.
 INVERSE_GRID_FACTOR = 4
@@ -45,15 +46,9 @@ INVERSE_GRID_FACTOR = 4
 
 def line_configurations(scn: Any) -> np.ndarray:
     """The joint configurations of every start's minimum-jerk line at the nodes, ``(n, nq)``."""
-    s = scn.s_nodes
-    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
-    line = scn.q0 + np.outer(blend, scn.qf - scn.q0)
     solver = scn.config.solver
-    paths = [line]
-    for guess in [solver.initial_guess, *solver.multistart]:
-        if guess.offset is not None:
-            paths.append(line + np.outer(np.sin(np.pi * s) ** 2, np.asarray(guess.offset, dtype=float)))
-    return np.concatenate(paths)
+    offsets = [None] + [g.offset for g in (solver.initial_guess, *solver.multistart) if g.offset is not None]
+    return np.concatenate([joint_line(scn, scn.s_nodes, off) for off in offsets])
 
 
 def plan_configurations(scn: Any, planned: Any) -> np.ndarray:

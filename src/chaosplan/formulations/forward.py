@@ -83,7 +83,7 @@ import numpy as np
 from chaosplan.bspline import gram_matrix
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, joint_line
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
@@ -233,7 +233,7 @@ def guess_path(scn: Scenario, s: np.ndarray, t_f: float) -> tuple[np.ndarray, np
     """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2``: q, v, a at ``s`` (as the inverse guess)."""
     dq = scn.qf - scn.q0
     off = np.asarray(scn.config.solver.initial_guess.offset or np.zeros(scn.nv), dtype=float)
-    q = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, dq) + np.outer(np.sin(np.pi * s) ** 2, off)
+    q = joint_line(scn, s, off)
     v = (np.outer(30 * s**2 - 60 * s**3 + 30 * s**4, dq) + np.outer(np.pi * np.sin(2 * np.pi * s), off)) / t_f
     a = (np.outer(60 * s - 180 * s**2 + 120 * s**3, dq) + np.outer(2 * np.pi**2 * np.cos(2 * np.pi * s), off)) / t_f**2
     return q, v, a

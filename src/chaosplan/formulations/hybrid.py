@@ -81,7 +81,7 @@ import numpy as np
 
 from chaosplan.config import InitialGuess
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points, joint_line
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import NLPBuilder, Solution, symbolic
@@ -357,10 +357,7 @@ def _end_points(scn: Scenario, t_f: Any) -> tuple[Any, Any]:
 def _guess_path(scn: Scenario, guess: InitialGuess, s: np.ndarray) -> np.ndarray:
     r"""Actuated joints' guess path ``(len(s), n_a)``: minimum-jerk line + ``offset sin^2(pi s)`` + ``amplitude sin(pi s) sin(2 pi cycles s)``."""
     act = _split(scn).actuated
-    dq = scn.qf[act] - scn.q0[act]
-    q = scn.q0[act] + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, dq)
-    if guess.offset is not None:
-        q = q + np.outer(np.sin(np.pi * s) ** 2, np.asarray(guess.offset, dtype=float)[act])
+    q = joint_line(scn, s, guess.offset)[:, act]
     if guess.amplitude is not None:
         q = q + np.outer(np.sin(np.pi * s) * np.sin(2 * np.pi * float(guess.cycles) * s), np.asarray(guess.amplitude, dtype=float)[act])
     return q

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, final_time, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, final_time, fit_free_control_points, joint_line
 from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
@@ -92,11 +92,7 @@ def _guess(scn: Scenario, t_f: float, offset: list[float] | None = None) -> np.n
     The minimum-jerk path along the straight joint-space line (zero end velocity and
     acceleration, so the guess asks for moderate torques) plus ``offset * sin(pi s)^2``.
     """
-    s = scn.s_nodes
-    q_guess = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
-    if offset is not None:
-        q_guess = q_guess + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
-    return fit_free_control_points(scn.spline, s, q_guess, *scn.end_control_points(t_f))
+    return fit_free_control_points(scn.spline, scn.s_nodes, joint_line(scn, scn.s_nodes, offset), *scn.end_control_points(t_f))
 
 
 def build_inverse(scn: Scenario) -> InverseNLP:

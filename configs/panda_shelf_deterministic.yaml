@@ -26,5 +26,8 @@ objective:
 constraints:
   alpha: 1.0
   scene: {urdf: ../robots/scenes/shelf.urdf}
-  collision: {margin: 0.01}
+  # Broad phase: of the 146 pairs (102 to the shelf, 44 self) only those within 0.2 m of the start's line, then of
+  # the plan, enter the NLP; every pair is checked on the plan (result.json broad_phase). The same t_f as with
+  # every pair, in a fraction of the time (docs/benchmarks_arms.md).
+  collision: {margin: 0.01, broad_phase: 0.2}
   self_collision: {enabled: true}

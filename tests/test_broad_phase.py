@@ -17,6 +17,7 @@ import pytest
 
 from chaosplan.broad_phase import BroadPhase, least_distances, plan_configurations
 from chaosplan.errors import ConfigError
+from chaosplan.plan import Plan
 from chaosplan.runner import run_scenario
 from tests.conftest import CONFIGS, config_dict, scenario_from_dict
 
@@ -101,6 +102,22 @@ def test_broad_phase_keeps_the_pairs_near_every_start_line(ur5_scenario) -> None
     far = BroadPhase.of(scenario_from_dict(_ur5(10.0)))
     assert far.kept.all()
     assert BroadPhase.of(scenario_from_dict(_ur5(None))) is None
+
+
+def test_broad_phase_keeps_the_pairs_near_a_warm_starts_path(ur5_scenario) -> None:
+    scn = ur5_scenario
+    # A warm start whose path is the line with the shoulder lifted and the elbow bent: other pairs come near.
+    s = np.linspace(0.0, 1.0, 41)
+    lift = np.zeros(scn.nv)
+    lift[1], lift[2] = -0.9, 1.2
+    path = scn.q0 + np.outer(s, scn.qf - scn.q0) + np.outer(np.sin(np.pi * s) ** 2, lift)
+    P = np.linalg.lstsq(scn.spline.basis(s), path, rcond=None)[0]
+    plan = Plan.from_scenario(scn, "inverse", "q", P, 2.0)
+    bp = BroadPhase.of(scn, warm_start=plan)
+    line = BroadPhase.of(scn).kept
+    d = np.min([scn.distance.distances(q) for q in plan.evaluate(scn.s_nodes * 2.0)], axis=0)
+    np.testing.assert_array_equal(bp.kept, line | (d < bp.threshold))
+    assert bp.kept.sum() > line.sum()
 
 
 @pytest.mark.parametrize("reach", [0.0, -0.1, float("nan"), float("inf"), "far"])

@@ -100,7 +100,9 @@ class BroadPhase:
         threshold = float(scn.config.constraints.collision.margin) + float(reach)
         configs = [line_configurations(scn)]
         if warm_start is not None and warm_start.formulation in ("inverse", "closed_loop"):
-            configs.append(np.asarray(warm_start.evaluate(scn.s_nodes * warm_start.t_f), dtype=float))
+            path = np.asarray(warm_start.evaluate(scn.s_nodes * warm_start.t_f), dtype=float)
+            if path.shape[1] == scn.robot.model.nq:  # a reference of every joint (not a hybrid's actuated ones)
+                configs.append(path)
         kept = least_distances(scn.distance, np.concatenate(configs)) < threshold
         return cls(scn.distance, float(reach), threshold, kept)
 

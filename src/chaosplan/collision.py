@@ -602,7 +602,7 @@ class SignedDistance:
         """The same evaluator on the pairs ``keep`` only (indices into :attr:`pair_names`).
 
         The pairs keep their order and names; the view has its own Pinocchio data,
-        coal solvers and CasADi callbacks (the broad phase, :mod:`chaosplan.broad_phase`,
+        coal solvers and results and CasADi callbacks (the broad phase, :mod:`chaosplan.broad_phase`,
         gives the NLP this view while the evaluation checks every pair).
 
         Raises:
@@ -615,6 +615,7 @@ class SignedDistance:
         sub = copy.copy(self)
         sub._data = self._model.createData()
         sub._geom_data = pin.GeometryData(self._geom_model)
+        sub._result = coal.DistanceResult()
         for name in ("_pair_robot", "_pair_obstacle", "_pair_other", "_pair_names"):
             setattr(sub, name, [getattr(self, name)[k] for k in idx])
         sub._solvers = [self._new_solver(self._pair_robot[k], self._pair_obstacle[k], self._pair_other[k]) for k in idx]

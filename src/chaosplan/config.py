@@ -238,7 +238,8 @@ class CollisionConfig(_Strict):
         description=(
             "[m] only the pairs that come within margin + broad_phase of the start's configurations enter the NLP; "
             "after the solve every pair is checked on the plan's configurations, and those that came within that "
-            "distance are added and the NLP solved again from the plan, until none comes (result.json broad_phase); "
+            "distance are added and the NLP solved again (from the plan, or from the same start when the plan went "
+            "through one of them), until none comes (result.json broad_phase); "
             "null (default): every pair"
         ),
     )

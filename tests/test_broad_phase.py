@@ -166,3 +166,13 @@ def test_panda_shelf_adds_the_pairs_its_plan_came_near_and_reaches_the_recorded_
     assert len(bp["rounds"]) >= 2 and bp["rounds"][0]["added"]
     assert bp["pairs_kept"] == bp["rounds"][-1]["pairs"] < bp["pairs_total"] / 2
     assert res.plan.t_f == pytest.approx(REFERENCE["panda_shelf_deterministic"]["t_f"], rel=1e-6)
+
+
+def test_check_names_the_pairs_and_those_the_first_solve_holds(capsys) -> None:
+    from chaosplan.cli import main
+
+    config = CONFIGS / "panda_shelf_deterministic.yaml"
+    assert main(["check", str(config)]) == 0
+    out = capsys.readouterr().out
+    bp = BroadPhase.of(scenario_from_dict(config_dict(config)))
+    assert f"146 collision pairs ({int(bp.kept.sum())} within 0.21 m of the start enter the first solve: broad phase)" in out

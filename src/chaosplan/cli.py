@@ -91,6 +91,7 @@ def _print_hybrid(r: dict, mode: str) -> None:
 
 def _check(args: argparse.Namespace) -> int:
     """Validate every config and build its NLP; nothing is solved, integrated or started."""
+    from chaosplan.broad_phase import BroadPhase
     from chaosplan.config import load_config
     from chaosplan.formulations import get_formulation
     from chaosplan.scenario import build_scenario
@@ -102,8 +103,14 @@ def _check(args: argparse.Namespace) -> int:
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         cont = scn.robot.continuous_joints
         cont = f" ({', '.join(cont)} continuous: unbounded angles)" if cont else ""
+        pairs = ""
+        if scn.distance is not None:
+            broad = BroadPhase.of(scn)
+            pairs = f", {scn.distance.n_pairs} collision pairs" + (
+                f" ({int(broad.kept.sum())} within {broad.threshold:g} m of the start enter the first solve: broad phase)"
+                if broad is not None else "")
         print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{cont}{gpc}; "
-              f"NLP {problem.n_x} variables, {problem.n_g} constraints)")
+              f"NLP {problem.n_x} variables, {problem.n_g} constraints{pairs})")
     return 0
 
 

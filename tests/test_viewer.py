@@ -520,19 +520,19 @@ def _chromium(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
     One retry, with a new profile, when Chromium does not exit in time: on a loaded 2-core
     machine a just-installed Chromium has hung past 180 s once, where it takes 6 s alone.
     """
-    for attempt in (1, 2):
+    def run() -> subprocess.CompletedProcess[str]:
         profile = tmp_path / f"profile-{time.monotonic_ns()}"
         cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
                "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
                "--disable-sync", f"--user-data-dir={profile}",
                "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",  # no network
                "--window-size=800,600", "--virtual-time-budget=5000", *args]
-        try:
-            return subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
-        except subprocess.TimeoutExpired:
-            if attempt == 2:
-                raise
-    raise AssertionError("unreachable")
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
+
+    try:
+        return run()
+    except subprocess.TimeoutExpired:
+        return run()
 
 
 _SCENE_TREE_PROBE = """<script>

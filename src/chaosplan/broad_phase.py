@@ -78,18 +78,23 @@ class BroadPhase:
 
     Attributes:
         distance: The scenario's evaluator of every pair.
+        margin: ``constraints.collision.margin`` [m].
         reach: ``constraints.collision.broad_phase`` [m].
-        threshold: ``margin + reach`` [m]: a pair nearer than this enters the NLP.
         kept: Which pairs the NLP holds, ``(n_pairs,)`` bool.
         rounds: One entry per solve: the pairs it held, the pairs added after it, its
             iterations and times.
     """
 
     distance: SignedDistance
+    margin: float
     reach: float
-    threshold: float
     kept: np.ndarray
     rounds: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def threshold(self) -> float:
+        """``margin + reach`` [m]: a pair nearer than this enters the NLP."""
+        return self.margin + self.reach
 
     @classmethod
     def of(cls, scn: Any, warm_start: Any = None) -> "BroadPhase | None":
@@ -97,14 +102,14 @@ class BroadPhase:
         reach = scn.config.constraints.collision.broad_phase
         if reach is None or scn.distance is None:
             return None
-        threshold = float(scn.config.constraints.collision.margin) + float(reach)
+        margin = float(scn.config.constraints.collision.margin)
         configs = [line_configurations(scn)]
         if warm_start is not None and warm_start.formulation in ("inverse", "closed_loop"):
             path = np.asarray(warm_start.evaluate(scn.s_nodes * warm_start.t_f), dtype=float)
             if path.shape[1] == scn.robot.model.nq:  # a reference of every joint (not a hybrid's actuated ones)
                 configs.append(path)
-        kept = least_distances(scn.distance, np.concatenate(configs)) < threshold
-        return cls(scn.distance, float(reach), threshold, kept)
+        kept = least_distances(scn.distance, np.concatenate(configs)) < margin + float(reach)
+        return cls(scn.distance, margin, float(reach), kept)
 
     def scenario(self, scn: Any) -> Any:
         """``scn`` with the kept pairs only (None for its evaluator when no pair is kept)."""
@@ -121,7 +126,7 @@ class BroadPhase:
         """
         d = least_distances(self.distance, plan_configurations(scn, planned))
         near = ~self.kept & (d < self.threshold)
-        broken = bool(np.any(d[near] < float(scn.config.constraints.collision.margin)))
+        broken = bool(np.any(d[near] < self.margin))
         sol = planned.solution
         names = [self.distance.pair_names[k] for k in np.flatnonzero(near)]
         self.rounds.append({

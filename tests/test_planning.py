@@ -676,6 +676,42 @@ def test_the_mx_build_of_an_inverse_nlp_is_the_sx_build() -> None:
     _assert_mx_is_sx(sx, mx, {"q_nodes", "v_nodes", "a_nodes"}, sx.problem.x0, 0.05, 1e-10)
 
 
+def test_the_mx_inverse_hessian_holds_the_distances_curvature() -> None:
+    """Around a sphere, the MX inverse NLP's Hessian of the Lagrangian is the derivative of its exact gradient
+    (coal's witness-point Jacobians through CasADi's), the distances' curvature included: central differences
+    of the gradient along random directions. CasADi's own Hessian (the callbacks declare none) misses it."""
+    from chaosplan.api import load_scenario
+    from chaosplan.formulations import build_inverse
+
+    d = _ur5_inverse("mx")
+    d["constraints"]["obstacles"] = [{"name": "ball", "shape": "sphere", "radius": 0.1, "position": [0.3, 0.3, 0.5]}]
+    problem = build_inverse(load_scenario(d)).problem
+    xm, pm = problem.nlp["x"], ca.MX.sym("p", 0)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", problem.n_g)
+    lagrangian = lam_f * problem.nlp["f"] + ca.dot(lam_g, problem.nlp["g"])
+    gradient = ca.Function("grad_L", [xm, lam_f, lam_g], [ca.gradient(lagrangian, xm)])  # first derivatives only
+    base = ca.Function("nlp", [xm, pm], [problem.nlp["f"], problem.nlp["g"]], ["x", "p"], ["f", "g"])
+    casadi_own = base.factory("h", ["x", "p", "lam:f", "lam:g"], ["triu:hess:gamma:x:x"], {"gamma": ["f", "g"]})
+    rng = np.random.default_rng(3)
+    x = np.clip(problem.x0 + 0.02 * rng.standard_normal(problem.n_x), problem.lbx, problem.ubx)
+    lam = rng.uniform(0.1, 1.0, problem.n_g)
+
+    def full(H: Any) -> np.ndarray:
+        U = np.asarray(ca.DM(H).full())
+        return U + U.T - np.diag(np.diag(U))
+
+    H = full(problem._options["hess_lag"](x, [], 1.0, lam))
+    H_casadi = full(casadi_own(x, [], 1.0, lam))
+    h = 1e-5
+    misses = []
+    for _ in range(3):
+        v = rng.standard_normal(problem.n_x)
+        Hv = (np.asarray(gradient(x + h * v, 1.0, lam)) - np.asarray(gradient(x - h * v, 1.0, lam))).ravel() / (2 * h)
+        np.testing.assert_allclose(H @ v, Hv, rtol=1e-4, atol=1e-4 * np.abs(Hv).max())
+        misses.append(np.abs(H_casadi @ v - Hv).max() / np.abs(Hv).max())
+    assert max(misses) > 1e-3  # the curvature is not negligible here
+
+
 @pytest.mark.slow
 def test_mx_and_sx_reach_the_same_ur5_optimum() -> None:
     from chaosplan.api import solve

@@ -263,6 +263,7 @@ class Problem:
     """
 
     def __init__(self, builder: NLPBuilder) -> None:
+        self._options: dict[str, Any] = {}  # nlpsol options: derivative Functions of our own (grad_f, jac_g, hess_lag)
         self.variables = list(builder.variables)
         self.groups: list[ConstraintGroup | ExternalConstraint] = list(builder.constraints) + list(builder.external)
         self.objective_terms = list(builder.objective_terms)
@@ -313,6 +314,36 @@ class Problem:
         f_m, g_m, t_m = body(*parts)
         self.nlp = {"x": xm, "f": f_m, "g": g_m}
         self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
+        if any(c.hessian is not None for c in builder.external):
+            self._options["hess_lag"] = self._hessian_with_curvature(builder, syms, parts, xm, int(g.numel()))
+
+    def _hessian_with_curvature(self, builder: NLPBuilder, syms: list[Any], parts: list[Any], xm: Any, n_rows: int) -> ca.Function:
+        """IPOPT's Hessian of the Lagrangian in MX: CasADi's own (what ``nlpsol`` would build; the callbacks
+        declare zero curvature) plus every callback's multiplier-weighted curvature at its variables.
+
+        Without the distances' curvature the Newton steps of a UR5 time-optimal plan around a sphere ignored
+        how the distance bends: 293 iterations (101 in SX with the same lifting), 32 with it (SX).
+        """
+        pm = ca.MX.sym("p", 0)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g_total(builder))
+        base = ca.Function("nlp", [xm, pm], [self.nlp["f"], self.nlp["g"]], ["x", "p"], ["f", "g"])
+        hess = base.factory("nlp_hess_l", ["x", "p", "lam:f", "lam:g"], ["triu:hess:gamma:x:x"], {"gamma": ["f", "g"]})
+        args = ca.Function("external_args", syms, [c.arg for c in builder.external])(*parts)
+        args = args if isinstance(args, (list, tuple)) else [args]
+        H = hess(xm, pm, lam_f, lam_g)
+        row = n_rows
+        for c, arg in zip(builder.external, args):
+            if c.hessian is not None:
+                idx = selection_indices(arg, xm)
+                if idx is None:
+                    raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
+                H = H + _placed_curvature(c, idx, xm, lam_g[row : row + c.size])
+            row += c.size
+        return ca.Function("nlp_hess_l", [xm, pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+    @staticmethod
+    def n_g_total(builder: NLPBuilder) -> int:
+        return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
 
     def in_variables(self, expr: Any) -> Any:
         """``expr`` (of the builder's) as an expression of the decision variables alone (see :class:`KernelProblem`)."""
@@ -405,6 +436,7 @@ class Problem:
         if progress is not None:
             monitor = _Progress(self.n_x, self.n_g, self.lbg, self.ubg, progress)
             opts["iteration_callback"] = monitor
+        opts.update(self._options)
         opts.update(extra_options or {})
         t_setup = time.perf_counter()
         solver = ca.nlpsol("planner", "ipopt", self.nlp, opts)  # builds the exact Jacobian and Hessian
@@ -535,7 +567,6 @@ class AssembledProblem(Problem):
 
     def __init__(self, builder: NLPBuilder) -> None:
         super().__init__(builder)
-        self._options: dict[str, Any] = {}
         if builder.external:
             self._assemble(builder)
 
@@ -565,15 +596,10 @@ class AssembledProblem(Problem):
         self._options["jac_g"] = ca.Function("nlp_jac_g", [xm, pm], [g_all, ca.vertcat(J_m, *J_ext)], ["x", "p"], ["g", "jac_g_x"])
         self.nlp = {"x": xm, "f": f_m, "g": g_all}
 
-    def solve(self, **kwargs: Any) -> "Solution":  # type: ignore[override]
-        extra = {**self._options, **(kwargs.pop("extra_options", None) or {})}
-        return super().solve(extra_options=extra, **kwargs)
-
 
 def _external_rows(builder: NLPBuilder, x: ca.SX, xm: ca.MX, lam_gm: ca.MX, row: int) -> tuple[list[Any], list[Any], list[Any]]:
     """The callbacks' rows of ``g`` at ``xm``, their Jacobians and their upper-triangular curvature
     (multipliers from row ``row`` of ``lam_gm``); every callback's argument must select variables."""
-    n_x = int(x.numel())
     g_ext, J_ext, H_ext = [], [], []
     for c in builder.external:
         idx = selection_indices(c.arg, x)
@@ -584,13 +610,19 @@ def _external_rows(builder: NLPBuilder, x: ca.SX, xm: ca.MX, lam_gm: ca.MX, row:
         g_ext.append(e)
         J_ext.append(ca.jacobian(e, xm))
         if c.hessian is not None:
-            out = c.fn.size_out(0)
-            lam_c = ca.reshape(lam_gm[row : row + c.size], out[0], out[1])
-            H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), lam_c)  # over vec(arg)
-            S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
-            H_ext.append(ca.triu(ca.mtimes([S.T, H_c, S])))
+            H_ext.append(_placed_curvature(c, idx, xm, lam_gm[row : row + c.size]))
         row += c.size
     return g_ext, J_ext, H_ext
+
+
+def _placed_curvature(c: ExternalConstraint, idx: list[int], xm: Any, lam: Any) -> Any:
+    """The upper triangle of callback ``c``'s curvature weighted by its multipliers ``lam`` (its rows of
+    ``lam_g``), placed at its variables ``x[idx]`` in the ``(n_x, n_x)`` Hessian."""
+    out, shape = c.fn.size_out(0), c.arg.shape
+    H_c = c.hessian(ca.reshape(xm[idx], shape[0], shape[1]), ca.reshape(lam, out[0], out[1]))  # over vec(arg)
+    n_x = int(xm.numel())
+    S = ca.DM(ca.Sparsity.triplet(len(idx), n_x, list(range(len(idx))), list(idx)), 1.0)  # x[idx] = S x
+    return ca.triu(ca.mtimes([S.T, H_c, S]))
 
 
 class KernelProblem(AssembledProblem):
@@ -616,7 +648,6 @@ class KernelProblem(AssembledProblem):
     """
 
     def __init__(self, builder: NLPBuilder) -> None:
-        self._options = {}
         self.compiled: list[str] = []  # the kernels whose derivatives run compiled (solver.compile)
         Problem.__init__(self, builder)
 
@@ -714,10 +745,6 @@ class KernelProblem(AssembledProblem):
             r = fn.map(n)(*[ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())])
             outs.append(ca.reshape(ca.vertcat(*r) if fn.n_out() > 1 else r, -1, 1))
         return ca.substitute(expr, F, ca.vertcat(*outs))
-
-    @staticmethod
-    def n_g_total(builder: NLPBuilder) -> int:
-        return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
 
 
 def _fold_constants(fn: ca.Function, Z: list[Any], x: ca.SX) -> tuple[ca.Function, list[Any]]:

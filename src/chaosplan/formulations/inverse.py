@@ -144,8 +144,10 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         for frame in h.frames:
             h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
     if scn.collision is not None:
-        # Zero declared curvature: the exact Hessian of the rest sufficed here (0.8 s, 46 iterations past a box).
-        scn.collision.apply_one(b, Q.T, curvature=False)
+        # In MX (6-7 DOF arms) Q is lifted, so the distances' curvature can join CasADi's Hessian
+        # (Problem._hessian_with_curvature): without it the UR5 took 293 iterations around a sphere. The SX
+        # build of a small robot leaves the distances uncurved: the planar arm passed its box in 46 iterations.
+        scn.collision.apply_one(b, Q.T, curvature=b.kind is ca.MX)
 
     z, w = scn.joint_weights, scn.w_nodes
     if "time" in terms:

@@ -387,6 +387,7 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
         success=bool(r.get("success", True)),
         wall_child=t_result,
         build_time=r.get("build_time"),
+        start_time=r.get("start_time"),
         setup_time=r.get("setup_time"),
         solve_time=r.get("solve_time"),
         iterations=r.get("iterations"),
@@ -1047,6 +1048,7 @@ COLUMNS = [
     ("wall", 7, lambda r: _f(r.get("wall"), ".1f")),
     ("cpu", 7, lambda r: _f(r.get("cpu_time"), ".1f")),
     ("build", 6, lambda r: _f(r.get("build_time"), ".1f")),
+    ("start", 6, lambda r: _f(r.get("start_time"), ".2f")),
     ("setup", 6, lambda r: _f(r.get("setup_time"), ".1f") + ("~" if r.get("times_from_log") and r.get("setup_time") is not None else "")),
     ("solve", 7, lambda r: _f(r.get("solve_time"), ".2f") + ("~" if r.get("times_from_log") and r.get("solve_time") is not None else "")),
     ("iter", 5, lambda r: _f(r.get("iterations", r.get("iterations_seen")), "d")),
@@ -1074,6 +1076,14 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def plan_time(row: dict[str, Any]) -> float | None:
+    """Seconds to the plan: build, start, setup and solve (a peer: its build and solve), None without build or solve."""
+    parts = [row.get(k) for k in ("build_time", "start_time", "setup_time", "solve_time")]
+    if not all(isinstance(row.get(k), (int, float)) for k in ("build_time", "solve_time")):
+        return None
+    return float(sum(x for x in parts if isinstance(x, (int, float))))
+
+
 def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """chaosplan / peer for every peer row whose chaosplan case ran in this run."""
     mine = {r["case"]: r for r in rows if r["tool"] == "chaosplan"}
@@ -1084,11 +1094,12 @@ def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
 
         def ratio(key: str) -> float:
-            a, b = c.get(key), p.get(key)
+            a, b = (plan_time(r) if key == "plan_time" else r.get(key) for r in (c, p))
             return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else math.nan
 
         out.append({"problem": p["problem"], "peer": p["case"], "chaosplan_status": c.get("status"), "peer_status": p.get("status"),
-                    "wall_ratio": ratio("wall"), "cpu_ratio": ratio("cpu_time"), "solve_ratio": ratio("solve_time"),
+                    "wall_ratio": ratio("wall"), "cpu_ratio": ratio("cpu_time"), "plan_ratio": ratio("plan_time"),
+                    "solve_ratio": ratio("solve_time"),
                     "solve_ratio_1pct": (c["solve_time"] / p["solve_time_1pct"]
                                          if isinstance(c.get("solve_time"), (int, float)) and p.get("solve_time_1pct") else math.nan),
                     "objective_ratio": ratio("objective"),
@@ -1098,13 +1109,13 @@ def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def format_ratios(ratios: list[dict[str, Any]]) -> str:
-    head = (f"{'problem':22s} {'peer':39s} {'wall':>7s} {'cpu':>7s} {'solve':>7s} {'solve1%':>7s} {'memory':>7s} {'objective':>10s}"
+    head = (f"{'problem':22s} {'peer':39s} {'wall':>7s} {'cpu':>7s} {'plan':>7s} {'solve':>7s} {'solve1%':>7s} {'memory':>7s} {'objective':>10s}"
             "  (chaosplan / peer; objective: chaosplan vs peer)")
     lines = [head, "-" * len(head)]
     for q in ratios:
         obj = f"{_f(q['chaosplan_objective'], '.5g')} vs {_f(q['peer_objective'], '.5g')}"
         lines.append(f"{q['problem']:22s} {q['peer']:39s} {_f(q['wall_ratio'], '.3g'):>7s} {_f(q['cpu_ratio'], '.3g'):>7s} "
-                     f"{_f(q['solve_ratio'], '.3g'):>7s} {_f(q['solve_ratio_1pct'], '.3g'):>7s} "
+                     f"{_f(q['plan_ratio'], '.3g'):>7s} {_f(q['solve_ratio'], '.3g'):>7s} {_f(q['solve_ratio_1pct'], '.3g'):>7s} "
                      f"{_f(q['memory_ratio'], '.3g'):>7s} {_f(q['objective_ratio'], '.4g'):>10s}  {q['objective_name']}: {obj}"
                      + ("" if q["chaosplan_status"] not in ("timeout", "memory cap", "crashed") else f" [chaosplan {q['chaosplan_status']}]"))
     return "\n".join(lines)
@@ -1219,7 +1230,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"chaosplan {_git_commit()[:10]}, {platform.node()}, {os.cpu_count()} cores, threads per child {args.threads}, "
           f"timeout {args.timeout:g} s, memory cap {args.max_gb:g} GB; total {total:.0f} s")
     print("times [s]: wall = child process start to result (imports, build, setup, solve, replays), cpu = the child's CPU time; "
-          "build = NLP, setup = CasADi derivatives, solve = IPOPT (peers: their solver); GB = peak resident memory; "
+          "build = NLP, start = the formulation's start (the guess's replays, other starts), setup = CasADi derivatives, "
+          "solve = IPOPT (peers: their solver), plan (ratios) = build + start + setup + solve (peers: build + solve); GB = peak resident memory; "
           "~ = read from the progress log of a case stopped early or failed (setup: up to the first iteration); "
           "worst margin = the plan's replay (peers: their nodes; negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] and "
           "ok = within transcription.tolerance; x_f err = a peer's |x(t_f) - x_f| (its terminal penalty); sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "

@@ -432,7 +432,7 @@ def test_collision_margin_is_respected(deterministic_run, paper_config, solve) -
 # --------------------------------------------------------------------------- command line
 RESULT_KEYS = {
     "format", "name", "status", "success", "formulation", "mode", "objective", "t_f", "iterations",
-    "solve_time", "build_time", "nlp", "gpc", "alpha", "margins_nlp", "margins", "margins_family",
+    "solve_time", "build_time", "start_time", "nlp", "gpc", "alpha", "margins_nlp", "margins", "margins_family",
     "max_torque_mean_plus_alpha_std",
 }  # fmt: skip
 PLAN_KEYS = {

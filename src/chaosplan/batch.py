@@ -346,6 +346,7 @@ class CaseRecord:
     t_f: float | None = None
     iterations: int | None = None
     build_time: float | None = None
+    start_time: float | None = None
     setup_time: float | None = None
     solve_time: float | None = None
     wall_time: float | None = None
@@ -368,7 +369,8 @@ class CaseRecord:
         obj = result.get("objective") or {}
         self.objective_name, self.objective = obj.get("name"), obj.get("value")
         self.t_f, self.iterations = result.get("t_f"), result.get("iterations")
-        self.build_time, self.setup_time, self.solve_time = (result.get(k) for k in ("build_time", "setup_time", "solve_time"))
+        self.build_time, self.start_time, self.setup_time, self.solve_time = (
+            result.get(k) for k in ("build_time", "start_time", "setup_time", "solve_time"))
         self.message = "; ".join(failed_checks(result))
         return self
 

@@ -122,7 +122,7 @@ def run_scenario(
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
     broad = BroadPhase.of(scn, warm_start)
-    build_time = 0.0
+    build_time = start_time = 0.0
     while True:
         t0 = time.perf_counter()
         nlp = form.build(broad.scenario(scn) if broad is not None else scn)
@@ -131,7 +131,10 @@ def run_scenario(
         if progress is not None:
             pairs = f", {int(broad.kept.sum())} of {broad.kept.size} collision pairs (broad phase)" if broad is not None else ""
             progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints{pairs} (built in {round_build:.2f} s)\n")
+        t0 = time.perf_counter()
         planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+        # The solve's time outside the kept start's nlpsol and IPOPT: the start's replays, other starts
+        start_time += time.perf_counter() - t0 - planned.solution.setup_time - planned.solution.solve_time
         if broad is None:
             break
         added, broken = broad.update(scn, planned, round_build)
@@ -160,6 +163,7 @@ def run_scenario(
         "solve_time": sum(r["solve_time"] for r in rounds) if rounds else sol.solve_time,
         "setup_time": sum(r["setup_time"] for r in rounds) if rounds else sol.setup_time,
         "build_time": build_time,
+        "start_time": start_time,
         "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes),
                 "symbolic": _symbolic(nlp.problem), "compiled_kernels": list(getattr(nlp.problem, "compiled", []))},
         "gpc": scn.gpc.to_dict(cfg.gpc) if scn.gpc is not None else None,

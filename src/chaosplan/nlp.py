@@ -319,7 +319,8 @@ class Problem:
 
     def _hessian_with_curvature(self, builder: NLPBuilder, syms: list[Any], parts: list[Any], xm: Any, n_rows: int) -> ca.Function:
         """IPOPT's Hessian of the Lagrangian in MX: CasADi's own (what ``nlpsol`` would build; the callbacks
-        declare zero curvature) plus every callback's multiplier-weighted curvature at its variables.
+        declare zero curvature) plus the multiplier-weighted curvature of every callback whose argument
+        selects variables (the lifted node configurations), placed at them.
 
         Without the distances' curvature the Newton steps of a UR5 time-optimal plan around a sphere ignored
         how the distance bends: 293 iterations (101 in SX with the same lifting), 32 with it (SX).
@@ -333,10 +334,8 @@ class Problem:
         H = hess(xm, pm, lam_f, lam_g)
         row = n_rows
         for c, arg in zip(builder.external, args):
-            if c.hessian is not None:
-                idx = selection_indices(arg, xm)
-                if idx is None:
-                    raise ChaosplanError(f"external constraint {c.name!r}: its argument must be a selection of decision variables")
+            idx = selection_indices(arg, xm) if c.hessian is not None else None
+            if idx is not None:  # an argument that is an expression keeps the zero curvature it declares
                 H = H + _placed_curvature(c, idx, xm, lam_g[row : row + c.size])
             row += c.size
         return ca.Function("nlp_hess_l", [xm, pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])

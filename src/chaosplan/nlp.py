@@ -323,7 +323,7 @@ class Problem:
         selects variables (the lifted node configurations), placed at them.
 
         Without the distances' curvature the Newton steps of a UR5 time-optimal plan around a sphere ignored
-        how the distance bends: 293 iterations (101 in SX with the same lifting), 32 with it (SX).
+        how the distance bends: 293 iterations, 56 with it (in SX with the same lifting 101 and 32).
         """
         pm = ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g_total(builder))

@@ -745,20 +745,19 @@ class SignedDistance:
         # One kinematics pass per node: computeJointJacobians runs forward kinematics.
         pin.computeJointJacobians(model, data, q)
         pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
-        joint_jacobians: dict[int, np.ndarray] = {}
+        joints: dict[int, tuple[np.ndarray, list[float]]] = {}
 
         def point_row(j: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
             """n^T J_p for the point p fixed to joint j != 0."""
-            J = joint_jacobians.get(j)
-            if J is None:
-                J = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)  # (6, nv)
-                joint_jacobians[j] = J
-            r = p - data.oMi[j].translation  # (3,) lever arm
-            # n . (v + w x r) = n . v + (r x n) . w   (np.cross is slow on 3-vectors)
-            rxn = np.array(
-                (r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0])
-            )
-            return n @ J[:3] + rxn @ J[3:]
+            known = joints.get(j)
+            if known is None:  # the joint's (6, nv) Jacobian and origin, once per configuration
+                known = (pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED), data.oMi[j].translation.tolist())
+                joints[j] = known
+            J, (ox, oy, oz) = known
+            (px, py, pz), (nx, ny, nz) = p.tolist(), n.tolist()
+            rx, ry, rz = px - ox, py - oy, pz - oz  # the lever arm
+            # n . (v + w x r) = n . v + (r x n) . w, in floats: numpy's per-call cost dominated 3-vectors
+            return np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)) @ J
 
         for k in range(self.n_pairs) if pairs is None else pairs:
             res = self._pair_query(k)

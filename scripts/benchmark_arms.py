@@ -888,6 +888,7 @@ def child_main(name: str, out: Path, progress: bool, spec_file: Path | None = No
     }
     row = runner[case.tool]()
     row.setdefault("wall_child", time.time() - t_spawn)
+    row["plan_time"] = plan_time(row)
     ru = resource.getrusage(resource.RUSAGE_SELF)
     row["cpu_time"] = ru.ru_utime + ru.ru_stime  # less sensitive than the wall time to the other loads of the machine
     row["peak_rss_gb_self"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # ru_maxrss is in KiB on Linux
@@ -1078,10 +1079,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 def plan_time(row: dict[str, Any]) -> float | None:
     """Seconds to the plan: build, start, setup and solve (a peer: its build and solve), None without build or solve."""
-    parts = [row.get(k) for k in ("build_time", "start_time", "setup_time", "solve_time")]
     if not all(isinstance(row.get(k), (int, float)) for k in ("build_time", "solve_time")):
         return None
-    return float(sum(x for x in parts if isinstance(x, (int, float))))
+    return float(sum(x for k in ("build_time", "start_time", "setup_time", "solve_time") if isinstance(x := row.get(k), (int, float))))
 
 
 def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -1094,7 +1094,7 @@ def ratio_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
 
         def ratio(key: str) -> float:
-            a, b = (plan_time(r) if key == "plan_time" else r.get(key) for r in (c, p))
+            a, b = c.get(key), p.get(key)
             return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else math.nan
 
         out.append({"problem": p["problem"], "peer": p["case"], "chaosplan_status": c.get("status"), "peer_status": p.get("status"),

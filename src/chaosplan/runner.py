@@ -122,7 +122,8 @@ def run_scenario(
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
     broad = BroadPhase.of(scn, warm_start)
-    build_time = start_time = 0.0
+    build_time = start_time = setup_time = solve_time = 0.0
+    iterations = 0
     while True:
         t0 = time.perf_counter()
         nlp = form.build(broad.scenario(scn) if broad is not None else scn)
@@ -135,6 +136,9 @@ def run_scenario(
         planned = form.solve(nlp, progress=progress, warm_start=warm_start)
         # The solve's time outside the kept start's nlpsol and IPOPT: the start's replays, other starts
         start_time += time.perf_counter() - t0 - planned.solution.setup_time - planned.solution.solve_time
+        setup_time += planned.solution.setup_time
+        solve_time += planned.solution.solve_time
+        iterations += planned.solution.iterations
         if broad is None:
             break
         added, broken = broad.update(scn, planned, round_build)
@@ -147,7 +151,6 @@ def run_scenario(
         if not broken:
             warm_start = planned.plan
     plan, sol = planned.plan, planned.solution
-    rounds = broad.rounds if broad is not None else []
     ev = form.evaluate(scn, planned, n_grid)
     cfg = scn.config
     result = {
@@ -159,9 +162,9 @@ def run_scenario(
         "mode": cfg.mode,
         "objective": {"name": objective_name(cfg), "value": sol.objective, "terms": sol.terms},
         "t_f": plan.t_f,
-        "iterations": sum(r["iterations"] for r in rounds) if rounds else sol.iterations,
-        "solve_time": sum(r["solve_time"] for r in rounds) if rounds else sol.solve_time,
-        "setup_time": sum(r["setup_time"] for r in rounds) if rounds else sol.setup_time,
+        "iterations": iterations,  # over the broad phase's rounds
+        "solve_time": solve_time,
+        "setup_time": setup_time,
         "build_time": build_time,
         "start_time": start_time,
         "nlp": {"n_variables": nlp.problem.n_x, "n_constraints": nlp.problem.n_g, "n_nodes": len(scn.s_nodes),

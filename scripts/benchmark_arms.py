@@ -52,7 +52,10 @@ chaosplan imposes as hard bounds, are a running cost, a quadratic barrier on x =
 ``:crocoddyl_nolimits`` has none, so the difference shows. Both report how far their
 nodes break the limits (``q_limit_violation`` [rad], ``v_limit_violation`` [rad/s],
 ``v_over_limit`` = max |v| / v_max, the "worst margin" column) and their terminal error
-|x(t_f) - x_f| (column "x_f err").
+|x(t_f) - x_f| (column "x_f err"). Both also face chaosplan's replay check (``_peer_replay``,
+needs scipy in the peer's venv): their zero-order-hold torques integrated open loop by
+DOP853 at 1e-10 against their own shooting states (column "transcr", judged against
+chaosplan's default tolerance 1e-3 rad), the same over one interval, and the open-loop gain.
 
 Before it reports anything a Crocoddyl peer checks its dynamics: the ``xout`` of its
 ``DifferentialActionModelFreeFwdDynamics`` must equal ``pin.aba`` of the same model (1e-8
@@ -61,7 +64,7 @@ another Pinocchio than the one it runs with fails that: crocoddyl 3.2.1's wheels
 against Pinocchio 4.0.0, pip pairs them with pin / libpinocchio 4.1.0, and with those the
 arm dynamics lose gravity (P0 is horizontal: not affected). Such a row says so in one line
 (status "wrong dynamics") and enters no ratio. The peer environment that works is a venv
-with ``pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0``, passed as
+with ``pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0 scipy``, passed as
 ``--peer-python VENV/bin/python``: the Crocoddyl children run with that interpreter and
 do not import chaosplan (the parent resolves the URDF, the locked joints, chaosplan's joint
 names and limits, and passes them in a spec file). Without crocoddyl there the rows are
@@ -111,6 +114,7 @@ SPAWN_ENV = "CHAOSPLAN_BENCH_SPAWN_TIME"  # time.time() when the parent started 
 PAYLOAD_MEAN, PAYLOAD_STD = 2.0, 0.8  # [kg], the issue's U(mean 2, std 0.8) = U[0.614, 3.386]
 T_FORWARD = 2.0  # [s], the forward effort-optimal arm cases
 LIMIT_WEIGHT = 1.0e4  # the Crocoddyl arm peer's running barrier on the URDF's joint position and velocity limits
+TRANSCRIPTION_TOLERANCE = 1.0e-3  # [rad], chaosplan's default transcription.tolerance, applied to the peers' replays
 
 
 @dataclass(frozen=True)
@@ -432,7 +436,7 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
 
 #: The peer environment that works: crocoddyl 3.2.1's wheels are built against Pinocchio 4.0.0, and pip pairs them
 #: with the newest pin / libpinocchio (4.1.0), whose ABI differs (Crocoddyl then computes the dynamics without gravity).
-CROCODDYL_FIX = ("a venv with `pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0`, passed as "
+CROCODDYL_FIX = ("a venv with `pip install crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0 scipy`, passed as "
                  "--peer-python VENV/bin/python")
 #: Peer statuses that enter no ratio: the peer did not run on the problem (or ran on wrong dynamics).
 PEER_UNUSABLE = ("skipped", "wrong dynamics", "wrong model", "error")
@@ -565,6 +569,50 @@ def _limit_margins(X: Any, spec: dict[str, Any]) -> dict[str, Any]:
             "v_over_limit": float(np.max(np.abs(v[:, keep_v]) / v_max[keep_v])) if keep_v.any() else math.nan}
 
 
+def _peer_replay(model: Any, x0: Any, U: Any, X: Any, T: float) -> dict[str, Any]:
+    """What chaosplan's replay check says of a peer's plan: its zero-order-hold torques ``U`` (N x nv) integrated
+    open loop from ``x0`` by scipy's DOP853 at chaosplan's replay tolerances (rtol = atol = 1e-10), against the
+    peer's own shooting states ``X`` (N + 1 x 2 nv): ``replay_q_error`` [rad], the largest |q_peer - q_replay| at the
+    nodes (chaosplan's ``max_abs_q_error``); ``replay_q_step_error`` [rad], the same over one interval from the
+    peer's own node state (the peer's transcription error, chaosplan's ``max_abs_q_step_error``); and
+    ``open_loop_gain``, ||dx(T)/dx(0)||_2 of the replayed motion (the variational equation with Pinocchio's ABA
+    derivatives, as chaosplan's ``forward_transition``); ``replay_q_spread`` [rad], how far that replay is from a
+    second one at rtol = atol = 1e-13: where the gain is large, the replay itself is not determined to the
+    tolerance. Empty in an interpreter without scipy."""
+    import numpy as np
+    import pinocchio as pin
+
+    try:
+        from scipy.integrate import solve_ivp
+    except ImportError:
+        return {}
+    nv, data = model.nv, model.createData()
+    top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
+    h = T / len(U)
+
+    def f(x: Any, u: Any) -> Any:
+        return np.r_[x[nv:], pin.aba(model, data, x[:nv], x[nv:], u)]
+
+    def f_phi(x: Any, u: Any) -> Any:
+        n = 2 * nv
+        da_dq, da_dv, _ = pin.computeABADerivatives(model, data, x[:n // 2], x[n // 2:n], u)
+        phi = x[n:].reshape(n, n)
+        return np.r_[f(x[:n], u), (np.vstack([top, np.hstack([da_dq, da_dv])]) @ phi).reshape(-1)]
+
+    def step(rhs: Any, x: Any, i: int, tol: float = 1e-10) -> Any:
+        sol = solve_ivp(lambda t, y: rhs(y, U[i]), (i * h, (i + 1) * h), x, method="DOP853", rtol=tol, atol=tol)
+        return sol.y[:, -1]
+
+    z, fine, err, step_err, spread = np.r_[x0, np.eye(2 * nv).reshape(-1)], np.array(x0, dtype=float), 0.0, 0.0, 0.0
+    for i in range(len(U)):
+        z, fine = step(f_phi, z, i), step(f, fine, i, 1e-13)
+        err = max(err, float(np.max(np.abs(z[:nv] - X[i + 1, :nv]))))
+        spread = max(spread, float(np.max(np.abs(z[:nv] - fine[:nv]))))
+        step_err = max(step_err, float(np.max(np.abs(step(f, X[i], i)[:nv] - X[i + 1, :nv]))))
+    return {"replay_q_error": err, "replay_q_step_error": step_err, "replay_q_spread": spread,
+            "open_loop_gain": float(np.linalg.norm(z[2 * nv:].reshape(2 * nv, 2 * nv), 2))}
+
+
 def _crocoddyl_trace(solver: Any, dt: float, xf: Any, t_start: float) -> list[tuple[float, float, float]]:
     """Attach a callback that records (seconds since t_start, effort sum dt |u|^2, |x_N - x_f|) after every iteration."""
     import crocoddyl
@@ -601,7 +649,7 @@ def _first_note(first: dict[str, Any]) -> str:
 
 
 def _crocoddyl_solve(spec: dict[str, Any], *, T: float, N: int, w_terminal: float, th_stop: float,
-                     limits: bool, quasi_static: bool) -> tuple[dict[str, Any], Any]:
+                     limits: bool, quasi_static: bool, replay: bool = False) -> tuple[dict[str, Any], Any]:
     """One Crocoddyl peer: FwdDynamics + RK4 (N steps over T), BoxFDDP with the spec's torque bounds, running cost
     2 * 0.5 |u|^2 dt (= sum dt |u|^2), terminal state penalty ``w_terminal``, warm start on the joint-space line
     (quasi-static torques, or zero), th_stop, at most 1000 iterations; ``limits``: plus the running barrier on the
@@ -656,14 +704,22 @@ def _crocoddyl_solve(spec: dict[str, Any], *, T: float, N: int, w_terminal: floa
     term_err = float(np.linalg.norm(X[-1] - xf))
     first = _within_1pct(trace)
     lim = _limit_margins(X, spec)
+    rep = _peer_replay(model, x0, U, X, T) if replay else {}
+    if rep:  # the "transcr" and "ok" columns, judged as chaosplan judges its forward plans (transcription.tolerance)
+        rep.update(transcription_error=rep["replay_q_error"], transcription_tolerance=TRANSCRIPTION_TOLERANCE,
+                   within_tolerance=rep["replay_q_error"] <= TRANSCRIPTION_TOLERANCE)
     note = (f"|x(t_f) - x_f| = {term_err:.2e}, max|tau|/limit = {float(np.max(np.abs(U) / tau_max)):.3f}, limits broken by "
             f"{lim['q_limit_violation']:.3g} rad and {lim['v_limit_violation']:.3g} rad/s (max |v|/v_max "
             f"{lim['v_over_limit']:.3g}) at its nodes")
+    if rep:
+        note += (f"; its torques replayed open loop (DOP853, 1e-10) end {rep['replay_q_error']:.3g} rad from its states "
+                 f"({rep['replay_q_step_error']:.3g} rad over one interval; {rep['replay_q_spread']:.3g} rad from its replay at "
+                 f"1e-13), open-loop gain {rep['open_loop_gain']:.3g}")
     row = dict(status="converged" if ok else "not converged", success=bool(ok), build_time=t1 - t0, solve_time=t2 - t1,
                iterations=int(solver.iter), objective=float(np.sum(T / N * np.sum(U**2, 1))), objective_name="effort",
                t_f=T, terminal_error=term_err, cost=float(solver.cost), limits=limits,
                limit_weight=LIMIT_WEIGHT if limits else None, peer_versions=versions, dynamics_check="passed",
-               **lim, **first, note=note + _first_note(first))
+               **lim, **rep, **first, note=note + _first_note(first))
     return row, U
 
 
@@ -677,7 +733,7 @@ def _crocoddyl_arm(spec: dict[str, Any]) -> dict[str, Any]:
     (``CostModelResidual(state, ActivationModelQuadraticBarrier(ActivationBounds(lb, ub)), ResidualModelState(state,
     0, nu))``); the ``:crocoddyl_nolimits`` rows have none. Either row reports how far its nodes break the limits."""
     return _crocoddyl_solve(spec, T=T_FORWARD, N=100, w_terminal=1e6, th_stop=1e-9, limits=bool(spec["limits"]),
-                            quasi_static=True)[0]
+                            quasi_static=True, replay=True)[0]
 
 
 def _crocoddyl_p0(spec: dict[str, Any]) -> dict[str, Any]:
@@ -1166,7 +1222,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--allow-fail", action="store_true", help="exit 0 even if a chaosplan case does not solve")
     ap.add_argument("--peer-python", metavar="PATH",
                     help="the Python interpreter of the Crocoddyl peers (default: this one); chaosplan need not be "
-                    "installed there, e.g. a venv with crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0")
+                    "installed there, e.g. a venv with crocoddyl==3.2.1 pin==4.0.0 libpinocchio==4.0.0 scipy")
     ap.add_argument("--compile", choices=("auto", "on", "off"), default="auto",
                     help="solver.compile of the chaosplan cases (default auto: the compiled kernels the cache holds; "
                     "on: compile what the cache lacks, inside the case's time; off: CasADi's virtual machine)")
@@ -1233,8 +1289,8 @@ def main(argv: list[str] | None = None) -> int:
           "build = NLP, start = the formulation's start (the guess's replays, other starts), setup = CasADi derivatives, "
           "solve = IPOPT (peers: their solver), plan (ratios) = build + start + setup + solve (peers: build + solve); GB = peak resident memory; "
           "~ = read from the progress log of a case stopped early or failed (setup: up to the first iteration); "
-          "worst margin = the plan's replay (peers: their nodes; negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] and "
-          "ok = within transcription.tolerance; x_f err = a peer's |x(t_f) - x_f| (its terminal penalty); sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "
+          "worst margin = the plan's replay (peers: their nodes; negative: violated); transcr = forward plans' max |q_NLP - q_replay| [rad] "
+          "(Crocoddyl: its states against its torques' replay) and ok = within transcription.tolerance; x_f err = a peer's |x(t_f) - x_f| (its terminal penalty); sphere = least distance of the NLP's motion to the _obst cases' sphere [m] "
           "(negative on an obstacle-free row: the obstacle matters); pairs = collision pairs in the NLP / all : solves (--broad-phase); "
           "load = 1-min load average when the case started")
     if any(r.get("tool") == "crocoddyl" for r in rows):

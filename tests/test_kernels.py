@@ -115,8 +115,10 @@ def _ad_reference(problem: KernelProblem) -> dict[str, ca.Function]:
 
 
 def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> KernelProblem:
-    """The kernel problem's derivatives against the SX build's (``reference`` "sx": same variables) or against
-    CasADi's differentiation of its own MX graph ("ad": for a problem whose kernels lift variables of their own)."""
+    """The kernel problem's derivatives against the SX build's (``reference`` "sx": same variables), against
+    CasADi's differentiation of its own MX graph ("ad": for a problem whose kernels lift variables of their own),
+    or against the MX build's ("mx": the same lifted variables; CasADi's gradient and Jacobian of that graph, and
+    the Hessian the MX build hands IPOPT, the distances' curvature included)."""
     ker_nlp = _built(cfg, "kernels")
     ker = ker_nlp.problem
     assert isinstance(ker, KernelProblem)
@@ -124,6 +126,11 @@ def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> K
         ref = _built(cfg, "sx").problem
         assert not isinstance(ref, KernelProblem) and (ref.n_x, ref.n_g) == (ker.n_x, ker.n_g)
         R = _reference(ref)
+    elif reference == "mx":
+        ref = _built(cfg, "mx").problem
+        assert [(v.name, v.size) for v in ref.variables] == [(v.name, v.size) for v in ker.variables]
+        assert ref.group_slices == ker.group_slices
+        R = {**_ad_reference(ref), "hess_lag": ref._options["hess_lag"]}
     else:
         ref, R = ker, _ad_reference(ker)
     K = ker._options
@@ -140,10 +147,12 @@ def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> K
                 scale = max(1.0, float(ca.norm_inf(a)))
                 assert float(ca.norm_inf(a - b)) <= 1e-9 * scale, (name, float(ca.norm_inf(a - b)), scale)
         # The sparsity is the expanded graph's, or a little more: a kernel takes its inertial parameters as
-        # an input, where the expanded graph drops the terms of a parameter that is zero at every point.
+        # an input, where the expanded graph drops the terms of a parameter that is zero at every point. (An
+        # MX graph has structural nonzeros of its own, zero in value: there the counts are compared.)
         for name, out in (("hess_lag", 0), ("jac_g", 1)):
             sk, sr = K[name].sparsity_out(out), R[name].sparsity_out(out)
-            assert sk.unite(sr).nnz() == sk.nnz() and sk.nnz() <= 1.01 * sr.nnz(), (name, sk.nnz(), sr.nnz())
+            superset = sk.unite(sr).nnz() == sk.nnz() or reference == "mx"
+            assert superset and sk.nnz() <= 1.01 * sr.nnz(), (name, sk.nnz(), sr.nnz())
         # f and g as IPOPT evaluates them (the MX graph of the mapped kernels).
         fg_k = ca.Function("fg", [ker.nlp["x"]], [ker.nlp["f"], ker.nlp["g"]])(x)
         fg_r = ca.Function("fg", [ref.nlp["x"]], [ref.nlp["f"], ref.nlp["g"]])(x)
@@ -159,6 +168,20 @@ def test_planar_derivatives_equal_the_expanded_graphs(uncertain: bool, free_time
 
 def test_arm_with_coal_distances_equals_the_expanded_graph() -> None:
     _compare(_ur5_sphere(), n_points=2)
+
+
+def test_arm_inverse_plan_equals_the_mx_build() -> None:
+    """The inverse plan of an arm (the default for more than 4 joints): the kernel of one node's torque
+    coefficients takes the lifted node values in normalised time and t_f (free here), around a sphere (the
+    distances' curvature) with a half-space, for a payload family."""
+    cfg = _ur5_sphere()
+    cfg.update(formulation="inverse", objective={"terms": {"time": 1.0}}, trajectory={"degree": 5, "n_ctrl": 8, "n_nodes": 5},
+               gpc={"order": 2, "n_points": 3, "rule": "roots"})
+    cfg["task"]["t_f"] = {"free": True, "initial": 2.0, "lower": 0.3, "upper": 5.0}
+    del cfg["terminal"]
+    ker = _compare(cfg, n_points=2, reference="mx")
+    assert {v.name for v in ker.variables} >= {"q_nodes", "v_nodes", "a_nodes"}
+    assert build_scenario(parse_config({**cfg, "solver": {"symbolic": "auto"}}), CONFIGS).kernels  # the default
 
 
 def test_hybrid_double_pendulum_equals_the_expanded_graph() -> None:

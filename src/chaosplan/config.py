@@ -402,8 +402,8 @@ class SolverConfig(_Strict):
             "how the NLP is built: 'sx' expands it into one scalar graph, 'mx' keeps the per-node dynamics and "
             "kinematics Functions mapped over the nodes so that derivatives are built once per Function (6-7 DOF "
             "arms), 'kernels' keeps them mapped in an SX NLP and assembles its derivatives from each Function's own "
-            "(forward, hybrid and closed-loop plans); 'auto': kernels for forward and closed-loop plans, mx "
-            "for inverse plans of more than 4 joints, sx otherwise"
+            "(forward, hybrid, closed-loop and inverse plans); 'auto': kernels for forward and closed-loop plans "
+            "and inverse plans of more than 4 joints, sx otherwise"
         ),
     )
     compile: Literal["auto", "on", "off"] = Field(

@@ -127,7 +127,8 @@ class NLPBuilder:
             whole NLP into one scalar graph: fastest to evaluate for small robots. ``ca.MX``
             keeps every per-node Function (dynamics, kinematics) as a call, mapped over
             the nodes, so derivatives are generated once per Function and not for one
-            expanded graph: what a 6-7 DOF arm needs (see :func:`symbolic_kind`).
+            expanded graph (``solver.symbolic: mx``). With ``kernels`` (SX) the per-node Functions
+            stay Functions in an SX NLP (:class:`KernelProblem`): what ``auto`` gives a 6-7 DOF arm.
     """
 
     def __init__(self, kind: type = ca.SX, kernels: bool = False, compile: str = "off") -> None:
@@ -200,9 +201,10 @@ class NLPBuilder:
         outs = ca.vertsplit(ph, list(np.cumsum([0] + rows)))
         return outs[0] if len(outs) == 1 else tuple(outs)
 
-    def lift(self, name: str, expr: Any) -> Any:
+    def lift(self, name: str, expr: Any, kernel_argument: bool = False) -> Any:
         """In MX: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it starts at
-        ``expr``); in SX: ``expr`` itself.
+        ``expr``); in SX: ``expr`` itself (with ``kernels`` and ``kernel_argument`` lifted too: a kernel's
+        arguments must be affine in the variables, and ``expr`` need not be).
 
         For per-node values that are linear in shared variables (a spline's values at the nodes:
         ``B P``). Lifted, every node's nonlinear terms depend on their own variables only, so the
@@ -213,7 +215,8 @@ class NLPBuilder:
         whole, and lifting would only add variables; with ``kernels`` a kernel's outputs are lifted (another
         kernel may take them: its arguments must be affine in the variables), other expressions are not.
         """
-        if self.kind is not ca.MX and not (self.kernels and self.calls and ca.depends_on(expr, ca.vertcat(*[ca.vec(c.out) for c in self.calls]))):
+        if self.kind is not ca.MX and not (self.kernels and (kernel_argument or (
+                self.calls and ca.depends_on(expr, ca.vertcat(*[ca.vec(c.out) for c in self.calls]))))):
             return expr
         var = self.variable(name, expr.shape, start=expr)
         self.constrain(f"lift:{name}", var - expr, 0.0, 0.0)

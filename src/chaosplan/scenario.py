@@ -248,17 +248,15 @@ class Scenario:
 
     @property
     def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``; ``auto``: MX for inverse plans of more than 4 joints, else SX).
+        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``: MX only for ``mx``).
 
         An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
         the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
-        the per-node Functions are mapped and differentiated once each; the forward and closed-loop
-        plans keep them as kernels of an SX NLP instead (:attr:`kernels`).
+        the per-node Functions are mapped and differentiated once each; ``auto`` keeps them as
+        kernels of an SX NLP instead (:attr:`kernels`) for forward and closed-loop plans and the
+        inverse plans of arms.
         """
-        setting = self.config.solver.symbolic
-        if setting == "auto":  # measured on UR5 and Panda (docs/design.md)
-            return ca.MX if self.nv > 4 and self.config.formulation == "inverse" else ca.SX
-        return ca.MX if setting == "mx" else ca.SX
+        return ca.MX if self.config.solver.symbolic == "mx" else ca.SX
 
     @property
     def kernels(self) -> bool:
@@ -267,8 +265,17 @@ class Scenario:
         against MX and SX in docs/design.md: the expanded graph's iterations without building its derivatives."""
         setting = self.config.solver.symbolic
         # auto: not for hybrid plans (the planar double pendulum's expanded graph is cheap, and with every point's
-        # parameters as a kernel input its narrow-family plan took another path, 29.70 J against 29.47)
-        return setting == "kernels" or (setting == "auto" and self.config.formulation in ("forward", "closed_loop"))
+        # parameters as a kernel input its narrow-family plan took another path, 29.70 J against 29.47), nor for
+        # the inverse plans of small robots (their expanded graph is cheap)
+        return setting == "kernels" or (setting == "auto" and (self.config.formulation in ("forward", "closed_loop")
+                                                               or self.arm_inverse))
+
+    @property
+    def arm_inverse(self) -> bool:
+        """An inverse plan of more than 4 joints: ``solver.symbolic: auto`` builds it with kernels (its expanded
+        graph's exact Hessian took minutes and gigabytes on the 7-DOF arms) and ``solver.mu_strategy: auto``
+        solves it with the adaptive barrier."""
+        return self.config.formulation == "inverse" and self.nv > 4
 
     @property
     def solver_options(self) -> dict[str, Any]:
@@ -285,16 +292,19 @@ class Scenario:
 
     @property
     def mu_strategy(self) -> str:
-        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an inverse NLP in MX, else monotone).
+        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an inverse NLP in MX or of more
+        than 4 joints, else monotone).
 
         Measured on the inverse time-optimal UR5 and Panda plans (lifted, in MX), with a
         sphere and a half-space or without, deterministic or uncertain: adaptive took
-        20-78 iterations, monotone 30-268. On the forward effort plans of the same arms
-        (MX) monotone took 35-43 iterations against adaptive's 63-70, to the same optima.
+        20-78 iterations, monotone 30-268; built with kernels (around the sphere) 33-43
+        against 39-76. On the forward effort plans of the same arms (MX) monotone took 35-43
+        iterations against adaptive's 63-70, to the same optima.
         """
         setting = self.config.solver.mu_strategy
         if setting == "auto":
-            return "adaptive" if self.symbolic_kind is ca.MX and self.config.formulation == "inverse" else "monotone"
+            inverse = self.config.formulation == "inverse"
+            return "adaptive" if inverse and (self.symbolic_kind is ca.MX or self.arm_inverse) else "monotone"
         return setting
 
     @property

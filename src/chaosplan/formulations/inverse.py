@@ -116,20 +116,28 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     if "jerk" in terms and sp.degree < 3:
         raise ConfigError("objective.terms.jerk", "the jerk objective needs a spline of degree >= 3")
 
-    b = NLPBuilder(scn.symbolic_kind)
+    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
     t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.config.solver.initial_guess.offset))
     head, tail = scn.end_control_points(t_f)
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)
-    # (N, nv) each; in MX the derivatives in normalised time are lifted (NLPBuilder.lift)
-    Q, V, A = (b.lift(name, ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P)) / t_f**k
-               for k, name in enumerate(("q_nodes", "v_nodes", "a_nodes")))
+    # (N, nv) each: the derivatives in normalised time, lifted into variables in MX and with kernels
+    # (NLPBuilder.lift: linear in P, so IPOPT's Newton steps are those of the unlifted NLP), then in seconds
+    Qn, Vn, An = (b.lift(name, ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P), kernel_argument=True)
+                  for k, name in enumerate(("q_nodes", "v_nodes", "a_nodes")))
+    Q, V, A = Qn, Vn / t_f, An / t_f**2
 
     # The torques' gPC coefficients at every node from the shared regressor (Eq. 42).
     pi_coeffs = scn.planning_pi_coeffs()
     n_b = pi_coeffs.shape[0]
     coeff_fn = torque_coefficient_function(scn, pi_coeffs)
-    C_all = coeff_fn.map(N)(Q.T, V.T, A.T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
+    if b.kernels:  # one kernel column per node, vec of its (nv, n_b) coefficients; t_f an argument (affine ones only)
+        q, v, a, tf = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("a", nv), ca.SX.sym("t_f")
+        column = ca.Function("tau_coeffs_column", [q, v, a, tf], [ca.vec(coeff_fn(q, v / tf, a / tf**2))],
+                             ["q", "v", "a", "t_f"], ["c"])
+        C_all = ca.reshape(b.call(column, Qn.T, Vn.T, An.T, t_f), nv, N * n_b)
+    else:
+        C_all = coeff_fn.map(N)(Q.T, V.T, A.T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
     C = [C_all[:, j::n_b] for j in range(n_b)]  # n_b of (nv, N)
     var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)]) if n_b > 1 else None
     TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
@@ -144,10 +152,11 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         for frame in h.frames:
             h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
     if scn.collision is not None:
-        # In MX (6-7 DOF arms) Q is lifted, so the distances' curvature can join CasADi's Hessian
-        # (Problem._hessian_with_curvature): without it the UR5 took 293 iterations around a sphere. The SX
-        # build of a small robot leaves the distances uncurved: the planar arm passed its box in 46 iterations.
-        scn.collision.apply_one(b, Q.T, curvature=b.kind is ca.MX)
+        # In MX and with kernels (6-7 DOF arms) Q is lifted, so the distances' curvature can join the Hessian
+        # (Problem._hessian_with_curvature, KernelProblem): without it the UR5 took 293 iterations around a
+        # sphere. The SX build of a small robot leaves the distances uncurved: the planar arm passed its box in
+        # 46 iterations.
+        scn.collision.apply_one(b, Q.T, curvature=b.kind is ca.MX or b.kernels)
 
     z, w = scn.joint_weights, scn.w_nodes
     if "time" in terms:

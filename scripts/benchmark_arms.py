@@ -27,6 +27,9 @@ Cases (``--list`` prints them with their sizes and peers):
     the UR5), the start and goal configurations are clear of it; the obstacle-free rows
     report how far their plan stays from it ("sphere" column: negative = the
     obstacle-free plan goes through the sphere, so the obstacle matters).
+  - ``panda_fwd_jog_unc``: ``configs/panda_jog_forward_uncertain.yaml``, a 0.3 s open-loop
+    jog of the Panda for the payload family (gPC order 3 on 8 points), the forward uncertain
+    7-DOF plan that an open-loop plan can meet (the 2 s ones do not converge).
 * planar (the 2-link arm of ``robots/planar_2link.urdf``, 1 kg point payload at ``tip``,
   horizontal plane, |tau| <= 10 N m, (pi/6, pi/6) -> (-pi/6, -pi/6)):
   - ``p0``: effort-optimal forward plan in 1.5 s;
@@ -114,6 +117,7 @@ SPAWN_ENV = "CHAOSPLAN_BENCH_SPAWN_TIME"  # time.time() when the parent started 
 PAYLOAD_MEAN, PAYLOAD_STD = 2.0, 0.8  # [kg], the issue's U(mean 2, std 0.8) = U[0.614, 3.386]
 T_FORWARD = 2.0  # [s], the forward effort-optimal arm cases
 LIMIT_WEIGHT = 1.0e4  # the Crocoddyl arm peer's running barrier on the URDF's joint position and velocity limits
+JOG_CONFIG = "panda_jog_forward_uncertain.yaml"  # the open-loop 7-DOF uncertain forward case (configs/)
 TRANSCRIPTION_TOLERANCE = 1.0e-3  # [rad], chaosplan's default transcription.tolerance, applied to the peers' replays
 
 
@@ -291,6 +295,13 @@ def _build_cases() -> dict[str, Case]:
                         add(Case(f"{cfg['name']}:crocoddyl_nolimits", "crocoddyl", cfg["name"],
                                  {"kind": "arm", "arm": arm.key, "limits": False}, quick=cfg["name"] in quick_arm,
                                  description=f"{arm.key}: Crocoddyl BoxFDDP, RK4, N = 100, no position / velocity limits"))
+    # The issue's "forward-dynamics uncertain plan for a 7-DOF arm" that an open-loop plan can meet: the 2 s cases
+    # above do not converge with the payload family; a 0.3 s jog does, within its replay check.
+    import yaml
+
+    jog = yaml.safe_load((REPO / "configs" / JOG_CONFIG).read_text())
+    add(Case("panda_fwd_jog_unc", "chaosplan", "panda_fwd_jog_unc", jog,
+             description=f"panda, forward effort-optimal 0.3 s jog, uncertain, gPC order 3 on 8 points (configs/{JOG_CONFIG})"))
     add(Case("p0", "chaosplan", "p0", p0_config("p0"), quick=True, description="P0: 2-link, forward effort-optimal 1.5 s"))
     add(Case("p0:crocoddyl", "crocoddyl", "p0", {"kind": "p0"}, quick=True, description="P0: Crocoddyl BoxFDDP, RK4, N = 100"))
     add(Case("p0:casadi", "casadi", "p0", {"K": 1, "min_time": False, "var_max": None}, quick=True,

@@ -6,7 +6,7 @@ constraint on the 401-point evaluation grid (``pin.rnea`` or adaptive replays), 
 for forward plans the transcription error against DOP853. The script prints one
 line per case and exits non-zero if a solve fails or a check does not hold.
 
-    python scripts/real_arms.py [--case NAME ...] [--symbolic auto|sx|mx]
+    python scripts/real_arms.py [--case NAME ...] [--symbolic auto|sx|mx|kernels]
 
 Peak memory is the process's: run one case per process to read it per case.
 """
@@ -100,7 +100,7 @@ def run(name: str, symbolic: str | None = None) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", action="append", choices=sorted(CASES), help="run only these cases")
-    ap.add_argument("--symbolic", choices=["auto", "sx", "mx"], help="solver.symbolic of every case (default: the config's, auto)")
+    ap.add_argument("--symbolic", choices=["auto", "sx", "mx", "kernels"], help="solver.symbolic of every case (default: the config's, auto)")
     args = ap.parse_args(argv)
     results = [run(name, args.symbolic) for name in (args.case or list(CASES))]
     return 0 if all(results) else 1

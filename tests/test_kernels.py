@@ -173,9 +173,9 @@ def test_arm_with_coal_distances_equals_the_expanded_graph() -> None:
 def test_arm_inverse_plan_equals_the_mx_build() -> None:
     """The inverse plan of an arm (the default for more than 4 joints): the kernel of one node's torque
     coefficients takes the lifted node values in normalised time and t_f (free here), around a sphere (the
-    distances' curvature) with a half-space, for a payload family."""
+    distances' curvature) with a half-space, for a payload family; the jerk term is a kernel of its own."""
     cfg = _ur5_sphere()
-    cfg.update(formulation="inverse", objective={"terms": {"time": 1.0}}, trajectory={"degree": 5, "n_ctrl": 8, "n_nodes": 5},
+    cfg.update(formulation="inverse", objective={"terms": {"time": 1.0, "jerk": 1e-3}}, trajectory={"degree": 5, "n_ctrl": 8, "n_nodes": 5},
                gpc={"order": 2, "n_points": 3, "rule": "roots"})
     cfg["task"]["t_f"] = {"free": True, "initial": 2.0, "lower": 0.3, "upper": 5.0}
     del cfg["terminal"]

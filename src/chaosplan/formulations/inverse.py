@@ -167,8 +167,11 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         psi, w_xi = scn.planning_quadrature
         expected_power(b, t_f, C, V.T, psi, w_xi, z, w, terms["power"])
     if "jerk" in terms:  # Eq. (23) / (53): E[taudot^2], taudot by the chain rule through RNEA
-        J = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P) / t_f**3
-        expected_jerk(b, t_f, coeff_fn, (Q, V, A, J), z, w, terms["jerk"])
+        Jn = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P)
+        if b.kernels:  # a kernel of its own, in normalised time (expanded, a Panda's took 60 s and 7 GB to build)
+            expected_jerk(b, t_f, coeff_fn, (Qn, Vn, An, Jn), z, w, terms["jerk"], normalised=True)
+        else:
+            expected_jerk(b, t_f, coeff_fn, (Q, V, A, Jn / t_f**3), z, w, terms["jerk"])
 
     return InverseNLP(scn, b.build(), n_head, n_tail)
 

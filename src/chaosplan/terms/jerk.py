@@ -17,9 +17,20 @@ from chaosplan.nlp import NLPBuilder
 
 
 def expected_jerk(
-    b: NLPBuilder, t_f: Any, coeff_fn: ca.Function, kinematics: tuple[Any, Any, Any, Any], z: np.ndarray, w_nodes: np.ndarray, weight: float
+    b: NLPBuilder,
+    t_f: Any,
+    coeff_fn: ca.Function,
+    kinematics: tuple[Any, Any, Any, Any],
+    z: np.ndarray,
+    w_nodes: np.ndarray,
+    weight: float,
+    normalised: bool = False,
 ) -> None:
-    """Add the jerk of torques ``coeff_fn(q, v, a) -> C (n, n_b)`` along ``kinematics = (Q, V, A, J)``, each ``(N, n)``."""
+    """Add the jerk of torques ``coeff_fn(q, v, a) -> C (n, n_b)`` along ``kinematics = (Q, V, A, J)``, each ``(N, n)``.
+
+    ``normalised``: the derivatives are in normalised time ``s = t / t_f``, and the per-node rate is one
+    :meth:`NLPBuilder.call` that takes ``t_f`` and divides (a kernel's arguments must be affine in the variables).
+    """
     nv = coeff_fn.size_in(0)[0]
     n_b = coeff_fn.size_out(0)[1]
     qs, vs, as_, js = (ca.SX.sym(n, nv) for n in ("q", "v", "a", "j"))
@@ -27,8 +38,13 @@ def expected_jerk(
     Cdot = ca.reshape(ca.jtimes(ca.reshape(Cn, -1, 1), ca.vertcat(qs, vs, as_), ca.vertcat(vs, as_, js)), nv, n_b)
     rate = ca.Function("tau_coeffs_rate", [qs, vs, as_, js], [ca.sum1(z * ca.sum2(Cdot**2))])
     Q, V, A, J = kinematics
-    per_node = rate.map(int(Q.shape[0]))(Q.T, V.T, A.T, J.T)
-    b.minimize("jerk", t_f * ca.dot(ca.DM(w_nodes), per_node.T), weight)
+    if normalised:
+        tf = ca.SX.sym("t_f")
+        scaled = ca.Function("tau_coeffs_rate_normalised", [qs, vs, as_, js, tf], [rate(qs, vs / tf, as_ / tf**2, js / tf**3)])
+        per_node = b.call(scaled, Q.T, V.T, A.T, J.T, t_f)
+    else:
+        per_node = rate.map(int(Q.shape[0]))(Q.T, V.T, A.T, J.T)
+    b.minimize("jerk", t_f * ca.dot(ca.DM(w_nodes), ca.reshape(per_node, -1, 1)), weight)
 
 
 def spline_jerk(b: NLPBuilder, t_f: Any, P: Any, gram_1: np.ndarray, z: np.ndarray, weight: float) -> None:

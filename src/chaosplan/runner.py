@@ -212,7 +212,8 @@ def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
                 gain = tr.get("open_loop_gain")
                 closed = result.get("formulation") == "closed_loop"
                 cure = ("stiffer or better-placed gains (controller) or more trajectory.n_nodes" if closed
-                        else "the plan is right for the model, and only a controller tracking it (feedback) can follow it")
+                        else "the plan is right for the model, and only a controller tracking it (feedback) can follow it: "
+                        "plan the closed loop (formulation: closed_loop), or a shorter move")
                 detail += (f"; over one interval from the NLP's own states the error is {step:.3g} rad (within the tolerance)"
                            + (f", but the {'closed' if closed else 'open'}-loop dynamics amplify state errors by up to {gain:.3g}" if gain is not None else "")
                            + f": {cure}")

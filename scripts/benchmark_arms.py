@@ -588,8 +588,8 @@ def _peer_replay(model: Any, x0: Any, U: Any, X: Any, T: float) -> dict[str, Any
     peer's own node state (the peer's transcription error, chaosplan's ``max_abs_q_step_error``); and
     ``open_loop_gain``, ||dx(T)/dx(0)||_2 of the replayed motion (the variational equation with Pinocchio's ABA
     derivatives, as chaosplan's ``forward_transition``); ``replay_q_spread`` [rad], how far that replay is from a
-    second one at rtol = atol = 1e-13: where the gain is large, the replay itself is not determined to the
-    tolerance. Empty in an interpreter without scipy."""
+    second one at rtol = atol = 1e-13 (whether the replay itself is determined to the tolerance, however large
+    the gain). Empty in an interpreter without scipy."""
     import numpy as np
     import pinocchio as pin
 

@@ -203,8 +203,9 @@ class NLPBuilder:
 
     def lift(self, name: str, expr: Any, kernel_argument: bool = False) -> Any:
         """In MX: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it starts at
-        ``expr``); in SX: ``expr`` itself (with ``kernels`` and ``kernel_argument`` lifted too: a kernel's
-        arguments must be affine in the variables, and ``expr`` need not be).
+        ``expr``); in SX: ``expr`` itself, except with ``kernels`` for a ``kernel_argument`` (lifted as in MX:
+        every node's kernel then depends on its own variables, and a numeric callback's argument is a
+        selection of variables, where its curvature can be placed).
 
         For per-node values that are linear in shared variables (a spline's values at the nodes:
         ``B P``). Lifted, every node's nonlinear terms depend on their own variables only, so the

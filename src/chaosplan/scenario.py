@@ -297,9 +297,9 @@ class Scenario:
 
         Measured on the inverse time-optimal UR5 and Panda plans (lifted, in MX), with a
         sphere and a half-space or without, deterministic or uncertain: adaptive took
-        20-78 iterations, monotone 30-268; built with kernels (around the sphere) 33-43
-        against 39-76. On the forward effort plans of the same arms (MX) monotone took 35-43
-        iterations against adaptive's 63-70, to the same optima.
+        20-78 iterations, monotone 30-268 (their kernel build, the default now, is the same
+        NLP and takes the same iterations). On the forward effort plans of the same arms (MX)
+        monotone took 35-43 iterations against adaptive's 63-70, to the same optima.
         """
         setting = self.config.solver.mu_strategy
         if setting == "auto":

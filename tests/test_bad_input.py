@@ -366,3 +366,15 @@ def test_a_negative_objective_weight_is_refused(key: str, value: Any, path: str)
     with pytest.raises(ConfigError) as err:
         parse_config(d)
     assert err.value.path == path and ">= 0" in str(err.value)
+
+
+def test_unquoted_yaml_switches_are_the_words_meant_and_other_values_refused() -> None:
+    """YAML 1.1 reads ``compile: on`` as True: the auto / on / off settings take it as "on" (and off, no as "off")."""
+    d = config_dict(UNCERTAIN_CONFIG)
+    d["solver"] = yaml.safe_load("{compile: on, effort_start: off}")
+    assert d["solver"] == {"compile": True, "effort_start": False}  # what the YAML parser hands over
+    solver = parse_config(d).solver
+    assert (solver.compile, solver.effort_start) == ("on", "off")
+    d["solver"] = {"compile": 1}
+    with pytest.raises(ConfigError, match="solver.compile"):
+        parse_config(d)

@@ -389,6 +389,15 @@ class InitialGuess(_Strict):
     t_f: Optional[Number] = Field(default=None, gt=0, description="hybrid: initial final time [s] of this start (free t_f)")
 
 
+def _yaml_switch(value: Any) -> Any:
+    """YAML 1.1 reads an unquoted ``on`` / ``off`` (and ``yes`` / ``no``) as a boolean: take it as the word meant."""
+    return ("on" if value else "off") if isinstance(value, bool) else value
+
+
+#: An ``auto`` / ``on`` / ``off`` setting, written quoted or not.
+Switch = Annotated[Literal["auto", "on", "off"], BeforeValidator(_yaml_switch)]
+
+
 class SolverConfig(_Strict):
     max_iter: int = Field(default=3000, ge=1)
     tol: Number = Field(default=1e-8, gt=0)
@@ -406,7 +415,7 @@ class SolverConfig(_Strict):
             "and inverse plans of more than 4 joints, sx otherwise"
         ),
     )
-    compile: Literal["auto", "on", "off"] = Field(
+    compile: Switch = Field(
         default="auto",
         description=(
             "the per-node kernels (solver.symbolic 'kernels') as C compiled by the system's compiler and cached on disk "
@@ -422,7 +431,7 @@ class SolverConfig(_Strict):
             "for inverse NLPs built in MX (6-7 DOF arms), monotone otherwise"
         ),
     )
-    effort_start: Literal["auto", "on", "off"] = Field(
+    effort_start: Switch = Field(
         default="auto",
         description=(
             "inverse plans with a free t_f and a time term: start from the effort-optimal plan at t_f = task.t_f.initial, "

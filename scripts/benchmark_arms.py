@@ -269,6 +269,7 @@ class Case:
     spec: dict[str, Any]
     quick: bool = False
     description: str = ""
+    config: str | None = None  # a bundled config (configs/), read when the case runs: its spec then is {}
 
 
 def _build_cases() -> dict[str, Case]:
@@ -296,11 +297,9 @@ def _build_cases() -> dict[str, Case]:
                                  {"kind": "arm", "arm": arm.key, "limits": False}, quick=cfg["name"] in quick_arm,
                                  description=f"{arm.key}: Crocoddyl BoxFDDP, RK4, N = 100, no position / velocity limits"))
     # The issue's "forward-dynamics uncertain plan for a 7-DOF arm" that an open-loop plan can meet: the 2 s cases
-    # above do not converge with the payload family; a 0.3 s jog does, within its replay check.
-    import yaml
-
-    jog = yaml.safe_load((REPO / "configs" / JOG_CONFIG).read_text())
-    add(Case("panda_fwd_jog_unc", "chaosplan", "panda_fwd_jog_unc", jog,
+    # above do not converge with the payload family; a 0.3 s jog does, within its replay check. Read when it runs:
+    # the peers' interpreter (--peer-python) builds these cases too, and need not have yaml.
+    add(Case("panda_fwd_jog_unc", "chaosplan", "panda_fwd_jog_unc", {}, config=JOG_CONFIG,
              description=f"panda, forward effort-optimal 0.3 s jog, uncertain, gPC order 3 on 8 points (configs/{JOG_CONFIG})"))
     add(Case("p0", "chaosplan", "p0", p0_config("p0"), quick=True, description="P0: 2-link, forward effort-optimal 1.5 s"))
     add(Case("p0:crocoddyl", "crocoddyl", "p0", {"kind": "p0"}, quick=True, description="P0: Crocoddyl BoxFDDP, RK4, N = 100"))
@@ -380,7 +379,12 @@ def run_chaosplan(case: Case, t_spawn: float, progress: bool) -> dict[str, Any]:
     import chaosplan
 
     row: dict[str, Any] = {"import_time": time.time() - t_spawn}
-    spec = copy.deepcopy(case.spec)
+    if case.config is not None:
+        import yaml
+
+        spec = yaml.safe_load((REPO / "configs" / case.config).read_text())
+    else:
+        spec = copy.deepcopy(case.spec)
     spec.setdefault("solver", {})["compile"] = os.environ.get("CHAOSPLAN_BENCH_COMPILE", "auto")  # --compile
     reach = os.environ.get("CHAOSPLAN_BENCH_BROAD_PHASE")  # --broad-phase
     if reach and spec.get("constraints", {}).get("obstacles"):
@@ -604,9 +608,9 @@ def _peer_replay(model: Any, x0: Any, U: Any, X: Any, T: float) -> dict[str, Any
     def f(x: Any, u: Any) -> Any:
         return np.r_[x[nv:], pin.aba(model, data, x[:nv], x[nv:], u)]
 
-    def f_phi(x: Any, u: Any) -> Any:
+    def f_phi(x: Any, u: Any) -> Any:  # the state and, beside it, the variational equation of dx/dx0
         n = 2 * nv
-        da_dq, da_dv, _ = pin.computeABADerivatives(model, data, x[:n // 2], x[n // 2:n], u)
+        da_dq, da_dv, _ = pin.computeABADerivatives(model, data, x[:nv], x[nv:n], u)
         phi = x[n:].reshape(n, n)
         return np.r_[f(x[:n], u), (np.vstack([top, np.hstack([da_dq, da_dv])]) @ phi).reshape(-1)]
 

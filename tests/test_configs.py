@@ -106,7 +106,7 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         return extra
     if cfg.formulation == "inverse":
         n_x += n_free * nv
-        if lifted or scn.kernels:  # q, v, a at the nodes (MX: in normalised time; kernels: in seconds)
+        if lifted or scn.kernels:  # q, v, a at the nodes in normalised time (MX and kernels)
             n_x += 3 * N * nv
             g.update({f"lift:{k}_nodes": N * nv for k in "qva"})
         if uncertain:  # mu +/- alpha sigma of tau at every node, sigma an epigraph variable

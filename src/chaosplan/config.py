@@ -428,7 +428,7 @@ class SolverConfig(_Strict):
         default="auto",
         description=(
             "IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints; 'auto': adaptive "
-            "for inverse NLPs built in MX (6-7 DOF arms), monotone otherwise"
+            "for inverse NLPs built in MX or of more than 4 joints (6-7 DOF arms), monotone otherwise"
         ),
     )
     effort_start: Switch = Field(

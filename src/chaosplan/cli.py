@@ -1,6 +1,6 @@
 """The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
 
-Every subcommand returns an exit status; errors of chaosplan's own (bad config,
+Every subcommand returns an exit status (README, "Exit status"; ``validate`` gives 7 when a claim fails); errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
 non-zero status, never a traceback. ``validate``, ``sweep`` and ``batch`` take
 ``--workers K`` (a Dask LocalCluster on this machine) or ``--scheduler ADDRESS`` (a
@@ -21,6 +21,7 @@ EXIT_SOLVER = 3  # the solver failed
 EXIT_CHECK = 4  # the solver found a plan that fails the run's own checks (e.g. its replay)
 EXIT_BATCH = 5  # some cases of a batch failed (batch.csv says which and why); the others ran
 EXIT_UNCERTIFIED = 6  # certify: a claim cannot be certified (certificate.json and the message name it)
+EXIT_CLAIM_FAILED = 7  # validate: a validated claim failed over the draws (with --strict: or is inconclusive)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -163,7 +164,15 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _validate(args: argparse.Namespace) -> int:
     from chaosplan.distributed import open_engine
-    from chaosplan.validation import check_arguments, load_run, print_summary, validate_run, write_validation
+    from chaosplan.validation import (
+        check_arguments,
+        failed_claims,
+        inconclusive_claims,
+        load_run,
+        print_summary,
+        validate_run,
+        write_validation,
+    )
 
     check_arguments(args.samples, args.confidence, 1)  # bad input fails before a cluster starts
     load_run(args.dir)
@@ -174,6 +183,16 @@ def _validate(args: argparse.Namespace) -> int:
     if not args.quiet:
         print_summary(report, sys.stderr)
     print(f"chaosplan: wrote {', '.join(p.name for p in written)} to {args.dir}", file=sys.stderr)
+    failed = failed_claims(report, strict=args.strict)
+    if not args.strict:
+        for line in inconclusive_claims(report):
+            print(f"chaosplan: note: inconclusive (passes; --strict fails it, chaosplan certify decides it): {line}", file=sys.stderr)
+    for line in failed:
+        print(f"chaosplan: error: claim failed: {line}", file=sys.stderr)
+    if failed:
+        print(f"chaosplan: error: {len(failed)} validated claim{'s' if len(failed) != 1 else ''} failed over "
+              f"{report.data['n_samples']} draws (validation.json: summary.claims_failed)", file=sys.stderr)
+        return EXIT_CLAIM_FAILED
     return 0
 
 
@@ -268,6 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     va.add_argument("--confidence", type=float, default=0.95, help="coverage of every interval (default 0.95)")
     va.add_argument("--no-plots", action="store_true", help="skip the validation_*.png figures")
     va.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    va.add_argument("--strict", action="store_true",
+                    help="an inconclusive claim (Monte Carlo cannot decide it: it sits on its bound) fails too (exit 7)")
     _engine_arguments(va)
     va.set_defaults(func=_validate)
     sw = sub.add_parser("sweep", help="Pareto sweep of a forward config: effort + w * terminal variance over a list of weights")

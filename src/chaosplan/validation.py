@@ -92,6 +92,8 @@ __all__ = [
     "check_arguments",
     "chunk_size_for",
     "draw_chunks",
+    "failed_claims",
+    "inconclusive_claims",
     "load_run",
     "mean_interval",
     "print_summary",
@@ -406,6 +408,7 @@ class _Bound:
     lower: np.ndarray | float
     upper: np.ndarray | float
     nlp_form: str
+    reference: str = ""
 
 
 def _bounds(scn: Scenario) -> list[_Bound]:
@@ -416,28 +419,32 @@ def _bounds(scn: Scenario) -> list[_Bound]:
     uncertain = scn.uncertain
     nominal = "nominal robot only (deterministic plan)"
     fixed_input = cfg.formulation == "forward"  # hybrid and closed-loop torques depend on the robot
+    torque_ref = "constraints.torque (default: the URDF's effort limits) [N m]"
     out = [
         _Bound("torque_upper", "tau", -np.inf, scn.tau_upper,
-               "deterministic input" if fixed_input else ("mu + alpha sigma (Eq. 54)" if uncertain else nominal)),
+               "deterministic input" if fixed_input else ("mu + alpha sigma (Eq. 54)" if uncertain else nominal), torque_ref),
         _Bound("torque_lower", "tau", scn.tau_lower, np.inf,
-               "deterministic input" if fixed_input else ("mu - alpha sigma (Eq. 54)" if uncertain else nominal)),
+               "deterministic input" if fixed_input else ("mu - alpha sigma (Eq. 54)" if uncertain else nominal), torque_ref),
     ]
     state_form = ("every collocation point" if uncertain else nominal) if forward else "deterministic configuration"
     lo, hi = np.asarray(model.lowerPositionLimit, dtype=float), np.asarray(model.upperPositionLimit, dtype=float)
     keep = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
     if cfg.constraints.joint_limits and keep.any():
-        out.append(_Bound("joint_limits", "q", np.where(keep, lo, -np.inf), np.where(keep, hi, np.inf), state_form))
+        out.append(_Bound("joint_limits", "q", np.where(keep, lo, -np.inf), np.where(keep, hi, np.inf), state_form,
+                          "the URDF's joint limits, without constraints.joint_limit_margin [rad or m]"))
     vmax = np.asarray(model.velocityLimit, dtype=float)
     keep = np.isfinite(vmax) & (vmax > 0)
     if cfg.constraints.velocity_limits and keep.any():
-        out.append(_Bound("velocity_limits", "qdot", np.where(keep, -vmax, -np.inf), np.where(keep, vmax, np.inf), state_form))
+        out.append(_Bound("velocity_limits", "qdot", np.where(keep, -vmax, -np.inf), np.where(keep, vmax, np.inf), state_form,
+                          "the URDF's velocity limits, without constraints.velocity_limit_margin [rad/s or m/s]"))
     geo_form = ("mu - alpha sigma (Eq. 46, 48)" if uncertain else nominal) if forward else "deterministic configuration"
-    for key, _, _ in _half_space_keys(scn):
-        out.append(_Bound(key, key, 0.0, np.inf, geo_form))
+    for key, i, _ in _half_space_keys(scn):
+        out.append(_Bound(key, key, 0.0, np.inf, geo_form, f"constraints.half_spaces[{i}]: normal . p - offset [m]"))
     if scn.distance is not None:
         form = cfg.constraints.collision.form
         col_form = (f"{form} form (Eq. 49)" if uncertain else nominal) if forward else "deterministic configuration"
-        out.append(_Bound("collision", "distance", float(cfg.constraints.collision.margin), np.inf, col_form))
+        out.append(_Bound("collision", "distance", float(cfg.constraints.collision.margin), np.inf, col_form,
+                          "signed distance less constraints.collision.margin [m]"))
     return out
 
 
@@ -870,6 +877,8 @@ def _summary(scalars: dict[str, Any], constraints: dict[str, Any], statistical: 
         "predictions_compared": len(predicted_inside),
         "constraints_broken_by_some_draw": [k for k, e in constraints.items() if e["n_satisfied"] < n],
         "statistical_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
+        "claims_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
+        "claims_inconclusive": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "inconclusive"],
     }
 
 
@@ -1004,7 +1013,7 @@ def _constraint_entries(
 ) -> dict[str, Any]:
     """Per-draw rates and MC mu +/- alpha sigma margins of every configured constraint."""
     scn, result, _ = _finished(run)
-    predicted = result.get("margins_family") or result.get("margins") or {}
+    predicted = _predicted_margins(run)
     out: dict[str, Any] = {}
     for b in _bounds(scn):
         margins = _margin(X[b.values], b.lower, b.upper, axis=(1, 2))  # (n,) worst over time and components
@@ -1022,14 +1031,62 @@ def _constraint_entries(
             "alpha_margin_mc": est,
             "alpha_margin_mc_range": [pess, opt],
             "alpha_margin_predicted": predicted.get(b.name),
+            "reference": b.reference,
             "verdict": _verdict(pess, opt, tol),
         }
         if b.name == "collision":
             entry.update(_collision_forms(scn, st, alpha, est))
+            for form in ("configuration", "distance"):
+                entry[f"alpha_margin_predicted_{form}"] = predicted.get(f"collision_{form}")
             if entry["form"] == "configuration":  # not monotone in sigma: no interval envelope, the estimate decides
                 entry["alpha_margin_mc_range"] = None
                 entry["verdict"] = "pass" if entry["alpha_margin_mc"] >= -tol else "fail"
         out[b.name] = entry
+    return out
+
+
+def _predicted_margins(run: RunFolder) -> dict[str, Any]:
+    """``result.json``'s margins (``margins_family``, else ``margins``) moved to the reference of :func:`_bounds`.
+
+    The run measured its joint and velocity margins against its NLP's bounds, the URDF
+    limits less ``constraints.joint_limit_margin`` / ``velocity_limit_margin``; the Monte
+    Carlo margins are measured against the URDF limits (the insets are the NLP's device,
+    not the claim), so the inset is added back. A round folder of ``chaosplan certify``
+    solved ``config_planned.yaml`` (tightened bounds) but claims ``config.yaml``'s: the
+    collision margin and half-space offsets are moved back by their difference, and the
+    torque margins (tightened per joint) recomputed from the torque bands. Without this
+    the predicted and Monte Carlo columns are not comparable (issue 23).
+    """
+    from chaosplan.config import parse_config
+
+    scn, result, traj = _finished(run)
+    out: dict[str, Any] = dict(result.get("margins_family") or result.get("margins") or {})
+    claimed = scn.config.constraints
+    planned = claimed
+    path = run.path / "config_planned.yaml"
+    if path.is_file():
+        try:
+            planned = parse_config(yaml.safe_load(path.read_text()), str(path)).constraints
+        except (OSError, ValueError, yaml.YAMLError, ChaosplanError) as exc:
+            raise RunFolderError(f"{path}: cannot be read: {exc}") from None
+
+    def shift(key: str, by: float) -> None:
+        if out.get(key) is not None:
+            out[key] = float(out[key]) + by
+
+    shift("joint_limits", float(planned.joint_limit_margin))
+    shift("velocity_limits", float(planned.velocity_limit_margin))
+    for key in ("collision", "collision_configuration", "collision_distance"):
+        shift(key, float(planned.collision.margin) - float(claimed.collision.margin))
+    for key, i, _ in _half_space_keys(scn):
+        if i < len(planned.half_spaces):
+            shift(key, float(planned.half_spaces[i].offset) - float(claimed.half_spaces[i].offset))
+    band = traj.band("tau")
+    if planned.torque != claimed.torque and band is not None:
+        mu, sd = band
+        alpha = float(scn.alpha)
+        out["torque_upper"] = float(np.min(scn.tau_upper - (mu + alpha * sd)))
+        out["torque_lower"] = float(np.min((mu - alpha * sd) - scn.tau_lower))
     return out
 
 
@@ -1093,8 +1150,18 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
     for r in eng.get("rescheduled_chunks", []):
         stream.write(f"  chunk {r['chunk']} (draws {r['draws'][0]}-{r['draws'][1]}) was run again ({r['reason']}; "
                      f"given to a worker {r['attempts']} times): its draws are complete\n")
+    if d["constraints"]["per_draw"]:
+        stream.write("  margins (negative: broken) against the config's bounds: torque bounds, URDF joint and velocity limits "
+                     "(without the NLP's *_limit_margin), half-space offsets, collision margin; predicted (gPC, result.json) "
+                     "and Monte Carlo against the same reference:\n")
+
+    def predicted(e: Mapping[str, Any]) -> str:
+        p = e.get("alpha_margin_predicted")
+        return "      n/a" if p is None else f"{p: .4g}"
+
     stream.writelines(f"  {name:26s} holds in {100 * e['rate']:6.2f} % of draws (CI {100 * e['rate_ci'][0]:.2f}-{100 * e['rate_ci'][1]:.2f} %), "
-            f"worst margin {e['worst_margin']: .4g}; mu +/- alpha sigma margin {e['alpha_margin_mc']: .4g} ({e['verdict']})\n" for name, e in d["constraints"]["per_draw"].items())
+            f"worst margin {e['worst_margin']: .4g}; mu +/- alpha sigma margin: predicted {predicted(e)}, Monte Carlo "
+            f"{e['alpha_margin_mc']: .4g} ({e['verdict']})\n" for name, e in d["constraints"]["per_draw"].items())
     for name, e in d["constraints"]["statistical"].items():
         est = e.get("mc")
         est_txt = f"{est:.4g} CI [{e['ci'][0]:.4g}, {e['ci'][1]:.4g}]" if isinstance(est, float) else f"max |E| {e['max_abs_mc']:.3g}"
@@ -1108,3 +1175,43 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
                 f"std in CI at {100 * b['std']['in_ci_fraction']:.0f} % (max |diff| {b['std']['max_abs_diff']:.3g}, "
                 f"max MC std {b['max_mc_std']:.3g})\n"
             )
+
+
+
+_UNITS = {"torque_upper": "N m", "torque_lower": "N m", "joint_limits": "rad", "velocity_limits": "rad/s", "collision": "m"}
+
+
+def _claim_line(name: str, e: Mapping[str, Any]) -> str:
+    """One line for a claim: its Monte Carlo margin (or estimate) and interval, and how often the draws keep it."""
+    if "alpha_margin_mc" in e:
+        unit = _UNITS.get(name, "m")
+        rng = e.get("alpha_margin_mc_range")
+        ci = f" (interval {rng[0]:.4g} .. {rng[1]:.4g})" if rng else ""
+        pred = e.get("alpha_margin_predicted")
+        pred_txt = f", predicted {pred:.4g}" if pred is not None else ""
+        return (f"{name}: {e['nlp_form']}: Monte Carlo margin {e['alpha_margin_mc']:.4g} {unit}{ci}{pred_txt}; "
+                f"holds in {100 * e['rate']:.1f} % of draws, worst draw {e['worst_margin']:.4g} {unit} (reference: {e['reference']})")
+    if "bound" in e:
+        return f"{name}: {e['constraint']}: Monte Carlo {e['mc']:.4g}, interval {e['ci'][0]:.4g} .. {e['ci'][1]:.4g}"
+    return f"{name}: {e['constraint']}: max |E| {e['max_abs_mc']:.4g} (its interval excludes 0)"
+
+
+def failed_claims(report: ValidationReport, strict: bool = False) -> list[str]:
+    """One line per validated claim that fails (``verdict`` fail; with ``strict`` also inconclusive ones).
+
+    The gate of ``chaosplan validate`` (exit status 7 when this is not empty): a claim
+    fails when even the optimistic end of its Monte Carlo interval breaks it. A claim
+    the draws cannot decide (it sits on its bound: the interval straddles it) is
+    *inconclusive*: by default it passes with a note (:func:`inconclusive_claims`;
+    ``chaosplan certify`` decides such claims by tightening them), with ``strict`` it fails.
+    """
+    entries = {**report.data["constraints"]["per_draw"], **report.data["constraints"]["statistical"]}
+    bad = ("fail", "inconclusive") if strict else ("fail",)
+    return [f"{e['verdict']}: " + _claim_line(k, e) if strict else _claim_line(k, e)
+            for k, e in entries.items() if e.get("verdict") in bad]
+
+
+def inconclusive_claims(report: ValidationReport) -> list[str]:
+    """One line per claim the Monte Carlo draws cannot decide (see :func:`failed_claims`)."""
+    entries = {**report.data["constraints"]["per_draw"], **report.data["constraints"]["statistical"]}
+    return [_claim_line(k, e) for k, e in entries.items() if e.get("verdict") == "inconclusive"]

@@ -48,12 +48,16 @@ class PlanningError(ChaosplanError):
         status: IPOPT's return status (e.g. ``"Infeasible_Problem_Detected"``).
         iterations: Number of IPOPT iterations.
         max_violation: Worst constraint violation at the returned point.
+        violations: The constraint groups worst violated at IPOPT's last iterate, one
+            line each (group, node, joint or pair, amount); also in the message.
     """
 
-    def __init__(self, status: str, iterations: int, max_violation: float, detail: str = "") -> None:
+    def __init__(self, status: str, iterations: int, max_violation: float, detail: str = "",
+                 violations: Sequence[str] = ()) -> None:
         self.status = status
         self.iterations = iterations
         self.max_violation = max_violation
+        self.violations = list(violations)
         msg = (
             f"IPOPT failed: status {status} after {iterations} iterations, "
             f"worst constraint violation {max_violation:.3g}"

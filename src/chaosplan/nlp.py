@@ -55,6 +55,8 @@ class ConstraintGroup:
     expr: ca.SX
     lb: np.ndarray
     ub: np.ndarray
+    #: The expression's shape before it was flattened (column-major): how an element maps to a node and a joint or pair.
+    shape: tuple[int, int] | None = None
 
     @property
     def size(self) -> int:
@@ -225,11 +227,12 @@ class NLPBuilder:
 
     def constrain(self, name: str, expr: Any, lb: Any = -np.inf, ub: Any = np.inf) -> None:
         """Add ``lb <= expr <= ub`` (bounds broadcast over the flattened expression)."""
-        e = _column(expr, self.kind)
+        sym = symbolic(expr, self.kind)
+        e = _column(sym, self.kind)
         n = int(e.numel())
         if n == 0:
             return
-        self.constraints.append(ConstraintGroup(name, e, _bound(lb, n), _bound(ub, n)))
+        self.constraints.append(ConstraintGroup(name, e, _bound(lb, n), _bound(ub, n), (int(sym.shape[0]), int(sym.shape[1]))))
 
     def constrain_external(
         self, name: str, fn: ca.Function, arg: Any, lb: Any = -np.inf, ub: Any = np.inf, hessian: ca.Function | None = None
@@ -268,6 +271,7 @@ class Problem:
 
     def __init__(self, builder: NLPBuilder) -> None:
         self._options: dict[str, Any] = {}  # nlpsol options: derivative Functions of our own (grad_f, jac_g, hess_lag)
+        self.labels: ViolationLabels | None = None  # names of nodes, joints and pairs for a failure's violations (the runner sets it)
         self.variables = list(builder.variables)
         self.groups: list[ConstraintGroup | ExternalConstraint] = list(builder.constraints) + list(builder.external)
         self.objective_terms = list(builder.objective_terms)
@@ -400,6 +404,39 @@ class Problem:
         g = np.asarray(self.g_function(x)).reshape(-1)
         return {name: float(np.min(np.minimum(g[s] - self.lbg[s], self.ubg[s] - g[s]))) for name, s in self.group_slices.items()}
 
+    def largest_violations(self, x: np.ndarray, count: int = 3, tol: float = 1e-6) -> list[str]:
+        """The constraint groups worst violated at ``x`` (IPOPT's last iterate), one line each, worst first.
+
+        Each group is named by its worst element: where the group's shape and
+        :attr:`labels` (a :class:`ViolationLabels`, set by the runner from the scenario)
+        allow it, by node (with its time) and joint or collision pair, e.g.
+        ``collision[forearm_link, sphere] at node 17 (t = 0.42 s) 0.012``; else by its
+        index in the group. Why: a solver failure that names only IPOPT's status leaves
+        the user guessing which link, joint or bound made the problem infeasible.
+        """
+        g = np.asarray(self.g_function(x)).reshape(-1)
+        found = []
+        for c in self.groups:
+            sl = self.group_slices.get(c.name)
+            if sl is None or sl.stop - sl.start != c.size:
+                continue
+            gi, lo, hi = g[sl], self.lbg[sl], self.ubg[sl]
+            with np.errstate(invalid="ignore"):
+                v = np.fmax(lo - gi, gi - hi)
+            v = np.where(np.isfinite(v), v, -np.inf) if np.all(np.isfinite(gi)) else np.where(np.isfinite(gi), v, np.inf)
+            k = int(np.argmax(v)) if v.size else 0
+            if v.size and v[k] > tol:
+                found.append((float(v[k]), c, k))
+        found.sort(key=lambda item: -item[0])
+        labels = getattr(self, "labels", None)
+        t_f = _t_f_of(self.unpack(x)) if labels is not None else None
+        out = []
+        for amount, c, k in found[:count]:
+            shape = c.shape if isinstance(c, ConstraintGroup) else (int(c.fn.size_out(0)[0]), int(c.fn.size_out(0)[1]))
+            where = labels.where(c.name, shape, k, t_f) if labels is not None else ""
+            out.append(f"{c.name}{where or f'[{k}]'} {amount:.3g}")
+        return out
+
     def max_violation(self, x: np.ndarray) -> float:
         g = np.asarray(self.g_function(x)).reshape(-1)
         viol = np.concatenate([[0.0], self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx])
@@ -462,7 +499,9 @@ class Problem:
         if progress is not None:
             progress.write(f"  IPOPT: {status} after {iterations} iterations in {wall:.2f} s\n")
         if status not in _SUCCESS:
-            raise PlanningError(status, iterations, violation)
+            worst = self.largest_violations(x)
+            raise PlanningError(status, iterations, violation, violations=worst,
+                                detail=("largest violations at IPOPT's last iterate: " + "; ".join(worst)) if worst else "")
         terms = np.asarray(self.term_function(x)).reshape(-1)
         return Solution(
             x=x,
@@ -476,6 +515,63 @@ class Problem:
             max_violation=violation,
             margins=self.constraint_margins(x),
         )
+
+
+def _t_f_of(values: dict[str, np.ndarray]) -> float | None:
+    """The final time at an iterate, when it is a decision variable ``t_f``."""
+    t = values.get("t_f")
+    return None if t is None or np.asarray(t).size != 1 else float(np.asarray(t).reshape(-1)[0])
+
+
+@dataclass
+class ViolationLabels:
+    """Names for the elements of constraint groups: nodes (and their times), joints, collision pairs.
+
+    A group of shape ``(r, c)`` (column-major) has its node axis where a dimension is
+    the number of nodes (or a multiple: the ``mu +/- alpha sigma`` copies; one less:
+    the intervals of a transcription), and its joints or pairs along the other
+    (collision and distance groups: the pairs; else the joints, when the size fits).
+
+    Attributes:
+        s_nodes: Normalised times of the nodes, ``(N,)`` in [0, 1].
+        t_f: The final time when it is fixed (else taken from the iterate).
+        joints: Joint names (planning order).
+        pairs: Collision pair names, ``"link, obstacle"``.
+    """
+
+    s_nodes: np.ndarray
+    t_f: float | None
+    joints: list[str]
+    pairs: list[str]
+
+    @classmethod
+    def of(cls, scn: Any) -> "ViolationLabels":
+        """The labels of a scenario's NLP."""
+        t_f = scn.config.task.t_f
+        pairs = [", ".join(p) if isinstance(p, (tuple, list)) else str(p) for p in scn.distance.pair_names] if scn.distance is not None else []
+        return cls(np.asarray(scn.s_nodes, dtype=float), float(t_f) if isinstance(t_f, (int, float)) else None,
+                   list(scn.robot.joint_names), pairs)
+
+    def where(self, group: str, shape: tuple[int, int] | None, k: int, t_f: float | None) -> str:
+        """``[joint or pair] at node i (t = ... s)`` for element ``k`` of a group of ``shape``, or "" when it cannot tell."""
+        if shape is None or shape[0] * shape[1] == 0:
+            return ""
+        r, c = k % shape[0], k // shape[0]
+        n = len(self.s_nodes)
+        names = self.pairs if group.startswith(("collision", "distance", "q_collision")) else self.joints
+        node_axis = next((ax for ax, d in ((1, shape[1]), (0, shape[0])) if d >= n - 1 and (d % n == 0 or d == n - 1)), None)
+        if node_axis is None:
+            return ""
+        node, comp, size = (c, r, shape[0]) if node_axis == 1 else (r, c, shape[1])
+        dim = shape[node_axis]
+        label = f"[{names[comp]}]" if size == len(names) and size > 1 or (size == 1 and len(names) == 1) else (f"[{comp}]" if size > 1 else "")
+        if dim == n - 1:
+            return f"{label} in interval {node} (nodes {node}-{node + 1})"
+        i = node % n
+        tf = self.t_f if self.t_f is not None else t_f
+        when = f" (t = {self.s_nodes[i] * tf:.3g} s)" if tf is not None else f" (s = {self.s_nodes[i]:.3g})"
+        copy = f", copy {node // n} of {dim // n}" if dim > n else ""
+        return f"{label} at node {i}{when}{copy}"
 
 
 @dataclass

@@ -21,7 +21,7 @@ from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
-from chaosplan.nlp import KernelProblem, Solution
+from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
 from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
@@ -127,6 +127,7 @@ def run_scenario(
     while True:
         t0 = time.perf_counter()
         nlp = form.build(broad.scenario(scn) if broad is not None else scn)
+        nlp.problem.labels = ViolationLabels.of(broad.scenario(scn) if broad is not None else scn)  # names a failure's violations
         round_build = time.perf_counter() - t0
         build_time += round_build
         if progress is not None:

@@ -580,5 +580,7 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Pla
     if best is None:
         assert last is not None
         summary = "; ".join(f"{r.label}: {r.status} after {r.iterations} iterations" for r in records)
-        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})")
+        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})"
+                            + (f"; the last start's largest violations: {'; '.join(last.violations)}" if last.violations else ""),
+                            violations=last.violations)
     return PlanResult(nlp.plan(best.values), best, nlp.states(best.values), [{**r.to_dict(), "kept": r is kept} for r in records])

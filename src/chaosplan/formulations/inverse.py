@@ -289,7 +289,9 @@ def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: P
         if len(starts) == 1:
             raise last
         summary = "; ".join(f"{r['label']}: {r['status']} after {r['iterations']} iterations" for r in records)
-        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})")
+        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})"
+                            + (f"; the last start's largest violations: {'; '.join(last.violations)}" if last.violations else ""),
+                            violations=last.violations)
     P, t_f = nlp.control_points(best.values)
     told = len(starts) > 1 or starts[0][0] == "effort_start"  # the run says which start won, and how the effort plan ended
     return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), best, starts=records if told else [])

@@ -24,6 +24,7 @@ from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
+from chaosplan.preflight import check_ends
 from chaosplan.robot import Robot, find_srdf, load_robot
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
@@ -435,7 +436,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if cfg.controller is not None:
         controller = controller_from_config(cfg, list(robot.joint_names), hybrid.actuated if hybrid is not None else np.arange(nv))
 
-    return Scenario(
+    scn = Scenario(
         config=cfg,
         base_dir=base_dir,
         robot=robot,
@@ -466,6 +467,8 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         scenes=scenes,
         controller=controller,
     )
+    check_ends(scn)  # a start or goal in collision, beyond a half-space or not holdable at rest: refused before any NLP
+    return scn
 
 
 def _self_collision_pairs(cfg: RunConfig, robot: Robot, base_dir: Path, q0: np.ndarray, qf: np.ndarray) -> SelfCollisionPairs | None:

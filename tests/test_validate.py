@@ -309,11 +309,12 @@ def test_cli_validate_and_its_errors(inverse_dir: Path, tmp_path: Path, capsys: 
     assert not any(p.name.startswith("validation") for p in folder.iterdir())
 
     (folder / "config.yaml").write_text(cfg_text)
+    # The deterministic plan's torque claims fail over the family (exit 7, test_validate_gates_...): the files are written.
     rc, err = _cli(["validate", str(folder), "--samples", "20", "--quiet", "--no-plots"], capsys)
-    assert rc == 0 and "[#" not in err and (folder / "validation.json").is_file()
+    assert rc == 7 and "[#" not in err and (folder / "validation.json").is_file()
     assert not list(folder.glob("validation_*.png"))
     rc, err = _cli(["validate", str(folder), "--samples", "20", "--seed", "5"], capsys)
-    assert rc == 0 and "[####" in err and "holds in" in err and (folder / "validation_tau.png").is_file()
+    assert rc == 7 and "[####" in err and "holds in" in err and (folder / "validation_tau.png").is_file()
     assert json.loads((folder / "validation.json").read_text())["seed"] == 5
 
 
@@ -445,3 +446,80 @@ def test_modules_of_the_outputs_import_no_private_names_and_no_cycle() -> None:
             "import chaosplan.validation, chaosplan.viewer\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
+
+
+# --------------------------------------------------------------------------- the gate (exit 7) and one reference
+@pytest.mark.slow
+def test_validate_gates_on_the_deterministic_twin_whose_torque_claims_fail(inverse_dir: Path, tmp_path: Path,
+                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """Exit 7 with one line per failed claim; the failure checked against the affine closed form of the torques."""
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(inverse_dir, folder)
+    rc, err = _cli(["validate", str(folder), "--samples", "200", "--quiet", "--no-plots"], capsys)
+    data = json.loads((folder / "validation.json").read_text())
+    failed = [line for line in err.splitlines() if line.startswith("chaosplan: error: claim failed: ")]
+    assert rc == 7 and sorted(data["summary"]["claims_failed"]) == ["torque_lower", "torque_upper"], err
+    assert len(failed) == 2 and all(" N m " in line and "Monte Carlo margin -" in line for line in failed), err
+    # Independently: tau(m) = tau_0 + m tau_1 along the plan; over U(1, 0.5) mu + sigma exceeds 10 N m.
+    plan = json.loads((folder / "plan.json").read_text())
+    t = np.linspace(0.0, plan["t_f"], 401)
+    bs = BSpline(np.array(plan["knots"]), np.array(plan["control_points"]), plan["degree"])
+    q, v, acc = bs(t), bs.derivative(1)(t), bs.derivative(2)(t)
+    base = scenario_from_dict(_variant("pick_place_inverse_time_deterministic")).robot.model
+    tau = {}
+    for mass in (0.0, 1.0):
+        model = _payload_model(base, "tip", mass)
+        data_ = model.createData()
+        tau[mass] = np.stack([pin.rnea(model, data_, q[k], v[k], acc[k]) for k in range(t.size)])
+    tau1 = tau[1.0] - tau[0.0]
+    exact_upper = float(np.min(10.0 - (tau[0.0] + tau1 + 0.5 * np.abs(tau1))))
+    entry = data["constraints"]["per_draw"]["torque_upper"]
+    assert exact_upper < -1.0 and entry["alpha_margin_mc_range"][1] < 0.0
+    assert entry["alpha_margin_mc_range"][0] - 0.2 <= exact_upper <= entry["alpha_margin_mc_range"][1] + 0.2
+    # --strict fails no fewer claims; the summary says which were inconclusive.
+    rc_strict, _ = _cli(["validate", str(folder), "--samples", "200", "--quiet", "--no-plots", "--strict"], capsys)
+    assert rc_strict == 7
+
+
+def test_failed_and_inconclusive_claims_follow_the_verdicts() -> None:
+    """The gate's rule: fail fails; inconclusive passes with a note, and fails with strict; pass passes."""
+    from chaosplan.validation import ValidationReport, failed_claims, inconclusive_claims
+
+    def entry(verdict: str, mc: float, rng: list[float]) -> dict[str, Any]:
+        return {"nlp_form": "mu + alpha sigma (Eq. 54)", "alpha_margin_mc": mc, "alpha_margin_mc_range": rng,
+                "alpha_margin_predicted": 0.0, "rate": 0.5, "worst_margin": -1.0, "reference": "constraints.torque",
+                "verdict": verdict}
+
+    per_draw = {"torque_upper": entry("fail", -2.0, [-3.0, -1.0]), "torque_lower": entry("inconclusive", -0.1, [-0.5, 0.2]),
+                "collision": entry("pass", 0.1, [0.05, 0.2])}
+    statistical = {"terminal_variance": {"constraint": "sum Var <= 1", "bound": 1.0, "mc": 1.01, "ci": [0.9, 1.1],
+                                         "verdict": "inconclusive"}}
+    rep = ValidationReport(Path("."), {"constraints": {"per_draw": per_draw, "statistical": statistical}}, {})
+    assert [x.split(":")[0] for x in failed_claims(rep)] == ["torque_upper"]
+    assert "-2 N m (interval -3 .. -1)" in failed_claims(rep)[0]
+    assert [x.split(":")[0] for x in inconclusive_claims(rep)] == ["torque_lower", "terminal_variance"]
+    assert [x.split(": ")[1] for x in failed_claims(rep, strict=True)] == ["torque_upper", "torque_lower", "terminal_variance"]
+
+
+@pytest.mark.slow
+def test_predicted_and_monte_carlo_joint_margins_share_the_urdf_reference(tmp_path: Path) -> None:
+    """With constraints.joint_limit_margin the NLP's limits lie inside the URDF's: both columns are against the URDF's."""
+    d = _variant("pick_place_inverse_time_deterministic", trajectory__n_nodes=41, trajectory__n_ctrl=10, gpc__n_points=3)
+    d["constraints"]["joint_limit_margin"] = 0.2
+    d["constraints"]["velocity_limit_margin"] = 1.0
+    folder = _run_folder(d, tmp_path / "run")
+    rep = validate_run(folder, 20)
+    plan = json.loads((folder / "plan.json").read_text())
+    t = rep.arrays["t"]
+    bs = BSpline(np.array(plan["knots"]), np.array(plan["control_points"]), plan["degree"])
+    q, v = bs(t), bs.derivative(1)(t)
+    model = pin.buildModelFromUrdf(str(ROBOTS / "planar_2link.urdf"))
+    exact_q = float(np.min(np.minimum(q - model.lowerPositionLimit, model.upperPositionLimit - q)))
+    exact_v = float(np.min(model.velocityLimit - np.abs(v)))
+    for name, exact in (("joint_limits", exact_q), ("velocity_limits", exact_v)):
+        e = rep.constraints["per_draw"][name]
+        assert e["alpha_margin_mc"] == pytest.approx(exact, abs=1e-6), name
+        assert e["alpha_margin_predicted"] == pytest.approx(exact, abs=1e-6), name
+        assert "without constraints." in e["reference"]

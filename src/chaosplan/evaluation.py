@@ -42,6 +42,7 @@ from chaosplan.replay import (
     hybrid_replayer,
     inverse_replayer,
 )
+from chaosplan.robot import frame_key
 from chaosplan.scenario import Scenario
 from chaosplan.transcription import compare_with_replays
 
@@ -92,8 +93,10 @@ def label_arrays(scn: Scenario, plan: Plan) -> dict[str, np.ndarray]:
 
 
 def report_frame(scn: Scenario) -> str:
-    """The frame whose path and terminal std are reported: ``terminal.frame`` or the model's last frame."""
-    return scn.config.terminal.frame or scn.robot.model.frames[len(scn.robot.model.frames) - 1].name
+    """The frame whose path and terminal std are reported: ``terminal.frame`` or the model's last frame
+    (as a frame key that resolves to it, :func:`chaosplan.robot.frame_key`)."""
+    model = scn.robot.model
+    return scn.config.terminal.frame or frame_key(model, len(model.frames) - 1)
 
 
 @dataclass
@@ -284,7 +287,7 @@ def terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray,
         em, es = np.concatenate([qm - scn.qf, vm - scn.vf]), np.concatenate([qs, vs])
     else:
         model = scn.robot.model
-        target = frame_path(model, model.getFrameId(str(term.frame)), scn.qf[None, :])[0]
+        target = frame_path(model, scn.robot.frame_id(str(term.frame)), scn.qf[None, :])[0]
         em, es = pm - target, ps
     return {
         "q_mean": qm,

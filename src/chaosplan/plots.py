@@ -47,6 +47,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
 from chaosplan.errors import ChaosplanError
+from chaosplan.robot import resolve_frame
 from chaosplan.trajectories import Trajectories
 
 __all__ = [
@@ -1084,11 +1085,15 @@ def _goal_tip(model: pin.Model, traj: Mapping[str, Any], q_goal: Any = None) -> 
     """World position (3,) [m] of frame ``tip_frame`` at the goal configuration (:func:`_goal_configuration`)."""
     frame = str(_scalar(traj, "tip_frame", ""))
     q = _goal_configuration(traj, model.nq, q_goal)
-    if q is None or not frame or not model.existFrame(frame):
+    if q is None or not frame:
+        return None
+    try:
+        fid = resolve_frame(model, frame)  # the frame the run chose for the name (chaosplan.robot's rule)
+    except ChaosplanError:
         return None
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    return data.oMf[model.getFrameId(frame)].translation.copy()
+    return data.oMf[fid].translation.copy()
 
 
 def write_plots(

@@ -40,7 +40,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.errors import RobotError, not_found
+from chaosplan.errors import ConfigError, RobotError, not_found
 
 #: The project's own robots: ``<repo>/robots`` next to ``src/``.
 PROJECT_ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
@@ -96,28 +96,171 @@ class Robot:
         """Names of every frame of the model."""
         return [f.name for f in self.model.frames]
 
-    def frame_id(self, name: str) -> int:
-        """Index of frame ``name``; raises :class:`RobotError` listing the frames."""
-        if not self.model.existFrame(name):
-            raise RobotError(not_found("frame", name, self.frame_names) + f" (robot {self.name})")
-        return self.model.getFrameId(name)
+    def frame_id(self, name: str, path: str = "") -> int:
+        """Index of the frame a frame key ``name`` names (:func:`resolve_frame`: the body when a
+        name is both a link and another frame, ``TYPE:NAME`` to choose another type)."""
+        return resolve_frame(self.model, name, path, robot=self.name)
 
-    def joint_id(self, name: str) -> int:
-        """Index of joint ``name``; raises :class:`RobotError` listing the joints."""
-        if not self.model.existJointName(name):
-            raise RobotError(not_found("joint", name, self.joint_names) + f" (robot {self.name})")
-        return self.model.getJointId(name)
+    def joint_id(self, name: str, path: str = "") -> int:
+        """Index of joint ``name`` (:func:`resolve_joint`)."""
+        return resolve_joint(self.model, name, path, robot=self.name)
 
-    def body_frame_of_link(self, link: str) -> int:
-        """Frame index of URDF link ``link`` (a BODY frame)."""
-        bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
-        if link not in bodies:
-            raise RobotError(not_found("link", link, bodies) + f" (robot {self.name})")
-        return self.model.getFrameId(link, pin.FrameType.BODY)
+    def body_frame_of_link(self, link: str, path: str = "") -> int:
+        """Frame index of URDF link ``link`` (a BODY frame, :func:`resolve_link`)."""
+        return resolve_link(self.model, link, path, robot=self.name)
 
     def visual_model(self) -> pin.GeometryModel:
         """The visual shapes (meshes resolved through :attr:`package_dirs`)."""
         return _build_geometry(self.model, self.urdf_path, pin.VISUAL, self.package_dirs)
+
+
+# --------------------------------------------------------------------------- names
+#: The frame types a frame key may name explicitly as ``TYPE:NAME`` (docs/config.md, "Names").
+FRAME_TYPES: dict[str, pin.FrameType] = {
+    "body": pin.FrameType.BODY,
+    "joint": pin.FrameType.JOINT,
+    "fixed_joint": pin.FrameType.FIXED_JOINT,
+    "op_frame": pin.FrameType.OP_FRAME,
+    "sensor": pin.FrameType.SENSOR,
+}
+_TYPE_NAMES = {v: k for k, v in FRAME_TYPES.items()}
+
+
+def frame_type_name(frame_type: pin.FrameType) -> str:
+    """The ``TYPE`` of a ``TYPE:NAME`` frame key for a Pinocchio frame type (``body``, ``fixed_joint``...)."""
+    return _TYPE_NAMES.get(frame_type, str(frame_type).rsplit(".", 1)[-1].lower())
+
+
+class NameResolutionError(ConfigError, RobotError):
+    """A config key's frame, link or joint name that is missing or ambiguous: a ConfigError (it has the
+    key path, exit status 2) and a RobotError (it is about the robot, as a name looked up without a key path)."""
+
+
+def _name_error(path: str, message: str, robot: str | None) -> ConfigError | RobotError:
+    """A :class:`NameResolutionError` at ``path`` (a config key), else a RobotError (a caller without a key path)."""
+    if path:
+        return NameResolutionError(path, message)
+    return RobotError(message + (f" (robot {robot})" if robot else ""))
+
+
+def _frames_named(model: pin.Model, name: str) -> list[int]:
+    return [i for i, f in enumerate(model.frames) if f.name == name]
+
+
+def resolve_frame(model: pin.Model, name: str, path: str = "", robot: str | None = None) -> int:
+    """The index of the frame a frame key names: chaosplan's one rule for frame names.
+
+    Pinocchio gives a URDF link a BODY frame and a joint a JOINT (or FIXED_JOINT) frame, so
+    one name may name several frames (so100's ``gripper`` is a link and a joint; z1's
+    ``gripperStator`` a link and a fixed joint), and ``model.getFrameId`` then either
+    raises or takes the first. The rule (docs/config.md, "Names"):
+
+    1. a name that is exactly one frame's name is that frame;
+    2. a name that several frames bear means the body (link) frame, when one of them is a body;
+    3. ``TYPE:NAME`` (``TYPE`` a key of :data:`FRAME_TYPES`) is the frame of that type named ``NAME``,
+       unless a frame is named ``TYPE:NAME`` exactly (then rule 1);
+    4. anything else (no such frame, several frames none of which is a body, two of a type) is refused.
+
+    Args:
+        model: The robot's model (the reduced one, with ``robot.locked_joints`` fixed), or
+            anything with its ``frames``.
+        name: The frame key as the config writes it.
+        path: The config key path (``robot.payloads[0].frame``) for the error, or "".
+        robot: The robot's name, for an error without a key path.
+
+    Returns:
+        The frame index into ``model.frames``.
+
+    Raises:
+        NameResolutionError: (with ``path``) or RobotError (without): one line naming the key path,
+            the name and the candidates.
+    """
+    if not isinstance(name, str) or not name:
+        raise _name_error(path, f"expected a frame name, got {name!r}", robot)
+    ids = _frames_named(model, name)
+    if not ids and ":" in name:
+        prefix, rest = name.split(":", 1)
+        if prefix in FRAME_TYPES:
+            named = _frames_named(model, rest)
+            typed = [i for i in named if model.frames[i].type == FRAME_TYPES[prefix]]
+            if len(typed) == 1:
+                return typed[0]
+            if not typed:
+                if named:
+                    have = ", ".join(f"{frame_type_name(model.frames[i].type)}:{rest}" for i in named)
+                    raise _name_error(path, f"{name!r}: no {prefix} frame is named {rest!r}; the frames of that name: {have}", robot)
+                raise _name_error(path, not_found(f"{prefix} frame", rest, [f.name for f in model.frames
+                                                                            if f.type == FRAME_TYPES[prefix]]), robot)
+            ids = typed  # two frames of one type: ambiguous below
+        else:
+            raise _name_error(path, not_found("frame", name, [f.name for f in model.frames])
+                              + f"; a TYPE:NAME key takes TYPE one of {', '.join(FRAME_TYPES)}", robot)
+    if not ids:
+        raise _name_error(path, not_found("frame", name, [f.name for f in model.frames]), robot)
+    if len(ids) == 1:
+        return ids[0]
+    bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    if len(bodies) == 1:  # a link and a joint (or another frame) of one name: the link
+        return bodies[0]
+    types = [frame_type_name(model.frames[i].type) for i in ids]
+    base = model.frames[ids[0]].name
+    if len(set(types)) == len(types):
+        hint = "write " + " or ".join(f"{t}:{base}" for t in types)
+    else:
+        hint = "frames of one type that no TYPE:NAME tells apart: rename one in the URDF"
+    raise _name_error(path, f"{name!r} names {len(ids)} frames ({', '.join(types)}): {hint}", robot)
+
+
+def frame_key(model: pin.Model, frame_id: int) -> str:
+    """The frame key that :func:`resolve_frame` reads as frame ``frame_id``: its name, or ``TYPE:NAME``
+    where the name alone means another frame (what a run writes where it names a frame it chose)."""
+    f = model.frames[frame_id]
+    try:
+        if resolve_frame(model, f.name) == frame_id:
+            return f.name
+    except (ConfigError, RobotError):
+        pass
+    return f"{frame_type_name(f.type)}:{f.name}"
+
+
+def _other_frames_hint(model: pin.Model, name: str, wanted: str) -> str:
+    """``; 'x' is a fixed_joint frame, not a joint`` when frames of another kind bear the name."""
+    kinds = sorted({frame_type_name(model.frames[i].type) for i in _frames_named(model, name)})
+    if not kinds:
+        return ""
+    fixed = " (a fixed joint, or one locked by robot.locked_joints)" if kinds == ["fixed_joint"] else ""
+    return f"; {name!r} is a {'/'.join(kinds)} frame{fixed}, not {wanted}"
+
+
+def resolve_joint(model: pin.Model, name: str, path: str = "", robot: str | None = None) -> int:
+    """The index of joint ``name`` among the model's joints with degrees of freedom: a joint key means the joint.
+
+    Joint names are unique in a model, so a joint key is never ambiguous; a link of the same
+    name does not matter. Raises ConfigError (with ``path``) or RobotError, naming the name and the joints.
+    """
+    if not isinstance(name, str) or not name:
+        raise _name_error(path, f"expected a joint name, got {name!r}", robot)
+    joints = [str(n) for n in list(model.names)[1:]]
+    if name not in joints:
+        raise _name_error(path, not_found("joint", name, joints) + _other_frames_hint(model, name, "a joint"), robot)
+    return joints.index(name) + 1
+
+
+def resolve_link(model: pin.Model, name: str, path: str = "", robot: str | None = None) -> int:
+    """The BODY frame index of link ``name`` (``body:NAME`` is the same): a link key means the link.
+
+    Raises ConfigError (with ``path``) or RobotError, naming the name and the links.
+    """
+    if not isinstance(name, str) or not name:
+        raise _name_error(path, f"expected a link name, got {name!r}", robot)
+    bodies = [i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY]
+    for key in (name, name[len("body:"):] if name.startswith("body:") else None):
+        hits = [i for i in bodies if model.frames[i].name == key]
+        if len(hits) == 1:
+            return hits[0]
+        if len(hits) > 1:
+            raise _name_error(path, f"{name!r} names {len(hits)} links: rename one in the URDF", robot)
+    raise _name_error(path, not_found("link", name, [model.frames[i].name for i in bodies]) + _other_frames_hint(model, name, "a link"), robot)
 
 
 @functools.lru_cache(maxsize=1)
@@ -558,21 +701,61 @@ def load_robot(
     check_model_inertias(model, name)
     collision = _build_geometry(model, urdf, pin.COLLISION, package_dirs)
     if locked_joints:
-        names = [str(n) for n in list(model.names)[1:]]
-        q_ref = pin.neutral(model)
-        ids = []
-        for joint, value in locked_joints.items():
-            if joint not in names:
-                raise RobotError(not_found("joint", joint, names) + f" (locked_joints of robot {name})")
-            jid = model.getJointId(joint)
-            jm = model.joints[jid]
-            if jm.nq != 1:
-                raise RobotError(f"locked joint {joint!r} has {jm.nq} coordinates; only joints of one coordinate can be locked")
-            q_ref[jm.idx_q] = float(value)
-            ids.append(jid)
-        model, collision = pin.buildReducedModel(model, collision, ids, q_ref)
+        model, collision = _lock_joints(model, collision, locked_joints, name)
     locked = set(locked_joints or ())
     return Robot(
         name=name, urdf_path=urdf, model=model, collision_model=collision, package_dirs=package_dirs,
         continuous_joints=[j for j in continuous if j not in locked],
     )
+
+
+def _lock_joints(model: pin.Model, collision: pin.GeometryModel, locked: Mapping[str, float], robot: str) -> tuple[pin.Model, pin.GeometryModel]:
+    """``pin.buildReducedModel`` with the joints ``locked`` fixed at their values (``robot.locked_joints``).
+
+    Each key is a joint key (:func:`resolve_joint`). ``buildReducedModel`` looks frames up by
+    name alone, and fails ("Several frames match the filter") where a joint and a link share a
+    name (so100's ``gripper``): the model is reduced with every shared frame name made unique,
+    and the names are given back after.
+
+    Raises:
+        NameResolutionError: A name that is not a joint, at ``robot.locked_joints.NAME``.
+        ConfigError: A joint of several coordinates, or a value outside the joint's limits.
+    """
+    q_ref = pin.neutral(model)
+    ids = []
+    for joint, value in locked.items():
+        path = f"robot.locked_joints.{joint}"
+        jid = resolve_joint(model, joint, path, robot)
+        jm = model.joints[jid]
+        if jm.nq != 1:
+            raise ConfigError(path, f"joint {joint!r} has {jm.nq} coordinates; only joints of one coordinate can be locked")
+        lo, hi = float(model.lowerPositionLimit[jm.idx_q]), float(model.upperPositionLimit[jm.idx_q])
+        if lo < hi and not lo - 1e-12 <= float(value) <= hi + 1e-12:
+            raise ConfigError(path, f"{float(value):g} is outside the joint's limits [{lo:g}, {hi:g}]")
+        q_ref[jm.idx_q] = float(value)
+        ids.append(jid)
+    counts: dict[str, int] = {}
+    for f in model.frames:
+        counts[f.name] = counts.get(f.name, 0) + 1
+    shared = {n for n, c in counts.items() if c > 1}
+    if not shared:
+        return pin.buildReducedModel(model, collision, sorted(ids), q_ref)
+    model = model.copy()
+    original: dict[str, str] = {}
+    for j in range(1, model.njoints):  # a joint's name and its JOINT frame's name must stay equal
+        if model.names[j] in shared:
+            temp = f"__chaosplan_joint_{j}__"
+            original[temp] = model.names[j]
+            model.names[j] = temp
+    for i, f in enumerate(model.frames):
+        if f.name in shared:
+            temp = model.names[f.parentJoint] if f.type == pin.FrameType.JOINT else f"__chaosplan_frame_{i}__"
+            original[temp] = f.name
+            model.frames[i].name = temp
+    reduced, reduced_collision = pin.buildReducedModel(model, collision, sorted(ids), q_ref)
+    for j in range(1, reduced.njoints):
+        reduced.names[j] = original.get(reduced.names[j], reduced.names[j])
+    for i, f in enumerate(reduced.frames):
+        if f.name in original:
+            reduced.frames[i].name = original[f.name]
+    return reduced, reduced_collision

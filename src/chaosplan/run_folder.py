@@ -28,7 +28,7 @@ import pinocchio as pin
 from chaosplan.collision import Obstacle
 from chaosplan.errors import ChaosplanError, ConfigError
 from chaosplan.plan import Plan
-from chaosplan.robot import Robot, load_robot
+from chaosplan.robot import Robot, frame_key, load_robot
 from chaosplan.trajectories import Trajectories, TrajectoriesError
 
 if TYPE_CHECKING:
@@ -65,9 +65,9 @@ def end_effector_frame(model: pin.Model) -> str:
     has_child = set(list(model.parents)[1:])
     leaves = [j for j in range(1, model.njoints) if j not in has_child]
     if not leaves:
-        return model.frames[len(model.frames) - 1].name
-    frames = [f.name for f in model.frames if f.parentJoint == leaves[0]]
-    return frames[-1]
+        return frame_key(model, len(model.frames) - 1)
+    frames = [i for i, f in enumerate(model.frames) if f.parentJoint == leaves[0]]
+    return frame_key(model, frames[-1])  # a name that resolves to this frame (TYPE:NAME where it is shared)
 
 
 def scene_dict(scn: Scenario) -> dict[str, Any]:

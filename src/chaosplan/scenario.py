@@ -22,9 +22,9 @@ from chaosplan.controller import ControllerSpec, controller_from_config
 from chaosplan.scene import Scene, scenes_from_config
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
-from chaosplan.errors import ChaosplanError, ConfigError, RobotError
+from chaosplan.errors import ChaosplanError, ConfigError, RobotError, not_found
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
-from chaosplan.robot import Robot, find_srdf, load_robot
+from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
@@ -111,15 +111,17 @@ class HybridSplit:
         }
 
 
-def _hybrid_split(cfg: RunConfig, names: list[str]) -> HybridSplit | None:
-    """Validate the ``hybrid`` section against the robot's joint names."""
+def _hybrid_split(cfg: RunConfig, names: list[str], robot: Robot | None = None) -> HybridSplit | None:
+    """Validate the ``hybrid`` section against the robot's joint names (joint keys: :func:`chaosplan.robot.resolve_joint`)."""
     h = cfg.hybrid
     if cfg.formulation not in ("hybrid", "closed_loop") or h is None:
         return None
     available = ", ".join(names)
     for key, listed in (("actuated", h.actuated), ("unactuated", h.unactuated)):
         for i, name in enumerate(listed or []):
-            if name not in names:
+            if robot is not None:
+                resolve_joint(robot.model, name, f"hybrid.{key}[{i}]")
+            elif name not in names:
                 raise ConfigError(f"hybrid.{key}[{i}]", f"joint {name!r} not found; the robot's joints: {available}")
         if listed is not None and len(set(listed)) != len(listed):
             raise ConfigError(f"hybrid.{key}", f"lists a joint twice: {listed}")
@@ -142,6 +144,8 @@ def _hybrid_split(cfg: RunConfig, names: list[str]) -> HybridSplit | None:
         raise ConfigError("hybrid.actuated" if h.actuated is not None else "hybrid.unactuated", f"every joint is actuated: {hint}")
     una_names = [names[i] for i in una]
     for name in h.passive:
+        if robot is not None:
+            resolve_joint(robot.model, name, f"hybrid.passive.{name}")
         if name not in una_names:
             raise ConfigError(f"hybrid.passive.{name}", f"not an unactuated joint; the unactuated joints: {', '.join(una_names)}")
     pas = [h.passive.get(names[i]) for i in una]
@@ -386,6 +390,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
 
     payloads = [payload_from_dict(p, f"robot.payloads[{i}]") for i, p in enumerate(cfg.robot.payloads)]
     params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]") for i, p in enumerate(cfg.uncertainty.parameters)]
+    _resolve_names(cfg, robot, payloads, params)
     inertia = UncertainInertia(model, params, payloads)
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
@@ -428,7 +433,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if obstacles or (self_pairs is not None and self_pairs.kept):
         distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries,
                                   self_pairs=self_pairs.kept if self_pairs is not None else ())
-    hybrid = _hybrid_split(cfg, list(robot.joint_names))
+    hybrid = _hybrid_split(cfg, list(robot.joint_names), robot)
     state_lower, state_upper = _state_bounds(cfg, model)
     _check_end_states(robot, state_lower, state_upper, q0, v0, qf, vf)
     controller = None
@@ -496,18 +501,41 @@ def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
         if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
             raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
         for j, frame in enumerate(hs.frames):
-            try:
-                robot.frame_id(frame)
-            except RobotError as exc:
-                raise ConfigError(f"constraints.half_spaces[{i}].frames[{j}]", str(exc)) from None
+            robot.frame_id(frame, f"constraints.half_spaces[{i}].frames[{j}]")
     if cfg.terminal.frame is not None:
-        robot.frame_id(cfg.terminal.frame)
+        robot.frame_id(cfg.terminal.frame, "terminal.frame")
+    geometries = [g.name for g in robot.collision_model.geometryObjects]
+    for i, name in enumerate(cfg.constraints.collision.geometries or []):
+        if name not in geometries:
+            mine = [g.name for g in robot.collision_model.geometryObjects if robot.model.frames[g.parentFrame].name == name]
+            hint = f" (the shapes of link {name!r}: {', '.join(mine)})" if mine else ""
+            raise ConfigError(f"constraints.collision.geometries[{i}]", not_found("collision geometry", name, geometries) + hint)
     starts = [("solver.initial_guess", cfg.solver.initial_guess)]
     starts += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
     for path, g in starts:
         for key in ("offset", "amplitude"):
             if getattr(g, key) is not None:
                 _vector(getattr(g, key), nv, f"{path}.{key}")
+
+
+def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any]) -> None:
+    """Resolve the frame and link names of the payloads and uncertain parameters once, with their key paths.
+
+    By the rule of :func:`chaosplan.robot.resolve_frame` (and :func:`~chaosplan.robot.resolve_link`),
+    which every later consumer applies to the same names (``robot.locked_joints`` are resolved when the
+    robot loads, the half-spaces', ``terminal.frame`` and ``hybrid`` in :func:`_check_against_robot`
+    and :func:`_hybrid_split`).
+
+    Raises:
+        ConfigError: A name that is missing or ambiguous, naming the key path and the candidates.
+    """
+    for i, pl in enumerate(payloads):
+        robot.frame_id(pl.frame, f"robot.payloads[{i}].frame")
+    for i, p in enumerate(params):
+        if p.frame is not None:
+            robot.frame_id(p.frame, f"uncertainty.parameters[{i}].frame")
+        if p.link is not None:
+            resolve_link(robot.model, p.link, f"uncertainty.parameters[{i}].link", robot.name)
 
 
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:

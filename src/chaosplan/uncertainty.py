@@ -36,13 +36,16 @@ inertia physically inconsistent, is refused when it is loaded
 from __future__ import annotations
 
 import itertools
+import numbers
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.errors import ConfigError, DistributionError, RobotError, not_found
+from chaosplan.config import eval_number, is_number
+from chaosplan.errors import ConfigError, DistributionError, RobotError
+from chaosplan.robot import resolve_frame, resolve_link
 from chaosplan.pce import Distribution, distribution_from_dict
 
 KINDS = ("payload", "link_mass", "link_scale", "com_offset", "payload_com")
@@ -105,7 +108,13 @@ class UncertainParameter:
 
 
 def _vector(value: Any, path: str, n: int = 3) -> tuple[float, ...]:
-    arr = np.asarray(value, dtype=float) if not isinstance(value, str) else None
+    try:  # a mapping, a bool or a nested list inside the list is not a vector
+        ok = isinstance(value, (list, tuple, np.ndarray)) and all(
+            (isinstance(x, numbers.Real) and not isinstance(x, bool)) or (isinstance(x, str) and is_number(x)) for x in value
+        )
+        arr = np.asarray([eval_number(x) if isinstance(x, str) else x for x in value], dtype=float) if ok else None
+    except (TypeError, ValueError, ArithmeticError):
+        arr = None
     if arr is None or arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ConfigError(path, f"expected a list of {n} finite numbers, got {value!r}")
     return tuple(float(x) for x in arr)
@@ -129,6 +138,14 @@ def _inertia_matrix(value: Any, path: str) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(x) for x in row) for row in arr)
 
 
+def _text(d: Mapping[str, Any], key: str, path: str, what: str) -> str:
+    """``d[key]`` as a non-empty string (a name), refused otherwise with its key path."""
+    value = d[key]
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{path}.{key}", f"expected {what} (a non-empty string), got {value!r}")
+    return value
+
+
 def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], required: Sequence[str], path: str) -> None:
     if not isinstance(d, Mapping):
         raise ConfigError(path, f"expected a mapping, got {type(d).__name__}")
@@ -146,9 +163,10 @@ def payload_from_dict(d: Mapping[str, Any], path: str) -> Payload:
     mass = d["mass"]
     if not isinstance(mass, (int, float)) or isinstance(mass, bool) or not mass > 0:
         raise ConfigError(f"{path}.mass", f"must be a positive number [kg], got {mass!r}")
+    frame = _text(d, "frame", path, "a frame name")
     com = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
     inertia = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
-    return Payload(frame=str(d["frame"]), mass=float(mass), com=com, inertia=inertia)  # type: ignore[arg-type]
+    return Payload(frame=frame, mass=float(mass), com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
 def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
@@ -156,33 +174,38 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
     if not isinstance(d, Mapping):
         raise ConfigError(path, "expected a mapping")
     kind = d.get("kind")
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise ConfigError(f"{path}.kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
     common = ["name", "kind", "distribution"]
     extra = {"payload": ["frame", "com", "inertia"], "link_mass": ["link"], "link_scale": ["link"], "com_offset": ["link", "axis"],
              "payload_com": ["frame", "axis"]}[kind]
     required = common + (["frame"] if kind in ("payload", "payload_com") else ["link"])
     _check_keys(d, common + extra, required, path)
+    name = _text(d, "name", path, "a parameter name")
+    if not isinstance(d["distribution"], Mapping):
+        raise ConfigError(f"{path}.distribution", f"expected a mapping (type and its parameters), got {d['distribution']!r}")
     try:
         dist = distribution_from_dict(d["distribution"])
     except DistributionError as exc:
         raise ConfigError(f"{path}.distribution", str(exc)) from None
     kw: dict[str, Any] = {}
     if kind == "payload":
-        kw["frame"] = str(d["frame"])
+        kw["frame"] = _text(d, "frame", path, "a frame name")
         kw["com"] = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
         kw["inertia"] = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
     elif kind == "payload_com":
-        kw["frame"] = str(d["frame"])
+        kw["frame"] = _text(d, "frame", path, "a frame name")
     else:
-        kw["link"] = str(d["link"])
+        kw["link"] = _text(d, "link", path, "a link name")
     if kind in ("com_offset", "payload_com"):
         axis = d.get("axis", "x")
-        vec = np.array(_AXES[axis] if isinstance(axis, str) and axis in _AXES else _vector(axis, f"{path}.axis"))
+        if isinstance(axis, str) and axis not in _AXES:
+            raise ConfigError(f"{path}.axis", f"expected x, y, z or a list of 3 finite numbers, got {axis!r}")
+        vec = np.array(_AXES[axis] if isinstance(axis, str) else _vector(axis, f"{path}.axis"))
         if np.linalg.norm(vec) == 0:
             raise ConfigError(f"{path}.axis", "must not be zero")
         kw["axis"] = tuple(float(x) for x in vec / np.linalg.norm(vec))
-    return UncertainParameter(name=str(d["name"]), kind=kind, distribution=dist, **kw)
+    return UncertainParameter(name=name, kind=kind, distribution=dist, **kw)
 
 
 def is_physically_consistent(mass: float, inertia_com: np.ndarray, tol: float = 1e-12) -> bool:
@@ -231,22 +254,22 @@ class UncertainInertia:
         if len(set(names)) != len(names):
             raise ConfigError("uncertainty.parameters", f"parameter names must be unique, got {names}")
         self._link_body = {}
-        bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        # Every frame and link name resolved once, by the rule of chaosplan.robot.resolve_frame / resolve_link.
+        self._frame_ids: dict[str, int] = {}
         for p in self.parameters:
             if p.kind == "payload":
                 self._frame(p.frame or "")
             elif p.kind == "payload_com":
+                fid = self._frame(p.frame or "")
                 frames = [q.frame for q in parameters if q.kind == "payload"] + [pl.frame for pl in payloads]
-                if p.frame not in frames:
+                if fid not in {self._frame(str(f)) for f in frames}:
                     raise RobotError(
                         f"uncertain parameter {p.name!r} (payload_com) moves the COM of a payload at frame {p.frame!r}, "
                         f"but no payload is attached there (payload frames: {sorted(set(map(str, frames)))}); declare "
                         "the payload as an uncertain 'payload' parameter or in robot.payloads"
                     )
             else:
-                if p.link not in bodies:
-                    raise RobotError(not_found("link", str(p.link), bodies) + f" (uncertain parameter {p.name!r})")
-                frame = model.frames[model.getFrameId(p.link, pin.FrameType.BODY)]
+                frame = model.frames[resolve_link(model, str(p.link))]
                 if not frame.placement.isIdentity():
                     # Links merged into their parent by a fixed joint share the joint body;
                     # changing one of them alone is not expressible on the body inertia.
@@ -277,9 +300,10 @@ class UncertainInertia:
         return np.array([p.nominal for p in self.parameters], dtype=float)
 
     def _frame(self, name: str) -> int:
-        if not self.model.existFrame(name):
-            raise RobotError(not_found("frame", name, [f.name for f in self.model.frames]))
-        return self.model.getFrameId(name)
+        """The frame a payload's frame key names (:func:`chaosplan.robot.resolve_frame`), resolved once."""
+        if name not in self._frame_ids:
+            self._frame_ids[name] = resolve_frame(self.model, name)
+        return self._frame_ids[name]
 
     def _bodies(self, theta: np.ndarray) -> list[_Body]:
         """The joint bodies' own (m, c, I_C) with the link parameters applied (payloads not added)."""
@@ -307,10 +331,11 @@ class UncertainInertia:
         out = [pin.Inertia(b.mass, b.com, b.inertia) for b in self._bodies(theta)]
         attachments = [(p.frame, v, p.com, p.inertia) for p, v in zip(self.parameters, theta) if p.kind == "payload"]
         attachments += [(pl.frame, pl.mass, pl.com, pl.inertia) for pl in self.payloads]
-        shifts = [(p.frame, float(v) * np.asarray(p.axis)) for p, v in zip(self.parameters, theta) if p.kind == "payload_com"]
+        shifts = [(self._frame(str(p.frame)), float(v) * np.asarray(p.axis)) for p, v in zip(self.parameters, theta) if p.kind == "payload_com"]
         for frame, mass, com, inertia in attachments:
-            f = self.model.frames[self._frame(str(frame))]
-            com = np.asarray(com, dtype=float) + sum((d for fr, d in shifts if fr == frame), np.zeros(3))
+            fid = self._frame(str(frame))
+            f = self.model.frames[fid]
+            com = np.asarray(com, dtype=float) + sum((d for fr, d in shifts if fr == fid), np.zeros(3))
             local = pin.Inertia(float(mass), com, np.asarray(inertia, dtype=float))
             out[f.parentJoint - 1] = out[f.parentJoint - 1] + f.placement.act(local)
         return out

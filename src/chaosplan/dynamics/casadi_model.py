@@ -57,6 +57,7 @@ Regressor and armature:
 from __future__ import annotations
 
 import re
+from types import SimpleNamespace
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Sequence
@@ -65,7 +66,8 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.errors import RobotError, UnsupportedJointError, not_found
+from chaosplan.errors import RobotError, UnsupportedJointError
+from chaosplan.robot import resolve_frame
 
 __all__ = [
     "N_PARAMS_PER_BODY",
@@ -314,11 +316,9 @@ class CasadiDynamics:
         self._armature = np.asarray(model.armature, dtype=float).copy()  # (nv,)
         self._gravity = np.asarray(model.gravity.vector, dtype=float).copy()  # (6,) (linear; angular)
         self._default_pi = dynamic_parameters(model)
-        self._frames: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
-        for f in model.frames:  # the first frame of a name wins, as in model.getFrameId
-            placement = (int(f.parentJoint), f.placement.rotation.copy(), f.placement.translation.copy())
-            self._frames.setdefault(f.name, placement)
-        self._frame_functions: dict[str, ca.Function] = {}
+        # Every frame (copied), looked up by chaosplan.robot.resolve_frame: the same rule as every other consumer.
+        self._frame_table = SimpleNamespace(frames=[pin.Frame(f) for f in model.frames])
+        self._frame_functions: dict[int, ca.Function] = {}
 
     # ------------------------------------------------------------------ sizes and data
 
@@ -354,8 +354,8 @@ class CasadiDynamics:
 
     @property
     def frame_names(self) -> list[str]:
-        """Names of the model's frames."""
-        return list(self._frames)
+        """Names of the model's frames (each once, in model order)."""
+        return list(dict.fromkeys(f.name for f in self._frame_table.frames))
 
     # ------------------------------------------------------------------ symbols and kinematics
 
@@ -538,26 +538,33 @@ class CasadiDynamics:
                 q[j.idx_q] = theta[j.idx_v]
         return ca.Function("to_configuration", [theta], [ca.vertcat(*q)], ["theta"], ["q"])
 
-    def frame_placement(self, frame_name: str) -> ca.Function:
+    def frame_placement(self, frame: str | int) -> ca.Function:
         r"""``Function('fk_<frame>', [q], [p_world, R_world])``: world placement of a frame.
 
         :math:`{}^oM_f = {}^oM_{\mathrm{parent}}(q)\,{}^{\mathrm{parent}}M_f`, like
         ``pin.updateFramePlacements``: ``p_world`` ``(3, 1)`` is the frame origin in world
         coordinates [m], ``R_world`` ``(3, 3)`` rotates frame coordinates into world ones.
-        If several frames share the name (a joint and a link, say), the first one in
-        ``model.frames`` is used, as ``model.getFrameId`` does. Functions are cached per frame.
+        A name is resolved by :func:`chaosplan.robot.resolve_frame` (a link's body frame where a
+        joint or another frame shares its name; ``TYPE:NAME`` for another type), the frame every
+        other part of chaosplan takes for the same name. Functions are cached per frame.
 
         Args:
-            frame_name: Name of a frame in ``model.frames``.
+            frame: A frame key, or a frame index into ``model.frames``.
 
         Raises:
-            RobotError: If no frame has that name; the message lists the frames.
+            RobotError: If no frame has that name, or the name is ambiguous; the message lists the candidates.
         """
-        if frame_name in self._frame_functions:
-            return self._frame_functions[frame_name]
-        if frame_name not in self._frames:
-            raise RobotError(not_found("frame", frame_name, list(self._frames)))
-        parent, R_f, p_f = self._frames[frame_name]
+        frames = self._frame_table.frames
+        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
+            if not 0 <= int(frame) < len(frames):
+                raise RobotError(f"frame index {int(frame)} out of range (the model has {len(frames)} frames)")
+            fid = int(frame)
+        else:
+            fid = resolve_frame(self._frame_table, str(frame))
+        if fid in self._frame_functions:
+            return self._frame_functions[fid]
+        f = frames[fid]
+        parent, R_f, p_f, frame_name = int(f.parentJoint), f.placement.rotation.copy(), f.placement.translation.copy(), f.name
         q = ca.SX.sym("q", self._nq)
         X = self._placements(q)
         chain = []
@@ -571,5 +578,5 @@ class CasadiDynamics:
             R_o, p_o = R_o @ R, p_o + R_o @ p
         R_world, p_world = R_o @ _sparse_dm(R_f), p_o + R_o @ _sparse_dm(p_f)
         fun = ca.Function(_function_name("fk", frame_name), [q], [p_world, R_world], ["q"], ["p_world", "R_world"])
-        self._frame_functions[frame_name] = fun
+        self._frame_functions[fid] = fun
         return fun

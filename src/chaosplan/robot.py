@@ -189,8 +189,9 @@ def resolve_frame(model: pin.Model, name: str, path: str = "", robot: str | None
                 if named:
                     have = ", ".join(f"{frame_type_name(model.frames[i].type)}:{rest}" for i in named)
                     raise _name_error(path, f"{name!r}: no {prefix} frame is named {rest!r}; the frames of that name: {have}", robot)
-                raise _name_error(path, not_found(f"{prefix} frame", rest, [f.name for f in model.frames
-                                                                            if f.type == FRAME_TYPES[prefix]]), robot)
+                of_type = sorted(f.name for f in model.frames if f.type == FRAME_TYPES[prefix])
+                raise _name_error(path, f"{name!r}: no {prefix} frame is named {rest!r}; the {prefix} frames: "
+                                  f"{', '.join(of_type) or '(none)'}", robot)
             ids = typed  # two frames of one type: ambiguous below
         else:
             raise _name_error(path, not_found("frame", name, [f.name for f in model.frames])

@@ -26,7 +26,7 @@ from chaosplan.errors import ChaosplanError, ConfigError, RobotError, not_found
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
 from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
-from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
+from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict, payload_on_the_world
 
 
 @dataclass
@@ -529,13 +529,16 @@ def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: li
     Raises:
         ConfigError: A name that is missing or ambiguous, naming the key path and the candidates.
     """
-    for i, pl in enumerate(payloads):
-        robot.frame_id(pl.frame, f"robot.payloads[{i}].frame")
+    frames = [(f"robot.payloads[{i}].frame", pl.frame) for i, pl in enumerate(payloads)]
+    frames += [(f"uncertainty.parameters[{i}].frame", p.frame) for i, p in enumerate(params) if p.frame is not None]
+    for path, name in frames:
+        if robot.model.frames[robot.frame_id(name, path)].parentJoint == 0:
+            raise ConfigError(path, payload_on_the_world(name))
     for i, p in enumerate(params):
-        if p.frame is not None:
-            robot.frame_id(p.frame, f"uncertainty.parameters[{i}].frame")
         if p.link is not None:
-            resolve_link(robot.model, p.link, f"uncertainty.parameters[{i}].link", robot.name)
+            path = f"uncertainty.parameters[{i}].link"
+            if robot.model.frames[resolve_link(robot.model, p.link, path, robot.name)].parentJoint == 0:
+                raise ConfigError(path, f"link {p.link!r} is fixed to the world (no joint moves it): its inertia does not enter the dynamics")
 
 
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:

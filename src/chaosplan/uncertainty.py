@@ -208,6 +208,11 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
     return UncertainParameter(name=name, kind=kind, distribution=dist, **kw)
 
 
+def payload_on_the_world(name: str) -> str:
+    """Why a payload cannot be attached at a frame fixed to the world (no joint carries it)."""
+    return f"frame {name!r} is fixed to the world (no joint moves it): a payload there would not load the robot; attach it to a link the arm moves"
+
+
 def is_physically_consistent(mass: float, inertia_com: np.ndarray, tol: float = 1e-12) -> bool:
     """Whether (m, I_C) is a physical rigid body: m > 0, I_C symmetric PSD, triangle inequalities.
 
@@ -270,6 +275,9 @@ class UncertainInertia:
                     )
             else:
                 frame = model.frames[resolve_link(model, str(p.link))]
+                if frame.parentJoint == 0:
+                    raise RobotError(f"uncertain parameter {p.name!r}: link {p.link!r} is fixed to the world (no joint moves it): "
+                                     "its inertia does not enter the dynamics")
                 if not frame.placement.isIdentity():
                     # Links merged into their parent by a fixed joint share the joint body;
                     # changing one of them alone is not expressible on the body inertia.
@@ -302,7 +310,10 @@ class UncertainInertia:
     def _frame(self, name: str) -> int:
         """The frame a payload's frame key names (:func:`chaosplan.robot.resolve_frame`), resolved once."""
         if name not in self._frame_ids:
-            self._frame_ids[name] = resolve_frame(self.model, name)
+            fid = resolve_frame(self.model, name)
+            if self.model.frames[fid].parentJoint == 0:
+                raise RobotError(payload_on_the_world(name))
+            self._frame_ids[name] = fid
         return self._frame_ids[name]
 
     def _bodies(self, theta: np.ndarray) -> list[_Body]:

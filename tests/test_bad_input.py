@@ -378,3 +378,48 @@ def test_unquoted_yaml_switches_are_the_words_meant_and_other_values_refused() -
     d["solver"] = {"compile": 1}
     with pytest.raises(ConfigError, match="solver.compile"):
         parse_config(d)
+
+
+# --------------------------------------------------------------------------- free-form mappings: wrong types
+#: Values of the wrong type for any field of a free-form mapping (every field takes a string, a number or a list of numbers).
+WRONG_TYPES = [["m"], {"x": 1}, True, None, [{"x": 1}, 0, 0], [[1, 2, 3]], [1, 2, {"a": 1}], ["a", "b", "c"]]
+
+
+def _free_form_mappings() -> list[tuple[str, Any, dict[str, Any]]]:
+    """Every payload, uncertain parameter and obstacle of the bundled configs, with the function build_scenario reads it by."""
+    from chaosplan.collision import Obstacle
+    from chaosplan.uncertainty import parameter_from_dict, payload_from_dict
+
+    out = []
+    for path in CONFIG_FILES:
+        d = config_dict(path)
+        for i, p in enumerate(d["robot"].get("payloads", [])):
+            out.append((f"{path.stem}:robot.payloads[{i}]", payload_from_dict, p))
+        for i, p in enumerate(d.get("uncertainty", {}).get("parameters", [])):
+            out.append((f"{path.stem}:uncertainty.parameters[{i}]", parameter_from_dict, p))
+        for i, o in enumerate(d.get("constraints", {}).get("obstacles", [])):
+            out.append((f"{path.stem}:constraints.obstacles[{i}]", lambda o, p: Obstacle.from_dict(o, p, CONFIGS), o))
+    return out
+
+
+FREE_FORM = _free_form_mappings()
+
+
+@pytest.mark.parametrize(("where", "read", "mapping"), FREE_FORM, ids=[w for w, _, _ in FREE_FORM])
+def test_every_free_form_field_of_the_wrong_type_is_refused_by_its_key_path(where: str, read: Any, mapping: dict[str, Any]) -> None:
+    """Issue 23: a parameter's name given as a list was accepted, an axis holding a mapping a TypeError traceback."""
+    path = where.split(":", 1)[1]
+    read(copy.deepcopy(mapping), path)  # the mapping as bundled is good
+    fields = [(k,) for k in mapping] + [("distribution", k) for k in mapping.get("distribution", {}) if isinstance(mapping.get("distribution"), dict)]
+    for loc in fields:
+        for value in WRONG_TYPES:
+            d = copy.deepcopy(mapping)
+            (d if len(loc) == 1 else d[loc[0]])[loc[-1]] = value
+            try:
+                read(d, path)
+            except ConfigError as exc:
+                assert exc.path.startswith(path) and "\n" not in str(exc)
+                continue
+            except Exception as exc:  # noqa: BLE001 - anything else is a traceback for the user
+                pytest.fail(f"{path}.{'.'.join(loc)} = {value!r}: {type(exc).__name__}: {exc}")
+            pytest.fail(f"{path}.{'.'.join(loc)} = {value!r} was accepted")

@@ -576,3 +576,100 @@ def load_robot(
         name=name, urdf_path=urdf, model=model, collision_model=collision, package_dirs=package_dirs,
         continuous_joints=[j for j in continuous if j not in locked],
     )
+
+
+# --------------------------------------------------------------------------- #
+# The suggested end-effector frame
+# --------------------------------------------------------------------------- #
+
+#: Names of tool frames, best first (matched on the lower-case frame name, at a word
+#: boundary of ``_``/``-``/digits): a TCP, ROS-Industrial's ``tool0``, an end-effector link,
+#: a flange, a hand, a tool.
+_TOOL_PATTERNS: tuple[str, ...] = (
+    r"tcp", r"tool0", r"end_?effector|endeffector|eef|ee", r"flange", r"hand", r"tool", r"gripper",
+)
+
+#: Names of frames and joints that are not where a tool is mounted: fingers, jaws, cameras, sensors.
+_NOT_TOOL = r"finger|jaw|knuckle|thumb|camera|cam_|optical|depth|laser|imu|sensor|mover|pad|tip_|_tip|rotor|wheel"
+
+#: Joints that move a gripper rather than the arm (stripped from the end of the chain), matched anywhere in the name.
+_GRIPPER_JOINT = ("finger", "jaw", "knuckle", "thumb", "gripper")
+
+
+def _name_matches(pattern: str, name: str) -> bool:
+    import re
+
+    return re.search(rf"(^|[_\-\d.])({pattern})($|[_\-\d.])", name.lower()) is not None
+
+
+def kinematic_chain(model: pin.Model) -> list[int]:
+    """The joints from the root to the deepest joint of the model (its longest chain), in order.
+
+    Ties go to the joint first in the model's order. Empty for a model without joints.
+    """
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    if model.njoints <= 1:
+        return []
+    tip = max(range(1, model.njoints), key=lambda j: (depth[j], -j))
+    chain = []
+    while tip > 0:
+        chain.append(tip)
+        tip = model.parents[tip]
+    return chain[::-1]
+
+
+def arm_chain(model: pin.Model) -> list[int]:
+    """The longest chain (:func:`kinematic_chain`) without the gripper joints at its end.
+
+    A joint at the end of the chain is a gripper's when its name says so (it holds
+    finger, jaw, knuckle, thumb or gripper) or when its parent joint has other child
+    joints too (the fingers of a parallel gripper). Names are not used when every
+    joint of the chain has such a name (a finger robot); at least one joint is kept.
+    """
+    chain = kinematic_chain(model)
+    n_children = np.bincount(np.asarray(list(model.parents)[1:], dtype=int), minlength=model.njoints)
+
+    def named(j: int) -> bool:
+        return any(word in model.names[j].lower() for word in _GRIPPER_JOINT)
+
+    by_name = not all(named(j) for j in chain)
+    while len(chain) > 1 and ((by_name and named(chain[-1])) or n_children[model.parents[chain[-1]]] > 1):
+        chain.pop()
+    return chain
+
+
+def suggested_end_effector_frame(model: pin.Model) -> str:
+    """The frame a payload, a tool path or ``scene.json`` goes to when no frame is given.
+
+    The rule (one for every fixed-base arm): take the arm's chain (:func:`arm_chain`: the
+    longest chain from the root, a gripper's finger joints at its end dropped) and, among
+    the link (BODY) frames on its last joint, the best-named tool frame (``tcp``,
+    ``tool0``, ``*end_effector*`` / ``*eef*`` / ``*ee*``, ``flange``, ``hand``, ``tool``,
+    ``gripper``; the deepest first within a name); fingers, jaws, cameras and sensors are
+    never chosen. Without a tool-named frame: the last link frame on that joint. A model
+    without joints gives its last frame.
+
+    Returns:
+        The frame's name; written ``body:NAME`` when another frame (a joint's, a fixed
+        joint's...) has the same name, so that the name resolves to this frame under
+        the project's frame-name rule (the body frame; ``TYPE:NAME`` names the type).
+    """
+    chain = arm_chain(model)
+    if not chain:
+        return model.frames[len(model.frames) - 1].name
+    last = chain[-1]
+    bodies = [i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY and f.parentJoint == last]
+    usable = [i for i in bodies if not _name_matches(_NOT_TOOL, model.frames[i].name)] or bodies
+    if not usable:  # a joint without a link frame of its own (a reduced model): any frame on it
+        usable = [i for i, f in enumerate(model.frames) if f.parentJoint == last] or [len(model.frames) - 1]
+    chosen = usable[-1]
+    for pattern in _TOOL_PATTERNS:
+        hits = [i for i in usable if _name_matches(pattern, model.frames[i].name)]
+        if hits:
+            chosen = hits[-1]
+            break
+    name = model.frames[chosen].name
+    shared = sum(1 for f in model.frames if f.name == name) > 1
+    return f"body:{name}" if shared and model.frames[chosen].type == pin.FrameType.BODY else name

@@ -57,17 +57,15 @@ class RunFolderError(ChaosplanError):
 # scene.json: what the run's config says about the world
 # --------------------------------------------------------------------------- #
 def end_effector_frame(model: pin.Model) -> str:
-    """The frame whose path the viewer draws: the last frame on the first leaf joint.
+    """The frame whose path the viewer draws and ``scene.json`` names: the suggested end effector.
 
-    A leaf joint is one without children; its last frame in the model is the end
-    of the chain (``tip``, ``tool0``...), the same frame ``snapshots.png`` traces.
+    :func:`chaosplan.robot.suggested_end_effector_frame` (the tool frame at the end of
+    the arm's longest chain, fingers and cameras left out), the frame ``chaosplan
+    inspect`` suggests and an omitted payload frame goes to.
     """
-    has_child = set(list(model.parents)[1:])
-    leaves = [j for j in range(1, model.njoints) if j not in has_child]
-    if not leaves:
-        return model.frames[len(model.frames) - 1].name
-    frames = [f.name for f in model.frames if f.parentJoint == leaves[0]]
-    return frames[-1]
+    from chaosplan.robot import suggested_end_effector_frame
+
+    return suggested_end_effector_frame(model)
 
 
 def scene_dict(scn: Scenario) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``inspect``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
 
 Every subcommand returns an exit status; errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
@@ -30,6 +30,7 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg, base = load_config(args.config)
     scn = build_scenario(cfg, base)
+    _print_robot_warnings(scn)
     progress = None if args.quiet else sys.stderr
     print(f"chaosplan: {cfg.name}: {cfg.formulation} dynamics, {cfg.mode}, robot {cfg.robot.urdf}", file=sys.stderr)
     res = run_scenario(scn, progress=progress)
@@ -99,6 +100,7 @@ def _check(args: argparse.Namespace) -> int:
     for path in args.configs:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
+        _print_robot_warnings(scn)
         problem = get_formulation(cfg.formulation).build(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         cont = scn.robot.continuous_joints
@@ -115,10 +117,32 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _robots(args: argparse.Namespace) -> int:
-    from chaosplan.robot import available_robots
+    """Every robot name (arms marked with their DOF and end effector), or with ``--arms`` only the fixed-base arms."""
+    from chaosplan.inspection import list_robots
 
-    print("\n".join(available_robots()))
+    print("\n".join(list_robots(arms_only=args.arms)))
     return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    """A robot's joints, frames, collision links, mass, self-collision pairs, end effector and warnings."""
+    import json
+
+    from chaosplan.inspection import format_report, inspect_robot, parse_locked_joints
+
+    rep = inspect_robot(args.robot, parse_locked_joints(args.locked_joints))
+    for w in rep["warnings"]:
+        print(f"chaosplan: warning: {w}", file=sys.stderr)
+    print(json.dumps(rep, indent=1) if args.json else format_report(rep))
+    return 0
+
+
+def _print_robot_warnings(scn: object) -> None:
+    """The robot-data warnings of a scenario, and where an omitted payload frame went (stderr; never a failure)."""
+    from chaosplan.inspection import scenario_notes
+
+    for line in scenario_notes(scn):
+        print(f"chaosplan: {line}", file=sys.stderr)
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -250,8 +274,15 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate configs (robot, uncertainty, NLP build) without solving")
     c.add_argument("configs", type=Path, nargs="+")
     c.set_defaults(func=_check)
-    rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts")
+    rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts (fixed-base arms marked)")
+    rb.add_argument("--arms", action="store_true", help="only the fixed-base arms, with their DOF and suggested end-effector frame")
     rb.set_defaults(func=_robots)
+    ins = sub.add_parser("inspect", help="a robot's joints, frames, limits, collision links, mass, self-collision pairs, "
+                                         "suggested end-effector frame and data warnings")
+    ins.add_argument("robot", help="as robot.urdf takes it: erd:NAME, a project robot name or a URDF path")
+    ins.add_argument("--json", action="store_true", help="the same report as one JSON object on stdout")
+    ins.add_argument("--locked-joints", metavar="J=V,...", help="joints to lock at a position (rad or m), as robot.locked_joints")
+    ins.set_defaults(func=_inspect)
     v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
     v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
     v.add_argument("--html", type=Path, metavar="FILE", help="write one self-contained HTML file instead of serving")

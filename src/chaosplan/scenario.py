@@ -24,7 +24,7 @@ from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
-from chaosplan.robot import Robot, find_srdf, load_robot
+from chaosplan.robot import Robot, find_srdf, load_robot, suggested_end_effector_frame
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
@@ -384,8 +384,9 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     dynamics = CasadiDynamics(model)
     nv = model.nv
 
-    payloads = [payload_from_dict(p, f"robot.payloads[{i}]") for i, p in enumerate(cfg.robot.payloads)]
-    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]") for i, p in enumerate(cfg.uncertainty.parameters)]
+    ee = suggested_end_effector_frame(model)  # where a payload without a frame goes (chaosplan inspect says so)
+    payloads = [payload_from_dict(p, f"robot.payloads[{i}]", ee) for i, p in enumerate(cfg.robot.payloads)]
+    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]", ee) for i, p in enumerate(cfg.uncertainty.parameters)]
     inertia = UncertainInertia(model, params, payloads)
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")

@@ -140,19 +140,19 @@ def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], required: Sequence
             raise ConfigError(f"{path}.{key}", "missing required key")
 
 
-def payload_from_dict(d: Mapping[str, Any], path: str) -> Payload:
-    """A known (deterministic) payload from its config mapping."""
-    _check_keys(d, ("frame", "mass", "com", "inertia"), ("frame", "mass"), path)
+def payload_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> Payload:
+    """A known (deterministic) payload from its config mapping (no ``frame``: at ``default_frame``, if given)."""
+    _check_keys(d, ("frame", "mass", "com", "inertia"), ("mass",) if default_frame else ("frame", "mass"), path)
     mass = d["mass"]
     if not isinstance(mass, (int, float)) or isinstance(mass, bool) or not mass > 0:
         raise ConfigError(f"{path}.mass", f"must be a positive number [kg], got {mass!r}")
     com = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
     inertia = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
-    return Payload(frame=str(d["frame"]), mass=float(mass), com=com, inertia=inertia)  # type: ignore[arg-type]
+    return Payload(frame=str(d.get("frame", default_frame)), mass=float(mass), com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
-def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
-    """An uncertain parameter from its config mapping (keys checked, paths in errors)."""
+def parameter_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> UncertainParameter:
+    """An uncertain parameter from its config mapping (keys checked, paths in errors; a payload without ``frame``: at ``default_frame``, if given)."""
     if not isinstance(d, Mapping):
         raise ConfigError(path, "expected a mapping")
     kind = d.get("kind")
@@ -161,7 +161,7 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
     common = ["name", "kind", "distribution"]
     extra = {"payload": ["frame", "com", "inertia"], "link_mass": ["link"], "link_scale": ["link"], "com_offset": ["link", "axis"],
              "payload_com": ["frame", "axis"]}[kind]
-    required = common + (["frame"] if kind in ("payload", "payload_com") else ["link"])
+    required = common + (([] if default_frame else ["frame"]) if kind in ("payload", "payload_com") else ["link"])
     _check_keys(d, common + extra, required, path)
     try:
         dist = distribution_from_dict(d["distribution"])
@@ -169,11 +169,11 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
         raise ConfigError(f"{path}.distribution", str(exc)) from None
     kw: dict[str, Any] = {}
     if kind == "payload":
-        kw["frame"] = str(d["frame"])
+        kw["frame"] = str(d.get("frame", default_frame))
         kw["com"] = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
         kw["inertia"] = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
     elif kind == "payload_com":
-        kw["frame"] = str(d["frame"])
+        kw["frame"] = str(d.get("frame", default_frame))
     else:
         kw["link"] = str(d["link"])
     if kind in ("com_offset", "payload_com"):

@@ -402,7 +402,8 @@ def inspect_robot(name: str, locked_joints: Mapping[str, float] | None = None) -
         "frames": [{"name": f.name, "type": _FRAME_TYPES.get(f.type, str(f.type)), "parent_joint": str(model.names[f.parentJoint]),
                     "shared": counts[f.name] > 1} for f in model.frames],
         "links": {"with_collision": [{"name": n, "shapes": n_shapes[n]} for n in with_geom], "without_collision": without},
-        "total_mass": float(pin.computeTotalMass(model)),
+        "total_mass": float(sum(model.inertias[j].mass for j in range(model.njoints))),  # the base's links too
+        "moving_mass": float(pin.computeTotalMass(model)),
         "self_collision": _self_collision(robot),
         "arm_chain": [str(model.names[j]) for j in arm_chain(model)],
         "suggested_end_effector_frame": suggested_end_effector_frame(model),
@@ -417,7 +418,7 @@ def _limit_text(x: float | None, fmt: str = ".4g") -> str:
 def format_report(rep: Mapping[str, Any]) -> str:
     """The readable text of :func:`inspect_robot`'s report (what ``chaosplan inspect`` prints)."""
     lines = [f"robot {rep['robot']}: {rep['urdf']}",
-             f"  {rep['dof']} planned joints, total mass {rep['total_mass']:.4g} kg; "
+             f"  {rep['dof']} planned joints, total mass {rep['total_mass']:.4g} kg ({rep['moving_mass']:.4g} kg moving); "
              + ("a fixed-base arm" if rep["fixed_base_arm"] else f"not a fixed-base arm ({rep['not_an_arm_because']})"),
              f"  suggested end-effector frame: {rep['suggested_end_effector_frame']} "
              f"(at the end of the chain {' > '.join(rep['arm_chain'])})", "",

@@ -302,3 +302,9 @@ def test_check_prints_warnings_and_where_an_omitted_payload_frame_goes(tmp_path:
     err = capsys.readouterr().err
     assert "chaosplan: warning: robot erd:so100: every joint has the same effort limit, 35 N m" in err
     assert "no collision geometry" not in err  # no scene and no self-collision use it
+
+
+def test_a_hybrid_plans_passive_joint_needs_no_effort_limit(tmp_path: Path) -> None:
+    robot = load_robot(str(_chain_urdf(tmp_path / "p.urdf", [40, 0, 9], [1, 1, 1])))
+    assert any("effort limit" in x and "j2 (0)" in x for x in robot_warnings(robot))
+    assert not any("j2 (0)" in x for x in robot_warnings(robot, passive=["j2"]))

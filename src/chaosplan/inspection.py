@@ -227,13 +227,14 @@ def gravity_need(model: pin.Model, dynamic_parameters: np.ndarray | None = None,
     return np.max([np.abs(pin.computeGeneralizedGravity(m, data, q)) for q in _configurations(m, samples, seed)], axis=0)
 
 
-def _limit_warnings(robot: Robot) -> list[str]:
-    """Missing, zero or non-finite velocity and effort limits; one effort limit on every joint."""
+def _limit_warnings(robot: Robot, passive: Sequence[str] = ()) -> list[str]:
+    """Missing, zero or non-finite velocity and effort limits (effort: not of ``passive`` joints); one effort limit on every joint."""
     model, out = robot.model, []
     names = robot.joint_names
     for key, what, unit in (("velocityLimit", "velocity", "rad/s or m/s"), ("effortLimit", "effort", "N m or N")):
         limit = np.asarray(getattr(model, key), dtype=float)
-        bad = [f"{n} ({'none' if not np.isfinite(v) else f'{v:g}'})" for n, v in zip(names, limit) if not (np.isfinite(v) and v > 0)]
+        bad = [f"{n} ({'none' if not np.isfinite(v) else f'{v:g}'})" for n, v in zip(names, limit)
+               if not (np.isfinite(v) and v > 0) and not (what == "effort" and n in passive)]
         if bad:
             out.append(f"robot {robot.name}: {'no' if len(bad) == len(names) else 'a missing or zero'} {what} limit "
                        f"[{unit}] on joint{'s' if len(bad) > 1 else ''} {', '.join(bad)}: "
@@ -279,7 +280,7 @@ def links_without_collision(robot: Robot) -> tuple[list[str], list[str]]:
 
 
 def robot_warnings(robot: Robot, dynamic_parameters: np.ndarray | None = None, with_payload: bool = False,
-                   collision_needed: bool | None = None) -> list[str]:
+                   collision_needed: bool | None = None, passive: Sequence[str] = ()) -> list[str]:
     """Implausible robot data, one line each (printed as ``chaosplan: warning: ...``; never a failure).
 
     Args:
@@ -290,8 +291,9 @@ def robot_warnings(robot: Robot, dynamic_parameters: np.ndarray | None = None, w
         collision_needed: Whether a scene or self-collision uses the collision geometry
             (True: warn about moving links of mass without it; None: warn, saying they
             would be missed if one did; False: no such warning).
+        passive: Joints meant to be unactuated (a hybrid plan's): no effort limit is expected of them.
     """
-    out = _limit_warnings(robot) + _gravity_warnings(robot, dynamic_parameters, with_payload)
+    out = _limit_warnings(robot, passive) + _gravity_warnings(robot, dynamic_parameters, with_payload)
     if collision_needed is not False:
         _, without = links_without_collision(robot)
         mass = urdf_link_masses(robot.urdf_path)
@@ -464,5 +466,6 @@ def scenario_notes(scn: Any) -> list[str]:
     with_payload = bool(cfg.robot.payloads) or any(
         isinstance(p, Mapping) and p.get("kind") in ("payload", "payload_com") for p in cfg.uncertainty.parameters)
     collision = bool(scn.obstacles) or scn.self_collision is not None
-    warnings = robot_warnings(scn.robot, scn.pi_nominal, with_payload, collision_needed=collision)
+    passive = [scn.robot.joint_names[int(i)] for i in scn.hybrid.unactuated] if scn.hybrid is not None else []
+    warnings = robot_warnings(scn.robot, scn.pi_nominal, with_payload, collision_needed=collision, passive=passive)
     return notes + [f"warning: {w}" for w in warnings]

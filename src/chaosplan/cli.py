@@ -124,6 +124,24 @@ def _robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    """Write a starter config for a fixed-base arm that runs and validates as written, and say what comes next."""
+    from chaosplan.inspection import parse_locked_joints
+    from chaosplan.starter import write_starter
+
+    locked = parse_locked_joints(args.locked_joints) if args.locked_joints is not None else None
+    s = write_starter(args.robot, args.out, mode=args.mode, force=args.force, locked_joints=locked, seed=args.seed)
+    lock = f", {', '.join(s.locked)} locked" if s.locked else ""
+    sphere = ", one sphere" if s.sphere is not None else ""
+    print(f"chaosplan: wrote {args.out}: {s.robot} ({len(s.q0)} joints{lock}), {args.mode} time-optimal inverse plan, "
+          f"start {s.source[0]} and goal {s.source[1]}, payload U(mean {s.payload_mean:g}, std {s.payload_std:g}) kg "
+          f"at {s.end_effector}, floor at z >= {s.floor:g} m{sphere}", file=sys.stderr)
+    out = args.out.with_suffix("")
+    print(f"next: chaosplan check {args.out}\n      chaosplan run {args.out} --out {out}\n"
+          f"      chaosplan validate {out} --samples 300", file=sys.stderr)
+    return 0
+
+
 def _inspect(args: argparse.Namespace) -> int:
     """A robot's joints, frames, collision links, mass, self-collision pairs, end effector and warnings."""
     import json
@@ -283,6 +301,15 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--json", action="store_true", help="the same report as one JSON object on stdout")
     ins.add_argument("--locked-joints", metavar="J=V,...", help="joints to lock at a position (rad or m), as robot.locked_joints")
     ins.set_defaults(func=_inspect)
+    it = sub.add_parser("init", help="write a starter config for a fixed-base arm that runs and validates as written")
+    it.add_argument("robot", help="as robot.urdf takes it: erd:NAME (chaosplan robots --arms) or a URDF path")
+    it.add_argument("--out", type=Path, required=True, metavar="FILE", help="the YAML file to write")
+    it.add_argument("--mode", choices=("uncertain", "deterministic"), default="uncertain", help="mode of the plan (default uncertain)")
+    it.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    it.add_argument("--locked-joints", metavar="J=V,...",
+                    help="joints to lock at a position (rad or m) instead of the gripper joints init finds")
+    it.add_argument("--seed", type=int, default=0, help="seed of the drawn start and goal (default 0)")
+    it.set_defaults(func=_init)
     v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
     v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
     v.add_argument("--html", type=Path, metavar="FILE", help="write one self-contained HTML file instead of serving")

@@ -49,6 +49,8 @@ STATIC_SHARE = 0.5
 PAYLOAD_SHARE = 0.04
 #: Poses drawn at most before init gives up.
 MAX_DRAWS = 4000
+#: Goals tried from each good drawn start.
+GOALS_PER_START = 20
 
 
 @dataclass
@@ -235,11 +237,14 @@ def _draw_ends(poses: _Poses, states: Mapping[str, np.ndarray], rng: np.random.G
         q0 = fixed[1] if fixed else poses.lo + rng.random(nv) * (poses.hi - poses.lo)
         if fixed is None and poses.problem(q0):
             continue
-        step = rng.uniform(0.5, 1.2, nv) * rng.choice([-1.0, 1.0], nv)
-        qf = np.clip(q0 + step, poses.lo, poses.hi)
-        if np.sum(np.abs(qf - q0) >= MIN_MOVE) < _n_needed(nv) or poses.problem(qf) or not _line_ok(poses, q0, qf):
-            continue
-        return q0, qf, ((f"srdf:{fixed[0]}" if fixed else "drawn"), "drawn")
+        # Several goals per good start: where most of the box is in self-collision (an arm beside a torso) a good
+        # start is the rare draw, and a goal a step from it is the likelier one
+        for _ in range(1 if fixed else GOALS_PER_START):
+            step = rng.uniform(0.5, 1.2, nv) * rng.choice([-1.0, 1.0], nv)
+            qf = np.clip(q0 + step, poses.lo, poses.hi)
+            if np.sum(np.abs(qf - q0) >= MIN_MOVE) < _n_needed(nv) or poses.problem(qf) or not _line_ok(poses, q0, qf):
+                continue
+            return q0, qf, ((f"srdf:{fixed[0]}" if fixed else "drawn"), "drawn")
     raise RobotError(f"init: no start and goal found in {MAX_DRAWS} draws inside the joint limits, clear of self-collision "
                      "and above the floor (try --seed, or --locked-joints)")
 
@@ -293,6 +298,20 @@ def _reach(model: pin.Model, ee: int) -> float:
 
     length = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in arm_chain(model)[1:])
     return max(0.1, length + float(np.linalg.norm(model.frames[ee].placement.translation)))
+
+
+def _floor(model: pin.Model, ee: int, reach: float) -> float:
+    """The floor half-space's offset [m] (n = z): 5 cm (a tenth of the reach for small arms) above the base of an
+    arm that stands on it; for an arm that hangs (its hand at the neutral pose more than 0.3 reach below its first
+    joint: a humanoid's arm, a drone's), a quarter reach below the hanging hand."""
+    from chaosplan.robot import arm_chain
+
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    z_first, z_ee = float(data.oMi[arm_chain(model)[0]].translation[2]), float(data.oMf[ee].translation[2])
+    if z_ee < z_first - 0.3 * reach:
+        return float(f"{z_ee - 0.25 * reach:.2g}")
+    return float(f"{min(0.05, 0.1 * reach):.2g}")
 
 
 def _num(x: float) -> str:
@@ -385,7 +404,7 @@ def _render(s: StarterConfig, robot, mode: str, t_f: tuple[float, float, float],
           f"  # {n_pairs} pairs for this robot). The ends are clear of self-collision either way.",
           f"  self_collision: {{enabled: {'true' if s.self_collision else 'false'}}}"]
     L += ["  half_spaces:",
-          "    # The floor: n . p >= offset [m] for the end-effector and wrist frames' origins (the robot's base at z = 0).",
+          "    # The floor: n . p >= offset [m] for the end-effector and wrist frames' origins (z up, the robot's root at 0).",
           f"    - {{frames: [{s.end_effector}, {s.wrist}], normal: [0, 0, 1], offset: {_num(s.floor)}}}",
           "solver:",
           "  max_iter: 3000               # IPOPT's iteration limit",
@@ -433,9 +452,9 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
     locked = dict(locked_joints) if locked_joints is not None else gripper_joints(full.model)
     robot = load_robot(robot_name, locked_joints=locked) if locked else full
     model = robot.model
-    ee, wrist = suggested_end_effector_frame(model), _wrist_frame(model)
+    ee, wrist = suggested_end_effector_frame(full.model), _wrist_frame(model)  # the tool frame of the whole arm
     reach = _reach(model, _frame_id(model, ee))
-    floor = float(f"{min(0.05, 0.1 * reach):.2g}")
+    floor = _floor(model, _frame_id(model, ee), reach)
     srdf = find_srdf(robot.urdf_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

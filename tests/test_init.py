@@ -24,7 +24,7 @@ from chaosplan.robot import erd_share_dir, load_robot
 
 pytestmark = pytest.mark.skipif(erd_share_dir() is None, reason="example-robot-data is not installed")
 
-ARMS = ["erd:panda", "erd:ur10", "erd:kinova", "erd:xarm7", "erd:ur3"]
+ARMS = ["erd:panda", "erd:ur10", "erd:kinova", "erd:xarm7", "erd:ur3", "erd:talos_left_arm"]  # talos: an arm that hangs
 
 
 def _init(robot: str, path: Path, *extra: str) -> int:

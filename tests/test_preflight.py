@@ -117,9 +117,9 @@ def test_goal_beyond_a_half_space_is_refused_with_the_amount(urdf: str) -> None:
     m = robot.model
     data = m.createData()
     pin.framesForwardKinematics(m, data, np.asarray(d["task"]["qf"]))
-    z_goal = float(data.oMf[m.getFrameId(frame)].translation[2])
+    z_goal = float(data.oMf[m.getFrameId(frame, pin.FrameType.BODY)].translation[2])
     pin.framesForwardKinematics(m, data, np.asarray(d["task"]["q0"]))
-    z_start = float(data.oMf[m.getFrameId(frame)].translation[2])
+    z_start = float(data.oMf[m.getFrameId(frame, pin.FrameType.BODY)].translation[2])
     mid = 0.5 * (z_start + z_goal)
     if abs(z_start - z_goal) > 0.01:  # a plane between the ends: the start inside, the goal beyond
         end, z = "task.qf", z_goal
@@ -137,7 +137,7 @@ def test_goal_beyond_a_half_space_is_refused_with_the_amount(urdf: str) -> None:
 def _gravity_with_payload(robot: Any, frame: str, mass: float, q: np.ndarray) -> np.ndarray:
     """Gravity torques with a point mass at a frame's origin, the payload added here by hand."""
     m = robot.model.copy()
-    f = m.frames[m.getFrameId(frame)]
+    f = m.frames[m.getFrameId(frame, pin.FrameType.BODY)]
     m.inertias[f.parentJoint] = m.inertias[f.parentJoint] + f.placement.act(pin.Inertia(mass, np.zeros(3), np.zeros((3, 3))))
     return np.array(pin.computeGeneralizedGravity(m, m.createData(), q))
 

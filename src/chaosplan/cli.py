@@ -1,4 +1,4 @@
-"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
+"""The ``chaosplan`` command: ``run``, ``check``, ``robots``, ``inspect``, ``view``, ``sweep``, ``validate``, ``batch``, ``certify``.
 
 Every subcommand returns an exit status (README, "Exit status"; ``validate`` gives 7 when a claim fails); errors of chaosplan's own (bad config,
 unknown robot, solver failure) are printed as one clear line on stderr and give a
@@ -31,6 +31,7 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg, base = load_config(args.config)
     scn = build_scenario(cfg, base)
+    _print_robot_warnings(scn)
     progress = None if args.quiet else sys.stderr
     print(f"chaosplan: {cfg.name}: {cfg.formulation} dynamics, {cfg.mode}, robot {cfg.robot.urdf}", file=sys.stderr)
     res = run_scenario(scn, progress=progress)
@@ -100,6 +101,7 @@ def _check(args: argparse.Namespace) -> int:
     for path in args.configs:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
+        _print_robot_warnings(scn)
         problem = get_formulation(cfg.formulation).build(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         cont = scn.robot.continuous_joints
@@ -116,10 +118,50 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _robots(args: argparse.Namespace) -> int:
-    from chaosplan.robot import available_robots
+    """Every robot name (arms marked with their DOF and end effector), or with ``--arms`` only the fixed-base arms."""
+    from chaosplan.inspection import list_robots
 
-    print("\n".join(available_robots()))
+    print("\n".join(list_robots(arms_only=args.arms)))
     return 0
+
+
+def _init(args: argparse.Namespace) -> int:
+    """Write a starter config for a fixed-base arm that runs and validates as written, and say what comes next."""
+    from chaosplan.inspection import parse_locked_joints
+    from chaosplan.starter import write_starter
+
+    locked = parse_locked_joints(args.locked_joints) if args.locked_joints is not None else None
+    s = write_starter(args.robot, args.out, mode=args.mode, force=args.force, locked_joints=locked, seed=args.seed)
+    lock = f", {', '.join(s.locked)} locked" if s.locked else ""
+    sphere = ", one sphere" if s.sphere is not None else ""
+    print(f"chaosplan: wrote {args.out}: {s.robot} ({len(s.q0)} joints{lock}), {args.mode} time-optimal inverse plan, "
+          f"start {s.source[0]} and goal {s.source[1]}, payload U(mean {s.payload_mean:g}, std {s.payload_std:g}) kg "
+          f"at {s.end_effector}, floor at z >= {s.floor:g} m{sphere}", file=sys.stderr)
+    out = args.out.with_suffix("")
+    print(f"next: chaosplan check {args.out}\n      chaosplan run {args.out} --out {out}\n"
+          f"      chaosplan validate {out} --samples 300", file=sys.stderr)
+    return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    """A robot's joints, frames, collision links, mass, self-collision pairs, end effector and warnings."""
+    import json
+
+    from chaosplan.inspection import format_report, inspect_robot, parse_locked_joints
+
+    rep = inspect_robot(args.robot, parse_locked_joints(args.locked_joints))
+    for w in rep["warnings"]:
+        print(f"chaosplan: warning: {w}", file=sys.stderr)
+    print(json.dumps(rep, indent=1) if args.json else format_report(rep))
+    return 0
+
+
+def _print_robot_warnings(scn: object) -> None:
+    """The robot-data warnings of a scenario, and where an omitted payload frame went (stderr; never a failure)."""
+    from chaosplan.inspection import scenario_notes
+
+    for line in scenario_notes(scn):
+        print(f"chaosplan: {line}", file=sys.stderr)
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -269,8 +311,24 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate configs (robot, uncertainty, NLP build) without solving")
     c.add_argument("configs", type=Path, nargs="+")
     c.set_defaults(func=_check)
-    rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts")
+    rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts (fixed-base arms marked)")
+    rb.add_argument("--arms", action="store_true", help="only the fixed-base arms, with their DOF and suggested end-effector frame")
     rb.set_defaults(func=_robots)
+    ins = sub.add_parser("inspect", help="a robot's joints, frames, limits, collision links, mass, self-collision pairs, "
+                                         "suggested end-effector frame and data warnings")
+    ins.add_argument("robot", help="as robot.urdf takes it: erd:NAME, a project robot name or a URDF path")
+    ins.add_argument("--json", action="store_true", help="the same report as one JSON object on stdout")
+    ins.add_argument("--locked-joints", metavar="J=V,...", help="joints to lock at a position (rad or m), as robot.locked_joints")
+    ins.set_defaults(func=_inspect)
+    it = sub.add_parser("init", help="write a starter config for a fixed-base arm that runs and validates as written")
+    it.add_argument("robot", help="as robot.urdf takes it: erd:NAME (chaosplan robots --arms) or a URDF path")
+    it.add_argument("--out", type=Path, required=True, metavar="FILE", help="the YAML file to write")
+    it.add_argument("--mode", choices=("uncertain", "deterministic"), default="uncertain", help="mode of the plan (default uncertain)")
+    it.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    it.add_argument("--locked-joints", metavar="J=V,...",
+                    help="joints to lock at a position (rad or m) instead of the gripper joints init finds")
+    it.add_argument("--seed", type=int, default=0, help="seed of the drawn start and goal (default 0)")
+    it.set_defaults(func=_init)
     v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
     v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
     v.add_argument("--html", type=Path, metavar="FILE", help="write one self-contained HTML file instead of serving")
@@ -335,11 +393,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool its reader closed (`chaosplan robots | head`)
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout went away: stop quietly, as Unix tools do (no traceback, no 'Exception ignored' at exit)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's final flush of stdout then goes nowhere
+    except (OSError, ValueError, AttributeError):
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``chaosplan`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        status = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
+        return status
+    except BrokenPipeError:
+        return _broken_pipe()
     except PlanningError as exc:
         print(f"chaosplan: error: {exc}", file=sys.stderr)
         return EXIT_SOLVER

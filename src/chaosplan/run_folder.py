@@ -28,7 +28,7 @@ import pinocchio as pin
 from chaosplan.collision import Obstacle
 from chaosplan.errors import ChaosplanError, ConfigError
 from chaosplan.plan import Plan
-from chaosplan.robot import Robot, frame_key, load_robot
+from chaosplan.robot import Robot, load_robot
 from chaosplan.trajectories import Trajectories, TrajectoriesError
 
 if TYPE_CHECKING:
@@ -57,17 +57,15 @@ class RunFolderError(ChaosplanError):
 # scene.json: what the run's config says about the world
 # --------------------------------------------------------------------------- #
 def end_effector_frame(model: pin.Model) -> str:
-    """The frame whose path the viewer draws: the last frame on the first leaf joint.
+    """The frame whose path the viewer draws and ``scene.json`` names: the suggested end effector.
 
-    A leaf joint is one without children; its last frame in the model is the end
-    of the chain (``tip``, ``tool0``...), the same frame ``snapshots.png`` traces.
+    :func:`chaosplan.robot.suggested_end_effector_frame` (the tool frame at the end of
+    the arm's longest chain, fingers and cameras left out), the frame ``chaosplan
+    inspect`` suggests and an omitted payload frame goes to.
     """
-    has_child = set(list(model.parents)[1:])
-    leaves = [j for j in range(1, model.njoints) if j not in has_child]
-    if not leaves:
-        return frame_key(model, len(model.frames) - 1)
-    frames = [i for i, f in enumerate(model.frames) if f.parentJoint == leaves[0]]
-    return frame_key(model, frames[-1])  # a name that resolves to this frame (TYPE:NAME where it is shared)
+    from chaosplan.robot import suggested_end_effector_frame
+
+    return suggested_end_effector_frame(model)
 
 
 def scene_dict(scn: Scenario) -> dict[str, Any]:

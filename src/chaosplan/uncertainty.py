@@ -146,6 +146,11 @@ def _text(d: Mapping[str, Any], key: str, path: str, what: str) -> str:
     return value
 
 
+def _frame_of(d: Mapping[str, Any], path: str, default_frame: str | None) -> str:
+    """``d["frame"]`` as a frame name; ``default_frame`` where the key is left out (the suggested end effector)."""
+    return _text(d, "frame", path, "a frame name") if "frame" in d or default_frame is None else default_frame
+
+
 def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], required: Sequence[str], path: str) -> None:
     if not isinstance(d, Mapping):
         raise ConfigError(path, f"expected a mapping, got {type(d).__name__}")
@@ -157,20 +162,20 @@ def _check_keys(d: Mapping[str, Any], allowed: Sequence[str], required: Sequence
             raise ConfigError(f"{path}.{key}", "missing required key")
 
 
-def payload_from_dict(d: Mapping[str, Any], path: str) -> Payload:
-    """A known (deterministic) payload from its config mapping."""
-    _check_keys(d, ("frame", "mass", "com", "inertia"), ("frame", "mass"), path)
+def payload_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> Payload:
+    """A known (deterministic) payload from its config mapping (no ``frame``: at ``default_frame``, if given)."""
+    _check_keys(d, ("frame", "mass", "com", "inertia"), ("mass",) if default_frame else ("frame", "mass"), path)
     mass = d["mass"]
     if not isinstance(mass, (int, float)) or isinstance(mass, bool) or not mass > 0:
         raise ConfigError(f"{path}.mass", f"must be a positive number [kg], got {mass!r}")
-    frame = _text(d, "frame", path, "a frame name")
+    frame = _frame_of(d, path, default_frame)
     com = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
     inertia = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
     return Payload(frame=frame, mass=float(mass), com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
-def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
-    """An uncertain parameter from its config mapping (keys checked, paths in errors)."""
+def parameter_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> UncertainParameter:
+    """An uncertain parameter from its config mapping (keys checked, paths in errors; a payload without ``frame``: at ``default_frame``, if given)."""
     if not isinstance(d, Mapping):
         raise ConfigError(path, "expected a mapping")
     kind = d.get("kind")
@@ -179,7 +184,7 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
     common = ["name", "kind", "distribution"]
     extra = {"payload": ["frame", "com", "inertia"], "link_mass": ["link"], "link_scale": ["link"], "com_offset": ["link", "axis"],
              "payload_com": ["frame", "axis"]}[kind]
-    required = common + (["frame"] if kind in ("payload", "payload_com") else ["link"])
+    required = common + (([] if default_frame else ["frame"]) if kind in ("payload", "payload_com") else ["link"])
     _check_keys(d, common + extra, required, path)
     name = _text(d, "name", path, "a parameter name")
     if not isinstance(d["distribution"], Mapping):
@@ -190,11 +195,11 @@ def parameter_from_dict(d: Mapping[str, Any], path: str) -> UncertainParameter:
         raise ConfigError(f"{path}.distribution", str(exc)) from None
     kw: dict[str, Any] = {}
     if kind == "payload":
-        kw["frame"] = _text(d, "frame", path, "a frame name")
+        kw["frame"] = _frame_of(d, path, default_frame)
         kw["com"] = _vector(d.get("com", [0, 0, 0]), f"{path}.com")
         kw["inertia"] = _inertia_matrix(d.get("inertia", [0, 0, 0]), f"{path}.inertia")
     elif kind == "payload_com":
-        kw["frame"] = _text(d, "frame", path, "a frame name")
+        kw["frame"] = _frame_of(d, path, default_frame)
     else:
         kw["link"] = _text(d, "link", path, "a link name")
     if kind in ("com_offset", "payload_com"):

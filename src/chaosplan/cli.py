@@ -37,19 +37,7 @@ def _run(args: argparse.Namespace) -> int:
     r = res.result
     print(f"chaosplan: {r['status']}: {r['objective']['name']} = {r['objective']['value']:.6g}, t_f = {r['t_f']:.4f} s, "
           f"{r['iterations']} iterations, {r['solve_time']:.2f} s", file=sys.stderr)
-    for name, value in r["margins"].items():
-        flag = "" if value >= -1e-6 else "   <-- violated"
-        key = {"joint_limits": "joint_limit_margin", "velocity_limits": "velocity_limit_margin"}.get(name)
-        inset = float(getattr(cfg.constraints, key)) if key else 0.0  # the margins are of the NLP's bounds, this far inside the URDF's
-        if value < -1e-6 and value + inset >= -1e-6:
-            flag = f"   <-- inside the URDF's limits by {value + inset:.4g}, not by constraints.{key} = {inset:g}"
-        print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
-    if r["margins_family"] is not None and cfg.mode == "deterministic":
-        print("  over the declared distribution (mu +/- alpha sigma):", file=sys.stderr)
-        for name in ("torque_upper", "torque_lower"):
-            value = r["margins_family"][name]
-            flag = "" if value >= -1e-6 else "   <-- violated"
-            print(f"  margin {name:28s} {value: .4g}{flag}", file=sys.stderr)
+    _print_margins(r, cfg)
     if cfg.formulation == "hybrid":
         _print_hybrid(r, cfg.mode)
     elif r.get("starts"):
@@ -64,6 +52,50 @@ def _run(args: argparse.Namespace) -> int:
     if failed:  # the files are written (result.json says success: false) so the plan can be inspected
         raise CheckFailedError(failed)
     return 0
+
+
+def _margin_flag(name: str, value: float, r: dict, cfg: object) -> str:
+    """What a claimed margin means, beside its line: on its bound, inside the safety margin, a physical limit broken."""
+    note = r.get("margin_notes", {}).get(name)
+    if note is None or note == "holds":
+        if value >= -1e-6:
+            return ""
+        key = {"joint_limits": "joint_limit_margin", "velocity_limits": "velocity_limit_margin"}.get(name)
+        inset = float(getattr(cfg.constraints, key)) if key else 0.0  # the margins are of the NLP's bounds, this far inside the URDF's
+        return (f"   <-- inside the URDF's limits by {value + inset:.4g}, not by constraints.{key} = {inset:g}"
+                if key and value + inset >= -1e-6 else "   <-- broken")
+    if note.startswith("on its bound"):
+        return f"   ({note})"
+    from chaosplan.refine import describe_break
+
+    worst = [describe_break(b) for b in r.get("refinement", {}).get("broken", []) if b["constraint"] == name]
+    return f"   <-- {note}" + (f": {worst[0]}" if worst else "")
+
+
+def _print_margins(r: dict, cfg: object) -> None:
+    """Every claimed margin on the dense grid, what it means, the refinement and what sets the optimum, on stderr."""
+    ref = r.get("refinement")
+    if ref is not None and ref["rounds"]:
+        for h in ref["history"][1:]:
+            bo = "; ".join(f"{g} {', '.join(f'{n} {v:.3g}' for n, v in e.items())}" for g, e in h["backoffs"].items())
+            print(f"  refinement round {h['round']}: backed off {bo}; {h['iterations']} iterations, t_f = {h['t_f']:.6g} s, "
+                  f"{len(h['broken'])} broken on the {ref['n_grid']}-point grid", file=sys.stderr)
+    margins = r.get("margins_dense") or r["margins"]
+    for name, value in margins.items():
+        print(f"  margin {name:28s} {value: .4g}{_margin_flag(name, value, r, cfg)}", file=sys.stderr)
+    if r["margins_family"] is not None and cfg.mode == "deterministic":
+        print("  over the declared distribution (mu +/- alpha sigma), information: a deterministic plan claims its nominal "
+              "robot only ('chaosplan validate' reports the family):", file=sys.stderr)
+        for name in ("torque_upper", "torque_lower"):
+            value = r["margins_family"][name]
+            flag = "" if value >= -1e-6 else f"   (the family leaves the bound by {-value:.4g})"
+            print(f"  family {name:28s} {value: .4g}{flag}", file=sys.stderr)
+    if r.get("t_f_set_by"):
+        print(f"  {r['t_f_set_by']}", file=sys.stderr)
+    on_bound = [n for n, note in r.get("margin_notes", {}).items() if note.startswith("on its bound") and cfg.mode == "uncertain"]
+    if on_bound:
+        print(f"  {', '.join(on_bound)} sit on their bounds (margin ~ 0): Monte Carlo noise cannot decide these claims; "
+              "'chaosplan certify' plans them with a margin a validation can confirm", file=sys.stderr)
 
 
 def _print_starts(r: dict) -> None:
@@ -86,7 +118,8 @@ def _print_hybrid(r: dict, mode: str) -> None:
                   + (f" (bound {term['variance_max']:g})" if term.get("variance_max") is not None else ""), file=sys.stderr)
     if mode == "deterministic" and r["margins_family"] is not None and "terminal_variance" in r["margins_family"]:
         value = r["margins_family"]["terminal_variance"]
-        print(f"  margin {'terminal_variance (family)':28s} {value: .4g}{'' if value >= -1e-6 else '   <-- violated'}", file=sys.stderr)
+        print(f"  family {'terminal_variance':28s} {value: .4g}{'' if value >= -1e-6 else '   (information: the family exceeds the bound)'}",
+              file=sys.stderr)
 
 
 def _check(args: argparse.Namespace) -> int:

@@ -71,11 +71,18 @@ class Evaluation:
     was made for (the family for an uncertain plan, the nominal robot for a
     deterministic one); ``margins_family`` the same with the torque bounds taken on
     mu +/- alpha sigma over the declared distribution (None without one).
+
+    ``places`` says where: for every hard constraint group of ``margins`` (``torque_upper``,
+    ``torque_lower``, ``joint_limits``, ``velocity_limits``, ``half_space[i]:frame``,
+    ``collision``), one entry per joint, frame or collision pair ``{name, margin, t}``: its
+    worst margin on the grid and the time [s] of it (what the dense-grid check and the
+    refinement of :func:`chaosplan.runner.run_scenario` read).
     """
 
     arrays: dict[str, np.ndarray]
     margins: dict[str, float]
     margins_family: dict[str, float] | None
+    places: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
 
 def label_arrays(scn: Scenario, plan: Plan) -> dict[str, np.ndarray]:
@@ -129,6 +136,24 @@ def replay_family(scn: Scenario, replayer: Replayer, t: np.ndarray) -> FamilyRep
     return FamilyReplay(t, nominal, thetas, np.asarray(coll.projector), [replayer.replay(scn.inertia.model_at(th)) for th in thetas])
 
 
+def worst_places(values: np.ndarray, t: np.ndarray, names: list[str]) -> list[dict[str, Any]]:
+    """Per column of margins ``values`` ``(n_t, n)`` on grid ``t``: ``{name, margin, t}`` of its worst time."""
+    if values.size == 0:
+        return []
+    k = np.argmin(values, axis=0)
+    return [{"name": str(n), "margin": float(values[k[j], j]), "t": float(t[k[j]])} for j, n in enumerate(names)]
+
+
+def torque_places(mean: np.ndarray, spread: np.ndarray, lower: np.ndarray, upper: np.ndarray, t: np.ndarray,
+                  names: list[str]) -> dict[str, list[dict[str, Any]]]:
+    """``places`` of ``torque_upper`` and ``torque_lower`` per joint with a finite bound (:class:`Evaluation`)."""
+    up, lo = np.isfinite(upper), np.isfinite(lower)
+    return {
+        "torque_upper": worst_places((upper - (mean + spread))[:, up], t, [n for n, k in zip(names, up) if k]),
+        "torque_lower": worst_places(((mean - spread) - lower)[:, lo], t, [n for n, k in zip(names, lo) if k]),
+    }
+
+
 def _torque_margins(mean: np.ndarray, spread: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> dict[str, float]:
     return {
         "torque_upper": float(np.min(upper - (mean + spread))),
@@ -166,16 +191,20 @@ def evaluate_plan(scn: Scenario, plan: Plan, n_grid: int = 401) -> Evaluation:
         **label_arrays(scn, plan),
         "formulation": np.array("inverse"),
     }
-    geometric = geometric_margins(scn, q[None], v[None], np.ones((1, 1)))
+    places: dict[str, list[dict[str, Any]]] = {}
+    geometric = geometric_margins(scn, q[None], v[None], np.ones((1, 1)), t, places)
     family = None
     if fam.projector is not None:
         family = {**_torque_margins(tau_mean, scn.alpha * tau_std, scn.tau_lower, scn.tau_upper), **geometric}
+    names = list(plan.joint_names)
     if scn.uncertain:
         assert family is not None
         margins = family
+        places.update(torque_places(tau_mean, scn.alpha * tau_std, scn.tau_lower, scn.tau_upper, t, names))
     else:
         margins = {**_torque_margins(tau_nominal, np.zeros_like(tau_nominal), scn.tau_lower, scn.tau_upper), **geometric}
-    return Evaluation(arrays=arrays, margins=margins, margins_family=family)
+        places.update(torque_places(tau_nominal, np.zeros_like(tau_nominal), scn.tau_lower, scn.tau_upper, t, names))
+    return Evaluation(arrays=arrays, margins=margins, margins_family=family, places=places)
 
 
 # --------------------------------------------------------------------------- forward and hybrid plans
@@ -301,16 +330,24 @@ def terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray,
     }
 
 
-def _distance_margins(scn: Scenario, q_points: np.ndarray, projector: np.ndarray) -> dict[str, float]:
-    """Collision margins of the configured form from per-point configurations ``(n_cp, n_t, nq)``."""
+def _distance_margins(scn: Scenario, q_points: np.ndarray, projector: np.ndarray, t: np.ndarray | None = None,
+                      places: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, float]:
+    """Collision margins of the configured form from per-point configurations ``(n_cp, n_t, nq)``.
+
+    With ``places`` (and the grid ``t``), ``places["collision"]`` gets every pair's worst
+    margin of the configured form and its time (:class:`Evaluation`).
+    """
     assert scn.distance is not None
     margin = float(scn.config.constraints.collision.margin)
     n_cp, n_t, _ = q_points.shape
     D = np.stack([[scn.distance.distances(q_points[k, i]) for i in range(n_t)] for k in range(n_cp)])  # (n_cp, n_t, n_pairs)
     out = {"min_distance_points": float(np.min(D))}
+    pairs = scn.distance.pair_names
     if n_cp == 1:
         out["collision"] = float(np.min(D) - margin)
         out["min_distance"] = float(np.min(D))
+        if places is not None and t is not None:
+            places["collision"] = worst_places(D[0] - margin, t, pairs)
         return out
     alpha = scn.alpha
     mu_d, sd_d = mean_std(projector, D)
@@ -319,29 +356,45 @@ def _distance_margins(scn: Scenario, q_points: np.ndarray, projector: np.ndarray
     out["collision_configuration"] = float(np.min(d_conf) - margin)
     out["collision_distance"] = float(np.min(mu_d - alpha * sd_d) - margin)
     out["collision"] = out[f"collision_{scn.config.constraints.collision.form}"]
+    if places is not None and t is not None:
+        per_pair = (mu_d - alpha * sd_d if scn.config.constraints.collision.form == "distance"
+                    else np.minimum(d_conf[:n_t], d_conf[n_t:]))
+        places["collision"] = worst_places(per_pair - margin, t, pairs)
     out["min_distance_mean"] = float(np.min(mu_d))
     return out
 
 
-def geometric_margins(scn: Scenario, q_points: np.ndarray, v_points: np.ndarray, projector: np.ndarray) -> dict[str, float]:
-    """Joint/velocity limits (every point), half-spaces (mu - alpha sigma) and collision of ``(n_cp, n_t, nv)`` trajectories."""
+def geometric_margins(scn: Scenario, q_points: np.ndarray, v_points: np.ndarray, projector: np.ndarray,
+                      t: np.ndarray | None = None, places: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, float]:
+    """Joint/velocity limits (every point), half-spaces (mu - alpha sigma) and collision of ``(n_cp, n_t, nv)`` trajectories.
+
+    With ``places`` and the grid ``t``, the worst place of every joint, frame and pair is
+    added to ``places`` (:class:`Evaluation`).
+    """
     model = scn.robot.model
     out: dict[str, float] = {}
     lo, hi, nv = scn.state_lower, scn.state_upper, scn.nv
     x = np.concatenate([q_points, v_points], axis=2)
+    where = places is not None and t is not None
+    names = list(scn.robot.joint_names)
     for name, sl in (("joint_limits", slice(0, nv)), ("velocity_limits", slice(nv, 2 * nv))):
         keep = np.isfinite(lo[sl])
         if keep.any():
             xs = x[:, :, sl][:, :, keep]
-            out[name] = float(np.min(np.minimum(xs - lo[sl][keep], hi[sl][keep] - xs)))
+            m = np.min(np.minimum(xs - lo[sl][keep], hi[sl][keep] - xs), axis=0)  # (n_t, n_kept)
+            out[name] = float(np.min(m))
+            if where:
+                places[name] = worst_places(m, t, [n for n, k in zip(names, keep) if k])
     for h in scn.half_spaces:
         for frame in h.frames:
             fid = scn.robot.frame_id(frame)
             y = np.stack([h.value(frame_path(model, fid, qk)) for qk in q_points])  # (n_cp, n_t)
             mu, sd = mean_std(projector, y)
             out[h.group(frame)] = float(np.min(mu - scn.alpha * sd))
+            if where:
+                places[h.group(frame)] = worst_places((mu - scn.alpha * sd)[:, None], t, [frame])
     if scn.distance is not None:
-        out.update(_distance_margins(scn, q_points, projector))
+        out.update(_distance_margins(scn, q_points, projector, t, places))
     return out
 
 
@@ -414,11 +467,16 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
         "error": scn.config.terminal.error, "frame": frame, "variance_max": bound,
         "nominal": terminal_stats(scn, nom.q[-1:], nom.v[-1:], tip_nominal[-1:], one), "family": None, "nlp": None,
     }
-    nominal_margins = {**_torque_margins(nom.tau[:, cols], np.zeros_like(nom.tau[:, cols]), lo, hi), **geometric_margins(scn, nom.q[None], nom.v[None], one)}
+    names = [scn.robot.joint_names[i] for i in cols]
+    nominal_places = torque_places(nom.tau[:, cols], np.zeros_like(nom.tau[:, cols]), lo, hi, t, names)
+    nominal_margins = {**_torque_margins(nom.tau[:, cols], np.zeros_like(nom.tau[:, cols]), lo, hi),
+                       **geometric_margins(scn, nom.q[None], nom.v[None], one, t, nominal_places)}
     family = None
+    family_places = torque_places(tau_mean[:, cols], scn.alpha * tau_std[:, cols], lo, hi, t, names)
     if fam.projector is not None:
         terminal["family"] = terminal_stats(scn, q_points[:, -1], v_points[:, -1], tip_points[:, -1], fam.projector)
-        family = {**_torque_margins(tau_mean[:, cols], scn.alpha * tau_std[:, cols], lo, hi), **geometric_margins(scn, q_points, v_points, fam.projector)}
+        family = {**_torque_margins(tau_mean[:, cols], scn.alpha * tau_std[:, cols], lo, hi),
+                  **geometric_margins(scn, q_points, v_points, fam.projector, t, family_places if scn.uncertain else None)}
         if bound is not None:
             family["terminal_variance"] = float(bound) - terminal["family"]["error_variance"]
     transcription = None
@@ -426,8 +484,10 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
         tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
         transcription = transcription_error(scn, plan, states)
-    margins = family if scn.uncertain and family is not None else nominal_margins
-    fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal}
+    uncertain = scn.uncertain and family is not None
+    margins = family if uncertain else nominal_margins
+    fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal,
+              "places": family_places if uncertain else nominal_places}
     return fam, arrays, fields
 
 

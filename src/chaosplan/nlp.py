@@ -475,6 +475,8 @@ class Problem:
             setup_time=setup_time,
             max_violation=violation,
             margins=self.constraint_margins(x),
+            lam_g=np.asarray(sol["lam_g"]).reshape(-1),
+            lam_x=np.asarray(sol["lam_x"]).reshape(-1),
         )
 
 
@@ -492,6 +494,8 @@ class Solution:
     setup_time: float  # seconds CasADi spent building the solver (derivatives) before IPOPT ran
     max_violation: float
     margins: dict[str, float] = field(default_factory=dict)
+    lam_g: np.ndarray | None = None  # IPOPT's constraint multipliers (what sets the optimum: chaosplan.runner)
+    lam_x: np.ndarray | None = None  # and the variable bounds'
 
 
 class _Progress(ca.Callback):

@@ -6,6 +6,7 @@ a config without the command line.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
@@ -25,7 +26,10 @@ from chaosplan.nlp import KernelProblem, Solution
 from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
+from chaosplan.refine import (DENSE_TOL, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
+                              describe_break, hard_margins, margin_notes, say_why, tightened)
 from chaosplan.scenario import Scenario, build_scenario
+from chaosplan.terms.backoff import Backoffs
 from chaosplan.trajectories import Trajectories
 
 
@@ -122,36 +126,38 @@ def run_scenario(
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
     broad = BroadPhase.of(scn, warm_start)
-    build_time = start_time = setup_time = solve_time = 0.0
-    iterations = 0
-    while True:
-        t0 = time.perf_counter()
-        nlp = form.build(broad.scenario(scn) if broad is not None else scn)
-        round_build = time.perf_counter() - t0
-        build_time += round_build
-        if progress is not None:
-            pairs = f", {int(broad.kept.sum())} of {broad.kept.size} collision pairs (broad phase)" if broad is not None else ""
-            progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints{pairs} (built in {round_build:.2f} s)\n")
-        t0 = time.perf_counter()
-        planned = form.solve(nlp, progress=progress, warm_start=warm_start)
-        # The solve's time outside the kept start's nlpsol and IPOPT: the start's replays, other starts
-        start_time += time.perf_counter() - t0 - planned.solution.setup_time - planned.solution.solve_time
-        setup_time += planned.solution.setup_time
-        solve_time += planned.solution.solve_time
-        iterations += planned.solution.iterations
-        if broad is None:
+    times = {"build_time": 0.0, "start_time": 0.0, "setup_time": 0.0, "solve_time": 0.0, "iterations": 0}
+    n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
+    backoffs, rounds = Backoffs(), []
+    for k in range(REFINE_ROUNDS + 1):
+        nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
+        ev = form.evaluate(scn, planned, n_dense)  # against the claimed bounds, always
+        breaks = dense_breaks(ev.places)
+        rounds.append({"round": k, "iterations": int(planned.solution.iterations), "t_f": float(planned.plan.t_f),
+                       "objective": float(planned.solution.objective), "backoffs": backoffs.to_dict(),
+                       "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
+        if not breaks or k == REFINE_ROUNDS:
             break
-        added, broken = broad.update(scn, planned, round_build)
-        if not added:
-            break
+        backoffs = tightened(backoffs, breaks)
+        warm_start = planned.plan
         if progress is not None:
-            progress.write(f"  broad phase: {len(added)} pairs left out came within {broad.threshold:g} m of the plan "
-                           f"({', '.join(added[:4])}{', ...' if len(added) > 4 else ''}): solving again from "
-                           f"{'the same start (the plan went through one)' if broken else 'the plan'}\n")
-        if not broken:
-            warm_start = planned.plan
+            progress.write(f"  dense grid ({n_dense} times): {len(breaks)} broken, worst {describe_break(breaks[0])}: "
+                           f"backing the bounds off and solving again from the plan (refinement round {k + 1})\n")
+    if progress is not None and len(rounds) > 1:
+        progress.write(f"  dense grid ({n_dense} times): {'holds' if not breaks else f'{len(breaks)} still broken'} "
+                       f"after {len(rounds) - 1} refinement round(s)\n")
     plan, sol = planned.plan, planned.solution
-    ev = form.evaluate(scn, planned, n_grid)
+    if n_dense != n_grid:
+        ev_dense, ev = ev, form.evaluate(scn, planned, n_grid)
+    else:
+        ev_dense = ev
+    refinement = {"n_grid": n_dense, "tolerance": DENSE_TOL, "safety": SAFETY, "max_rounds": REFINE_ROUNDS,
+                  "rounds": len(rounds) - 1, "converged": not breaks, "backoffs": backoffs.to_dict(),
+                  "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
+                  "broken": breaks, "history": rounds}
+    active = active_constraints(nlp.problem, sol)
+    build_time, start_time, setup_time, solve_time = (times[key] for key in ("build_time", "start_time", "setup_time", "solve_time"))
+    iterations = times["iterations"]
     cfg = scn.config
     result = {
         "format": RESULT_FORMAT,
@@ -162,7 +168,7 @@ def run_scenario(
         "mode": cfg.mode,
         "objective": {"name": objective_name(cfg), "value": sol.objective, "terms": sol.terms},
         "t_f": plan.t_f,
-        "iterations": iterations,  # over the broad phase's rounds
+        "iterations": iterations,  # over the broad phase's and the refinement's rounds
         "solve_time": solve_time,
         "setup_time": setup_time,
         "build_time": build_time,
@@ -177,6 +183,12 @@ def run_scenario(
         "margins": ev.margins,
         "margins_family": ev.margins_family,
         "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
+        "refinement": refinement,
+        "margins_dense": ev_dense.margins,
+        "places": ev_dense.places,
+        "active": active,
+        "t_f_set_by": say_why(active, ev_dense.places, scn.free_time),
+        "margin_notes": margin_notes(scn, ev_dense),
     }
     if isinstance(ev, ForwardEvaluation):
         result.update(ev.result_fields())
@@ -186,6 +198,37 @@ def run_scenario(
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
+
+
+def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,
+           times: dict[str, Any]) -> tuple[Any, PlanResult]:
+    """Build and solve the NLP of ``scn`` (with the broad phase's rounds), adding the times and iterations to ``times``."""
+    while True:
+        t0 = time.perf_counter()
+        nlp = form.build(broad.scenario(scn) if broad is not None else scn)
+        round_build = time.perf_counter() - t0
+        times["build_time"] += round_build
+        if progress is not None:
+            pairs = f", {int(broad.kept.sum())} of {broad.kept.size} collision pairs (broad phase)" if broad is not None else ""
+            progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints{pairs} (built in {round_build:.2f} s)\n")
+        t0 = time.perf_counter()
+        planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+        # The solve's time outside the kept start's nlpsol and IPOPT: the start's replays, other starts
+        times["start_time"] += time.perf_counter() - t0 - planned.solution.setup_time - planned.solution.solve_time
+        times["setup_time"] += planned.solution.setup_time
+        times["solve_time"] += planned.solution.solve_time
+        times["iterations"] += planned.solution.iterations
+        if broad is None:
+            return nlp, planned
+        added, broken = broad.update(scn, planned, round_build)
+        if not added:
+            return nlp, planned
+        if progress is not None:
+            progress.write(f"  broad phase: {len(added)} pairs left out came within {broad.threshold:g} m of the plan "
+                           f"({', '.join(added[:4])}{', ...' if len(added) > 4 else ''}): solving again from "
+                           f"{'the same start (the plan went through one)' if broken else 'the plan'}\n")
+        if not broken:
+            warm_start = planned.plan
 
 
 def _symbolic(problem: Any) -> str:
@@ -198,11 +241,21 @@ def _symbolic(problem: Any) -> str:
 def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The run's own checks of its plan, independent of the NLP: ``{name: {passed, detail}}``.
 
+    ``dense_grid``: every hard constraint the plan claims (torque bounds, collision and
+    half-space margins, joint and velocity limits) holds on the dense evaluation grid, not
+    only at the NLP's nodes (after the refinement of :func:`run_scenario`).
     ``transcription`` (forward and hybrid plans): the adaptive replay of every
     collocation point's robot stays within ``transcription.tolerance`` of the states
     the NLP believed. A plan that fails a check is not a success, whatever IPOPT said.
     """
     checks: dict[str, dict[str, Any]] = {}
+    ref = result.get("refinement")
+    if ref is not None:
+        breaks = ref["broken"]
+        detail = (f"every hard constraint holds on the {ref['n_grid']}-point grid" if not breaks else
+                  f"{'; '.join(describe_break(b) for b in breaks[:3])}{f' (and {len(breaks) - 3} more)' if len(breaks) > 3 else ''} "
+                  f"on the {ref['n_grid']}-point grid, after {ref['rounds']} refinement round(s) of backed-off bounds")
+        checks["dense_grid"] = {"passed": not breaks, "detail": detail}
     tr = result.get("transcription")
     if tr is not None:
         detail = f"max |q_NLP - q_replay| = {tr['max_abs_q_error']:.3g} rad against transcription.tolerance {tr['tolerance']:g} rad"

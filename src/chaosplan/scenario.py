@@ -26,6 +26,7 @@ from chaosplan.errors import ChaosplanError, ConfigError, RobotError
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
 from chaosplan.robot import Robot, find_srdf, load_robot
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
+from chaosplan.terms.backoff import Backoffs
 from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict
 
 
@@ -185,6 +186,9 @@ class Scenario:
     self_collision: SelfCollisionPairs | None = None  # the robot's own pairs in ``distance`` (constraints.self_collision)
     scenes: list[Scene] = field(default_factory=list)  # constraints.scene; their obstacles are in ``obstacles`` too
     controller: ControllerSpec | None = None  # the tracking controller (formulation 'closed_loop' only)
+    # How far inside the claimed bounds the NLP imposes them (the dense-grid refinement of
+    # chaosplan.runner.run_scenario; none at first): the builds read chaosplan.terms.backoff's helpers.
+    backoffs: Backoffs = field(default_factory=Backoffs)
 
     @property
     def uncertain(self) -> bool:

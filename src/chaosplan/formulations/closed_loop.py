@@ -78,6 +78,7 @@ from chaosplan.plan import Plan
 from chaosplan.replay import controller_nominal, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.scenario import Scenario
 from chaosplan.terms import TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
+from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
 
 __all__ = ["ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "solve_closed_loop"]
@@ -376,7 +377,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))
     F = b.variable("F", (sp.n_ctrl, n_a)) if spec.feedforward else None
     G = _gain_variables(b, spec)
-    st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
+    st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
 
     def inputs(name: str, s: np.ndarray) -> tuple[list[Any], Any, Any, Any]:
         """The reference spline's values and derivatives in normalised time ``(nv, m)`` each, feed-forward
@@ -400,7 +401,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     # The applied torque, feedback included: mu +/- alpha sigma at the nodes and midpoints (Eq. 48, 56).
     T_all = [ca.horzcat(a, m) for a, m in zip(Tn, Tm)]  # (n_a, 2N - 1) per point
     mu, var = mean_variance(proj, T_all)
-    TorqueBounds(scn.tau_lower[act], scn.tau_upper[act], scn.alpha).apply(b, mu, var if n_cp > 1 else None)
+    TorqueBounds(*(x[act] for x in torque_bounds(scn)), scn.alpha).apply(b, mu, var if n_cp > 1 else None)
 
     term = scn.config.terminal
     fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None

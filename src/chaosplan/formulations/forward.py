@@ -90,6 +90,7 @@ from chaosplan.pce.projection import mean_std, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
 from chaosplan.terms import TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk, terminal_errors
+from chaosplan.terms.backoff import collision_term, half_spaces, state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
 
 __all__ = [
@@ -284,7 +285,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
     t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
-    st = hs.states(b, nx, n_cp, scn.state_lower, scn.state_upper, np.concatenate([scn.q0, scn.v0]))
+    st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
 
     # Every point's robot driven by the one torque spline, at the nodes and midpoints.
     # (N, nv), (N-1, nv) [N m]; in MX lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
@@ -294,7 +295,7 @@ def build_forward(scn: Scenario) -> ForwardNLP:
                [b.call(f, Xm, Tm.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)])
 
     # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull).
-    TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, P, joint_axis=1)
+    TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, P, joint_axis=1)
     scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
     state_geometry(scn, b, st, proj)
     _objectives(scn, b, t_f, P, Tn, st, proj)
@@ -314,15 +315,16 @@ def state_geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np
     Qk = [X[:nv, 1:] for X in st.nodes]  # (nv, N-1) each
     M = int(Qk[0].shape[1])
     Q_all = ca.horzcat(*Qk)  # (nv, n_cp M)
-    for h in scn.half_spaces:
+    for h in half_spaces(scn):
         for frame in h.frames:
             p = scn.dynamics.frame_placement(frame).map(n_cp * M)(Q_all)[0]  # (3, n_cp M)
             h.apply(b, frame, [p[:, k * M : (k + 1) * M] for k in range(n_cp)], proj, scn.alpha)
-    if scn.collision is not None:
+    collision = collision_term(scn)
+    if collision is not None:
         if n_cp == 1:
-            scn.collision.apply_one(b, Qk[0])
+            collision.apply_one(b, Qk[0])
         else:
-            scn.collision.apply_family(b, Qk, proj)
+            collision.apply_family(b, Qk, proj)
 
 
 def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, P: ca.SX, Tn: ca.SX, st: TranscribedStates, proj: np.ndarray) -> None:

@@ -89,6 +89,7 @@ from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
 from chaosplan.scenario import HybridSplit, Scenario
 from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
+from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
 
 __all__ = [
@@ -373,7 +374,8 @@ def _unactuated_bounds(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """Bounds on ``x_u = (q_u, v_u)`` from the model's limits (as configured), ``(2 n_u,)`` each."""
     una = _split(scn).unactuated
     idx = np.concatenate([una, scn.nv + una])
-    return scn.state_lower[idx], scn.state_upper[idx]
+    lower, upper = state_bounds(scn)
+    return lower[idx], upper[idx]
 
 
 def _check_supported(scn: Scenario) -> None:
@@ -448,12 +450,13 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     # Torque bounds on mu +/- alpha sigma of the actuated torques, nodes and midpoints (Eq. 48, 56).
     T_all = [ca.horzcat(Tn, Tm) for (_, Tn), (_, Tm) in zip(at_nodes, at_mids)]  # (n_a, 2N - 1): nodes, then midpoints
     mu, var = mean_variance(proj, T_all)
-    TorqueBounds(scn.tau_lower[act], scn.tau_upper[act], scn.alpha).apply(b, mu, var if n_cp > 1 else None)
+    TorqueBounds(*(x[act] for x in torque_bounds(scn)), scn.alpha).apply(b, mu, var if n_cp > 1 else None)
 
     # Joint and velocity limits of the actuated joints at the nodes (the unactuated ones are variable bounds).
     nv, ia = scn.nv, np.asarray(act)
-    JointBox("actuated_joint_limits", scn.state_lower[ia], scn.state_upper[ia]).apply(b, Qa)
-    JointBox("actuated_velocity_limits", scn.state_lower[nv + ia], scn.state_upper[nv + ia]).apply(b, Va)
+    x_lower, x_upper = state_bounds(scn)
+    JointBox("actuated_joint_limits", x_lower[ia], x_upper[ia]).apply(b, Qa)
+    JointBox("actuated_velocity_limits", x_lower[nv + ia], x_upper[nv + ia]).apply(b, Va)
 
     # Terminal conditions (Eq. 44-45, 55-56).
     terminal = replace(scn.terminal, error_weight=terms.get("terminal_error"), variance_weight=terms.get("terminal_variance"))

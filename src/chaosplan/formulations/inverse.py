@@ -35,6 +35,7 @@ from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario
 from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
+from chaosplan.terms.backoff import collision_term, half_spaces, torque_bounds
 
 __all__ = ["InverseNLP", "build_inverse", "solve_inverse", "torque_coefficient_function"]
 
@@ -140,7 +141,7 @@ def build_inverse(scn: Scenario) -> InverseNLP:
         C_all = coeff_fn.map(N)(Q.T, V.T, A.T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
     C = [C_all[:, j::n_b] for j in range(n_b)]  # n_b of (nv, N)
     var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)]) if n_b > 1 else None
-    TorqueBounds(scn.tau_lower, scn.tau_upper, scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
+    TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
 
     # Joint and velocity limits on the control points of the position and velocity splines: by the
     # convex hull they hold at every instant, not only at the nodes (at the nodes the Panda's and UR5's
@@ -148,15 +149,16 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     # Panda effort plan a joint limit by 0.002 rad; the hull costs the time-optimal ones 0.45 % of t_f).
     JointBox("joint_limits", scn.state_lower[:nv], scn.state_upper[:nv]).apply(b, P)
     JointBox("velocity_limits", scn.state_lower[nv:], scn.state_upper[nv:]).apply_hull(b, sp.derivative_control_points(P, 1, 1.0), t_f)
-    for h in scn.half_spaces:
+    for h in half_spaces(scn):
         for frame in h.frames:
             h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
-    if scn.collision is not None:
+    collision = collision_term(scn)
+    if collision is not None:
         # In MX and with kernels (6-7 DOF arms) Q is lifted, so the distances' curvature can join the Hessian
         # (Problem._hessian_with_curvature, KernelProblem): without it the UR5 took 293 iterations around a
         # sphere. The SX build of a small robot leaves the distances uncurved: the planar arm passed its box in
         # 46 iterations.
-        scn.collision.apply_one(b, Q.T, curvature=b.kind is ca.MX or b.kernels)
+        collision.apply_one(b, Q.T, curvature=b.kind is ca.MX or b.kernels)
 
     z, w = scn.joint_weights, scn.w_nodes
     if "time" in terms:

@@ -63,18 +63,27 @@ class Collision:
         margin: The least distance [m].
         form: ``configuration`` or ``distance`` (the family only).
         alpha: The number of standard deviations.
+        pair_backoff: Extra margin of every pair [m], ``(n_pairs,)`` (the dense-grid refinement's,
+            :mod:`chaosplan.terms.backoff`); None: none.
     """
 
     distance: SignedDistance
     margin: float
     form: str
     alpha: float
+    pair_backoff: np.ndarray | None = None
+
+    def lower(self, n_cols: int) -> Any:
+        """The least distance of every pair at ``n_cols`` columns: the margin, or ``(n_pairs, n_cols)`` with back-offs."""
+        if self.pair_backoff is None:
+            return self.margin
+        return np.tile((self.margin + self.pair_backoff)[:, None], (1, n_cols))
 
     def apply_one(self, b: NLPBuilder, Q: Any, curvature: bool = True) -> None:
         """One robot's configurations ``Q`` ``(nq, m)``; ``curvature`` gives IPOPT the distances' Hessian."""
         m = int(Q.shape[1])
         hessian = self.distance.lagrangian_hessian_function(m) if curvature else None
-        b.constrain_external("collision", self.distance.casadi_function(m), Q, lb=self.margin, hessian=hessian)
+        b.constrain_external("collision", self.distance.casadi_function(m), Q, lb=self.lower(m), hessian=hessian)
 
     def apply_family(self, b: NLPBuilder, Q_points: Sequence[Any], projector: np.ndarray) -> None:
         """The family's configurations: ``Q_points[k]`` ``(nq, m)`` of collocation point ``k``."""
@@ -96,4 +105,4 @@ class Collision:
         z = ca.vertcat(ca.reshape(Q_all, -1, 1), ca.reshape(D, -1, 1))
         b.constrain_external("distance:definition", residual, z, 0.0, 0.0, hessian=residual_hessian)
         mu_d, var_d = mean_variance(projector, [D[:, k * m : (k + 1) * m] for k in range(len(Q_points))])  # (n_pairs, m)
-        b.constrain("collision", mu_d - self.alpha * b.epigraph_sigma("sigma_distance", var_d), lb=self.margin)
+        b.constrain("collision", mu_d - self.alpha * b.epigraph_sigma("sigma_distance", var_d), lb=self.lower(m))

@@ -1,0 +1,133 @@
+"""A plain run keeps its promises between the NLP's nodes (issue 23, items 3 and 5).
+
+The plan's torques are checked on a grid finer than the run's with ``pin.rnea`` and the
+closed form of an affine quantity's statistics (the torques are affine in the payload mass,
+so mu and sigma follow from two robots of the family), never with numbers the run printed.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from chaosplan import cli
+from chaosplan.refine import active_constraints, dense_breaks, dense_grid_size, tightened
+from chaosplan.terms.backoff import Backoffs, torque_bounds
+
+
+def _coarse(paper_config: Any, n_nodes: int = 21) -> dict[str, Any]:
+    """The Sec. 5.2 uncertain plan with few nodes: it holds its torque bounds at the nodes and breaks them between."""
+    d = paper_config(True)
+    d["trajectory"]["n_nodes"] = n_nodes
+    return d
+
+
+def _family_torque_extremes(res: Any, n: int = 2001) -> tuple[float, float]:
+    """max(mu + sigma) and min(mu - sigma) of the plan's torques on ``n`` times, by pin.rnea on two masses.
+
+    The torque is affine in the payload mass m (tau = a + b m), so its mean is tau(E m) and its
+    standard deviation |b| std(m): exact for any distribution of m.
+    """
+    scn, plan = res.scenario, res.plan
+    dist = scn.config.uncertainty.parameters[0]["distribution"]
+    mean, std = float(dist["mean"]), float(dist["std"])
+    t = np.linspace(0.0, plan.t_f, n)
+    q, v, a = (np.asarray(plan.evaluate(t, k)) for k in range(3))
+    taus = []
+    for m in (mean, mean + 1.0):
+        model = scn.inertia.model_at(np.array([m]))
+        data = model.createData()
+        taus.append(np.stack([pin.rnea(model, data, q[i], v[i], a[i]) for i in range(n)]))
+    mu, sd = taus[0], np.abs(taus[1] - taus[0]) * std
+    return float(np.max(mu + sd)), float(np.min(mu - sd))
+
+
+def test_backoffs_tighten_only_what_broke(scenario: Any, paper_config: Any) -> None:
+    """tightened() backs each broken joint's bound off by SAFETY times its excess; the builds read it."""
+    scn = scenario(paper_config(True))
+    breaks = dense_breaks({"torque_upper": [{"name": "joint1", "margin": -0.02, "t": 0.3},
+                                            {"name": "joint2", "margin": 0.5, "t": 0.1}]})
+    assert [b["name"] for b in breaks] == ["joint1"]
+    bo = tightened(Backoffs(), breaks)
+    import dataclasses
+
+    lo, hi = torque_bounds(dataclasses.replace(scn, backoffs=bo))
+    assert hi[0] == pytest.approx(10.0 - 1.5 * 0.02 - 1e-6) and hi[1] == 10.0 and np.all(lo == -10.0)
+    assert torque_bounds(scn)[1] is scn.tau_upper  # no back-off: the claimed bounds themselves
+    assert dense_grid_size(51, 121) % 50 == 1 and dense_grid_size(401, 121) >= 481
+
+
+@pytest.mark.slow
+def test_coarse_plan_is_refined_until_the_fine_grid_holds(solve: Any, paper_config: Any) -> None:
+    """21 nodes: mu +/- sigma leaves +/-10 N m between the nodes; the run backs off and re-solves until it holds."""
+    res = solve(_coarse(paper_config))
+    ref = res.result["refinement"]
+    assert ref["rounds"] >= 1 and ref["converged"] and res.result["success"]
+    assert min(ref["margins_before"]["torque_upper"], ref["margins_before"]["torque_lower"]) < -1e-3  # it did break
+    assert res.result["checks"]["dense_grid"]["passed"]
+    hi, lo = _family_torque_extremes(res, 4001)  # 10x finer than the run's grid, independently of it
+    assert hi <= 10.0 + 1e-6 and lo >= -10.0 - 1e-6
+    # the half-space x >= 0 of the elbow and tip, by Pinocchio's frame placements on the fine grid
+    scn, plan = res.scenario, res.plan
+    model, data = scn.robot.model, scn.robot.model.createData()
+    for q in np.asarray(plan.evaluate(np.linspace(0.0, plan.t_f, 2001))):
+        pin.framesForwardKinematics(model, data, q)
+        for frame in ("joint2", "tip"):
+            assert data.oMf[model.getFrameId(frame)].translation[0] >= -1e-6
+
+
+@pytest.mark.slow
+def test_unrefinable_plan_exits_4_naming_the_place(paper_config: Any, tmp_path: Any, monkeypatch: Any, capsys: Any) -> None:
+    """No refinement round allowed: the dense-grid check fails, exit 4, files written with success: false."""
+    import yaml
+
+    import chaosplan.runner as runner
+
+    monkeypatch.setattr(runner, "REFINE_ROUNDS", 0)
+    path = tmp_path / "coarse.yaml"
+    d = _coarse(paper_config)
+    path.write_text(yaml.safe_dump(d))
+    (tmp_path / "out").mkdir()
+    status = cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-plots", "--no-html"])
+    err = capsys.readouterr().err
+    assert status == cli.EXIT_CHECK
+    line = next(x for x in err.splitlines() if x.startswith("chaosplan: error:"))
+    assert "dense_grid" in line and "torque_" in line and "joint" in line and "at t = " in line and "N m" in line
+    result = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert result["success"] is False and not result["checks"]["dense_grid"]["passed"]
+    assert "violated" not in err
+
+
+@pytest.mark.slow
+def test_velocity_limit_sets_t_f(solve: Any, paper_config: Any) -> None:
+    """With the torques unbounded and the velocity at 1 rad/s, the velocity limit is what sets t_f."""
+    d = paper_config(False)
+    d["constraints"]["torque"] = {"lower": [-1e4, -1e4], "upper": [1e4, 1e4]}
+    d["constraints"]["velocity_limit_margin"] = 19.0  # the URDF's 20 rad/s, less 19
+    d["constraints"].pop("obstacles")  # (the stretched arm then touches the post: collision holds t_f too)
+    d["constraints"].pop("half_spaces")
+    d["trajectory"]["n_nodes"] = 41
+    res = solve(d)
+    active = res.result["active"]
+    assert active and all(a["name"] == "velocity_limits" for a in active if a["kind"] == "constraint")
+    assert res.result["t_f_set_by"].startswith("t_f set by velocity_limits")
+    assert res.plan.t_f >= (np.pi / 3) / 1.0  # the joints move pi/3 at most 1 rad/s
+    assert "torque_upper" not in [a["name"] for a in active]
+
+
+@pytest.mark.slow
+def test_torque_bound_sets_t_f(solve: Any, paper_config: Any) -> None:
+    """Sec. 5.2's deterministic plan without the post and the wall: only the torque bounds hold t_f."""
+    d = paper_config(False)
+    d["constraints"].pop("obstacles")
+    d["constraints"].pop("half_spaces")
+    d["trajectory"]["n_nodes"] = 41
+    res = solve(d)
+    names = {a["name"] for a in res.result["active"] if a["kind"] == "constraint"}
+    assert names and names <= {"torque"}, names
+    assert res.result["t_f_set_by"].startswith("t_f set by torque")
+    assert active_constraints(res.nlp.problem, res.solution) == res.result["active"]

@@ -77,7 +77,7 @@ def _print_margins(r: dict, cfg: object) -> None:
     ref = r.get("refinement")
     if ref is not None and ref["rounds"]:
         for h in ref["history"][1:]:
-            bo = "; ".join(f"{g} {', '.join(f'{n} {v:.3g}' for n, v in e.items())}" for g, e in h["backoffs"].items())
+            bo = ", ".join(f"{b['constraint']} {b['name']} {b['amount']:.3g}" for b in h["backoffs"])
             print(f"  refinement round {h['round']}: backed off {bo}; {h['iterations']} iterations, t_f = {h['t_f']:.6g} s, "
                   f"{len(h['broken'])} broken on the {ref['n_grid']}-point grid", file=sys.stderr)
     margins = r.get("margins_dense") or r["margins"]

@@ -134,7 +134,7 @@ def run_scenario(
         ev = form.evaluate(scn, planned, n_dense)  # against the claimed bounds, always
         breaks = dense_breaks(ev.places)
         rounds.append({"round": k, "iterations": int(planned.solution.iterations), "t_f": float(planned.plan.t_f),
-                       "objective": float(planned.solution.objective), "backoffs": backoffs.to_dict(),
+                       "objective": float(planned.solution.objective), "backoffs": backoffs.to_list(),
                        "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
         if not breaks or k == REFINE_ROUNDS:
             break
@@ -152,7 +152,7 @@ def run_scenario(
     else:
         ev_dense = ev
     refinement = {"n_grid": n_dense, "tolerance": DENSE_TOL, "safety": SAFETY, "max_rounds": REFINE_ROUNDS,
-                  "rounds": len(rounds) - 1, "converged": not breaks, "backoffs": backoffs.to_dict(),
+                  "rounds": len(rounds) - 1, "converged": not breaks, "backoffs": backoffs.to_list(),
                   "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
                   "broken": breaks, "history": rounds}
     active = active_constraints(nlp.problem, sol)
@@ -185,7 +185,7 @@ def run_scenario(
         "max_torque_mean_plus_alpha_std": float((abs(ev.arrays["tau_mean"]) + cfg.constraints.alpha * ev.arrays["tau_std"]).max()),
         "refinement": refinement,
         "margins_dense": ev_dense.margins,
-        "places": ev_dense.places,
+        "places": [{"constraint": g, **p} for g, entries in ev_dense.places.items() for p in entries],
         "active": active,
         "t_f_set_by": say_why(active, ev_dense.places, scn.free_time),
         "margin_notes": margin_notes(scn, ev_dense),

@@ -55,9 +55,10 @@ class Backoffs:
         entries[name] = entries.get(name, 0.0) + float(amount)
         return dataclasses.replace(self, **{key: entries})
 
-    def to_dict(self) -> dict[str, dict[str, float]]:
-        """``result.json`` ``refinement.backoffs``: only the groups with a back-off."""
-        return {g: dict(getattr(self, g)) for g in self.GROUPS if getattr(self, g)}
+    def to_list(self) -> list[dict[str, Any]]:
+        """``result.json`` ``refinement.backoffs``: ``{constraint, name, amount}`` per backed-off entry."""
+        return [{"constraint": n if g == "half_space" else g, "name": n.split(":", 1)[1] if g == "half_space" else n, "amount": float(v)}
+                for g in self.GROUPS for n, v in getattr(self, g).items()]
 
 
 def _per_joint(scn: Any, entries: dict[str, float]) -> np.ndarray:

@@ -54,20 +54,21 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _margin_flag(name: str, value: float, r: dict, cfg: object) -> str:
-    """What a claimed margin means, beside its line: on its bound, inside the safety margin, a physical limit broken."""
-    note = r.get("margin_notes", {}).get(name)
-    if note is None or note == "holds":
-        if value >= -1e-6:
-            return ""
-        key = {"joint_limits": "joint_limit_margin", "velocity_limits": "velocity_limit_margin"}.get(name)
-        inset = float(getattr(cfg.constraints, key)) if key else 0.0  # the margins are of the NLP's bounds, this far inside the URDF's
-        return (f"   <-- inside the URDF's limits by {value + inset:.4g}, not by constraints.{key} = {inset:g}"
-                if key and value + inset >= -1e-6 else "   <-- broken")
-    if note.startswith("on its bound"):
-        return f"   ({note})"
+def _margin_flag(name: str, value: float, r: dict) -> str:
+    """What a margin means, beside its line: on its bound, inside the safety margin, a physical limit broken.
+
+    The hard constraints' notes come from ``result.json``'s ``margin_notes``; the other margins (the collision
+    form not configured, the least distances) are information, and a negative one says so.
+    """
     from chaosplan.refine import describe_break
 
+    note = r.get("margin_notes", {}).get(name)
+    if note is None:
+        return "" if value >= -1e-6 else "   (information, not a claim of the plan)"
+    if note == "holds":
+        return ""
+    if note.startswith("on its bound"):
+        return f"   ({note})"
     worst = [describe_break(b) for b in r.get("refinement", {}).get("broken", []) if b["constraint"] == name]
     return f"   <-- {note}" + (f": {worst[0]}" if worst else "")
 
@@ -82,7 +83,7 @@ def _print_margins(r: dict, cfg: object) -> None:
                   f"{len(h['broken'])} broken on the {ref['n_grid']}-point grid", file=sys.stderr)
     margins = r.get("margins_dense") or r["margins"]
     for name, value in margins.items():
-        print(f"  margin {name:28s} {value: .4g}{_margin_flag(name, value, r, cfg)}", file=sys.stderr)
+        print(f"  margin {name:28s} {value: .4g}{_margin_flag(name, value, r)}", file=sys.stderr)
     if r["margins_family"] is not None and cfg.mode == "deterministic":
         print("  over the declared distribution (mu +/- alpha sigma), information: a deterministic plan claims its nominal "
               "robot only ('chaosplan validate' reports the family):", file=sys.stderr)
@@ -92,7 +93,7 @@ def _print_margins(r: dict, cfg: object) -> None:
             print(f"  family {name:28s} {value: .4g}{flag}", file=sys.stderr)
     if r.get("t_f_set_by"):
         print(f"  {r['t_f_set_by']}", file=sys.stderr)
-    on_bound = [n for n, note in r.get("margin_notes", {}).items() if note.startswith("on its bound") and cfg.mode == "uncertain"]
+    on_bound = [n for n, note in r.get("margin_notes", {}).items() if "certify" in note]
     if on_bound:
         print(f"  {', '.join(on_bound)} sit on their bounds (margin ~ 0): Monte Carlo noise cannot decide these claims; "
               "'chaosplan certify' plans them with a margin a validation can confirm", file=sys.stderr)

@@ -183,7 +183,8 @@ def margin_notes(scn: Any, ev: Any, tol: float = DENSE_TOL) -> dict[str, str]:
         if value > 10 * tol:
             out[group] = "holds"
         elif value >= -tol:
-            out[group] = "on its bound" + (" (Monte Carlo cannot decide it: chaosplan certify)" if scn.uncertain else "")
+            statistical = scn.uncertain and (group.startswith("torque") or scn.config.formulation != "inverse")
+            out[group] = "on its bound" + (" (Monte Carlo cannot decide it: chaosplan certify)" if statistical else "")
         elif group in insets:
             out[group] = "inside the safety margin" if value + insets[group] >= 0 else "physical limit broken"
         elif group.startswith("torque"):

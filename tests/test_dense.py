@@ -82,12 +82,13 @@ def test_coarse_plan_is_refined_until_the_fine_grid_holds(solve: Any, paper_conf
 
 @pytest.mark.slow
 def test_unrefinable_plan_exits_4_naming_the_place(paper_config: Any, tmp_path: Any, monkeypatch: Any, capsys: Any) -> None:
-    """No refinement round allowed: the dense-grid check fails, exit 4, files written with success: false."""
+    """No refinement round and no doubling allowed: the dense-grid check fails, exit 4, files written with success: false."""
     import yaml
 
     import chaosplan.runner as runner
 
     monkeypatch.setattr(runner, "REFINE_ROUNDS", 0)
+    monkeypatch.setattr(runner, "MAX_NODE_DOUBLINGS", 0)
     path = tmp_path / "coarse.yaml"
     d = _coarse(paper_config)
     path.write_text(yaml.safe_dump(d))

@@ -25,6 +25,8 @@ from chaosplan.terms.backoff import Backoffs
 
 #: Refinement solves after the first one, at most.
 REFINE_ROUNDS = 4
+#: If the back-offs do not converge in REFINE_ROUNDS, the nodes are doubled (and the back-offs start again) this often.
+MAX_NODE_DOUBLINGS = 1
 #: A hard constraint broken on the dense grid by more than this (in its unit: N m, m, rad, rad/s) is refined, and
 #: fails the run if it still is after the last round. The NLP's own constraint tolerance is far below it.
 DENSE_TOL = 1e-6

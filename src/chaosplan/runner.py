@@ -26,7 +26,8 @@ from chaosplan.nlp import KernelProblem, Solution
 from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
 from chaosplan.plan import Plan
 from chaosplan.robot import Robot
-from chaosplan.refine import (DENSE_TOL, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
+from chaosplan.bspline import quadrature_weights
+from chaosplan.refine import (DENSE_TOL, MAX_NODE_DOUBLINGS, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
                               describe_break, hard_margins, margin_notes, say_why, tightened)
 from chaosplan.scenario import Scenario, build_scenario
 from chaosplan.terms.backoff import Backoffs
@@ -127,34 +128,9 @@ def run_scenario(
         warm_start = warm_start_plan(scn, progress)
     broad = BroadPhase.of(scn, warm_start)
     times = {"build_time": 0.0, "start_time": 0.0, "setup_time": 0.0, "solve_time": 0.0, "iterations": 0}
-    n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
-    backoffs, rounds = Backoffs(), []
-    for k in range(REFINE_ROUNDS + 1):
-        nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
-        ev = form.evaluate(scn, planned, n_dense)  # against the claimed bounds, always
-        breaks = dense_breaks(ev.places)
-        rounds.append({"round": k, "iterations": int(planned.solution.iterations), "t_f": float(planned.plan.t_f),
-                       "objective": float(planned.solution.objective), "backoffs": backoffs.to_list(),
-                       "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
-        if not breaks or k == REFINE_ROUNDS:
-            break
-        backoffs = tightened(backoffs, breaks)
-        warm_start = planned.plan
-        if progress is not None:
-            progress.write(f"  dense grid ({n_dense} times): {len(breaks)} broken, worst {describe_break(breaks[0])}: "
-                           f"backing the bounds off and solving again from the plan (refinement round {k + 1})\n")
-    if progress is not None and len(rounds) > 1:
-        progress.write(f"  dense grid ({n_dense} times): {'holds' if not breaks else f'{len(breaks)} still broken'} "
-                       f"after {len(rounds) - 1} refinement round(s)\n")
+    scn, nlp, planned, ev_dense, refinement = _refine(form, scn, broad, warm_start, progress, times, n_grid)
     plan, sol = planned.plan, planned.solution
-    if n_dense != n_grid:
-        ev_dense, ev = ev, form.evaluate(scn, planned, n_grid)
-    else:
-        ev_dense = ev
-    refinement = {"n_grid": n_dense, "tolerance": DENSE_TOL, "safety": SAFETY, "max_rounds": REFINE_ROUNDS,
-                  "rounds": len(rounds) - 1, "converged": not breaks, "backoffs": backoffs.to_list(),
-                  "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
-                  "broken": breaks, "history": rounds}
+    ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid else ev_dense
     active = active_constraints(nlp.problem, sol)
     build_time, start_time, setup_time, solve_time = (times[key] for key in ("build_time", "start_time", "setup_time", "solve_time"))
     iterations = times["iterations"]
@@ -198,6 +174,60 @@ def run_scenario(
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
+
+
+def _doubled_nodes(scn: Scenario) -> Scenario:
+    """``scn`` with ``trajectory.n_nodes`` doubled (``2 n - 1``: the old nodes stay nodes, Simpson's rule still applies)."""
+    cfg = scn.config
+    n = 2 * len(scn.s_nodes) - 1
+    s_nodes, w_nodes = quadrature_weights(n)
+    config = cfg.model_copy(update={"trajectory": cfg.trajectory.model_copy(update={"n_nodes": n})})
+    return dataclasses.replace(scn, config=config, s_nodes=s_nodes, w_nodes=w_nodes, backoffs=Backoffs())
+
+
+def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,
+            times: dict[str, Any], n_grid: int) -> tuple[Scenario, Any, PlanResult, Any, dict[str, Any]]:
+    """Solve, check the claims on the dense grid, back the broken bounds off and solve again from the plan.
+
+    At most :data:`~chaosplan.refine.REFINE_ROUNDS` refinement solves; if the dense grid still breaks, the
+    nodes are doubled (at most :data:`~chaosplan.refine.MAX_NODE_DOUBLINGS` times) and the back-offs start
+    again from none. The evaluation is always against the claimed bounds.
+
+    Returns:
+        The scenario solved last (its nodes), its NLP, its plan, the dense-grid evaluation and
+        ``result.json``'s ``refinement``.
+    """
+    backoffs, rounds, doublings = Backoffs(), [], 0
+    while True:
+        n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
+        nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
+        ev = form.evaluate(scn, planned, n_dense)
+        breaks = dense_breaks(ev.places)
+        rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),
+                       "t_f": float(planned.plan.t_f), "objective": float(planned.solution.objective),
+                       "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
+        if not breaks:
+            break
+        warm_start = planned.plan
+        if sum(1 for r in rounds if r["n_nodes"] == len(scn.s_nodes)) <= REFINE_ROUNDS:
+            backoffs, action = tightened(backoffs, breaks), "backing the bounds off"
+        elif doublings < MAX_NODE_DOUBLINGS:
+            scn, backoffs, action = _doubled_nodes(scn), Backoffs(), f"doubling the nodes to {2 * len(scn.s_nodes) - 1}"
+            doublings += 1
+        else:
+            break
+        if progress is not None:
+            progress.write(f"  dense grid ({n_dense} times): {len(breaks)} broken, worst {describe_break(breaks[0])}: "
+                           f"{action} and solving again from the plan (refinement round {len(rounds)})\n")
+    if progress is not None and len(rounds) > 1:
+        progress.write(f"  dense grid ({n_dense} times): {'holds' if not breaks else f'{len(breaks)} still broken'} "
+                       f"after {len(rounds) - 1} refinement round(s)\n")
+    refinement = {"n_grid": n_dense, "tolerance": DENSE_TOL, "safety": SAFETY, "max_rounds": REFINE_ROUNDS,
+                  "max_node_doublings": MAX_NODE_DOUBLINGS, "rounds": len(rounds) - 1, "node_doublings": doublings,
+                  "n_nodes": len(scn.s_nodes), "converged": not breaks, "backoffs": backoffs.to_list(),
+                  "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
+                  "broken": breaks, "history": rounds}
+    return scn, nlp, planned, ev, refinement
 
 
 def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,

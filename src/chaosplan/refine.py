@@ -38,7 +38,7 @@ MIN_DENSE_GRID = 401
 #: The unit of each group's margin, for messages.
 UNITS = {"torque_upper": "N m", "torque_lower": "N m", "joint_limits": "rad", "velocity_limits": "rad/s", "collision": "m"}
 #: Where each group is in its place's name.
-WHAT = {"torque_upper": "joint", "torque_lower": "joint", "joint_limits": "joint", "velocity_limits": "joint",
+WHAT = {"torque": "joint", "torque_upper": "joint", "torque_lower": "joint", "joint_limits": "joint", "velocity_limits": "joint",
         "collision": "pair"}
 
 
@@ -118,6 +118,8 @@ def active_constraints(problem: Any, sol: Any, rel: float = 1e-6) -> list[dict[s
         if n:
             out.append({"kind": "constraint", "name": name, "count": n, "weight": float(lam[lam > thr].sum())})
     for name, lam in problem.unpack(np.abs(lam_x)).items():
+        if name.startswith("sigma"):  # epigraph variables' own bounds (sigma >= 0) are not claims
+            continue
         lam = np.asarray(lam).reshape(-1)
         n = int(np.sum(lam > thr))
         if n:

@@ -118,7 +118,7 @@ def active_constraints(problem: Any, sol: Any, rel: float = 1e-6) -> list[dict[s
         if n:
             out.append({"kind": "constraint", "name": name, "count": n, "weight": float(lam[lam > thr].sum())})
     for name, lam in problem.unpack(np.abs(lam_x)).items():
-        if name.startswith("sigma"):  # epigraph variables' own bounds (sigma >= 0) are not claims
+        if name.startswith(("sigma", "power_slack")):  # epigraph variables' own bounds (sigma >= 0) are not claims
             continue
         lam = np.asarray(lam).reshape(-1)
         n = int(np.sum(lam > thr))
@@ -138,7 +138,7 @@ def binding_places(group: str, places: dict[str, list[dict[str, Any]]], near: fl
     return list(dict.fromkeys(on or [min(entries, key=lambda p: p["margin"])["name"]]))
 
 
-def say_why(active: list[dict[str, Any]], places: dict[str, list[dict[str, Any]]], free_time: bool) -> str:
+def say_why(active: list[dict[str, Any]], places: dict[str, list[dict[str, Any]]], time_optimal: bool) -> str:
     """One line: what sets t_f (or holds the optimum) and where, from :func:`active_constraints`."""
     if not active:
         return "no constraint is active: the optimum is interior (set by the objective alone)"
@@ -151,7 +151,7 @@ def say_why(active: list[dict[str, Any]], places: dict[str, list[dict[str, Any]]
         what = WHAT.get(a["name"].removeprefix("actuated_"), "frame")
         at = f" of {what} {', '.join(where[:3])}" if where else ""
         parts.append(f"{a['name']}{at}, active at {a['count']} rows")
-    head = "t_f set by " if free_time else "the optimum held by "
+    head = "t_f set by " if time_optimal else "the optimum held by "
     return head + "; ".join(parts)
 
 

@@ -163,7 +163,7 @@ def run_scenario(
         "margins_dense": ev_dense.margins,
         "places": [{"constraint": g, **p} for g, entries in ev_dense.places.items() for p in entries],
         "active": active,
-        "t_f_set_by": say_why(active, ev_dense.places, scn.free_time),
+        "t_f_set_by": say_why(active, ev_dense.places, scn.free_time and "time" in scn.objective_terms),
         "margin_notes": margin_notes(scn, ev_dense),
     }
     if isinstance(ev, ForwardEvaluation):

@@ -763,14 +763,16 @@ def test_an_inverse_multistart_keeps_the_best_start_and_says_so(tmp_path) -> Non
 
     d = _p0_t(effort_start="off")  # the straight line as the first start (the default start: test below)
     alone = solve(d, n_grid=51).result
-    assert "starts" not in alone and alone["t_f"] == pytest.approx(1.70099, abs=1e-4)
+    first = alone["refinement"]["history"][0]["t_f"]  # the first solve's (the torques then break between nodes: refined)
+    assert "starts" not in alone and first == pytest.approx(1.70099, abs=1e-4) and alone["t_f"] >= first
     d["solver"]["multistart"] = [{"offset": [0.0, 1.0]}, {"offset": [0.0, -1.0]}]
     r = solve(d, n_grid=51).result
     assert [s["label"] for s in r["starts"]] == ["initial_guess", "multistart[0]", "multistart[1]"]
-    assert r["starts"][0]["objective"] == pytest.approx(alone["t_f"], rel=1e-9)
+    assert r["starts"][0]["objective"] == pytest.approx(first, rel=1e-9)
     kept = [s for s in r["starts"] if s["kept"]]
-    assert len(kept) == 1 and kept[0]["objective"] == pytest.approx(r["t_f"], rel=1e-12)
-    assert r["t_f"] == pytest.approx(1.25560, abs=1e-4) and r["t_f"] == min(s["objective"] for s in r["starts"])
+    best = r["refinement"]["history"][0]["t_f"]
+    assert len(kept) == 1 and kept[0]["objective"] == pytest.approx(best, rel=1e-12)
+    assert best == pytest.approx(1.25560, abs=1e-4) and best == min(s["objective"] for s in r["starts"]) and r["t_f"] >= best
 
 
 def test_multistart_is_refused_for_forward_plans() -> None:

@@ -169,7 +169,7 @@ def run_scenario(
     if isinstance(ev, ForwardEvaluation):
         result.update(ev.result_fields())
     if planned.starts:
-        result["starts"] = planned.starts  # every start tried and how it ended; the kept one has the least objective
+        result["starts"] = planned.starts  # every start of the first solve and how it ended; the kept one has the least objective
     result["checks"] = run_checks(result)
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()
@@ -197,12 +197,13 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         The scenario solved last (its nodes), its NLP, its plan, the dense-grid evaluation and
         ``result.json``'s ``refinement``.
     """
-    backoffs, rounds, doublings = Backoffs(), [], 0
+    backoffs, rounds, doublings, starts = Backoffs(), [], 0, []
     while True:
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
         nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
         ev = form.evaluate(scn, planned, n_dense)
         breaks = dense_breaks(ev.places)
+        starts = starts if rounds else planned.starts  # the first solve's starts (the refinement's start from the plan)
         rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),
                        "t_f": float(planned.plan.t_f), "objective": float(planned.solution.objective),
                        "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
@@ -227,7 +228,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
                   "n_nodes": len(scn.s_nodes), "converged": not breaks, "backoffs": backoffs.to_list(),
                   "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
                   "broken": breaks, "history": rounds}
-    return scn, nlp, planned, ev, refinement
+    return scn, nlp, dataclasses.replace(planned, starts=starts), ev, refinement
 
 
 def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,

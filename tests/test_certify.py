@@ -184,17 +184,17 @@ def test_certified_plan_holds_on_a_fresh_larger_monte_carlo(tmp_path: Path) -> N
 
 @pytest.mark.slow
 def test_fine_grid_catches_a_coarse_node_grid_and_repairs_it(tmp_path: Path) -> None:
+    """7 nodes: the plan holds mu +/- sigma at its nodes and breaks it by 18 N m between them. The run itself
+    catches it on its dense grid: the backed-off NLP is infeasible (a 27 N m back-off of a 10 N m bound),
+    so it doubles the nodes and refines again; certify takes the 13 nodes, solves again from that plan on a
+    fine grid that holds them, and validates a plan that already holds."""
     cert = certify(_small_config(tmp_path, n_nodes=7), tmp_path / "out", samples=200, max_rounds=6, seed=3)
     d = cert.data
-    r0 = d["rounds"][0]
-    torque0 = [c for c in json.loads((tmp_path / "out" / "round_0" / "validation.json").read_text())["constraints"]["per_draw"].items()
-               if c[0].startswith("torque")]
-    assert r0["n_nodes"] == 7 and any(e["verdict"] != "pass" for _, e in torque0)
-    # round 0: the surrogate holds the bound at the 7 nodes and breaks it between them, on the fine grid
-    refine = [a for a in r0["adjustments"] if a["key"] == "trajectory.n_nodes"]
-    assert refine and refine[0]["from"] == 7 and refine[0]["to"] == 13
-    first = {c: e for c, e in torque0}
-    assert first["torque_lower"]["alpha_margin_mc"] < -1.0  # the coarse plan breaks its bound by N m between nodes
+    refined = d["rounds"][0]["refined_nodes"]
+    assert refined["from"] == 7 and refined["to"] == 13 and [f["n_nodes"] for f in refined["failed_solves"]] == [7]
+    assert "Infeasible" in refined["failed_solves"][0]["error"]
+    refinement = json.loads((tmp_path / "out" / "round_0" / "result.json").read_text())["refinement"]
+    assert d["rounds"][0]["n_nodes"] == 13 and refinement["converged"] and refinement["n_nodes"] == 13
     assert cert.certified, cert.reason
     assert d["grid"]["n_nodes"] > 7 and d["grid"]["n_grid"] >= 401
     assert (d["grid"]["n_grid"] - 1) % (d["grid"]["n_nodes"] - 1) == 0  # the nodes are on the grid

@@ -359,7 +359,11 @@ def test_time_optimal_transfer_matches_the_reference(paper_config, solve) -> Non
     q, v, a = states(res.plan, node_times(res))
     tau = rnea_along(with_payload(arm_model(), "tip", 1.0), q, v, a)
     assert np.max(np.abs(tau)) <= TAU_MAX + 1e-6
-    assert np.max(np.abs(tau)) >= TAU_MAX - 1e-4  # a time-optimal plan saturates a torque
+    # A time-optimal plan saturates a torque: the bound less the back-off that keeps it between the nodes
+    backoff = max([b["amount"] for b in res.result["refinement"]["backoffs"] if b["constraint"].startswith("torque")], default=0.0)
+    assert np.max(np.abs(tau)) >= TAU_MAX - backoff - 1e-4
+    t_dense = np.linspace(0.0, res.plan.t_f, 2001)
+    assert np.max(np.abs(rnea_along(with_payload(arm_model(), "tip", 1.0), *states(res.plan, t_dense)))) <= TAU_MAX + 1e-3
 
 
 # --------------------------------------------------------------------------- formulation options
@@ -382,7 +386,11 @@ def test_regressor_and_per_sample_dynamics_give_the_same_optimum(uncertain_run, 
     d["gpc"]["dynamics_form"] = "per_sample"
     res = solve(d, n_grid=41)
     assert res.result["status"] in SUCCESS
-    assert res.plan.t_f == pytest.approx(uncertain_run.plan.t_f, abs=1e-5)
+    # The same NLP, the same optimum; the refinement's back-offs are each plan's own excess between the nodes
+    # (IPOPT's two paths end within its tolerance of each other), so the refined plans agree less closely.
+    first = [r.result["refinement"]["history"][0]["t_f"] for r in (res, uncertain_run)]
+    assert first[0] == pytest.approx(first[1], abs=1e-5)
+    assert res.plan.t_f == pytest.approx(uncertain_run.plan.t_f, abs=2e-4)
 
 
 def _infeasible(d: dict) -> dict:
@@ -789,7 +797,7 @@ def test_multistart_is_refused_for_forward_plans() -> None:
 def test_the_default_start_of_a_time_optimal_plan_is_the_effort_optimal_plan() -> None:
     """From a straight joint line the time-optimal NLP stops at t_f = 1.70 s; started from the
     effort-optimal plan (solver.effort_start, on by default without a hand-set initial_guess) it reaches
-    1.2548 s, within 1 % of 1.2431 s, the best known of this problem (a hand-written multiple-shooting
+    1.2548 s at the nodes (1.2588 s once the torque bound holds between them), within 1 % of 1.2431 s, the best known of this problem (a hand-written multiple-shooting
     NLP; the spline's 30 control points cost the difference). The run's starts say which start won."""
     from chaosplan.api import solve
 
@@ -798,7 +806,9 @@ def test_the_default_start_of_a_time_optimal_plan_is_the_effort_optimal_plan() -
     assert line.result.get("starts", []) == []
     best = solve(_p0_t(), n_grid=51)
     assert best.result["status"] in SUCCESS
-    assert 1.2431 <= best.plan.t_f <= 1.2431 * 1.01
+    assert 1.2431 <= best.result["refinement"]["history"][0]["t_f"] <= 1.2431 * 1.01
+    # The node plan broke |tau| <= 10 by 0.06 N m between the nodes; backed off, it keeps it there (+0.3 % t_f)
+    assert best.result["refinement"]["converged"] and 1.2431 <= best.plan.t_f <= 1.2431 * 1.015
     (start,) = best.result["starts"]
     assert start["label"] == "effort_start" and start["kept"] and start["effort_status"] in SUCCESS
     # The torque bound holds at the nodes: the effort start changed the path, not the constraints.

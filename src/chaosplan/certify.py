@@ -637,7 +637,19 @@ def certify(
         _say(progress, f"chaosplan: certify round {k}: solving ({cfg_k.trajectory.n_nodes} nodes, gPC order "
                        f"{cfg_k.gpc.order}, fine grid {n_grid} times)")
         try:
-            res = run_scenario(scn_k, n_grid=n_grid, warm_start=warm)
+            res, refined_nodes = run_scenario(scn_k, n_grid=n_grid, warm_start=warm), None
+            if len(res.scenario.s_nodes) != cfg_k.trajectory.n_nodes:
+                refined_nodes = {"from": int(cfg_k.trajectory.n_nodes), "to": len(res.scenario.s_nodes),
+                                 "failed_solves": res.result["refinement"]["failed_solves"]}
+                # The run's own refinement doubled the nodes (a grid too coarse for its back-offs): the round
+                # takes its nodes, and is solved again from its plan on a fine grid that holds them
+                _set(planned, ("trajectory", "n_nodes"), len(res.scenario.s_nodes))
+                cfg_k = parse_config(planned, f"round {k}")
+                scn_k = build_scenario(cfg_k, base)
+                n_grid = fine_grid_size(cfg_k.trajectory.n_nodes, points_per_interval)
+                _say(progress, f"  the run doubled the nodes to {cfg_k.trajectory.n_nodes}: solving again from its plan "
+                               f"(fine grid {n_grid} times)")
+                res = run_scenario(scn_k, n_grid=n_grid, warm_start=res.plan)
         except PlanningError as exc:
             if k == 0:
                 raise
@@ -672,6 +684,7 @@ def certify(
             "n_nodes": int(cfg_k.trajectory.n_nodes),
             "n_grid": int(n_grid),
             "checks_failed": failed_checks(res.result),
+            "refined_nodes": refined_nodes,
             "config_planned": _summary_config(cfg_k),
             "verdicts": {c["name"]: c["verdict"] for c in claims},
             "adjustments": [],

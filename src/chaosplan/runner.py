@@ -19,7 +19,7 @@ import yaml
 
 from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
-from chaosplan.errors import ConfigError
+from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
@@ -197,16 +197,36 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         The scenario solved last (its nodes), its NLP, its plan, the dense-grid evaluation and
         ``result.json``'s ``refinement``.
     """
-    backoffs, rounds, doublings, starts = Backoffs(), [], 0, []
+    backoffs, rounds, doublings, starts, failed = Backoffs(), [], 0, [], []
+    last = None  # the last plan solved, its scenario and evaluation: what a failed refinement solve falls back to
     while True:
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
-        nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
+        try:
+            nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
+        except PlanningError as exc:
+            if last is None:  # the first solve: the NLP as configured fails
+                raise
+            # The back-offs asked more than the robot can give (a bound tightened at a node where it is
+            # already nearly active at rest): fewer between-node excesses need more nodes, not more back-off
+            failed.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "backoffs": backoffs.to_list(), "error": str(exc)})
+            if doublings < MAX_NODE_DOUBLINGS:
+                scn, backoffs = _doubled_nodes(scn), Backoffs()
+                doublings += 1
+                if progress is not None:
+                    progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): doubling the nodes to "
+                                   f"{len(scn.s_nodes)} and solving again from the plan without back-offs\n")
+                continue
+            scn, nlp, planned, ev, breaks = last
+            if progress is not None:
+                progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): the last plan solved stands\n")
+            break
         ev = form.evaluate(scn, planned, n_dense)
         breaks = dense_breaks(ev.places)
         starts = starts if rounds else planned.starts  # the first solve's starts (the refinement's start from the plan)
         rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),
                        "t_f": float(planned.plan.t_f), "objective": float(planned.solution.objective),
                        "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
+        last = (scn, nlp, planned, ev, breaks)
         if not breaks:
             break
         warm_start = planned.plan
@@ -227,7 +247,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
                   "max_node_doublings": MAX_NODE_DOUBLINGS, "rounds": len(rounds) - 1, "node_doublings": doublings,
                   "n_nodes": len(scn.s_nodes), "converged": not breaks, "backoffs": backoffs.to_list(),
                   "margins_before": rounds[0]["margins"], "margins_after": rounds[-1]["margins"],
-                  "broken": breaks, "history": rounds}
+                  "broken": breaks, "history": rounds, "failed_solves": failed}
     return scn, nlp, dataclasses.replace(planned, starts=starts), ev, refinement
 
 

@@ -557,7 +557,9 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Pla
     best: Solution | None = None
     last: PlanningError | None = None
     records: list[HybridStart] = []
-    stages = continuation_stages(nlp)
+    # A warm start that is itself an uncertain plan (the refinement's, chaosplan.runner) is at the full spread
+    # already: the continuation's reduced-spread stages would only lead back to it
+    stages = [nlp] if warm_start is not None and warm_start.mode == "uncertain" else continuation_stages(nlp)
     for label, x0, t_f0 in _starts(nlp, warm_start):
         rec = HybridStart(label, t_f0)
         records.append(rec)

@@ -485,7 +485,7 @@ def test_validate_gates_on_the_deterministic_twin_whose_torque_claims_fail(inver
 
 def test_failed_and_inconclusive_claims_follow_the_verdicts() -> None:
     """The gate's rule: fail fails; inconclusive passes with a note, and fails with strict; pass passes."""
-    from chaosplan.validation import ValidationReport, failed_claims, inconclusive_claims
+    from chaosplan.validation import ValidationReport, failed_claims, gate_summary, inconclusive_claims
 
     def entry(verdict: str, mc: float, rng: list[float]) -> dict[str, Any]:
         return {"nlp_form": "mu + alpha sigma (Eq. 54)", "alpha_margin_mc": mc, "alpha_margin_mc_range": rng,
@@ -500,7 +500,12 @@ def test_failed_and_inconclusive_claims_follow_the_verdicts() -> None:
     assert [x.split(":")[0] for x in failed_claims(rep)] == ["torque_upper"]
     assert "-2 N m (interval -3 .. -1)" in failed_claims(rep)[0]
     assert [x.split(":")[0] for x in inconclusive_claims(rep)] == ["torque_lower", "terminal_variance"]
+    assert gate_summary(rep) == "of the claims validated over ? draws, 1 failed (validation.json: summary.claims_failed)"
+    assert gate_summary(rep, strict=True).endswith("1 failed (validation.json: summary.claims_failed) and 2 inconclusive, "
+                                                   "failed by --strict (validation.json: summary.claims_inconclusive)")
     assert [x.split(": ")[1] for x in failed_claims(rep, strict=True)] == ["torque_upper", "torque_lower", "terminal_variance"]
+    per_draw["torque_upper"]["verdict"] = "pass"  # --strict with only inconclusive claims: none said to have failed
+    assert "0 failed" not in gate_summary(rep, strict=True) and "2 inconclusive" in gate_summary(rep, strict=True)
 
 
 @pytest.mark.slow

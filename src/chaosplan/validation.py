@@ -417,7 +417,7 @@ def _bounds(scn: Scenario) -> list[_Bound]:
     model = scn.robot.model
     forward = cfg.formulation != "inverse"
     uncertain = scn.uncertain
-    nominal = "nominal robot only (deterministic plan)"
+    nominal = "planned for the nominal robot only (deterministic plan); validated as mu +/- alpha sigma of the declared family"
     fixed_input = cfg.formulation == "forward"  # hybrid and closed-loop torques depend on the robot
     torque_ref = "constraints.torque (default: the URDF's effort limits) [N m]"
     out = [
@@ -978,7 +978,11 @@ def _terminal(
 
     if term.hard_mean:
         of_error = term.hard_mean == "error"
-        m, lo, hi = mean_interval(e if of_error else np.hstack([qT - scn.qf, vT - scn.vf]), confidence)
+        dev = e if of_error else np.hstack([qT - scn.qf, vT - scn.vf])
+        # One claim on k components: each component's interval at 1 - (1 - c) / k (Bonferroni), so that a plan whose
+        # mean is at its goal fails with probability at most 1 - c, not about k (1 - c)
+        k = max(1, int(np.sum(np.std(dev, axis=0) > 0)))
+        m, lo, hi = mean_interval(dev, 1.0 - (1.0 - confidence) / k)
         inside = (lo - tol <= 0.0) & (0.0 <= hi + tol)
         statistical["terminal_mean"] = {
             "constraint": (f"E[e(t_f)] = 0 (error {term.error!r})" if of_error else "E[q(t_f)] = qf, E[qdot(t_f)] = vf")
@@ -987,6 +991,7 @@ def _terminal(
             "ci_low": lo,
             "ci_high": hi,
             "max_abs_mc": float(np.max(np.abs(m))),
+            "components_tested": k,
             "verdict": "pass" if bool(np.all(inside)) else "fail",
         }
     if term.variance_max is not None:
@@ -1209,6 +1214,17 @@ def failed_claims(report: ValidationReport, strict: bool = False) -> list[str]:
     bad = ("fail", "inconclusive") if strict else ("fail",)
     return [f"{e['verdict']}: " + _claim_line(k, e) if strict else _claim_line(k, e)
             for k, e in entries.items() if e.get("verdict") in bad]
+
+
+def gate_summary(report: ValidationReport, strict: bool = False) -> str:
+    """The last line of a validation that fails its gate: how many claims failed and, with ``strict``, how
+    many were inconclusive, each with the ``validation.json`` field that lists them."""
+    entries = {**report.data["constraints"]["per_draw"], **report.data["constraints"]["statistical"]}
+    n_failed = sum(1 for e in entries.values() if e.get("verdict") == "fail")
+    n_open = sum(1 for e in entries.values() if e.get("verdict") == "inconclusive") if strict else 0
+    what = [f"{n_failed} failed (validation.json: summary.claims_failed)"] if n_failed else []
+    what += [f"{n_open} inconclusive, failed by --strict (validation.json: summary.claims_inconclusive)"] if n_open else []
+    return f"of the claims validated over {report.data.get('n_samples', '?')} draws, {' and '.join(what) or 'none failed'}"
 
 
 def inconclusive_claims(report: ValidationReport) -> list[str]:

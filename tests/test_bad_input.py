@@ -423,3 +423,19 @@ def test_every_free_form_field_of_the_wrong_type_is_refused_by_its_key_path(wher
             except Exception as exc:  # noqa: BLE001 - anything else is a traceback for the user
                 pytest.fail(f"{path}.{'.'.join(loc)} = {value!r}: {type(exc).__name__}: {exc}")
             pytest.fail(f"{path}.{'.'.join(loc)} = {value!r} was accepted")
+
+
+def test_a_start_of_the_wrong_length_names_the_joints_and_the_gripper_rule() -> None:
+    """z1 with its jaw not locked plans 7 joints: a 6-value q0 (the arm's) is refused naming all 7 in order."""
+    from chaosplan.robot import erd_share_dir
+    from chaosplan.scenario import build_scenario
+
+    if erd_share_dir() is None:
+        pytest.skip("example-robot-data is not installed")
+    d = {"name": "z1", "robot": {"urdf": "erd:z1"}, "formulation": "inverse", "mode": "deterministic",
+         "task": {"q0": [0.0] * 6, "qf": [0.3] * 6, "t_f": 2.0}, "objective": {"terms": {"effort": 1.0}}}
+    names = list(load_robot("erd:z1").joint_names)
+    with pytest.raises(ConfigError) as exc:
+        build_scenario(parse_config(d))
+    assert exc.value.path == "task.q0" and ", ".join(names) in str(exc.value) and "robot.locked_joints" in str(exc.value)
+    assert names[-1] == "jointGripper" and "got 6" in str(exc.value)

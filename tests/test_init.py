@@ -167,3 +167,36 @@ def test_starter_runs_end_to_end(tmp_path: Path) -> None:
     assert _init("erd:kinova", path) == 0
     assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-plots", "--no-html"]) == 0
     assert (tmp_path / "out" / "result.json").is_file()
+
+
+@pytest.mark.parametrize("arm", ["erd:ur10", "erd:xarm7", "erd:so101"])
+def test_init_can_put_the_sphere_in_the_way(arm: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--obstacle in-the-way: the straight joint-space line passes through the sphere and both ends are clear of it
+    by 3 cm beyond the margin (Pinocchio's computeDistance on the convex hulls, as the planner sees the meshes)."""
+    path = tmp_path / "c.yaml"
+    assert _init(arm, path, "--obstacle", "in-the-way") == 0
+    assert "one sphere on the hand's straight path" in capsys.readouterr().err
+    cfg = yaml.safe_load(path.read_text())
+    robot = load_robot(arm, locked_joints=cfg["robot"].get("locked_joints") or None)
+    model, gm = robot.model, robot.collision_model.copy()
+    for go in gm.geometryObjects:
+        if isinstance(go.geometry, coal.BVHModelBase):
+            go.geometry.buildConvexHull(True, "Qt")
+            go.geometry = go.geometry.convex
+    sphere = cfg["constraints"]["obstacles"][0]
+    sid = gm.addGeometryObject(pin.GeometryObject("sphere", 0, pin.SE3(np.eye(3), np.array(sphere["position"])),
+                                                  coal.Sphere(sphere["radius"])))
+    for i in range(gm.ngeoms - 1):
+        gm.addCollisionPair(pin.CollisionPair(i, sid))
+    gd, data = gm.createData(), model.createData()
+
+    def clearance(q: np.ndarray) -> float:
+        pin.updateGeometryPlacements(model, data, gm, gd, q)
+        return min(pin.computeDistance(gm, gd, k).min_distance for k in range(len(gm.collisionPairs)))
+
+    q0, qf = (np.array(cfg["task"][k], dtype=float) for k in ("q0", "qf"))
+    margin = cfg["constraints"]["collision"]["margin"]
+    assert min(clearance(q0), clearance(qf)) >= margin + 0.02 - 1e-4
+    assert min(clearance(q0 + s * (qf - q0)) for s in np.linspace(0.0, 1.0, 41)) < margin
+    assert cli.main(["check", str(path)]) == 0
+    assert "obstacle sphere: the joint-space line from task.q0 to task.qf " in capsys.readouterr().out

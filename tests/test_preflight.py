@@ -228,3 +228,32 @@ def test_an_infeasible_plan_names_the_largest_violations(tmp_path: Path, capsys:
     group, joint, node, t, amount = m.group(1), m.group(2), int(m.group(3)), float(m.group(4)), float(m.group(5))
     assert group.startswith("torque") and 0 <= node < 31 and 0.0 <= t <= 0.4 + 1e-9 and amount > 1e-3, err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("urdf", ["erd:ur10", "erd:xarm7"])
+def test_check_says_how_near_the_straight_line_comes_to_each_obstacle(urdf: str, tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """A sphere on the line's middle (the end effector there) is passed through, one 0.5 m above the base's
+    reach clears it; the distances checked against Pinocchio's computeDistance at the reported point."""
+    from chaosplan.preflight import line_clearance
+
+    d, robot = _arm_config(urdf, collision={"margin": 0.01})
+    m, data = robot.model, robot.model.createData()
+    q0, qf = np.asarray(d["task"]["q0"]), np.asarray(d["task"]["qf"])
+    pin.framesForwardKinematics(m, data, 0.5 * (q0 + qf))
+    on = np.array(data.oMf[m.getFrameId(end_effector_frame(m), pin.FrameType.BODY)].translation)
+    far = np.array([0.0, 0.0, 3.0])
+    d["constraints"]["obstacles"] = [{"name": "on_line", "shape": "sphere", "radius": 0.04, "position": on.tolist()},
+                                     {"name": "far", "shape": "sphere", "radius": 0.04, "position": far.tolist()}]
+    entries = {c["obstacle"]: c for c in line_clearance(build_scenario(parse_config(d), CONFIGS))}
+    for name, centre in (("on_line", on), ("far", far)):
+        c = entries[name]
+        link, dist = _worst_link_distance(robot, q0 + c["s"] * (qf - q0), centre, 0.04)
+        assert c["distance"] == pytest.approx(dist, abs=1e-4) and c["link"] == link, (c, link, dist)
+    assert entries["on_line"]["distance"] < 0 and entries["far"]["distance"] > 1.0
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(d))
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "obstacle on_line: the joint-space line from task.q0 to task.qf passes " in out and "must go around it" in out
+    assert "obstacle far: the joint-space line from task.q0 to task.qf clears it by " in out

@@ -87,8 +87,8 @@ def _print_margins(r: dict, cfg: object) -> None:
     for name, value in margins.items():
         print(f"  margin {name:28s} {value: .4g}{_margin_flag(name, value, r)}", file=sys.stderr)
     if r["margins_family"] is not None and cfg.mode == "deterministic":
-        print("  over the declared distribution (mu +/- alpha sigma), information: a deterministic plan claims its nominal "
-              "robot only ('chaosplan validate' reports the family):", file=sys.stderr)
+        print("  over the declared distribution (mu +/- alpha sigma): a deterministic plan is planned for its nominal robot; "
+              "'chaosplan validate' checks these over the family, and exits 7 where they break:", file=sys.stderr)
         for name in ("torque_upper", "torque_lower"):
             value = r["margins_family"][name]
             flag = "" if value >= -1e-6 else f"   (the family leaves the bound by {-value:.4g})"
@@ -97,8 +97,12 @@ def _print_margins(r: dict, cfg: object) -> None:
         print(f"  {r['t_f_set_by']}", file=sys.stderr)
     on_bound = [n for n, note in r.get("margin_notes", {}).items() if "certify" in note]
     if on_bound:
-        print(f"  {', '.join(on_bound)} sit on their bounds (margin ~ 0): Monte Carlo noise cannot decide these claims; "
-              "'chaosplan certify' plans them with a margin a validation can confirm", file=sys.stderr)
+        one = len(on_bound) == 1
+        print(f"  {', '.join(on_bound)} {'sits on its bound' if one else 'sit on their bounds'} (margin ~ 0): "
+              f"{'this claim is a statistic' if one else 'these claims are statistics'} of the family (mu +/- alpha sigma), "
+              "so the robots in its tail go past the bound ('chaosplan validate' measures the share: its per-draw rate; "
+              "constraints.chance bounds the share instead); Monte Carlo noise cannot decide a claim on its bound: "
+              "'chaosplan certify' plans it with a margin a validation can confirm", file=sys.stderr)
 
 
 def _print_starts(r: dict) -> None:
@@ -130,6 +134,7 @@ def _check(args: argparse.Namespace) -> int:
     from chaosplan.broad_phase import BroadPhase
     from chaosplan.config import load_config
     from chaosplan.formulations import get_formulation
+    from chaosplan.preflight import line_clearance
     from chaosplan.scenario import build_scenario
 
     for path in args.configs:
@@ -148,6 +153,14 @@ def _check(args: argparse.Namespace) -> int:
                 if broad is not None else "")
         print(f"{path}: ok ({cfg.formulation}, {cfg.mode}, robot {cfg.robot.urdf} with {scn.nv} joints{cont}{gpc}; "
               f"NLP {problem.n_x} variables, {problem.n_g} constraints{pairs})")
+        margin = float(cfg.constraints.collision.margin)
+        for c in line_clearance(scn):
+            d, where = c["distance"], f"link {c['link']} at s = {c['s']:.2f} of the line"
+            how = (f"passes {1e3 * -d:.1f} mm inside it ({where}): the plan must go around it" if d < 0 else
+                   f"comes within {1e3 * d:.1f} mm of it ({where}): inside the {1e3 * margin:g} mm collision margin, the plan "
+                   "must keep away from it" if d < margin else
+                   f"clears it by {1e3 * d:.1f} mm ({where}): it does not stand in the way of the straight move")
+            print(f"  obstacle {c['obstacle']}: the joint-space line from task.q0 to task.qf {how}")
     return 0
 
 
@@ -165,9 +178,11 @@ def _init(args: argparse.Namespace) -> int:
     from chaosplan.starter import write_starter
 
     locked = parse_locked_joints(args.locked_joints) if args.locked_joints is not None else None
-    s = write_starter(args.robot, args.out, mode=args.mode, force=args.force, locked_joints=locked, seed=args.seed)
+    s = write_starter(args.robot, args.out, mode=args.mode, force=args.force, locked_joints=locked, seed=args.seed,
+                      obstacle=args.obstacle)
     lock = f", {', '.join(s.locked)} locked" if s.locked else ""
-    sphere = ", one sphere" if s.sphere is not None else ""
+    where = "on the hand's straight path" if s.sphere_in_the_way else "beside the hand's straight path"
+    sphere = f", one sphere {where}" if s.sphere is not None else f", no sphere (none fits {where} with the ends clear of it)"
     print(f"chaosplan: wrote {args.out}: {s.robot} ({len(s.q0)} joints{lock}), {args.mode} time-optimal inverse plan, "
           f"start {s.source[0]} and goal {s.source[1]}, payload U(mean {s.payload_mean:g}, std {s.payload_std:g}) kg "
           f"at {s.end_effector}, floor at z >= {s.floor:g} m{sphere}", file=sys.stderr)
@@ -243,6 +258,7 @@ def _validate(args: argparse.Namespace) -> int:
     from chaosplan.validation import (
         check_arguments,
         failed_claims,
+        gate_summary,
         inconclusive_claims,
         load_run,
         print_summary,
@@ -264,10 +280,9 @@ def _validate(args: argparse.Namespace) -> int:
         for line in inconclusive_claims(report):
             print(f"chaosplan: note: inconclusive (passes; --strict fails it, chaosplan certify decides it): {line}", file=sys.stderr)
     for line in failed:
-        print(f"chaosplan: error: claim failed: {line}", file=sys.stderr)
+        print(f"chaosplan: error: claim {'not passed' if args.strict else 'failed'}: {line}", file=sys.stderr)
     if failed:
-        print(f"chaosplan: error: {len(failed)} validated claim{'s' if len(failed) != 1 else ''} failed over "
-              f"{report.data['n_samples']} draws (validation.json: summary.claims_failed)", file=sys.stderr)
+        print(f"chaosplan: error: {gate_summary(report, strict=args.strict)}", file=sys.stderr)
         return EXIT_CLAIM_FAILED
     return 0
 
@@ -362,6 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("--locked-joints", metavar="J=V,...",
                     help="joints to lock at a position (rad or m) instead of the gripper joints init finds")
     it.add_argument("--seed", type=int, default=0, help="seed of the drawn start and goal (default 0)")
+    it.add_argument("--obstacle", choices=("beside", "in-the-way"), default="beside",
+                    help="the sphere beside the hand's straight path (default), or on it, so that the plan must go around it")
     it.set_defaults(func=_init)
     v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
     v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")

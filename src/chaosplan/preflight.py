@@ -148,3 +148,32 @@ def check_ends(scn: Any) -> None:
         _check_collision(scn, key, q, what)
         _check_half_spaces(scn, key, q, what)
         _check_static_torque(scn, key, q, v, what)
+
+
+def line_clearance(scn: Any, n: int = 41) -> list[dict[str, Any]]:
+    """How near the joint-space line from ``task.q0`` to ``task.qf`` comes to each obstacle (``chaosplan check``).
+
+    The line is the solver's default start of an inverse plan; an obstacle it passes through
+    (negative ``distance``) is one the plan must go around, one it clears by more than the
+    collision margin one the plan can ignore. Coal's signed distances of every robot
+    geometry paired with the obstacle, at ``n`` evenly spaced points of the line.
+
+    Returns:
+        One entry per obstacle: ``obstacle``, ``distance`` [m] (least over the line),
+        ``link`` (the robot link nearest it there), ``s`` (where on the line, 0 the start, 1 the goal).
+    """
+    if scn.distance is None or not scn.obstacles:
+        return []
+    names = [p.split(PAIR_SEPARATOR, 1) for p in scn.distance.pair_names]
+    obstacles = [o.name for o in scn.obstacles]
+    s_line = np.linspace(0.0, 1.0, n)
+    d = np.array([np.asarray(scn.distance.distances(scn.q0 + s * (scn.qf - scn.q0)), dtype=float) for s in s_line])
+    out = []
+    for name in obstacles:
+        cols = [k for k, (_, b) in enumerate(names) if b == name]
+        if not cols:
+            continue
+        sub = d[:, cols]
+        i, j = np.unravel_index(int(np.argmin(sub)), sub.shape)
+        out.append({"obstacle": name, "distance": float(sub[i, j]), "link": _link_of(scn, names[cols[j]][0]), "s": float(s_line[i])})
+    return out

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import casadi as ca
@@ -368,11 +369,14 @@ class Scenario:
         return self.pi_nominal[None, :]
 
 
-def _vector(values: list[float] | None, n: int, path: str, default: float = 0.0) -> np.ndarray:
+def _vector(values: list[float] | None, n: int, path: str, default: float = 0.0, joints: Sequence[str] = ()) -> np.ndarray:
+    """A per-joint list as an array; of the wrong length, refused naming the joints in planning order."""
     if values is None:
         return np.full(n, default)
     if len(values) != n:
-        raise ConfigError(path, f"expected {n} values (one per joint), got {len(values)}")
+        order = (f": {', '.join(joints)} (chaosplan inspect lists them; a gripper's joints are removed by "
+                 "robot.locked_joints)") if joints else ""
+        raise ConfigError(path, f"expected {n} values, one per planned joint{order}, got {len(values)}")
     return np.asarray(values, dtype=float)
 
 
@@ -414,10 +418,10 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     s_nodes, w_nodes = quadrature_weights(tr.n_nodes)
 
     task = cfg.task
-    q0 = _vector(task.q0, nv, "task.q0")
-    qf = _vector(task.qf, nv, "task.qf")
-    v0 = _vector(task.v0, nv, "task.v0")
-    vf = _vector(task.vf, nv, "task.vf")
+    q0 = _vector(task.q0, nv, "task.q0", joints=robot.joint_names)
+    qf = _vector(task.qf, nv, "task.qf", joints=robot.joint_names)
+    v0 = _vector(task.v0, nv, "task.v0", joints=robot.joint_names)
+    vf = _vector(task.vf, nv, "task.vf", joints=robot.joint_names)
     n_fixed = 4 + (2 if tr.zero_end_acceleration else 0)
     if tr.n_ctrl <= n_fixed:
         raise ConfigError("trajectory.n_ctrl", f"must exceed the {n_fixed} control points fixed by the end conditions")

@@ -67,6 +67,7 @@ class StarterConfig:
         floor: The half-space's offset [m] (n = z).
         payload_mean, payload_std: The uniform payload's mean and std [kg].
         sphere: The sphere's centre and radius [m], or None.
+        sphere_in_the_way: The sphere is on the end effector's straight path (``--obstacle in-the-way``).
         source: Where the ends came from (``srdf:NAME`` or ``drawn``), start then goal.
         self_collision: Whether the config checks self-collision (the robot has an SRDF).
     """
@@ -85,6 +86,7 @@ class StarterConfig:
     source: tuple[str, str]
     self_collision: bool
     notes: list[str] = field(default_factory=list)
+    sphere_in_the_way: bool = False
 
 
 def group_states(srdf: str | Path | None) -> dict[str, dict[str, float]]:
@@ -261,11 +263,26 @@ def _payload(poses: _Poses, q0: np.ndarray, qf: np.ndarray) -> tuple[float, floa
     return mean, float(f"{mean / 4:.2g}")
 
 
-def _sphere(robot, poses: _Poses, q0: np.ndarray, qf: np.ndarray, reach: float) -> tuple[tuple[float, float, float], float] | None:
-    """A sphere beside the end effector's path along the joint-space line, clear of the robot there by a few cm."""
+def _sphere(robot, poses: _Poses, q0: np.ndarray, qf: np.ndarray, reach: float,
+            in_the_way: bool = False) -> tuple[tuple[float, float, float], float] | None:
+    """A sphere beside the end effector's path along the joint-space line, clear of the robot there by a few cm;
+    ``in_the_way``: on that path (the line passes through it, the ends clear of it), so the plan must go around it."""
     from chaosplan.collision import SignedDistance, obstacles_from_config
 
     radius = float(f"{np.clip(0.08 * reach, 0.02, 0.08):.2g}")
+    if in_the_way:
+        for frac in (0.5, 0.4, 0.6, 0.3, 0.7):
+            pin.framesForwardKinematics(poses.model, poses.data, q0 + frac * (qf - q0))
+            c = np.round(poses.data.oMf[poses.ee].translation, 3)
+            for r in (radius, 0.75 * radius, 0.5 * radius):
+                r = float(f"{r:.2g}")
+                if c[2] - r < poses.floor + END_CLEARANCE:
+                    continue
+                obs = obstacles_from_config([{"name": "sphere", "shape": "sphere", "radius": r, "position": c.tolist()}])
+                sd = SignedDistance(poses.model, robot.collision_model, obs)
+                if min(float(np.min(sd.distances(q))) for q in (q0, qf)) >= COLLISION_MARGIN + 0.02:
+                    return (float(c[0]), float(c[1]), float(c[2])), r
+        return None
     pts = []
     for q in _line(q0, qf, 3):
         pin.framesForwardKinematics(poses.model, poses.data, q)
@@ -393,7 +410,8 @@ def _render(s: StarterConfig, robot, mode: str, t_f: tuple[float, float, float],
     if s.sphere is not None:
         (x, y, z), r = s.sphere
         L += ["  obstacles:                   # static obstacles [m]: box (size), sphere (radius), cylinder, capsule, mesh",
-              "    # A sphere beside the joint-space line from q0 to qf, clear of the robot there.",
+              ("    # A sphere on the end effector's path along the joint-space line from q0 to qf: the plan goes around it."
+               if s.sphere_in_the_way else "    # A sphere beside the joint-space line from q0 to qf, clear of the robot there."),
               f"    - {{name: sphere, shape: sphere, radius: {r:g}, position: {_vec((x, y, z))}}}"]
     else:
         L += ["  obstacles: []                # e.g. - {name: ball, shape: sphere, radius: 0.05, position: [0.4, 0.0, 0.3]}"]
@@ -424,7 +442,7 @@ def _checked_pairs(robot, kept: Sequence[tuple[str, str]]) -> list[tuple[str, st
 
 
 def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mapping[str, float] | None = None,
-                 seed: int = 0) -> StarterConfig:
+                 seed: int = 0, obstacle: str = "beside") -> StarterConfig:
     """Choose a starter config for a fixed-base arm and write its text (:class:`StarterConfig`).
 
     Args:
@@ -432,6 +450,8 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
         mode: ``uncertain`` or ``deterministic``.
         locked_joints: Joints to lock instead of the gripper joints found (:func:`gripper_joints`).
         seed: Seed of the drawn poses (the same seed, the same file).
+        obstacle: ``beside`` (a sphere beside the end effector's straight path: the plan may pass it) or
+            ``in-the-way`` (on that path, the ends clear of it: the plan must go around it).
 
     Raises:
         ConfigError: For a mode that is not one of the two.
@@ -443,6 +463,8 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
 
     if mode not in ("uncertain", "deterministic"):
         raise ConfigError("--mode", f"expected uncertain or deterministic, got {mode!r}")
+    if obstacle not in ("beside", "in-the-way"):
+        raise ConfigError("--obstacle", f"expected beside or in-the-way, got {obstacle!r}")
     cls = classify_robot(robot_name)
     if not cls.arm:
         raise RobotError(f"init: {robot_name} is not a fixed-base arm ({cls.why}); chaosplan robots --arms lists the arms")
@@ -469,14 +491,15 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
     q0, qf, source = _draw_ends(poses, states, np.random.default_rng(seed))
     mean, std = _payload(poses, q0, qf)
     s = StarterConfig(robot=robot_name, text="", q0=q0, qf=qf, locked=locked, end_effector=ee, wrist=wrist, floor=floor,
-                      payload_mean=mean, payload_std=std, sphere=_sphere(robot, poses, q0, qf, reach), source=source,
+                      payload_mean=mean, payload_std=std, sphere=_sphere(robot, poses, q0, qf, reach, obstacle == "in-the-way"),
+                      sphere_in_the_way=obstacle == "in-the-way", source=source,
                       self_collision=False)
     s.text = _render(s, robot, mode, _t_f(model, q0, qf), len(sc.kept), seed)
     return s
 
 
 def write_starter(robot_name: str, out: str | Path, mode: str = "uncertain", force: bool = False,
-                  locked_joints: Mapping[str, float] | None = None, seed: int = 0) -> StarterConfig:
+                  locked_joints: Mapping[str, float] | None = None, seed: int = 0, obstacle: str = "beside") -> StarterConfig:
     """Write :func:`make_starter`'s config to ``out`` atomically (a temporary file, then ``os.replace``).
 
     Raises:
@@ -487,7 +510,7 @@ def write_starter(robot_name: str, out: str | Path, mode: str = "uncertain", for
         raise ConfigError("--out", f"{out} is a folder; give a file name, e.g. {out / 'starter.yaml'}")
     if out.exists() and not force:
         raise ConfigError("--out", f"{out} exists; pass --force to overwrite it")
-    s = make_starter(robot_name, mode, locked_joints, seed)
+    s = make_starter(robot_name, mode, locked_joints, seed, obstacle)
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise ConfigError("--out", f"folder {folder} does not exist")

@@ -182,7 +182,14 @@ def test_robots_arms_lists_arms_only_and_fast(capsys: pytest.CaptureFixture[str]
     for not_arm in ("erd:a1", "erd:solo12", "erd:allegro_right_hand", "erd:talos_reduced", "erd:baxter", "erd:tiago",
                     "erd:double_pendulum", "erd:anymal-kinova", "erd:alex_nub_hands", "planar_2link"):
         assert not_arm not in names
-    assert "erd:ur10                         arm, 6 DOF, end effector tool0" in out
+    assert "erd:ur10                         arm, 6 DOF, end effector tool0; the file of erd:ur10_robot" in out
+    # The gripper's joints are counted and named: locking them leaves the arm's own DOF (Pinocchio's reduced model)
+    for arm, arm_dof in (("erd:z1", 6), ("erd:panda", 7), ("erd:so101", 5)):
+        line = next(x for x in out.splitlines() if x.startswith(arm + " "))
+        joints = line.split("gripper: ", 1)[1].split(")", 1)[0].split(", ")
+        full = load_robot(arm).model
+        assert f"{full.nv} DOF ({arm_dof} arm + {len(joints)} gripper: " in line
+        assert load_robot(arm, locked_joints={j: 0.0 for j in joints}).model.nv == arm_dof
     assert elapsed < 15.0  # a URDF parse per robot, no meshes
     assert cli.main(["robots"]) == 0
     lines = capsys.readouterr().out.splitlines()

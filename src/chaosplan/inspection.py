@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from chaosplan.errors import ConfigError, RobotError
 from chaosplan.robot import (
+    ERD_ALIASES,
     Robot,
     _continuous_as_revolute,
     arm_chain,
@@ -128,6 +129,7 @@ class RobotClass:
     dof: int
     end_effector: str | None
     why: str  # for a robot that is not an arm: the first rule it breaks
+    gripper: tuple[str, ...] = ()  # the joints off the arm's chain (a gripper's): planned unless robot.locked_joints fixes them
 
 
 def _arm_verdict(model: pin.Model, types: Sequence[str]) -> str:
@@ -167,7 +169,9 @@ def classify_robot(name: str) -> RobotClass:
     types = [j["type"] for j in urdf_joints(urdf).values()]
     why = _arm_verdict(model, types)
     ee = suggested_end_effector_frame(model) if model.njoints > 1 else None
-    return RobotClass(name=name, arm=not why, dof=int(model.nv), end_effector=ee, why=why)
+    arm = set(arm_chain(model)) if not why else set()
+    gripper = tuple(str(model.names[j]) for j in range(1, model.njoints) if arm and j not in arm)
+    return RobotClass(name=name, arm=not why, dof=int(model.nv), end_effector=ee, why=why, gripper=gripper)
 
 
 def list_robots(arms_only: bool = False) -> list[str]:
@@ -185,7 +189,10 @@ def list_robots(arms_only: bool = False) -> list[str]:
                 lines.append(f"{name}  (cannot be read: {exc})")
             continue
         if c.arm:
-            lines.append(f"{name:32s} arm, {c.dof} DOF, end effector {c.end_effector}")
+            grip = f" ({c.dof - len(c.gripper)} arm + {len(c.gripper)} gripper: {', '.join(c.gripper)})" if c.gripper else ""
+            short = ERD_ALIASES.get(name[4:]) if name.startswith("erd:") else None
+            same = f"; the file of erd:{Path(short).stem}" if short and Path(short).stem != name[4:] else ""
+            lines.append(f"{name:32s} arm, {c.dof} DOF{grip}, end effector {c.end_effector}{same}")
         elif not arms_only:
             lines.append(name)
     return lines

@@ -32,6 +32,31 @@ DETERMINISTIC_CONFIG = CONFIGS / "pick_place_inverse_time_deterministic.yaml"
 _RAW: dict[Path, dict[str, Any]] = {}
 
 
+def sphere_clearance(robot: Any, centre: Any, radius: float) -> Callable[[Any], float]:
+    """``q -> `` the least signed distance of the robot's collision geometry to a sphere, by Pinocchio's
+    ``computeDistance`` (meshes as coal's convex hulls, as the planner sees them): an independent check."""
+    import coal
+    import numpy as np
+    import pinocchio as pin
+
+    model, gm = robot.model, robot.collision_model.copy()
+    for go in gm.geometryObjects:
+        if isinstance(go.geometry, coal.BVHModelBase):
+            go.geometry.buildConvexHull(True, "Qt")
+            go.geometry = go.geometry.convex
+    sid = gm.addGeometryObject(pin.GeometryObject("sphere_test", 0, pin.SE3(np.eye(3), np.asarray(centre, dtype=float)),
+                                                  coal.Sphere(radius)))
+    for g in range(gm.ngeoms - 1):
+        gm.addCollisionPair(pin.CollisionPair(g, sid))
+    gd, data = gm.createData(), model.createData()
+
+    def clearance(q: Any) -> float:
+        pin.updateGeometryPlacements(model, data, gm, gd, np.asarray(q, dtype=float))
+        return min(pin.computeDistance(gm, gd, k).min_distance for k in range(len(gm.collisionPairs)))
+
+    return clearance
+
+
 def config_dict(path: Path) -> dict[str, Any]:
     """A fresh, editable copy of a YAML config as a dict."""
     if path not in _RAW:

@@ -20,6 +20,7 @@ import pytest
 import yaml
 
 from chaosplan import cli
+from conftest import sphere_clearance
 from chaosplan.robot import erd_share_dir, load_robot, resolve_frame
 
 pytestmark = pytest.mark.skipif(erd_share_dir() is None, reason="example-robot-data is not installed")
@@ -178,22 +179,8 @@ def test_init_can_put_the_sphere_in_the_way(arm: str, tmp_path: Path, capsys: py
     assert "one sphere on the hand's straight path" in capsys.readouterr().err
     cfg = yaml.safe_load(path.read_text())
     robot = load_robot(arm, locked_joints=cfg["robot"].get("locked_joints") or None)
-    model, gm = robot.model, robot.collision_model.copy()
-    for go in gm.geometryObjects:
-        if isinstance(go.geometry, coal.BVHModelBase):
-            go.geometry.buildConvexHull(True, "Qt")
-            go.geometry = go.geometry.convex
     sphere = cfg["constraints"]["obstacles"][0]
-    sid = gm.addGeometryObject(pin.GeometryObject("sphere", 0, pin.SE3(np.eye(3), np.array(sphere["position"])),
-                                                  coal.Sphere(sphere["radius"])))
-    for i in range(gm.ngeoms - 1):
-        gm.addCollisionPair(pin.CollisionPair(i, sid))
-    gd, data = gm.createData(), model.createData()
-
-    def clearance(q: np.ndarray) -> float:
-        pin.updateGeometryPlacements(model, data, gm, gd, q)
-        return min(pin.computeDistance(gm, gd, k).min_distance for k in range(len(gm.collisionPairs)))
-
+    clearance = sphere_clearance(robot, sphere["position"], sphere["radius"])
     q0, qf = (np.array(cfg["task"][k], dtype=float) for k in ("q0", "qf"))
     margin = cfg["constraints"]["collision"]["margin"]
     assert min(clearance(q0), clearance(qf)) >= margin + 0.02 - 1e-4

@@ -12,7 +12,6 @@ import json
 import math
 from pathlib import Path
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -21,6 +20,7 @@ import yaml
 from chaosplan import cli
 from chaosplan.plan import Plan
 from chaosplan.robot import erd_share_dir, load_robot, resolve_frame
+from conftest import sphere_clearance
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(erd_share_dir() is None, reason="example-robot-data is not installed")]
 
@@ -60,20 +60,7 @@ def test_plan_your_own_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert rc == 0 and "obstacle sphere: the joint-space line from task.q0 to task.qf passes " in out
     robot = load_robot(ARM)
     model = robot.model
-    gm = robot.collision_model.copy()
-    for go in gm.geometryObjects:  # the meshes as coal's convex hulls, as the planner sees them
-        if isinstance(go.geometry, coal.BVHModelBase):
-            go.geometry.buildConvexHull(True, "Qt")
-            go.geometry = go.geometry.convex
-    sid = gm.addGeometryObject(pin.GeometryObject("sphere", 0, pin.SE3(np.eye(3), np.array(sphere["position"])),
-                                                  coal.Sphere(sphere["radius"])))
-    for g in range(gm.ngeoms - 1):
-        gm.addCollisionPair(pin.CollisionPair(g, sid))
-    gd, data = gm.createData(), model.createData()
-
-    def clearance(q: np.ndarray) -> float:
-        pin.updateGeometryPlacements(model, data, gm, gd, q)
-        return min(pin.computeDistance(gm, gd, k).min_distance for k in range(len(gm.collisionPairs)))
+    clearance = sphere_clearance(robot, sphere["position"], sphere["radius"])
 
     q0, qf = np.array(cfg["task"]["q0"]), np.array(cfg["task"]["qf"])
     margin = cfg["constraints"]["collision"]["margin"]

@@ -121,6 +121,21 @@ def _payload_model(model: pin.Model, frame: str, mass: float) -> pin.Model:
     return m
 
 
+def _affine_torques(folder: Path, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(tau_0, tau_1)`` with tau(m) = tau_0 + m tau_1 exactly along the plan of ``folder`` at times ``t``
+    (its B-spline read from plan.json with scipy, pin.rnea with no payload and with 1 kg at the tip)."""
+    plan = json.loads((folder / "plan.json").read_text())
+    bs = BSpline(np.array(plan["knots"]), np.array(plan["control_points"]), plan["degree"])
+    q, v, acc = bs(t), bs.derivative(1)(t), bs.derivative(2)(t)
+    base = scenario_from_dict(_variant("pick_place_inverse_time_deterministic")).robot.model
+    tau = {}
+    for mass in (0.0, 1.0):
+        model = _payload_model(base, "tip", mass)
+        data = model.createData()
+        tau[mass] = np.stack([pin.rnea(model, data, q[k], v[k], acc[k]) for k in range(t.size)])
+    return tau[0.0], tau[1.0] - tau[0.0]
+
+
 @pytest.mark.slow
 def test_inverse_torque_statistics_match_the_affine_closed_form(inverse_dir: Path) -> None:
     # Seed 1: the intervals below are 95 % ones, and every one of them misses when the sample mean of
@@ -131,16 +146,7 @@ def test_inverse_torque_statistics_match_the_affine_closed_form(inverse_dir: Pat
     t, m = a["t"], a["thetas"][:, 0]
     assert m.min() >= M_LOW and m.max() <= M_HIGH
     # tau(m) = tau_0 + m tau_1 exactly, along the plan's q(t) (B-spline of plan.json, scipy).
-    plan = json.loads((inverse_dir / "plan.json").read_text())
-    bs = BSpline(np.array(plan["knots"]), np.array(plan["control_points"]), plan["degree"])
-    q, v, acc = bs(t), bs.derivative(1)(t), bs.derivative(2)(t)
-    base = scenario_from_dict(_variant("pick_place_inverse_time_deterministic")).robot.model
-    tau = {}
-    for mass in (0.0, 1.0):
-        model = _payload_model(base, "tip", mass)
-        data = model.createData()
-        tau[mass] = np.stack([pin.rnea(model, data, q[k], v[k], acc[k]) for k in range(t.size)])
-    tau0, tau1 = tau[0.0], tau[1.0] - tau[0.0]
+    tau0, tau1 = _affine_torques(inverse_dir, t)
     exact_mean, exact_std = tau0 + 1.0 * tau1, 0.5 * np.abs(tau1)
     # The MC statistics are those of an affine map of the drawn masses ...
     np.testing.assert_allclose(a["mc_tau_mean"], tau0 + m.mean() * tau1, atol=1e-9)
@@ -463,18 +469,9 @@ def test_validate_gates_on_the_deterministic_twin_whose_torque_claims_fail(inver
     assert rc == 7 and sorted(data["summary"]["claims_failed"]) == ["torque_lower", "torque_upper"], err
     assert len(failed) == 2 and all(" N m " in line and "Monte Carlo margin -" in line for line in failed), err
     # Independently: tau(m) = tau_0 + m tau_1 along the plan; over U(1, 0.5) mu + sigma exceeds 10 N m.
-    plan = json.loads((folder / "plan.json").read_text())
-    t = np.linspace(0.0, plan["t_f"], 401)
-    bs = BSpline(np.array(plan["knots"]), np.array(plan["control_points"]), plan["degree"])
-    q, v, acc = bs(t), bs.derivative(1)(t), bs.derivative(2)(t)
-    base = scenario_from_dict(_variant("pick_place_inverse_time_deterministic")).robot.model
-    tau = {}
-    for mass in (0.0, 1.0):
-        model = _payload_model(base, "tip", mass)
-        data_ = model.createData()
-        tau[mass] = np.stack([pin.rnea(model, data_, q[k], v[k], acc[k]) for k in range(t.size)])
-    tau1 = tau[1.0] - tau[0.0]
-    exact_upper = float(np.min(10.0 - (tau[0.0] + tau1 + 0.5 * np.abs(tau1))))
+    t = np.linspace(0.0, json.loads((folder / "plan.json").read_text())["t_f"], 401)
+    tau0, tau1 = _affine_torques(folder, t)
+    exact_upper = float(np.min(10.0 - (tau0 + tau1 + 0.5 * np.abs(tau1))))
     entry = data["constraints"]["per_draw"]["torque_upper"]
     assert exact_upper < -1.0 and entry["alpha_margin_mc_range"][1] < 0.0
     assert entry["alpha_margin_mc_range"][0] - 0.2 <= exact_upper <= entry["alpha_margin_mc_range"][1] + 0.2

@@ -38,11 +38,14 @@ def test_readme_python_example_runs(tmp_path: Path, capsys: pytest.CaptureFixtur
         os.chdir(cwd)
     result, report = namespace["result"], namespace["report"]
     assert result.solution.status == "Solve_Succeeded"
-    assert result.plan.t_f == pytest.approx(1.330221656, rel=1e-6)  # tests/data/reference_plans.json
+    # The first solve is the reference plan (tests/data/reference_plans.json: first_t_f); it broke |tau| <= 10
+    # between its nodes, and the run's two refinement rounds backed the bounds off (t_f 1.3302 -> 1.3355 s)
+    assert result.result["refinement"]["history"][0]["t_f"] == pytest.approx(1.330221656, rel=1e-6)
+    assert result.plan.t_f == pytest.approx(1.335506949, rel=1e-6) and result.result["refinement"]["converged"]
     assert (tmp_path / "out" / "demo" / "result.json").is_file()
     assert report.data["n_samples"] == 50
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0].startswith("Solve_Succeeded t_f = 1.3302 s")
+    assert printed[0].startswith("Solve_Succeeded t_f = 1.3355 s")
 
 
 def test_load_scenario_takes_a_mapping_like_the_file() -> None:

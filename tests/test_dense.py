@@ -132,3 +132,25 @@ def test_torque_bound_sets_t_f(solve: Any, paper_config: Any) -> None:
     assert names and names <= {"torque"}, names
     assert res.result["t_f_set_by"].startswith("t_f set by torque")
     assert active_constraints(res.nlp.problem, res.solution) == res.result["active"]
+
+
+@pytest.mark.slow
+def test_a_refinement_solve_that_fails_leaves_the_last_plan_and_exits_4(tmp_path: Any, monkeypatch: Any, capsys: Any) -> None:
+    """7 nodes: the plan breaks mu - sigma by 18 N m between them and the backed-off NLP is infeasible. With no
+    node doubling left the run keeps the plan it solved, says why, and exits 4 (not 3: a plan exists)."""
+    import chaosplan.runner as runner
+    from test_certify import _small_config
+
+    monkeypatch.setattr(runner, "MAX_NODE_DOUBLINGS", 0)
+    out = tmp_path / "out"
+    status = cli.main(["run", str(_small_config(tmp_path, n_nodes=7)), "--out", str(out), "--no-plots", "--no-html"])
+    err = capsys.readouterr().err
+    assert status == cli.EXIT_CHECK, err
+    assert "refinement round 1 failed to solve (IPOPT failed: status Infeasible_Problem_Detected" in err
+    assert "the last plan solved stands" in err
+    r = json.loads((out / "result.json").read_text())
+    ref = r["refinement"]
+    assert [f["round"] for f in ref["failed_solves"]] == [1] and ref["failed_solves"][0]["backoffs"]
+    assert ref["backoffs"] == [] and ref["rounds"] == 0 and not ref["converged"]  # the first solve's plan, unbacked
+    assert r["success"] is False and not r["checks"]["dense_grid"]["passed"]
+    assert r["t_f"] == pytest.approx(ref["history"][0]["t_f"], rel=1e-12)

@@ -216,7 +216,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
                     progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): doubling the nodes to "
                                    f"{len(scn.s_nodes)} and solving again from the plan without back-offs\n")
                 continue
-            scn, nlp, planned, ev, breaks = last
+            scn, nlp, planned, ev, breaks, backoffs = last
             if progress is not None:
                 progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): the last plan solved stands\n")
             break
@@ -226,7 +226,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),
                        "t_f": float(planned.plan.t_f), "objective": float(planned.solution.objective),
                        "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
-        last = (scn, nlp, planned, ev, breaks)
+        last = (scn, nlp, planned, ev, breaks, backoffs)
         if not breaks:
             break
         warm_start = planned.plan

@@ -170,7 +170,8 @@ def test_starter_runs_end_to_end(tmp_path: Path) -> None:
     assert (tmp_path / "out" / "result.json").is_file()
 
 
-@pytest.mark.parametrize("arm", ["erd:ur10", "erd:xarm7", "erd:so101"])
+@pytest.mark.parametrize("arm", ["erd:ur10", "erd:xarm7", "erd:so101", "erd:ur3", "erd:talos_left_arm", "erd:kinova",
+                                 "erd:ur5_gripper"])
 def test_init_can_put_the_sphere_in_the_way(arm: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """--obstacle in-the-way: the straight joint-space line passes through the sphere and both ends are clear of it
     by 3 cm beyond the margin (Pinocchio's computeDistance on the convex hulls, as the planner sees the meshes)."""
@@ -184,6 +185,6 @@ def test_init_can_put_the_sphere_in_the_way(arm: str, tmp_path: Path, capsys: py
     q0, qf = (np.array(cfg["task"][k], dtype=float) for k in ("q0", "qf"))
     margin = cfg["constraints"]["collision"]["margin"]
     assert min(clearance(q0), clearance(qf)) >= margin + 0.02 - 1e-4
-    assert min(clearance(q0 + s * (qf - q0)) for s in np.linspace(0.0, 1.0, 41)) < margin
+    assert min(clearance(q0 + s * (qf - q0)) for s in np.linspace(0.0, 1.0, 41)) < -0.2 * sphere["radius"]
     assert cli.main(["check", str(path)]) == 0
     assert "obstacle sphere: the joint-space line from task.q0 to task.qf " in capsys.readouterr().out

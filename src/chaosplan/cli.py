@@ -182,13 +182,14 @@ def _init(args: argparse.Namespace) -> int:
                       obstacle=args.obstacle)
     lock = f", {', '.join(s.locked)} locked" if s.locked else ""
     where = "on the hand's straight path" if s.sphere_in_the_way else "beside the hand's straight path"
-    sphere = f", one sphere {where}" if s.sphere is not None else f", no sphere (none fits {where} with the ends clear of it)"
+    sphere = (f", one sphere {where}" if s.sphere is not None else
+              f", no sphere (none fits {where} with the ends clear of it: another --seed draws other ends)")
     print(f"chaosplan: wrote {args.out}: {s.robot} ({len(s.q0)} joints{lock}), {args.mode} time-optimal inverse plan, "
           f"start {s.source[0]} and goal {s.source[1]}, payload U(mean {s.payload_mean:g}, std {s.payload_std:g}) kg "
           f"at {s.end_effector}, floor at z >= {s.floor:g} m{sphere}", file=sys.stderr)
     out = args.out.with_suffix("")
     print(f"next: chaosplan check {args.out}\n      chaosplan run {args.out} --out {out}\n"
-          f"      chaosplan validate {out} --samples 300", file=sys.stderr)
+          f"      chaosplan validate {out} --samples 500", file=sys.stderr)
     return 0
 
 
@@ -462,6 +463,12 @@ def _broken_pipe() -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``chaosplan`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
+    import warnings
+
+    def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
+        print(f"chaosplan: warning: {message}", file=sys.stderr)  # one line, as the robot-data warnings
+
+    previous, warnings.showwarning = warnings.showwarning, show
     try:
         status = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
@@ -477,6 +484,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ChaosplanError as exc:
         print(f"chaosplan: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    finally:
+        warnings.showwarning = previous
 
 
 if __name__ == "__main__":

@@ -92,7 +92,12 @@ def not_found(kind: str, name: str, available: Sequence[str]) -> str:
         available: The names that do exist.
 
     Returns:
-        A one-line message such as ``frame 'tool' not found; available: a, b``.
+        A one-line message such as ``frame 'tool_0' not found; did you mean 'tool0'?; available: a, b``
+        (the close names by :func:`difflib.get_close_matches`).
     """
-    names = ", ".join(sorted(available)) if available else "(none)"
-    return f"{kind} {name!r} not found; available: {names}"
+    import difflib
+
+    names = ", ".join(sorted(set(available))) if available else "(none)"
+    close = difflib.get_close_matches(name, sorted(set(available)), n=3, cutoff=0.6)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    return f"{kind} {name!r} not found{hint}; available: {names}"

@@ -474,7 +474,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
             HalfSpace(i, np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal), float(hs.offset), tuple(hs.frames))
             for i, hs in enumerate(cfg.constraints.half_spaces)
         ],
-        joint_weights=_vector(cfg.objective.joint_weights, nv, "objective.joint_weights", 1.0),
+        joint_weights=_vector(cfg.objective.joint_weights, nv, "objective.joint_weights", 1.0, robot.joint_names),
         state_lower=state_lower,
         state_upper=state_upper,
         self_collision=self_pairs,
@@ -508,7 +508,7 @@ def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
     """Per-joint vectors of the right size and frame names that exist (with their key paths)."""
     nv = robot.model.nv
     if cfg.objective.joint_weights is not None:
-        _vector(cfg.objective.joint_weights, nv, "objective.joint_weights")
+        _vector(cfg.objective.joint_weights, nv, "objective.joint_weights", joints=robot.joint_names)
     for i, hs in enumerate(cfg.constraints.half_spaces):
         if len(hs.normal) != 3 or np.linalg.norm(hs.normal) == 0:
             raise ConfigError(f"constraints.half_spaces[{i}].normal", "expected a non-zero 3-vector")
@@ -527,7 +527,7 @@ def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
     for path, g in starts:
         for key in ("offset", "amplitude"):
             if getattr(g, key) is not None:
-                _vector(getattr(g, key), nv, f"{path}.{key}")
+                _vector(getattr(g, key), nv, f"{path}.{key}", joints=robot.joint_names)
 
 
 def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any]) -> None:
@@ -573,8 +573,9 @@ def _torque_bounds(cfg: RunConfig, model: Any) -> tuple[np.ndarray, np.ndarray]:
     nv = model.nv
     lim = cfg.constraints.torque
     effort = np.asarray(model.effortLimit, dtype=float)
-    tau_lower = _vector(lim.lower, nv, "constraints.torque.lower", np.nan)
-    tau_upper = _vector(lim.upper, nv, "constraints.torque.upper", np.nan)
+    joints = [str(n) for n in list(model.names)[1:]]
+    tau_lower = _vector(lim.lower, nv, "constraints.torque.lower", np.nan, joints)
+    tau_upper = _vector(lim.upper, nv, "constraints.torque.upper", np.nan, joints)
     tau_upper = np.where(np.isnan(tau_upper), np.where(effort > 0, effort, np.inf), tau_upper)
     tau_lower = np.where(np.isnan(tau_lower), -tau_upper, tau_lower)
     if np.any(tau_lower >= tau_upper):

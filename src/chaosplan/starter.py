@@ -51,6 +51,8 @@ PAYLOAD_SHARE = 0.04
 MAX_DRAWS = 4000
 #: Goals tried from each good drawn start.
 GOALS_PER_START = 20
+#: With ``--obstacle in-the-way``, drawn ends are drawn again this often while no sphere fits on the hand's path.
+REDRAWS_FOR_OBSTACLE = 10
 
 
 @dataclass
@@ -271,17 +273,21 @@ def _sphere(robot, poses: _Poses, q0: np.ndarray, qf: np.ndarray, reach: float,
 
     radius = float(f"{np.clip(0.08 * reach, 0.02, 0.08):.2g}")
     if in_the_way:
-        for frac in (0.5, 0.4, 0.6, 0.3, 0.7):
-            pin.framesForwardKinematics(poses.model, poses.data, q0 + frac * (qf - q0))
-            c = np.round(poses.data.oMf[poses.ee].translation, 3)
-            for r in (radius, 0.75 * radius, 0.5 * radius):
-                r = float(f"{r:.2g}")
-                if c[2] - r < poses.floor + END_CLEARANCE:
-                    continue
-                obs = obstacles_from_config([{"name": "sphere", "shape": "sphere", "radius": r, "position": c.tolist()}])
-                sd = SignedDistance(poses.model, robot.collision_model, obs)
-                if min(float(np.min(sd.distances(q))) for q in (q0, qf)) >= COLLISION_MARGIN + 0.02:
-                    return (float(c[0]), float(c[1]), float(c[2])), r
+        # Centred on the path of the end-effector frame, else of the wrist's (a tool frame between open fingers
+        # has no shape of its own: the line would only graze a sphere there); the line must pass well inside it
+        for frame in poses.frames:
+            for frac in (0.5, 0.4, 0.6, 0.3, 0.7):
+                pin.framesForwardKinematics(poses.model, poses.data, q0 + frac * (qf - q0))
+                c = np.round(poses.data.oMf[frame].translation, 3)
+                for r in (radius, 0.75 * radius, 0.5 * radius):
+                    r = float(f"{r:.2g}")
+                    if c[2] - r < poses.floor + END_CLEARANCE:
+                        continue
+                    obs = obstacles_from_config([{"name": "sphere", "shape": "sphere", "radius": r, "position": c.tolist()}])
+                    sd = SignedDistance(poses.model, robot.collision_model, obs)
+                    ends = min(float(np.min(sd.distances(q))) for q in (q0, qf))
+                    if ends >= COLLISION_MARGIN + 0.02 and min(float(np.min(sd.distances(q))) for q in _line(q0, qf, 21)) < -0.25 * r:
+                        return (float(c[0]), float(c[1]), float(c[2])), r
         return None
     pts = []
     for q in _line(q0, qf, 3):
@@ -488,11 +494,18 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
     for k, values in group_states(srdf).items():
         if all(n in values for n in robot.joint_names):
             states[k] = np.array([values[n] for n in robot.joint_names])
-    q0, qf, source = _draw_ends(poses, states, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    in_the_way = obstacle == "in-the-way"
+    q0, qf, source = _draw_ends(poses, states, rng)
+    sphere = _sphere(robot, poses, q0, qf, reach, in_the_way)
+    for _ in range(REDRAWS_FOR_OBSTACLE if in_the_way else 0):  # ends too near the hand's mid-path for a sphere there
+        if sphere is not None or source[1] != "drawn":
+            break
+        q0, qf, source = _draw_ends(poses, {}, rng)
+        sphere = _sphere(robot, poses, q0, qf, reach, in_the_way)
     mean, std = _payload(poses, q0, qf)
     s = StarterConfig(robot=robot_name, text="", q0=q0, qf=qf, locked=locked, end_effector=ee, wrist=wrist, floor=floor,
-                      payload_mean=mean, payload_std=std, sphere=_sphere(robot, poses, q0, qf, reach, obstacle == "in-the-way"),
-                      sphere_in_the_way=obstacle == "in-the-way", source=source,
+                      payload_mean=mean, payload_std=std, sphere=sphere, sphere_in_the_way=in_the_way, source=source,
                       self_collision=False)
     s.text = _render(s, robot, mode, _t_f(model, q0, qf), len(sc.kept), seed)
     return s

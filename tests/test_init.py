@@ -188,3 +188,18 @@ def test_init_can_put_the_sphere_in_the_way(arm: str, tmp_path: Path, capsys: py
     assert min(clearance(q0 + s * (qf - q0)) for s in np.linspace(0.0, 1.0, 41)) < -0.2 * sphere["radius"]
     assert cli.main(["check", str(path)]) == 0
     assert "obstacle sphere: the joint-space line from task.q0 to task.qf " in capsys.readouterr().out
+
+
+def test_a_python_warning_prints_as_one_chaosplan_warning_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Kinova's SRDF keeps pairs of adjacent links that touch at the start: the pairs dropped are said on one
+    'chaosplan: warning:' line, not as a Python UserWarning with its source file."""
+    path = tmp_path / "kinova.yaml"
+    assert _init("erd:kinova", path) == 0
+    cfg = yaml.safe_load(path.read_text())
+    cfg["constraints"]["self_collision"] = {"enabled": True}
+    path.write_text(yaml.safe_dump(cfg))
+    capsys.readouterr()
+    assert cli.main(["check", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert "chaosplan: warning: self-collision: not checking " in err
+    assert "UserWarning" not in err and ".py:" not in err

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -463,7 +464,6 @@ def _broken_pipe() -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``chaosplan`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
-    import warnings
 
     def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
         print(f"chaosplan: warning: {message}", file=sys.stderr)  # one line, as the robot-data warnings

@@ -81,13 +81,18 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(float(x)) else None
 
 
+def xml_root(path: str | Path, what: str) -> ET.Element:
+    """The root element of an XML file (a URDF, an SRDF); one that cannot be read or parsed is a RobotError."""
+    try:
+        return ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise RobotError(f"cannot read {what} {path}: {exc}") from None
+
+
 def urdf_joints(urdf: Path) -> dict[str, dict[str, Any]]:
     """Every ``<joint>`` of a URDF by name: ``type``, ``mimic`` (``{joint, multiplier, offset}`` or None) and
     the ``<limit>`` attributes written (``effort``, ``velocity``, ``lower``, ``upper``: None where absent)."""
-    try:
-        root = ET.parse(urdf).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise RobotError(f"cannot read URDF {urdf}: {exc}") from None
+    root = xml_root(urdf, "URDF")
     out: dict[str, dict[str, Any]] = {}
     for j in root.findall("joint"):
         mimic = j.find("mimic")

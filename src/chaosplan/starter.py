@@ -21,7 +21,6 @@ import os
 import re
 import tempfile
 import warnings
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -95,10 +94,9 @@ def group_states(srdf: str | Path | None) -> dict[str, dict[str, float]]:
     """The SRDF's ``<group_state name=... group=...>`` as ``{name: {joint: value}}`` (empty without an SRDF)."""
     if srdf is None:
         return {}
-    try:
-        root = ET.parse(srdf).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise RobotError(f"cannot read SRDF {srdf}: {exc}") from None
+    from chaosplan.inspection import xml_root
+
+    root = xml_root(srdf, "SRDF")
     out: dict[str, dict[str, float]] = {}
     for gs in root.findall("group_state"):
         values = {}

@@ -264,7 +264,8 @@ def _gravity_warnings(robot: Robot, dynamic_parameters: np.ndarray | None, with_
     effort = np.asarray(robot.model.effortLimit, dtype=float)
     if not need.size or not need.max() > 0:
         return []
-    weight = "the arm's weight" + (" and its payloads" if with_payload else "")
+    weight = "the arm's weight and its payloads" if with_payload else "the arm's weight"
+    needs = "need" if with_payload else "needs"
     above, below = [], []
     for name, e, g in zip(robot.joint_names, effort, need):
         if not (np.isfinite(e) and e > 0) or g < _LOAD_BEARING * need.max():
@@ -275,10 +276,10 @@ def _gravity_warnings(robot: Robot, dynamic_parameters: np.ndarray | None, with_
             below.append(f"{name} ({e:g} N m, needs {g:.3g})")
     out = []
     if above:
-        out.append(f"robot {robot.name}: effort limits far above what {weight} needs against gravity (more than "
+        out.append(f"robot {robot.name}: effort limits far above what {weight} {needs} against gravity (more than "
                    f"{EFFORT_FAR_ABOVE:g}x the worst static torque within the joint limits): {', '.join(above)}")
     if below:
-        out.append(f"robot {robot.name}: effort limits below the static torque {weight} needs against gravity in some "
+        out.append(f"robot {robot.name}: effort limits below the static torque {weight} {needs} against gravity in some "
                    f"pose within the joint limits: {', '.join(below)}")
     return out
 

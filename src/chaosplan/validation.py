@@ -1172,7 +1172,8 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
         est_txt = f"{est:.4g} CI [{e['ci'][0]:.4g}, {e['ci'][1]:.4g}]" if isinstance(est, float) else f"max |E| {e['max_abs_mc']:.3g}"
         stream.write(f"  {name:26s} {est_txt}: {e['verdict']}\n")
     s = d["summary"]
-    stream.write(f"  predictions inside the MC interval: {s['predictions_inside']} of {s['predictions_compared']} terminal statistics\n")
+    if s["predictions_compared"]:  # an inverse plan's terminal state is its goal: no terminal statistic to compare
+        stream.write(f"  predictions inside the MC interval: {s['predictions_inside']} of {s['predictions_compared']} terminal statistics\n")
     for key, b in d["quantities"]["bands"].items():
         if not b["deterministic"]:
             stream.write(

@@ -88,15 +88,16 @@ def _check_half_spaces(scn: Any, key: str, q: np.ndarray, what: str) -> None:
                                        f"(normal . p >= {h.offset:g}): the {what} breaks it")
 
 
-def static_torques(scn: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+def static_torques(scn: Any, q: np.ndarray, nominal: bool = False) -> tuple[np.ndarray, np.ndarray, str]:
     """The torques holding ``q`` at rest that the NLP bounds: ``(upper_side, lower_side, who)``, each ``(nv,)`` [N m].
 
     A plan made for the nominal robot: its gravity torque on both sides. An uncertain
     plan: ``mu + alpha sigma`` and ``mu - alpha sigma`` of the collocation points' gravity
-    torques (the LSCM projector's moments, as the NLP's Eq. 54).
+    torques (the LSCM projector's moments, as the NLP's Eq. 54). ``nominal``: the nominal robot's
+    whatever the mode (a forward plan's one input torque).
     """
     inertia = scn.inertia
-    if not scn.uncertain or scn.gpc is None:
+    if nominal or not scn.uncertain or scn.gpc is None:
         model = inertia.model_at(inertia.nominal)
         g = np.array(pin.computeGeneralizedGravity(model, model.createData(), q))
         return g, g, "the nominal robot"
@@ -114,12 +115,8 @@ def _check_static_torque(scn: Any, key: str, q: np.ndarray, v: np.ndarray, what:
     """An end at rest is held against gravity within the torque bounds (inverse and closed-loop plans: the family's)."""
     if np.any(v != 0.0) or scn.config.formulation == "hybrid":  # a hybrid plan's unactuated joints are not held
         return
-    if scn.config.formulation == "forward":  # the input is one torque for every robot: the nominal one's
-        model = scn.inertia.model_at(scn.inertia.nominal)
-        g = np.array(pin.computeGeneralizedGravity(model, model.createData(), q))
-        up, lo, who = g, g, "the nominal robot"
-    else:
-        up, lo, who = static_torques(scn, q)
+    # A forward plan's input is one torque for every robot: the nominal one's
+    up, lo, who = static_torques(scn, q, nominal=scn.config.formulation == "forward")
     over, under = up - scn.tau_upper, scn.tau_lower - lo
     j = int(np.argmax(np.maximum(over, under)))
     if max(over[j], under[j]) <= TOLERANCE:

@@ -256,8 +256,9 @@ def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan 
     """Build and solve the NLP of ``scn`` (with the broad phase's rounds), adding the times and iterations to ``times``."""
     while True:
         t0 = time.perf_counter()
-        nlp = form.build(broad.scenario(scn) if broad is not None else scn)
-        nlp.problem.labels = ViolationLabels.of(broad.scenario(scn) if broad is not None else scn)  # names a failure's violations
+        target = broad.scenario(scn) if broad is not None else scn  # the pairs the broad phase keeps
+        nlp = form.build(target)
+        nlp.problem.labels = ViolationLabels.of(target)  # names a failure's violations
         round_build = time.perf_counter() - t0
         times["build_time"] += round_build
         if progress is not None:

@@ -29,7 +29,7 @@ from chaosplan.preflight import check_ends
 from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link, suggested_end_effector_frame
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.terms.backoff import Backoffs
-from chaosplan.uncertainty import UncertainInertia, parameter_from_dict, payload_from_dict, payload_on_the_world
+from chaosplan.uncertainty import UncertainInertia, link_on_the_world, parameter_from_dict, payload_from_dict, payload_on_the_world
 
 
 @dataclass
@@ -550,7 +550,7 @@ def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: li
         if p.link is not None:
             path = f"uncertainty.parameters[{i}].link"
             if robot.model.frames[resolve_link(robot.model, p.link, path, robot.name)].parentJoint == 0:
-                raise ConfigError(path, f"link {p.link!r} is fixed to the world (no joint moves it): its inertia does not enter the dynamics")
+                raise ConfigError(path, link_on_the_world(str(p.link)))
 
 
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from chaosplan.errors import ConfigError, RobotError
+from chaosplan.robot import resolve_frame
 
 __all__ = ["StarterConfig", "gripper_joints", "group_states", "make_starter", "write_starter"]
 
@@ -129,13 +130,6 @@ def gripper_joints(model: pin.Model) -> dict[str, float]:
     return out
 
 
-def _frame_id(model: pin.Model, name: str) -> int:
-    """A frame by its key (:func:`chaosplan.robot.resolve_frame`: a link wins a shared name, ``TYPE:NAME`` names a type)."""
-    from chaosplan.robot import resolve_frame
-
-    return resolve_frame(model, name)
-
-
 def _wrist_frame(model: pin.Model) -> str:
     """The link frame of the arm's last joint but one (UR: wrist_2_link), or of the last joint if the chain is short."""
     from chaosplan.robot import arm_chain, frame_key
@@ -154,7 +148,7 @@ class _Poses:
 
         self.model = robot.model
         self.data = self.model.createData()
-        self.frames = [_frame_id(self.model, ee), _frame_id(self.model, wrist)]
+        self.frames = [resolve_frame(self.model, ee), resolve_frame(self.model, wrist)]
         self.ee = self.frames[0]
         self.floor = floor
         # The meshes as they are, not their convex hulls (which overlap across an elbow): separation distances
@@ -477,8 +471,9 @@ def make_starter(robot_name: str, mode: str = "uncertain", locked_joints: Mappin
     robot = load_robot(robot_name, locked_joints=locked) if locked else full
     model = robot.model
     ee, wrist = suggested_end_effector_frame(full.model), _wrist_frame(model)  # the tool frame of the whole arm
-    reach = _reach(model, _frame_id(model, ee))
-    floor = _floor(model, _frame_id(model, ee), reach)
+    ee_id = resolve_frame(model, ee)
+    reach = _reach(model, ee_id)
+    floor = _floor(model, ee_id, reach)
     srdf = find_srdf(robot.urdf_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -213,6 +213,11 @@ def parameter_from_dict(d: Mapping[str, Any], path: str, default_frame: str | No
     return UncertainParameter(name=name, kind=kind, distribution=dist, **kw)
 
 
+def link_on_the_world(name: str) -> str:
+    """Why an uncertain link mass or COM cannot be on a link fixed to the world."""
+    return f"link {name!r} is fixed to the world (no joint moves it): its inertia does not enter the dynamics"
+
+
 def payload_on_the_world(name: str) -> str:
     """Why a payload cannot be attached at a frame fixed to the world (no joint carries it)."""
     return f"frame {name!r} is fixed to the world (no joint moves it): a payload there would not load the robot; attach it to a link the arm moves"
@@ -281,8 +286,7 @@ class UncertainInertia:
             else:
                 frame = model.frames[resolve_link(model, str(p.link))]
                 if frame.parentJoint == 0:
-                    raise RobotError(f"uncertain parameter {p.name!r}: link {p.link!r} is fixed to the world (no joint moves it): "
-                                     "its inertia does not enter the dynamics")
+                    raise RobotError(f"uncertain parameter {p.name!r}: {link_on_the_world(str(p.link))}")
                 if not frame.placement.isIdentity():
                     # Links merged into their parent by a fixed joint share the joint body;
                     # changing one of them alone is not expressible on the body inertia.

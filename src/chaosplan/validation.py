@@ -69,6 +69,7 @@ from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import report_frame
 from chaosplan.formulations import FORMULATIONS
 from chaosplan.output import write_json, write_npz
+from chaosplan.refine import unit as margin_unit
 from chaosplan.replay import DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.run_folder import RunFolder, RunFolderError, load_run_folder
 from chaosplan.scenario import Scenario
@@ -872,13 +873,15 @@ def _distance_entry(
 def _summary(scalars: dict[str, Any], constraints: dict[str, Any], statistical: dict[str, Any], n: int) -> dict[str, Any]:
     """How many predictions lie inside their MC interval; the constraints some draw breaks; the failed ones."""
     predicted_inside = [e["inside"] for e in scalars.values() if "inside" in e]
+    claims = {**constraints, **statistical}
+    failed = [k for k, e in claims.items() if e.get("verdict") == "fail"]
     return {
         "predictions_inside": int(sum(predicted_inside)),
         "predictions_compared": len(predicted_inside),
         "constraints_broken_by_some_draw": [k for k, e in constraints.items() if e["n_satisfied"] < n],
-        "statistical_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
-        "claims_failed": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "fail"],
-        "claims_inconclusive": [k for k, e in {**constraints, **statistical}.items() if e.get("verdict") == "inconclusive"],
+        "statistical_failed": failed,
+        "claims_failed": list(failed),  # the same list under the gate's name (statistical_failed is kept for old readers)
+        "claims_inconclusive": [k for k, e in claims.items() if e.get("verdict") == "inconclusive"],
     }
 
 
@@ -1183,14 +1186,10 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
             )
 
 
-
-_UNITS = {"torque_upper": "N m", "torque_lower": "N m", "joint_limits": "rad", "velocity_limits": "rad/s", "collision": "m"}
-
-
 def _claim_line(name: str, e: Mapping[str, Any]) -> str:
     """One line for a claim: its Monte Carlo margin (or estimate) and interval, and how often the draws keep it."""
     if "alpha_margin_mc" in e:
-        unit = _UNITS.get(name, "m")
+        unit = margin_unit(name)
         rng = e.get("alpha_margin_mc_range")
         ci = f" (interval {rng[0]:.4g} .. {rng[1]:.4g})" if rng else ""
         pred = e.get("alpha_margin_predicted")

@@ -59,10 +59,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import casadi as ca
+import numpy as np
 import yaml
 
 from chaosplan.config import parse_config
 from chaosplan.errors import PlanningError
+from chaosplan.formulations import inverse
 from chaosplan.formulations.inverse import build_inverse, solve_inverse
 from chaosplan.scenario import build_scenario
 
@@ -165,7 +167,7 @@ def _load_yaml(name: str) -> dict[str, Any]:
 def _uncertain(base: dict[str, Any], n_cp: int, form: str) -> dict[str, Any]:
     cfg = copy.deepcopy(base)
     cfg["mode"] = "uncertain"
-    cfg["gpc"] = {**cfg.get("gpc", {}), "order": GPC_ORDER, "n_points": n_cp, "rule": RULE, "dynamics_form": form}
+    cfg["gpc"] = {**cfg.get("gpc", {}), "order": GPC_ORDER, "n_points": n_cp, "rule": RULE}
     return cfg
 
 
@@ -178,8 +180,7 @@ def _deterministic(base: dict[str, Any]) -> dict[str, Any]:
 def robot_cases(robot: str, det: dict[str, Any], unc: dict[str, Any], n_cps: Sequence[int]) -> list[Case]:
     """The deterministic case, then every (form, n_cp) of the uncertain one.
 
-    The deterministic problem has one parameter vector and ``torque_coefficient_function``
-    uses ``Y pi_nominal`` whatever ``gpc.dynamics_form`` says, so it is run once.
+    The deterministic problem has one parameter vector (``Y pi_nominal`` in either form), so it is run once.
     """
     cases = [Case(robot, "deterministic", "regressor", None, _deterministic(det))]
     for form in FORMS:
@@ -208,12 +209,33 @@ def warm_up() -> None:
     solver(x0=0.0)
 
 
+def per_sample_coefficient_function(scn: Any, pi_coeffs: np.ndarray) -> ca.Function:
+    """The ``per_sample`` form, kept here for the comparison (the product builds the regressor form,
+    :func:`chaosplan.formulations.inverse.torque_coefficient_function`): RNEA at every collocation
+    point, then the LSCM projector (Eq. 42)."""
+    if pi_coeffs.shape[0] == 1:
+        return inverse.torque_coefficient_function(scn, pi_coeffs)
+    nv = scn.nv
+    q, v, a = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
+    armature = np.asarray(scn.robot.model.armature, dtype=float)
+    T = ca.horzcat(*[scn.dynamics.rnea(q, v, a, ca.DM(pi)) - armature * a for pi in scn.gpc.pi_points])  # (nv, n_cp)
+    C = ca.mtimes(T, ca.DM(scn.gpc.collocation.projector.T))
+    C[:, 0] = C[:, 0] + armature * a
+    return ca.Function("tau_coeffs", [q, v, a], [C], ["q", "v", "a"], ["C"])
+
+
 def run_case(case: Case) -> Row:
     """Build and solve one case; a solver failure becomes the row's status."""
     scn = build_scenario(parse_config(case.config, f"{case.robot} {case.mode}"), CONFIGS)
     n_b = scn.gpc.n_b if (scn.uncertain and scn.gpc is not None) else 1
     t0 = time.perf_counter()
-    nlp = build_inverse(scn)
+    regressor = inverse.torque_coefficient_function
+    if case.dynamics_form == "per_sample":
+        inverse.torque_coefficient_function = per_sample_coefficient_function
+    try:
+        nlp = build_inverse(scn)
+    finally:
+        inverse.torque_coefficient_function = regressor
     t1 = time.perf_counter()
     common = dict(
         robot=case.robot,

@@ -6,7 +6,7 @@ constraint on the 401-point evaluation grid (``pin.rnea`` or adaptive replays), 
 for forward plans the transcription error against DOP853. The script prints one
 line per case and exits non-zero if a solve fails or a check does not hold.
 
-    python scripts/real_arms.py [--case NAME ...] [--symbolic auto|sx|mx|kernels]
+    python scripts/real_arms.py [--case NAME ...]
 
 Peak memory is the process's: run one case per process to read it per case.
 """
@@ -73,10 +73,8 @@ CASES: dict[str, dict[str, Any]] = {
 }
 
 
-def run(name: str, symbolic: str | None = None) -> bool:
+def run(name: str) -> bool:
     d = copy.deepcopy(CASES[name])
-    if symbolic is not None:
-        d.setdefault("solver", {})["symbolic"] = symbolic
     t0 = time.perf_counter()
     try:
         res = chaosplan.solve(d)
@@ -100,9 +98,8 @@ def run(name: str, symbolic: str | None = None) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", action="append", choices=sorted(CASES), help="run only these cases")
-    ap.add_argument("--symbolic", choices=["auto", "sx", "mx", "kernels"], help="solver.symbolic of every case (default: the config's, auto)")
     args = ap.parse_args(argv)
-    results = [run(name, args.symbolic) for name in (args.case or list(CASES))]
+    results = [run(name) for name in (args.case or list(CASES))]
     return 0 if all(results) else 1
 
 

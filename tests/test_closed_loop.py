@@ -111,7 +111,7 @@ def test_free_gains_enter_the_nlp_in_the_order_they_are_read_back() -> None:
     scn = scenario(planar(kp=K.tolist(), kd=(2 * K).tolist(), optimize_gains=True, gain_points=2,
                           kp_bounds={"lower": -30, "upper": 30}, kd_bounds={"lower": -30, "upper": 30}, feedforward="spline"))
     spec = scn.controller
-    b = NLPBuilder(ca.SX)
+    b = NLPBuilder()
     G = _gain_variables(b, spec)
     s = np.array([0.0, 0.5, 1.0])
     kp = np.stack([K, 3 * K])  # two gain points

@@ -71,7 +71,7 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     n_pairs = len(scn.obstacles) * (len(geometries) if geometries is not None else scn.robot.collision_model.ngeoms)
     if scn.self_collision is not None:  # the robot's own pairs (the SRDF's rule, tested in test_self_collision.py)
         n_pairs += len(scn.self_collision.kept)
-    lifted = scn.symbolic_kind is ca.MX  # arms of more than 4 joints: node values lifted into variables
+    kernels = get_formulation(cfg.formulation).kernels(scn)  # per-node kernels: node values lifted into variables
     frames = [(i, f) for i, hs in enumerate(cfg.constraints.half_spaces) for f in hs.frames]
     n_x = 1 if not isinstance(cfg.task.t_f, float) else 0  # a free t_f
     g: dict[str, int] = {}
@@ -106,7 +106,7 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         return extra
     if cfg.formulation == "inverse":
         n_x += n_free * nv
-        if lifted or scn.kernels:  # q, v, a at the nodes in normalised time (MX and kernels)
+        if kernels:  # q, v, a at the nodes in normalised time
             n_x += 3 * N * nv
             g.update({f"lift:{k}_nodes": N * nv for k in "qva"})
         if uncertain:  # mu +/- alpha sigma of tau at every node, sigma an epigraph variable
@@ -123,9 +123,6 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
     elif cfg.formulation == "forward":
         n_x += n_ctrl * nv + 2 * nv * n_cp * (N + M)  # torque control points; states at nodes and midpoints
         g.update(dynamics_midpoint=2 * nv * n_cp * M, dynamics_simpson=2 * nv * n_cp * M, torque=n_ctrl * nv)
-        if lifted:  # the torques at the nodes and midpoints
-            n_x += nv * (N + M)
-            g.update({"lift:tau_nodes": N * nv, "lift:tau_mid": M * nv})
         g.update(terminal(nv))
         n_x += geometry(g)
     elif cfg.formulation == "closed_loop":
@@ -137,13 +134,7 @@ def expected_nlp_size(cfg: Any, scn: Any) -> tuple[int, dict[str, int]]:
         if c.optimize_gains:  # the free entries (diagonal: one per actuated joint; a matrix: every entry) per gain point
             n_x += sum((n_a if not isinstance(k[0], list) else n_a * nv) * c.gain_points for k in (c.kp, c.kd))
         g.update(dynamics_midpoint=2 * nv * n_cp * M, dynamics_simpson=2 * nv * n_cp * M)
-        if lifted:  # the reference (q, v, a), the feed-forward and every point's applied torques at nodes and midpoints
-            n_x += 3 * nv * (N + M) + (n_a * (N + M) if c.feedforward == "spline" else 0) + n_a * n_cp * (N + M)
-            g.update({f"lift:ref{k}_{w}": n * nv for k in range(3) for w, n in (("nodes", N), ("mid", M))})
-            if c.feedforward == "spline":
-                g.update({"lift:ff_nodes": N * n_a, "lift:ff_mid": M * n_a})
-            g.update({f"lift:tau_{w}_{k}": n * n_a for k in range(n_cp) for w, n in (("nodes", N), ("mid", M))})
-        elif scn.kernels:  # the controller law's torques, which ABA's kernel takes
+        if kernels:  # the controller law's torques, which ABA's kernel takes
             n_x += n_a * n_cp * (N + M)
             g.update({f"lift:tau_{w}_{k}": n * n_a for k in range(n_cp) for w, n in (("nodes", N), ("mid", M))})
         T = n_a * (2 * N - 1)  # the applied torques at the nodes and midpoints

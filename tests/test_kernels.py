@@ -1,8 +1,8 @@
-"""Per-node kernels (``solver.symbolic: kernels``, :class:`chaosplan.nlp.KernelProblem`).
+"""Per-node kernels (what each formulation's policy picks for the arms, forward and closed-loop plans; :class:`chaosplan.nlp.KernelProblem`).
 
 The NLP's derivatives are assembled from every kernel's own Jacobian and weighted Hessian
 by the chain rule. The reference is CasADi's symbolic differentiation of the same NLP
-expanded into one SX graph (``solver.symbolic: sx``): the same variables, so the objective,
+expanded into one SX graph (``build_*(..., kernels=False)``): the same variables, so the objective,
 constraints, gradient, constraint Jacobian and Hessian of the Lagrangian must agree, value
 and sparsity, at random points and multipliers. A finite difference of the Lagrangian's
 gradient checks the Hessian a second way.
@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from chaosplan.errors import ChaosplanError
-from chaosplan.formulations import get_formulation, solve_forward
+from chaosplan.formulations import build_closed_loop, build_forward, build_hybrid, build_inverse, get_formulation, solve_forward
 from chaosplan.nlp import AssembledProblem, KernelProblem, NLPBuilder, Problem
 from chaosplan.scenario import build_scenario
 from chaosplan.config import parse_config
@@ -75,9 +75,9 @@ def _ur5_sphere() -> dict[str, Any]:
 
 
 def _built(cfg: dict[str, Any], symbolic: str) -> Any:
-    d = copy.deepcopy(cfg)
-    d.setdefault("solver", {})["symbolic"] = symbolic
-    return get_formulation(d["formulation"]).build(build_scenario(parse_config(d), CONFIGS))
+    """The NLP with per-node kernels (``symbolic`` "kernels") or expanded into one SX graph ("sx")."""
+    build = {"inverse": build_inverse, "forward": build_forward, "hybrid": build_hybrid, "closed_loop": build_closed_loop}[cfg["formulation"]]
+    return build(build_scenario(parse_config(copy.deepcopy(cfg)), CONFIGS), kernels=symbolic == "kernels")
 
 
 def _from_config(name: str, **changes: Any) -> dict[str, Any]:
@@ -115,10 +115,8 @@ def _ad_reference(problem: KernelProblem) -> dict[str, ca.Function]:
 
 
 def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> KernelProblem:
-    """The kernel problem's derivatives against the SX build's (``reference`` "sx": same variables), against
-    CasADi's differentiation of its own MX graph ("ad": for a problem whose kernels lift variables of their own),
-    or against the MX build's ("mx": the same lifted variables; CasADi's gradient and Jacobian of that graph, and
-    the Hessian the MX build hands IPOPT, the distances' curvature included)."""
+    """The kernel problem's derivatives against the SX build's (``reference`` "sx": same variables), or against
+    CasADi's differentiation of its own MX graph ("ad": for a problem whose kernels lift variables of their own)."""
     ker_nlp = _built(cfg, "kernels")
     ker = ker_nlp.problem
     assert isinstance(ker, KernelProblem)
@@ -126,11 +124,6 @@ def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> K
         ref = _built(cfg, "sx").problem
         assert not isinstance(ref, KernelProblem) and (ref.n_x, ref.n_g) == (ker.n_x, ker.n_g)
         R = _reference(ref)
-    elif reference == "mx":
-        ref = _built(cfg, "mx").problem
-        assert [(v.name, v.size) for v in ref.variables] == [(v.name, v.size) for v in ker.variables]
-        assert ref.group_slices == ker.group_slices
-        R = {**_ad_reference(ref), "hess_lag": ref._options["hess_lag"]}
     else:
         ref, R = ker, _ad_reference(ker)
     K = ker._options
@@ -147,11 +140,10 @@ def _compare(cfg: dict[str, Any], n_points: int = 3, reference: str = "sx") -> K
                 scale = max(1.0, float(ca.norm_inf(a)))
                 assert float(ca.norm_inf(a - b)) <= 1e-9 * scale, (name, float(ca.norm_inf(a - b)), scale)
         # The sparsity is the expanded graph's, or a little more: a kernel takes its inertial parameters as
-        # an input, where the expanded graph drops the terms of a parameter that is zero at every point. (An
-        # MX graph has structural nonzeros of its own, zero in value: there the counts are compared.)
+        # an input, where the expanded graph drops the terms of a parameter that is zero at every point.
         for name, out in (("hess_lag", 0), ("jac_g", 1)):
             sk, sr = K[name].sparsity_out(out), R[name].sparsity_out(out)
-            superset = sk.unite(sr).nnz() == sk.nnz() or reference == "mx"
+            superset = sk.unite(sr).nnz() == sk.nnz()
             assert superset and sk.nnz() <= 1.01 * sr.nnz(), (name, sk.nnz(), sr.nnz())
         # f and g as IPOPT evaluates them (the MX graph of the mapped kernels).
         fg_k = ca.Function("fg", [ker.nlp["x"]], [ker.nlp["f"], ker.nlp["g"]])(x)
@@ -170,18 +162,21 @@ def test_arm_with_coal_distances_equals_the_expanded_graph() -> None:
     _compare(_ur5_sphere(), n_points=2)
 
 
-def test_arm_inverse_plan_equals_the_mx_build() -> None:
+def test_arm_inverse_plan_equals_the_ad_of_its_graph() -> None:
     """The inverse plan of an arm (the default for more than 4 joints): the kernel of one node's torque
     coefficients takes the lifted node values in normalised time and t_f (free here), around a sphere (the
     distances' curvature) with a half-space, for a payload family; the jerk term is a kernel of its own."""
     cfg = _ur5_sphere()
+    # CasADi's differentiation of the graph knows no curvature of coal's distances (the callbacks declare none):
+    # the reference is exact without the sphere; test_planning checks the curvature against finite differences.
+    del cfg["constraints"]["obstacles"]
     cfg.update(formulation="inverse", objective={"terms": {"time": 1.0, "jerk": 1e-3}}, trajectory={"degree": 5, "n_ctrl": 8, "n_nodes": 5},
                gpc={"order": 2, "n_points": 3, "rule": "roots"})
     cfg["task"]["t_f"] = {"free": True, "initial": 2.0, "lower": 0.3, "upper": 5.0}
     del cfg["terminal"]
-    ker = _compare(cfg, n_points=2, reference="mx")
+    ker = _compare(cfg, n_points=2, reference="ad")
     assert {v.name for v in ker.variables} >= {"q_nodes", "v_nodes", "a_nodes"}
-    assert build_scenario(parse_config({**cfg, "solver": {"symbolic": "auto"}}), CONFIGS).kernels  # the default
+    assert get_formulation("inverse").kernels(build_scenario(parse_config(cfg), CONFIGS))  # the default for arms
 
 
 def test_hybrid_double_pendulum_equals_the_expanded_graph() -> None:
@@ -231,13 +226,13 @@ def test_solve_reaches_the_expanded_graphs_optimum() -> None:
 def test_kernel_arguments_must_be_affine_and_outputs_columns() -> None:
     x = ca.SX.sym("x")
     fn = ca.Function("sq", [x], [x**2])
-    b = NLPBuilder(ca.SX, kernels=True)
+    b = NLPBuilder(kernels=True)
     v = b.variable("v", (1, 3))
     out = b.call(fn, v**2)  # not affine in v
     b.constrain("c", out, 0.0, 1.0)
     with pytest.raises(ChaosplanError, match="affine"):
         b.build()
-    b2 = NLPBuilder(ca.SX, kernels=True)
+    b2 = NLPBuilder(kernels=True)
     w = b2.variable("w", (2, 3))
     a = ca.SX.sym("a", 2)
     row = ca.Function("row", [a], [a.T])
@@ -250,7 +245,7 @@ def test_kernel_arguments_must_be_affine_and_outputs_columns() -> None:
 def test_without_kernels_a_call_is_the_mapped_function() -> None:
     x = ca.SX.sym("x", 2)
     fn = ca.Function("f", [x], [ca.vertcat(x[0] * x[1], ca.sin(x[0]))])
-    b = NLPBuilder(ca.SX)
+    b = NLPBuilder()
     v = b.variable("v", (2, 4))
     out = b.call(fn, v)
     vals = np.arange(8.0).reshape(2, 4, order="F")

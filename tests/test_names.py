@@ -271,13 +271,13 @@ def test_payload_com_follows_its_payload_by_frame_not_spelling() -> None:
 def test_hybrid_keys_are_joint_keys() -> None:
     robot = load_robot("erd:so100")  # 'gripper' is a joint and a link: a joint key means the joint
     names = list(robot.joint_names)
-    cfg = parse_config({**_config("erd:so100", 6, "gripper"), "formulation": "hybrid",
-                        "hybrid": {"unactuated": ["gripper"], "passive": {"gripper": {"damping": 0.1}}}})
+    hybrid_config = {**_config("erd:so100", 6, "gripper"), "formulation": "hybrid", "constraints": {}}  # a hybrid plan takes no half-space
+    cfg = parse_config({**hybrid_config, "hybrid": {"unactuated": ["gripper"], "passive": {"gripper": {"damping": 0.1}}}})
     split = _hybrid_split(cfg, names, robot)
     assert split is not None and split.unactuated_names == ["gripper"]
     for hybrid, path in (({"unactuated": ["jaw"]}, "hybrid.unactuated[0]"), ({"actuated": ["wrist"]}, "hybrid.actuated[0]"),
                          ({"unactuated": ["gripper"], "passive": {"jaw": {"damping": 0.1}}}, "hybrid.passive.jaw")):
-        cfg = parse_config({**_config("erd:so100", 6, "gripper"), "formulation": "hybrid", "hybrid": hybrid})
+        cfg = parse_config({**hybrid_config, "hybrid": hybrid})
         with pytest.raises(ConfigError) as info:
             _hybrid_split(cfg, names, robot)
         assert info.value.path == path and "shoulder_pan" in str(info.value)

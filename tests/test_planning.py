@@ -380,19 +380,6 @@ def test_gpc_order_1_and_3_give_the_same_statistics(uncertain_run, paper_config,
         np.testing.assert_allclose(evals[0][key], uncertain_run.evaluation.arrays[key], rtol=0, atol=1e-9)
 
 
-@pytest.mark.slow
-def test_regressor_and_per_sample_dynamics_give_the_same_optimum(uncertain_run, paper_config, solve) -> None:
-    d = paper_config(True)
-    d["gpc"]["dynamics_form"] = "per_sample"
-    res = solve(d, n_grid=41)
-    assert res.result["status"] in SUCCESS
-    # The same NLP, the same optimum; the refinement's back-offs are each plan's own excess between the nodes
-    # (IPOPT's two paths end within its tolerance of each other), so the refined plans agree less closely.
-    first = [r.result["refinement"]["history"][0]["t_f"] for r in (res, uncertain_run)]
-    assert first[0] == pytest.approx(first[1], abs=1e-5)
-    assert res.plan.t_f == pytest.approx(uncertain_run.plan.t_f, abs=2e-4)
-
-
 def _infeasible(d: dict) -> dict:
     """0.3 s with |tau| <= 10 N m: far below the 1.2431 s minimum time of the obstacle-free transfer."""
     d["mode"] = "deterministic"
@@ -605,12 +592,12 @@ def test_inverse_joint_and_velocity_limits_hold_between_the_nodes_on_ur5_and_pan
         assert np.max(np.abs(v) / v_max) > 0.99, urdf  # the limits are what sets t_f
 
 
-# --------------------------------------------------------------------------- SX and MX builds
+# --------------------------------------------------------------------------- the arm inverse NLP
 
 
-def _ur5_inverse(symbolic: str, **changes: Any) -> dict:
+def _ur5_inverse(**changes: Any) -> dict:
     d = {
-        "name": f"ur5_{symbolic}",
+        "name": "ur5_inverse",
         "robot": {"urdf": "erd:ur5"},
         "formulation": "inverse",
         "mode": "uncertain",
@@ -623,75 +610,19 @@ def _ur5_inverse(symbolic: str, **changes: Any) -> dict:
         "objective": {"terms": {"time": 1.0, "effort": 1e-3}},
         "constraints": {"alpha": 1.0, "half_spaces": [{"normal": [0, 0, 1], "offset": 0.05, "frames": ["tool0"]}],
                         "obstacles": [{"name": "box", "shape": "box", "size": [0.2, 0.2, 0.2], "position": [0.5, 0.5, 0.2]}]},
-        "solver": {"symbolic": symbolic},
     }
     d.update(changes)
     return d
 
 
-def _assert_mx_is_sx(sx: Any, mx: Any, lifted: set[str], z0: np.ndarray, scale: float, tol: float) -> None:
-    """The MX build is the SX build once its lifted variables follow the others: the same variables
-    (but the lifted ones), groups, bounds, objective, constraints and (reduced) Jacobian at random
-    points near ``z0`` (the SX layout), and the lifting equalities hold there."""
-    assert isinstance(mx.problem.nlp["x"], ca.MX)
-    assert mx.scenario.symbolic_kind is ca.MX and sx.scenario.symbolic_kind is ca.SX
-    mx_vars, sx_vars = mx.problem.variables, sx.problem.variables
-    assert [v.name for v in mx_vars if v.name not in lifted] == [v.name for v in sx_vars]
-    assert {v.name for v in mx_vars} - {v.name for v in sx_vars} == lifted
-    assert set(mx.problem.group_slices) == set(sx.problem.group_slices) | {f"lift:{n}" for n in lifted}
-
-    # The MX problem's x as a function of the SX problem's: the lifted blocks from their start expressions.
-    z = ca.MX.sym("z", sx.problem.n_x)
-    parts, at = {}, 0
-    for v in sx_vars:
-        parts[v.name] = ca.reshape(z[at : at + v.size], *v.sym.shape)
-        at += v.size
-    others = [v for v in mx_vars if v.name not in lifted]
-    lift = ca.Function("lift", [v.sym for v in others], [v.start for v in mx_vars if v.name in lifted])
-    values = dict(zip([v.name for v in mx_vars if v.name in lifted], lift(*[parts[v.name] for v in others])))
-    x_of_z = ca.vertcat(*[ca.reshape(parts.get(v.name, values.get(v.name)), -1, 1) for v in mx_vars])
-
-    def fgj(problem: Any, x: Any) -> Any:
-        g = problem.g_function(x)
-        return ca.Function("fgj", [z], [ca.Function("f", [problem.nlp["x"]], [problem.nlp["f"]])(x), g, ca.jacobian(g, z)])
-
-    keep = np.concatenate([np.full(v.size, v.name not in lifted) for v in mx_vars])
-    for key in ("lbx", "ubx", "x0"):
-        np.testing.assert_array_equal(getattr(mx.problem, key)[keep], getattr(sx.problem, key))
-    f_sx, f_mx = fgj(sx.problem, z), fgj(mx.problem, x_of_z)
-    rng = np.random.default_rng(0)
-    for _ in range(2):
-        zz = np.clip(z0 + scale * rng.standard_normal(z0.size), sx.problem.lbx, sx.problem.ubx)
-        (fs, gs, js), (fm, gm, jm) = ([np.asarray(ca.DM(o)) for o in fn(zz)] for fn in (f_sx, f_mx))
-        np.testing.assert_allclose(fm, fs, rtol=tol, atol=tol)
-        for name, sl in sx.problem.group_slices.items():
-            ml = mx.problem.group_slices[name]
-            np.testing.assert_allclose(gm[ml], gs[sl], rtol=tol, atol=tol, err_msg=name)
-            np.testing.assert_allclose(jm[ml], js[sl], rtol=tol, atol=tol, err_msg=name)
-            for bound in ("lbg", "ubg"):
-                np.testing.assert_array_equal(getattr(mx.problem, bound)[ml], getattr(sx.problem, bound)[sl])
-        for name in lifted:
-            np.testing.assert_allclose(gm[mx.problem.group_slices[f"lift:{name}"]], 0.0, atol=1e-12)
-
-
-def test_the_mx_build_of_an_inverse_nlp_is_the_sx_build() -> None:
-    """A UR5 inverse NLP (free t_f, payload family, half-space, box): the MX build (mapped per-node
-    Functions, the node values q, v, a lifted into variables of their own) is the SX build."""
-    from chaosplan.api import load_scenario
-    from chaosplan.formulations import build_inverse
-
-    sx, mx = (build_inverse(load_scenario(_ur5_inverse(k))) for k in ("sx", "mx"))
-    _assert_mx_is_sx(sx, mx, {"q_nodes", "v_nodes", "a_nodes"}, sx.problem.x0, 0.05, 1e-10)
-
-
-def test_the_mx_inverse_hessian_holds_the_distances_curvature() -> None:
-    """Around a sphere, the MX inverse NLP's Hessian of the Lagrangian is the derivative of its exact gradient
+def test_the_arm_inverse_hessian_holds_the_distances_curvature() -> None:
+    """Around a sphere, the inverse NLP of an arm (per-node kernels, KernelProblem): its Hessian of the Lagrangian is the derivative of its exact gradient
     (coal's witness-point Jacobians through CasADi's), the distances' curvature included: central differences
     of the gradient along random directions. CasADi's own Hessian (the callbacks declare none) misses it."""
     from chaosplan.api import load_scenario
     from chaosplan.formulations import build_inverse
 
-    d = _ur5_inverse("mx")
+    d = _ur5_inverse()
     d["constraints"]["obstacles"] = [{"name": "ball", "shape": "sphere", "radius": 0.1, "position": [0.3, 0.3, 0.5]}]
     problem = build_inverse(load_scenario(d)).problem
     xm, pm = problem.nlp["x"], ca.MX.sym("p", 0)
@@ -718,37 +649,6 @@ def test_the_mx_inverse_hessian_holds_the_distances_curvature() -> None:
         np.testing.assert_allclose(H @ v, Hv, rtol=1e-4, atol=1e-4 * np.abs(Hv).max())
         misses.append(np.abs(H_casadi @ v - Hv).max() / np.abs(Hv).max())
     assert max(misses) > 1e-3  # the curvature is not negligible here
-
-
-@pytest.mark.slow
-def test_mx_and_sx_reach_the_same_ur5_optimum() -> None:
-    from chaosplan.api import solve
-
-    a, b = (solve(_ur5_inverse(k), n_grid=51).result for k in ("sx", "mx"))
-    assert a["status"] == b["status"] == "Solve_Succeeded"
-    assert b["objective"]["value"] == pytest.approx(a["objective"]["value"], rel=1e-6)
-    assert b["t_f"] == pytest.approx(a["t_f"], rel=1e-6)
-
-
-def test_the_mx_build_of_a_forward_nlp_is_the_sx_build() -> None:
-    """A UR5 forward NLP (payload family, Hermite-Simpson states, terminal variance bound): the MX build
-    (the torques at the nodes and midpoints lifted into variables of their own) is the SX build."""
-    from chaosplan.api import load_scenario
-    from chaosplan.formulations import build_forward
-
-    def cfg(kind: str) -> dict:
-        d = _ur5_inverse(kind, formulation="forward", terminal={"hard_mean": True, "error": "q", "variance_max": 0.5})
-        d["task"]["t_f"] = 2.0
-        d["objective"] = {"terms": {"effort": 1.0, "terminal_variance": 10.0}}
-        d["constraints"] = {"alpha": 1.0, "half_spaces": d["constraints"]["half_spaces"]}
-        d["trajectory"] = {"degree": 5, "n_ctrl": 8, "n_nodes": 9}
-        return d
-
-    sx, mx = (build_forward(load_scenario(cfg(k))) for k in ("sx", "mx"))
-    x0 = sx.start()
-    keep = np.concatenate([np.full(v.size, v.name not in ("tau_nodes", "tau_mid")) for v in mx.problem.variables])
-    np.testing.assert_allclose(mx.start()[keep], x0, rtol=1e-12, atol=1e-12)
-    _assert_mx_is_sx(sx, mx, {"tau_nodes", "tau_mid"}, x0, 0.01, 1e-9)
 
 
 def _p0_t(**solver: Any) -> dict[str, Any]:

@@ -34,6 +34,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 from pydantic.types import AllowInfNan
 
 from chaosplan.errors import ChaosplanError, ConfigError
+from chaosplan.formulations.support import check_config
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv, ast.Pow: operator.pow}
 
@@ -177,7 +178,6 @@ class GpcConfig(_Strict):
     n_points: Optional[int] = Field(default=None, ge=1, le=10000, description="n_cp; default 3 n_b")
     rule: Literal["roots", "hammersley", "halton", "sobol", "random"] = "roots"
     seed: int = 0
-    dynamics_form: Literal["regressor", "per_sample"] = "regressor"
     quadrature_points: int = Field(default=16, ge=2, le=100, description="per dimension, for nonlinear statistics")
 
 
@@ -368,7 +368,6 @@ class TranscriptionConfig(_Strict):
     collocation point's robot and every node and midpoint.
     """
 
-    method: Literal["hermite_simpson"] = "hermite_simpson"
     tolerance: Number = Field(default=1e-3, gt=0)
 
 
@@ -405,20 +404,10 @@ class SolverConfig(_Strict):
     print_level: int = Field(default=0, ge=0, le=12)
     linear_solver: str = "mumps"
     initial_guess: InitialGuess = Field(default_factory=InitialGuess)
-    symbolic: Literal["auto", "sx", "mx", "kernels"] = Field(
-        default="auto",
-        description=(
-            "how the NLP is built: 'sx' expands it into one scalar graph, 'mx' keeps the per-node dynamics and "
-            "kinematics Functions mapped over the nodes so that derivatives are built once per Function (6-7 DOF "
-            "arms), 'kernels' keeps them mapped in an SX NLP and assembles its derivatives from each Function's own "
-            "(forward, hybrid, closed-loop and inverse plans); 'auto': kernels for forward and closed-loop plans "
-            "and inverse plans of more than 4 joints, sx otherwise"
-        ),
-    )
     compile: Switch = Field(
         default="auto",
         description=(
-            "the per-node kernels (solver.symbolic 'kernels') as C compiled by the system's compiler and cached on disk "
+            "the per-node kernels (forward and closed-loop plans, inverse plans of more than 4 joints) as C compiled by the system's compiler and cached on disk "
             "(CHAOSPLAN_CACHE): 'on' compiles what the cache lacks (about a minute for a 7-DOF arm's kernels, once), "
             "'auto' uses the compiled kernels when the cache holds them, 'off' never; without a C compiler the kernels "
             "run in CasADi's virtual machine"
@@ -428,7 +417,7 @@ class SolverConfig(_Strict):
         default="auto",
         description=(
             "IPOPT's barrier update; 'adaptive' helps the forward NLP with coal distance constraints; 'auto': adaptive "
-            "for inverse NLPs built in MX or of more than 4 joints (6-7 DOF arms), monotone otherwise"
+            "for inverse NLPs of more than 4 joints (6-7 DOF arms), monotone otherwise"
         ),
     )
     effort_start: Switch = Field(
@@ -564,43 +553,14 @@ class RunConfig(_Strict):
 
 
 def _check_formulation(cfg: RunConfig) -> None:
-    """Keys that belong to one formulation only (raised with their key path)."""
-    if cfg.formulation == "hybrid" and cfg.hybrid is None:
-        raise ConfigError("hybrid", "formulation 'hybrid' needs a hybrid section naming the actuated (or unactuated) joints")
-    if cfg.formulation == "closed_loop" and cfg.controller is None:
-        raise ConfigError("controller", "formulation 'closed_loop' needs a controller section (law, kp, kd)")
-    if cfg.formulation != "closed_loop" and cfg.controller is not None:
-        raise ConfigError("controller", f"only for formulation 'closed_loop' (this config is {cfg.formulation!r})")
-    if cfg.formulation != "closed_loop" and "tracking" in cfg.objective.terms:
-        raise ConfigError("objective.terms.tracking", f"only for formulation 'closed_loop' (this config is {cfg.formulation!r}: no controller tracks a reference)")
-    if cfg.formulation != "hybrid":
-        if cfg.hybrid is not None and cfg.formulation != "closed_loop":  # closed_loop: the actuated joints of the controller
-            raise ConfigError("hybrid", f"only for formulations 'hybrid' and 'closed_loop' (this config is {cfg.formulation!r})")
-        if "continuation" in cfg.solver.model_fields_set and cfg.formulation != "closed_loop":
-            raise ConfigError("solver.continuation", f"only for formulations 'hybrid' and 'closed_loop' (this config is {cfg.formulation!r})")
-        if cfg.formulation in ("forward", "closed_loop") and "multistart" in cfg.solver.model_fields_set:
-            raise ConfigError("solver.multistart", f"only for formulations 'inverse' and 'hybrid' (this config is {cfg.formulation!r})")
-        guesses = [("solver.initial_guess", cfg.solver.initial_guess)]
-        guesses += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
-        for path, guess in guesses:
-            for key in ("amplitude", "cycles", "t_f"):
-                if key in guess.model_fields_set:
-                    raise ConfigError(f"{path}.{key}", f"only for formulation 'hybrid' (this config is {cfg.formulation!r})")
-    if cfg.formulation != "inverse" and "effort_start" in cfg.solver.model_fields_set:
-        raise ConfigError("solver.effort_start", f"only for formulation 'inverse' (this config is {cfg.formulation!r})")
+    """What ``cfg.formulation`` does not build, refused by key path (its declaration,
+    :data:`chaosplan.formulations.support.SUPPORT`), and the rules that join two sections."""
+    check_config(cfg)
     if cfg.solver.effort_start == "on" and (isinstance(cfg.task.t_f, float) or "time" not in cfg.objective.terms):
         raise ConfigError("solver.effort_start", "'on' needs a free task.t_f and a time term in objective.terms")
-    if cfg.formulation == "inverse":
-        if "terminal" in cfg.model_fields_set:
-            raise ConfigError("terminal", "only for formulation 'forward' or 'hybrid' (an inverse plan meets its end conditions exactly)")
-        if "transcription" in cfg.model_fields_set:
-            raise ConfigError("transcription", "only for formulation 'forward' or 'hybrid' (an inverse plan integrates no ODE)")
-        for term in TERMINAL_TERMS:
-            if term in cfg.objective.terms:
-                raise ConfigError(
-                    f"objective.terms.{term}", "only for formulation 'forward' or 'hybrid' (an inverse plan's end state is deterministic)"
-                )
-    elif not cfg.terminal.hard_mean and "terminal_error" not in cfg.objective.terms:
+    if "time" in cfg.objective.terms and isinstance(cfg.task.t_f, float):
+        raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
+    if cfg.formulation != "inverse" and not cfg.terminal.hard_mean and "terminal_error" not in cfg.objective.terms:
         raise ConfigError("terminal.hard_mean", "is false and the objective has no terminal_error term: nothing asks the plan to reach task.qf")
 
 

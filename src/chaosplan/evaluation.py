@@ -303,7 +303,7 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
 
     tr = scn.config.transcription
     out = compare_with_replays(states.thetas, states.t, states.t_mid, (states.q, states.q_mid), (states.v, states.v_mid), replay, tr.tolerance, gain)
-    return {"method": tr.method, **out, "replay": info}
+    return {"method": "hermite_simpson", **out, "replay": info}  # the one transcription (chaosplan.transcription)
 
 
 def terminal_stats(scn: Scenario, q: np.ndarray, v: np.ndarray, tip: np.ndarray, projector: np.ndarray) -> dict[str, Any]:

@@ -5,10 +5,10 @@ returns an inspectable :class:`Problem` (sizes, bounds, the CasADi expressions),
 :meth:`Problem.solve` runs IPOPT on it. The two steps are separate so that a problem
 can be looked at, counted or benchmarked without solving it.
 
-The NLP is CasADi SX (expanded graphs are several times faster than MX here,
-docs/design.md), MX for the inverse plans of arms (mapped per-node Functions), or SX
-around per-node kernels (:meth:`NLPBuilder.call`, :class:`KernelProblem`: the forward and
-closed-loop plans). Numeric callbacks (coal signed distances) cannot take SX inputs;
+The NLP is CasADi SX: one expanded graph (small robots: the fastest to evaluate), or
+SX around per-node kernels (:meth:`NLPBuilder.call`, :class:`KernelProblem`: the arms,
+the forward and the closed-loop plans), as each formulation declares
+(:meth:`chaosplan.formulations.base.Formulation.builder`). Numeric callbacks (coal signed distances) cannot take SX inputs;
 when there are any, the SX part is wrapped into one function ``nlp_core`` and
 called, together with the callbacks, from a small MX graph.
 """
@@ -125,17 +125,18 @@ class NLPBuilder:
     """Collects variables, constraints and objective terms of one NLP.
 
     Args:
-        kind: The symbolic type of the variables. ``ca.SX`` (the default) expands the
-            whole NLP into one scalar graph: fastest to evaluate for small robots. ``ca.MX``
-            keeps every per-node Function (dynamics, kinematics) as a call, mapped over
-            the nodes, so derivatives are generated once per Function and not for one
-            expanded graph (``solver.symbolic: mx``). With ``kernels`` (SX) the per-node Functions
-            stay Functions in an SX NLP (:class:`KernelProblem`): what ``auto`` gives a 6-7 DOF arm.
+        kernels: Keep every per-node Function (dynamics, kinematics) as one Function mapped over
+            the nodes and differentiated once (:class:`KernelProblem`: what a 6-7 DOF arm needs;
+            its expanded graph's exact Hessian took minutes and gigabytes), instead of expanding
+            the whole NLP into one scalar graph (the fastest for small robots).
+        compile: The kernels' C: ``on`` (built and cached), ``auto`` (when cached), ``off``.
     """
 
-    def __init__(self, kind: type = ca.SX, kernels: bool = False, compile: str = "off") -> None:
-        self.kind = kind
-        self.kernels = kernels and kind is ca.SX
+    #: The symbolic type of every variable and expression.
+    kind = ca.SX
+
+    def __init__(self, kernels: bool = False, compile: str = "off") -> None:
+        self.kernels = kernels
         self.compile = compile  # the kernels' C: "on" (built and cached), "auto" (when cached), "off"
         self.calls: list[KernelCall] = []
         self.variables: list[Variable] = []
@@ -181,7 +182,7 @@ class NLPBuilder:
         """``fn`` column by column over ``args`` (each ``(rows, n)``, or ``(rows, 1)`` for every column): its
         outputs ``(rows_i, n)`` (a tuple when ``fn`` has several).
 
-        With ``kernels`` (SX only) the outputs are placeholders and ``fn`` stays one Function, mapped
+        With ``kernels`` the outputs are placeholders and ``fn`` stays one Function, mapped
         over the columns and differentiated once (:class:`KernelProblem`); its arguments must be
         affine in the variables. Otherwise ``fn.map(n)`` is called in the graph (expanded in SX).
         """
@@ -204,10 +205,10 @@ class NLPBuilder:
         return outs[0] if len(outs) == 1 else tuple(outs)
 
     def lift(self, name: str, expr: Any, kernel_argument: bool = False) -> Any:
-        """In MX: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it starts at
-        ``expr``); in SX: ``expr`` itself, except with ``kernels`` for a ``kernel_argument`` (lifted as in MX:
-        every node's kernel then depends on its own variables, and a numeric callback's argument is a
-        selection of variables, where its curvature can be placed).
+        """With ``kernels``: a variable ``name`` tied to ``expr`` by the linear equality group ``lift:NAME`` (it
+        starts at ``expr``) for a ``kernel_argument`` or an expression of kernel outputs (every node's kernel
+        then depends on its own variables, and a numeric callback's argument is a selection of variables,
+        where its curvature can be placed); without: ``expr`` itself.
 
         For per-node values that are linear in shared variables (a spline's values at the nodes:
         ``B P``). Lifted, every node's nonlinear terms depend on their own variables only, so the
@@ -218,7 +219,7 @@ class NLPBuilder:
         whole, and lifting would only add variables; with ``kernels`` a kernel's outputs are lifted (another
         kernel may take them: its arguments must be affine in the variables), other expressions are not.
         """
-        if self.kind is not ca.MX and not (self.kernels and (kernel_argument or (
+        if not (self.kernels and (kernel_argument or (
                 self.calls and ca.depends_on(expr, ca.vertcat(*[ca.vec(c.out) for c in self.calls]))))):
             return expr
         var = self.variable(name, expr.shape, start=expr)
@@ -251,10 +252,8 @@ class NLPBuilder:
         return self.kind(value)
 
     def build(self, assemble_derivatives: bool = False) -> "Problem":
-        """Assemble the NLP: a :class:`Problem`, or with ``assemble_derivatives`` an
-        :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
-        if self.kind is ca.MX:
-            return Problem(self)  # the callbacks sit in the MX graph; CasADi derives through the mapped Functions
+        """Assemble the NLP: a :class:`KernelProblem` around kernels, else a :class:`Problem`, or with
+        ``assemble_derivatives`` an :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
         if self.calls:
             return KernelProblem(self)
         return AssembledProblem(self) if assemble_derivatives else Problem(self)
@@ -277,14 +276,10 @@ class Problem:
         self.objective_terms = list(builder.objective_terms)
         x = ca.vertcat(*[ca.reshape(v.sym, v.size, 1) for v in self.variables])
         self._x_sx = x
-        kind = builder.kind
-        f = sum((w * e for _, w, e in self.objective_terms), kind(0))
-        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else kind(0, 1)
+        f = sum((w * e for _, w, e in self.objective_terms), ca.SX(0))
+        g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else ca.SX(0, 1)
         terms = ca.vertcat(*[e for _, _, e in self.objective_terms])
-        if kind is ca.MX:
-            self._init_mx(builder, f, g_sx, terms)
-        else:
-            self._init_sx(builder, x, f, g_sx, terms)
+        self._init_sx(builder, x, f, g_sx, terms)
         self.lbx = np.concatenate([v.lb for v in self.variables])
         self.ubx = np.concatenate([v.ub for v in self.variables])
         self.x0 = np.concatenate([v.x0 for v in self.variables])
@@ -308,45 +303,6 @@ class Problem:
         outs = core(xm)
         ext = [ca.reshape(c.fn(a), -1, 1) for c, a in zip(builder.external, outs[2:])]
         self.nlp = {"x": xm, "f": outs[0], "g": ca.vertcat(outs[1], *ext)}
-
-    def _init_mx(self, builder: NLPBuilder, f: Any, g: Any, terms: Any) -> None:
-        """The NLP in MX: one symbolic ``x`` split into the variables, the callbacks called in the graph."""
-        syms = [v.sym for v in self.variables]
-        ext = [ca.reshape(c.fn(c.arg), -1, 1) for c in builder.external]
-        body = ca.Function("nlp_body", syms, [f, ca.vertcat(g, *ext), terms])
-        xm = ca.MX.sym("x", sum(v.size for v in self.variables))
-        parts, start = [], 0
-        for v in self.variables:
-            parts.append(ca.reshape(xm[start : start + v.size], v.sym.shape[0], v.sym.shape[1]))
-            start += v.size
-        f_m, g_m, t_m = body(*parts)
-        self.nlp = {"x": xm, "f": f_m, "g": g_m}
-        self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
-        if any(c.hessian is not None for c in builder.external):
-            self._options["hess_lag"] = self._hessian_with_curvature(builder, syms, parts, xm, int(g.numel()))
-
-    def _hessian_with_curvature(self, builder: NLPBuilder, syms: list[Any], parts: list[Any], xm: Any, n_rows: int) -> ca.Function:
-        """IPOPT's Hessian of the Lagrangian in MX: CasADi's own (what ``nlpsol`` would build; the callbacks
-        declare zero curvature) plus the multiplier-weighted curvature of every callback whose argument
-        selects variables (the lifted node configurations), placed at them.
-
-        Without the distances' curvature the Newton steps of a UR5 time-optimal plan around a sphere ignored
-        how the distance bends: 293 iterations, 56 with it (in SX with the same lifting 101 and 32).
-        """
-        pm = ca.MX.sym("p", 0)
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g_total(builder))
-        base = ca.Function("nlp", [xm, pm], [self.nlp["f"], self.nlp["g"]], ["x", "p"], ["f", "g"])
-        hess = base.factory("nlp_hess_l", ["x", "p", "lam:f", "lam:g"], ["triu:hess:gamma:x:x"], {"gamma": ["f", "g"]})
-        args = ca.Function("external_args", syms, [c.arg for c in builder.external])(*parts)
-        args = args if isinstance(args, (list, tuple)) else [args]
-        H = hess(xm, pm, lam_f, lam_g)
-        row = n_rows
-        for c, arg in zip(builder.external, args):
-            idx = selection_indices(arg, xm) if c.hessian is not None else None
-            if idx is not None:  # an argument that is an expression keeps the zero curvature it declares
-                H = H + _placed_curvature(c, idx, xm, lam_g[row : row + c.size])
-            row += c.size
-        return ca.Function("nlp_hess_l", [xm, pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
     @staticmethod
     def n_g_total(builder: NLPBuilder) -> int:

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-import casadi as ca
 import yaml
 
 from chaosplan.broad_phase import BroadPhase
@@ -285,10 +284,8 @@ def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan 
 
 
 def _symbolic(problem: Any) -> str:
-    """How the NLP was built (``solver.symbolic`` resolved): ``kernels``, ``mx`` or ``sx``."""
-    if isinstance(problem, KernelProblem):
-        return "kernels"
-    return "mx" if isinstance(problem.variables[0].sym, ca.MX) else "sx"
+    """How the NLP was built (the formulation's policy): ``kernels`` or ``sx`` (one expanded graph)."""
+    return "kernels" if isinstance(problem, KernelProblem) else "sx"
 
 
 def run_checks(result: dict[str, Any]) -> dict[str, dict[str, Any]]:

@@ -62,7 +62,6 @@ class GpcSetup:
             "n_cp": self.n_cp,
             "rule": cfg_gpc.rule,
             "seed": cfg_gpc.seed,
-            "dynamics_form": cfg_gpc.dynamics_form,
             "condition_number": float(self.collocation.condition_number),
         }
 
@@ -162,6 +161,35 @@ def _hybrid_split(cfg: RunConfig, names: list[str], robot: Robot | None = None) 
     )
 
 
+@dataclass(frozen=True)
+class Guess:
+    """One start of the joint path (``solver.initial_guess`` or a ``solver.multistart`` entry), resolved.
+
+    Attributes:
+        label: ``initial_guess`` or ``multistart[i]`` (the record in ``result.json``'s ``starts``).
+        offset: ``offset * sin(pi s)^2`` added to the joint line, per joint; None: none.
+        amplitude: Hybrid pumping amplitude per joint [rad]; None: none.
+        cycles: Hybrid pumping cycles over [0, t_f].
+        t_f: The start's final time [s]; None: ``task.t_f.initial``.
+    """
+
+    label: str
+    offset: np.ndarray | None
+    amplitude: np.ndarray | None = None
+    cycles: float = 1.0
+    t_f: float | None = None
+
+
+@dataclass(frozen=True)
+class TerminalError:
+    """``terminal.error`` (``q``, ``q_qdot`` or ``frame``) and its frame, resolved."""
+
+    kind: str
+    frame: str | None
+    hard_mean: bool | str  # True, False or "error" (terminal.hard_mean)
+    variance_max: float | None
+
+
 @dataclass
 class Scenario:
     """Everything a formulation needs, validated."""
@@ -257,39 +285,9 @@ class Scenario:
         return np.asarray(ends.head, dtype=float), np.asarray(ends.tail, dtype=float)
 
     @property
-    def symbolic_kind(self) -> type:
-        """``ca.SX`` or ``ca.MX`` for the NLP (``solver.symbolic``: MX only for ``mx``).
-
-        An expanded SX graph is the fastest to evaluate, but its exact Hessian is built for
-        the whole graph: on a 7-DOF arm with 61 nodes that took minutes and gigabytes. In MX
-        the per-node Functions are mapped and differentiated once each; ``auto`` keeps them as
-        kernels of an SX NLP instead (:attr:`kernels`) for forward and closed-loop plans and the
-        inverse plans of arms.
-        """
-        return ca.MX if self.config.solver.symbolic == "mx" else ca.SX
-
-    @property
-    def kernels(self) -> bool:
-        """Whether the SX NLP keeps its per-node Functions as mapped kernels (``solver.symbolic: kernels``, and
-        ``auto`` for forward and closed-loop plans; :class:`chaosplan.nlp.KernelProblem`). Measured
-        against MX and SX in docs/design.md: the expanded graph's iterations without building its derivatives."""
-        setting = self.config.solver.symbolic
-        # auto: not for hybrid plans (the planar double pendulum's expanded graph is cheap, and with every point's
-        # parameters as a kernel input its narrow-family plan took another path, 29.70 J against 29.47), nor for
-        # the inverse plans of small robots (their expanded graph is cheap)
-        return setting == "kernels" or (setting == "auto" and (self.config.formulation in ("forward", "closed_loop")
-                                                               or self.arm_inverse))
-
-    @property
-    def arm_inverse(self) -> bool:
-        """An inverse plan of more than 4 joints: ``solver.symbolic: auto`` builds it with kernels (its expanded
-        graph's exact Hessian took minutes and gigabytes on the 7-DOF arms) and ``solver.mu_strategy: auto``
-        solves it with the adaptive barrier."""
-        return self.config.formulation == "inverse" and self.nv > 4
-
-    @property
     def solver_options(self) -> dict[str, Any]:
-        """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver``, the same for every formulation."""
+        """The keyword arguments of :meth:`chaosplan.nlp.Problem.solve` from ``solver`` (the barrier update is the
+        formulation's: :meth:`chaosplan.formulations.base.Formulation.solver_options`)."""
         s = self.config.solver
         return {
             "max_iter": s.max_iter,
@@ -297,25 +295,60 @@ class Scenario:
             "acceptable_tol": s.acceptable_tol,
             "print_level": s.print_level,
             "linear_solver": s.linear_solver,
-            "extra_options": {"ipopt.mu_strategy": self.mu_strategy},
         }
 
     @property
-    def mu_strategy(self) -> str:
-        """IPOPT's barrier update (``solver.mu_strategy``; ``auto``: adaptive for an inverse NLP in MX or of more
-        than 4 joints, else monotone).
+    def formulation(self) -> str:
+        """``formulation``: the registry's key of the run (:mod:`chaosplan.formulations`)."""
+        return self.config.formulation
 
-        Measured on the inverse time-optimal UR5 and Panda plans (lifted, in MX), with a
-        sphere and a half-space or without, deterministic or uncertain: adaptive took
-        20-78 iterations, monotone 30-268 (their kernel build, the default now, is the same
-        NLP and takes the same iterations). On the forward effort plans of the same arms (MX)
-        monotone took 35-43 iterations against adaptive's 63-70, to the same optima.
-        """
-        setting = self.config.solver.mu_strategy
-        if setting == "auto":
-            inverse = self.config.formulation == "inverse"
-            return "adaptive" if inverse and (self.symbolic_kind is ca.MX or self.arm_inverse) else "monotone"
-        return setting
+    @cached_property
+    def guesses(self) -> list[Guess]:
+        """``solver.initial_guess`` then every ``solver.multistart`` entry, resolved."""
+        s = self.config.solver
+
+        def one(label: str, g: Any) -> Guess:
+            arr = (lambda x: None if x is None else np.asarray(x, dtype=float))
+            return Guess(label, arr(g.offset), arr(g.amplitude), float(g.cycles), None if g.t_f is None else float(g.t_f))
+
+        return [one("initial_guess", s.initial_guess)] + [one(f"multistart[{i}]", g) for i, g in enumerate(s.multistart)]
+
+    @property
+    def guess_set(self) -> bool:
+        """Whether ``solver.initial_guess`` was written in the config (not left at its default)."""
+        return "initial_guess" in self.config.solver.model_fields_set
+
+    @property
+    def continuation(self) -> list[float]:
+        """``solver.continuation``: the spread fractions solved before the full one."""
+        return [float(f) for f in self.config.solver.continuation]
+
+    @property
+    def warm_start_label(self) -> str:
+        """The start's label of a warm-started solve: ``warm_start:<solver.warm_start>`` (or ``:plan`` from the API)."""
+        return f"warm_start:{self.config.solver.warm_start or 'plan'}"
+
+    @property
+    def effort_start_setting(self) -> str:
+        """``solver.effort_start``: ``auto``, ``on`` or ``off``."""
+        return self.config.solver.effort_start
+
+    @property
+    def compile(self) -> str:
+        """``solver.compile``: the per-node kernels compiled and cached (``on``), when cached (``auto``), never (``off``)."""
+        return self.config.solver.compile
+
+    @property
+    def mu_setting(self) -> str:
+        """``solver.mu_strategy`` as written (``auto``: the formulation chooses, :meth:`Formulation.mu_strategy`)."""
+        return self.config.solver.mu_strategy
+
+    @property
+    def terminal_error(self) -> TerminalError:
+        """``terminal``: the terminal error's kind and frame, the hard mean and the variance bound."""
+        t = self.config.terminal
+        return TerminalError(t.error, None if t.frame is None else str(t.frame), t.hard_mean,
+                             None if t.variance_max is None else float(t.variance_max))
 
     @property
     def alpha(self) -> float:

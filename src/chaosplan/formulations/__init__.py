@@ -5,76 +5,58 @@
 * ``hybrid`` (Eq. 19, 55-56): the actuated joints' B-spline; the partitioned equations of motion.
 * ``closed_loop``: a reference, feed-forward and gains; every collocation point's robot under the controller.
 
-The runner, the CLI, validation and the tests all go through :func:`get_formulation`.
+Each is one :class:`~chaosplan.formulations.base.Formulation` object (build, solve, evaluation,
+replayer, NLP policy) whose declaration of what it supports is in
+:mod:`chaosplan.formulations.support`. The runner, the CLI, validation and the tests all go
+through :func:`get_formulation`.
+
+The names below are loaded when first used (PEP 562): importing the package, or its
+``support`` module from the config's validation, loads no formulation, so that the config
+sits below the formulations with no import circle.
 """
 
-from chaosplan.errors import ConfigError
-from chaosplan.evaluation import Evaluation, evaluate_closed_loop, evaluate_forward, evaluate_hybrid, evaluate_plan
-from chaosplan.formulations.base import Formulation, PlanResult
-from chaosplan.formulations.closed_loop import ClosedLoopNLP, build_closed_loop, solve_closed_loop
-from chaosplan.formulations.forward import ForwardNLP, ForwardStates, build_forward, guess_torques, solve_forward
-from chaosplan.formulations.hybrid import HybridNLP, HybridStart, HybridStates, build_hybrid, hybrid_dynamics_function, solve_hybrid
-from chaosplan.formulations.inverse import InverseNLP, build_inverse, solve_inverse
-from chaosplan.replay import closed_loop_replayer, forward_replayer, hybrid_replayer, inverse_replayer
-from chaosplan.scenario import Scenario
+from __future__ import annotations
 
-__all__ = [
-    "FORMULATIONS",
-    "ClosedLoopNLP",
-    "Formulation",
-    "ForwardNLP",
-    "ForwardStates",
-    "HybridNLP",
-    "HybridStart",
-    "HybridStates",
-    "InverseNLP",
-    "PlanResult",
-    "build_closed_loop",
-    "build_forward",
-    "build_hybrid",
-    "build_inverse",
-    "get_formulation",
-    "guess_torques",
-    "hybrid_dynamics_function",
-    "solve_closed_loop",
-    "solve_forward",
-    "solve_hybrid",
-    "solve_inverse",
-]
+import importlib
+from typing import Any
 
-
-def _evaluate_inverse(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
-    return evaluate_plan(scn, result.plan, n_grid)
-
-
-def _evaluate_forward(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
-    return evaluate_forward(scn, result.plan, result.states, n_grid)
-
-
-def _evaluate_hybrid(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
-    return evaluate_hybrid(scn, result.plan, result.states, n_grid)
-
-
-def _evaluate_closed_loop(scn: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
-    return evaluate_closed_loop(scn, result.plan, result.states, n_grid)
-
-
-#: Every formulation by its config name.
-FORMULATIONS: dict[str, Formulation] = {
-    "inverse": Formulation("inverse", build_inverse, solve_inverse, _evaluate_inverse, inverse_replayer),
-    "forward": Formulation("forward", build_forward, solve_forward, _evaluate_forward, forward_replayer),
-    "hybrid": Formulation("hybrid", build_hybrid, solve_hybrid, _evaluate_hybrid, hybrid_replayer),
-    "closed_loop": Formulation("closed_loop", build_closed_loop, solve_closed_loop, _evaluate_closed_loop, closed_loop_replayer),
+_EXPORTS = {
+    "FORMULATIONS": "registry",
+    "get_formulation": "registry",
+    "Formulation": "base",
+    "PlanResult": "base",
+    "Start": "base",
+    "solve_starts": "base",
+    "ClosedLoop": "closed_loop",
+    "ClosedLoopNLP": "closed_loop",
+    "build_closed_loop": "closed_loop",
+    "solve_closed_loop": "closed_loop",
+    "Forward": "forward",
+    "ForwardNLP": "forward",
+    "ForwardStates": "forward",
+    "build_forward": "forward",
+    "guess_torques": "forward",
+    "solve_forward": "forward",
+    "Hybrid": "hybrid",
+    "HybridNLP": "hybrid",
+    "HybridStates": "hybrid",
+    "build_hybrid": "hybrid",
+    "hybrid_dynamics_function": "hybrid",
+    "solve_hybrid": "hybrid",
+    "Inverse": "inverse",
+    "InverseNLP": "inverse",
+    "build_inverse": "inverse",
+    "solve_inverse": "inverse",
 }
 
+__all__ = sorted(_EXPORTS)
 
-def get_formulation(name: str) -> Formulation:
-    """The formulation of a config's ``formulation`` or a plan's ``formulation``.
 
-    Raises:
-        ConfigError: No formulation of that name (the message lists those there are).
-    """
-    try:
-        return FORMULATIONS[name]
-    except KeyError:
-        raise ConfigError("formulation", f"unknown formulation {name!r}; available: {', '.join(FORMULATIONS)}") from None
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'chaosplan.formulations' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"chaosplan.formulations.{_EXPORTS[name]}"), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,25 +1,29 @@
-"""What every formulation provides, and the one result type its solve returns.
+"""What every formulation provides: the :class:`Formulation` interface, the one start loop
+(:func:`solve_starts`) and the one result type its solve returns.
 
-A formulation (:data:`chaosplan.formulations.FORMULATIONS`) is a short declaration of
-what varies between the paper's problems: its decision variables and how every
-collocation point's trajectory is produced (inverse: regressor torques along the
-joint spline; forward: states through ABA; hybrid: the partitioned equations of
-motion). The objective and constraint terms come from :mod:`chaosplan.terms`, the
-state transcription from :mod:`chaosplan.transcription`.
+A formulation (:data:`chaosplan.formulations.FORMULATIONS`) states what varies between the
+paper's problems: its decision variables and how every collocation point's trajectory is
+produced (inverse: regressor torques along the joint spline; forward: states through ABA;
+hybrid: the partitioned equations of motion; closed loop: the controller in the loop). The
+objective and constraint terms come from :mod:`chaosplan.terms`, the state transcription
+from :mod:`chaosplan.transcription`.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, ClassVar, TextIO
 
 import numpy as np
 
-from chaosplan.nlp import Problem, Solution
+from chaosplan.errors import PlanningError
+from chaosplan.formulations.support import SUPPORT, Support
+from chaosplan.nlp import NLPBuilder, Problem, Solution
 from chaosplan.plan import Plan
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "final_time", "fit_free_control_points"]
+__all__ = ["Formulation", "PlanResult", "Start", "TranscribedNLP", "final_time", "fit_free_control_points", "solve_starts"]
 
 
 @dataclass
@@ -69,26 +73,153 @@ class PlanResult:
     starts: list[dict[str, Any]] = field(default_factory=list)
 
 
-@dataclass(frozen=True)
-class Formulation:
-    """One planning formulation, as the runner, the CLI, validation and the tests look it up.
+@dataclass
+class Start:
+    """One start of an NLP: its label (``result.json``'s ``starts``), its t_f and its ``x0``.
 
-    Attributes:
-        name: ``inverse``, ``forward`` or ``hybrid`` (the config's ``formulation``).
-        build: ``build(scenario) -> nlp``: the NLP, inspectable, not solved (no start computed).
-        solve: ``solve(nlp, progress=None, warm_start=None) -> PlanResult``; ``warm_start`` is
-            a plan of the same robot that starts the NLP.
-        evaluate: ``evaluate(scenario, result, n_grid) -> Evaluation``: the plan replayed
-            independently of the NLP over the collocation points.
-        replayer: ``replayer(scenario, plan, t, rtol, atol) -> Replayer``: how one drawn
-            robot follows the plan (Monte Carlo validation).
+    ``x0`` is IPOPT's start, or a callable ``progress -> (x0, info)`` for a start that is itself
+    solved for (the inverse effort-optimal plan), ``info`` joining the start's record.
     """
 
-    name: str
-    build: Callable[..., Any]
-    solve: Callable[..., PlanResult]
-    evaluate: Callable[..., Any]
-    replayer: Callable[..., Any]
+    label: str
+    t_f0: float
+    x0: np.ndarray | Callable[[TextIO | None], tuple[np.ndarray, dict[str, Any]]]
+
+
+def _no_start_converged(records: list[dict[str, Any]], last: PlanningError) -> PlanningError:
+    summary = "; ".join(f"{r['label']}: {r['status']} after {r['iterations']} iterations" for r in records)
+    return PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})"
+                         + (f"; the last start's largest violations: {'; '.join(last.violations)}" if last.violations else ""),
+                         violations=last.violations)
+
+
+def solve_starts(
+    starts: list[Start],
+    stages: list[Any],
+    options: dict[str, Any],
+    progress: TextIO | None = None,
+    carry_over: Callable[[Any, np.ndarray, Any], np.ndarray] | None = None,
+    describe: Callable[[Any], str] | None = None,
+) -> tuple[Solution, list[dict[str, Any]]]:
+    """Solve every start through every stage and keep the converged one of least objective.
+
+    The one start loop of every formulation: multistart (``starts``), warm start (one start), and
+    continuation (``stages``: the NLPs every start goes through in order, the last one the run's; each
+    stage starts from the last one's solution, moved by ``carry_over(done, x, next)`` when their
+    variables differ).
+
+    Args:
+        starts: The starts; their ``x0`` are laid out for the last stage's NLP.
+        stages: NLPs with a ``problem`` (:class:`~chaosplan.nlp.Problem`).
+        options: :meth:`~chaosplan.nlp.Problem.solve`'s keyword arguments.
+        describe: A stage's words in the progress lines (its spread).
+
+    Returns:
+        The best solution and every start's record (label, t_f0, status, objective, iterations
+        and solve_time summed over the stages, kept).
+
+    Raises:
+        PlanningError: No start converged: the one start's failure, or a summary of every start's.
+    """
+    best: Solution | None = None
+    last: PlanningError | None = None
+    records: list[dict[str, Any]] = []
+    tell = len(starts) > 1 or len(stages) > 1
+    for start in starts:
+        rec: dict[str, Any] = {"label": start.label, "t_f0": start.t_f0, "status": "not run", "objective": None,
+                               "iterations": 0, "solve_time": 0.0, "kept": False}
+        records.append(rec)
+        t0 = time.perf_counter()
+        try:
+            x0 = start.x0
+            if callable(x0):
+                x0, info = x0(progress)
+                rec.update(info)
+            prev = stages[-1]  # the layout of x0
+            for stage in stages:
+                if carry_over is not None:
+                    x0 = carry_over(prev, x0, stage)
+                if progress is not None and tell:
+                    progress.write(f"  start {start.label} (t_f0 = {start.t_f0:.3f} s){describe(stage) if describe else ''}\n")
+                sol = stage.problem.solve(x0=x0, progress=progress, **options)
+                rec["iterations"] += sol.iterations
+                prev, x0 = stage, sol.x
+        except PlanningError as exc:
+            rec.update(status=exc.status, solve_time=time.perf_counter() - t0)
+            rec["iterations"] += exc.iterations
+            last = exc
+            continue
+        rec.update(status=sol.status, objective=sol.objective, solve_time=time.perf_counter() - t0)
+        if best is None or sol.objective < best.objective:
+            best = sol
+            for r in records:
+                r["kept"] = r is rec
+    if best is None:
+        assert last is not None
+        raise last if len(starts) == 1 else _no_start_converged(records, last)
+    return best, records
+
+
+class Formulation:
+    """One planning formulation: its declaration, its NLP policy, build, solve, evaluation and replayer.
+
+    The runner, the CLI, validation and the tests look a formulation up by its config name
+    (:func:`chaosplan.formulations.get_formulation`) and call it through this interface. A
+    subclass sets :attr:`name` and implements :meth:`build`, :meth:`solve`, :meth:`evaluate` and
+    :meth:`replayer`; its declaration (:attr:`supports`) is in :mod:`chaosplan.formulations.support`,
+    where the config's validation reads it.
+    """
+
+    #: The config's ``formulation``.
+    name: ClassVar[str] = ""
+    #: Derivatives assembled in SX around the numeric callbacks (:class:`~chaosplan.nlp.AssembledProblem`).
+    assembled: ClassVar[bool] = True
+
+    @property
+    def supports(self) -> Support:
+        """What this formulation builds (objective terms, constraints, sections, solver keys)."""
+        return SUPPORT[self.name]
+
+    # ---- NLP policy: the measured best per case (docs/design.md), not a config switch
+
+    @classmethod
+    def kernels(cls, scn: Any) -> bool:
+        """Whether the NLP keeps its per-node Functions as kernels (:class:`~chaosplan.nlp.KernelProblem`)."""
+        return True
+
+    @classmethod
+    def mu_strategy(cls, scn: Any) -> str:
+        """IPOPT's barrier update when ``solver.mu_strategy`` is ``auto``."""
+        return "monotone"
+
+    @classmethod
+    def builder(cls, scn: Any, kernels: bool | None = None) -> NLPBuilder:
+        """An :class:`~chaosplan.nlp.NLPBuilder` with this formulation's policy (``kernels`` overrides it: tests)."""
+        return NLPBuilder(kernels=cls.kernels(scn) if kernels is None else kernels, compile=scn.compile)
+
+    @classmethod
+    def solver_options(cls, scn: Any) -> dict[str, Any]:
+        """:meth:`~chaosplan.nlp.Problem.solve`'s keyword arguments: ``solver``'s, the barrier update resolved."""
+        mu = cls.mu_strategy(scn) if scn.mu_setting == "auto" else scn.mu_setting
+        return {**scn.solver_options, "extra_options": {"ipopt.mu_strategy": mu}}
+
+    # ---- what a formulation does
+
+    def build(self, scenario: Any) -> Any:
+        """The NLP, inspectable, not solved (no start computed)."""
+        raise NotImplementedError
+
+    def solve(self, nlp: Any, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+        """Solve ``nlp``; ``warm_start`` is a plan of the same robot that starts it."""
+        raise NotImplementedError
+
+    def evaluate(self, scenario: Any, result: PlanResult, n_grid: int = 401) -> Any:
+        """The plan replayed independently of the NLP over the collocation points (an ``Evaluation``)."""
+        raise NotImplementedError
+
+    def replayer(self, scenario: Any, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
+        """How one drawn robot follows the plan (Monte Carlo validation): a ``Replayer``."""
+        raise NotImplementedError
 
     def run(self, scenario: Any, progress: TextIO | None = None, warm_start: Plan | None = None) -> tuple[Any, PlanResult]:
         """Build and solve: ``(nlp, result)``."""

@@ -67,23 +67,21 @@ import numpy as np
 
 from chaosplan.controller import ControllerSpec, gain_weights, torque_function
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points
+from chaosplan.evaluation import ClosedLoopEvaluation, evaluate_closed_loop, rnea_trajectory
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, fit_free_control_points, solve_starts
 from chaosplan.formulations.forward import guess_path, state_geometry
 from chaosplan.formulations.hybrid import HybridStates
 from chaosplan.integrate import replay_closed_loop
 from chaosplan.nlp import NLPBuilder, symbolic
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
-from chaosplan.replay import controller_nominal, forward_replayer, hybrid_replayer, inverse_replayer
+from chaosplan.replay import closed_loop_replayer, controller_nominal, forward_replayer, hybrid_replayer, inverse_replayer
 from chaosplan.scenario import Scenario
-from chaosplan.terms import TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
+from chaosplan.terms import Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "solve_closed_loop"]
-
-_UNSUPPORTED_TERMS = {"jerk": "the jerk objective is not implemented for formulation 'closed_loop'"}
+__all__ = ["ClosedLoop", "ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "solve_closed_loop"]
 
 
 def _spec(scn: Scenario) -> ControllerSpec:
@@ -131,7 +129,10 @@ def _scaled_law(law: ca.Function) -> ca.Function:
 
 @dataclass
 class ClosedLoopNLP(TranscribedNLP):
-    """The built closed-loop NLP and how to read its solution (fields: :class:`TranscribedNLP`)."""
+    """The built closed-loop NLP and how to read its solution (fields: :class:`TranscribedNLP`, and
+    ``spread``: the fraction of the declared spread its collocation points have, ``solver.continuation``)."""
+
+    spread: float = 1.0
 
     @property
     def spec(self) -> ControllerSpec:
@@ -336,15 +337,7 @@ def _gains_at(spec: ControllerSpec, G: dict[str, Any], key: str, s: np.ndarray) 
     return ca.mtimes(ca.mtimes(ca.DM(scatter), G[key]), ca.DM(gain_weights(s, spec.gain_points).T))
 
 
-def _check_supported(scn: Scenario) -> None:
-    for term, why in _UNSUPPORTED_TERMS.items():
-        if term in scn.config.objective.terms:
-            raise ConfigError(f"objective.terms.{term}", why)
-    if "time" in scn.objective_terms and not scn.free_time:
-        raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
-
-
-def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
+def build_closed_loop(scn: Scenario, spread: float = 1.0, kernels: bool | None = None) -> ClosedLoopNLP:
     r"""Build the closed-loop NLP (deterministic: the nominal robot; uncertain: every collocation point).
 
     Decision variables: ``t_f`` when free; the reference's free control points ``P``
@@ -354,14 +347,9 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     ``x_mid`` (:class:`~chaosplan.transcription.HermiteSimpson`); the epigraph variables of
     the torques' standard deviations and the power slacks. No start is computed here
     (:meth:`ClosedLoopNLP.start`). ``spread`` < 1 moves the collocation points to that fraction of
-    the declared spread (``solver.continuation``).
-
-    Raises:
-        ConfigError: A term the formulation does not support, or a config that is not ``formulation: closed_loop``.
+    the declared spread (``solver.continuation``). ``kernels`` overrides the formulation's choice of
+    per-node kernels (:meth:`Formulation.kernels`; tests).
     """
-    if scn.config.formulation != "closed_loop":
-        raise ConfigError("formulation", f"build_closed_loop needs formulation 'closed_loop', got {scn.config.formulation!r}")
-    _check_supported(scn)
     spec, nv, nx, sp = _spec(scn), scn.nv, 2 * scn.nv, scn.spline
     act = spec.actuated
     n_a = act.size
@@ -369,19 +357,19 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     thetas, pis, proj = scn.spread_points(spread)
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
+    b = ClosedLoop.builder(scn, kernels)
     t_f = final_time(b, scn)
     n_fix = scn.n_fixed_end
     Pf = b.variable("P", (sp.n_ctrl - 2 * n_fix, nv))
     head, tail = scn.end_control_points(t_f)
-    P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))
+    P = ca.vertcat(symbolic(head), Pf, symbolic(tail))
     F = b.variable("F", (sp.n_ctrl, n_a)) if spec.feedforward else None
     G = _gain_variables(b, spec)
     st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
 
     def inputs(name: str, s: np.ndarray) -> tuple[list[Any], Any, Any, Any]:
         """The reference spline's values and derivatives in normalised time ``(nv, m)`` each, feed-forward
-        ``(n_a, m)``, gains ``(n_a nv, m)`` at ``s`` (lifted in MX)."""
+        ``(n_a, m)``, gains ``(n_a nv, m)`` at ``s``."""
         R = [b.lift(f"ref{k}_{name}", ca.mtimes(sp.basis_casadi(s, k), P)).T for k in range(3)]
         ff = b.lift(f"ff_{name}", ca.mtimes(sp.basis_casadi(s, 0), F)).T if F is not None else ca.DM.zeros(n_a, s.size)
         return R, ff, _gains_at(spec, G, "kp", s), _gains_at(spec, G, "kd", s)
@@ -390,7 +378,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     RN, ffN, kpN, kdN = inputs("nodes", hs.s)
     RM, ffM, kpM, kdM = inputs("mid", hs.s_mid)
     rN, rM = RN[0], RM[0]  # q_ref (nv, m)
-    # Every point's applied torques (lifted in MX and with kernels: the law and ABA are differentiated apart),
+    # Every point's applied torques (lifted with kernels: the law and ABA are differentiated apart),
     # then its dynamics.
     t_f_arg = ca.reshape(t_f, 1, 1)
     Tn = [b.lift(f"tau_nodes_{k}", b.call(law, X, *RN, t_f_arg, ffN, kpN, kdN)) for k, X in enumerate(st.nodes)]  # (n_a, N) each
@@ -403,44 +391,62 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0) -> ClosedLoopNLP:
     mu, var = mean_variance(proj, T_all)
     TorqueBounds(*(x[act] for x in torque_bounds(scn)), scn.alpha).apply(b, mu, var if n_cp > 1 else None)
 
-    term = scn.config.terminal
-    fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None
-    errors = terminal_errors(term.error, st.ends, scn.qf, scn.vf, range(nv), fk)
+    term = scn.terminal_error
+    fk = scn.dynamics.frame_placement(str(term.frame)) if term.kind == "frame" else None
+    errors = terminal_errors(term.kind, st.ends, scn.qf, scn.vf, range(nv), fk)
     scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), errors, proj)
     state_geometry(scn, b, st, proj)
 
-    terms, z = scn.objective_terms, scn.joint_weights[act]
-    if "time" in terms:
-        minimize_time(b, t_f, terms["time"])
-    if "effort" in terms or "power" in terms:
-        C = symbolic_coefficients(proj, T_all)
-    if "effort" in terms:
-        expected_effort(b, t_f, C, z, hs.simpson_weights, terms["effort"])
-    if "tracking" in terms:  # int E|q - q_ref|^2 dt: keeps the reference the motion, not a second input
-        E_all = [ca.horzcat(X[:nv, :] - rN[:nv, :], Xm[:nv, :] - rM[:nv, :]) for X, Xm in zip(st.nodes, st.mids)]
-        expected_effort(b, t_f, symbolic_coefficients(proj, E_all), np.ones(nv), hs.simpson_weights, terms["tracking"], name="tracking")
-    if "power" in terms:
-        V_all = [ca.horzcat(X[nv + act, :], Xm[nv + act, :]) for X, Xm in zip(st.nodes, st.mids)]
-        psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, C, symbolic_coefficients(proj, V_all), psi, w_xi, z, hs.simpson_weights, terms["power"])
+    # At the nodes and midpoints (Simpson): the applied torques, the actuated joints' velocities, the tracking error
+    def coeffs(per_point: Any) -> list[Any]:
+        return symbolic_coefficients(proj, [ca.horzcat(per_point(X), per_point(Xm)) for X, Xm in zip(st.nodes, st.mids)])
 
-    return ClosedLoopNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs)
+    V = coeffs(lambda X: X[nv + act, :])
+    E = symbolic_coefficients(proj, [ca.horzcat(X[:nv, :] - rN[:nv, :], Xm[:nv, :] - rM[:nv, :]) for X, Xm in zip(st.nodes, st.mids)])
+    q = Quantities(t_f, scn.joint_weights[act], hs.simpson_weights, symbolic_coefficients(proj, T_all), V, scn.planning_quadrature,
+                   tracking_error=E)
+    apply_objective(b, q, scn.objective_terms)
+
+    return ClosedLoopNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs, spread)
 
 
 def solve_closed_loop(nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-    """Solve with IPOPT (exact Hessian): the closed-loop plan, the solution and the NLP's states.
+    """Solve with IPOPT (exact Hessian) through the continuation's stages (:func:`solve_starts`): the
+    closed-loop plan, the solution and the NLP's states.
+
+    ``solver.continuation``: the same NLP at fractions of the declared spread first, each stage from the
+    last (the variables are the same at every spread, so a stage's solution is the next one's start).
 
     Raises:
         PlanningError: IPOPT failed (status, iterations, worst violation).
         ConfigError: A warm start that does not fit.
     """
     scn = nlp.scenario
-    x0 = nlp.start(warm_start)
-    # solver.continuation: the same NLP at fractions of the declared spread first, each stage from the last
-    # (the variables are the same at every spread, so a stage's solution is the next one's start).
-    for spread in (scn.config.solver.continuation if nlp.n_cp > 1 else []):
-        if progress is not None:
-            progress.write(f"  continuation: spread {spread:g}\n")
-        x0 = build_closed_loop(scn, spread).problem.solve(x0=x0, progress=progress, **scn.solver_options).x
-    sol = nlp.problem.solve(x0=x0, progress=progress, **scn.solver_options)
+    stages = [build_closed_loop(scn, f) for f in (scn.continuation if nlp.n_cp > 1 else [])] + [nlp]
+    label = "initial_guess" if warm_start is None else scn.warm_start_label
+    t_f0 = scn.t_f_initial if warm_start is None else float(warm_start.t_f)
+
+    def describe(stage: ClosedLoopNLP) -> str:
+        return f", spread {stage.spread:g}"
+
+    sol, _ = solve_starts([Start(label, t_f0, nlp.start(warm_start))], stages, ClosedLoop.solver_options(scn), progress, describe=describe)
     return PlanResult(nlp.plan(sol.values), sol, nlp.states(sol.values))
+
+
+class ClosedLoop(Formulation):
+    """The closed loop: a reference, feed-forward and gains; every collocation point's robot under the
+    controller, per-node kernels (the law and ABA, each one Function differentiated once)."""
+
+    name = "closed_loop"
+
+    def build(self, scenario: Scenario) -> ClosedLoopNLP:
+        return build_closed_loop(scenario)
+
+    def solve(self, nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+        return solve_closed_loop(nlp, progress, warm_start)
+
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ClosedLoopEvaluation:
+        return evaluate_closed_loop(scenario, result.plan, result.states, n_grid)
+
+    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
+        return closed_loop_replayer(scenario, plan, t, rtol, atol)

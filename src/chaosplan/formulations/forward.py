@@ -80,20 +80,21 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
-from chaosplan.bspline import gram_matrix
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, joint_line
+from chaosplan.evaluation import ForwardEvaluation, evaluate_forward, rnea_trajectory
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, joint_line, solve_starts
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
 from chaosplan.plan import Plan
+from chaosplan.replay import forward_replayer
 from chaosplan.scenario import Scenario
-from chaosplan.terms import TorqueBounds, expected_power, minimize_time, spline_effort, spline_jerk, terminal_errors
+from chaosplan.terms import Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import collision_term, half_spaces, state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
 
 __all__ = [
+    "Forward",
     "ForwardNLP",
     "ForwardStates",
     "build_forward",
@@ -233,7 +234,8 @@ def state_derivative_function(scn: Scenario) -> ca.Function:
 def guess_path(scn: Scenario, s: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2``: q, v, a at ``s`` (as the inverse guess)."""
     dq = scn.qf - scn.q0
-    off = np.asarray(scn.config.solver.initial_guess.offset or np.zeros(scn.nv), dtype=float)
+    offset = scn.guesses[0].offset
+    off = np.zeros(scn.nv) if offset is None else offset
     q = joint_line(scn, s, off)
     v = (np.outer(30 * s**2 - 60 * s**3 + 30 * s**4, dq) + np.outer(np.pi * np.sin(2 * np.pi * s), off)) / t_f
     a = (np.outer(60 * s - 180 * s**2 + 120 * s**3, dq) + np.outer(2 * np.pi**2 * np.cos(2 * np.pi * s), off)) / t_f**2
@@ -260,35 +262,28 @@ def guess_torques(scn: Scenario, t_f: float) -> np.ndarray:
 # --------------------------------------------------------------------------- the NLP
 
 
-def build_forward(scn: Scenario) -> ForwardNLP:
+def build_forward(scn: Scenario, kernels: bool | None = None) -> ForwardNLP:
     r"""Build the NLP of Eq. (17) (``mode: deterministic``) or Eq. (43) (``mode: uncertain``).
 
     Decision variables: the torque control points ``P`` ``(n_ctrl, nv)``, every
     point's states at the nodes ``x`` ``(2 nv, n_cp N)`` and midpoints ``x_mid``
     ``(2 nv, n_cp (N - 1))`` (:class:`~chaosplan.transcription.HermiteSimpson`), the
     epigraph variables of the standard deviations in constraints, and ``t_f`` when free.
-    No start is computed here (:meth:`ForwardNLP.start`).
-
-    Raises:
-        ConfigError: An objective term or option that does not fit the run.
+    No start is computed here (:meth:`ForwardNLP.start`). ``kernels`` overrides the formulation's
+    choice of per-node kernels (:meth:`Formulation.kernels`; tests).
     """
-    if scn.config.formulation != "forward":
-        raise ConfigError("formulation", f"build_forward needs formulation 'forward', got {scn.config.formulation!r}")
-    terms = scn.objective_terms
-    if "time" in terms and not scn.free_time:
-        raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
     nv, nx, sp = scn.nv, 2 * scn.nv, scn.spline
     hs = HermiteSimpson(scn.s_nodes)
     thetas, pis, proj = scn.planning_points
     n_cp = pis.shape[0]
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
+    b = Forward.builder(scn, kernels)
     t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
     st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
 
     # Every point's robot driven by the one torque spline, at the nodes and midpoints.
-    # (N, nv), (N-1, nv) [N m]; in MX lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
+    # (N, nv), (N-1, nv) [N m]; with kernels lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
     Tn, Tm = (b.lift(name, ca.mtimes(sp.basis_casadi(s, 0), P)) for name, s in (("tau_nodes", hs.s), ("tau_mid", hs.s_mid)))
     f = state_derivative_function(scn)
     hs.defects(b, t_f, st, [b.call(f, X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
@@ -298,15 +293,19 @@ def build_forward(scn: Scenario) -> ForwardNLP:
     TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, P, joint_axis=1)
     scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
     state_geometry(scn, b, st, proj)
-    _objectives(scn, b, t_f, P, Tn, st, proj)
+    # Eq. (21)-(23): time, and the effort and jerk exact (the torques are a deterministic spline); Eq. (52): the
+    # power E|tau qdot| by quadrature, the velocities uncertain
+    qdot = symbolic_coefficients(proj, [X[nv:, :] for X in st.nodes])  # n_b of (nv, N)
+    apply_objective(b, Quantities(t_f, scn.joint_weights, scn.w_nodes, Tn.T, qdot, scn.planning_quadrature, torque_spline=(P, sp)),
+                    scn.objective_terms)
     return ForwardNLP(scn, b.build(assemble_derivatives=True), thetas, pis, proj, hs)
 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
     """Every point's terminal error ``e_k`` of ``terminal.error`` (every joint is integrated)."""
-    term = scn.config.terminal
-    fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None
-    return terminal_errors(term.error, x_end, scn.qf, scn.vf, range(scn.nv), fk)
+    term = scn.terminal_error
+    fk = scn.dynamics.frame_placement(str(term.frame)) if term.kind == "frame" else None
+    return terminal_errors(term.kind, x_end, scn.qf, scn.vf, range(scn.nv), fk)
 
 
 def state_geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np.ndarray) -> None:
@@ -327,21 +326,6 @@ def state_geometry(scn: Scenario, b: NLPBuilder, st: TranscribedStates, proj: np
             collision.apply_family(b, Qk, proj)
 
 
-def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, P: ca.SX, Tn: ca.SX, st: TranscribedStates, proj: np.ndarray) -> None:
-    """Time, effort and jerk (exact: the torques are a deterministic spline), power (E|tau qdot| by quadrature)."""
-    terms, z, nv = scn.objective_terms, scn.joint_weights, scn.nv
-    if "time" in terms:
-        minimize_time(b, t_f, terms["time"])
-    if "effort" in terms:  # Eq. (21) = Eq. (51): the input is deterministic
-        spline_effort(b, t_f, P, gram_matrix(scn.spline, 0), z, terms["effort"])
-    if "jerk" in terms:  # Eq. (23)
-        spline_jerk(b, t_f, P, gram_matrix(scn.spline, 1), z, terms["jerk"])
-    if "power" in terms:  # Eq. (22) / (52): the velocities are uncertain, the torques not
-        qdot = symbolic_coefficients(proj, [X[nv:, :] for X in st.nodes])  # n_b of (nv, N)
-        psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, Tn.T, qdot, psi, w_xi, z, scn.w_nodes, terms["power"])
-
-
 def solve_forward(nlp: ForwardNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
     """Solve with IPOPT (exact Hessian): the torque plan, the solution and the NLP's states.
 
@@ -352,7 +336,30 @@ def solve_forward(nlp: ForwardNLP, progress: TextIO | None = None, warm_start: P
     Raises:
         PlanningError: IPOPT failed (status, iterations, worst violation).
     """
-    tau_guess = None if warm_start is None else nlp.torques_of(warm_start)
-    sol = nlp.problem.solve(x0=nlp.start(tau_guess), progress=progress, **nlp.scenario.solver_options)
+    scn = nlp.scenario
+    if warm_start is None:
+        start = Start("initial_guess", scn.t_f_initial, nlp.start())
+    else:
+        start = Start(scn.warm_start_label, float(warm_start.t_f), nlp.start(nlp.torques_of(warm_start)))
+    sol, _ = solve_starts([start], [nlp], Forward.solver_options(scn), progress)
     P, t_f = nlp.control_points(sol.values)
-    return PlanResult(Plan.from_scenario(nlp.scenario, "forward", "tau", P, t_f), sol, nlp.states(sol.values))
+    return PlanResult(Plan.from_scenario(scn, "forward", "tau", P, t_f), sol, nlp.states(sol.values))
+
+
+class Forward(Formulation):
+    """Forward dynamics (Eq. 17, 43): the torques' B-spline; every collocation point's states through ABA,
+    per-node kernels (ABA of every point at every node: one Function, differentiated once)."""
+
+    name = "forward"
+
+    def build(self, scenario: Scenario) -> ForwardNLP:
+        return build_forward(scenario)
+
+    def solve(self, nlp: ForwardNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+        return solve_forward(nlp, progress, warm_start)
+
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ForwardEvaluation:
+        return evaluate_forward(scenario, result.plan, result.states, n_grid)
+
+    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
+        return forward_replayer(scenario, plan, t, rtol, atol)

@@ -72,38 +72,34 @@ feasibility phase (J_S2 alone, no variance bound; ``build_hybrid(feasibility=Tru
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 import casadi as ca
 import numpy as np
 
-from chaosplan.config import InitialGuess
-from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points, joint_line
+from chaosplan.errors import ConfigError
+from chaosplan.evaluation import HybridEvaluation, evaluate_hybrid
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, fit_free_control_points, joint_line, solve_starts
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
-from chaosplan.nlp import NLPBuilder, Solution, symbolic
+from chaosplan.nlp import symbolic
 from chaosplan.pce.projection import mean_variance, symbolic_coefficients
 from chaosplan.plan import Plan
-from chaosplan.scenario import HybridSplit, Scenario
-from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_power, minimize_time, terminal_errors
+from chaosplan.replay import hybrid_replayer
+from chaosplan.scenario import Guess, HybridSplit, Scenario
+from chaosplan.terms import JointBox, Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
 
 __all__ = [
+    "Hybrid",
     "HybridNLP",
-    "HybridStart",
     "HybridStates",
     "build_hybrid",
     "hybrid_dynamics_function",
     "solve_hybrid",
 ]
-
-#: Unsupported pieces of a config for the hybrid formulation, with the reason.
-_UNSUPPORTED_TERMS = {"jerk": "the jerk objective is not implemented for formulation 'hybrid'"}
-
 
 # --------------------------------------------------------------------------- dynamics
 
@@ -203,28 +199,6 @@ class HybridStates(ForwardStates):
 
 
 @dataclass
-class HybridStart:
-    """One start of the NLP and how it ended (``PlanResult.starts`` of :func:`solve_hybrid`)."""
-
-    label: str
-    t_f0: float  # [s]; iterations and solve_time add up every continuation stage
-    status: str = "not run"
-    objective: float = float("nan")
-    iterations: int = 0
-    solve_time: float = 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "label": self.label,
-            "t_f0": self.t_f0,
-            "status": self.status,
-            "objective": self.objective if np.isfinite(self.objective) else None,
-            "iterations": self.iterations,
-            "solve_time": self.solve_time,
-        }
-
-
-@dataclass
 class HybridNLP(TranscribedNLP):
     """The built hybrid-dynamics NLP and how to read its solution.
 
@@ -317,8 +291,8 @@ class HybridNLP(TranscribedNLP):
         P = np.asarray(plan.control_points, dtype=float)
         return self._start(t_f, P[self.n_head : P.shape[0] - self.n_tail])
 
-    def start_from_guess(self, guess: InitialGuess) -> tuple[np.ndarray, float]:
-        """A start from an ``InitialGuess`` (pumping actuated path, integrated unactuated states); returns (x0, t_f0)."""
+    def start_from_guess(self, guess: Guess) -> tuple[np.ndarray, float]:
+        """A start from a :class:`~chaosplan.scenario.Guess` (pumping actuated path, integrated unactuated states); returns (x0, t_f0)."""
         scn = self.scenario
         t_f0 = float(guess.t_f) if guess.t_f is not None and scn.free_time else scn.t_f_initial
         return self._start(t_f0, _guess_control_points(scn, guess, t_f0)), t_f0
@@ -355,7 +329,7 @@ def _end_points(scn: Scenario, t_f: Any) -> tuple[Any, Any]:
     return scn.end_control_points(t_f, _split(scn).actuated)
 
 
-def _guess_path(scn: Scenario, guess: InitialGuess, s: np.ndarray) -> np.ndarray:
+def _guess_path(scn: Scenario, guess: Guess, s: np.ndarray) -> np.ndarray:
     r"""Actuated joints' guess path ``(len(s), n_a)``: minimum-jerk line + ``offset sin^2(pi s)`` + ``amplitude sin(pi s) sin(2 pi cycles s)``."""
     act = _split(scn).actuated
     q = joint_line(scn, s, guess.offset)[:, act]
@@ -364,7 +338,7 @@ def _guess_path(scn: Scenario, guess: InitialGuess, s: np.ndarray) -> np.ndarray
     return q
 
 
-def _guess_control_points(scn: Scenario, guess: InitialGuess, t_f: float) -> np.ndarray:
+def _guess_control_points(scn: Scenario, guess: Guess, t_f: float) -> np.ndarray:
     """Free control points ``(n_free, n_a)`` fitted to the guess path by least squares, end control points fixed."""
     s = np.linspace(0.0, 1.0, max(201, 10 * scn.spline.n_ctrl))
     return fit_free_control_points(scn.spline, s, _guess_path(scn, guess, s), *_end_points(scn, t_f))
@@ -378,23 +352,10 @@ def _unactuated_bounds(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return lower[idx], upper[idx]
 
 
-def _check_supported(scn: Scenario) -> None:
-    cfg = scn.config
-    for term, why in _UNSUPPORTED_TERMS.items():
-        if term in cfg.objective.terms:
-            raise ConfigError(f"objective.terms.{term}", why)
-    if cfg.constraints.obstacles:
-        raise ConfigError("constraints.obstacles", "collision constraints are not implemented for formulation 'hybrid'")
-    if cfg.constraints.half_spaces:
-        raise ConfigError("constraints.half_spaces", "half-space constraints are not implemented for formulation 'hybrid'")
-    if "time" in cfg.objective.terms and not scn.free_time:
-        raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
-
-
 # --------------------------------------------------------------------------- the NLP
 
 
-def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) -> HybridNLP:
+def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False, kernels: bool | None = None) -> HybridNLP:
     r"""Build the NLP of Eq. (19) (``mode: deterministic``) or Eq. (55) (``mode: uncertain``).
 
     Decision variables: ``t_f`` when free, the actuated spline's free control points
@@ -408,16 +369,9 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
         scn: The validated run.
         spread: The fraction of the declared spread the collocation points get (continuation).
         feasibility: A feasibility stage: J_S2 alone as the objective, no variance bound.
-
-    Raises:
-        ConfigError: A term or option the hybrid formulation does not support, or a
-            config that is not ``formulation: hybrid``.
+        kernels: Override the formulation's choice of per-node kernels (:meth:`Hybrid.kernels`; tests).
     """
-    cfg = scn.config
-    if cfg.formulation != "hybrid":
-        raise ConfigError("formulation", f"build_hybrid needs formulation 'hybrid', got {cfg.formulation!r}")
     hs = _split(scn)
-    _check_supported(scn)
     act, una = [int(i) for i in hs.actuated], [int(i) for i in hs.unactuated]
     n_a, n_u = len(act), len(una)
     sp = scn.spline
@@ -427,11 +381,11 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     n_cp = pis.shape[0]
     n_head = n_tail = scn.n_fixed_end
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
+    b = Hybrid.builder(scn, kernels)
     t_f = final_time(b, scn)
     Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, n_a))
     head, tail = _end_points(scn, t_f)
-    P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, n_a)
+    P = ca.vertcat(symbolic(head), Pf, symbolic(tail))  # (n_ctrl, n_a)
     lo_x, hi_x = _unactuated_bounds(scn)
     st = tr.states(b, 2 * n_u, n_cp, lo_x, hi_x, np.concatenate([scn.q0[una], scn.v0[una]]))
 
@@ -462,10 +416,13 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
     terminal = replace(scn.terminal, error_weight=terms.get("terminal_error"), variance_weight=terms.get("terminal_variance"))
     terminal.apply(b, st.ends, np.concatenate([scn.qf[una], scn.vf[una]]), _terminal_errors(scn, st.ends), proj, bound_variance=not feasibility)
 
-    # Objectives: Simpson on every interval with the midpoints, the quadrature of the transcription.
-    _objectives(scn, b, t_f, terms, T_all, ca.horzcat(Va.T, Vam.T), proj, tr.simpson_weights)
+    # Time; effort (Eq. 51, E[tau^2]) and power (Eq. 52, E|tau qdot|) of the uncertain actuated torques: Simpson on
+    # every interval with the midpoints, the quadrature of the transcription.
+    q = Quantities(t_f, scn.joint_weights[act], tr.simpson_weights, symbolic_coefficients(proj, T_all), ca.horzcat(Va.T, Vam.T),
+                   scn.planning_quadrature)
+    apply_objective(b, q, terms)
 
-    primary = [ca.reshape(t_f, 1, 1) if scn.free_time else b.kind.sym("t_f_fixed", 1, 1), Pf, st.x, st.x_mid]
+    primary = [ca.reshape(t_f, 1, 1) if scn.free_time else ca.SX.sym("t_f_fixed", 1, 1), Pf, st.x, st.x_mid]
     problem = b.build(assemble_derivatives=True)
     tau_nodes = problem.in_variables(ca.horzcat(*[Tn for _, Tn in at_nodes]))
     torques = ca.Function("hybrid_torques", primary, [tau_nodes], ["t_f", "P", "x", "x_mid"], ["tau_a"])
@@ -474,38 +431,20 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False) 
 
 def _terminal_errors(scn: Scenario, x_end: list[ca.SX]) -> list[ca.SX]:
     """Every point's terminal error of the unactuated joints (the actuated ones meet their end conditions exactly)."""
-    term = scn.config.terminal
-    fk = scn.dynamics.frame_placement(str(term.frame)) if term.error == "frame" else None
-    return terminal_errors(term.error, x_end, scn.qf, scn.vf, _split(scn).unactuated, fk)
-
-
-def _objectives(scn: Scenario, b: NLPBuilder, t_f: Any, terms: dict[str, float], T_all: list[ca.SX], V_all: ca.SX, proj: np.ndarray, w_time: np.ndarray) -> None:
-    """Time; effort (Eq. 51, E[tau^2]) and power (Eq. 52, E|tau qdot|) of the uncertain actuated torques."""
-    z = scn.joint_weights[_split(scn).actuated]
-    if "time" in terms:
-        minimize_time(b, t_f, terms["time"])
-    if "effort" in terms or "power" in terms:
-        C = symbolic_coefficients(proj, T_all)  # n_b of (n_a, 2N - 1)
-    if "effort" in terms:
-        expected_effort(b, t_f, C, z, w_time, terms["effort"])
-    if "power" in terms:
-        psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, C, V_all, psi, w_xi, z, w_time, terms["power"])
+    term = scn.terminal_error
+    fk = scn.dynamics.frame_placement(str(term.frame)) if term.kind == "frame" else None
+    return terminal_errors(term.kind, x_end, scn.qf, scn.vf, _split(scn).unactuated, fk)
 
 
 # --------------------------------------------------------------------------- solving
 
 
-def _starts(nlp: HybridNLP, warm_start: Plan | None) -> list[tuple[str, np.ndarray, float]]:
+def _starts(nlp: HybridNLP, warm_start: Plan | None) -> list[Start]:
     """The starts to solve: the warm start's plan, else initial_guess and every multistart entry."""
-    s = nlp.scenario.config.solver
+    scn = nlp.scenario
     if warm_start is not None:
-        return [(f"warm_start:{s.warm_start or 'plan'}", nlp.start_from_plan(warm_start), float(warm_start.t_f))]
-    out = []
-    for label, g in [("initial_guess", s.initial_guess)] + [(f"multistart[{i}]", g) for i, g in enumerate(s.multistart)]:
-        x0, t_f0 = nlp.start_from_guess(g)
-        out.append((label, x0, t_f0))
-    return out
+        return [Start(scn.warm_start_label, float(warm_start.t_f), nlp.start_from_plan(warm_start))]
+    return [Start(g.label, t_f0, x0) for g in scn.guesses for x0, t_f0 in [nlp.start_from_guess(g)]]
 
 
 def _carry_over(done: HybridNLP, x: np.ndarray, nxt: HybridNLP) -> np.ndarray:
@@ -523,7 +462,7 @@ def _feasibility_phase(scn: Scenario) -> bool:
     (``terminal.variance_max``): there the power-weighted stages from a deterministic warm start
     end locally infeasible (the swing-up's terminal state is unstable and the family spreads).
     """
-    t = scn.config.terminal
+    t = scn.terminal_error
     return bool(scn.uncertain and t.hard_mean and t.variance_max is not None)
 
 
@@ -534,13 +473,14 @@ def continuation_stages(nlp: HybridNLP) -> list[HybridNLP]:
     J_S2 under the hard mean and the torque bounds (no variance bound), so the full-spread
     stage starts near the least-variance plan.
     """
-    spreads = list(nlp.scenario.config.solver.continuation) if nlp.n_cp > 1 else []
+    spreads = nlp.scenario.continuation if nlp.n_cp > 1 else []
     feasibility = _feasibility_phase(nlp.scenario)
     return [build_hybrid(nlp.scenario, spread=f, feasibility=feasibility) for f in spreads] + [nlp]
 
 
 def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-    """Solve every start with IPOPT (exact Hessian) and keep the converged one of least objective.
+    """Solve every start through the continuation's stages with IPOPT (exact Hessian) and keep the converged
+    one of least objective (:func:`solve_starts`).
 
     Args:
         warm_start: A hybrid plan of the same robot and split that starts the NLP instead
@@ -551,41 +491,41 @@ def solve_hybrid(nlp: HybridNLP, progress: TextIO | None = None, warm_start: Pla
 
     Raises:
         PlanningError: No start converged (the status etc. of the last failure, with a
-            summary of every start).
+            summary of every start when there were several).
     """
-    options = nlp.scenario.solver_options
-    best: Solution | None = None
-    last: PlanningError | None = None
-    records: list[HybridStart] = []
     # A warm start that is itself an uncertain plan (the refinement's, chaosplan.runner) is at the full spread
     # already: the continuation's reduced-spread stages would only lead back to it
     stages = [nlp] if warm_start is not None and warm_start.mode == "uncertain" else continuation_stages(nlp)
-    for label, x0, t_f0 in _starts(nlp, warm_start):
-        rec = HybridStart(label, t_f0)
-        records.append(rec)
-        t0 = time.perf_counter()
-        try:
-            prev = nlp  # the layout of x0 (the start is built for the full NLP)
-            for stage in stages:
-                x0 = _carry_over(prev, x0, stage)
-                if progress is not None:
-                    phase = " (feasibility: min J_S2)" if stage.feasibility else ""
-                    progress.write(f"  start {label} (t_f0 = {t_f0:.3f} s), spread {stage.spread:g}{phase}\n")
-                sol = stage.problem.solve(x0=x0, progress=progress, **options)
-                rec.iterations += sol.iterations
-                prev, x0 = stage, sol.x
-        except PlanningError as exc:
-            rec.status, rec.solve_time = exc.status, time.perf_counter() - t0
-            rec.iterations += exc.iterations
-            last = exc
-            continue
-        rec.status, rec.objective, rec.solve_time = sol.status, sol.objective, time.perf_counter() - t0
-        if best is None or sol.objective < best.objective:
-            best, kept = sol, rec
-    if best is None:
-        assert last is not None
-        summary = "; ".join(f"{r.label}: {r.status} after {r.iterations} iterations" for r in records)
-        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})"
-                            + (f"; the last start's largest violations: {'; '.join(last.violations)}" if last.violations else ""),
-                            violations=last.violations)
-    return PlanResult(nlp.plan(best.values), best, nlp.states(best.values), [{**r.to_dict(), "kept": r is kept} for r in records])
+
+    def describe(stage: HybridNLP) -> str:
+        return f", spread {stage.spread:g}{' (feasibility: min J_S2)' if stage.feasibility else ''}"
+
+    best, records = solve_starts(_starts(nlp, warm_start), stages, Hybrid.solver_options(nlp.scenario), progress,
+                                 carry_over=_carry_over, describe=describe)
+    return PlanResult(nlp.plan(best.values), best, nlp.states(best.values), records)
+
+
+class Hybrid(Formulation):
+    """Hybrid dynamics (Eq. 19, 55-56): the actuated joints' B-spline; the partitioned equations of motion.
+
+    Its NLP is one expanded SX graph: the planar double pendulum's is cheap, and with every point's
+    parameters as a kernel input its narrow-family plan took another path (29.70 J against 29.47).
+    """
+
+    name = "hybrid"
+
+    @classmethod
+    def kernels(cls, scn: Any) -> bool:
+        return False
+
+    def build(self, scenario: Scenario) -> HybridNLP:
+        return build_hybrid(scenario)
+
+    def solve(self, nlp: HybridNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+        return solve_hybrid(nlp, progress, warm_start)
+
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> HybridEvaluation:
+        return evaluate_hybrid(scenario, result.plan, result.states, n_grid)
+
+    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
+        return hybrid_replayer(scenario, plan, t, rtol, atol)

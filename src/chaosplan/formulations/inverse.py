@@ -11,8 +11,7 @@ deterministic, so one regressor ``Y`` per node serves every collocation point, a
 the torque coefficients are :math:`c_j = Y\,\hat\pi_j` with
 :math:`\hat\pi = A^\# \Pi` the gPC coefficients of the parameters, computed once.
 The uncertain problem then costs ``n_b`` (not ``n_cp``) products with ``Y`` per
-node (``gpc.dynamics_form: regressor``, the default). ``per_sample`` evaluates RNEA
-at every collocation point instead, for comparison.
+node (``scripts/benchmark.py`` measures it against RNEA at every collocation point).
 
 Statistics of the torques (orthonormal basis): :math:`\mu = c_0`,
 :math:`\sigma^2 = \sum_{j \ge 1} c_j^2`. (Eq. 48 as printed omits the square on
@@ -21,23 +20,23 @@ the coefficients; this is the variance of the expansion.)
 
 from __future__ import annotations
 
-import dataclasses
-import time
 from dataclasses import dataclass
-from typing import Callable, TextIO
+from typing import Any, Mapping, TextIO
 
 import casadi as ca
 import numpy as np
 
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, final_time, fit_free_control_points, joint_line
-from chaosplan.nlp import NLPBuilder, Problem, symbolic
+from chaosplan.evaluation import Evaluation, evaluate_plan
+from chaosplan.formulations.base import Formulation, PlanResult, Start, final_time, fit_free_control_points, joint_line, solve_starts
+from chaosplan.nlp import Problem, symbolic
 from chaosplan.plan import Plan
+from chaosplan.replay import inverse_replayer
 from chaosplan.scenario import Scenario
-from chaosplan.terms import JointBox, TorqueBounds, expected_effort, expected_jerk, expected_power, minimize_time
+from chaosplan.terms import JerkInputs, JointBox, Quantities, TorqueBounds, apply_objective
 from chaosplan.terms.backoff import collision_term, half_spaces, torque_bounds
 
-__all__ = ["InverseNLP", "build_inverse", "solve_inverse", "torque_coefficient_function"]
+__all__ = ["Inverse", "InverseNLP", "build_inverse", "solve_inverse", "torque_coefficient_function"]
 
 
 @dataclass
@@ -65,29 +64,22 @@ class InverseNLP:
 
 
 def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Function:
-    """``tau_coeffs(q, v, a) -> C`` (nv, n_b): gPC coefficients of the torques at one node.
+    """``tau_coeffs(q, v, a) -> C`` (nv, n_b): gPC coefficients of the torques at one node, from the shared
+    regressor (RNEA is linear in the dynamic parameters).
 
     Args:
         pi_coeffs: gPC coefficients of the dynamic parameters, (n_b, n_pi); one row
             for a deterministic robot.
     """
-    dyn = scn.dynamics
     nv = scn.nv
     q, v, a = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
     armature = np.asarray(scn.robot.model.armature, dtype=float)
-    form = scn.config.gpc.dynamics_form
-    if form == "regressor" or pi_coeffs.shape[0] == 1:
-        Y = dyn.regressor(q, v, a)  # (nv, n_pi)
-        C = ca.mtimes(Y, ca.sparsify(ca.DM(pi_coeffs.T)))  # (nv, n_b)
-    else:  # per_sample: RNEA at every collocation point, then the projector (Eq. 42)
-        assert scn.gpc is not None
-        T = ca.horzcat(*[dyn.rnea(q, v, a, ca.DM(pi)) - armature * a for pi in scn.gpc.pi_points])  # (nv, n_cp)
-        C = ca.mtimes(T, ca.DM(scn.gpc.collocation.projector.T))
+    C = ca.mtimes(scn.dynamics.regressor(q, v, a), ca.sparsify(ca.DM(pi_coeffs.T)))  # (nv, n_b)
     C[:, 0] = C[:, 0] + armature * a
     return ca.Function("tau_coeffs", [q, v, a], [C], ["q", "v", "a"], ["C"])
 
 
-def _guess(scn: Scenario, t_f: float, offset: list[float] | None = None) -> np.ndarray:
+def _guess(scn: Scenario, t_f: float, offset: np.ndarray | None = None) -> np.ndarray:
     """Free control points of a start, fitted at the nodes.
 
     The minimum-jerk path along the straight joint-space line (zero end velocity and
@@ -96,7 +88,8 @@ def _guess(scn: Scenario, t_f: float, offset: list[float] | None = None) -> np.n
     return fit_free_control_points(scn.spline, scn.s_nodes, joint_line(scn, scn.s_nodes, offset), *scn.end_control_points(t_f))
 
 
-def build_inverse(scn: Scenario) -> InverseNLP:
+def build_inverse(scn: Scenario, kernels: bool | None = None, terms: Mapping[str, float] | None = None,
+                  t_f: float | None = None) -> InverseNLP:
     r"""Build the NLP of Eq. (18) (``mode: deterministic``) or Eq. (50) (``mode: uncertain``).
 
     Decision variables: the free control points ``P`` and, for a free final
@@ -105,30 +98,47 @@ def build_inverse(scn: Scenario) -> InverseNLP:
     positions (the wall), signed distance to the obstacles. Joint position and velocity
     limits on the control points of the position and velocity splines, so that they
     hold between the nodes too (convex hull).
+
+    Args:
+        kernels: Override the formulation's choice of per-node kernels (:meth:`Inverse.kernels`; tests).
+        terms: Objective terms other than the run's (the effort start's ``{"effort": 1}``).
+        t_f: A fixed final time other than the run's (the effort start's ``task.t_f.initial``).
     """
-    if scn.config.formulation != "inverse":
-        raise ConfigError("formulation", f"build_inverse got a {scn.config.formulation!r} config")
-    nv, N = scn.nv, len(scn.s_nodes)
+    nv = scn.nv
     sp = scn.spline
     n_head = n_tail = scn.n_fixed_end
-    terms = scn.objective_terms
-    if "time" in terms and not scn.free_time:
-        raise ConfigError("objective.terms.time", "a time objective needs a free final time (task.t_f: {free: true, ...})")
+    terms = scn.objective_terms if terms is None else dict(terms)
     if "jerk" in terms and sp.degree < 3:
         raise ConfigError("objective.terms.jerk", "the jerk objective needs a spline of degree >= 3")
 
-    b = NLPBuilder(scn.symbolic_kind, kernels=scn.kernels, compile=scn.config.solver.compile)
-    t_f = final_time(b, scn)
-    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.config.solver.initial_guess.offset))
-    head, tail = scn.end_control_points(t_f)
-    P = ca.vertcat(symbolic(head, b.kind), Pf, symbolic(tail, b.kind))  # (n_ctrl, nv)
-    # (N, nv) each: the derivatives in normalised time, lifted into variables in MX and with kernels
+    b = Inverse.builder(scn, kernels)
+    tf = final_time(b, scn) if t_f is None else b.constant(t_f)
+    Pf = b.variable("P", (sp.n_ctrl - n_head - n_tail, nv), x0=_guess(scn, scn.t_f_initial, scn.guesses[0].offset))
+    head, tail = scn.end_control_points(tf)
+    P = ca.vertcat(symbolic(head), Pf, symbolic(tail))  # (n_ctrl, nv)
+    # (N, nv) each: the derivatives in normalised time, lifted into variables with kernels
     # (NLPBuilder.lift: linear in P, so IPOPT's Newton steps are those of the unlifted NLP), then in seconds
     Qn, Vn, An = (b.lift(name, ca.mtimes(sp.basis_casadi(scn.s_nodes, k), P), kernel_argument=True)
                   for k, name in enumerate(("q_nodes", "v_nodes", "a_nodes")))
-    Q, V, A = Qn, Vn / t_f, An / t_f**2
+    Q, V = Qn, Vn / tf
+    coeff_fn, C, var = _torque_coefficients(scn, b, (Qn, Vn, An), tf)
+    TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
+    _geometry(scn, b, P, Q, tf)
 
-    # The torques' gPC coefficients at every node from the shared regressor (Eq. 42).
+    Jn = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P)
+    # Jerk with kernels: a kernel of its own, in normalised time (expanded, a Panda's took 60 s and 7 GB to build)
+    jerk = (JerkInputs(coeff_fn, (Qn, Vn, An, Jn), normalised=True) if b.kernels
+            else JerkInputs(coeff_fn, (Q, V, An / tf**2, Jn / tf**3)))
+    # Eq. (21)-(23), (51)-(53): the velocities are deterministic, the torques uncertain
+    apply_objective(b, Quantities(tf, scn.joint_weights, scn.w_nodes, C, V.T, scn.planning_quadrature, jerk=jerk), terms)
+    return InverseNLP(scn, b.build(), n_head, n_tail)
+
+
+def _torque_coefficients(scn: Scenario, b: Any, kinematics: tuple[Any, Any, Any], t_f: Any) -> tuple[ca.Function, list[Any], Any]:
+    """The torques' gPC coefficients at every node from the shared regressor (Eq. 42): the per-node function,
+    ``n_b`` coefficient matrices ``(nv, N)``, and the variance ``(nv, N)`` (None for one robot)."""
+    nv, N = scn.nv, len(scn.s_nodes)
+    Qn, Vn, An = kinematics
     pi_coeffs = scn.planning_pi_coeffs()
     n_b = pi_coeffs.shape[0]
     coeff_fn = torque_coefficient_function(scn, pi_coeffs)
@@ -138,15 +148,21 @@ def build_inverse(scn: Scenario) -> InverseNLP:
                              ["q", "v", "a", "t_f"], ["c"])
         C_all = ca.reshape(b.call(column, Qn.T, Vn.T, An.T, t_f), nv, N * n_b)
     else:
-        C_all = coeff_fn.map(N)(Q.T, V.T, A.T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
+        C_all = coeff_fn.map(N)(Qn.T, (Vn / t_f).T, (An / t_f**2).T)  # (nv, N * n_b): node n is columns n*n_b .. n*n_b + n_b - 1
     C = [C_all[:, j::n_b] for j in range(n_b)]  # n_b of (nv, N)
     var = ca.horzcat(*[ca.sum2(C_all[:, n * n_b + 1 : (n + 1) * n_b] ** 2) for n in range(N)]) if n_b > 1 else None
-    TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, C[0], var, epigraph_group="sigma_epigraph", sigma_x0=1.0)
+    return coeff_fn, C, var
 
-    # Joint and velocity limits on the control points of the position and velocity splines: by the
-    # convex hull they hold at every instant, not only at the nodes (at the nodes the Panda's and UR5's
-    # time-optimal plans passed the velocity limits by 0.005-0.007 rad/s in between, and an uncertain
-    # Panda effort plan a joint limit by 0.002 rad; the hull costs the time-optimal ones 0.45 % of t_f).
+
+def _geometry(scn: Scenario, b: Any, P: Any, Q: Any, t_f: Any) -> None:
+    """Joint and velocity limits on the splines' control points, half-spaces and collision at the nodes.
+
+    The limits on the control points of the position and velocity splines hold at every instant by the
+    convex hull, not only at the nodes (at the nodes the Panda's and UR5's time-optimal plans passed the
+    velocity limits by 0.005-0.007 rad/s in between, and an uncertain Panda effort plan a joint limit by
+    0.002 rad; the hull costs the time-optimal ones 0.45 % of t_f).
+    """
+    nv, N, sp = scn.nv, len(scn.s_nodes), scn.spline
     JointBox("joint_limits", scn.state_lower[:nv], scn.state_upper[:nv]).apply(b, P)
     JointBox("velocity_limits", scn.state_lower[nv:], scn.state_upper[nv:]).apply_hull(b, sp.derivative_control_points(P, 1, 1.0), t_f)
     for h in half_spaces(scn):
@@ -154,31 +170,10 @@ def build_inverse(scn: Scenario) -> InverseNLP:
             h.apply(b, frame, [scn.dynamics.frame_placement(frame).map(N)(Q.T)[0]], np.ones((1, 1)), 0.0)
     collision = collision_term(scn)
     if collision is not None:
-        # In MX and with kernels (6-7 DOF arms) Q is lifted, so the distances' curvature can join the Hessian
-        # (Problem._hessian_with_curvature, KernelProblem): without it the UR5 took 293 iterations around a
-        # sphere. The SX build of a small robot leaves the distances uncurved: the planar arm passed its box in
-        # 46 iterations.
-        collision.apply_one(b, Q.T, curvature=b.kind is ca.MX or b.kernels)
-
-    z, w = scn.joint_weights, scn.w_nodes
-    if "time" in terms:
-        minimize_time(b, t_f, terms["time"])
-    if "effort" in terms:  # Eq. (21) / (51): E[tau^2] = sum_j c_j^2
-        expected_effort(b, t_f, C, z, w, terms["effort"])
-    if "power" in terms:  # Eq. (22) / (52): the velocities are deterministic, the torques uncertain
-        psi, w_xi = scn.planning_quadrature
-        expected_power(b, t_f, C, V.T, psi, w_xi, z, w, terms["power"])
-    if "jerk" in terms:  # Eq. (23) / (53): E[taudot^2], taudot by the chain rule through RNEA
-        Jn = ca.mtimes(sp.basis_casadi(scn.s_nodes, 3), P)
-        if b.kernels:  # a kernel of its own, in normalised time (expanded, a Panda's took 60 s and 7 GB to build)
-            expected_jerk(b, t_f, coeff_fn, (Qn, Vn, An, Jn), z, w, terms["jerk"], normalised=True)
-        else:
-            expected_jerk(b, t_f, coeff_fn, (Q, V, A, Jn / t_f**3), z, w, terms["jerk"])
-
-    return InverseNLP(scn, b.build(), n_head, n_tail)
-
-
-_Start = np.ndarray | Callable[[TextIO | None], tuple[np.ndarray, dict]]
+        # With kernels (6-7 DOF arms) Q is lifted, so the distances' curvature can join the Hessian
+        # (KernelProblem): without it the UR5 took 293 iterations around a sphere. The expanded build
+        # of a small robot leaves the distances uncurved: the planar arm passed its box in 46 iterations.
+        collision.apply_one(b, Q.T, curvature=b.kernels)
 
 
 #: ``solver.effort_start: auto`` is on for robots of at most this many joints. Measured: on the planar
@@ -190,10 +185,10 @@ EFFORT_START_AUTO_MAX_JOINTS = 4
 
 def uses_effort_start(scn: Scenario) -> bool:
     """Whether the solve starts from the effort-optimal plan (``solver.effort_start``)."""
-    s = scn.config.solver
-    if s.effort_start == "off" or not scn.free_time or "time" not in scn.objective_terms:
+    setting = scn.effort_start_setting
+    if setting == "off" or not scn.free_time or "time" not in scn.objective_terms:
         return False
-    return s.effort_start == "on" or ("initial_guess" not in s.model_fields_set and scn.nv <= EFFORT_START_AUTO_MAX_JOINTS)
+    return setting == "on" or (not scn.guess_set and scn.nv <= EFFORT_START_AUTO_MAX_JOINTS)
 
 
 def _effort_start(nlp: InverseNLP, progress: TextIO | None) -> tuple[np.ndarray, dict]:
@@ -210,46 +205,37 @@ def _effort_start(nlp: InverseNLP, progress: TextIO | None) -> tuple[np.ndarray,
     """
     scn = nlp.scenario
     t_f0 = scn.t_f_initial
-    cfg = scn.config
-    sub = dataclasses.replace(scn, config=cfg.model_copy(update={
-        "objective": cfg.objective.model_copy(update={"terms": {"effort": 1.0}}),
-        "task": cfg.task.model_copy(update={"t_f": t_f0}),
-    }))
-    aux = build_inverse(sub)
+    aux = build_inverse(scn, terms={"effort": 1.0}, t_f=t_f0)
     if progress is not None:
         progress.write(f"  effort-optimal plan at t_f = {t_f0:g} s (the time-optimal NLP's start)\n")
-    t0 = time.perf_counter()
     try:
-        sol = aux.problem.solve(x0=aux.problem.start_vector({}), progress=progress, **sub.solver_options)
+        sol, (rec,) = solve_starts([Start("effort", t_f0, aux.problem.start_vector({}))], [aux], Inverse.solver_options(scn), progress)
     except PlanningError as exc:
-        info = {"effort_status": exc.status, "effort_iterations": exc.iterations, "effort_solve_time": time.perf_counter() - t0}
-        return nlp.problem.start_vector({}), info
-    info = {"effort_status": sol.status, "effort_iterations": sol.iterations, "effort_solve_time": time.perf_counter() - t0}
+        return nlp.problem.start_vector({}), {"effort_status": exc.status, "effort_iterations": exc.iterations}
+    info = {"effort_status": sol.status, "effort_iterations": sol.iterations, "effort_solve_time": rec["solve_time"]}
     return nlp.problem.start_vector({"t_f": np.array([[t_f0]]), "P": np.asarray(sol.values["P"])}), info
 
 
-def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[tuple[str, _Start]]:
+def _starts(nlp: InverseNLP, warm_start: Plan | None) -> list[Start]:
     """The starts to solve: the warm start's plan, else ``solver.initial_guess`` (or the effort-optimal plan,
     :func:`uses_effort_start`) and every ``solver.multistart`` entry."""
     scn = nlp.scenario
+    t_f0 = np.array([[scn.t_f_initial]])
     if warm_start is not None:
         P = np.asarray(warm_start.control_points, dtype=float)
         if warm_start.quantity != "q" or P.shape != (scn.spline.n_ctrl, scn.nv) or warm_start.joint_names != scn.robot.joint_names:
             raise ConfigError("solver.warm_start", "the plan is not an inverse plan of this robot and spline")
         x0 = nlp.problem.start_vector({"t_f": np.array([[warm_start.t_f]]), "P": P[nlp.n_head : P.shape[0] - nlp.n_tail]})
-        return [(f"warm_start:{scn.config.solver.warm_start or 'plan'}", x0)]
+        return [Start(scn.warm_start_label, float(warm_start.t_f), x0)]
     # The problem's own x0, with the auxiliary variables (lifted node values, epigraph slacks) following from it.
-    first: tuple[str, _Start] = (("effort_start", lambda progress: _effort_start(nlp, progress)) if uses_effort_start(scn)
-                                 else ("initial_guess", nlp.problem.start_vector({})))
-    starts: list[tuple[str, _Start]] = [first]
-    for i, g in enumerate(scn.config.solver.multistart):
-        P = _guess(scn, scn.t_f_initial, g.offset)
-        starts.append((f"multistart[{i}]", nlp.problem.start_vector({"t_f": np.array([[scn.t_f_initial]]), "P": P})))
-    return starts
+    first = (Start("effort_start", scn.t_f_initial, lambda progress: _effort_start(nlp, progress)) if uses_effort_start(scn)
+             else Start("initial_guess", scn.t_f_initial, nlp.problem.start_vector({})))
+    return [first] + [Start(g.label, scn.t_f_initial, nlp.problem.start_vector({"t_f": t_f0, "P": _guess(scn, scn.t_f_initial, g.offset)}))
+                      for g in scn.guesses[1:]]
 
 
 def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-    """Solve every start with IPOPT and keep the converged one of least objective.
+    """Solve every start with IPOPT and keep the converged one of least objective (:func:`solve_starts`).
 
     Args:
         warm_start: An inverse plan of the same robot and spline whose interior control
@@ -257,43 +243,45 @@ def solve_inverse(nlp: InverseNLP, progress: TextIO | None = None, warm_start: P
 
     Returns:
         The plan of the best start; ``starts`` records every start's outcome when there
-        was more than one.
+        was more than one, or the effort-optimal plan started it.
 
     Raises:
         PlanningError: No start converged (the last failure's status, with every start's).
         ConfigError: A warm start that does not fit.
     """
     starts = _starts(nlp, warm_start)
-    best, records, last = None, [], None
-    t_f0 = nlp.scenario.t_f_initial if warm_start is None else float(warm_start.t_f)
-    for label, x0 in starts:
-        if progress is not None and len(starts) > 1:
-            progress.write(f"  start {label}\n")
-        rec = {"label": label, "t_f0": t_f0, "status": "not run", "objective": None, "iterations": 0, "solve_time": 0.0, "kept": False}
-        records.append(rec)
-        t0 = time.perf_counter()
-        try:
-            if callable(x0):  # a start that is itself solved for (the effort-optimal plan)
-                x0, info = x0(progress)
-                rec.update(info)
-            sol = nlp.problem.solve(x0=x0, progress=progress, **nlp.scenario.solver_options)
-        except PlanningError as exc:
-            rec.update(status=exc.status, iterations=exc.iterations, solve_time=time.perf_counter() - t0)
-            last = exc
-            continue
-        rec.update(status=sol.status, objective=sol.objective, iterations=sol.iterations, solve_time=time.perf_counter() - t0)
-        if best is None or sol.objective < best.objective:
-            best = sol
-            for r in records:
-                r["kept"] = r is rec
-    if best is None:
-        assert last is not None
-        if len(starts) == 1:
-            raise last
-        summary = "; ".join(f"{r['label']}: {r['status']} after {r['iterations']} iterations" for r in records)
-        raise PlanningError(last.status, last.iterations, last.max_violation, detail=f"no start converged ({summary})"
-                            + (f"; the last start's largest violations: {'; '.join(last.violations)}" if last.violations else ""),
-                            violations=last.violations)
+    best, records = solve_starts(starts, [nlp], Inverse.solver_options(nlp.scenario), progress)
     P, t_f = nlp.control_points(best.values)
-    told = len(starts) > 1 or starts[0][0] == "effort_start"  # the run says which start won, and how the effort plan ended
+    told = len(starts) > 1 or starts[0].label == "effort_start"  # the run says which start won, and how the effort plan ended
     return PlanResult(Plan.from_scenario(nlp.scenario, "inverse", "q", P, t_f), best, starts=records if told else [])
+
+
+class Inverse(Formulation):
+    """Inverse dynamics (Eq. 18, 50): the joints' B-spline; torques by the regressor form of RNEA."""
+
+    name = "inverse"
+    assembled = False
+
+    @classmethod
+    def kernels(cls, scn: Any) -> bool:
+        """Kernels for arms of more than 4 joints: their expanded graph's exact Hessian took minutes and
+        gigabytes on the 7-DOF arms; a small robot's expanded graph is the fastest."""
+        return scn.nv > 4
+
+    @classmethod
+    def mu_strategy(cls, scn: Any) -> str:
+        """Adaptive for the arms. Measured on the inverse time-optimal UR5 and Panda plans, with a sphere and
+        a half-space or without, deterministic or uncertain: adaptive took 20-78 iterations, monotone 30-268."""
+        return "adaptive" if scn.nv > 4 else "monotone"
+
+    def build(self, scenario: Scenario) -> InverseNLP:
+        return build_inverse(scenario)
+
+    def solve(self, nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
+        return solve_inverse(nlp, progress, warm_start)
+
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
+        return evaluate_plan(scenario, result.plan, n_grid)
+
+    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
+        return inverse_replayer(scenario, plan, t, rtol, atol)

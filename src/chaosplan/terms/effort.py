@@ -17,7 +17,9 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import gram_matrix
 from chaosplan.nlp import NLPBuilder, symbolic, zeros_like
+from chaosplan.terms.quantities import coefficients
 
 
 def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarray, w_time: np.ndarray, weight: float, name: str = "effort") -> None:
@@ -34,3 +36,17 @@ def spline_effort(b: NLPBuilder, t_f: Any, P: Any, gram: np.ndarray, z: np.ndarr
     """Add the exact effort of a torque spline with control points ``P`` ``(n_ctrl, n)`` [N m]."""
     G = ca.DM(gram)
     b.minimize("effort", t_f * sum(float(z[i]) * ca.bilin(G, P[:, i], P[:, i]) for i in range(P.shape[1])), weight)
+
+
+class Effort:
+    """``objective.terms.effort``: exact for a deterministic torque spline (:func:`spline_effort`), else
+    the second moment of the torques' coefficients (:func:`expected_effort`)."""
+
+    name = "effort"
+
+    def apply(self, b: NLPBuilder, q: Any, weight: float) -> None:
+        if q.torque_spline is not None:
+            P, spline = q.torque_spline
+            spline_effort(b, q.t_f, P, gram_matrix(spline, 0), q.z, weight)
+        else:
+            expected_effort(b, q.t_f, coefficients(q.torque), q.z, q.w_time, weight)

@@ -13,6 +13,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import gram_matrix
 from chaosplan.nlp import NLPBuilder
 
 
@@ -51,3 +52,18 @@ def spline_jerk(b: NLPBuilder, t_f: Any, P: Any, gram_1: np.ndarray, z: np.ndarr
     """Add the exact jerk of a torque spline: ``sum_i z_i P_i^T G_1 P_i / t_f``."""
     G1 = ca.DM(gram_1)
     b.minimize("jerk", sum(float(z[i]) * ca.bilin(G1, P[:, i], P[:, i]) for i in range(P.shape[1])) / t_f, weight)
+
+
+class Jerk:
+    """``objective.terms.jerk``: exact for a deterministic torque spline (:func:`spline_jerk`), else by the
+    chain rule through the torques' coefficient function (:func:`expected_jerk`)."""
+
+    name = "jerk"
+
+    def apply(self, b: NLPBuilder, q: Any, weight: float) -> None:
+        if q.torque_spline is not None:
+            P, spline = q.torque_spline
+            spline_jerk(b, q.t_f, P, gram_matrix(spline, 1), q.z, weight)
+        else:
+            j = q.jerk
+            expected_jerk(b, q.t_f, j.coeff_fn, j.kinematics, q.z, q.w_time, weight, normalised=j.normalised)

@@ -55,3 +55,13 @@ def expected_power(
     b.constrain("power_slack:lower", slack + prod, lb=0.0)
     wz = np.kron(np.asarray(w_xi, dtype=float), np.asarray(z, dtype=float))  # quadrature weight times joint weight
     b.minimize("power", t_f * ca.mtimes(ca.mtimes(ca.DM(wz[None, :]), slack), ca.DM(w_time)), weight)
+
+
+class Power:
+    """``objective.terms.power``: :func:`expected_power` of the torques and velocities (J_S4)."""
+
+    name = "power"
+
+    def apply(self, b: NLPBuilder, q: Any, weight: float) -> None:
+        psi, w_xi = q.quadrature
+        expected_power(b, q.t_f, q.torque, q.velocity, psi, w_xi, q.z, q.w_time, weight)

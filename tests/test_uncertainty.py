@@ -372,3 +372,44 @@ def test_distribution_is_the_papers_payload() -> None:
     d = distribution_from_dict(U_MASS)
     lo, hi = d.support
     assert (lo, hi) == (pytest.approx(1 - 0.5 * math.sqrt(3)), pytest.approx(1 + 0.5 * math.sqrt(3)))
+
+
+# --------------------------------------------------------------------------- the registry of kinds
+def test_the_registry_names_each_kind_by_its_class_in_the_messages_order() -> None:
+    from chaosplan.uncertainty import KINDS, Kind, kind_named
+
+    assert list(KINDS) == ["payload", "link_mass", "link_scale", "com_offset", "payload_com"]
+    assert all(issubclass(k, Kind) and k.name == name for name, k in KINDS.items())
+    assert [n for n, k in KINDS.items() if k.at_frame] == ["payload", "payload_com"]
+    assert [n for n, k in KINDS.items() if k.attaches_payload] == ["payload"]
+    assert kind_named("payload") is KINDS["payload"] and kind_named("nope") is Kind and kind_named(None) is Kind
+    with pytest.raises(ConfigError, match="must be one of payload, link_mass, link_scale, com_offset, payload_com, got 'nope'"):
+        parameter_from_dict({"name": "x", "kind": "nope", "distribution": U_MASS}, "p[0]")
+
+
+def test_a_new_kind_is_one_class_and_one_registry_entry(arm, monkeypatch) -> None:
+    """A toy kind (a link's inertia about its COM times a factor, mass kept) registered in KINDS
+    is parsed, recorded, applied and support-checked with no other change."""
+    from chaosplan.uncertainty import KINDS
+    from chaosplan.uncertainty.base import LinkKind
+
+    class InertiaScale(LinkKind):
+        name = "inertia_scale"
+        positive = "inertia factor"
+        order = 3
+
+        @classmethod
+        def change_body(cls, p, value, body) -> None:
+            body.inertia = body.inertia * float(value)
+
+    monkeypatch.setitem(KINDS, "inertia_scale", InertiaScale)
+    p = param("inertia_scale", {"type": "uniform", "low": 0.5, "high": 1.5}, link="l2")
+    ui = UncertainInertia(arm, [p])
+    m, c, I_c = link_body(L2)
+    assert_body(ui.body_inertias([1.4])[1], (m, c, 1.4 * I_c))
+    assert ui.to_dict()["parameters"][0] == {"name": "p_inertia_scale", "kind": "inertia_scale",
+                                             "distribution": p.distribution.to_dict(), "link": "l2"}
+    with pytest.raises(ConfigError, match="frame: unknown key; allowed: name, kind, distribution, link"):
+        param("inertia_scale", U_MASS, link="l2", frame="tool")
+    with pytest.raises(DistributionError, match="allows a inertia factor <= 0"):
+        UncertainInertia(arm, [param("inertia_scale", {"type": "uniform", "low": -0.5, "high": 1.5}, link="l2")])

@@ -36,6 +36,7 @@ from chaosplan.robot import (
     resolve_robot,
     suggested_end_effector_frame,
 )
+from chaosplan.uncertainty import kind_named
 
 __all__ = [
     "ARM_RULE",
@@ -466,7 +467,7 @@ def default_frame_notes(cfg: Any, robot_name: str, frame: str) -> list[str]:
     out = [f"robot.payloads[{i}]: no frame given: {where}"
            for i, p in enumerate(cfg.robot.payloads) if isinstance(p, Mapping) and "frame" not in p]
     out += [f"uncertainty.parameters[{i}]: no frame given: {where}" for i, p in enumerate(cfg.uncertainty.parameters)
-            if isinstance(p, Mapping) and p.get("kind") in ("payload", "payload_com") and "frame" not in p]
+            if isinstance(p, Mapping) and kind_named(p.get("kind")).at_frame and "frame" not in p]
     return out
 
 
@@ -477,7 +478,7 @@ def scenario_notes(scn: Any) -> list[str]:
     cfg = scn.config
     notes = default_frame_notes(cfg, cfg.robot.urdf, suggested_end_effector_frame(scn.robot.model))
     with_payload = bool(cfg.robot.payloads) or any(
-        isinstance(p, Mapping) and p.get("kind") in ("payload", "payload_com") for p in cfg.uncertainty.parameters)
+        isinstance(p, Mapping) and kind_named(p.get("kind")).attaches_payload for p in cfg.uncertainty.parameters)
     collision = bool(scn.obstacles) or scn.self_collision is not None
     passive = [scn.robot.joint_names[int(i)] for i in scn.hybrid.unactuated] if scn.hybrid is not None else []
     warnings = robot_warnings(scn.robot, scn.pi_nominal, with_payload, collision_needed=collision, passive=passive)

@@ -1,0 +1,24 @@
+"""The registry of uncertain-parameter kinds: ``kind`` name -> :class:`~chaosplan.uncertainty.base.Kind`.
+
+Parsing (:func:`chaosplan.uncertainty.parameter_from_dict`, its "must be one of" message),
+the records and :class:`~chaosplan.uncertainty.UncertainInertia` read the kinds from here
+only; the order is that of the message and of ``docs/config.md``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from chaosplan.uncertainty.base import Kind
+from chaosplan.uncertainty.com_offset import ComOffset
+from chaosplan.uncertainty.link_mass import LinkMass
+from chaosplan.uncertainty.link_scale import LinkScale
+from chaosplan.uncertainty.payload import PayloadMass
+from chaosplan.uncertainty.payload_com import PayloadCom
+
+KINDS: dict[str, type[Kind]] = {k.name: k for k in (PayloadMass, LinkMass, LinkScale, ComOffset, PayloadCom)}
+
+
+def kind_named(value: Any) -> type[Kind]:
+    """The kind a config's ``kind`` value names; :class:`Kind` (which changes nothing) for any other value."""
+    return KINDS[value] if isinstance(value, str) and value in KINDS else Kind

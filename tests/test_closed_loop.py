@@ -77,10 +77,25 @@ def ur5(**controller) -> dict:
 
 
 # --------------------------------------------------------------------------- the law
+#: Every registered law with the feed-forwards it runs with (test_every_law_is_checked keeps it complete).
+LAW_CASES = [("pd", "spline"), ("pd", "nominal"), ("computed_torque", "zero")]
+
+
+def test_every_law_is_checked_and_the_schema_names_the_registered_laws() -> None:
+    from typing import get_args
+
+    from chaosplan.config import ControllerConfig
+    from chaosplan.laws import LAWS, Law
+
+    assert {law for law, _ in LAW_CASES} == set(LAWS)
+    assert get_args(ControllerConfig.model_fields["law"].annotation) == tuple(LAWS)
+    assert all(issubclass(cls, Law) and cls.name == name for name, cls in LAWS.items())
+    with pytest.raises(ConfigError, match="unknown law 'lqr'; known: pd, computed_torque"):
+        Controller.from_dict({"law": "lqr", "actuated_joints": [], "kp": [], "kd": []}, ["j"])
 
 
 @pytest.mark.parametrize("robot", ["planar", "ur5"])
-@pytest.mark.parametrize("law,feedforward", [("pd", "spline"), ("pd", "nominal"), ("computed_torque", "zero")])
+@pytest.mark.parametrize("law,feedforward", LAW_CASES)
 def test_symbolic_law_is_the_numeric_one(robot: str, law: str, feedforward: str) -> None:
     """The NLP's torque law (CasADi) equals Controller.torque (pin.rnea of the nominal model) at random states."""
     nv = 2 if robot == "planar" else 6
@@ -98,6 +113,41 @@ def test_symbolic_law_is_the_numeric_one(robot: str, law: str, feedforward: str)
         numeric = ctrl.torque(q, v, ref, ff, spec.kp, spec.kd, (nominal, nominal.createData()))
         symbolic = np.asarray(law_fn(np.r_[q, v], np.concatenate(ref), ff, spec.kp.reshape(-1, order="F"), spec.kd.reshape(-1, order="F"))).ravel()
         np.testing.assert_allclose(symbolic, numeric, rtol=1e-10, atol=1e-9)
+
+
+@pytest.mark.parametrize("robot", ["planar", "ur5"])
+@pytest.mark.parametrize("law,feedforward", LAW_CASES)
+def test_each_laws_derivatives_are_central_differences_of_its_torque(robot: str, law: str, feedforward: str) -> None:
+    """Law.derivatives (the closed-loop replay's Jacobian) against central differences of Law.torque, full gain matrices."""
+    nv = 2 if robot == "planar" else 6
+    d = (planar if robot == "planar" else ur5)(law=law, feedforward=feedforward, kp=[7.0] * nv, kd=[1.4] * nv)
+    scn = scenario(d)
+    nominal = scn.inertia.model_at(scn.inertia.nominal)
+    nom = (nominal, nominal.createData())
+    rng = np.random.default_rng(5)
+    ctrl = scn.controller.controller(scn.robot.joint_names)
+    h = 1e-6
+    for _ in range(3):
+        q, v, ref = rng.normal(size=nv), rng.normal(size=nv), tuple(rng.normal(size=nv) for _ in range(3))
+        ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))
+        dq, dv = ctrl.torque_derivatives(q, v, ref, kp, kd, nom)
+        assert dq.shape == dv.shape == (nv, nv)
+        E = np.eye(nv)
+        fd_q = np.stack([(ctrl.torque(q + h * E[j], v, ref, ff, kp, kd, nom) - ctrl.torque(q - h * E[j], v, ref, ff, kp, kd, nom)) / (2 * h)
+                         for j in range(nv)], axis=1)
+        fd_v = np.stack([(ctrl.torque(q, v + h * E[j], ref, ff, kp, kd, nom) - ctrl.torque(q, v - h * E[j], ref, ff, kp, kd, nom)) / (2 * h)
+                         for j in range(nv)], axis=1)
+        np.testing.assert_allclose(dq, fd_q, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(fd_q).max()))
+        np.testing.assert_allclose(dv, fd_v, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(fd_v).max()))
+
+
+def test_each_law_chooses_its_feed_forward_start() -> None:
+    """pd starts the spline feed-forward on the nominal robot's torques; computed torque at zero (built in)."""
+    from chaosplan.laws import LAWS
+
+    fit = np.arange(6.0).reshape(3, 2)
+    np.testing.assert_array_equal(LAWS["pd"].feedforward_guess(lambda: fit, (3, 2)), fit)
+    np.testing.assert_array_equal(LAWS["computed_torque"].feedforward_guess(lambda: fit, (3, 2)), np.zeros((3, 2)))
 
 
 def test_free_gains_enter_the_nlp_in_the_order_they_are_read_back() -> None:

@@ -26,7 +26,9 @@ Unactuated joints get their passive torque :math:`-k (q - q_{rest}) - d\,\dot q`
 
 :class:`Controller` is the numeric form (replay, export, ``plan.json``);
 :func:`torque_function` the symbolic one of the NLP (the same law, checked against each
-other in the tests).
+other in the tests). What depends on the law (its torque in both forms, their derivatives,
+its config checks, its feed-forward start) is its class in :mod:`chaosplan.laws`
+(registry :data:`~chaosplan.laws.LAWS`; adding a law: that package's docstring).
 """
 
 from __future__ import annotations
@@ -40,10 +42,9 @@ import pinocchio as pin
 
 from chaosplan.bspline import ClampedBSpline
 from chaosplan.errors import ConfigError
+from chaosplan.laws import LAWS, Law
 
-__all__ = ["Controller", "controller_from_config", "gain_weights", "torque_function"]
-
-LAWS = ("pd", "computed_torque")
+__all__ = ["LAWS", "Controller", "controller_from_config", "gain_weights", "torque_function"]
 
 
 def gain_weights(s: np.ndarray, n_g: int) -> np.ndarray:
@@ -82,9 +83,14 @@ class Controller:
     nominal_feedforward: bool = False
 
     @property
+    def law_class(self) -> type[Law]:
+        """The law's class (:data:`chaosplan.laws.LAWS`)."""
+        return LAWS[self.law]
+
+    @property
     def needs_nominal(self) -> bool:
         """Whether the law uses the nominal model (computed torque, or the nominal feed-forward)."""
-        return self.law == "computed_torque" or self.nominal_feedforward
+        return self.law_class.needs_nominal or self.nominal_feedforward
 
     @property
     def n_a(self) -> int:
@@ -135,17 +141,17 @@ class Controller:
             ff: The feed-forward there, ``(n_a,)``; ``kp``, ``kd``: the gains there, ``(n_a, nv)``.
             nominal: ``(model, data)`` of the nominal robot (``computed_torque`` only).
         """
-        e, de = ref[0] - q, ref[1] - v
         if self.needs_nominal and nominal is None:
             raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
         if self.nominal_feedforward:
             assert nominal is not None
             ff = ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
-        if self.law == "pd":
-            return ff + kp @ e + kd @ de
-        assert nominal is not None
-        model, data = nominal
-        return ff + pin.rnea(model, data, q, v, ref[2] + kp @ e + kd @ de)[self.actuated]
+        return self.law_class.torque(q, v, ref, ff, kp, kd, self.actuated, nominal)
+
+    def torque_derivatives(self, q: np.ndarray, v: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray],
+                           kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``d tau_a/d q``, ``d tau_a/d v`` ``(n_a, nv)`` each of :meth:`torque` (the feed-forward does not depend on the state)."""
+        return self.law_class.derivatives(q, v, ref, kp, kd, self.actuated, nominal)
 
     def to_dict(self, t_f: float) -> dict[str, Any]:
         """``plan.json``'s ``controller``: law, joints, gains at their times [s], feed-forward spline on its knots [s]."""
@@ -249,6 +255,11 @@ class ControllerSpec:
     feedforward: bool
     nominal_feedforward: bool = False
 
+    @property
+    def law_class(self) -> type[Law]:
+        """The law's class (:data:`chaosplan.laws.LAWS`)."""
+        return LAWS[self.law]
+
     def given_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """The given ``kp``, ``kd`` at every gain point (constant in time), ``(n_g, n_a, nv)`` each."""
         return np.repeat(self.kp[None], self.gain_points, axis=0), np.repeat(self.kd[None], self.gain_points, axis=0)
@@ -273,12 +284,9 @@ def controller_from_config(cfg: Any, joint_names: list[str], actuated: np.ndarra
     c = cfg.controller
     nv = len(joint_names)
     act = np.asarray(actuated, dtype=int)
-    if c.law == "computed_torque" and act.size != nv:
-        raise ConfigError("controller.law", "computed_torque needs every joint actuated (remove the hybrid section, or use law pd)")
+    LAWS[c.law].check(c.feedforward, act.size, nv)
     if c.feedforward == "nominal" and act.size != nv:
         raise ConfigError("controller.feedforward", "nominal (inverse dynamics along the reference) needs every joint actuated; use spline or zero")
-    if c.feedforward == "nominal" and c.law == "computed_torque":
-        raise ConfigError("controller.feedforward", "computed_torque has the nominal inverse dynamics built in; use zero or spline")
     kp, kp_mask = _gain_matrix(c.kp, "kp", act, nv)
     kd, kd_mask = _gain_matrix(c.kd, "kd", act, nv)
     kp_b = kd_b = None
@@ -306,12 +314,7 @@ def torque_function(spec: ControllerSpec, dynamics: Any, pi_nominal: np.ndarray)
     ff, kp, kd = ca.SX.sym("ff", n_a), ca.SX.sym("kp", n_a * nv), ca.SX.sym("kd", n_a * nv)
     Kp, Kd = ca.reshape(kp, n_a, nv), ca.reshape(kd, n_a, nv)
     q, v = x[:nv], x[nv:]
-    e, de = ref[:nv] - q, ref[nv : 2 * nv] - v
     act = [int(i) for i in spec.actuated]
     ff_all = ff + dynamics.rnea(ref[:nv], ref[nv : 2 * nv], ref[2 * nv :], ca.DM(pi_nominal))[act] if spec.nominal_feedforward else ff
-    if spec.law == "pd":
-        tau = ff_all + ca.mtimes(Kp, e) + ca.mtimes(Kd, de)
-    else:
-        a_cmd = ref[2 * nv :] + ca.mtimes(Kp, e) + ca.mtimes(Kd, de)
-        tau = ff_all + dynamics.rnea(q, v, a_cmd, ca.DM(pi_nominal))[act]
+    tau = LAWS[spec.law].symbolic(q, v, (ref[:nv], ref[nv : 2 * nv], ref[2 * nv :]), ff_all, Kp, Kd, act, dynamics, pi_nominal)
     return ca.Function("controller_torque", [x, ref, ff, kp, kd], [tau], ["x", "ref", "ff", "kp", "kd"], ["tau_a"])

@@ -598,16 +598,7 @@ class _ClosedLoop:
         minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle of M^-1
         ref, _, kp, kd = self._at(t)
         dtau_dq, dtau_dv = np.zeros((nv, nv)), np.zeros((nv, nv))
-        if self.ctrl.law == "pd":
-            dtau_dq[self.act], dtau_dv[self.act] = -kp, -kd
-        else:
-            assert self.nominal is not None
-            model, data = self.nominal
-            a_cmd = ref[2] + kp @ (ref[0] - q) + kd @ (ref[1] - v)
-            dr_dq, dr_dv, dr_da = (np.array(m) for m in pin.computeRNEADerivatives(model, data, q, v, a_cmd))
-            dr_da = np.triu(dr_da) + np.triu(dr_da, 1).T
-            dtau_dq[self.act] = (dr_dq - dr_da @ kp)[self.act]
-            dtau_dv[self.act] = (dr_dv - dr_da @ kd)[self.act]
+        dtau_dq[self.act], dtau_dv[self.act] = self.ctrl.torque_derivatives(q, v, ref, kp, kd, self.nominal)
         dtau_dq[self.una, self.una] = -self.k
         dtau_dv[self.una, self.una] = -self.d
         top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])

@@ -245,11 +245,10 @@ def _guess_values(nlp: ClosedLoopNLP) -> dict[str, np.ndarray]:
     head, tail = scn.end_control_points(t_f)
     values: dict[str, np.ndarray] = {"t_f": np.array([[t_f]]), "P": fit_free_control_points(scn.spline, s, q, head, tail)}
     if spec.feedforward:
-        if spec.law == "pd":  # the nominal robot's torques along the reference (computed torque has them built in)
+        def nominal_fit() -> np.ndarray:  # the nominal robot's torques along the reference (the law's choice)
             tau = rnea_trajectory(scn.inertia.model_at(scn.inertia.nominal), q, v, a)[:, spec.actuated]
-            values["F"] = np.clip(np.linalg.lstsq(scn.spline.basis(s), tau, rcond=None)[0], scn.tau_lower[spec.actuated], scn.tau_upper[spec.actuated])
-        else:
-            values["F"] = np.zeros((scn.spline.n_ctrl, spec.actuated.size))
+            return np.clip(np.linalg.lstsq(scn.spline.basis(s), tau, rcond=None)[0], scn.tau_lower[spec.actuated], scn.tau_upper[spec.actuated])
+        values["F"] = spec.law_class.feedforward_guess(nominal_fit, (scn.spline.n_ctrl, spec.actuated.size))
     values.update(_free_gains(spec, *spec.given_gains()))
     return values
 

@@ -47,7 +47,10 @@ value), ``check_support`` (via ``positive``) and ``check_consistent`` (refusals 
 support's corners). Register it with one import and one entry of the tuple in
 :mod:`chaosplan.uncertainty.registry` (``KINDS``; its place there is its place in the
 "must be one of" message), describe it in ``docs/config.md`` (tests/test_docs.py checks
-every registered name is there) and test it in ``tests/test_uncertainty.py``. A kind
+every registered name is there) and test it in ``tests/test_uncertainty.py``. A config key
+no kind had before (``joint``, say) is also a field of
+:class:`~chaosplan.uncertainty.UncertainParameter` (``parameters.py``, default None), and a
+``uncertainty.parameters[].<key>`` row of ``docs/config.md``. A kind
 that changes something other than the inertias (friction, actuators, the initial
 state) adds its hook to :class:`~chaosplan.uncertainty.base.Kind` with a default that
 changes nothing, so the other kinds are untouched.

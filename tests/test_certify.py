@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 import yaml
 
-from chaosplan.certify import _Uncertifiable, _tighten_variance, cantelli_alpha, certify, surrogate_alpha
+from chaosplan.certify import _Uncertifiable, _tighten_variance, certify
 from chaosplan.cli import EXIT_ERROR, EXIT_UNCERTIFIED, main
 from chaosplan.config import parse_config
 from chaosplan.errors import ConfigError
 from chaosplan.pce.distributions import Normal, Uniform
+from chaosplan.pce.statistics import cantelli_alpha, surrogate_alpha
 from chaosplan.scenario import build_scenario
 from chaosplan.validation import validate_run
 

@@ -50,10 +50,10 @@ variance, so :math:`\mu + \alpha\sigma \le b` with
 
 .. math:: \alpha = \sqrt{p / (1 - p)}
 
-gives :math:`P(X \le b) \ge p` (:func:`cantelli_alpha`; 4.36 for p = 0.95). ``surrogate``
+gives :math:`P(X \le b) \ge p` (:func:`chaosplan.pce.statistics.cantelli_alpha`; 4.36 for p = 0.95). ``surrogate``
 takes the standardized ``p``-quantile of the first-order gPC surrogate,
 :math:`\max_j \max\{(Q_p(\theta_j) - \mu_j)/\sigma_j,\ (\mu_j - Q_{1-p}(\theta_j))/\sigma_j\}`
-over the parameters, by their inverse CDFs (:func:`surrogate_alpha`; exact for a
+over the parameters, by their inverse CDFs (:func:`~chaosplan.pce.statistics.surrogate_alpha`; exact for a
 quantity affine in one parameter, as an inverse plan's torques are in a payload mass:
 1.559 for a uniform law at p = 0.95). The probability each constraint actually holds
 is measured here (the rate of draws, with its Clopper-Pearson interval) and reported
@@ -84,12 +84,9 @@ __all__ = [
     "MAX_NODE_DOUBLINGS",
     "MAX_ORDER_RAISES",
     "Certificate",
-    "cantelli_alpha",
-    "chance_alpha",
     "certify",
     "fine_grid_size",
     "print_certificate",
-    "surrogate_alpha",
 ]
 
 CERTIFICATE_FORMAT = "chaosplan.certificate/1"
@@ -118,42 +115,6 @@ _TIGHTENED = (
     ("constraints", "velocity_limit_margin"),
     ("terminal", "variance_max"),
 )
-
-
-# --------------------------------------------------------------------------- #
-# Chance constraints
-# --------------------------------------------------------------------------- #
-def cantelli_alpha(probability: float) -> float:
-    r"""Cantelli's :math:`\alpha = \sqrt{p / (1 - p)}`: :math:`\mu + \alpha\sigma \le b` gives :math:`P(X \le b) \ge p`."""
-    p = float(probability)
-    if not 0.0 < p < 1.0:
-        raise ConfigError("constraints.chance.probability", f"must lie in (0, 1), got {probability!r}")
-    return math.sqrt(p / (1.0 - p))
-
-
-def surrogate_alpha(probability: float, distributions: Sequence[Any]) -> float:
-    r"""The standardized one-sided ``p``-quantile of the first-order surrogate, the largest over the parameters.
-
-    For a quantity :math:`X = a + b\,\theta_j` (affine in one parameter, either sign of
-    ``b``), :math:`P(X \le \mu_X + \alpha\sigma_X) = p` exactly with
-    :math:`\alpha = \max\{(Q_p - \mu)/\sigma, (\mu - Q_{1-p})/\sigma\}` of :math:`\theta_j`.
-    """
-    p = float(probability)
-    if not distributions:
-        raise ConfigError("constraints.chance.method", "'surrogate' needs uncertainty.parameters (a distribution to take quantiles of)")
-    out = 0.0
-    for d in distributions:
-        mu, sd = float(d.mean), float(d.std)
-        hi, lo = (float(np.asarray(d.ppf(u))) for u in (p, 1.0 - p))
-        out = max(out, (hi - mu) / sd, (mu - lo) / sd)
-    return out
-
-
-def chance_alpha(chance: Any, distributions: Sequence[Any]) -> float:
-    """``constraints.chance``'s alpha: :func:`cantelli_alpha` or :func:`surrogate_alpha`."""
-    if chance.method == "cantelli":
-        return cantelli_alpha(chance.probability)
-    return surrogate_alpha(chance.probability, distributions)
 
 
 def fine_grid_size(n_nodes: int, points_per_interval: int = POINTS_PER_INTERVAL) -> int:

@@ -405,7 +405,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
     if cfg.constraints.chance is not None:  # alpha derived from the probability (constraints.chance)
-        from chaosplan.certify import chance_alpha
+        from chaosplan.pce.statistics import chance_alpha
 
         cons = cfg.constraints.model_copy()
         object.__setattr__(cons, "alpha", chance_alpha(cfg.constraints.chance, [p.distribution for p in params]))  # not "set": config.yaml keeps chance alone

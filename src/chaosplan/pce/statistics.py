@@ -26,20 +26,28 @@ Where the paper's printed formulas differ from these:
 The moment functions accept numpy arrays of shape ``(n_b, ...)`` and CasADi
 matrices of shape ``(n_b, m)`` (they then return CasADi expressions of shape
 ``(1, m)``), so they can appear directly in an NLP.
+
+:func:`cantelli_alpha`, :func:`surrogate_alpha` and :func:`chance_alpha` turn a
+probability (``constraints.chance``) into the :math:`\alpha` of :math:`\mu + \alpha\sigma \le b`;
+they live here, below the scenario that applies them and the certifier that checks them.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from chaosplan.errors import PolynomialChaosError
+from chaosplan.errors import ConfigError, PolynomialChaosError
 from chaosplan.pce.basis import PolynomialChaosBasis, tensor_quadrature
 from chaosplan.pce.collocation import is_casadi
 
 __all__ = [
+    "cantelli_alpha",
+    "chance_alpha",
     "covariance",
     "expectation",
     "mean",
@@ -48,6 +56,7 @@ __all__ = [
     "second_moment",
     "std",
     "surrogate",
+    "surrogate_alpha",
     "variance",
 ]
 
@@ -273,3 +282,39 @@ def probability(
     if hits.ndim == 0 or hits.shape[0] != n_samples:
         raise PolynomialChaosError(f"event must return one row per sample ({n_samples}), got shape {hits.shape}")
     return hits.mean(axis=0)
+
+
+# --------------------------------------------------------------------------- #
+# Chance constraints: alpha of mu + alpha sigma <= b from a probability
+# --------------------------------------------------------------------------- #
+def cantelli_alpha(probability: float) -> float:
+    r"""Cantelli's :math:`\alpha = \sqrt{p / (1 - p)}`: :math:`\mu + \alpha\sigma \le b` gives :math:`P(X \le b) \ge p`."""
+    p = float(probability)
+    if not 0.0 < p < 1.0:
+        raise ConfigError("constraints.chance.probability", f"must lie in (0, 1), got {probability!r}")
+    return math.sqrt(p / (1.0 - p))
+
+
+def surrogate_alpha(probability: float, distributions: Sequence[Any]) -> float:
+    r"""The standardized one-sided ``p``-quantile of the first-order surrogate, the largest over the parameters.
+
+    For a quantity :math:`X = a + b\,\theta_j` (affine in one parameter, either sign of
+    ``b``), :math:`P(X \le \mu_X + \alpha\sigma_X) = p` exactly with
+    :math:`\alpha = \max\{(Q_p - \mu)/\sigma, (\mu - Q_{1-p})/\sigma\}` of :math:`\theta_j`.
+    """
+    p = float(probability)
+    if not distributions:
+        raise ConfigError("constraints.chance.method", "'surrogate' needs uncertainty.parameters (a distribution to take quantiles of)")
+    out = 0.0
+    for d in distributions:
+        mu, sd = float(d.mean), float(d.std)
+        hi, lo = (float(np.asarray(d.ppf(u))) for u in (p, 1.0 - p))
+        out = max(out, (hi - mu) / sd, (mu - lo) / sd)
+    return out
+
+
+def chance_alpha(chance: Any, distributions: Sequence[Any]) -> float:
+    """``constraints.chance``'s alpha: :func:`cantelli_alpha` or :func:`surrogate_alpha`."""
+    if chance.method == "cantelli":
+        return cantelli_alpha(chance.probability)
+    return surrogate_alpha(chance.probability, distributions)

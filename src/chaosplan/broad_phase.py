@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from chaosplan.bspline import joint_line
 from chaosplan.collision import SignedDistance
-from chaosplan.formulations.base import joint_line
 
 #: Inverse plans: the joint path is checked on this many times the nodes' grid.
 INVERSE_GRID_FACTOR = 4

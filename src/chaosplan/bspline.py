@@ -44,7 +44,9 @@ __all__ = [
     "ClampedBSpline",
     "EndControlPoints",
     "evaluate_plan_dict",
+    "fit_free_control_points",
     "gram_matrix",
+    "joint_line",
     "quadrature_weights",
 ]
 
@@ -614,3 +616,29 @@ def gram_matrix(spline: ClampedBSpline, derivative: int = 0) -> np.ndarray:
     ws = np.concatenate([0.5 * (b - a) * w for a, b in zip(knots[:-1], knots[1:])])
     B = spline.basis(s, derivative)
     return B.T @ (ws[:, None] * B)
+
+
+# --------------------------------------------------------------------------- #
+# Joint paths and the splines fitted to them (the formulations' starts, the broad phase's sweep)
+# --------------------------------------------------------------------------- #
+def joint_line(scn: Any, s: np.ndarray, offset: Any = None) -> np.ndarray:
+    """The minimum-jerk joint-space line ``q0 -> qf`` at ``s`` plus ``offset * sin(pi s)^2``, ``(len(s), nv)``.
+
+    Zero end velocity and acceleration, so a start along it asks for moderate torques; the
+    offset (``solver.initial_guess.offset``) keeps a 2-link elbow off its singularity.
+    """
+    s = np.asarray(s, dtype=float)
+    q = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
+    if offset is not None:
+        q = q + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
+    return q
+
+
+def fit_free_control_points(spline: Any, s: np.ndarray, path: np.ndarray, head: np.ndarray, tail: np.ndarray) -> np.ndarray:
+    """The free control points of a joint spline fitted to ``path`` ``(len(s), n)`` by least squares,
+    with the end control points ``head`` and ``tail`` fixed (the hard end conditions, Eq. 19)."""
+    B = spline.basis(s)
+    n_head, n_tail = head.shape[0], tail.shape[0]
+    n_free = spline.n_ctrl - n_head - n_tail
+    rhs = path - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
+    return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]

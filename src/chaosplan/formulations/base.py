@@ -19,7 +19,7 @@ from chaosplan.nlp import Problem, Solution
 from chaosplan.plan import Plan
 from chaosplan.transcription import HermiteSimpson
 
-__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "final_time", "fit_free_control_points"]
+__all__ = ["Formulation", "PlanResult", "TranscribedNLP", "final_time"]
 
 
 @dataclass
@@ -94,29 +94,6 @@ class Formulation:
         """Build and solve: ``(nlp, result)``."""
         nlp = self.build(scenario)
         return nlp, self.solve(nlp, progress=progress, warm_start=warm_start)
-
-
-def joint_line(scn: Any, s: np.ndarray, offset: Any = None) -> np.ndarray:
-    """The minimum-jerk joint-space line ``q0 -> qf`` at ``s`` plus ``offset * sin(pi s)^2``, ``(len(s), nv)``.
-
-    Zero end velocity and acceleration, so a start along it asks for moderate torques; the
-    offset (``solver.initial_guess.offset``) keeps a 2-link elbow off its singularity.
-    """
-    s = np.asarray(s, dtype=float)
-    q = scn.q0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, scn.qf - scn.q0)
-    if offset is not None:
-        q = q + np.outer(np.sin(np.pi * s) ** 2, np.asarray(offset, dtype=float))
-    return q
-
-
-def fit_free_control_points(spline: Any, s: np.ndarray, path: np.ndarray, head: np.ndarray, tail: np.ndarray) -> np.ndarray:
-    """The free control points of a joint spline fitted to ``path`` ``(len(s), n)`` by least squares,
-    with the end control points ``head`` and ``tail`` fixed (the hard end conditions, Eq. 19)."""
-    B = spline.basis(s)
-    n_head, n_tail = head.shape[0], tail.shape[0]
-    n_free = spline.n_ctrl - n_head - n_tail
-    rhs = path - B[:, :n_head] @ head - B[:, n_head + n_free :] @ tail
-    return np.linalg.lstsq(B[:, n_head : n_head + n_free], rhs, rcond=None)[0]
 
 
 def final_time(b: Any, scn: Any) -> Any:

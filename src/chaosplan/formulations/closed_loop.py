@@ -65,10 +65,11 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import fit_free_control_points
 from chaosplan.controller import ControllerSpec, gain_weights, torque_function
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.formulations.forward import guess_path, state_geometry
 from chaosplan.formulations.hybrid import HybridStates
 from chaosplan.integrate import replay_closed_loop

@@ -80,10 +80,10 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
-from chaosplan.bspline import gram_matrix
+from chaosplan.bspline import gram_matrix, joint_line
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import rnea_trajectory
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, joint_line
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients

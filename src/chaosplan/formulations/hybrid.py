@@ -79,9 +79,10 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import fit_free_control_points, joint_line
 from chaosplan.config import InitialGuess
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time, fit_free_control_points, joint_line
+from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import NLPBuilder, Solution, symbolic

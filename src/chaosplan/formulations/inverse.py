@@ -29,8 +29,9 @@ from typing import Callable, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import fit_free_control_points, joint_line
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.formulations.base import PlanResult, final_time, fit_free_control_points, joint_line
+from chaosplan.formulations.base import PlanResult, final_time
 from chaosplan.nlp import NLPBuilder, Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.scenario import Scenario

@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from chaosplan.controller import Controller
-from chaosplan.evaluation import frame_path
+from chaosplan.dynamics.numeric import frame_path
 from chaosplan.integrate import replay_closed_loop
 from chaosplan.run_folder import load_run_folder, plan_scenario
 from chaosplan.validation import mean_interval, sum_variance_interval

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from scipy.integrate import simpson
 
+from chaosplan.dynamics.numeric import frame_path
 from chaosplan.integrate import (
     closed_loop_transition,
     forward_transition,
@@ -45,22 +45,6 @@ from chaosplan.replay import (
 from chaosplan.robot import frame_key
 from chaosplan.scenario import Scenario
 from chaosplan.transcription import compare_with_replays
-
-
-def rnea_trajectory(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """``pin.rnea`` along a trajectory: (n_t, nv) each -> torques (n_t, nv) [N m]."""
-    data = model.createData()
-    return np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(q.shape[0])])
-
-
-def frame_path(model: pin.Model, frame_id: int, q: np.ndarray) -> np.ndarray:
-    """World positions ``(n_t, 3)`` [m] of a frame along configurations ``q`` ``(n_t, nq)``."""
-    data = model.createData()
-    out = np.empty((q.shape[0], 3))
-    for i, qi in enumerate(q):
-        pin.framesForwardKinematics(model, data, qi)
-        out[i] = data.oMf[frame_id].translation
-    return out
 
 
 @dataclass

@@ -69,8 +69,8 @@ import numpy as np
 import pinocchio as pin
 
 from chaosplan.collision import convex_hull
+from chaosplan.dynamics.numeric import frame_path
 from chaosplan.errors import ChaosplanError
-from chaosplan.evaluation import frame_path
 from chaosplan.output import atomic_write
 from chaosplan.robot import Robot, mesh_dirs, resolve_mesh
 

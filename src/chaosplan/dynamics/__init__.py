@@ -1,6 +1,7 @@
 """Robot dynamics as CasADi functions (RNEA, ABA, CRBA, regressor, frame placements).
 
-See :mod:`chaosplan.dynamics.casadi_model` for the transcription and its conventions.
+See :mod:`chaosplan.dynamics.casadi_model` for the transcription and its conventions;
+:mod:`chaosplan.dynamics.numeric` holds Pinocchio's numeric algorithms along a trajectory.
 """
 
 from chaosplan.dynamics.casadi_model import (

@@ -67,8 +67,8 @@ import numpy as np
 
 from chaosplan.bspline import fit_free_control_points
 from chaosplan.controller import ControllerSpec, gain_weights, torque_function
+from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import rnea_trajectory
 from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.formulations.forward import guess_path, state_geometry
 from chaosplan.formulations.hybrid import HybridStates

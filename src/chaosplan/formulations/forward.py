@@ -81,8 +81,8 @@ import casadi as ca
 import numpy as np
 
 from chaosplan.bspline import gram_matrix, joint_line
+from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import rnea_trajectory
 from chaosplan.formulations.base import PlanResult, TranscribedNLP, final_time
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder

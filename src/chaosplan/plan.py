@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -29,10 +29,35 @@ from chaosplan.bspline import ClampedBSpline
 from chaosplan.controller import Controller
 from chaosplan.errors import ConfigError
 
-if TYPE_CHECKING:
-    from chaosplan.scenario import Scenario
-
 PLAN_FORMAT = "chaosplan.plan/1"
+
+
+class ScenarioLike(Protocol):
+    """What a plan reads of the scenario it is made for (:class:`chaosplan.scenario.Scenario` is one).
+
+    Spelled out here so that the plan, a record below the scenario, names no module above it.
+    """
+
+    @property
+    def config(self) -> Any: ...  # the validated RunConfig: mode, robot.urdf, robot.locked_joints
+
+    @property
+    def robot(self) -> Any: ...  # joint_names
+
+    @property
+    def spline(self) -> ClampedBSpline: ...
+
+    @property
+    def inertia(self) -> Any: ...  # to_dict(): the uncertainty declaration
+
+    @property
+    def q0(self) -> np.ndarray: ...
+
+    @property
+    def v0(self) -> np.ndarray: ...
+
+    @property
+    def hybrid(self) -> Any: ...  # None, or the split whose passive_dict() the plan records
 
 
 @dataclass
@@ -77,7 +102,7 @@ class Plan:
     passive: dict[str, dict[str, float]] = field(default_factory=dict)
     controller: Controller | None = None
 
-    def initial_state(self, scn: "Scenario | None" = None) -> tuple[np.ndarray, np.ndarray]:
+    def initial_state(self, scn: "ScenarioLike | None" = None) -> tuple[np.ndarray, np.ndarray]:
         """``(q0, v0)`` of a replay: the plan's own, else (an older plan) the scenario's.
 
         Raises:
@@ -89,7 +114,7 @@ class Plan:
             raise ConfigError("q0", "the plan records no initial state (written before chaosplan recorded it); give its scenario")
         return scn.q0, scn.v0
 
-    def passive_torques(self, scn: "Scenario | None" = None) -> dict[str, dict[str, float]]:
+    def passive_torques(self, scn: "ScenarioLike | None" = None) -> dict[str, dict[str, float]]:
         """The passive torques of a replay: the plan's own, else (an older plan) the scenario's."""
         if self.passive or self.q0 is not None or scn is None or scn.hybrid is None:
             return dict(self.passive)
@@ -124,7 +149,7 @@ class Plan:
 
     @classmethod
     def from_scenario(
-        cls, scn: "Scenario", formulation: str, quantity: str, P: np.ndarray, t_f: float, driven_joints: list[str] | None = None,
+        cls, scn: "ScenarioLike", formulation: str, quantity: str, P: np.ndarray, t_f: float, driven_joints: list[str] | None = None,
         controller: Controller | None = None,
     ) -> "Plan":
         """A plan of ``scn``'s robot: control points ``P`` (n_ctrl, n_driven), duration ``t_f`` [s]."""

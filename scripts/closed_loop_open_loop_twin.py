@@ -28,7 +28,8 @@ import pinocchio as pin
 from chaosplan.controller import Controller
 from chaosplan.dynamics.numeric import frame_path
 from chaosplan.integrate import replay_closed_loop
-from chaosplan.run_folder import load_run_folder, plan_scenario
+from chaosplan.finished_run import plan_scenario
+from chaosplan.run_folder import load_run_folder
 from chaosplan.validation import mean_interval, sum_variance_interval
 
 

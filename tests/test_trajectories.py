@@ -19,6 +19,7 @@ from conftest import CONFIGS, config_dict, scenario_from_dict
 
 from chaosplan.output import write_npz
 from chaosplan.plan import Plan
+from chaosplan.finished_run import load_finished_run
 from chaosplan.run_folder import RunFolderError, load_run_folder
 from chaosplan.runner import run_scenario, write_outputs
 from chaosplan.trajectories import KEYS, REQUIRED_KEYS, Trajectories, TrajectoriesError
@@ -225,8 +226,8 @@ def test_run_folder_reads_trajectories_npz_as_the_record(tmp_path: Path) -> None
     run = load_run_folder(folder)
     assert run.trajectories is not None and run.result is not None and run.config_path == folder / "config.yaml"
     _assert_same_arrays(run.trajectories.arrays(), dict(res.evaluation.arrays))
-    assert run.scenario is None  # rebuilt only when asked: finished=True
-    finished = load_run_folder(folder, finished=True)
+    assert not hasattr(run, "scenario")  # the reader builds none: chaosplan.finished_run does, when asked
+    finished = load_finished_run(folder)
     assert finished.scenario is not None and finished.robot is finished.scenario.robot
     arrays = dict(res.evaluation.arrays)
     del arrays["tau_std"]

@@ -420,7 +420,7 @@ def test_validate_and_view_read_the_folder_with_the_one_reader(inverse_dir: Path
     assert run.scenario is not None and run.result is not None and run.trajectories is not None
     assert run.trajectories.formulation == "inverse" and run.trajectories.tip is None
     shown = viewer.load_run_folder(inverse_dir)
-    assert shown.scenario is None and shown.trajectories is not None
+    assert not hasattr(shown, "scenario") and shown.trajectories is not None  # the reader builds no scenario
     for key, value in run.trajectories.arrays().items():
         np.testing.assert_array_equal(shown.trajectories.arrays()[key], value)
 

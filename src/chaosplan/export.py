@@ -66,7 +66,7 @@ import numpy as np
 
 from chaosplan.errors import ChaosplanError
 from chaosplan.output import atomic_write
-from chaosplan.run_folder import interp_columns, load_run_folder, plan_scenario
+from chaosplan.run_folder import interp_columns, load_run_folder
 
 __all__ = ["ExportError", "SampledTrajectory", "sample_times", "sample_run", "write_csv", "write_json", "export_run"]
 
@@ -190,6 +190,8 @@ def _sample_closed_loop(run: Any, t: np.ndarray, rate: float) -> SampledTrajecto
 def _nominal_model(run: Any) -> tuple[Any, Any, str]:
     """``(model, scenario or None, description)`` of the nominal robot of a run folder."""
     if run.config_path is not None:
+        from chaosplan.finished_run import plan_scenario  # the scenario only where the nominal robot needs it
+
         scn = plan_scenario(run.path, run.config_path, run.plan)
         return (scn.inertia.model_at(scn.inertia.nominal), scn,
                 "nominal robot of config.yaml (inertias and payloads at the nominal parameters)")

@@ -5,10 +5,12 @@ A run folder holds ``plan.json`` (the plan), ``trajectories.npz``
 plan was made in: :func:`scene_dict`), ``config.yaml`` (the validated config) and,
 last, ``result.json``. :func:`load_run_folder` reads whatever is there into a
 :class:`RunFolder`; the viewer (``chaosplan view``) needs only ``plan.json``, the
-Monte Carlo validation (``chaosplan validate``) a finished folder, whose
-scenario it rebuilds from ``config.yaml`` (``finished=True``). Every problem is a
-:class:`RunFolderError` naming the file (``chaosplan`` prints it as one line and
-exits with status 2).
+Monte Carlo validation (``chaosplan validate``) a finished folder
+(``finished=True``), whose scenario :mod:`chaosplan.finished_run` rebuilds from
+``config.yaml``: this reader builds no scenario, so it sits below
+:mod:`chaosplan.scenario` and the viewer can use it without the planner. Every
+problem is a :class:`RunFolderError` naming the file (``chaosplan`` prints it as one
+line and exits with status 2).
 
 ``scene.json``'s format lives here with its reader (:data:`SCENE_FORMAT`,
 :func:`scene_dict`, :func:`end_effector_frame`).
@@ -20,7 +22,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -31,18 +33,17 @@ from chaosplan.plan import Plan
 from chaosplan.robot import Robot, load_robot
 from chaosplan.trajectories import Trajectories, TrajectoriesError
 
-if TYPE_CHECKING:
-    from chaosplan.scenario import Scenario
-
 __all__ = [
     "SCENE_FORMAT",
     "Motion",
+    "RunFiles",
     "RunFolder",
     "RunFolderError",
     "end_effector_frame",
     "interp_columns",
     "load_run_folder",
-    "plan_scenario",
+    "read_run_files",
+    "run_folder_of",
     "scene_dict",
 ]
 
@@ -68,11 +69,12 @@ def end_effector_frame(model: pin.Model) -> str:
     return suggested_end_effector_frame(model)
 
 
-def scene_dict(scn: Scenario) -> dict[str, Any]:
+def scene_dict(scn: Any) -> dict[str, Any]:
     """The contents of ``scene.json`` for a scenario (README, "Output files").
 
     Args:
-        scn: The scenario the plan was made for.
+        scn: The scenario the plan was made for (a :class:`chaosplan.scenario.Scenario`:
+            its ``robot``, ``obstacles``, ``scenes`` and ``config.constraints.half_spaces``).
 
     Returns:
         ``format``, ``robot_urdf`` (the URDF file loaded, absolute), ``ee_frame``,
@@ -186,9 +188,10 @@ class RunFolder:
     Attributes:
         path: The folder.
         plan: ``plan.json``.
-        robot: The plan's robot: the one given to :func:`load_run_folder`, else the
-            scenario's (``finished``), else loaded from ``plan.json``'s ``robot`` and
-            ``locked_joints`` (with ``scene.json``'s ``robot_urdf`` as a fallback).
+        robot: The plan's robot: the one given to :func:`load_run_folder` (the rebuilt
+            scenario's, :func:`chaosplan.finished_run.load_finished_run`), else loaded from
+            ``plan.json``'s ``robot`` and ``locked_joints`` (with ``scene.json``'s
+            ``robot_urdf`` as a fallback).
         motion: From ``trajectories.npz`` (or the plan's spline without it).
         trajectories: ``trajectories.npz``, or None without one.
         obstacles: From ``scene.json``.
@@ -197,7 +200,6 @@ class RunFolder:
             :func:`end_effector_frame`).
         result: ``result.json``, or None without one (a run still being written).
         config_path: ``config.yaml``, or None without one.
-        scenario: Rebuilt from ``config.yaml`` (``finished=True``), else None.
         notes: What could not be read and was left out (an old folder without
             ``scene.json``...), one line each.
     """
@@ -212,7 +214,6 @@ class RunFolder:
     ee_frame: str = ""
     result: dict[str, Any] | None = None
     config_path: Path | None = None
-    scenario: Scenario | None = None
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -254,18 +255,6 @@ def _load_plan_robot(plan: Plan, folder: Path, recorded_urdf: str | None) -> Rob
         return load_robot(recorded_urdf, locked_joints=plan.locked_joints, check_visual_meshes=False)
     places = ", ".join(str(p) for p in tried + ([Path(recorded_urdf)] if recorded_urdf else []))
     raise RunFolderError(f"robot URDF {name!r} of {folder / 'plan.json'} not found; tried {places}")
-
-
-def _rebuild_scenario(cfg_path: Path) -> Scenario:
-    from chaosplan.config import load_config
-    from chaosplan.scenario import build_scenario
-
-    try:
-        cfg, base = load_config(cfg_path)
-        return build_scenario(cfg, base)
-    except ChaosplanError as exc:  # ConfigError, RobotError, DistributionError: name the file
-        text = str(exc)
-        raise RunFolderError(text if str(cfg_path) in text else f"{cfg_path}: {text}") from None
 
 
 def _check_files(folder: Path, finished: bool) -> Path:
@@ -317,19 +306,6 @@ def _read_trajectories(npz_path: Path) -> Trajectories | None:
         raise RunFolderError(str(exc)) from None
 
 
-def plan_scenario(folder: Path, cfg_path: Path, plan: Plan) -> Scenario:
-    """The scenario rebuilt from ``config.yaml``, checked to be the plan's (formulation and joints)."""
-    scenario = _rebuild_scenario(cfg_path)
-    cfg = scenario.config
-    if plan.formulation != cfg.formulation:
-        raise RunFolderError(f"{folder}: plan.json is a {plan.formulation!r} plan but config.yaml says "
-                             f"formulation {cfg.formulation!r}")
-    if list(plan.joint_names) != list(scenario.robot.joint_names):
-        raise RunFolderError(f"{folder}: plan.json's joints {plan.joint_names} are not config.yaml's robot's "
-                             f"{scenario.robot.joint_names}")
-    return scenario
-
-
 def _motion(folder: Path, plan: Plan, robot: Robot, traj: Trajectories | None, notes: list[str]) -> Motion:
     """The motion of ``trajectories.npz`` (checked against the plan and the robot), else of the plan's spline of q."""
     npz_path = folder / "trajectories.npz"
@@ -349,6 +325,76 @@ def _motion(folder: Path, plan: Plan, robot: Robot, traj: Trajectories | None, n
     raise RunFolderError(f"{folder}: no trajectories.npz, and the plan's spline gives {plan.quantity!r}, not q")
 
 
+@dataclass
+class RunFiles:
+    """A run folder's files, read and checked, before any robot is loaded.
+
+    What :func:`read_run_files` gives and :func:`run_folder_of` turns into a
+    :class:`RunFolder`; the step between is where a caller that needs the scenario
+    (:func:`chaosplan.finished_run.load_finished_run`) rebuilds it, so that the
+    folder's robot is the scenario's and the reader imports no scenario.
+
+    Attributes:
+        path: The folder.
+        config_path: Where ``config.yaml`` is or would be.
+        plan: ``plan.json``.
+        result: ``result.json``, or None without one.
+        scene: ``scene.json`` (its format checked), or ``{}`` without one.
+        trajectories: ``trajectories.npz``, or None without one.
+        notes: What could not be read and was left out, one line each.
+    """
+
+    path: Path
+    config_path: Path
+    plan: Plan
+    result: dict[str, Any] | None
+    scene: dict[str, Any]
+    trajectories: Trajectories | None
+    notes: list[str] = field(default_factory=list)
+
+
+def read_run_files(path: str | Path, *, finished: bool = False) -> RunFiles:
+    """Read and check a run folder's files (``finished``: the ones a finished folder needs too).
+
+    Raises:
+        RunFolderError: As :func:`load_run_folder`, for the files themselves.
+    """
+    folder = Path(path)
+    cfg_path = _check_files(folder, finished)
+    notes: list[str] = []
+    plan = _read_plan(folder)
+    result = _read_json(folder / "result.json") if (folder / "result.json").is_file() else None
+    scene = _read_scene(folder, notes)
+    traj = _read_trajectories(folder / "trajectories.npz")
+    return RunFiles(path=folder, config_path=cfg_path, plan=plan, result=result, scene=scene, trajectories=traj, notes=notes)
+
+
+def run_folder_of(files: RunFiles, robot: Robot | None = None) -> RunFolder:
+    """The :class:`RunFolder` of files read by :func:`read_run_files`, for ``robot`` (else the plan's).
+
+    Raises:
+        RunFolderError, RobotError, ConfigError: As :func:`load_run_folder`, for the
+            robot, the motion and the scene.
+    """
+    folder, plan, scene, traj, notes = files.path, files.plan, files.scene, files.trajectories, files.notes
+    if robot is None:
+        robot = _load_plan_robot(plan, folder, scene.get("robot_urdf"))
+    if list(robot.joint_names) != list(plan.joint_names):
+        raise RunFolderError(f"plan joints {plan.joint_names} do not match robot {robot.name!r}'s joints {robot.joint_names}")
+    motion = _motion(folder, plan, robot, traj, notes)
+
+    obstacles = [Obstacle.from_dict(o, f"scene.json obstacles[{i}]") for i, o in enumerate(scene.get("obstacles", []))]
+    half_spaces = [dict(h) for h in scene.get("half_spaces", [])]
+    ee_frame = scene.get("ee_frame") or end_effector_frame(robot.model)
+    robot.frame_id(ee_frame)  # RobotError listing the frames if it does not exist
+    cfg_path = files.config_path
+    return RunFolder(
+        path=folder, plan=plan, robot=robot, motion=motion, trajectories=traj, obstacles=obstacles,
+        half_spaces=half_spaces, ee_frame=ee_frame, result=files.result, config_path=cfg_path if cfg_path.is_file() else None,
+        notes=notes,
+    )
+
+
 def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: bool = False) -> RunFolder:
     """Read a run folder written by ``chaosplan run``.
 
@@ -356,10 +402,10 @@ def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: b
         path: The folder. It must hold ``plan.json``; ``trajectories.npz``,
             ``scene.json``, ``config.yaml`` and ``result.json`` are read when present.
         robot: The robot, when the caller has it loaded already (``chaosplan run``);
-            otherwise the scenario's (``finished``) or the one ``plan.json`` names.
+            otherwise the one ``plan.json`` names.
         finished: Require a finished run folder, as ``chaosplan validate`` does:
-            ``result.json``, ``trajectories.npz`` and ``config.yaml`` too, and rebuild
-            the :attr:`RunFolder.scenario` from ``config.yaml`` (checked against the plan).
+            ``result.json``, ``trajectories.npz`` and ``config.yaml`` too (the scenario
+            is rebuilt from it above this reader: :func:`chaosplan.finished_run.load_finished_run`).
 
     Returns:
         The :class:`RunFolder`.
@@ -372,26 +418,4 @@ def load_run_folder(path: str | Path, robot: Robot | None = None, *, finished: b
             ``ee_frame`` is not one of its frames.
         ConfigError: An obstacle of ``scene.json`` is ill-formed.
     """
-    folder = Path(path)
-    cfg_path = _check_files(folder, finished)
-    notes: list[str] = []
-    plan = _read_plan(folder)
-    result = _read_json(folder / "result.json") if (folder / "result.json").is_file() else None
-    scene = _read_scene(folder, notes)
-    traj = _read_trajectories(folder / "trajectories.npz")
-    scenario = plan_scenario(folder, cfg_path, plan) if finished else None
-    if robot is None:
-        robot = scenario.robot if scenario is not None else _load_plan_robot(plan, folder, scene.get("robot_urdf"))
-    if list(robot.joint_names) != list(plan.joint_names):
-        raise RunFolderError(f"plan joints {plan.joint_names} do not match robot {robot.name!r}'s joints {robot.joint_names}")
-    motion = _motion(folder, plan, robot, traj, notes)
-
-    obstacles = [Obstacle.from_dict(o, f"scene.json obstacles[{i}]") for i, o in enumerate(scene.get("obstacles", []))]
-    half_spaces = [dict(h) for h in scene.get("half_spaces", [])]
-    ee_frame = scene.get("ee_frame") or end_effector_frame(robot.model)
-    robot.frame_id(ee_frame)  # RobotError listing the frames if it does not exist
-    return RunFolder(
-        path=folder, plan=plan, robot=robot, motion=motion, trajectories=traj, obstacles=obstacles,
-        half_spaces=half_spaces, ee_frame=ee_frame, result=result, config_path=cfg_path if cfg_path.is_file() else None,
-        scenario=scenario, notes=notes,
-    )
+    return run_folder_of(read_run_files(path, finished=finished), robot)

@@ -67,11 +67,12 @@ from scipy import stats
 from chaosplan.distributed import Engine, SerialEngine
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import report_frame
+from chaosplan.finished_run import FinishedRun, load_finished_run
 from chaosplan.formulations import FORMULATIONS
 from chaosplan.output import write_json, write_npz
 from chaosplan.refine import unit as margin_unit
 from chaosplan.replay import DrawReplay, Replayer, forward_replayer, hybrid_replayer, inverse_replayer
-from chaosplan.run_folder import RunFolder, RunFolderError, load_run_folder
+from chaosplan.run_folder import RunFolder, RunFolderError
 from chaosplan.scenario import Scenario
 from chaosplan.trajectories import Trajectories
 
@@ -237,10 +238,10 @@ def rate_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, floa
 # --------------------------------------------------------------------------- #
 # The run folder (read by chaosplan.run_folder)
 # --------------------------------------------------------------------------- #
-def load_run(folder: str | Path) -> RunFolder:
+def load_run(folder: str | Path) -> FinishedRun:
     """Read a finished run folder, rebuild its scenario from ``config.yaml`` and check it declares a distribution.
 
-    :func:`chaosplan.run_folder.load_run_folder` with ``finished=True``.
+    :func:`chaosplan.finished_run.load_finished_run`.
 
     Raises:
         RunFolderError: The folder or one of ``plan.json``, ``result.json``,
@@ -249,7 +250,7 @@ def load_run(folder: str | Path) -> RunFolder:
             robots from; the message names the file. ``config.yaml`` failing to
             validate (ConfigError, RobotError, DistributionError) is one too.
     """
-    run = load_run_folder(folder, finished=True)
+    run = load_finished_run(folder)
     scn, _, _ = _finished(run)
     if not scn.inertia.n_params:
         raise RunFolderError(
@@ -261,7 +262,7 @@ def load_run(folder: str | Path) -> RunFolder:
 
 def _finished(run: RunFolder) -> tuple[Scenario, dict[str, Any], Trajectories]:
     """The scenario, ``result.json`` and trajectories of a run folder read by :func:`load_run`."""
-    if run.scenario is None or run.result is None or run.trajectories is None:
+    if not isinstance(run, FinishedRun) or run.scenario is None or run.result is None or run.trajectories is None:
         raise RunFolderError(f"{run.path}: not read as a finished run folder (use chaosplan.validation.load_run)")
     return run.scenario, run.result, run.trajectories
 

@@ -54,7 +54,8 @@ import yaml
 
 from chaosplan.config import parse_config
 from chaosplan.errors import ChaosplanError, PlanningError
-from chaosplan.runner import run_scenario, write_outputs
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import run_scenario
 from chaosplan.scenario import build_scenario
 from chaosplan.validation import validate_run
 

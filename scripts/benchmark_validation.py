@@ -41,7 +41,7 @@ DRAWS = {"inverse": 400, "forward": 100, "hybrid": 40}
 
 
 def solve(runs: Path) -> dict[str, Path]:
-    from chaosplan.runner import run_config
+    from chaosplan.run_writer import run_config
 
     out = {}
     for kind, name in PLANS.items():

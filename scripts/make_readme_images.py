@@ -49,7 +49,7 @@ SWEEPS = [
 
 
 def make(dest: Path, only: str | None = None) -> list[Path]:
-    from chaosplan.runner import run_config
+    from chaosplan.run_writer import run_config
 
     dest.mkdir(parents=True, exist_ok=True)
     out = []

@@ -53,7 +53,7 @@ def is_blank(png: Path) -> bool:
 
 def make(dest: Path, chromium: str, fraction: float = 0.5) -> Path:
     """Solve the case study and write its viewer screenshot to ``dest``."""
-    from chaosplan.runner import run_config
+    from chaosplan.run_writer import run_config
     from chaosplan.viewer import load_run_folder, write_html
 
     dest.parent.mkdir(parents=True, exist_ok=True)

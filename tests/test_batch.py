@@ -217,7 +217,7 @@ def test_outputs_doc_has_the_validation_draws_and_engine(tmp_path: Path) -> None
     """validation.json's draws, engine and seconds_draws (written by every validation, serial or on Dask)."""
     from test_docs import _rows, _section, documented, field_paths
 
-    from chaosplan.runner import run_config
+    from chaosplan.run_writer import run_config
     from chaosplan.validation import validate_run, write_validation
 
     run_config(cheap_config(tmp_path), tmp_path / "run", plots=False, html=False)

@@ -37,7 +37,8 @@ from chaosplan.formulations.forward import state_derivative_function
 from chaosplan.integrate import closed_loop_transition, replay_closed_loop
 from chaosplan.plan import Plan
 from chaosplan.export import export_run
-from chaosplan.runner import run_scenario, write_outputs
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import run_scenario
 from chaosplan.validation import validate_run
 from chaosplan.scenario import build_scenario
 

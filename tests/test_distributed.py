@@ -30,7 +30,8 @@ distributed = pytest.importorskip("distributed")
 
 from chaosplan.cli import main  # noqa: E402
 from chaosplan.distributed import DaskEngine  # noqa: E402
-from chaosplan.runner import run_scenario, write_outputs  # noqa: E402
+from chaosplan.run_writer import write_outputs  # noqa: E402
+from chaosplan.runner import run_scenario  # noqa: E402
 from chaosplan.validation import draw_chunks, validate_run  # noqa: E402
 
 

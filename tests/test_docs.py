@@ -215,7 +215,8 @@ RUNS = [
 def run_folder(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A bundled config run and written (no plots, no viewer page)."""
     from chaosplan.config import load_config
-    from chaosplan.runner import run_scenario, write_outputs
+    from chaosplan.run_writer import write_outputs
+    from chaosplan.runner import run_scenario
     from chaosplan.scenario import build_scenario
 
     cfg, base = load_config(CONFIGS / f"{request.param}.yaml")

@@ -26,7 +26,7 @@ from chaosplan.config import parse_config
 from chaosplan.export import ExportError, export_run, sample_run, sample_times
 from chaosplan.integrate import replay_forward
 from chaosplan.plan import Plan
-from chaosplan.runner import write_outputs
+from chaosplan.run_writer import write_outputs
 from chaosplan.scenario import build_scenario
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

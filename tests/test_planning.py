@@ -46,7 +46,7 @@ from chaosplan.evaluation import evaluate_plan
 from chaosplan.formulations.inverse import torque_coefficient_function
 from chaosplan.nlp import NLPBuilder
 from chaosplan.robot import erd_robots
-from chaosplan.runner import write_outputs
+from chaosplan.run_writer import write_outputs
 
 from conftest import DETERMINISTIC_CONFIG, ROBOTS
 

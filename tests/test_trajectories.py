@@ -21,7 +21,8 @@ from chaosplan.output import write_npz
 from chaosplan.plan import Plan
 from chaosplan.finished_run import load_finished_run
 from chaosplan.run_folder import RunFolderError, load_run_folder
-from chaosplan.runner import run_scenario, write_outputs
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import run_scenario
 from chaosplan.trajectories import KEYS, REQUIRED_KEYS, Trajectories, TrajectoriesError
 
 # The keys each formulation writes today (README, "trajectories.npz"), besides the required ones.

@@ -26,7 +26,8 @@ from scipy.interpolate import BSpline
 
 from chaosplan.cli import main
 from chaosplan.config import parse_config
-from chaosplan.runner import run_folder_config, run_scenario, write_outputs
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import run_folder_config, run_scenario
 from chaosplan.validation import (
     VALIDATION_FORMAT,
     mean_interval,

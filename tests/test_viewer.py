@@ -358,7 +358,7 @@ import sys
 import chaosplan, chaosplan.cli, chaosplan.runner, chaosplan.viewer, chaosplan.plots, chaosplan.evaluation
 assert not [m for m in sys.modules if m.split(".")[0] == "meshcat"], "meshcat imported"
 sys.modules["meshcat"] = None  # as if it were not installed
-from chaosplan.runner import write_viewer_html
+from chaosplan.run_writer import write_viewer_html
 assert write_viewer_html({str(folder)!r}) is None
 sys.exit(chaosplan.cli.main(["view", {str(folder)!r}, "--html", {str(tmp_path / "v.html")!r}]))
 """
@@ -500,7 +500,7 @@ def test_missing_mesh_fails_the_view(tmp_path: Path, capsys: pytest.CaptureFixtu
 @pytest.mark.slow
 def test_run_writes_scene_json_and_plan_html(uncertain_run: Any, tmp_path: Path) -> None:
     pytest.importorskip("meshcat")
-    from chaosplan.runner import write_outputs
+    from chaosplan.run_writer import write_outputs
 
     written = {p.name for p in write_outputs(uncertain_run, tmp_path / "out", plots=False)}
     assert {"scene.json", "plan.html", "result.json"} <= written

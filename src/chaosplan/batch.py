@@ -413,7 +413,8 @@ def _run_case(spec: _CaseSpec, item: tuple[dict[str, Any], str]) -> _CaseOutcome
     Every error is caught and returned (a case's failure is recorded, not retried):
     only a worker that dies makes the scheduler run the case again.
     """
-    from chaosplan.runner import run_scenario, write_outputs
+    from chaosplan.run_writer import write_outputs
+    from chaosplan.runner import run_scenario
     from chaosplan.scenario import build_scenario
 
     config, base_dir = item

@@ -559,7 +559,8 @@ def certify(
     """
     from chaosplan.config import load_config, parse_config
     from chaosplan.output import write_json
-    from chaosplan.runner import failed_checks, run_folder_config, run_scenario, write_outputs
+    from chaosplan.run_writer import write_outputs
+    from chaosplan.runner import failed_checks, run_folder_config, run_scenario
     from chaosplan.scenario import build_scenario
     from chaosplan.validation import check_arguments, validate_run, write_validation
 

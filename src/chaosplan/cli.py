@@ -27,7 +27,8 @@ EXIT_CLAIM_FAILED = 7  # validate: a validated claim failed over the draws (with
 
 def _run(args: argparse.Namespace) -> int:
     from chaosplan.config import load_config
-    from chaosplan.runner import failed_checks, run_scenario, write_outputs
+    from chaosplan.run_writer import write_outputs
+    from chaosplan.runner import failed_checks, run_scenario
     from chaosplan.scenario import build_scenario
 
     cfg, base = load_config(args.config)

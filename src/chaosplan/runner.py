@@ -1,7 +1,9 @@
-"""One run end to end: config -> scenario -> NLP -> IPOPT -> evaluation -> files.
+"""One run: scenario -> NLP -> IPOPT -> evaluation (:func:`run_scenario`; nothing is written).
 
 This is what ``chaosplan run`` calls; it is importable so scripts and tests can run
-a config without the command line.
+a config without the command line. The run folder's files (and ``plan.html``, the
+viewer's page) are written a layer above, by :mod:`chaosplan.run_writer`, so that the
+runner imports no visualisation.
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import casadi as ca
-import yaml
 
 from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
@@ -23,15 +24,13 @@ from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
-from chaosplan.output import RESULT_FORMAT, atomic_write, write_json
+from chaosplan.output import RESULT_FORMAT
 from chaosplan.plan import Plan
-from chaosplan.robot import Robot
 from chaosplan.bspline import quadrature_weights
 from chaosplan.refine import (DENSE_TOL, MAX_NODE_DOUBLINGS, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
                               describe_break, hard_margins, margin_notes, say_why, tightened)
 from chaosplan.scenario import Scenario, build_scenario
 from chaosplan.terms.backoff import Backoffs
-from chaosplan.trajectories import Trajectories
 
 
 @dataclass
@@ -343,26 +342,6 @@ def peak_memory_mb() -> float:
     return float(rss) / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
 
 
-def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path | None:
-    """Write ``plan.html``, the self-contained meshcat viewer of the run in ``out_dir``.
-
-    Args:
-        out_dir: A run folder holding ``plan.json``, ``trajectories.npz`` and ``scene.json``.
-        robot: The plan's robot, if loaded already.
-
-    Returns:
-        The file written, or None (after a one-line note on stderr) when meshcat
-        is not installed: the planner does not need it.
-    """
-    from chaosplan.viewer import MeshcatNotInstalledError, load_run_folder, write_html  # visualisation at the edge
-
-    try:
-        return write_html(load_run_folder(out_dir, robot=robot), Path(out_dir) / "plan.html")
-    except MeshcatNotInstalledError as exc:
-        print(f"chaosplan: note: plan.html not written: {exc}", file=sys.stderr)
-        return None
-
-
 def run_folder_config(scn: Scenario) -> dict[str, Any]:
     """The validated config of a run as a plain mapping, self-contained for its run folder.
 
@@ -393,63 +372,3 @@ def run_folder_config(scn: Scenario) -> dict[str, Any]:
     if isinstance(sc_cfg, dict) and sc_cfg.get("srdf") not in (None, "auto", "none"):
         sc_cfg["srdf"] = str((Path(scn.base_dir) / sc_cfg["srdf"]).resolve())
     return data
-
-
-def _write_config_yaml(path: Path, scn: Scenario) -> Path:
-    """Write :func:`run_folder_config` as YAML, atomically."""
-    text = (
-        f"# The validated config of run {scn.config.name!r}, written by 'chaosplan run'\n"
-        "# ('chaosplan validate' rebuilds the scenario from it; see docs/outputs.md).\n"
-        + yaml.safe_dump(run_folder_config(scn), sort_keys=False, default_flow_style=None)
-    )
-    atomic_write(path, lambda fh: fh.write(text))
-    return path
-
-
-def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True) -> list[Path]:
-    """Write the run's files into ``out_dir``.
-
-    trajectories.npz, plan.json, scene.json and config.yaml (the validated config,
-    :func:`run_folder_config`: what ``chaosplan validate`` rebuilds the scenario
-    from), then (optionally) the plots and plan.html (the viewer, skipped with a
-    note if meshcat is not installed), and result.json last.
-    """
-    from chaosplan.viewer import scene_dict  # scene.json's format lives with its reader; meshcat is not imported
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [
-        Trajectories.from_arrays(res.evaluation.arrays).to_npz(out / "trajectories.npz"),  # the one definition of the file
-        write_json(out / "plan.json", res.plan.to_dict()),
-        write_json(out / "scene.json", scene_dict(res.scenario)),
-        _write_config_yaml(out / "config.yaml", res.scenario),
-    ]
-    if plots:
-        from chaosplan.plots import write_plots  # visualisation at the edge
-
-        cfg = res.scenario.config
-        written += write_plots(
-            out,
-            res.evaluation.arrays,
-            res.scenario.robot.model,
-            obstacles=res.scenario.obstacles,
-            half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces],
-            title=f"{cfg.name} ({cfg.mode})",
-        )
-    if html:
-        page = write_viewer_html(out, robot=res.scenario.robot)
-        if page is not None:
-            written.append(page)
-    # result.json last: its presence says the run finished.
-    written.append(write_json(out / "result.json", res.result))
-    return written
-
-
-def run_config(
-    path: str | Path, out_dir: str | Path, progress: TextIO | None = None, plots: bool = True, html: bool = True
-) -> RunResult:
-    """Load, solve and write one config."""
-    cfg, base = load_config(path)
-    res = run_scenario(build_scenario(cfg, base), progress=progress)
-    write_outputs(res, out_dir, plots=plots, html=html)
-    return res

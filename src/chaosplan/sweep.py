@@ -307,7 +307,7 @@ def run_sweep(
         weights: The weights (see :func:`parse_weights`); solved in increasing order.
         out_dir: Folder for ``pareto.csv``, ``pareto.json``, ``pareto.png`` and ``w_<w>/``; None: write nothing.
         runs: Write each successful weight's run folder ``w_<w>/``
-            (:func:`chaosplan.runner.write_outputs`, without ``plan.html``).
+            (:func:`chaosplan.run_writer.write_outputs`, without ``plan.html``).
         run_plots: Also write each run folder's PNG plots.
         progress: Stream for one line per weight (None: quiet).
         n_grid: Time samples of the replay.
@@ -347,7 +347,7 @@ def run_sweep(
             progress.write(_progress_line(point) + "\n")
         if out is not None:
             if runs and point.run is not None:
-                from chaosplan.runner import write_outputs
+                from chaosplan.run_writer import write_outputs
 
                 write_outputs(point.run, out / _run_folder(w), plots=run_plots, html=False)
             write_front_tables(sweep, out)
@@ -386,7 +386,7 @@ def _solve_weight(spec: _SweepSpec, item: tuple[float, Plan | None]) -> _Solved:
     import tempfile
 
     from chaosplan.config import load_config
-    from chaosplan.runner import write_outputs
+    from chaosplan.run_writer import write_outputs
     from chaosplan.scenario import build_scenario
 
     weight, warm = item

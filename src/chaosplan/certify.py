@@ -74,7 +74,13 @@ from typing import Any, TextIO
 import numpy as np
 import yaml
 
+from chaosplan.config import load_config, parse_config
 from chaosplan.errors import ChaosplanError, ConfigError, PlanningError
+from chaosplan.output import write_json
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import failed_checks, run_folder_config, run_scenario
+from chaosplan.scenario import build_scenario
+from chaosplan.validation import check_arguments, validate_run, write_validation
 
 __all__ = [
     "BUFFER",
@@ -557,138 +563,243 @@ def certify(
     Raises:
         ConfigError: A bad config or argument. PlanningError: the config itself does not solve.
     """
-    from chaosplan.config import load_config, parse_config
-    from chaosplan.output import write_json
-    from chaosplan.run_writer import write_outputs
-    from chaosplan.runner import failed_checks, run_folder_config, run_scenario
-    from chaosplan.scenario import build_scenario
-    from chaosplan.validation import check_arguments, validate_run, write_validation
-
-    check_arguments(samples, confidence, 1)
-    if isinstance(max_rounds, bool) or not isinstance(max_rounds, int) or max_rounds < 1:
-        raise ChaosplanError(f"--max-rounds must be an integer >= 1, got {max_rounds!r}")
-    if isinstance(points_per_interval, bool) or not isinstance(points_per_interval, int) or points_per_interval < 1:
-        raise ChaosplanError(f"points_per_interval must be an integer >= 1, got {points_per_interval!r}")
+    _check_certify_arguments(samples, confidence, max_rounds, points_per_interval)
     t_start = time.perf_counter()
     cfg0, base = load_config(config)
     scn0 = build_scenario(cfg0, base)
     if not scn0.inertia.n_params:
         raise ConfigError("uncertainty.parameters", "certify needs a declared distribution to draw robots from")
     claims_cfg = run_folder_config(scn0)
-    planned = copy.deepcopy(claims_cfg)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    chance = cfg0.constraints.chance
+    job = _Job(cfg0=cfg0, scn0=scn0, base=base, claims_cfg=claims_cfg, out=out, samples=samples,
+               confidence=confidence, max_rounds=max_rounds, seed=seed, engine=engine, progress=progress,
+               points_per_interval=points_per_interval, tol=tol)
+    rounds, final, reason = _rounds(job)
+    assert final is not None  # round 0 either solved or raised
+    res, report, claims, folder = final
+    certified = reason is None and all(c["verdict"] == "pass" for c in claims)
+    written = _write_certified(job, res, report, folder, plots, html)
+    data = _certificate_data(job, config, rounds, final, certified, reason)
+    data["seconds_total"] = time.perf_counter() - t_start
+    written.append(write_json(out / "certificate.json", data))
+    return Certificate(out, data, written)
+
+
+@dataclass
+class _Job:
+    """What every round of one certification shares: the config's claims and the arguments of :func:`certify`.
+
+    One record handed to the round helpers, instead of a dozen arguments each.
+    ``claims_cfg`` is the config the claims are checked against (the config's own
+    bounds, :func:`chaosplan.runner.run_folder_config` of ``scn0``).
+    """
+
+    cfg0: Any
+    scn0: Any
+    base: Path
+    claims_cfg: dict[str, Any]
+    out: Path
+    samples: int
+    confidence: float
+    max_rounds: int
+    seed: int
+    engine: Any
+    progress: TextIO | None
+    points_per_interval: int
+    tol: float
+
+
+@dataclass
+class _Round:
+    """One round as it goes: its config and scenario (replaced when the run doubles the nodes) and its fine grid.
+
+    The solve updates it in place, so a failed solve's record names the config that
+    was being solved (the refined one when the failure came after the refinement).
+    """
+
+    k: int
+    folder: Path
+    t0: float
+    cfg: Any = None
+    scn: Any = None
+    n_grid: int = 0
+    refined_nodes: dict[str, Any] | None = None
+
+
+def _check_certify_arguments(samples: int, confidence: float, max_rounds: int, points_per_interval: int) -> None:
+    """Reject bad arguments before anything is solved (the draws and confidence as ``chaosplan validate`` does)."""
+    check_arguments(samples, confidence, 1)
+    if isinstance(max_rounds, bool) or not isinstance(max_rounds, int) or max_rounds < 1:
+        raise ChaosplanError(f"--max-rounds must be an integer >= 1, got {max_rounds!r}")
+    if isinstance(points_per_interval, bool) or not isinstance(points_per_interval, int) or points_per_interval < 1:
+        raise ChaosplanError(f"points_per_interval must be an integer >= 1, got {points_per_interval!r}")
+
+
+def _rounds(job: _Job) -> tuple[list[dict[str, Any]], tuple[Any, Any, list[dict[str, Any]], Path] | None, str | None]:
+    """The rounds of plan, validate and repair: ``(rounds, final, reason)``.
+
+    ``rounds`` are ``certificate.json``'s records; ``final`` is ``(RunResult, report,
+    claims, folder)`` of the last validated round; ``reason`` says why the loop stopped
+    short of every claim passing (None when it did not). Round 0's own ConfigError or
+    PlanningError propagates: the config itself is at fault, not a repair.
+    """
+    planned = copy.deepcopy(job.claims_cfg)
     state = {"node_doublings": 0, "order_raises": 0}
     rounds: list[dict[str, Any]] = []
     warm = None
     final = None  # (RunResult, report, claims, folder)
     reason: str | None = None
-    for k in range(max_rounds):
-        t0 = time.perf_counter()
-        folder = out / f"round_{k}"
+    for k in range(job.max_rounds):
+        rnd = _Round(k=k, folder=job.out / f"round_{k}", t0=time.perf_counter())
         try:
-            cfg_k = parse_config(planned, f"round {k}")
-            scn_k = build_scenario(cfg_k, base)
+            rnd.cfg = parse_config(planned, f"round {k}")
+            rnd.scn = build_scenario(rnd.cfg, job.base)
         except ConfigError as exc:
             if k == 0:
                 raise
             reason = f"the repairs of round {k - 1} give a config that does not validate ({exc}): " + _names(rounds[-1]["adjustments"])
             break
-        n_grid = fine_grid_size(cfg_k.trajectory.n_nodes, points_per_interval)
-        _say(progress, f"chaosplan: certify round {k}: solving ({cfg_k.trajectory.n_nodes} nodes, gPC order "
-                       f"{cfg_k.gpc.order}, fine grid {n_grid} times)")
         try:
-            res, refined_nodes = run_scenario(scn_k, n_grid=n_grid, warm_start=warm), None
-            if len(res.scenario.s_nodes) != cfg_k.trajectory.n_nodes:
-                refined_nodes = {"from": int(cfg_k.trajectory.n_nodes), "to": len(res.scenario.s_nodes),
-                                 "failed_solves": res.result["refinement"]["failed_solves"]}
-                # The run's own refinement doubled the nodes (a grid too coarse for its back-offs): the round
-                # takes its nodes, and is solved again from its plan on a fine grid that holds them
-                _set(planned, ("trajectory", "n_nodes"), len(res.scenario.s_nodes))
-                cfg_k = parse_config(planned, f"round {k}")
-                scn_k = build_scenario(cfg_k, base)
-                n_grid = fine_grid_size(cfg_k.trajectory.n_nodes, points_per_interval)
-                _say(progress, f"  the run doubled the nodes to {cfg_k.trajectory.n_nodes}: solving again from its plan "
-                               f"(fine grid {n_grid} times)")
-                res = run_scenario(scn_k, n_grid=n_grid, warm_start=res.plan)
+            res = _solve_round(job, rnd, planned, warm)
         except PlanningError as exc:
             if k == 0:
                 raise
             reason = (f"the tightened problem of round {k} cannot be solved ({exc}): "
                       + _names(rounds[-1]["adjustments"]) + " cannot be certified")
-            rounds.append({"round": k, "folder": folder.name, "status": "solver_failed", "message": str(exc),
-                           "config_planned": _summary_config(cfg_k)})
+            rounds.append({"round": k, "folder": rnd.folder.name, "status": "solver_failed", "message": str(exc),
+                           "config_planned": _summary_config(rnd.cfg)})
             break
-        write_outputs(res, folder, plots=False, html=False)
-        _write_yaml(folder / "config_planned.yaml", planned,
-                    f"# The config the NLP of certify round {k} solved (bounds tightened; docs/outputs.md, certificate.json).\n")
-        claimed = _claimed(planned, claims_cfg)
-        _write_yaml(folder / "config.yaml", claimed,
-                    f"# The claims the plan of certify round {k} is validated against: the config's own bounds, with the\n"
-                    "# round's nodes and gPC (the NLP solved config_planned.yaml; see docs/outputs.md).\n")
-        _say(progress, f"  {res.result['objective']['name']} = {res.result['objective']['value']:.6g}, t_f = {res.plan.t_f:.4f} s; "
-                       f"validating over {samples} draws (seed {seed + k})")
-        report = validate_run(folder, samples, seed=seed + k, confidence=confidence, engine=engine, tol=tol)
-        write_validation(report, plots=False)
-        claims = _claims(report, res.result, chance, tol)
-        record = {
-            "round": k,
-            "folder": folder.name,
-            "status": "solved",
-            "solver_status": res.result["status"],
-            "seed": seed + k,
-            "n_samples": int(samples),
-            "objective": res.result["objective"]["value"],
-            "t_f": float(res.plan.t_f),
-            "iterations": res.result["iterations"],
-            "solve_time": res.result["solve_time"],
-            "n_nodes": int(cfg_k.trajectory.n_nodes),
-            "n_grid": int(n_grid),
-            "checks_failed": failed_checks(res.result),
-            "refined_nodes": refined_nodes,
-            "config_planned": _summary_config(cfg_k),
-            "verdicts": {c["name"]: c["verdict"] for c in claims},
-            "adjustments": [],
-        }
+        record, report, claims = _validate_round(job, rnd, planned, res)
         rounds.append(record)
-        final = (res, report, claims, folder)
-        for c in claims:
-            _say(progress, f"  {c['name']:28s} {c['verdict']:12s}" + (f" margin {c['margin_pessimistic']: .4g}" if c.get("margin_pessimistic") is not None else "")
-                 + (" (broken between nodes)" if c.get("between_nodes", {}).get("broken") else ""))
-        failing = [c for c in claims if c["verdict"] != "pass"]
-        if not failing:
-            record["seconds"] = time.perf_counter() - t0
-            break
-        if k == max_rounds - 1:
-            reason = f"after {max_rounds} rounds, " + "; ".join(_why(c) for c in failing)
-            record["seconds"] = time.perf_counter() - t0
-            break
-        try:
-            record["adjustments"] = _repairs(claims, planned, scn_k, scn0, report, res.result, state, tol)
-        except _Uncertifiable as exc:
-            reason = f"cannot be certified: {exc}"
-            record["seconds"] = time.perf_counter() - t0
-            break
-        for a in record["adjustments"]:
-            _say(progress, f"  -> {a['key']}: {a['from']} -> {a['to']} ({a['how']})")
-        if not record["adjustments"]:
-            reason = "no repair for " + "; ".join(_why(c) for c in failing)
+        final = (res, report, claims, rnd.folder)
+        reason, repaired = _repair_round(job, rnd, record, claims, planned, report, res, state)
+        if not repaired:
             break
         warm = res.plan
-        record["seconds"] = time.perf_counter() - t0
-    assert final is not None  # round 0 either solved or raised
-    res, report, claims, folder = final
-    certified = reason is None and all(c["verdict"] == "pass" for c in claims)
+        record["seconds"] = time.perf_counter() - rnd.t0
+    return rounds, final, reason
+
+
+def _solve_round(job: _Job, rnd: _Round, planned: dict[str, Any], warm: Any) -> Any:
+    """Solve a round's NLP on the fine grid, warm-started from the previous plan; its :class:`RunResult`.
+
+    Where the run's own refinement doubled the nodes (a grid too coarse for its
+    back-offs), the round takes its nodes (``planned`` and ``rnd`` are updated) and is
+    solved again from its plan on a fine grid that holds them.
+
+    Raises:
+        PlanningError: A solve failed.
+    """
+    cfg = rnd.cfg
+    rnd.n_grid = fine_grid_size(cfg.trajectory.n_nodes, job.points_per_interval)
+    _say(job.progress, f"chaosplan: certify round {rnd.k}: solving ({cfg.trajectory.n_nodes} nodes, gPC order "
+                       f"{cfg.gpc.order}, fine grid {rnd.n_grid} times)")
+    res = run_scenario(rnd.scn, n_grid=rnd.n_grid, warm_start=warm)
+    if len(res.scenario.s_nodes) == cfg.trajectory.n_nodes:
+        return res
+    rnd.refined_nodes = {"from": int(cfg.trajectory.n_nodes), "to": len(res.scenario.s_nodes),
+                         "failed_solves": res.result["refinement"]["failed_solves"]}
+    _set(planned, ("trajectory", "n_nodes"), len(res.scenario.s_nodes))
+    rnd.cfg = parse_config(planned, f"round {rnd.k}")
+    rnd.scn = build_scenario(rnd.cfg, job.base)
+    rnd.n_grid = fine_grid_size(rnd.cfg.trajectory.n_nodes, job.points_per_interval)
+    _say(job.progress, f"  the run doubled the nodes to {rnd.cfg.trajectory.n_nodes}: solving again from its plan "
+                       f"(fine grid {rnd.n_grid} times)")
+    return run_scenario(rnd.scn, n_grid=rnd.n_grid, warm_start=res.plan)
+
+
+def _validate_round(job: _Job, rnd: _Round, planned: dict[str, Any], res: Any) -> tuple[dict[str, Any], Any, list[dict[str, Any]]]:
+    """Write a solved round's folder, validate its plan by Monte Carlo and judge its claims: ``(record, report, claims)``.
+
+    The folder's ``config.yaml`` holds the claimed values (what the plan is validated
+    against), ``config_planned.yaml`` the tightened ones its NLP solved.
+    """
+    k, folder, cfg = rnd.k, rnd.folder, rnd.cfg
+    write_outputs(res, folder, plots=False, html=False)
+    _write_yaml(folder / "config_planned.yaml", planned,
+                f"# The config the NLP of certify round {k} solved (bounds tightened; docs/outputs.md, certificate.json).\n")
+    claimed = _claimed(planned, job.claims_cfg)
+    _write_yaml(folder / "config.yaml", claimed,
+                f"# The claims the plan of certify round {k} is validated against: the config's own bounds, with the\n"
+                "# round's nodes and gPC (the NLP solved config_planned.yaml; see docs/outputs.md).\n")
+    _say(job.progress, f"  {res.result['objective']['name']} = {res.result['objective']['value']:.6g}, t_f = {res.plan.t_f:.4f} s; "
+                       f"validating over {job.samples} draws (seed {job.seed + k})")
+    report = validate_run(folder, job.samples, seed=job.seed + k, confidence=job.confidence, engine=job.engine, tol=job.tol)
+    write_validation(report, plots=False)
+    claims = _claims(report, res.result, job.cfg0.constraints.chance, job.tol)
+    record = {
+        "round": k,
+        "folder": folder.name,
+        "status": "solved",
+        "solver_status": res.result["status"],
+        "seed": job.seed + k,
+        "n_samples": int(job.samples),
+        "objective": res.result["objective"]["value"],
+        "t_f": float(res.plan.t_f),
+        "iterations": res.result["iterations"],
+        "solve_time": res.result["solve_time"],
+        "n_nodes": int(cfg.trajectory.n_nodes),
+        "n_grid": int(rnd.n_grid),
+        "checks_failed": failed_checks(res.result),
+        "refined_nodes": rnd.refined_nodes,
+        "config_planned": _summary_config(cfg),
+        "verdicts": {c["name"]: c["verdict"] for c in claims},
+        "adjustments": [],
+    }
+    for c in claims:
+        _say(job.progress, f"  {c['name']:28s} {c['verdict']:12s}" + (f" margin {c['margin_pessimistic']: .4g}" if c.get("margin_pessimistic") is not None else "")
+             + (" (broken between nodes)" if c.get("between_nodes", {}).get("broken") else ""))
+    return record, report, claims
+
+
+def _repair_round(job: _Job, rnd: _Round, record: dict[str, Any], claims: list[dict[str, Any]], planned: dict[str, Any],
+                  report: Any, res: Any, state: dict[str, int]) -> tuple[str | None, bool]:
+    """After a validated round: stop, or repair ``planned`` for the next round. ``(reason, repaired)``.
+
+    Stops (``repaired`` False) when every claim passes (``reason`` None), at the last
+    round, when a repair is impossible or when there is none; the round's ``seconds``
+    are recorded where it stops (the caller records them after a repair).
+    """
+    failing = [c for c in claims if c["verdict"] != "pass"]
+    if not failing:
+        record["seconds"] = time.perf_counter() - rnd.t0
+        return None, False
+    if rnd.k == job.max_rounds - 1:
+        record["seconds"] = time.perf_counter() - rnd.t0
+        return f"after {job.max_rounds} rounds, " + "; ".join(_why(c) for c in failing), False
+    try:
+        record["adjustments"] = _repairs(claims, planned, rnd.scn, job.scn0, report, res.result, state, job.tol)
+    except _Uncertifiable as exc:
+        record["seconds"] = time.perf_counter() - rnd.t0
+        return f"cannot be certified: {exc}", False
+    for a in record["adjustments"]:
+        _say(job.progress, f"  -> {a['key']}: {a['from']} -> {a['to']} ({a['how']})")
+    if not record["adjustments"]:
+        return "no repair for " + "; ".join(_why(c) for c in failing), False
+    return None, True
+
+
+def _write_certified(job: _Job, res: Any, report: Any, folder: Path, plots: bool, html: bool) -> list[Path]:
+    """Write the last validated round's plan into the output folder, with its planned and claimed configs and validation."""
+    out = job.out
     written = write_outputs(res, out, plots=plots, html=html)
-    last = rounds[-1] if rounds[-1]["status"] == "solved" else rounds[-2]
     planned_final = yaml.safe_load((folder / "config_planned.yaml").read_text())
     written.append(_write_yaml(out / "config_planned.yaml", planned_final, "# The config the certified (last validated) plan's NLP solved.\n"))
     written.append(_write_yaml(out / "config.yaml", yaml.safe_load((folder / "config.yaml").read_text()),
                                "# The claims the plan is certified against (certificate.json; docs/outputs.md).\n"))
     written += write_validation(report, folder=out, plots=False)
+    return written
+
+
+def _certificate_data(job: _Job, config: str | Path, rounds: list[dict[str, Any]], final: tuple[Any, Any, list[dict[str, Any]], Path],
+                      certified: bool, reason: str | None) -> dict[str, Any]:
+    """``certificate.json``'s content, all but ``seconds_total`` (the caller adds it, last, once everything is written)."""
+    res, report, claims, _ = final
+    cfg0, chance = job.cfg0, job.cfg0.constraints.chance
     first = rounds[0]
-    data = {
+    last = rounds[-1] if rounds[-1]["status"] == "solved" else rounds[-2]
+    return {
         "format": CERTIFICATE_FORMAT,
         "name": cfg0.name,
         "config": str(Path(config)),
@@ -697,25 +808,22 @@ def certify(
         "certified": certified,
         "status": "certified" if certified else "uncertified",
         "reason": reason,
-        "confidence": float(confidence),
-        "n_samples": int(samples),
-        "seed": int(seed),
+        "confidence": float(job.confidence),
+        "n_samples": int(job.samples),
+        "seed": int(job.seed),
         "seed_of_certificate": last["seed"],
         "certified_round": last["round"],
         "alpha": float(report.data["alpha"]),
         "chance": None if chance is None else {"probability": float(chance.probability), "method": chance.method,
-                                                 "alpha": float(scn0.alpha)},
-        "grid": {"n_grid": last["n_grid"], "n_nodes": last["n_nodes"], "points_per_interval": int(points_per_interval),
+                                                 "alpha": float(job.scn0.alpha)},
+        "grid": {"n_grid": last["n_grid"], "n_nodes": last["n_nodes"], "points_per_interval": int(job.points_per_interval),
                  "spacing": "uniform over [0, t_f]; the nodes are every (n_grid - 1) / (n_nodes - 1)-th time"},
         "objective": {"name": res.result["objective"]["name"], "before": first["objective"], "after": last["objective"],
                       "relative_change": (last["objective"] - first["objective"]) / abs(first["objective"]) if first["objective"] else None},
         "t_f": {"before": first["t_f"], "after": last["t_f"]},
         "claims": claims,
         "rounds": rounds,
-        "seconds_total": time.perf_counter() - t_start,
     }
-    written.append(write_json(out / "certificate.json", data))
-    return Certificate(out, data, written)
 
 
 def _names(adjustments: list[dict[str, Any]]) -> str:

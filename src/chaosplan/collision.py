@@ -432,6 +432,73 @@ class _Cache:
     jac: np.ndarray | None = None  # (n_nodes, n_pairs, nv)
 
 
+def _checked_obstacles(obstacles: Sequence[Obstacle]) -> tuple[Obstacle, ...]:
+    """The obstacles of a :class:`SignedDistance`, each an :class:`Obstacle` with a name no other has.
+
+    Raises:
+        ConfigError: Not an Obstacle, or a name used twice (pair names must be unique).
+    """
+    out = tuple(obstacles)
+    seen: set[str] = set()
+    for i, ob in enumerate(out):
+        if not isinstance(ob, Obstacle):
+            raise ConfigError(f"obstacles[{i}]", f"expected an Obstacle, got {type(ob).__name__}")
+        if ob.name in seen:
+            raise ConfigError(f"obstacles[{i}].name", f"duplicate obstacle name {ob.name!r}")
+        seen.add(ob.name)
+    return out
+
+
+def _robot_geometry_names(all_names: list[str], robot_geometries: Sequence[str] | str | None) -> list[str]:
+    """The robot collision objects checked against the obstacles: all of them (model order) when None.
+
+    Raises:
+        RobotError: A name is not a collision object of the model (the message lists
+            those that exist), or is listed twice.
+    """
+    if robot_geometries is None:
+        return list(all_names)
+    if isinstance(robot_geometries, str):
+        robot_geometries = [robot_geometries]
+    names = list(robot_geometries)
+    for name in names:
+        if name not in all_names:
+            raise RobotError(not_found("collision geometry", name, all_names))
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise RobotError(f"collision geometries listed more than once: {', '.join(dupes)}")
+    return names
+
+
+def _checked_self_pairs(model: pin.Model, geom_model: pin.GeometryModel, all_names: list[str],
+                        self_pairs: Sequence[tuple[str, str]]) -> list[tuple[str, ...]]:
+    """The self-collision pairs as tuples, each of two collision objects on different joints.
+
+    Raises:
+        RobotError: A name is not a collision object, or both shapes move with one
+            joint (their distance never changes, so the pair says nothing).
+    """
+    pairs = [tuple(p) for p in self_pairs]
+    for a, b in pairs:
+        for name in (a, b):
+            if name not in all_names:
+                raise RobotError(not_found("collision geometry", name, all_names) + " (self-collision pair)")
+        ja = geom_model.geometryObjects[geom_model.getGeometryId(a)].parentJoint
+        jb = geom_model.geometryObjects[geom_model.getGeometryId(b)].parentJoint
+        if a == b or ja == jb:
+            raise RobotError(f"self-collision pair {a}~{b}: both shapes move with joint {model.names[ja]!r}; their distance never changes")
+    return pairs
+
+
+def _distance_request() -> coal.DistanceRequest:
+    """coal's distance request of every pair: signed distances (penetration depth when overlapping), our tolerances."""
+    request = coal.DistanceRequest()
+    request.enable_signed_distance = True
+    request.gjk_tolerance = _GJK_TOLERANCE
+    request.epa_tolerance = _EPA_TOLERANCE
+    return request
+
+
 class SignedDistance:
     """Signed distances of every (robot collision object, obstacle) pair and their gradients.
 
@@ -485,80 +552,19 @@ class SignedDistance:
         self._geom_model = geom_model
         self._data = model.createData()
         self._geom_data = pin.GeometryData(geom_model)
-        self._obstacles: tuple[Obstacle, ...] = tuple(obstacles)
-        seen: set[str] = set()
-        for i, ob in enumerate(self._obstacles):
-            if not isinstance(ob, Obstacle):
-                raise ConfigError(f"obstacles[{i}]", f"expected an Obstacle, got {type(ob).__name__}")
-            if ob.name in seen:
-                raise ConfigError(f"obstacles[{i}].name", f"duplicate obstacle name {ob.name!r}")
-            seen.add(ob.name)
-
+        self._obstacles: tuple[Obstacle, ...] = _checked_obstacles(obstacles)
         all_names = [go.name for go in geom_model.geometryObjects]
-        if robot_geometries is None:
-            names = list(all_names)
-        else:
-            if isinstance(robot_geometries, str):
-                robot_geometries = [robot_geometries]
-            names = list(robot_geometries)
-            for name in names:
-                if name not in all_names:
-                    raise RobotError(not_found("collision geometry", name, all_names))
-            dupes = sorted({n for n in names if names.count(n) > 1})
-            if dupes:
-                raise RobotError(f"collision geometries listed more than once: {', '.join(dupes)}")
+        names = _robot_geometry_names(all_names, robot_geometries)
         self._robot_names: tuple[str, ...] = tuple(names)
         # Self pairs: both objects move; each gets a slot in the robot-geometry tables.
-        self_pairs = [tuple(p) for p in self_pairs]
-        for a, b in self_pairs:
-            for name in (a, b):
-                if name not in all_names:
-                    raise RobotError(not_found("collision geometry", name, all_names) + " (self-collision pair)")
-            ja = geom_model.geometryObjects[geom_model.getGeometryId(a)].parentJoint
-            jb = geom_model.geometryObjects[geom_model.getGeometryId(b)].parentJoint
-            if a == b or ja == jb:
-                raise RobotError(f"self-collision pair {a}~{b}: both shapes move with joint {model.names[ja]!r}; their distance never changes")
+        self_pairs = _checked_self_pairs(model, geom_model, all_names, self_pairs)
         slots = list(names) + [n for n in dict.fromkeys(x for p in self_pairs for x in p) if n not in names]
         self._geom_ids = [geom_model.getGeometryId(n) for n in slots]
-
-        # Cached coal objects (coal's ComputeDistance holds raw pointers to the
-        # geometries: keep the Python objects alive here).
-        self._robot_shapes: list[coal.CollisionGeometry] = []
-        for gid in self._geom_ids:
-            g = geom_model.geometryObjects[gid].geometry
-            if convex_hull_meshes and isinstance(g, coal.BVHModelBase):
-                g = convex_hull(g)
-            self._robot_shapes.append(g)
-        self._obstacle_shapes = [ob.geometry() for ob in self._obstacles]
-        self._obstacle_tfs = [coal.Transform3s(ob.placement) for ob in self._obstacles]
-
-        self._request = coal.DistanceRequest()
-        self._request.enable_signed_distance = True
-        self._request.gjk_tolerance = _GJK_TOLERANCE
-        self._request.epa_tolerance = _EPA_TOLERANCE
+        self._init_shapes(convex_hull_meshes)
+        self._request = _distance_request()
         self._result = coal.DistanceResult()
-
-        # Pair tables, robot-geometry-major.
-        self._pair_robot: list[int] = []  # index into self._geom_ids
-        self._pair_obstacle: list[int] = []  # index into self._obstacles, or -1 for a self pair
-        self._pair_other: list[int] = []  # self pairs: the second shape's index into self._geom_ids, else -1
-        self._solvers: list[coal.ComputeDistance] = []
-        self._pair_names: list[str] = []
-        for r, rname in enumerate(self._robot_names):
-            for o, ob in enumerate(self._obstacles):
-                self._pair_robot.append(r)
-                self._pair_obstacle.append(o)
-                self._pair_other.append(-1)
-                self._solvers.append(self._new_solver(r, o, -1))
-                self._pair_names.append(f"{rname}{PAIR_SEPARATOR}{ob.name}")
         self._self_pairs: tuple[tuple[str, str], ...] = tuple((str(a), str(b)) for a, b in self_pairs)
-        for a, b in self._self_pairs:
-            ra, rb = slots.index(a), slots.index(b)
-            self._pair_robot.append(ra)
-            self._pair_obstacle.append(-1)
-            self._pair_other.append(rb)
-            self._solvers.append(self._new_solver(ra, -1, rb))
-            self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
+        self._init_pairs(slots)
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
         self._jacobian_mask = self._support_mask()  # (n_pairs, nv) bool
         smooth_robot = [isinstance(g, (coal.Sphere, coal.Capsule)) for g in self._robot_shapes]
@@ -571,6 +577,47 @@ class SignedDistance:
         # casadi.Callback objects by n_nodes (CasADi does not own them).
         self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
         self._cache = _Cache()
+
+    def _init_shapes(self, convex_hull_meshes: bool) -> None:
+        """The coal shapes of the robot slots (mesh hulls by default) and of the obstacles, with their placements.
+
+        Cached as Python objects because coal's ComputeDistance holds raw pointers to
+        the geometries: they must stay alive as long as the solvers.
+        """
+        self._robot_shapes: list[coal.CollisionGeometry] = []
+        for gid in self._geom_ids:
+            g = self._geom_model.geometryObjects[gid].geometry
+            if convex_hull_meshes and isinstance(g, coal.BVHModelBase):
+                g = convex_hull(g)
+            self._robot_shapes.append(g)
+        self._obstacle_shapes = [ob.geometry() for ob in self._obstacles]
+        self._obstacle_tfs = [coal.Transform3s(ob.placement) for ob in self._obstacles]
+
+    def _init_pairs(self, slots: list[str]) -> None:
+        """The pair tables, robot-geometry-major (every robot geometry against every obstacle), then the self pairs.
+
+        One coal solver and one name per pair; a self pair's second shape is a robot
+        slot (``_pair_other``), its obstacle index -1.
+        """
+        self._pair_robot: list[int] = []  # index into self._geom_ids
+        self._pair_obstacle: list[int] = []  # index into self._obstacles, or -1 for a self pair
+        self._pair_other: list[int] = []  # self pairs: the second shape's index into self._geom_ids, else -1
+        self._solvers: list[coal.ComputeDistance] = []
+        self._pair_names: list[str] = []
+        for r, rname in enumerate(self._robot_names):
+            for o, ob in enumerate(self._obstacles):
+                self._pair_robot.append(r)
+                self._pair_obstacle.append(o)
+                self._pair_other.append(-1)
+                self._solvers.append(self._new_solver(r, o, -1))
+                self._pair_names.append(f"{rname}{PAIR_SEPARATOR}{ob.name}")
+        for a, b in self._self_pairs:
+            ra, rb = slots.index(a), slots.index(b)
+            self._pair_robot.append(ra)
+            self._pair_obstacle.append(-1)
+            self._pair_other.append(rb)
+            self._solvers.append(self._new_solver(ra, -1, rb))
+            self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
 
     # ----------------------------------------------------------------- info
     @property

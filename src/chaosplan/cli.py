@@ -351,8 +351,29 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``chaosplan`` command line.
+
+    One helper per subcommand (``_add_run``...), so that each command's options read
+    together; they are added in the order ``chaosplan --help`` lists them.
+    """
     p = argparse.ArgumentParser(prog="chaosplan", description="Optimal motion planning of robots with uncertain dynamics.")
     sub = p.add_subparsers(dest="command", required=True)
+    _add_run(sub)
+    _add_check(sub)
+    _add_robots(sub)
+    _add_inspect(sub)
+    _add_init(sub)
+    _add_view(sub)
+    _add_validate(sub)
+    _add_sweep(sub)
+    _add_batch(sub)
+    _add_certify(sub)
+    _add_export(sub)
+    return p
+
+
+def _add_run(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan run``: solve a config and write its run folder."""
     r = sub.add_parser("run", help="solve a YAML config and write the plan, results and plots")
     r.add_argument("config", type=Path)
     r.add_argument("--out", type=Path, required=True, help="output folder (created)")
@@ -360,18 +381,34 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--no-html", action="store_true", help="skip plan.html (the meshcat viewer)")
     r.set_defaults(func=_run)
+
+
+def _add_check(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan check``: validate configs without solving."""
     c = sub.add_parser("check", help="validate configs (robot, uncertainty, NLP build) without solving")
     c.add_argument("configs", type=Path, nargs="+")
     c.set_defaults(func=_check)
+
+
+def _add_robots(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan robots``: the robot names ``robot.urdf`` accepts."""
     rb = sub.add_parser("robots", help="list the robot names 'robot.urdf' accepts (fixed-base arms marked)")
     rb.add_argument("--arms", action="store_true", help="only the fixed-base arms, with their DOF and suggested end-effector frame")
     rb.set_defaults(func=_robots)
+
+
+def _add_inspect(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan inspect``: a robot's joints, frames, limits and what its data lacks."""
     ins = sub.add_parser("inspect", help="a robot's joints, frames, limits, collision links, mass, self-collision pairs, "
                                          "suggested end-effector frame and data warnings")
     ins.add_argument("robot", help="as robot.urdf takes it: erd:NAME, a project robot name or a URDF path")
     ins.add_argument("--json", action="store_true", help="the same report as one JSON object on stdout")
     ins.add_argument("--locked-joints", metavar="J=V,...", help="joints to lock at a position (rad or m), as robot.locked_joints")
     ins.set_defaults(func=_inspect)
+
+
+def _add_init(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan init``: a starter config for a fixed-base arm."""
     it = sub.add_parser("init", help="write a starter config for a fixed-base arm that runs and validates as written")
     it.add_argument("robot", help="as robot.urdf takes it: erd:NAME (chaosplan robots --arms) or a URDF path")
     it.add_argument("--out", type=Path, required=True, metavar="FILE", help="the YAML file to write")
@@ -383,6 +420,10 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("--obstacle", choices=("beside", "in-the-way"), default="beside",
                     help="the sphere beside the hand's straight path (default), or on it, so that the plan must go around it")
     it.set_defaults(func=_init)
+
+
+def _add_view(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan view``: a run's plan in meshcat (live or one HTML file)."""
     v = sub.add_parser("view", help="show a run's plan in meshcat: a live viewer on loopback, or --html FILE")
     v.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
     v.add_argument("--html", type=Path, metavar="FILE", help="write one self-contained HTML file instead of serving")
@@ -392,6 +433,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--ghosts", type=int, default=5, metavar="N",
                    help="translucent robots at N collocation points when the configuration is uncertain (default 5; 0: none)")
     v.set_defaults(func=_view)
+
+
+def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan validate``: Monte Carlo validation of a run folder."""
     va = sub.add_parser("validate", help="Monte Carlo validation of a run folder over its declared distribution")
     va.add_argument("dir", type=Path, help="a folder written by 'chaosplan run' (with config.yaml)")
     va.add_argument("--samples", type=int, required=True, metavar="N", help="number of Monte Carlo draws (>= 10)")
@@ -403,6 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="an inconclusive claim (Monte Carlo cannot decide it: it sits on its bound) fails too (exit 7)")
     _engine_arguments(va)
     va.set_defaults(func=_validate)
+
+
+def _add_sweep(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan sweep``: the Pareto sweep of a forward config."""
     sw = sub.add_parser("sweep", help="Pareto sweep of a forward config: effort + w * terminal variance over a list of weights")
     sw.add_argument("config", type=Path, help="a forward, uncertain config (its objective is replaced)")
     sw.add_argument("--weights", required=True, metavar="W1,W2,...", help="weights w >= 0 of the terminal variance, e.g. 0,10,100,1000")
@@ -412,6 +461,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no per-weight progress lines")
     _engine_arguments(sw)
     sw.set_defaults(func=_sweep)
+
+
+def _add_batch(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan batch``: many configs, or configs over grids of overrides."""
     ba = sub.add_parser("batch", help="run many configs, or configs over grids of --set overrides: one run folder per case, "
                                       "batch.csv and batch.json; resumable")
     ba.add_argument("configs", type=Path, nargs="+", metavar="CONFIG")
@@ -424,6 +477,10 @@ def build_parser() -> argparse.ArgumentParser:
     ba.add_argument("--quiet", action="store_true", help="no per-case lines")
     _engine_arguments(ba)
     ba.set_defaults(func=_batch)
+
+
+def _add_certify(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan certify``: plan, validate, repair until every claim holds."""
     ce = sub.add_parser("certify", help="plan, validate by Monte Carlo, tighten what fails and re-plan until every claim holds "
                                          "at the confidence: certificate.json")
     ce.add_argument("config", type=Path)
@@ -437,6 +494,10 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--quiet", action="store_true", help="no per-round lines")
     _engine_arguments(ce)
     ce.set_defaults(func=_certify)
+
+
+def _add_export(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """``chaosplan export``: a run's plan sampled at a fixed rate."""
     ex = sub.add_parser("export", help="write a run's plan sampled at a fixed rate (q, qdot, qddot, torque mean/std) as CSV or "
                                        "ROS JointTrajectory-shaped JSON")
     ex.add_argument("dir", type=Path, help="a folder written by 'chaosplan run'")
@@ -444,8 +505,6 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--format", choices=("csv", "json"), default="json", help="csv or json (default json)")
     ex.add_argument("--out", type=Path, metavar="FILE", help="output file (default DIR/trajectory_<HZ>hz.<format>)")
     ex.set_defaults(func=_export)
-    return p
-
 
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool its reader closed (`chaosplan robots | head`)
 

@@ -752,19 +752,13 @@ def validate_run(
         ChaosplanError: Bad arguments, a folder that cannot be validated
             (:class:`RunFolderError`), or a replay that fails.
     """
-    check_arguments(n_samples, confidence, grid_step)
-    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
-        raise ChaosplanError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    _check_validate_arguments(n_samples, confidence, grid_step, chunk_size)
     engine = engine if engine is not None else SerialEngine()
     t_start = time.perf_counter()
     run = load_run(folder)
     scn, _, traj = _finished(run)
     plan, cfg = run.plan, scn.config
-    if plan.formulation not in REPLAYERS:
-        raise ChaosplanError(
-            f"no Monte Carlo replayer for formulation {plan.formulation!r} yet (chaosplan.validation.REPLAYERS has "
-            f"{', '.join(sorted(REPLAYERS))})"
-        )
+    _check_replayer(plan.formulation)
     idx = _grid_indices(traj.t.size, grid_step)
     t = traj.t[idx]
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
@@ -775,24 +769,48 @@ def validate_run(
     draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, f"chaosplan: validate {cfg.name}"))
 
     data, arrays = _report(run, replayer, draws.X, draws.thetas, t, idx, frame, confidence, tol)
-    data.update(
-        {
-            "n_samples": n,
-            "seed": int(seed),
-            "draws": {"chunk_size": chunks[0].size, "n_chunks": len(chunks),
-                      "streams": f"numpy.random.SeedSequence({int(seed)}).spawn({len(chunks)})"},
-            "engine": {**engine.to_dict(), "rescheduled_chunks": draws.rescheduled},
-            "confidence": float(confidence),
-            "tolerance": float(tol),
-            "seconds_total": time.perf_counter() - t_start,
-            "seconds_draws": draws.seconds_wall,
-            "seconds_per_sample": draws.seconds_loop / n,
-            "seconds_per_sample_replay": draws.seconds_replay / n,
-            "seconds_per_sample_geometry": draws.seconds_geometry / n,
-        }
-    )
+    data.update(_draws_record(n, seed, chunks, engine, draws, confidence, tol, t_start))
     data["replay"]["mean_rhs_evaluations"] = draws.n_rhs / n
     return ValidationReport(run.path, data, arrays)
+
+
+def _check_validate_arguments(n_samples: int, confidence: float, grid_step: int, chunk_size: int | None) -> None:
+    """Reject bad arguments of :func:`validate_run` before the folder is read or a draw is made."""
+    check_arguments(n_samples, confidence, grid_step)
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise ChaosplanError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+
+
+def _check_replayer(formulation: str) -> None:
+    """A formulation without a Monte Carlo replayer is an error naming the ones there are (before anything is drawn)."""
+    if formulation not in REPLAYERS:
+        raise ChaosplanError(
+            f"no Monte Carlo replayer for formulation {formulation!r} yet (chaosplan.validation.REPLAYERS has "
+            f"{', '.join(sorted(REPLAYERS))})"
+        )
+
+
+def _draws_record(n: int, seed: int, chunks: list[DrawChunk], engine: Engine, draws: _Draws, confidence: float, tol: float,
+                  t_start: float) -> dict[str, Any]:
+    """``validation.json``'s record of how the draws were made and run: their streams, engine, settings and times.
+
+    ``seconds_total`` runs from ``t_start`` to now (the report built), the per-sample
+    times are the draws' loop, replay and geometry over ``n``.
+    """
+    return {
+        "n_samples": n,
+        "seed": int(seed),
+        "draws": {"chunk_size": chunks[0].size, "n_chunks": len(chunks),
+                  "streams": f"numpy.random.SeedSequence({int(seed)}).spawn({len(chunks)})"},
+        "engine": {**engine.to_dict(), "rescheduled_chunks": draws.rescheduled},
+        "confidence": float(confidence),
+        "tolerance": float(tol),
+        "seconds_total": time.perf_counter() - t_start,
+        "seconds_draws": draws.seconds_wall,
+        "seconds_per_sample": draws.seconds_loop / n,
+        "seconds_per_sample_replay": draws.seconds_replay / n,
+        "seconds_per_sample_geometry": draws.seconds_geometry / n,
+    }
 
 
 def _replay_spec(run: RunFolder, t: np.ndarray, frame: str, rtol: float, atol: float) -> ReplaySpec:

@@ -142,12 +142,12 @@ def test_no_import_cycle() -> None:
 @pytest.mark.xfail(strict=False, reason="issue 24 in progress")
 def test_no_function_over_80_lines() -> None:
     """No function or method of the package is longer than 80 lines: what it does in steps has named steps."""
-    long = [
+    long = sorted(
         f"{MODULES[m].relative_to(SRC)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)"
         for m, tree in TREES.items()
         for node in ast.walk(tree)
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
-    ]
+    )
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines:\n" + "\n".join(long)
 
 
@@ -155,10 +155,13 @@ def test_no_function_over_80_lines() -> None:
 def test_formulations_read_no_raw_config() -> None:
     """The formulations read the resolved scenario, never the raw config (no ``.config`` attribute, e.g. ``scn.config``)."""
     reads = [
-        f"{MODULES[m].relative_to(SRC)}:{node.lineno}: {ast.unparse(node)}"
-        for m, tree in TREES.items()
-        if m == f"{PACKAGE}.formulations" or m.startswith(f"{PACKAGE}.formulations.")
-        for node in ast.walk(tree)
-        if isinstance(node, ast.Attribute) and node.attr == "config"
+        f"{MODULES[m].relative_to(SRC)}:{line}: {text}"
+        for m, line, text in sorted(
+            (m, node.lineno, ast.unparse(node))
+            for m, tree in TREES.items()
+            if m == f"{PACKAGE}.formulations" or m.startswith(f"{PACKAGE}.formulations.")
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Attribute) and node.attr == "config"
+        )
     ]
     assert not reads, "formulations reading the raw config:\n" + "\n".join(reads)

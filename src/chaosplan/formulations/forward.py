@@ -80,9 +80,11 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import joint_line
+from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
-from chaosplan.evaluation import ForwardEvaluation, evaluate_forward, rnea_trajectory
-from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, joint_line, solve_starts
+from chaosplan.evaluation import ForwardEvaluation, evaluate_forward
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients

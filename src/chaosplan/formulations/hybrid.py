@@ -78,9 +78,10 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import fit_free_control_points, joint_line
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import HybridEvaluation, evaluate_hybrid
-from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, fit_free_control_points, joint_line, solve_starts
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import symbolic

@@ -26,9 +26,10 @@ from typing import Any, Mapping, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.bspline import fit_free_control_points, joint_line
 from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import Evaluation, evaluate_plan
-from chaosplan.formulations.base import Formulation, PlanResult, Start, final_time, fit_free_control_points, joint_line, solve_starts
+from chaosplan.formulations.base import Formulation, PlanResult, Start, final_time, solve_starts
 from chaosplan.nlp import Problem, symbolic
 from chaosplan.plan import Plan
 from chaosplan.replay import inverse_replayer

@@ -221,7 +221,7 @@ def test_forward_configs_validate(name: str) -> None:
 def test_forward_only_keys_are_refused_for_inverse() -> None:
     d = _config("pick_place_inverse_time.yaml")
     d["terminal"] = {"hard_mean": True}
-    with pytest.raises(ConfigError, match="^terminal: only for formulations 'forward', 'hybrid' and 'closed_loop' \(an inverse plan meets its end conditions exactly\)"):
+    with pytest.raises(ConfigError, match=r"^terminal: only for formulations 'forward', 'hybrid' and 'closed_loop' \(an inverse plan meets its end conditions exactly\)"):
         parse_config(d)
     d = _config("pick_place_inverse_time.yaml")
     d["objective"]["terms"]["terminal_variance"] = 1.0

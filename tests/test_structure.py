@@ -139,7 +139,6 @@ def test_no_import_cycle() -> None:
     assert not cycles, "import circles:\n" + "\n".join(lines)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 24 in progress")
 def test_no_function_over_80_lines() -> None:
     """No function or method of the package is longer than 80 lines: what it does in steps has named steps."""
     long = sorted(
@@ -151,7 +150,6 @@ def test_no_function_over_80_lines() -> None:
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines:\n" + "\n".join(long)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 24 in progress")
 def test_formulations_read_no_raw_config() -> None:
     """The formulations read the resolved scenario, never the raw config (no ``.config`` attribute, e.g. ``scn.config``)."""
     reads = [

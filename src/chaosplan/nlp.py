@@ -725,25 +725,9 @@ class KernelProblem(AssembledProblem):
         # The kernels: their arguments at x, outputs, Jacobians J_k = D_k A_k and the weighted-Hessian maps.
         args_sx, kernels = [], []
         for cs in groups.values():
-            fn = cs[0].fn
-            n = sum(c.n for c in cs)
-            fn, Z = _fold_constants(fn, [ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())], x)
-            var = [j for j in range(fn.n_in()) if ca.depends_on(Z[j], x)]
-            Zv = ca.reshape(ca.vertcat(*[Z[j] for j in var]), -1, 1)  # column by column
-            if not ca.is_linear(Zv, x):
-                raise ChaosplanError(f"kernel {fn.name()!r}: its arguments must be affine in the decision variables")
-            A = ca.Function("kernel_map", [x], [ca.jacobian(Zv, x)])(ca.DM.zeros(n_x))
-            ins = [ca.SX.sym(f"in{j}", *fn.size_in(j)) for j in range(fn.n_in())]
-            out = ca.vertcat(*fn.call(ins))
-            zv = ca.vertcat(*[ins[j] for j in var])
-            w = ca.SX.sym("w", out.numel())
-            jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
-            hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
+            Z, kernel = self._kernel(builder, cs, x)
             args_sx += Z
-            jac_hes = _compiled(builder.compile, jac, hes)
-            if jac_hes[0] is not jac:
-                self.compiled.append(fn.name())
-            kernels.append((fn, *jac_hes, n, len(Z), A, int(out.numel())))
+            kernels.append(kernel)
         args_fn = ca.Function("kernel_args", [x], args_sx)(xm)
         args_m = args_fn if isinstance(args_fn, (list, tuple)) else [args_fn]
         F_m, J_blocks, at = [], [], 0
@@ -791,6 +775,30 @@ class KernelProblem(AssembledProblem):
         self.nlp = {"x": xm, "f": f_m, "g": g_all}
         self.term_function = ca.Function("objective_terms", [xm], [t_m], ["x"], ["terms"])
         self._kernels = (F, groups)
+
+    def _kernel(self, builder: NLPBuilder, cs: list[KernelCall], x: ca.SX) -> tuple[list[Any], tuple[Any, ...]]:
+        """One Function's calls as one kernel: its arguments at ``x`` (constants folded in), and
+        ``(fn, jac, hes, n, n_args, A, n_out)``: the Jacobian and weighted Hessian of its outputs in its
+        variable arguments (compiled where ``builder.compile`` asks), its columns, and ``A``, the constant
+        map from the decision variables to those arguments (which must be affine in them)."""
+        fn = cs[0].fn
+        n = sum(c.n for c in cs)
+        fn, Z = _fold_constants(fn, [ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())], x)
+        var = [j for j in range(fn.n_in()) if ca.depends_on(Z[j], x)]
+        Zv = ca.reshape(ca.vertcat(*[Z[j] for j in var]), -1, 1)  # column by column
+        if not ca.is_linear(Zv, x):
+            raise ChaosplanError(f"kernel {fn.name()!r}: its arguments must be affine in the decision variables")
+        A = ca.Function("kernel_map", [x], [ca.jacobian(Zv, x)])(ca.DM.zeros(int(x.numel())))
+        ins = [ca.SX.sym(f"in{j}", *fn.size_in(j)) for j in range(fn.n_in())]
+        out = ca.vertcat(*fn.call(ins))
+        zv = ca.vertcat(*[ins[j] for j in var])
+        w = ca.SX.sym("w", out.numel())
+        jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
+        hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
+        jac_hes = _compiled(builder.compile, jac, hes)
+        if jac_hes[0] is not jac:
+            self.compiled.append(fn.name())
+        return Z, (fn, *jac_hes, n, len(Z), A, int(out.numel()))
 
     def in_variables(self, expr: Any) -> Any:
         """``expr`` with the kernels' placeholders replaced by the kernels expanded in SX (for the starts of

@@ -25,6 +25,7 @@ from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError, not_found
 from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
+from chaosplan.pce.statistics import chance_alpha
 from chaosplan.preflight import check_ends
 from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link, suggested_end_effector_frame
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
@@ -430,21 +431,8 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     dynamics = CasadiDynamics(model)
     nv = model.nv
 
-    ee = suggested_end_effector_frame(model)  # where a payload without a frame goes (chaosplan inspect says so)
-    payloads = [payload_from_dict(p, f"robot.payloads[{i}]", ee) for i, p in enumerate(cfg.robot.payloads)]
-    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]", ee) for i, p in enumerate(cfg.uncertainty.parameters)]
-    _resolve_names(cfg, robot, payloads, params)
-    inertia = UncertainInertia(model, params, payloads)
-    if cfg.mode == "uncertain" and not params:
-        raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
-    if cfg.constraints.chance is not None:  # alpha derived from the probability (constraints.chance)
-        from chaosplan.pce.statistics import chance_alpha
-
-        cons = cfg.constraints.model_copy()
-        object.__setattr__(cons, "alpha", chance_alpha(cfg.constraints.chance, [p.distribution for p in params]))  # not "set": config.yaml keeps chance alone
-        cfg = cfg.model_copy(update={"constraints": cons})
-
-    gpc = _gpc_setup(cfg, inertia) if params else None
+    cfg, inertia = _uncertain_inertia(cfg, robot)
+    gpc = _gpc_setup(cfg, inertia) if inertia.parameters else None
 
     tr = cfg.trajectory
     spline = ClampedBSpline(tr.degree, tr.n_ctrl)
@@ -464,18 +452,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     tau_lower, tau_upper = _torque_bounds(cfg, model)
 
     _check_against_robot(cfg, robot)
-    obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]", base_dir) for i, o in enumerate(cfg.constraints.obstacles)]
-    scenes = scenes_from_config(cfg.constraints.scene, base_dir)
-    obstacles += [o for sc in scenes for o in sc.obstacles]
-    names = [o.name for o in obstacles]
-    if len(set(names)) != len(names):
-        dupes = sorted({n for n in names if names.count(n) > 1})
-        raise ConfigError("constraints.obstacles", f"obstacle names must be unique (scene obstacles included), got {', '.join(dupes)} twice")
-    distance = None
-    self_pairs = _self_collision_pairs(cfg, robot, base_dir, q0, qf)
-    if obstacles or (self_pairs is not None and self_pairs.kept):
-        distance = SignedDistance(model, robot.collision_model, obstacles, cfg.constraints.collision.geometries,
-                                  self_pairs=self_pairs.kept if self_pairs is not None else ())
+    obstacles, scenes, self_pairs, distance = _collision_setup(cfg, robot, base_dir, q0, qf)
     hybrid = _hybrid_split(cfg, list(robot.joint_names), robot)
     state_lower, state_upper = _state_bounds(cfg, model)
     _check_end_states(robot, state_lower, state_upper, q0, v0, qf, vf)
@@ -516,6 +493,43 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     )
     check_ends(scn)  # a start or goal in collision, beyond a half-space or not holdable at rest: refused before any NLP
     return scn
+
+
+def _uncertain_inertia(cfg: RunConfig, robot: Robot) -> tuple[RunConfig, UncertainInertia]:
+    """The payloads and uncertain parameters resolved against the robot, their inertia model, and the config with
+    ``constraints.alpha`` derived from ``constraints.chance`` when given (config.yaml keeps ``chance`` alone)."""
+    model = robot.model
+    ee = suggested_end_effector_frame(model)  # where a payload without a frame goes (chaosplan inspect says so)
+    payloads = [payload_from_dict(p, f"robot.payloads[{i}]", ee) for i, p in enumerate(cfg.robot.payloads)]
+    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]", ee) for i, p in enumerate(cfg.uncertainty.parameters)]
+    _resolve_names(cfg, robot, payloads, params)
+    inertia = UncertainInertia(model, params, payloads)
+    if cfg.mode == "uncertain" and not params:
+        raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
+    if cfg.constraints.chance is not None:
+        cons = cfg.constraints.model_copy()
+        object.__setattr__(cons, "alpha", chance_alpha(cfg.constraints.chance, [p.distribution for p in params]))  # not "set"
+        cfg = cfg.model_copy(update={"constraints": cons})
+    return cfg, inertia
+
+
+def _collision_setup(cfg: RunConfig, robot: Robot, base_dir: Path, q0: np.ndarray,
+                     qf: np.ndarray) -> tuple[list[Obstacle], list[Scene], SelfCollisionPairs | None, SignedDistance | None]:
+    """The obstacles (configured and of ``constraints.scene``, names unique), the scenes, the robot's own pairs
+    and the signed distances of both (None without either)."""
+    obstacles = [Obstacle.from_dict(o, f"constraints.obstacles[{i}]", base_dir) for i, o in enumerate(cfg.constraints.obstacles)]
+    scenes = scenes_from_config(cfg.constraints.scene, base_dir)
+    obstacles += [o for sc in scenes for o in sc.obstacles]
+    names = [o.name for o in obstacles]
+    if len(set(names)) != len(names):
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        raise ConfigError("constraints.obstacles", f"obstacle names must be unique (scene obstacles included), got {', '.join(dupes)} twice")
+    distance = None
+    self_pairs = _self_collision_pairs(cfg, robot, base_dir, q0, qf)
+    if obstacles or (self_pairs is not None and self_pairs.kept):
+        distance = SignedDistance(robot.model, robot.collision_model, obstacles, cfg.constraints.collision.geometries,
+                                  self_pairs=self_pairs.kept if self_pairs is not None else ())
+    return obstacles, scenes, self_pairs, distance
 
 
 def _self_collision_pairs(cfg: RunConfig, robot: Robot, base_dir: Path, q0: np.ndarray, qf: np.ndarray) -> SelfCollisionPairs | None:

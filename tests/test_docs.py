@@ -89,6 +89,10 @@ def schema_paths(model: type[BaseModel], prefix: str = "") -> Iterator[str]:
         yield path
         for key in _literal_keys(field.annotation):
             yield f"{path}.{key}"
+        if path == "objective.terms":  # its keys are the declared terms, checked by the config's validator
+            from chaosplan.formulations.support import OBJECTIVE_TERMS
+
+            yield from (f"{path}.{t}" for t in OBJECTIVE_TERMS)
         for suffix, sub in _models_in(field.annotation):
             yield from schema_paths(sub, f"{path}{suffix}.")
 

@@ -34,7 +34,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 from pydantic.types import AllowInfNan
 
 from chaosplan.errors import ChaosplanError, ConfigError
-from chaosplan.formulations.support import check_config
+from chaosplan.formulations.support import OBJECTIVE_TERMS, TERMINAL_TERMS, check_config
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv, ast.Pow: operator.pow}
 
@@ -187,9 +187,6 @@ class UncertaintyConfig(_Strict):
     parameters: list[dict[str, Any]] = Field(default_factory=list)
 
 
-OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking")
-#: Terms that only forward and hybrid plans have: their end state is uncertain (Eq. 44-45).
-TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 
 
 class ObjectiveConfig(_Strict):
@@ -199,7 +196,7 @@ class ObjectiveConfig(_Strict):
     ``formulation: forward`` and ``hybrid`` only; what the terminal error is, is set in ``terminal``.
     """
 
-    terms: dict[Literal["time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking"], Number]
+    terms: dict[str, Number] = Field(description="term -> weight; the terms are chaosplan.formulations.support.OBJECTIVE_TERMS")
     joint_weights: Optional[list[Number]] = Field(default=None, description="z_i of Eq. (51)-(53)")
 
     @model_validator(mode="after")
@@ -207,6 +204,8 @@ class ObjectiveConfig(_Strict):
         if not self.terms:
             raise ValueError(f"needs at least one term of {', '.join(OBJECTIVE_TERMS)}")
         for name, weight in self.terms.items():
+            if name not in OBJECTIVE_TERMS:
+                raise ConfigError(f"objective.terms.{name}", f"unknown term {name!r}; known: {', '.join(OBJECTIVE_TERMS)}")
             if weight < 0:  # a negative weight would maximise the term
                 raise ConfigError(f"objective.terms.{name}", f"must be a weight >= 0, got {weight}")
         if self.joint_weights is not None and any(z < 0 for z in self.joint_weights):

@@ -7,8 +7,10 @@ by key path, what a formulation does not build (a jerk objective in a hybrid pla
 table. The declarations are plain data on the floor of the config, so that the config never
 imports a formulation.
 
-A new formulation adds its :class:`Support` to :data:`SUPPORT`; a new objective term, constraint,
-section or solver key that only some formulations take adds its name to theirs.
+A new formulation adds its :class:`Support` to :data:`SUPPORT`; a new objective term adds its name to
+:data:`OBJECTIVE_TERMS` and to the declarations of the formulations that build it (the term itself is
+one module of :mod:`chaosplan.terms`); a new constraint, section or solver key that only some
+formulations take adds its name to theirs.
 """
 
 from __future__ import annotations
@@ -18,7 +20,13 @@ from typing import Any
 
 from chaosplan.errors import ConfigError
 
-__all__ = ["SUPPORT", "Support", "check_config", "who_supports"]
+__all__ = ["OBJECTIVE_TERMS", "SUPPORT", "TERMINAL_TERMS", "Support", "check_config", "who_supports"]
+
+#: Every ``objective.terms`` key, in the order the config's messages list them (each built by a term of
+#: :data:`chaosplan.terms.OBJECTIVES`, or the terminal ones by the terminal conditions).
+OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking")
+#: The terms of an uncertain end state (Eq. 44-45): for the formulations that integrate states.
+TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 
 
 @dataclass(frozen=True)
@@ -44,7 +52,7 @@ class Support:
     why: dict[str, str] = field(default_factory=dict)
 
 
-_TERMINAL = frozenset({"terminal_error", "terminal_variance"})
+_TERMINAL = frozenset(TERMINAL_TERMS)
 _STATES = frozenset({"terminal", "transcription"})
 
 #: Every formulation's declaration, by its config name (the order of the registry).
@@ -76,6 +84,9 @@ SUPPORT: dict[str, Support] = {
         requires={"controller": "formulation 'closed_loop' needs a controller section (law, kp, kd)"},
     ),
 }
+
+
+assert all(s.objective_terms <= set(OBJECTIVE_TERMS) for s in SUPPORT.values()), "a declared term that no list names"
 
 
 def who_supports(kind: str, name: str) -> list[str]:

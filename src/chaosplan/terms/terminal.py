@@ -1,4 +1,4 @@
-r"""Terminal conditions of the forward and hybrid plans (Eq. 43-45, 55-56).
+r"""Terminal conditions of the plans that integrate states: forward, hybrid and closed loop (Eq. 43-45, 55-56).
 
 With :math:`e_k` the terminal error of collocation point :math:`k`'s trajectory
 (``terminal.error``: the joints, the joints and velocities, or a frame's position):

@@ -406,5 +406,5 @@ def test_continuation_in_the_spread_solves_the_declared_problem_from_a_narrower_
     np.testing.assert_allclose(half.thetas, nominal + 0.5 * (full.thetas - nominal))
     log = io.StringIO()
     res = get_formulation("closed_loop").run(scn, progress=log)[1]
-    assert log.getvalue().count("IPOPT: Solve_Succeeded") == 2 and "continuation: spread 0.5" in log.getvalue()
+    assert log.getvalue().count("IPOPT: Solve_Succeeded") == 2 and "initial_guess (t_f0 = 1.500 s), spread 0.5" in log.getvalue()
     assert res.states.mean_std(res.states.q[:, -1])[1] @ res.states.mean_std(res.states.q[:, -1])[1] <= 2e-3 * (1 + 1e-4)

@@ -298,21 +298,13 @@ class Scenario:
             "linear_solver": s.linear_solver,
         }
 
-    @property
-    def formulation(self) -> str:
-        """``formulation``: the registry's key of the run (:mod:`chaosplan.formulations`)."""
-        return self.config.formulation
-
     @cached_property
     def guesses(self) -> list[Guess]:
         """``solver.initial_guess`` then every ``solver.multistart`` entry, resolved."""
         s = self.config.solver
-
-        def one(label: str, g: Any) -> Guess:
-            arr = (lambda x: None if x is None else np.asarray(x, dtype=float))
-            return Guess(label, arr(g.offset), arr(g.amplitude), float(g.cycles), None if g.t_f is None else float(g.t_f))
-
-        return [one("initial_guess", s.initial_guess)] + [one(f"multistart[{i}]", g) for i, g in enumerate(s.multistart)]
+        given = [("initial_guess", s.initial_guess)] + [(f"multistart[{i}]", g) for i, g in enumerate(s.multistart)]
+        return [Guess(label, _array_or_none(g.offset), _array_or_none(g.amplitude), float(g.cycles),
+                      None if g.t_f is None else float(g.t_f)) for label, g in given]
 
     @property
     def guess_set(self) -> bool:
@@ -401,6 +393,10 @@ class Scenario:
             assert self.gpc is not None
             return self.gpc.pi_coeffs
         return self.pi_nominal[None, :]
+
+
+def _array_or_none(values: Sequence[float] | None) -> np.ndarray | None:
+    return None if values is None else np.asarray(values, dtype=float)
 
 
 def _vector(values: list[float] | None, n: int, path: str, default: float = 0.0, joints: Sequence[str] = ()) -> np.ndarray:

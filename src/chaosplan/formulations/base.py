@@ -165,15 +165,13 @@ class Formulation:
 
     The runner, the CLI, validation and the tests look a formulation up by its config name
     (:func:`chaosplan.formulations.get_formulation`) and call it through this interface. A
-    subclass sets :attr:`name` and implements :meth:`build`, :meth:`solve`, :meth:`evaluate` and
-    :meth:`replayer`; its declaration (:attr:`supports`) is in :mod:`chaosplan.formulations.support`,
+    subclass sets :attr:`name` and provides :meth:`build`, :meth:`solve`, :meth:`evaluate` and
+    :meth:`replayer` (the first, second and last are its module's functions); its declaration (:attr:`supports`) is in :mod:`chaosplan.formulations.support`,
     where the config's validation reads it.
     """
 
     #: The config's ``formulation``.
     name: ClassVar[str] = ""
-    #: Derivatives assembled in SX around the numeric callbacks (:class:`~chaosplan.nlp.AssembledProblem`).
-    assembled: ClassVar[bool] = True
 
     @property
     def supports(self) -> Support:

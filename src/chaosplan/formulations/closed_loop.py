@@ -440,14 +440,9 @@ class ClosedLoop(Formulation):
 
     name = "closed_loop"
 
-    def build(self, scenario: Scenario) -> ClosedLoopNLP:
-        return build_closed_loop(scenario)
-
-    def solve(self, nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-        return solve_closed_loop(nlp, progress, warm_start)
+    build = staticmethod(build_closed_loop)
+    solve = staticmethod(solve_closed_loop)
+    replayer = staticmethod(closed_loop_replayer)
 
     def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ClosedLoopEvaluation:
         return evaluate_closed_loop(scenario, result.plan, result.states, n_grid)
-
-    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
-        return closed_loop_replayer(scenario, plan, t, rtol, atol)

@@ -354,14 +354,9 @@ class Forward(Formulation):
 
     name = "forward"
 
-    def build(self, scenario: Scenario) -> ForwardNLP:
-        return build_forward(scenario)
-
-    def solve(self, nlp: ForwardNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-        return solve_forward(nlp, progress, warm_start)
+    build = staticmethod(build_forward)
+    solve = staticmethod(solve_forward)
+    replayer = staticmethod(forward_replayer)
 
     def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ForwardEvaluation:
         return evaluate_forward(scenario, result.plan, result.states, n_grid)
-
-    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
-        return forward_replayer(scenario, plan, t, rtol, atol)

@@ -445,7 +445,11 @@ def _starts(nlp: HybridNLP, warm_start: Plan | None) -> list[Start]:
     scn = nlp.scenario
     if warm_start is not None:
         return [Start(scn.warm_start_label, float(warm_start.t_f), nlp.start_from_plan(warm_start))]
-    return [Start(g.label, t_f0, x0) for g in scn.guesses for x0, t_f0 in [nlp.start_from_guess(g)]]
+    starts = []
+    for g in scn.guesses:
+        x0, t_f0 = nlp.start_from_guess(g)
+        starts.append(Start(g.label, t_f0, x0))
+    return starts
 
 
 def _carry_over(done: HybridNLP, x: np.ndarray, nxt: HybridNLP) -> np.ndarray:
@@ -519,14 +523,9 @@ class Hybrid(Formulation):
     def kernels(cls, scn: Any) -> bool:
         return False
 
-    def build(self, scenario: Scenario) -> HybridNLP:
-        return build_hybrid(scenario)
-
-    def solve(self, nlp: HybridNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-        return solve_hybrid(nlp, progress, warm_start)
+    build = staticmethod(build_hybrid)
+    solve = staticmethod(solve_hybrid)
+    replayer = staticmethod(hybrid_replayer)
 
     def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> HybridEvaluation:
         return evaluate_hybrid(scenario, result.plan, result.states, n_grid)
-
-    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
-        return hybrid_replayer(scenario, plan, t, rtol, atol)

@@ -261,7 +261,6 @@ class Inverse(Formulation):
     """Inverse dynamics (Eq. 18, 50): the joints' B-spline; torques by the regressor form of RNEA."""
 
     name = "inverse"
-    assembled = False
 
     @classmethod
     def kernels(cls, scn: Any) -> bool:
@@ -275,14 +274,9 @@ class Inverse(Formulation):
         a half-space or without, deterministic or uncertain: adaptive took 20-78 iterations, monotone 30-268."""
         return "adaptive" if scn.nv > 4 else "monotone"
 
-    def build(self, scenario: Scenario) -> InverseNLP:
-        return build_inverse(scenario)
-
-    def solve(self, nlp: InverseNLP, progress: TextIO | None = None, warm_start: Plan | None = None) -> PlanResult:
-        return solve_inverse(nlp, progress, warm_start)
+    build = staticmethod(build_inverse)
+    solve = staticmethod(solve_inverse)
+    replayer = staticmethod(inverse_replayer)
 
     def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
         return evaluate_plan(scenario, result.plan, n_grid)
-
-    def replayer(self, scenario: Scenario, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:
-        return inverse_replayer(scenario, plan, t, rtol, atol)

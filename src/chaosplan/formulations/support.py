@@ -3,8 +3,7 @@
 Config validation (:func:`chaosplan.config.parse_config`) reads these declarations to refuse,
 by key path, what a formulation does not build (a jerk objective in a hybrid plan, a
 ``terminal`` section in an inverse one); every formulation object carries its own
-(:attr:`chaosplan.formulations.base.Formulation.supports`), and ``docs/design.md`` prints the
-table. The declarations are plain data on the floor of the config, so that the config never
+(:attr:`chaosplan.formulations.base.Formulation.supports`). The declarations are plain data on the floor of the config, so that the config never
 imports a formulation.
 
 A new formulation adds its :class:`Support` to :data:`SUPPORT`; a new objective term adds its name to

@@ -378,12 +378,17 @@ def test_distribution_is_the_papers_payload() -> None:
 def test_the_registry_names_each_kind_by_its_class_in_the_messages_order() -> None:
     from chaosplan.uncertainty import KINDS, Kind, kind_named
 
-    assert list(KINDS) == ["payload", "link_mass", "link_scale", "com_offset", "payload_com"]
+    from chaosplan.formulations.support import UNCERTAINTY_KINDS
+
+    assert list(KINDS) == ["payload", "link_mass", "link_scale", "com_offset", "payload_com",
+                           "joint_friction", "armature", "actuator", "initial_state", "external_wrench"]
+    assert tuple(KINDS) == UNCERTAINTY_KINDS  # the support declarations name every kind, in the same order
     assert all(issubclass(k, Kind) and k.name == name for name, k in KINDS.items())
-    assert [n for n, k in KINDS.items() if k.at_frame] == ["payload", "payload_com"]
+    assert [n for n, k in KINDS.items() if k.at_frame] == ["payload", "payload_com", "external_wrench"]
     assert [n for n, k in KINDS.items() if k.attaches_payload] == ["payload"]
+    assert [n for n, k in KINDS.items() if k.effect] == ["joint_friction", "armature", "actuator", "initial_state", "external_wrench"]
     assert kind_named("payload") is KINDS["payload"] and kind_named("nope") is Kind and kind_named(None) is Kind
-    with pytest.raises(ConfigError, match="must be one of payload, link_mass, link_scale, com_offset, payload_com, got 'nope'"):
+    with pytest.raises(ConfigError, match="must be one of payload, link_mass, link_scale, com_offset, payload_com, joint_friction, .*, got 'nope'"):
         parameter_from_dict({"name": "x", "kind": "nope", "distribution": U_MASS}, "p[0]")
 
 

@@ -115,12 +115,12 @@ class FamilyReplay:
 
 def replay_family(scn: Scenario, replayer: Replayer, t: np.ndarray) -> FamilyReplay:
     """Run ``replayer`` for the nominal robot and (with a declared distribution) every collocation point."""
-    nominal = replayer.replay(scn.inertia.model_at(scn.inertia.nominal))
+    nominal = replayer.replay(*scn.inertia.robot_at(scn.inertia.nominal))
     if scn.gpc is None:
         return FamilyReplay(t, nominal, np.zeros((0, 0)), None, [])
     coll = scn.gpc.collocation
     thetas = np.asarray(coll.physical_points)
-    return FamilyReplay(t, nominal, thetas, np.asarray(coll.projector), [replayer.replay(scn.inertia.model_at(th)) for th in thetas])
+    return FamilyReplay(t, nominal, thetas, np.asarray(coll.projector), [replayer.replay(*scn.inertia.robot_at(th)) for th in thetas])
 
 
 def worst_places(values: np.ndarray, t: np.ndarray, names: list[str]) -> list[dict[str, Any]]:
@@ -254,36 +254,45 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     it is the gain of the loop the controller closes.
     """
     q0, v0 = plan.initial_state(scn)
+
+    def robot(theta: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[Any, Any, tuple[float, np.ndarray, np.ndarray]]:
+        """The robot at ``theta``, its effects and where its replay starts (the plan's start moved by its offsets)."""
+        model, effects = scn.inertia.robot_at(theta)
+        return model, effects, start or (0.0, *(effects.start(q0, v0) if effects is not None else (q0, v0)))
+
     if plan.formulation == "closed_loop":
         passive = plan.passive_torques(scn)
         nominal = controller_nominal(scn, plan)
         info = {"method": "DOP853", "integrator": "replay_closed_loop", "rtol": rtol, "atol": atol}
 
         def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
-            t_a, q_a, v_a = start or (0.0, q0, v0)
-            return replay_closed_loop(scn.inertia.model_at(theta), plan, q_a, v_a, t, nominal, passive, rtol=rtol, atol=atol, t_start=t_a)
+            model, effects, (t_a, q_a, v_a) = robot(theta, start)
+            return replay_closed_loop(model, plan, q_a, v_a, t, nominal, passive, rtol=rtol, atol=atol, t_start=t_a, effects=effects)
 
         def gain(theta: np.ndarray) -> float:
-            return float(np.linalg.norm(closed_loop_transition(scn.inertia.model_at(theta), plan, q0, v0, nominal, passive), 2))
+            model, effects, (_, q_a, v_a) = robot(theta)
+            return float(np.linalg.norm(closed_loop_transition(model, plan, q_a, v_a, nominal, passive, effects=effects), 2))
     elif plan.formulation == "hybrid":
         passive = plan.passive_torques(scn)
         info = {"method": "DOP853", "integrator": "replay_hybrid", "rtol": rtol, "atol": atol}
 
         def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
-            t_a, q_a, v_a = start or (0.0, q0, v0)
-            return replay_hybrid(scn.inertia.model_at(theta), plan, q_a, v_a, t, passive, rtol=rtol, atol=atol, t_start=t_a)
+            model, effects, (t_a, q_a, v_a) = robot(theta, start)
+            return replay_hybrid(model, plan, q_a, v_a, t, passive, rtol=rtol, atol=atol, t_start=t_a, effects=effects)
 
         def gain(theta: np.ndarray) -> float:
-            return float(np.linalg.norm(hybrid_transition(scn.inertia.model_at(theta), plan, q0, v0, passive), 2))
+            model, effects, (_, q_a, v_a) = robot(theta)
+            return float(np.linalg.norm(hybrid_transition(model, plan, q_a, v_a, passive, effects=effects), 2))
     else:
         info = {"method": "DOP853", "rtol": rtol, "atol": atol}
 
         def replay(theta: np.ndarray, t: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> Any:
-            t_a, q_a, v_a = start or (0.0, q0, v0)
-            return replay_forward(scn.inertia.model_at(theta), plan, q_a, v_a, t, rtol=rtol, atol=atol, t_start=t_a)
+            model, effects, (t_a, q_a, v_a) = robot(theta, start)
+            return replay_forward(model, plan, q_a, v_a, t, rtol=rtol, atol=atol, t_start=t_a, effects=effects)
 
         def gain(theta: np.ndarray) -> float:
-            return float(np.linalg.norm(forward_transition(scn.inertia.model_at(theta), plan, q0, v0), 2))
+            model, effects, (_, q_a, v_a) = robot(theta)
+            return float(np.linalg.norm(forward_transition(model, plan, q_a, v_a, effects=effects), 2))
 
     tr = scn.config.transcription
     out = compare_with_replays(states.thetas, states.t, states.t_mid, (states.q, states.q_mid), (states.v, states.v_mid), replay, tr.tolerance, gain)

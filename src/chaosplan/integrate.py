@@ -41,6 +41,12 @@ A closed-loop plan (``Plan.formulation == "closed_loop"``) is the reference
 ``pin.aba`` under the torque the controller applies to the robot's own state,
 :math:`\tau(t, q, \dot q)`, with ``pin.rnea`` of the nominal model for
 ``computed_torque``, and :func:`closed_loop_transition` its state-transition matrix.
+
+Every replay takes the robot's joint effects (``effects``,
+:class:`chaosplan.uncertainty.effects.JointEffects`: friction, actuators, external wrenches and the
+start's offsets; the armature is the model's): the plan's torques are then commands, and the robot
+moves under :math:`k\odot\tau + \beta - f(\dot q) + J^T w`. The start is the caller's: a plan's moved by the
+offsets is :meth:`~chaosplan.uncertainty.effects.JointEffects.start`.
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ from scipy.interpolate import BSpline
 from chaosplan.bspline import ClampedBSpline
 from chaosplan.errors import ChaosplanError
 from chaosplan.plan import Plan
+from chaosplan.uncertainty.effects import JointEffects
 
 __all__ = [
     "ClosedLoopReplay",
@@ -127,6 +134,25 @@ def _initial_state(q0: np.ndarray, v0: np.ndarray, nq: int, nv: int) -> tuple[np
     return q0, v0
 
 
+def _applied(model: pin.Model, data: pin.Data, effects: JointEffects | None) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """``applied(q, v, tau) ->`` the generalized force ``pin.aba`` takes: ``tau`` itself without effects."""
+    if effects is None:
+        return lambda q, v, tau: tau
+    return lambda q, v, tau: effects.applied(model, data, q, v, tau)
+
+
+def _differenced(rhs: Callable[[float, np.ndarray], np.ndarray]) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``jac(t, x)``: central differences of ``rhs`` in ``x`` (step ``1e-6 (1 + |x_i|)``, relative error about ``1e-10``)."""
+    def jac(t: float, x: np.ndarray) -> np.ndarray:
+        cols = []
+        for i in range(x.size):
+            e = np.zeros(x.size)
+            e[i] = 1e-6 * (1.0 + abs(x[i]))
+            cols.append((rhs(t, x + e) - rhs(t, x - e)) / (2 * e[i]))
+        return np.column_stack(cols)
+    return jac
+
+
 def _checked_times(t_eval: np.ndarray, t_f: float, t_start: float = 0.0) -> np.ndarray:
     """Non-empty output times, checked non-decreasing within ``[t_start, t_f]`` (round-off allowed) and clipped onto it."""
     if not 0.0 <= t_start <= t_f:
@@ -188,6 +214,7 @@ def replay_forward(
     rtol: float = 1e-10,
     atol: float = 1e-10,
     t_start: float = 0.0,
+    effects: JointEffects | None = None,
 ) -> Replay:
     """Integrate the robot's forward dynamics under a torque plan.
 
@@ -203,6 +230,8 @@ def replay_forward(
         atol: Absolute tolerance of ``solve_ivp``.
         t_start: The time [s] of the initial state (0: the plan's start; a later time
             replays one stretch from a given state, e.g. one NLP interval).
+        effects: The robot's joint effects (the torques are then commands); its start is ``q0``, ``v0`` as given
+            (:meth:`JointEffects.start` moves a plan's by the offsets).
 
     Returns:
         The states at ``t_eval``.
@@ -223,12 +252,13 @@ def replay_forward(
 
     tau = torque_spline(tau_plan)
     data = model.createData()
+    applied = _applied(model, data, effects)
     counter = [0]
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         counter[0] += 1
         tau_t = tau(min(max(t, 0.0), t_f))
-        a = pin.aba(model, data, x[:nq], x[nq:], tau_t)
+        a = pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau_t))
         return np.concatenate([x[nq:], a])
 
     out = _integrate_by_knot_span(rhs, np.concatenate([q0, v0]), tau_plan, t_eval, rtol, atol, "replay_forward", t_start)
@@ -322,8 +352,8 @@ class _HybridDynamics:
     """
 
     def __init__(self, model: pin.Model, qa_spl: BSpline, act: list[int], una: list[int],
-                 passive: tuple[np.ndarray, ...], t_f: float) -> None:
-        self.model, self.data = model, model.createData()
+                 passive: tuple[np.ndarray, ...], t_f: float, effects: JointEffects | None = None) -> None:
+        self.model, self.data, self.effects = model, model.createData(), effects
         self.qa_spl, self.va_spl, self.aa_spl = qa_spl, qa_spl.derivative(1), qa_spl.derivative(2)
         self.act, self.una, self.n_u = act, una, len(una)
         self.k, self.r, self.d = passive
@@ -346,6 +376,8 @@ class _HybridDynamics:
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         h = pin.nonLinearEffects(model, data, q, v)
+        if self.effects is not None:  # friction and wrenches: M a + h = the motors' (and springs') torque
+            h = h + self.effects.friction(v) - self.effects.external(model, data, q)
         tau_u = _passive_torque(self.k, self.r, self.d, q[una], v[una])
         force = tau_u - h[una] - M[np.ix_(una, act)] @ a_act
         return np.linalg.solve(M[np.ix_(una, una)], force)
@@ -362,7 +394,7 @@ class _HybridDynamics:
             q, v, a = self.full_state(float(ti), yi)
             a[self.una] = self.accel_u(q, v, a[self.act])
             Q[i], V[i], A[i] = q, v, a
-            T[i] = pin.rnea(self.model, self.data, q, v, a)
+            T[i] = pin.rnea(self.model, self.data, q, v, a) if self.effects is None else self.effects.required(self.model, self.data, q, v, a)
         return Q, V, A, T
 
 
@@ -376,6 +408,7 @@ def replay_hybrid(
     rtol: float = 1e-10,
     atol: float = 1e-10,
     t_start: float = 0.0,
+    effects: JointEffects | None = None,
 ) -> HybridReplay:
     r"""Replay a hybrid plan: the driven joints follow its spline, the others are integrated (Eq. 15-16).
 
@@ -402,9 +435,11 @@ def replay_hybrid(
         rtol: Relative tolerance of ``solve_ivp``.
         atol: Absolute tolerance of ``solve_ivp``.
         t_start: The time [s] of the initial state (as in :func:`replay_forward`).
+        effects: The robot's joint effects (friction and wrenches in the equation).
 
     Returns:
-        Positions, velocities, accelerations and ``pin.rnea`` torques at ``t_eval``.
+        Positions, velocities, accelerations and ``pin.rnea`` torques at ``t_eval`` (with the effects: the
+        torques the motors deliver, ``JointEffects.required``).
 
     Raises:
         ChaosplanError: Wrong sizes or names, times outside the plan, a plan that drives
@@ -420,7 +455,7 @@ def replay_hybrid(
     if t_eval.size == 0:
         return HybridReplay(t_eval, empty, empty, empty, empty, 0)
     t_eval = _checked_times(t_eval, t_f, t_start)
-    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), t_f)
+    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), t_f, effects)
     states = _integrate_by_knot_span(dyn.rhs, np.concatenate([q0[una], v0[una]]), plan, t_eval, rtol, atol, "replay_hybrid", t_start)
     Q, V, A, T = dyn.along(t_eval, states)
     return HybridReplay(t_eval, Q, V, A, T, dyn.n_rhs)
@@ -453,7 +488,8 @@ def _transition(
 
 
 def forward_transition(
-    model: pin.Model, tau_plan: Plan, q0: np.ndarray, v0: np.ndarray, rtol: float = 1e-8, atol: float = 1e-8
+    model: pin.Model, tau_plan: Plan, q0: np.ndarray, v0: np.ndarray, rtol: float = 1e-8, atol: float = 1e-8,
+    effects: JointEffects | None = None,
 ) -> np.ndarray:
     r"""How a torque plan's open-loop replay amplifies a change of the state: :math:`\Phi = \partial x(t_f) / \partial x(0)`.
 
@@ -462,7 +498,8 @@ def forward_transition(
     (``pin.computeABADerivatives``): :math:`A = \begin{pmatrix} 0 & I \\ \partial\ddot q/\partial q & \partial\ddot q/\partial\dot q \end{pmatrix}`.
     Its largest singular value bounds, to first order, how much a state error anywhere
     early in the motion (an integration or transcription error, or a disturbance) grows by
-    :math:`t_f`: a plan whose :math:`\|\Phi\|_2` is :math:`10^8` cannot be replayed open loop.
+    :math:`t_f`: a plan whose :math:`\|\Phi\|_2` is :math:`10^8` cannot be replayed open loop. With joint
+    ``effects`` (friction, wrenches: no analytic derivatives of theirs here) :math:`A` is a central difference.
 
     Returns:
         :math:`\Phi`, ``(2 nv, 2 nv)`` (rows and columns: ``q`` [rad] then ``v`` [rad/s]).
@@ -476,10 +513,14 @@ def forward_transition(
         raise ChaosplanError(f"the plan has {tau_plan.control_points.shape[1]} torque columns; the model has nv = {nv}")
     tau, t_f = torque_spline(tau_plan), float(tau_plan.t_f)
     data = model.createData()
+    applied = _applied(model, data, effects)
     top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[nq:], pin.aba(model, data, x[:nq], x[nq:], tau(min(max(t, 0.0), t_f)))])
+        return np.concatenate([x[nq:], pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau(min(max(t, 0.0), t_f))))])
+
+    if effects is not None:
+        return _transition(rhs, _differenced(rhs), np.concatenate([q0, v0]), tau_plan, rtol, atol, "forward_transition")
 
     def jac(t: float, x: np.ndarray) -> np.ndarray:
         da_dq, da_dv, _ = pin.computeABADerivatives(model, data, x[:nq], x[nq:], tau(min(max(t, 0.0), t_f)))
@@ -496,6 +537,7 @@ def hybrid_transition(
     passive: Mapping[str, Mapping[str, float]] | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-8,
+    effects: JointEffects | None = None,
 ) -> np.ndarray:
     r""":math:`\Phi = \partial y(t_f) / \partial y(0)` of a hybrid plan's unactuated state :math:`y = ({}^u q, {}^u\dot q)`.
 
@@ -512,17 +554,8 @@ def hybrid_transition(
     qa_spl = position_spline(plan)
     names, act, una = _joint_partition(model, plan)
     q0, v0 = _initial_state(q0, v0, nq, nv)
-    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), float(plan.t_f))
-
-    def jac(t: float, y: np.ndarray) -> np.ndarray:
-        cols = []
-        for i in range(y.size):
-            e = np.zeros(y.size)
-            e[i] = 1e-6 * (1.0 + abs(y[i]))
-            cols.append((dyn.rhs(t, y + e) - dyn.rhs(t, y - e)) / (2 * e[i]))
-        return np.column_stack(cols)
-
-    return _transition(dyn.rhs, jac, np.concatenate([q0[una], v0[una]]), plan, rtol, atol, "hybrid_transition")
+    dyn = _HybridDynamics(model, qa_spl, act, una, _passive_arrays(names, una, passive), float(plan.t_f), effects)
+    return _transition(dyn.rhs, _differenced(dyn.rhs), np.concatenate([q0[una], v0[una]]), plan, rtol, atol, "hybrid_transition")
 
 
 # --------------------------------------------------------------------------- #
@@ -542,7 +575,8 @@ class _ClosedLoop:
     the controller law is :meth:`chaosplan.controller.Controller.torque`.
     """
 
-    def __init__(self, model: pin.Model, plan: Plan, nominal: pin.Model | None, passive: Mapping[str, Mapping[str, float]] | None) -> None:
+    def __init__(self, model: pin.Model, plan: Plan, nominal: pin.Model | None, passive: Mapping[str, Mapping[str, float]] | None,
+                 effects: JointEffects | None = None) -> None:
         if plan.controller is None:
             raise ChaosplanError("replay_closed_loop needs a closed-loop plan (plan.controller is missing)")
         self.nq, self.nv = _check_nq_equals_nv(model, "replay_closed_loop")
@@ -553,6 +587,8 @@ class _ClosedLoop:
         if ctrl.needs_nominal and nominal is None:
             raise ChaosplanError(f"replay_closed_loop: the plan's controller ({ctrl.law}{', nominal feed-forward' if ctrl.nominal_feedforward else ''}) needs the nominal model")
         self.model, self.data, self.ctrl, self.t_f = model, model.createData(), ctrl, float(plan.t_f)
+        self.effects = effects
+        self.applied = _applied(model, self.data, effects)
         self.nominal = None if nominal is None else (nominal, nominal.createData())
         ref = position_spline(plan)
         self.ref = (ref, ref.derivative(1), ref.derivative(2))
@@ -577,6 +613,7 @@ class _ClosedLoop:
         return ref, ff, kp, kd
 
     def torque(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The controller's command on the actuated joints and the passive torque on the others."""
         ref, ff, kp, kd = self._at(t)
         tau = np.zeros(self.nv)
         tau[self.act] = self.ctrl.torque(q, v, ref, ff, kp, kd, self.nominal)
@@ -586,7 +623,7 @@ class _ClosedLoop:
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         self.n_rhs += 1
         q, v = x[: self.nq], x[self.nq :]
-        return np.concatenate([v, pin.aba(self.model, self.data, q, v, self.torque(t, q, v))])
+        return np.concatenate([v, pin.aba(self.model, self.data, q, v, self.applied(q, v, self.torque(t, q, v)))])
 
     def jac(self, t: float, x: np.ndarray) -> np.ndarray:
         r"""``d(q̇, q̈)/d(q, v)``: ABA's derivatives (``pin.computeABADerivatives``) and the law's,
@@ -616,6 +653,7 @@ def replay_closed_loop(
     rtol: float = 1e-10,
     atol: float = 1e-10,
     t_start: float = 0.0,
+    effects: JointEffects | None = None,
 ) -> ClosedLoopReplay:
     """Integrate the robot under the plan's tracking controller (DOP853, restarted at every knot).
 
@@ -626,14 +664,15 @@ def replay_closed_loop(
         t_eval: Output times [s] in ``[t_start, t_f]``, non-decreasing.
         nominal: The nominal robot (the model a ``computed_torque`` controller knows).
         passive: Passive torques of the unactuated joints (``plan.passive``).
+        effects: The robot's joint effects (friction, actuators, wrenches).
 
     Returns:
-        States, accelerations and the applied torques at ``t_eval``.
+        States, accelerations and the applied torques at ``t_eval`` (with actuator effects: as the motors deliver them).
 
     Raises:
         ChaosplanError: Not a closed-loop plan, wrong sizes, or an integration failure.
     """
-    loop = _ClosedLoop(model, plan, nominal, passive)
+    loop = _ClosedLoop(model, plan, nominal, passive, effects)
     q0, v0 = _initial_state(q0, v0, loop.nq, loop.nv)
     t_eval = np.asarray(t_eval, dtype=float).reshape(-1)
     if t_eval.size == 0:
@@ -644,7 +683,9 @@ def replay_closed_loop(
     n_rhs = loop.n_rhs
     Q, V = out[:, : loop.nq].copy(), out[:, loop.nq :].copy()
     T = np.stack([loop.torque(float(t), q, v) for t, q, v in zip(t_eval, Q, V)])
-    A = np.stack([pin.aba(model, loop.data, q, v, tau) for q, v, tau in zip(Q, V, T)])
+    A = np.stack([pin.aba(model, loop.data, q, v, loop.applied(q, v, tau)) for q, v, tau in zip(Q, V, T)])
+    if effects is not None:
+        T = np.stack([effects.delivered(tau) for tau in T])
     return ClosedLoopReplay(t_eval, Q, V, A, T, n_rhs)
 
 
@@ -657,6 +698,7 @@ def closed_loop_transition(
     passive: Mapping[str, Mapping[str, float]] | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-8,
+    effects: JointEffects | None = None,
 ) -> np.ndarray:
     r""":math:`\Phi = \partial x(t_f) / \partial x(0)` of the closed loop (as :func:`forward_transition`).
 
@@ -664,6 +706,6 @@ def closed_loop_transition(
     (:meth:`_ClosedLoop.jac`): gains that stabilise the motion make :math:`\|\Phi\|_2` small
     where the open-loop plan's is large.
     """
-    loop = _ClosedLoop(model, plan, nominal, passive)
+    loop = _ClosedLoop(model, plan, nominal, passive, effects)
     q0, v0 = _initial_state(q0, v0, loop.nq, loop.nv)
-    return _transition(loop.rhs, loop.jac, np.concatenate([q0, v0]), plan, rtol, atol, "closed_loop_transition", loop.breaks)
+    return _transition(loop.rhs, loop.jac if effects is None else _differenced(loop.rhs), np.concatenate([q0, v0]), plan, rtol, atol, "closed_loop_transition", loop.breaks)

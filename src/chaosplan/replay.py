@@ -1,7 +1,7 @@
 """How one robot follows a plan, independently of the NLP: one replayer per formulation.
 
-A replayer takes the robot of one parameter value (``UncertainInertia.model_at(theta)``)
-and returns its positions, velocities, accelerations and torques on a time grid,
+A replayer takes the robot of one parameter value (``UncertainInertia.model_at(theta)``, and its joint
+effects ``UncertainInertia.effects_at(theta)`` where an effect kind is declared) and returns its positions, velocities, accelerations and torques on a time grid,
 with Pinocchio's numeric algorithms (``pin.rnea`` for inverse plans) or an adaptive
 integrator (DOP853 of ``pin.aba`` for forward plans, of ``pin.crba`` and
 ``pin.nonLinearEffects`` for hybrid plans, of ``pin.aba`` under the plan's controller for
@@ -22,6 +22,7 @@ import pinocchio as pin
 from chaosplan.errors import ConfigError
 from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.plan import Plan
+from chaosplan.uncertainty.effects import JointEffects
 
 __all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "controller_nominal", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
 
@@ -54,7 +55,8 @@ class Replayer:
     """How a formulation's plan is replayed for one robot.
 
     Attributes:
-        replay: ``replay(model) -> DrawReplay`` for the robot of one draw (read, not modified).
+        replay: ``replay(model, effects=None) -> DrawReplay`` for the robot of one draw (read, not modified) and its
+            joint effects (:class:`~chaosplan.uncertainty.effects.JointEffects`, None: none).
         configuration_uncertain: Whether ``q(t)`` depends on the robot (forward and hybrid
             plans). When False the geometry is evaluated once and shared by every robot.
         method: One line for the reports (what was integrated, with what).
@@ -63,11 +65,16 @@ class Replayer:
             (forward plans).
     """
 
-    replay: Callable[[pin.Model], DrawReplay]
+    replay: Callable[..., DrawReplay]
     configuration_uncertain: bool
     method: str
     settings: dict[str, Any] = field(default_factory=dict)
     torque_deterministic: bool = False
+
+
+def _start(q0: np.ndarray, v0: np.ndarray, effects: JointEffects | None) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's start: the plan's, moved by its ``initial_state`` offsets."""
+    return (q0, v0) if effects is None else effects.start(q0, v0)
 
 
 def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
@@ -80,9 +87,12 @@ def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
         raise ConfigError("plan.json", f"an inverse plan must parameterise q, it gives {plan.quantity!r}")
     q, v, a = (plan.evaluate(t, k) for k in range(3))
 
-    def replay(model: pin.Model) -> DrawReplay:
+    def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
         data = model.createData()
-        tau = np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(t.size)])
+        if effects is None:
+            tau = np.stack([pin.rnea(model, data, q[k], v[k], a[k]).copy() for k in range(t.size)])
+        else:  # what the motors must deliver: friction added, the wrenches' share taken off
+            tau = np.stack([effects.required(model, data, q[k], v[k], a[k]) for k in range(t.size)])
         return DrawReplay(q, v, tau, 0, a)
 
     return Replayer(replay, False, "pin.rnea along the plan's q(t) (deterministic configuration)")
@@ -95,13 +105,14 @@ def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
     tau = plan.evaluate(t)  # (n_t, nv), the deterministic input
     q0, v0 = plan.initial_state(scn)
 
-    def replay(model: pin.Model) -> DrawReplay:
-        r = replay_forward(model, plan, q0, v0, t, rtol=rtol, atol=atol)
-        return DrawReplay(r.q, r.v, tau, r.n_rhs)
+    def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
+        r = replay_forward(model, plan, *_start(q0, v0, effects), t, rtol=rtol, atol=atol, effects=effects)
+        # the torques the motors deliver for the plan's commands (the commands themselves without actuator effects)
+        return DrawReplay(r.q, r.v, tau if effects is None else effects.delivered(tau), r.n_rhs)
 
     return Replayer(
         replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
-        {"rtol": rtol, "atol": atol}, torque_deterministic=True,
+        {"rtol": rtol, "atol": atol}, torque_deterministic=not any(p.kind == "actuator" for p in scn.inertia.parameters),
     )
 
 
@@ -117,8 +128,8 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
     q0, v0 = plan.initial_state(scn)
     passive = plan.passive_torques(scn)
 
-    def replay(model: pin.Model) -> DrawReplay:
-        r = replay_hybrid(model, plan, q0, v0, t, passive=passive, rtol=rtol, atol=atol)
+    def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
+        r = replay_hybrid(model, plan, *_start(q0, v0, effects), t, passive=passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     return Replayer(
@@ -147,8 +158,8 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
     passive = plan.passive_torques(scn)
     nominal = controller_nominal(scn, plan)
 
-    def replay(model: pin.Model) -> DrawReplay:
-        r = replay_closed_loop(model, plan, q0, v0, t, nominal, passive, rtol=rtol, atol=atol)
+    def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
+        r = replay_closed_loop(model, plan, *_start(q0, v0, effects), t, nominal, passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     return Replayer(

@@ -23,8 +23,9 @@ from chaosplan.controller import ControllerSpec, controller_from_config
 from chaosplan.scene import Scene, scenes_from_config
 from chaosplan.config import RunConfig
 from chaosplan.dynamics import CasadiDynamics
+from chaosplan.dynamics.effects import point_dynamics
 from chaosplan.errors import ChaosplanError, ConfigError, RobotError, not_found
-from chaosplan.pce import Collocation, PolynomialChaosBasis, tensor_quadrature
+from chaosplan.pce import Collocation, PolynomialChaosBasis, collocation_points, tensor_quadrature
 from chaosplan.pce.statistics import chance_alpha
 from chaosplan.preflight import check_ends
 from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link, suggested_end_effector_frame
@@ -33,15 +34,21 @@ from chaosplan.terms.backoff import Backoffs
 from chaosplan.uncertainty import UncertainInertia, link_on_the_world, parameter_from_dict, payload_from_dict, payload_on_the_world
 
 
+#: Above this many points a tensor Gauss rule (``gpc.quadrature_points`` ** n_params) gives way to a scrambled
+#: Sobol' rule of this many points with equal weights (13 dimensions of 16 points would be 6.6e15).
+MAX_TENSOR_QUADRATURE = 4096
+
+
 @dataclass
 class GpcSetup:
     """The LSCM of Sec. 4 for the declared parameters.
 
     Attributes:
         collocation: Basis, points, collocation matrix A (Eq. 40), projector A# (Eq. 41).
-        pi_points: Dynamic parameters at every collocation point, (n_cp, n_pi).
-        pi_coeffs: Their gPC coefficients A# pi_points, (n_b, n_pi). Because RNEA is
-            linear in pi, the torque coefficients at a node are Y(q, v, a) pi_coeffs^T.
+        pi_points: What every collocation point's dynamics take (``UncertainInertia.point_parameters_at``):
+            the dynamic parameters and, with effect kinds, the effect vector, (n_cp, n_pi [+ n_e]).
+        pi_coeffs: Their gPC coefficients A# pi_points, (n_b, n_pi [+ n_e]). Because RNEA is
+            linear in pi (and in the effects), the torque coefficients at a node are Y(q, v, a) pi_coeffs^T.
     """
 
     collocation: Collocation
@@ -213,6 +220,7 @@ class Scenario:
     obstacles: list[Obstacle]
     distance: SignedDistance | None
     pi_nominal: np.ndarray  # dynamic parameters of the nominal robot
+    p_nominal: np.ndarray = field(default_factory=lambda: np.zeros(0))  # what its point dynamics take (pi, effects)
     hybrid: HybridSplit | None = None  # the actuated/unactuated split (formulation 'hybrid' only)
     half_spaces: list[HalfSpace] = field(default_factory=list)  # unit normals, resolved once
     joint_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))  # z_i of Eq. (51)-(53), (nv,)
@@ -224,6 +232,13 @@ class Scenario:
     # How far inside the claimed bounds the NLP imposes them (the dense-grid refinement of
     # chaosplan.runner.run_scenario; none at first): the builds read chaosplan.terms.backoff's helpers.
     backoffs: Backoffs = field(default_factory=Backoffs)
+
+    @cached_property
+    def point_dynamics(self) -> Any:
+        """The dynamics every planning point is evaluated with: :attr:`dynamics`, or with the joint effects
+        (:class:`chaosplan.dynamics.effects.EffectDynamics`) where an effect kind is declared; they take the
+        second array of :attr:`planning_points`."""
+        return point_dynamics(self.dynamics, self.inertia.layout)
 
     @property
     def uncertain(self) -> bool:
@@ -359,7 +374,7 @@ class Scenario:
             assert self.gpc is not None
             coll = self.gpc.collocation
             return np.asarray(coll.physical_points, dtype=float), np.asarray(self.gpc.pi_points, dtype=float), np.asarray(coll.projector)
-        return self.inertia.nominal[None, :], self.pi_nominal[None, :], np.ones((1, 1))
+        return self.inertia.nominal[None, :], self.p_nominal[None, :], np.ones((1, 1))
 
     def spread_points(self, spread: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:attr:`planning_points` with the parameters moved to ``nominal + spread * (theta_k - nominal)``
@@ -369,7 +384,7 @@ class Scenario:
             return thetas, pis, proj
         nominal = np.asarray(self.inertia.nominal, dtype=float)
         thetas = nominal + float(spread) * (thetas - nominal)
-        return thetas, np.asarray(self.inertia.dynamic_parameters_at(thetas), dtype=float), proj
+        return thetas, np.asarray(self.inertia.point_parameters_at(thetas), dtype=float), proj
 
     @cached_property
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
@@ -379,7 +394,11 @@ class Scenario:
         if self.gpc is None:
             return np.ones((1, 1)), np.ones(1)
         basis = self.gpc.collocation.basis
-        xi, w = tensor_quadrature(basis.distributions, self.config.gpc.quadrature_points)
+        n = self.config.gpc.quadrature_points
+        if n ** basis.n_params > MAX_TENSOR_QUADRATURE:  # many dimensions: a scrambled Sobol' rule, equal weights
+            xi = collocation_points(basis.distributions, MAX_TENSOR_QUADRATURE, "sobol", self.config.gpc.seed)
+            return np.asarray(basis.evaluate(xi), dtype=float), np.full(MAX_TENSOR_QUADRATURE, 1.0 / MAX_TENSOR_QUADRATURE)
+        xi, w = tensor_quadrature(basis.distributions, n)
         return np.asarray(basis.evaluate(xi), dtype=float), np.asarray(w, dtype=float)
 
     @property
@@ -392,7 +411,13 @@ class Scenario:
         if self.uncertain:
             assert self.gpc is not None
             return self.gpc.pi_coeffs
-        return self.pi_nominal[None, :]
+        return self.p_nominal[None, :]
+
+    def planning_starts(self, spread: float = 1.0) -> np.ndarray:
+        """Every planning point's start state ``(n_cp, 2 nv)``: ``(q0, v0)`` plus its ``initial_state`` offsets
+        (at :meth:`spread_points`' ``spread``)."""
+        thetas = self.spread_points(spread)[0]
+        return np.concatenate([self.q0, self.v0])[None, :] + self.inertia.start_offsets_at(thetas)
 
 
 def _array_or_none(values: Sequence[float] | None) -> np.ndarray | None:
@@ -450,11 +475,11 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
     _check_against_robot(cfg, robot)
     obstacles, scenes, self_pairs, distance = _collision_setup(cfg, robot, base_dir, q0, qf)
     hybrid = _hybrid_split(cfg, list(robot.joint_names), robot)
+    _check_effect_joints(cfg, inertia, hybrid)
     state_lower, state_upper = _state_bounds(cfg, model)
     _check_end_states(robot, state_lower, state_upper, q0, v0, qf, vf)
-    controller = None
-    if cfg.controller is not None:
-        controller = controller_from_config(cfg, list(robot.joint_names), hybrid.actuated if hybrid is not None else np.arange(nv))
+    controller = None if cfg.controller is None else controller_from_config(
+        cfg, list(robot.joint_names), hybrid.actuated if hybrid is not None else np.arange(nv))
 
     scn = Scenario(
         config=cfg,
@@ -475,6 +500,7 @@ def build_scenario(cfg: RunConfig, base_dir: str | Path = ".") -> Scenario:
         obstacles=obstacles,
         distance=distance,
         pi_nominal=inertia.dynamic_parameters(inertia.nominal),
+        p_nominal=inertia.point_parameters_at(inertia.nominal)[0],
         hybrid=hybrid,
         half_spaces=[
             HalfSpace(i, np.asarray(hs.normal, dtype=float) / np.linalg.norm(hs.normal), float(hs.offset), tuple(hs.frames))
@@ -507,6 +533,22 @@ def _uncertain_inertia(cfg: RunConfig, robot: Robot) -> tuple[RunConfig, Uncerta
         object.__setattr__(cons, "alpha", chance_alpha(cfg.constraints.chance, [p.distribution for p in params]))  # not "set"
         cfg = cfg.model_copy(update={"constraints": cons})
     return cfg, inertia
+
+
+def _check_effect_joints(cfg: RunConfig, inertia: UncertainInertia, hybrid: HybridSplit | None) -> None:
+    """Refuse a joint effect on a joint where it means nothing: a start offset of a joint whose motion a hybrid
+    plan prescribes, an actuator of a joint with no motor (unactuated)."""
+    if hybrid is None:
+        return
+    names = list(inertia.model.names)[1:]
+    actuated = {names[i] for i in hybrid.actuated}
+    for i, p in enumerate(inertia.parameters):
+        path = f"uncertainty.parameters[{i}].joint"
+        if p.kind == "initial_state" and cfg.formulation == "hybrid" and p.joint in actuated:
+            raise ConfigError(path, f"joint {p.joint!r} is actuated: a hybrid plan prescribes its motion from task.q0 "
+                              "(an uncertain start is for the unactuated joints, which it integrates)")
+        if p.kind == "actuator" and p.joint not in actuated:
+            raise ConfigError(path, f"joint {p.joint!r} is unactuated: it has no motor whose gain or bias could be uncertain")
 
 
 def _collision_setup(cfg: RunConfig, robot: Robot, base_dir: Path, q0: np.ndarray,
@@ -603,7 +645,7 @@ def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:
         coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
     except ChaosplanError as exc:
         raise ConfigError("gpc", str(exc)) from None
-    pi_points = inertia.dynamic_parameters_at(coll.physical_points)
+    pi_points = inertia.point_parameters_at(coll.physical_points)
     pi_coeffs = np.asarray(coll.coefficients(pi_points))
     # Parameters that do not vary have higher coefficients of pure round-off (1e-17);
     # zero them so they do not bloat the regressor products of the NLP.

@@ -88,10 +88,12 @@ class HermiteSimpson:
         return np.concatenate([np.r_[1.0, np.full(N - 2, 2.0), 1.0], np.full(M, 4.0)]) / (6.0 * M)
 
     def states(self, b: NLPBuilder, nx: int, n_cp: int, lower: np.ndarray, upper: np.ndarray, x_start: np.ndarray) -> TranscribedStates:
-        """Add the state variables of ``n_cp`` points, bounded by ``lower``/``upper`` ``(nx,)``, starting at ``x_start``."""
+        """Add the state variables of ``n_cp`` points, bounded by ``lower``/``upper`` ``(nx,)``, starting at ``x_start``
+        (``(nx,)``, every point's; or ``(n_cp, nx)``, one per point: an uncertain start)."""
         N, M = self.N, self.M
         lbX, ubX = np.tile(lower[:, None], (1, n_cp * N)), np.tile(upper[:, None], (1, n_cp * N))
-        lbX[:, 0::N] = ubX[:, 0::N] = np.asarray(x_start, dtype=float)[:, None]  # x_k(0) = x_start for every point
+        starts = np.broadcast_to(np.asarray(x_start, dtype=float), (n_cp, nx))
+        lbX[:, 0::N] = ubX[:, 0::N] = starts.T  # x_k(0) = its start for every point
         X = b.variable("x", (nx, n_cp * N), lb=lbX, ub=ubX)
         Xm = b.variable("x_mid", (nx, n_cp * M), lb=np.tile(lower[:, None], (1, n_cp * M)), ub=np.tile(upper[:, None], (1, n_cp * M)))
         return TranscribedStates(X, Xm, [X[:, k * N : (k + 1) * N] for k in range(n_cp)], [Xm[:, k * M : (k + 1) * M] for k in range(n_cp)])

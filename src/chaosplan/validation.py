@@ -640,7 +640,7 @@ def replay_chunk(spec: ReplaySpec, chunk: DrawChunk, on_draw: Callable[[int], No
     for k, theta in enumerate(thetas):
         t0 = time.perf_counter()
         try:
-            r = replayer.replay(scn.inertia.model_at(theta))
+            r = replayer.replay(*scn.inertia.robot_at(theta))
         except ChaosplanError as exc:
             draw = f"draw {chunk.start + k} ({dict(zip(scn.inertia.names, map(float, theta)))}): {exc}"
             return ChunkResult(chunk.index, thetas, {}, error=draw)

@@ -483,7 +483,13 @@ class CasadiDynamics:
         """
         s = self._symbols()
         q, v, tau, pi = s["q"], s["v"], s["tau"], s["pi"]
+        a = self.aba_expr(q, v, tau, pi)
+        return ca.Function("aba", [q, v, tau, pi], [a], ["q", "v", "tau", "pi"], ["a"])
+
+    def aba_expr(self, q: ca.SX, v: ca.SX, tau: ca.SX, pi: ca.SX, armature: ca.SX | None = None) -> ca.SX:
+        """The expression of :attr:`aba` with the armature ``(nv,)`` an argument (default: the model's)."""
         joints = self._joints
+        arm = [j.armature for j in joints] if armature is None else [armature[j.idx_v] for j in joints]
         X = self._placements(q)
         n = len(joints)
         # Pass 1: velocities, velocity-product accelerations c_i, bias forces p_i.
@@ -503,7 +509,7 @@ class CasadiDynamics:
         for i in range(n, 0, -1):
             j, k = joints[i - 1], i - 1
             U[k] = IA[k] @ j.S
-            D_inv[k] = 1 / (ca.dot(j.S, U[k]) + j.armature)
+            D_inv[k] = 1 / (ca.dot(j.S, U[k]) + arm[k])
             u[k] = tau[j.idx_v] - ca.dot(j.S, pA[k])
             if j.parent > 0:
                 Ia = IA[k] - D_inv[k] * (U[k] @ U[k].T)
@@ -520,7 +526,33 @@ class CasadiDynamics:
             a_i = _motion_to_child(R, p, acc[j.parent]) + c[k]
             qdd[j.idx_v] = D_inv[k] * (u[k] - ca.dot(U[k], a_i))
             acc[i] = a_i + j.S * qdd[j.idx_v]
-        return ca.Function("aba", [q, v, tau, pi], [ca.vertcat(*qdd)], ["q", "v", "tau", "pi"], ["a"])
+        return ca.vertcat(*qdd)
+
+    def wrench_torque_expr(self, q: ca.SX, wrenches: Sequence[tuple[int, bool, ca.SX]]) -> ca.SX:
+        r"""The generalized force :math:`\sum_w J_w(q)^T w` ``(nv,)`` of wrenches at frames.
+
+        Each wrench is ``(frame index, world, w)`` with ``w`` ``(6,)`` (force; torque) at the frame's
+        origin, along the world's axes (``world``) or the frame's. The force is carried to its parent
+        joint's frame and down the chain to the root (the backward pass of RNEA), each joint taking
+        :math:`S_i^T F_i`: :math:`J^T w` without forming :math:`J`.
+        """
+        X = self._placements(q)
+        frames = self._frame_table.frames
+        forces: list[ca.SX] = [ca.SX.zeros(6) for _ in self._joints]
+        for fid, world, w in wrenches:
+            f = frames[fid]
+            w = ca.SX(w)
+            if world:  # world axes -> the frame's axes (both at the frame's origin)
+                R_world = self.frame_placement(fid)(q)[1]
+                w = ca.vertcat(R_world.T @ w[:3], R_world.T @ w[3:])
+            forces[int(f.parentJoint) - 1] += _force_to_parent(_sparse_dm(f.placement.rotation), _sparse_dm(f.placement.translation), w)
+        tau = [ca.SX(0)] * self._nv
+        for i in range(len(self._joints), 0, -1):
+            j, (R, p) = self._joints[i - 1], X[i - 1]
+            tau[j.idx_v] = ca.dot(j.S, forces[i - 1])
+            if j.parent > 0:
+                forces[j.parent - 1] += _force_to_parent(R, p, forces[i - 1])
+        return ca.vertcat(*tau)
 
     @cached_property
     def to_configuration(self) -> ca.Function:

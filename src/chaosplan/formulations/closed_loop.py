@@ -103,15 +103,27 @@ def actuated_dynamics(scn: Scenario) -> ca.Function:
     second derivative 100 times the size of either."""
     spec, nv = _spec(scn), scn.nv
     act, una = [int(i) for i in spec.actuated], [int(i) for i in _unactuated(scn)]
-    x, tau_a, pi = ca.SX.sym("x", 2 * nv), ca.SX.sym("tau_a", len(act)), ca.SX.sym("pi", scn.dynamics.n_params)
+    x, tau_a, pi = ca.SX.sym("x", 2 * nv), ca.SX.sym("tau_a", len(act)), ca.SX.sym("pi", scn.point_dynamics.n_params)
     tau = ca.SX.zeros(nv)
     tau[act] = tau_a
     if una:
         h = scn.hybrid
         assert h is not None
         tau[una] = h.passive_torque(x[una], x[[nv + j for j in una]])
-    a = scn.dynamics.aba(x[:nv], x[nv:], tau, pi)
+    a = scn.point_dynamics.aba(x[:nv], x[nv:], tau, pi)
     return ca.Function("actuated_dynamics", [x, tau_a, pi], [ca.vertcat(x[nv:], a)], ["x", "tau_a", "pi"], ["xdot"])
+
+
+def _delivered(scn: Scenario, T: Any, p: np.ndarray) -> Any:
+    r"""A point's actuated commands ``T`` ``(n_a, m)`` as its motors deliver them, :math:`k\,\tau + \beta`
+    (its gains and biases from its parameters ``p``, :attr:`Scenario.point_dynamics`); ``T`` without effects."""
+    layout = scn.inertia.layout
+    if layout is None:
+        return T
+    act = _spec(scn).actuated
+    e = np.asarray(p, dtype=float)[scn.dynamics.n_params :]
+    gain, bias = e[layout.block("gain")][act], e[layout.block("bias")][act]
+    return T if np.all(gain == 1.0) and not np.any(bias) else ca.mtimes(ca.diag(ca.DM(gain)), T) + ca.repmat(ca.DM(bias), 1, T.shape[1])
 
 
 def _scaled_law(law: ca.Function) -> ca.Function:
@@ -210,10 +222,11 @@ class ClosedLoopNLP(TranscribedNLP):
         passive = plan.passive_torques(scn)
 
         def replay(theta: np.ndarray) -> Any:
-            model = scn.inertia.model_at(theta)
+            model, effects = scn.inertia.robot_at(theta)
+            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
-                r = replay_closed_loop(model, plan, scn.q0, scn.v0, t, nominal, passive, rtol=1e-8, atol=1e-8)
+                r = replay_closed_loop(model, plan, q0, v0, t, nominal, passive, rtol=1e-8, atol=1e-8, effects=effects)
                 return np.clip(np.hstack([r.q, r.v]), scn.state_lower, scn.state_upper)
 
             return states
@@ -303,7 +316,7 @@ def _values_of_open_loop(nlp: ClosedLoopNLP, plan: Plan, t_f: float) -> dict[str
     if plan.formulation not in replayers:
         raise ConfigError("solver.warm_start", f"a {plan.formulation!r} plan cannot start a closed-loop plan")
     s = np.linspace(0.0, 1.0, max(201, 10 * scn.spline.n_ctrl))
-    r = replayers[plan.formulation](scn, plan, s * float(plan.t_f), 1e-8, 1e-8).replay(scn.inertia.model_at(scn.inertia.nominal))
+    r = replayers[plan.formulation](scn, plan, s * float(plan.t_f), 1e-8, 1e-8).replay(*scn.inertia.robot_at(scn.inertia.nominal))
     head, tail = scn.end_control_points(t_f)
     values: dict[str, np.ndarray] = {"t_f": np.array([[t_f]]), "P": fit_free_control_points(scn.spline, s, r.q, head, tail)}
     if spec.feedforward:
@@ -366,7 +379,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0, kernels: bool | None =
     P = ca.vertcat(symbolic(head), Pf, symbolic(tail))
     F = b.variable("F", (sp.n_ctrl, n_a)) if spec.feedforward else None
     G = _gain_variables(b, spec)
-    st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
+    st = hs.states(b, nx, n_cp, *state_bounds(scn), scn.planning_starts(spread))
 
     def inputs(name: str, s: np.ndarray) -> tuple[list[Any], Any, Any, Any]:
         """The reference spline's values and derivatives in normalised time ``(nv, m)`` each, feed-forward
@@ -388,7 +401,7 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0, kernels: bool | None =
                [b.call(f, Xm, T, ca.DM(pk)) for Xm, T, pk in zip(st.mids, Tm, pis)])
 
     # The applied torque, feedback included: mu +/- alpha sigma at the nodes and midpoints (Eq. 48, 56).
-    T_all = [ca.horzcat(a, m) for a, m in zip(Tn, Tm)]  # (n_a, 2N - 1) per point
+    T_all = [_delivered(scn, ca.horzcat(a, m), pk) for a, m, pk in zip(Tn, Tm, pis)]  # (n_a, 2N - 1) per point
     mu, var = mean_variance(proj, T_all)
     TorqueBounds(*(x[act] for x in torque_bounds(scn)), scn.alpha).apply(b, mu, var if n_cp > 1 else None)
 

@@ -92,7 +92,7 @@ from chaosplan.plan import Plan
 from chaosplan.replay import forward_replayer
 from chaosplan.scenario import Scenario
 from chaosplan.terms import Quantities, TorqueBounds, apply_objective, terminal_errors
-from chaosplan.terms.backoff import collision_term, half_spaces, state_bounds, torque_bounds
+from chaosplan.terms.backoff import collision_term, command_bounds, half_spaces, state_bounds
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
 
 __all__ = [
@@ -204,10 +204,11 @@ class ForwardNLP(TranscribedNLP):
         plan = Plan.from_scenario(scn, "forward", "tau", P0, t_f0)
 
         def replay(theta: np.ndarray) -> Any:
-            model = scn.inertia.model_at(theta)
+            model, effects = scn.inertia.robot_at(theta)
+            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
-                r = replay_forward(model, plan, scn.q0, scn.v0, t, rtol=1e-8, atol=1e-8)
+                r = replay_forward(model, plan, q0, v0, t, rtol=1e-8, atol=1e-8, effects=effects)
                 return np.clip(np.hstack([r.q, r.v]), scn.state_lower, scn.state_upper)
 
             return states
@@ -224,12 +225,13 @@ class ForwardNLP(TranscribedNLP):
 
 
 def state_derivative_function(scn: Scenario) -> ca.Function:
-    """``state_derivative(x, tau, pi) -> xdot`` with ``x = (q, v)`` and ABA (Eq. 13, 34)."""
+    """``state_derivative(x, tau, pi) -> xdot`` with ``x = (q, v)`` and ABA (Eq. 13, 34); ``pi`` a point's
+    parameters (:attr:`Scenario.point_dynamics`: with the joint effects, ``tau`` is the command)."""
     nv = scn.nv
     x = ca.SX.sym("x", 2 * nv)
     tau = ca.SX.sym("tau", nv)
-    pi = ca.SX.sym("pi", scn.dynamics.n_params)
-    a = scn.dynamics.aba(x[:nv], x[nv:], tau, pi)
+    pi = ca.SX.sym("pi", scn.point_dynamics.n_params)
+    a = scn.point_dynamics.aba(x[:nv], x[nv:], tau, pi)
     return ca.Function("state_derivative", [x, tau, pi], [ca.vertcat(x[nv:], a)], ["x", "tau", "pi"], ["xdot"])
 
 
@@ -258,7 +260,7 @@ def guess_torques(scn: Scenario, t_f: float) -> np.ndarray:
     tau = rnea_trajectory(scn.inertia.model_at(scn.inertia.nominal), q, v, a)
     P = np.linalg.lstsq(scn.spline.basis(s), tau, rcond=None)[0]
     # Control points within the torque bounds keep the whole spline within them (convex hull).
-    return np.clip(P, scn.tau_lower, scn.tau_upper)
+    return np.clip(P, *command_bounds(scn))
 
 
 # --------------------------------------------------------------------------- the NLP
@@ -282,7 +284,7 @@ def build_forward(scn: Scenario, kernels: bool | None = None) -> ForwardNLP:
     b = Forward.builder(scn, kernels)
     t_f = final_time(b, scn)
     P = b.variable("P", (sp.n_ctrl, nv))
-    st = hs.states(b, nx, n_cp, *state_bounds(scn), np.concatenate([scn.q0, scn.v0]))
+    st = hs.states(b, nx, n_cp, *state_bounds(scn), scn.planning_starts())
 
     # Every point's robot driven by the one torque spline, at the nodes and midpoints.
     # (N, nv), (N-1, nv) [N m]; with kernels lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
@@ -291,8 +293,9 @@ def build_forward(scn: Scenario, kernels: bool | None = None) -> ForwardNLP:
     hs.defects(b, t_f, st, [b.call(f, X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
                [b.call(f, Xm, Tm.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)])
 
-    # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull).
-    TorqueBounds(*torque_bounds(scn), scn.alpha).apply(b, P, joint_axis=1)
+    # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull); with
+    # uncertain actuators on the command, so that every robot's motors deliver within the bounds.
+    TorqueBounds(*command_bounds(scn), scn.alpha).apply(b, P, joint_axis=1)
     scn.terminal.apply(b, st.ends, np.concatenate([scn.qf, scn.vf]), _terminal_errors(scn, st.ends), proj)
     state_geometry(scn, b, st, proj)
     # Eq. (21)-(23): time, and the effort and jerk exact (the torques are a deterministic spline); Eq. (52): the

@@ -127,7 +127,7 @@ def hybrid_dynamics_function(scn: Scenario) -> ca.Function:
     ``pi`` ``(n_params,)``. Outputs: ``a_u`` ``(n_u,)`` [rad/s^2], ``tau_a`` ``(n_a,)`` [N m].
     """
     hs = _split(scn)
-    dyn = scn.dynamics
+    dyn = scn.point_dynamics  # with the joint effects (friction, armature, wrenches) where declared
     nv = scn.nv
     act, una = [int(i) for i in hs.actuated], [int(i) for i in hs.unactuated]
     q, v = ca.SX.sym("q", nv), ca.SX.sym("v", nv)
@@ -307,10 +307,11 @@ class HybridNLP(TranscribedNLP):
         una = hs.unactuated
 
         def replay(theta: np.ndarray) -> Any:
-            model = scn.inertia.model_at(theta)
+            model, effects = scn.inertia.robot_at(theta)
+            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
-                r = replay_hybrid(model, plan, scn.q0, scn.v0, t, hs.passive_dict(), rtol=1e-8, atol=1e-8)
+                r = replay_hybrid(model, plan, q0, v0, t, hs.passive_dict(), rtol=1e-8, atol=1e-8, effects=effects)
                 return np.clip(np.hstack([r.q[:, una], r.v[:, una]]), lo, hi)
 
             return states
@@ -388,7 +389,7 @@ def build_hybrid(scn: Scenario, spread: float = 1.0, feasibility: bool = False, 
     head, tail = _end_points(scn, t_f)
     P = ca.vertcat(symbolic(head), Pf, symbolic(tail))  # (n_ctrl, n_a)
     lo_x, hi_x = _unactuated_bounds(scn)
-    st = tr.states(b, 2 * n_u, n_cp, lo_x, hi_x, np.concatenate([scn.q0[una], scn.v0[una]]))
+    st = tr.states(b, 2 * n_u, n_cp, lo_x, hi_x, scn.planning_starts(spread)[:, una + [scn.nv + j for j in una]])
 
     # Actuated kinematics from the spline at the nodes and midpoints (Eq. 6-9, derivatives scale with 1/t_f).
     Qa, Va, Aa = (ca.mtimes(sp.basis_casadi(tr.s, k), P) / t_f**k for k in range(3))  # (N, n_a) each

@@ -66,16 +66,18 @@ class InverseNLP:
 
 def torque_coefficient_function(scn: Scenario, pi_coeffs: np.ndarray) -> ca.Function:
     """``tau_coeffs(q, v, a) -> C`` (nv, n_b): gPC coefficients of the torques at one node, from the shared
-    regressor (RNEA is linear in the dynamic parameters).
+    regressor (RNEA is linear in the dynamic parameters, and the torque of the joint effects in theirs).
 
     Args:
-        pi_coeffs: gPC coefficients of the dynamic parameters, (n_b, n_pi); one row
+        pi_coeffs: gPC coefficients of the points' parameters, (n_b, n_pi [+ n_e]); one row
             for a deterministic robot.
     """
-    nv = scn.nv
+    nv, n_pi = scn.nv, scn.dynamics.n_params
     q, v, a = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
     armature = np.asarray(scn.robot.model.armature, dtype=float)
-    C = ca.mtimes(scn.dynamics.regressor(q, v, a), ca.sparsify(ca.DM(pi_coeffs.T)))  # (nv, n_b)
+    C = ca.mtimes(scn.dynamics.regressor(q, v, a), ca.sparsify(ca.DM(pi_coeffs[:, :n_pi].T)))  # (nv, n_b)
+    if pi_coeffs.shape[1] > n_pi:  # the joint effects (friction, armature, wrenches): linear in their coefficients too
+        C = C + ca.mtimes(scn.point_dynamics.effect_regressor(q, v, a), ca.sparsify(ca.DM(pi_coeffs[:, n_pi:].T)))
     C[:, 0] = C[:, 0] + armature * a
     return ca.Function("tau_coeffs", [q, v, a], [C], ["q", "v", "a"], ["C"])
 

@@ -19,13 +19,17 @@ from typing import Any
 
 from chaosplan.errors import ConfigError
 
-__all__ = ["OBJECTIVE_TERMS", "SUPPORT", "TERMINAL_TERMS", "Support", "check_config", "who_supports"]
+__all__ = ["OBJECTIVE_TERMS", "SUPPORT", "TERMINAL_TERMS", "UNCERTAINTY_KINDS", "Support", "check_config", "who_supports"]
 
 #: Every ``objective.terms`` key, in the order the config's messages list them (each built by a term of
 #: :data:`chaosplan.terms.OBJECTIVES`, or the terminal ones by the terminal conditions).
 OBJECTIVE_TERMS = ("time", "effort", "power", "jerk", "terminal_error", "terminal_variance", "tracking")
 #: The terms of an uncertain end state (Eq. 44-45): for the formulations that integrate states.
 TERMINAL_TERMS = ("terminal_error", "terminal_variance")
+#: Every ``uncertainty.parameters[].kind`` (:data:`chaosplan.uncertainty.KINDS`, checked equal by a test): the
+#: inertial kinds, which every formulation takes, then the joint effects.
+INERTIAL_KINDS = ("payload", "link_mass", "link_scale", "com_offset", "payload_com")
+UNCERTAINTY_KINDS = INERTIAL_KINDS + ("joint_friction", "armature", "actuator", "initial_state", "external_wrench")
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,7 @@ class Support:
         sections: Config sections that belong to it (``terminal``, ``transcription``, ``hybrid``, ``controller``).
         solver: ``solver`` keys that mean something for it (``multistart``, ``continuation``, ``effort_start``).
         guess: ``solver.initial_guess`` / ``multistart[i]`` keys it reads beyond ``offset``.
+        kinds: ``uncertainty.parameters[].kind`` values it models.
         requires: Sections it cannot be built without, with why.
         why: Why a key it refuses means nothing for it (the end of the error message).
     """
@@ -47,6 +52,7 @@ class Support:
     sections: frozenset[str] = frozenset()
     solver: frozenset[str] = frozenset()
     guess: frozenset[str] = frozenset()
+    kinds: frozenset[str] = frozenset(UNCERTAINTY_KINDS)
     requires: dict[str, str] = field(default_factory=dict)
     why: dict[str, str] = field(default_factory=dict)
 
@@ -59,7 +65,10 @@ SUPPORT: dict[str, Support] = {
     "inverse": Support(
         objective_terms=frozenset({"time", "effort", "power", "jerk"}),
         solver=frozenset({"multistart", "effort_start"}),
+        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator", "initial_state"},
         why={"terminal": "an inverse plan meets its end conditions exactly",
+             "actuator": "an inverse plan's torques are what each robot needs, not a command a gain could scale",
+             "initial_state": "an inverse plan prescribes q(t) from task.q0; a start that differs is a different plan",
              "transcription": "an inverse plan integrates no ODE",
              "terminal_error": "an inverse plan's end state is deterministic",
              "terminal_variance": "an inverse plan's end state is deterministic"},
@@ -74,6 +83,8 @@ SUPPORT: dict[str, Support] = {
         sections=_STATES | {"hybrid"},
         solver=frozenset({"multistart", "continuation"}),
         guess=frozenset({"amplitude", "cycles", "t_f"}),
+        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator"},
+        why={"actuator": "a hybrid plan's actuated torques are what each robot needs, not a command a gain could scale"},
         requires={"hybrid": "formulation 'hybrid' needs a hybrid section naming the actuated (or unactuated) joints"},
     ),
     "closed_loop": Support(
@@ -126,6 +137,10 @@ def check_config(cfg: Any) -> None:
     for key in ("multistart", "continuation", "effort_start"):
         if key in cfg.solver.model_fields_set and key not in s.solver:
             raise _refuse(f"solver.{key}", "solver", key, name)
+    for i, p in enumerate(cfg.uncertainty.parameters):
+        kind = p.get("kind") if isinstance(p, dict) else None
+        if kind in UNCERTAINTY_KINDS and kind not in s.kinds:
+            raise _refuse(f"uncertainty.parameters[{i}].kind", "kinds", kind, name)
     guesses = [("solver.initial_guess", cfg.solver.initial_guess)]
     guesses += [(f"solver.multistart[{i}]", g) for i, g in enumerate(cfg.solver.multistart)]
     for path, guess in guesses:

@@ -77,6 +77,22 @@ def torque_bounds(scn: Any) -> tuple[np.ndarray, np.ndarray]:
     return scn.tau_lower + _per_joint(scn, bo.torque_lower), scn.tau_upper - _per_joint(scn, bo.torque_upper)
 
 
+def command_bounds(scn: Any) -> tuple[np.ndarray, np.ndarray]:
+    r"""Bounds on a deterministic torque command ``(nv,)`` each such that what every robot's motors deliver,
+    :math:`k\,\tau_{cmd} + \beta`, stays within :func:`torque_bounds` for every gain and bias of the family
+    (``UncertainInertia.actuator_ranges``): :func:`torque_bounds` itself without ``actuator`` parameters.
+
+    With :math:`k > 0`, :math:`k\tau + \beta \le u` for every :math:`k \in [k_-, k_+]`, :math:`\beta \le \beta_+`
+    is :math:`\tau \le (u - \beta_+)/k_+` where that is >= 0, else :math:`(u - \beta_+)/k_-`; the lower bound likewise.
+    """
+    lower, upper = torque_bounds(scn)
+    if not any(p.kind == "actuator" for p in scn.inertia.parameters):
+        return lower, upper
+    k_lo, k_hi, b_lo, b_hi = scn.inertia.actuator_ranges(scn.uncertain, scn.planning_points[0])
+    up, lo = upper - b_hi, lower - b_lo
+    return np.where(lo <= 0, lo / k_hi, lo / k_lo), np.where(up >= 0, up / k_hi, up / k_lo)
+
+
 def state_bounds(scn: Any) -> tuple[np.ndarray, np.ndarray]:
     """The bounds on ``x = (q, v)`` the NLP imposes, ``(2 nv,)`` each: the claimed ones, backed off."""
     bo: Backoffs = scn.backoffs

@@ -17,7 +17,8 @@ import pinocchio as pin
 
 from chaosplan.config import eval_number, is_number
 from chaosplan.errors import ConfigError, DistributionError, RobotError
-from chaosplan.robot import resolve_link
+from chaosplan.robot import resolve_joint, resolve_link
+from chaosplan.uncertainty.effects import JointEffects, Wrench
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
@@ -176,6 +177,8 @@ class Kind:
         attaches_payload: Whether it attaches a payload body (one a ``payload_com`` may move).
         positive: What must stay > 0 over the distribution's support (``"mass"``, ``"scale factor"``), or None.
         order: Where its change of a link's body comes among the kinds on the same link (lower first).
+        effect: Whether it changes the joint effects (:class:`~chaosplan.uncertainty.effects.JointEffects`:
+            friction, armature, actuators, wrenches, the start) rather than the inertias.
     """
 
     name: ClassVar[str] = ""
@@ -184,6 +187,7 @@ class Kind:
     attaches_payload: ClassVar[bool] = False
     positive: ClassVar[str | None] = None
     order: ClassVar[int] = 0
+    effect: ClassVar[bool] = False
 
     @classmethod
     def required(cls, default_frame: str | None) -> list[str]:
@@ -221,6 +225,20 @@ class Kind:
     @classmethod
     def payload_shift(cls, p: Any, value: float) -> np.ndarray | None:
         """The displacement [m] of the COM of the payloads at its frame (``where``), or None."""
+        return None
+
+    @classmethod
+    def change_effects(cls, p: Any, value: float, effects: JointEffects, where: int | None) -> None:
+        """Apply ``value`` to one robot's joint effects (``where``: what :meth:`resolve` found)."""
+
+    @classmethod
+    def wrench_slot(cls, p: Any, where: int | None) -> Wrench | None:
+        """The external wrench it is a component of, or None."""
+        return None
+
+    @classmethod
+    def smoothing(cls, p: Any) -> float | None:
+        """The Coulomb smoothing velocity it sets at its joint, or None."""
         return None
 
     @classmethod
@@ -309,3 +327,59 @@ class LinkKind(Kind):
                 f"uncertain parameter {p.name!r}: link {p.link!r} becomes physically inconsistent "
                 f"(mass {b.mass:g} kg) at parameter values {dict(values)}"
             )
+
+
+class JointKind(Kind):
+    """A kind at one joint (``joint``), of the joint effects: ``where`` is the joint's velocity index."""
+
+    keys = ("joint",)
+    effect = True
+    #: What must stay >= 0 over the support (``"friction"``, ``"armature"``), or None.
+    non_negative: ClassVar[str | None] = None
+
+    @classmethod
+    def required(cls, default_frame: str | None) -> list[str]:
+        return ["joint"]
+
+    @classmethod
+    def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
+        return {"joint": read_text(d, "joint", path, "a joint name")}
+
+    @classmethod
+    def to_dict(cls, p: Any) -> dict[str, Any]:
+        return {"joint": p.joint}
+
+    @classmethod
+    def resolve(cls, p: Any, ui: Resolver) -> int | None:
+        j = resolve_joint(ui.model, str(p.joint), robot=None)
+        return int(ui.model.joints[j].idx_v)
+
+    @classmethod
+    def check_support(cls, p: Any, lo: float, hi: float) -> None:
+        super().check_support(p, lo, hi)
+        if cls.non_negative is not None and lo < 0:
+            raise DistributionError(
+                f"uncertain parameter {p.name!r}: its {p.distribution.to_dict()['type']} distribution allows a negative "
+                f"{cls.non_negative} (support [{lo:g}, {hi:g}]); use a distribution with support in [0, inf) "
+                "(uniform or beta with low >= 0, gamma, lognormal)"
+            )
+
+
+def read_choice(d: Mapping[str, Any], key: str, path: str, choices: Sequence[str], default: str | None = None) -> str:
+    """``d[key]`` as one of ``choices`` (``default`` where it is left out and a default exists)."""
+    if key not in d and default is not None:
+        return default
+    value = d.get(key)
+    if value not in choices:
+        raise ConfigError(f"{path}.{key}", f"must be one of {', '.join(choices)}, got {value!r}")
+    return str(value)
+
+
+def read_positive(d: Mapping[str, Any], key: str, path: str, default: float, what: str) -> float:
+    """``d[key]`` as a finite number > 0 (``default`` where it is left out)."""
+    value = d.get(key, default)
+    if isinstance(value, str) and is_number(value):
+        value = eval_number(value)
+    if not isinstance(value, numbers.Real) or isinstance(value, bool) or not np.isfinite(value) or not value > 0:
+        raise ConfigError(f"{path}.{key}", f"must be a finite number > 0 ({what}), got {value!r}")
+    return float(value)

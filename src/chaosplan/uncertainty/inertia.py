@@ -1,4 +1,4 @@
-"""The uncertain parameters' effect on Pinocchio's dynamic parameters (:class:`UncertainInertia`)."""
+"""The uncertain parameters' effect on Pinocchio's dynamic parameters and on the joint effects (:class:`UncertainInertia`)."""
 
 from __future__ import annotations
 
@@ -12,15 +12,20 @@ from chaosplan.errors import ConfigError, RobotError
 from chaosplan.pce import Distribution
 from chaosplan.robot import resolve_frame
 from chaosplan.uncertainty.base import Body, Payload, payload_on_the_world
+from chaosplan.uncertainty.effects import EffectLayout, JointEffects, Wrench
+from chaosplan.uncertainty.joint_friction import DEFAULT_SMOOTHING
 from chaosplan.uncertainty.parameters import UncertainParameter
 from chaosplan.uncertainty.registry import KINDS
 
 
 class UncertainInertia:
-    """Maps uncertain-parameter values to the dynamic-parameter vector of a model.
+    """Maps uncertain-parameter values to the dynamic-parameter vector of a model and to its joint effects.
 
     Every parameter's kind (:data:`~chaosplan.uncertainty.KINDS`) says where it acts
-    (:meth:`~chaosplan.uncertainty.base.Kind.resolve`, once) and what it changes there.
+    (:meth:`~chaosplan.uncertainty.base.Kind.resolve`, once) and what it changes there: the
+    inertias (:meth:`dynamic_parameters`, :meth:`model_at`) or, for the effect kinds (friction,
+    armature, actuators, the start, wrenches), the :class:`~chaosplan.uncertainty.effects.JointEffects`
+    of :meth:`effects_at` (None where no parameter is of those kinds: the robot as its URDF says).
 
     Args:
         model: The robot's Pinocchio model (not modified).
@@ -47,7 +52,55 @@ class UncertainInertia:
             self._where[p.name] = KINDS[p.kind].resolve(p, self)
         for pl in self.payloads:
             self.frame_id(pl.frame)
+        self.layout = self._effect_layout() if any(KINDS[p.kind].effect for p in self.parameters) else None
         self._check_support()
+
+    def _effect_layout(self) -> EffectLayout:
+        """The wrench slots (in declaration order) and every joint's Coulomb smoothing (one per joint)."""
+        slots: list[Wrench] = []
+        smoothing = np.full(self.model.nv, DEFAULT_SMOOTHING)
+        set_by: dict[int, tuple[str, float]] = {}
+        for p in self.parameters:
+            where = self._where[p.name]
+            slot = KINDS[p.kind].wrench_slot(p, where)
+            if slot is not None and slot not in slots:
+                slots.append(slot)
+            eps = KINDS[p.kind].smoothing(p)
+            if eps is not None and where is not None:
+                if where in set_by and set_by[where][1] != eps:
+                    raise ConfigError("uncertainty.parameters", f"parameters {set_by[where][0]!r} and {p.name!r} give joint {p.joint!r} "
+                                      f"two Coulomb smoothings ({set_by[where][1]:g} and {eps:g}); one joint has one")
+                set_by[where] = (p.name, eps)
+                smoothing[where] = eps
+        return EffectLayout(self.model.nv, smoothing, tuple(slots))
+
+    @property
+    def starts_uncertain(self) -> bool:
+        """Whether a parameter moves the start state (kind ``initial_state``)."""
+        return any(p.kind == "initial_state" for p in self.parameters)
+
+    def effects_at(self, theta: Sequence[float] | np.ndarray) -> JointEffects | None:
+        """The joint effects of the robot at parameter values ``theta`` (None: no effect kind declared)."""
+        if self.layout is None:
+            return None
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        eff = JointEffects.neutral(self.model.nv, self.layout.smoothing, list(self.layout.slots))
+        for p, value in zip(self.parameters, theta):
+            KINDS[p.kind].change_effects(p, value, eff, self._where[p.name])
+        return eff
+
+    def effect_vectors_at(self, thetas: np.ndarray) -> np.ndarray:
+        """The CasADi dynamics' effect vectors ``e`` (:class:`EffectLayout`) at several values: ``(n, layout.n)``."""
+        assert self.layout is not None
+        layout = self.layout
+        return np.stack([layout.vector(self.effects_at(t)) for t in np.atleast_2d(np.asarray(thetas, dtype=float))])  # type: ignore[arg-type]
+
+    def start_offsets_at(self, thetas: np.ndarray) -> np.ndarray:
+        """The start-state offsets ``(dq0, dv0)`` at several values: ``(n, 2 nv)`` (zeros without ``initial_state``)."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        if not self.starts_uncertain:
+            return np.zeros((thetas.shape[0], 2 * self.model.nv))
+        return np.stack([np.concatenate([e.dq0, e.dv0]) for e in (self.effects_at(t) for t in thetas)])  # type: ignore[union-attr]
 
     @property
     def n_params(self) -> int:
@@ -113,12 +166,52 @@ class UncertainInertia:
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         return np.stack([self.dynamic_parameters(t) for t in thetas])
 
+    def point_parameters_at(self, thetas: np.ndarray) -> np.ndarray:
+        """What the CasADi dynamics of a point take (:func:`chaosplan.dynamics.effects.point_dynamics`): ``pi``,
+        then the effect vector ``e`` where an effect kind is declared: ``(n_points, n_pi [+ layout.n])``."""
+        pis = self.dynamic_parameters_at(thetas)
+        return pis if self.layout is None else np.hstack([pis, self.effect_vectors_at(thetas)])
+
     def model_at(self, theta: Sequence[float] | np.ndarray) -> pin.Model:
-        """A copy of the model with the inertias for ``theta`` (for Pinocchio's numeric algorithms)."""
+        """A copy of the model with the inertias and the armature for ``theta`` (for Pinocchio's numeric algorithms).
+
+        The other joint effects (friction, actuators, wrenches, the start) are :meth:`effects_at`'s.
+        """
         model = self.model.copy()
         for i, inertia in enumerate(self.body_inertias(theta), start=1):
             model.inertias[i] = inertia
+        effects = self.effects_at(theta)
+        if effects is not None and np.any(effects.armature_delta):
+            model.armature = np.asarray(model.armature, dtype=float) + effects.armature_delta
         return model
+
+    def actuator_ranges(self, uncertain: bool, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every joint's actuator gain and bias over the family: ``(k_min, k_max, beta_min, beta_max)``, ``(nv,)`` each.
+
+        Over each ``actuator`` parameter's support where it is bounded, else over its values at ``points``
+        (the planning points, ``(n, n_params)``); the nominal values for a deterministic plan (``uncertain``
+        False). Gains multiply and biases add, so the extremes are those of the factors and terms.
+        """
+        nv = self.model.nv
+        k_lo, k_hi, b_lo, b_hi = np.ones(nv), np.ones(nv), np.zeros(nv), np.zeros(nv)
+        for i, p in enumerate(self.parameters):
+            if p.kind != "actuator":
+                continue
+            j = int(self._where[p.name])  # type: ignore[arg-type]
+            lo, hi = (float(x) for x in p.distribution.support)
+            if not uncertain:
+                lo = hi = p.nominal
+            elif not (np.isfinite(lo) and np.isfinite(hi)):
+                lo, hi = float(np.min(points[:, i])), float(np.max(points[:, i]))
+            if p.component == "gain":
+                k_lo[j], k_hi[j] = k_lo[j] * lo, k_hi[j] * hi
+            else:
+                b_lo[j], b_hi[j] = b_lo[j] + lo, b_hi[j] + hi
+        return k_lo, k_hi, b_lo, b_hi
+
+    def robot_at(self, theta: Sequence[float] | np.ndarray) -> tuple[pin.Model, JointEffects | None]:
+        """:meth:`model_at` and :meth:`effects_at`: what a replayer takes for the robot at ``theta``."""
+        return self.model_at(theta), self.effects_at(theta)
 
     def _check_support(self) -> None:
         """Refuse a declaration whose support reaches an unphysical body.
@@ -131,12 +224,16 @@ class UncertainInertia:
         for p in self.parameters:
             lo, hi = (float(x) for x in p.distribution.support)
             KINDS[p.kind].check_support(p, lo, hi)
+            if KINDS[p.kind].effect:  # no body changes: only its nominal value enters the corners
+                ranges.append((p.nominal, p.nominal))
+                continue
             if not np.isfinite(hi):
                 hi = p.nominal + 10 * float(p.distribution.std)
             if not np.isfinite(lo):
                 lo = p.nominal - 10 * float(p.distribution.std)
             ranges.append((lo, hi))
-        corners = list(itertools.product(*ranges)) if len(ranges) <= 10 else []
+        varying = sum(lo != hi for lo, hi in ranges)
+        corners = list(itertools.product(*(sorted({lo, hi}) for lo, hi in ranges))) if varying <= 10 else []
         for theta in [tuple(self.nominal)] + corners:
             bodies = self._bodies(np.asarray(theta))
             for p in self.parameters:
@@ -144,4 +241,5 @@ class UncertainInertia:
 
     def to_dict(self) -> dict[str, Any]:
         """The declaration in SI units (for plan.json)."""
-        return {"parameters": [p.to_dict() for p in self.parameters], "payloads": [pl.to_dict() for pl in self.payloads]}
+        return {"parameters": [p.to_dict() for p in self.parameters], "payloads": [pl.to_dict() for pl in self.payloads],
+                "dimension": self.n_params}

@@ -17,13 +17,17 @@ class UncertainParameter:
 
     Attributes:
         name: Unique name, used in outputs.
-        kind: One of :data:`~chaosplan.uncertainty.KINDS` (``payload``, ``link_mass``, ``link_scale``, ``com_offset``, ``payload_com``).
+        kind: One of :data:`~chaosplan.uncertainty.KINDS` (``payload``, ``link_mass``, ..., ``external_wrench``).
         distribution: The law of the parameter's physical value (kg, factor, or m).
         frame: For ``payload`` and ``payload_com``: the frame the payload is attached at.
         link: For the link kinds: the URDF link.
         axis: For ``com_offset`` and ``payload_com``: unit vector in the link's or the payload's frame.
         com: For ``payload``: COM in the frame [m].
         inertia: For ``payload``: rotational inertia about its COM [kg m^2] (kept fixed).
+        joint: For the joint kinds (``joint_friction``, ``armature``, ``actuator``, ``initial_state``): the joint.
+        component: Which quantity of the kind: ``viscous``/``coulomb``, ``gain``/``bias``, ``q``/``v``, ``force``/``torque``.
+        smoothing: For Coulomb friction: the smoothing velocity of its sign function [rad/s or m/s].
+        reference: For ``external_wrench``: ``world`` or ``local`` axes.
     """
 
     name: str
@@ -34,6 +38,10 @@ class UncertainParameter:
     axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     inertia: tuple[tuple[float, ...], ...] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    joint: str | None = None
+    component: str | None = None
+    smoothing: float | None = None
+    reference: str | None = None
 
     @property
     def nominal(self) -> float:

@@ -1,0 +1,150 @@
+r"""What the non-inertial kinds change: a robot's joint effects (:class:`JointEffects`).
+
+The inertial kinds change the bodies' dynamic parameters; the kinds of this family change
+what acts at the joints, and the start:
+
+* friction: viscous :math:`b_i \dot q_i` and Coulomb :math:`f_{c,i}\tanh(\dot q_i/\varepsilon_i)`
+  (the sign function smoothed over :math:`\varepsilon_i` [rad/s] or [m/s], ``smoothing``), torque
+  the motors must add (inverse dynamics) and lose (forward dynamics);
+* armature (rotor inertia reflected at the joint): on the diagonal of the mass matrix;
+* actuators: the motor delivers :math:`k_i \tau_{cmd,i} + \beta_i` for the command :math:`\tau_{cmd}`;
+* external wrenches: a constant force and torque at a frame, in the world's axes or the frame's,
+  acting through :math:`J(q)^T w` (the frame's Jacobian in the same axes);
+* the start: offsets of :math:`q_0` and :math:`\dot q_0`.
+
+Together, with :math:`\tau_{del} = k \odot \tau_{cmd} + \beta` the torque the motors deliver,
+
+.. math::  M(q)\ddot q + h(q, \dot q) = \tau_{del} - b\odot\dot q - f_c\odot\tanh(\dot q/\varepsilon) + \sum_w J_w(q)^T w,
+
+with the armature in :math:`M`. The numeric side here uses Pinocchio (the armature is the
+model's, ``model.armature``; the Jacobians ``pin.computeFrameJacobian``); the CasADi side
+(:mod:`chaosplan.dynamics.effects`) reads the same quantities as the per-point vector
+:meth:`EffectLayout.vector`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["EffectLayout", "JointEffects", "Wrench"]
+
+
+@dataclass(frozen=True)
+class Wrench:
+    """Where an external wrench acts: a frame and the axes its 6 components are in.
+
+    Attributes:
+        frame_id: Index into ``model.frames``; the wrench acts at the frame's origin.
+        world: True: the components are along the world's axes (a force of fixed direction,
+            as gravity); False: along the frame's own axes (a force that turns with the frame).
+    """
+
+    frame_id: int
+    world: bool
+
+
+@dataclass
+class JointEffects:
+    """The joint effects of one robot of the family (every array ``(nv,)``; wrenches ``(6,)``, force then torque).
+
+    Attributes:
+        viscous: Viscous friction coefficients [N m s/rad] or [N s/m].
+        coulomb: Coulomb friction levels [N m] or [N].
+        smoothing: The Coulomb smoothing velocities :math:`\\varepsilon` [rad/s] or [m/s].
+        armature_delta: Armature added to the model's own [kg m^2] (the robot of a draw has
+            ``model.armature + armature_delta``; :meth:`UncertainInertia.model_at` sets it).
+        gain: Actuator gains (1: the motor delivers what it is commanded).
+        bias: Actuator biases [N m] or [N].
+        wrenches: Every external wrench's 6 components, by its :class:`Wrench` slot.
+        dq0: Offset of the start position [rad] or [m].
+        dv0: Offset of the start velocity [rad/s] or [m/s].
+    """
+
+    viscous: np.ndarray
+    coulomb: np.ndarray
+    smoothing: np.ndarray
+    armature_delta: np.ndarray
+    gain: np.ndarray
+    bias: np.ndarray
+    wrenches: dict[Wrench, np.ndarray] = field(default_factory=dict)
+    dq0: np.ndarray | None = None
+    dv0: np.ndarray | None = None
+
+    @classmethod
+    def neutral(cls, nv: int, smoothing: np.ndarray, slots: list[Wrench]) -> "JointEffects":
+        """The effects that change nothing (no friction, unit gains, zero wrenches and offsets)."""
+        z = np.zeros(nv)
+        return cls(z.copy(), z.copy(), np.asarray(smoothing, dtype=float).copy(), z.copy(), np.ones(nv), z.copy(),
+                   {s: np.zeros(6) for s in slots}, z.copy(), z.copy())
+
+    def start(self, q0: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The robot's start: the plan's ``(q0, v0)`` moved by the offsets."""
+        q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+        return (q0, v0) if self.dq0 is None or self.dv0 is None else (q0 + self.dq0, v0 + self.dv0)
+
+    def friction(self, v: np.ndarray) -> np.ndarray:
+        """The friction torque :math:`b\\odot\\dot q + f_c\\odot\\tanh(\\dot q/\\varepsilon)` at velocity ``v`` ``(nv,)``."""
+        return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing)
+
+    def external(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """The wrenches' generalized force :math:`\\sum_w J_w(q)^T w` ``(nv,)`` (Pinocchio's frame Jacobians)."""
+        out = np.zeros(model.nv)
+        if not any(np.any(w) for w in self.wrenches.values()):
+            return out
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for slot, w in self.wrenches.items():
+            if np.any(w):
+                ref = pin.LOCAL_WORLD_ALIGNED if slot.world else pin.LOCAL
+                out += pin.getFrameJacobian(model, data, slot.frame_id, ref).T @ w
+        return out
+
+    def delivered(self, tau_cmd: np.ndarray) -> np.ndarray:
+        """What the motors deliver for the command ``tau_cmd``: :math:`k\\odot\\tau_{cmd} + \\beta`."""
+        return self.gain * tau_cmd + self.bias
+
+    def applied(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_cmd: np.ndarray) -> np.ndarray:
+        """The generalized force that moves the robot (``pin.aba``'s ``tau``) under the command ``tau_cmd``."""
+        return self.delivered(tau_cmd) - self.friction(v) + self.external(model, data, q)
+
+    def required(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The torque the motors must deliver for the motion ``(q, v, a)``: ``pin.rnea`` + friction - wrenches."""
+        return pin.rnea(model, data, q, v, a) + self.friction(v) - self.external(model, data, q)
+
+
+@dataclass(frozen=True)
+class EffectLayout:
+    """Where the joint effects sit in the per-point vector ``e`` the CasADi dynamics take after ``pi``.
+
+    ``e = (armature_delta, viscous, coulomb, gain, bias, w_1, ..., w_W)``: five blocks of ``nv``, then 6
+    per wrench slot; :attr:`smoothing` is a constant of the layout (one per joint), not an entry.
+    """
+
+    nv: int
+    smoothing: np.ndarray
+    slots: tuple[Wrench, ...]
+
+    BLOCKS = ("armature_delta", "viscous", "coulomb", "gain", "bias")
+
+    @property
+    def n(self) -> int:
+        """Length of ``e``."""
+        return len(self.BLOCKS) * self.nv + 6 * len(self.slots)
+
+    def block(self, name: str) -> slice:
+        """The entries of block ``name`` (one of :attr:`BLOCKS`)."""
+        k = self.BLOCKS.index(name)
+        return slice(k * self.nv, (k + 1) * self.nv)
+
+    def wrench(self, k: int) -> slice:
+        """The 6 entries of wrench slot ``k``."""
+        start = len(self.BLOCKS) * self.nv + 6 * k
+        return slice(start, start + 6)
+
+    def vector(self, eff: JointEffects) -> np.ndarray:
+        """``e`` of one robot's effects."""
+        blocks = [getattr(eff, name) for name in self.BLOCKS] + [eff.wrenches[s] for s in self.slots]
+        return np.concatenate([np.asarray(b, dtype=float).reshape(-1) for b in blocks])

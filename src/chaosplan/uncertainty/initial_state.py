@@ -1,0 +1,38 @@
+"""``initial_state``: an offset of a joint's start position [rad or m] or velocity [rad/s or m/s] (``component``).
+
+The robot starts at :math:`q_0 + \\delta q_0`, :math:`\\dot q_0 + \\delta \\dot q_0` (where the last motion
+left it): every collocation point starts from its own state, and the terminal claims account for the
+spread. Only for plans that integrate states (forward, hybrid, closed loop): an inverse plan prescribes
+q(t) from its start.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from chaosplan.uncertainty.base import JointKind, read_choice
+from chaosplan.uncertainty.effects import JointEffects
+
+
+class InitialState(JointKind):
+    """The offset of ``joint``'s start position (``component: q``) or velocity (``component: v``)."""
+
+    name = "initial_state"
+    keys = ("joint", "component")
+
+    @classmethod
+    def required(cls, default_frame: str | None) -> list[str]:
+        return ["joint", "component"]
+
+    @classmethod
+    def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
+        return {**super().parse(d, path, default_frame), "component": read_choice(d, "component", path, ("q", "v"))}
+
+    @classmethod
+    def to_dict(cls, p: Any) -> dict[str, Any]:
+        return {"joint": p.joint, "component": p.component}
+
+    @classmethod
+    def change_effects(cls, p: Any, value: float, effects: JointEffects, where: int | None) -> None:
+        assert where is not None and effects.dq0 is not None and effects.dv0 is not None
+        (effects.dq0 if p.component == "q" else effects.dv0)[where] += float(value)

@@ -1,0 +1,250 @@
+"""The joint effects (friction, armature, actuators, the start, external wrenches) checked by independent means.
+
+* The CasADi dynamics with the effects (:mod:`chaosplan.dynamics.effects`, what the NLPs evaluate) against the
+  numeric ones (:class:`chaosplan.uncertainty.effects.JointEffects` on Pinocchio: ``pin.aba``, ``pin.rnea``,
+  ``pin.getFrameJacobian``).
+* Both against MuJoCo, a different engine with its own models of the same effects (joint ``damping``,
+  ``frictionloss``, ``armature``, affine actuators, ``mj_applyFT``, ``qpos``/``qvel``): inverse dynamics by
+  ``mj_inverse``, replays of a torque plan by MuJoCo's RK4 beside :func:`chaosplan.integrate.replay_forward`.
+* Closed forms: a carriage with viscous friction coasting to rest, a pendulum started off its rest.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from chaosplan.dynamics.casadi_model import CasadiDynamics
+from chaosplan.dynamics.effects import EffectDynamics
+from chaosplan.errors import ConfigError, DistributionError
+from chaosplan.integrate import replay_forward
+from chaosplan.plan import Plan
+from chaosplan.robot import load_robot
+from chaosplan.uncertainty import UncertainInertia, parameter_from_dict
+from chaosplan.uncertainty.effects import JointEffects, Wrench
+
+mujoco = pytest.importorskip("mujoco")
+from mujoco_bridge import to_mujoco  # noqa: E402  (after the skip: it imports mujoco)
+
+DATA = Path(__file__).parent / "data"
+
+
+def U(lo: float, hi: float) -> dict:
+    return {"type": "uniform", "low": lo, "high": hi}
+
+
+@pytest.fixture(scope="module")
+def ur5() -> pin.Model:
+    return load_robot("erd:ur5").model
+
+
+def _effects(model: pin.Model, rng: np.random.Generator, frame: str = "tool0") -> JointEffects:
+    """Random effects of every kind: friction, armature, gains, biases, two wrenches (world and local axes)."""
+    nv, fid = model.nv, model.getFrameId(frame)
+    eff = JointEffects.neutral(nv, np.full(nv, 0.05), [Wrench(fid, True), Wrench(fid, False)])
+    eff.viscous[:], eff.coulomb[:] = rng.uniform(0.2, 2.0, nv), rng.uniform(0.1, 1.0, nv)
+    eff.armature_delta[:] = rng.uniform(0.01, 0.1, nv)
+    eff.gain[:], eff.bias[:] = rng.uniform(0.9, 1.1, nv), rng.uniform(-0.5, 0.5, nv)
+    for w in eff.wrenches.values():
+        w[:] = rng.uniform(-3, 3, 6)
+    return eff
+
+
+def _with_armature(model: pin.Model, eff: JointEffects) -> pin.Model:
+    out = model.copy()
+    out.armature = np.asarray(model.armature) + eff.armature_delta
+    return out
+
+
+def _mujoco_external(mj, d, model: pin.Model, q: np.ndarray, eff: JointEffects, bodies: dict) -> np.ndarray:
+    """The wrenches' generalized force by MuJoCo's own Jacobians (``mj_applyFT`` at the frame's origin)."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    out = np.zeros(model.nv)
+    for slot, w in eff.wrenches.items():
+        oMf = data.oMf[slot.frame_id]
+        R = np.eye(3) if slot.world else oMf.rotation
+        mujoco.mj_applyFT(mj, d, R @ w[:3], R @ w[3:], oMf.translation.copy(), bodies[model.frames[slot.frame_id].parentJoint], out)
+    return out
+
+
+# --------------------------------------------------------------------------- CasADi against Pinocchio
+def test_the_nlps_dynamics_with_effects_equal_pinocchios(ur5) -> None:
+    """ABA, RNEA, CRBA + NLE and the effect regressor with every effect, on the UR5 with a payload, to 1e-12."""
+    ps = [parameter_from_dict(d, f"p[{i}]", "tool0") for i, d in enumerate([
+        {"name": "m", "kind": "payload", "distribution": U(0.5, 1.5)},
+        {"name": "b", "kind": "joint_friction", "joint": "shoulder_lift_joint", "component": "viscous", "distribution": U(0.5, 1.5)},
+        {"name": "c", "kind": "joint_friction", "joint": "elbow_joint", "component": "coulomb", "smoothing": 0.1, "distribution": U(0.5, 1.5)},
+        {"name": "a", "kind": "armature", "joint": "elbow_joint", "distribution": U(0.0, 0.2)},
+        {"name": "k", "kind": "actuator", "joint": "wrist_1_joint", "component": "gain", "distribution": U(0.9, 1.1)},
+        {"name": "beta", "kind": "actuator", "joint": "shoulder_pan_joint", "component": "bias", "distribution": U(-1, 1)},
+        {"name": "f", "kind": "external_wrench", "component": "force", "axis": [1, 2, 3], "distribution": U(-2, 2)},
+        {"name": "n", "kind": "external_wrench", "component": "torque", "axis": "y", "reference": "local", "distribution": U(-2, 2)},
+        {"name": "f2", "kind": "external_wrench", "frame": "wrist_2_link", "component": "force", "axis": "x", "distribution": U(-2, 2)},
+    ])]
+    ui = UncertainInertia(ur5, ps)
+    theta = np.array([1.2, 0.7, 1.3, 0.15, 1.05, 0.3, 1.5, -1.1, 0.9])
+    model, eff = ui.robot_at(theta)
+    assert eff is not None and ui.layout is not None
+    data = model.createData()
+    dyn = EffectDynamics(CasadiDynamics(ur5), ui.layout)
+    p = ui.point_parameters_at(theta)[0]
+    n_pi = dyn.base.n_params
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        q, v, a, tau = pin.randomConfiguration(ur5), rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
+        np.testing.assert_allclose(np.array(dyn.aba(q, v, tau, p)).ravel(), pin.aba(model, data, q, v, eff.applied(model, data, q, v, tau)), atol=1e-11)
+        required = eff.required(model, data, q, v, a)
+        np.testing.assert_allclose(np.array(dyn.rnea(q, v, a, p)).ravel(), required, atol=1e-11)
+        M, h = np.array(dyn.crba(q, p)), np.array(dyn.nle(q, v, p)).ravel()
+        np.testing.assert_allclose(M @ a + h, required, atol=1e-11)
+        lin = np.array(dyn.base.regressor(q, v, a)) @ p[:n_pi] + ur5.armature * a + np.array(dyn.effect_regressor(q, v, a)) @ p[n_pi:]
+        np.testing.assert_allclose(lin, required, atol=1e-11)
+
+
+# --------------------------------------------------------------------------- against MuJoCo
+def test_inverse_dynamics_with_friction_armature_and_wrenches_equal_mujocos(ur5) -> None:
+    """``JointEffects.required`` (what the motors deliver) against ``mj_inverse`` minus MuJoCo's J^T w."""
+    rng = np.random.default_rng(2)
+    eff = _effects(ur5, rng)
+    eff.coulomb[:] = 0.0  # MuJoCo's dry friction is a constraint, not an inverse-dynamics term: the replay test covers it
+    model = _with_armature(ur5, eff)
+    mj, bodies = to_mujoco(ur5, damping=eff.viscous, armature=eff.armature_delta)
+    d = mujoco.MjData(mj)
+    for _ in range(5):
+        q, v, a = pin.randomConfiguration(ur5), rng.normal(size=6), rng.normal(size=6)
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
+        mujoco.mj_inverse(mj, d)
+        theirs = d.qfrc_inverse - _mujoco_external(mj, d, ur5, q, eff, bodies)
+        np.testing.assert_allclose(eff.required(model, model.createData(), q, v, a), theirs, atol=1e-10)
+
+
+def _torque_plan(model: pin.Model, t_f: float, rng: np.random.Generator) -> Plan:
+    """A smooth torque plan: gravity at the start pose plus a random spline of a few N m."""
+    nv = model.nv
+    P = rng.uniform(-3, 3, (6, nv)) + pin.computeGeneralizedGravity(model, model.createData(), pin.neutral(model))
+    return Plan("forward", "deterministic", "tau", [str(n) for n in list(model.names)[1:]], 3, P, t_f, "test")
+
+
+def _mujoco_replay(mj, model: pin.Model, plan: Plan, q0, v0, eff: JointEffects, bodies: dict, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's RK4 under the plan's commands (its affine actuators deliver k tau + beta) and the wrenches."""
+    from chaosplan.integrate import torque_spline
+
+    tau = torque_spline(plan)
+    d = mujoco.MjData(mj)
+    d.qpos[:], d.qvel[:] = q0, v0
+    while d.time < t_end - 1e-12:
+        d.ctrl[:] = tau(d.time + 0.5 * mj.opt.timestep)
+        d.qfrc_applied[:] = _mujoco_external(mj, d, model, d.qpos.copy(), eff, bodies)
+        mujoco.mj_step(mj, d)
+    return d.qpos.copy(), d.qvel.copy()
+
+
+def test_a_torque_plan_replayed_with_every_effect_follows_mujoco(ur5) -> None:
+    """replay_forward (DOP853 of pin.aba) under viscous friction, armature, gains, biases, wrenches and an offset
+    start, beside MuJoCo's RK4 (dt 0.1 ms) with the same effects: the same state after 0.4 s."""
+    rng = np.random.default_rng(3)
+    eff = _effects(ur5, rng)
+    eff.coulomb[:] = 0.0
+    eff.dq0, eff.dv0 = rng.uniform(-0.05, 0.05, 6), rng.uniform(-0.2, 0.2, 6)
+    plan = _torque_plan(ur5, 0.4, rng)
+    q_start = np.array([0.0, -1.2, 1.0, -1.0, 0.3, 0.0])
+    q0, v0 = eff.start(q_start, np.zeros(6))
+    ours = replay_forward(_with_armature(ur5, eff), plan, q0, v0, np.array([0.4]), effects=eff)
+    mj, bodies = to_mujoco(ur5, damping=eff.viscous, armature=eff.armature_delta, gain=eff.gain, bias=eff.bias)
+    q_mj, v_mj = _mujoco_replay(mj, ur5, plan, q0, v0, eff, bodies, 0.4)
+    moved = np.abs(ours.q[-1] - q0).max()
+    assert moved > 0.05  # the effects matter: the plan moves the arm
+    np.testing.assert_allclose(ours.q[-1], q_mj, atol=2e-4)
+    np.testing.assert_allclose(ours.v[-1], v_mj, atol=2e-3)
+    # Without the effects the same plan ends elsewhere: the comparison sees them.
+    bare = replay_forward(ur5, plan, q_start, np.zeros(6), np.array([0.4]))
+    assert np.abs(bare.q[-1] - q_mj).max() > 50 * 2e-4
+
+
+def test_coulomb_friction_smoothed_follows_mujocos_dry_friction_while_sliding(ur5) -> None:
+    """f_c tanh(v / eps) with eps = 1e-3 rad/s against MuJoCo's frictionloss (a constraint, not a smoothed sign) on a
+    motion that keeps sliding: the friction changes the end velocity by more than 0.3 rad/s, and the two engines
+    agree within 2 % of that change."""
+    rng = np.random.default_rng(4)
+    nv = ur5.nv
+    eff = JointEffects.neutral(nv, np.full(nv, 1e-3), [])
+    eff.coulomb[:] = [4.0, 4.0, 2.0, 0.5, 0.5, 0.2]
+    plan = _torque_plan(ur5, 0.2, rng)
+    q0, v0 = np.array([0.0, -1.2, 1.0, -1.0, 0.3, 0.0]), np.array([1.5, -1.5, 1.5, 2.0, -2.0, 2.0])
+    ours = replay_forward(ur5, plan, q0, v0, np.linspace(0, 0.2, 21), effects=eff, rtol=1e-9, atol=1e-9)
+    assert np.all(np.abs(ours.v) > 0.05)  # sliding throughout: tanh(v / eps) = sign(v) to 1e-20
+    mj, bodies = to_mujoco(ur5, frictionloss=eff.coulomb)
+    mj.opt.noslip_iterations = 0
+    q_mj, v_mj = _mujoco_replay(mj, ur5, plan, q0, v0, eff, bodies, 0.2)
+    no_friction = replay_forward(ur5, plan, q0, v0, np.array([0.2]))
+    err = np.abs(ours.v[-1] - v_mj).max()
+    effect = np.abs(no_friction.v[-1] - ours.v[-1]).max()
+    assert effect > 0.3 and err < 0.02 * effect, (err, effect)
+
+
+# --------------------------------------------------------------------------- closed forms
+def test_a_carriage_with_viscous_friction_coasts_as_the_closed_form() -> None:
+    """m x'' = -b x': x(t) = v0 (m / b) (1 - exp(-b t / m)), from the uncertain parameter's value."""
+    model = load_robot(str(DATA / "slider.urdf")).model
+    b = 0.8
+    ui = UncertainInertia(model, [parameter_from_dict({"name": "b", "kind": "joint_friction", "joint": "slide",
+                                                       "component": "viscous", "distribution": U(0.5, 1.1)}, "p")])
+    mod, eff = ui.robot_at([b])
+    plan = Plan("forward", "deterministic", "tau", ["slide"], 3, np.zeros((4, 1)), 2.0, "slider")
+    t = np.linspace(0, 2, 9)
+    r = replay_forward(mod, plan, np.zeros(1), np.array([1.5]), t, effects=eff)
+    m = 1.0
+    np.testing.assert_allclose(r.q[:, 0], 1.5 * m / b * (1 - np.exp(-b * t / m)), atol=1e-9)
+
+
+def test_a_pendulum_started_off_its_rest_swings_as_the_closed_form() -> None:
+    """A point mass on a massless rod of length l, hanging, started 0.01 rad off its rest by an ``initial_state``
+    parameter: theta(t) = theta0 cos(omega t), omega = sqrt(g / l) (1 - theta0^2 / 16) (the amplitude's first
+    correction of the frequency; what is left is of order theta0^3 / 192, 5e-9 rad)."""
+    model = pin.Model()
+    l, g = 0.7, 9.81
+    j = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "pivot")
+    model.appendBodyToJoint(j, pin.Inertia(1.3, np.array([0.0, 0.0, -l]), np.zeros((3, 3))), pin.SE3.Identity())
+    model.addBodyFrame("bob", j, pin.SE3.Identity(), 0)
+    ui = UncertainInertia(model, [parameter_from_dict({"name": "dq", "kind": "initial_state", "joint": "pivot", "component": "q",
+                                                       "distribution": {"type": "normal", "mean": 0.0, "std": 0.01}}, "p")])
+    mod, eff = ui.robot_at([0.01])
+    plan = Plan("forward", "deterministic", "tau", ["pivot"], 3, np.zeros((4, 1)), 2.0, "pendulum")
+    t = np.linspace(0, 2, 11)
+    q0, v0 = eff.start(np.zeros(1), np.zeros(1))
+    r = replay_forward(mod, plan, q0, v0, t, effects=eff)
+    np.testing.assert_allclose(r.q[:, 0], 0.01 * np.cos(np.sqrt(g / l) * (1 - 0.01**2 / 16) * t), atol=2e-8)
+
+
+# --------------------------------------------------------------------------- refusals
+def test_bad_effect_parameters_are_refused_by_key(ur5) -> None:
+    with pytest.raises(ConfigError, match=r"p\.component: must be one of viscous, coulomb"):
+        parameter_from_dict({"name": "x", "kind": "joint_friction", "joint": "elbow_joint", "component": "dry", "distribution": U(0, 1)}, "p")
+    with pytest.raises(ConfigError, match=r"p\.smoothing: only for component: coulomb"):
+        parameter_from_dict({"name": "x", "kind": "joint_friction", "joint": "elbow_joint", "component": "viscous", "smoothing": 0.1,
+                             "distribution": U(0, 1)}, "p")
+    with pytest.raises(ConfigError, match=r"p\.smoothing: must be a finite number > 0"):
+        parameter_from_dict({"name": "x", "kind": "joint_friction", "joint": "elbow_joint", "component": "coulomb", "smoothing": float("nan"),
+                             "distribution": U(0, 1)}, "p")
+    with pytest.raises(ConfigError, match=r"p\.joint: missing required key"):
+        parameter_from_dict({"name": "x", "kind": "armature", "distribution": U(0, 1)}, "p")
+    with pytest.raises(ConfigError, match=r"p\.reference: must be one of world, local"):
+        parameter_from_dict({"name": "x", "kind": "external_wrench", "frame": "tool0", "component": "force", "reference": "base",
+                             "distribution": U(0, 1)}, "p")
+    negative = parameter_from_dict({"name": "x", "kind": "joint_friction", "joint": "elbow_joint", "component": "viscous",
+                                    "distribution": {"type": "normal", "mean": 1.0, "std": 0.1}}, "p")
+    with pytest.raises(DistributionError, match="'x'.*negative friction"):
+        UncertainInertia(ur5, [negative])
+    gain = parameter_from_dict({"name": "k", "kind": "actuator", "joint": "elbow_joint", "component": "gain", "distribution": U(0.0, 1.2)}, "p")
+    with pytest.raises(DistributionError, match="'k'.*gain <= 0"):
+        UncertainInertia(ur5, [gain])
+    a = parameter_from_dict({"name": "c1", "kind": "joint_friction", "joint": "elbow_joint", "component": "coulomb", "smoothing": 0.1, "distribution": U(0, 1)}, "p")
+    b = parameter_from_dict({"name": "c2", "kind": "joint_friction", "joint": "elbow_joint", "component": "coulomb", "smoothing": 0.2, "distribution": U(0, 1)}, "p")
+    with pytest.raises(ConfigError, match="'c1' and 'c2' give joint 'elbow_joint' two Coulomb smoothings"):
+        UncertainInertia(ur5, [a, b])
+    with pytest.raises(Exception, match="nope"):
+        UncertainInertia(ur5, [parameter_from_dict({"name": "x", "kind": "armature", "joint": "nope", "distribution": U(0, 1)}, "p")])

@@ -388,7 +388,7 @@ WRONG_TYPES = [["m"], {"x": 1}, True, None, [{"x": 1}, 0, 0], [[1, 2, 3]], [1, 2
 def _free_form_mappings() -> list[tuple[str, Any, dict[str, Any]]]:
     """Every payload, uncertain parameter and obstacle of the bundled configs, with the function build_scenario reads it by."""
     from chaosplan.collision import Obstacle
-    from chaosplan.uncertainty import parameter_from_dict, payload_from_dict
+    from chaosplan.uncertainty import parameters_from_dict, payload_from_dict
 
     out = []
     for path in CONFIG_FILES:
@@ -396,7 +396,7 @@ def _free_form_mappings() -> list[tuple[str, Any, dict[str, Any]]]:
         for i, p in enumerate(d["robot"].get("payloads", [])):
             out.append((f"{path.stem}:robot.payloads[{i}]", payload_from_dict, p))
         for i, p in enumerate(d.get("uncertainty", {}).get("parameters", [])):
-            out.append((f"{path.stem}:uncertainty.parameters[{i}]", parameter_from_dict, p))
+            out.append((f"{path.stem}:uncertainty.parameters[{i}]", parameters_from_dict, p))
         for i, o in enumerate(d.get("constraints", {}).get("obstacles", [])):
             out.append((f"{path.stem}:constraints.obstacles[{i}]", lambda o, p: Obstacle.from_dict(o, p, CONFIGS), o))
     return out

@@ -248,3 +248,78 @@ def test_bad_effect_parameters_are_refused_by_key(ur5) -> None:
         UncertainInertia(ur5, [a, b])
     with pytest.raises(Exception, match="nope"):
         UncertainInertia(ur5, [parameter_from_dict({"name": "x", "kind": "armature", "joint": "nope", "distribution": U(0, 1)}, "p")])
+
+
+# --------------------------------------------------------------------------- in the NLPs
+def _slider_closed_loop(parameters: list[dict]) -> dict:
+    return {
+        "name": "slider", "robot": {"urdf": str(DATA / "slider.urdf")}, "formulation": "closed_loop", "mode": "uncertain",
+        "uncertainty": {"parameters": parameters},
+        "gpc": {"order": 1, "rule": "sobol"},
+        "task": {"q0": [0.0], "qf": [1.0], "t_f": 2.0},
+        "trajectory": {"degree": 5, "n_ctrl": 8, "n_nodes": 81},
+        "objective": {"terms": {"effort": 1.0}},
+        "terminal": {"hard_mean": True, "error": "q"},
+        "controller": {"law": "pd", "kp": [20.0], "kd": [6.0], "feedforward": "spline"},
+        "constraints": {"joint_limits": False, "velocity_limits": False},
+    }
+
+
+@pytest.mark.slow
+def test_a_closed_loop_under_a_start_offset_an_encoder_offset_and_noise_follows_its_linear_ode() -> None:
+    """The carriage (m = 1 kg) under PD: m x'' = u(t) + kp (r - (x + delta)) + kd (r' - x') - b x' + d(t), from
+    x(0) = dq0: the NLP's states of every collocation point (its delta, dq0, viscous b and noise modes) equal a
+    1e-11 integration of this linear ODE (scipy, not chaosplan's replay), and its plan replays to them."""
+    import scipy.integrate
+
+    from chaosplan.config import parse_config
+    from chaosplan.formulations import get_formulation
+    from chaosplan.scenario import build_scenario
+
+    params = [
+        {"name": "dq0", "kind": "initial_state", "joint": "slide", "component": "q", "distribution": U(-0.05, 0.05)},
+        {"name": "delta", "kind": "sensor_bias", "joint": "slide", "distribution": U(-0.02, 0.02)},
+        {"name": "b", "kind": "joint_friction", "joint": "slide", "component": "viscous", "distribution": U(0.1, 0.5)},
+        {"name": "noise", "kind": "actuator_noise", "joint": "slide", "std": 0.5, "correlation_time": 0.4, "modes": 2},
+    ]
+    scn = build_scenario(parse_config(_slider_closed_loop(params)))
+    assert scn.inertia.n_params == 5 and scn.inertia.names[-2:] == ["noise[0]", "noise[1]"]
+    res = get_formulation("closed_loop").run(scn)[1]
+    plan, states = res.plan, res.states
+    ctrl = plan.controller
+    t_f, kp, kd = plan.t_f, 20.0, 6.0
+    for k, theta in enumerate(states.thetas):
+        model, eff = scn.inertia.robot_at(theta)
+        dq0, delta, b = theta[0], theta[1], theta[2]
+
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            r, r1 = plan.evaluate(np.array([t]))[0, 0], plan.evaluate(np.array([t]), 1)[0, 0]
+            u = ctrl.feedforward_at(np.array([t]), t_f)[0, 0] + kp * (r - (x[0] + delta)) + kd * (r1 - x[1])
+            return np.array([x[1], u - b * x[1] + eff.disturbance(np.array([t]))[0, 0]])
+
+        sol = scipy.integrate.solve_ivp(rhs, (0.0, t_f), [dq0, 0.0], t_eval=states.t, rtol=1e-11, atol=1e-12, method="DOP853")
+        np.testing.assert_allclose(states.q[k, :, 0], sol.y[0], atol=2e-6)
+    q_mean, _ = states.mean_std(states.q[:, -1, 0])
+    assert float(q_mean) == pytest.approx(1.0, abs=1e-8)  # the hard mean, over the offsets' family
+    # and chaosplan's own replay of every point (what validate runs) agrees with the NLP
+    from chaosplan.replay import closed_loop_replayer
+
+    replayer = closed_loop_replayer(scn, plan, states.t)
+    for k, theta in enumerate(states.thetas):
+        np.testing.assert_allclose(replayer.replay(*scn.inertia.robot_at(theta)).q[:, 0], states.q[k, :, 0], atol=2e-6)
+
+
+def test_the_noise_modes_carry_the_processs_covariance() -> None:
+    """Karhunen-Loeve: with every mode the variance is sigma^2 at every instant and the covariance the kernel's;
+    the sample covariance of draws of the weights matches the truncated expansion's."""
+    from chaosplan.uncertainty.effects import noise_modes
+
+    full = noise_modes(2.0, 0.3, 60)
+    t = np.linspace(0.0, 2.0, 9)
+    Phi = full.modes(t)
+    np.testing.assert_allclose(Phi @ Phi.T, np.exp(-((t[:, None] - t[None, :]) ** 2) / (2 * 0.3**2)), atol=1e-8)
+    few = noise_modes(2.0, 0.3, 5)
+    assert 0.85 < few.captured < 1.0
+    xi = np.random.default_rng(0).standard_normal((20000, 5))
+    samples = xi @ few.modes(t).T
+    np.testing.assert_allclose(np.cov(samples.T), few.modes(t) @ few.modes(t).T, atol=0.03)

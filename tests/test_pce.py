@@ -450,3 +450,27 @@ def test_parameter_itself_is_exact_at_order_one(dist, ref):
     colloc = Collocation.from_rule(basis, "random", seed=9)
     c = colloc.coefficients(colloc.physical_points[:, 0])
     np.testing.assert_allclose(c, [ref.mean(), ref.std(), 0.0, 0.0], atol=1e-9 * (1.0 + abs(ref.mean())))
+
+
+# --------------------------------------------------------------------------- hyperbolic truncation
+def test_the_hyperbolic_truncation_drops_interactions_first():
+    """q = 1 is the total-order set; q < 1 with order 2 keeps 1 + 2 n_p terms (no interaction), and any q keeps
+    every parameter's own powers; the LSCM on the smaller basis still recovers a function it spans exactly."""
+    from chaosplan.pce import Collocation, PolynomialChaosBasis, Uniform
+    from chaosplan.pce.basis import hyperbolic_indices, total_order_indices
+
+    full = total_order_indices(13, 2)
+    assert len(full) == 105 and np.array_equal(hyperbolic_indices(full, 2, 1.0), full)
+    sparse = hyperbolic_indices(full, 2, 0.5)
+    assert len(sparse) == 1 + 2 * 13 and np.all(np.count_nonzero(sparse, axis=1) <= 1)
+    three = hyperbolic_indices(total_order_indices(4, 3), 3, 0.7)  # (1, 1) -> 2^(1/0.7) = 2.69 <= 3 kept, (2, 1) dropped
+    assert any(np.count_nonzero(r) == 2 for r in three) and not any(sorted(r)[-2:] == [1, 2] for r in three.tolist())
+    dists = [Uniform(0.0, 1.0)] * 6
+    basis = PolynomialChaosBasis(dists, 2, q_norm=0.5)
+    assert basis.n_b == 13 and basis.q_norm == 0.5
+    coll = Collocation.from_rule(basis, "sobol", 3 * basis.n_b, 0)
+    x = coll.physical_points
+    f = 1.0 + 2.0 * x[:, 0] - 3.0 * x[:, 3] ** 2 + 0.5 * x[:, 5]  # no interaction: in the basis' span
+    np.testing.assert_allclose(coll.values(coll.coefficients(f)), f, atol=1e-10)
+    with pytest.raises(Exception, match="q_norm"):
+        PolynomialChaosBasis(dists, 2, q_norm=0.0)

@@ -381,12 +381,13 @@ def test_the_registry_names_each_kind_by_its_class_in_the_messages_order() -> No
     from chaosplan.formulations.support import UNCERTAINTY_KINDS
 
     assert list(KINDS) == ["payload", "link_mass", "link_scale", "com_offset", "payload_com",
-                           "joint_friction", "armature", "actuator", "initial_state", "external_wrench"]
+                           "joint_friction", "armature", "actuator", "initial_state", "external_wrench", "sensor_bias", "actuator_noise"]
     assert tuple(KINDS) == UNCERTAINTY_KINDS  # the support declarations name every kind, in the same order
     assert all(issubclass(k, Kind) and k.name == name for name, k in KINDS.items())
     assert [n for n, k in KINDS.items() if k.at_frame] == ["payload", "payload_com", "external_wrench"]
     assert [n for n, k in KINDS.items() if k.attaches_payload] == ["payload"]
-    assert [n for n, k in KINDS.items() if k.effect] == ["joint_friction", "armature", "actuator", "initial_state", "external_wrench"]
+    assert [n for n, k in KINDS.items() if k.effect] == ["joint_friction", "armature", "actuator", "initial_state", "external_wrench",
+                                                         "sensor_bias", "actuator_noise"]
     assert kind_named("payload") is KINDS["payload"] and kind_named("nope") is Kind and kind_named(None) is Kind
     with pytest.raises(ConfigError, match="must be one of payload, link_mass, link_scale, com_offset, payload_com, joint_friction, .*, got 'nope'"):
         parameter_from_dict({"name": "x", "kind": "nope", "distribution": U_MASS}, "p[0]")
@@ -418,3 +419,36 @@ def test_a_new_kind_is_one_class_and_one_registry_entry(arm, monkeypatch) -> Non
         param("inertia_scale", U_MASS, link="l2", frame="tool")
     with pytest.raises(DistributionError, match="allows a inertia factor <= 0"):
         UncertainInertia(arm, [param("inertia_scale", {"type": "uniform", "low": -0.5, "high": 1.5}, link="l2")])
+
+
+# --------------------------------------------------------------------------- correlated normals
+def test_correlated_normals_go_through_a_linear_map_of_independent_germs(arm) -> None:
+    """Two correlated normal forces (rho = 0.6): the draws have the declared covariance, the collocation points
+    are the map of independent germs, and the LSCM's variance of a linear function is the exact one."""
+    from chaosplan.pce import Collocation, PolynomialChaosBasis
+    from chaosplan.uncertainty import UncertainInertia
+
+    ps = [parameter_from_dict({"name": n, "kind": "external_wrench", "frame": "tool", "component": "force", "axis": ax,
+                               "distribution": {"type": "normal", "mean": 1.0, "std": s}}, n) for n, s, ax in (("a", 0.1, "x"), ("b", 0.2, "y"))]
+    group = [{"parameters": ["a", "b"], "matrix": [[1.0, 0.6], [0.6, 1.0]]}]
+    ui = UncertainInertia(arm, ps, correlation=group)
+    x = ui.draw(200000, np.random.default_rng(0))
+    cov = np.array([[0.01, 0.6 * 0.02], [0.6 * 0.02, 0.04]])
+    np.testing.assert_allclose(np.cov(x.T), cov, atol=4e-4)
+    basis = PolynomialChaosBasis(ui.distributions, 1, mixing=ui.mixing)
+    coll = Collocation.from_rule(basis, "roots", 4)
+    np.testing.assert_allclose(basis.to_standard(coll.physical_points), coll.standard_points, atol=1e-12)
+    f = 3.0 * coll.physical_points[:, 0] - 2.0 * coll.physical_points[:, 1]
+    c = np.asarray(coll.coefficients(f))
+    w = np.array([3.0, -2.0])
+    assert float(np.sum(c[1:] ** 2)) == pytest.approx(float(w @ cov @ w), rel=1e-10)
+    assert ui.to_dict()["correlation"] == group and ui.to_dict()["dimension"] == 2
+    for bad, match in [([{"parameters": ["a", "zz"], "matrix": [[1, 0], [0, 1]]}], "unknown parameter 'zz'"),
+                       ([{"parameters": ["a", "b"], "matrix": [[1, 1], [1, 1]]}], "not positive definite"),
+                       ([{"parameters": ["a", "b"], "matrix": [[1, 0.5], [0.4, 1]]}], "symmetric with a unit diagonal"),
+                       ([{"parameters": ["a", "b"], "matrix": [[1, float("nan")], [float("nan"), 1]]}], "finite")]:
+        with pytest.raises(ConfigError, match=match):
+            UncertainInertia(arm, ps, correlation=bad)
+    uniform = parameter_from_dict({"name": "u", "kind": "payload", "frame": "tool", "distribution": U_MASS}, "u")
+    with pytest.raises(ConfigError, match="'u' is not normal"):
+        UncertainInertia(arm, [ps[0], uniform], correlation=[{"parameters": ["a", "u"], "matrix": [[1, 0.5], [0.5, 1]]}])

@@ -175,6 +175,7 @@ class GpcConfig(_Strict):
     """``gpc``: the polynomial-chaos expansion and collocation (Sec. 4)."""
 
     order: int = Field(default=2, ge=1, le=10)
+    q_norm: float = Field(default=1.0, gt=0.0, le=1.0, description="hyperbolic truncation (sum i_k^q)^(1/q) <= order; 1: total order")
     n_points: Optional[int] = Field(default=None, ge=1, le=10000, description="n_cp; default 3 n_b")
     rule: Literal["roots", "hammersley", "halton", "sobol", "random"] = "roots"
     seed: int = 0
@@ -185,6 +186,7 @@ class UncertaintyConfig(_Strict):
     """``uncertainty``: the uncertain parameters (validated by chaosplan.uncertainty)."""
 
     parameters: list[dict[str, Any]] = Field(default_factory=list)
+    correlation: list[dict[str, Any]] = Field(default_factory=list, description="groups of correlated normal parameters")
 
 
 

@@ -134,11 +134,11 @@ def _initial_state(q0: np.ndarray, v0: np.ndarray, nq: int, nv: int) -> tuple[np
     return q0, v0
 
 
-def _applied(model: pin.Model, data: pin.Data, effects: JointEffects | None) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-    """``applied(q, v, tau) ->`` the generalized force ``pin.aba`` takes: ``tau`` itself without effects."""
+def _applied(model: pin.Model, data: pin.Data, effects: JointEffects | None) -> Callable[..., np.ndarray]:
+    """``applied(q, v, tau, t) ->`` the generalized force ``pin.aba`` takes at time ``t``: ``tau`` itself without effects."""
     if effects is None:
-        return lambda q, v, tau: tau
-    return lambda q, v, tau: effects.applied(model, data, q, v, tau)
+        return lambda q, v, tau, t=None: tau
+    return lambda q, v, tau, t=None: effects.applied(model, data, q, v, tau, t)
 
 
 def _differenced(rhs: Callable[[float, np.ndarray], np.ndarray]) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -258,7 +258,7 @@ def replay_forward(
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         counter[0] += 1
         tau_t = tau(min(max(t, 0.0), t_f))
-        a = pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau_t))
+        a = pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau_t, t))
         return np.concatenate([x[nq:], a])
 
     out = _integrate_by_knot_span(rhs, np.concatenate([q0, v0]), tau_plan, t_eval, rtol, atol, "replay_forward", t_start)
@@ -517,7 +517,7 @@ def forward_transition(
     top = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[nq:], pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau(min(max(t, 0.0), t_f))))])
+        return np.concatenate([x[nq:], pin.aba(model, data, x[:nq], x[nq:], applied(x[:nq], x[nq:], tau(min(max(t, 0.0), t_f)), t))])
 
     if effects is not None:
         return _transition(rhs, _differenced(rhs), np.concatenate([q0, v0]), tau_plan, rtol, atol, "forward_transition")
@@ -616,14 +616,15 @@ class _ClosedLoop:
         """The controller's command on the actuated joints and the passive torque on the others."""
         ref, ff, kp, kd = self._at(t)
         tau = np.zeros(self.nv)
-        tau[self.act] = self.ctrl.torque(q, v, ref, ff, kp, kd, self.nominal)
+        read = q if self.effects is None or self.effects.encoder is None else q + self.effects.encoder  # what the encoders report
+        tau[self.act] = self.ctrl.torque(read, v, ref, ff, kp, kd, self.nominal)
         tau[self.una] = _passive_torque(self.k, self.rest, self.d, q[self.una], v[self.una])
         return tau
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         self.n_rhs += 1
         q, v = x[: self.nq], x[self.nq :]
-        return np.concatenate([v, pin.aba(self.model, self.data, q, v, self.applied(q, v, self.torque(t, q, v)))])
+        return np.concatenate([v, pin.aba(self.model, self.data, q, v, self.applied(q, v, self.torque(t, q, v), t))])
 
     def jac(self, t: float, x: np.ndarray) -> np.ndarray:
         r"""``d(q̇, q̈)/d(q, v)``: ABA's derivatives (``pin.computeABADerivatives``) and the law's,
@@ -683,7 +684,7 @@ def replay_closed_loop(
     n_rhs = loop.n_rhs
     Q, V = out[:, : loop.nq].copy(), out[:, loop.nq :].copy()
     T = np.stack([loop.torque(float(t), q, v) for t, q, v in zip(t_eval, Q, V)])
-    A = np.stack([pin.aba(model, loop.data, q, v, loop.applied(q, v, tau)) for q, v, tau in zip(Q, V, T)])
+    A = np.stack([pin.aba(model, loop.data, q, v, loop.applied(q, v, tau, float(t))) for t, q, v, tau in zip(t_eval, Q, V, T)])
     if effects is not None:
         T = np.stack([effects.delivered(tau) for tau in T])
     return ClosedLoopReplay(t_eval, Q, V, A, T, n_rhs)

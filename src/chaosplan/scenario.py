@@ -31,7 +31,7 @@ from chaosplan.preflight import check_ends
 from chaosplan.robot import Robot, find_srdf, load_robot, resolve_joint, resolve_link, suggested_end_effector_frame
 from chaosplan.terms import Collision, HalfSpace, TerminalConditions
 from chaosplan.terms.backoff import Backoffs
-from chaosplan.uncertainty import UncertainInertia, link_on_the_world, parameter_from_dict, payload_from_dict, payload_on_the_world
+from chaosplan.uncertainty import UncertainInertia, link_on_the_world, parameters_from_dict, payload_from_dict, payload_on_the_world
 
 
 #: Above this many points a tensor Gauss rule (``gpc.quadrature_points`` ** n_params) gives way to a scrambled
@@ -66,6 +66,7 @@ class GpcSetup:
     def to_dict(self, cfg_gpc: Any) -> dict[str, Any]:
         return {
             "order": self.collocation.basis.order,
+            "q_norm": self.collocation.basis.q_norm,
             "n_b": self.n_b,
             "n_cp": self.n_cp,
             "rule": cfg_gpc.rule,
@@ -523,9 +524,13 @@ def _uncertain_inertia(cfg: RunConfig, robot: Robot) -> tuple[RunConfig, Uncerta
     model = robot.model
     ee = suggested_end_effector_frame(model)  # where a payload without a frame goes (chaosplan inspect says so)
     payloads = [payload_from_dict(p, f"robot.payloads[{i}]", ee) for i, p in enumerate(cfg.robot.payloads)]
-    params = [parameter_from_dict(p, f"uncertainty.parameters[{i}]", ee) for i, p in enumerate(cfg.uncertainty.parameters)]
-    _resolve_names(cfg, robot, payloads, params)
-    inertia = UncertainInertia(model, params, payloads)
+    # One declaration may stand for several parameters (a noise process's modes): each keeps its declaration's key path.
+    declared = [(f"uncertainty.parameters[{i}]", q) for i, d in enumerate(cfg.uncertainty.parameters)
+                for q in parameters_from_dict(d, f"uncertainty.parameters[{i}]", ee)]
+    params, paths = [q for _, q in declared], [path for path, _ in declared]
+    _resolve_names(cfg, robot, payloads, params, paths)
+    duration = cfg.task.t_f if isinstance(cfg.task.t_f, float) else None
+    inertia = UncertainInertia(model, params, payloads, duration, paths, cfg.uncertainty.correlation)
     if cfg.mode == "uncertain" and not params:
         raise ConfigError("uncertainty.parameters", "mode 'uncertain' needs at least one uncertain parameter")
     if cfg.constraints.chance is not None:
@@ -542,12 +547,12 @@ def _check_effect_joints(cfg: RunConfig, inertia: UncertainInertia, hybrid: Hybr
         return
     names = list(inertia.model.names)[1:]
     actuated = {names[i] for i in hybrid.actuated}
-    for i, p in enumerate(inertia.parameters):
-        path = f"uncertainty.parameters[{i}].joint"
+    for source, p in zip(inertia.sources, inertia.parameters):
+        path = f"{source}.joint"
         if p.kind == "initial_state" and cfg.formulation == "hybrid" and p.joint in actuated:
             raise ConfigError(path, f"joint {p.joint!r} is actuated: a hybrid plan prescribes its motion from task.q0 "
                               "(an uncertain start is for the unactuated joints, which it integrates)")
-        if p.kind == "actuator" and p.joint not in actuated:
+        if p.kind in ("actuator", "actuator_noise") and p.joint not in actuated:
             raise ConfigError(path, f"joint {p.joint!r} is unactuated: it has no motor whose gain or bias could be uncertain")
 
 
@@ -615,8 +620,8 @@ def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
                 _vector(getattr(g, key), nv, f"{path}.{key}", joints=robot.joint_names)
 
 
-def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any]) -> None:
-    """Resolve the frame and link names of the payloads and uncertain parameters once, with their key paths.
+def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any], paths: list[str]) -> None:
+    """Resolve the frame, link and joint names of the payloads and uncertain parameters once, with their key paths.
 
     By the rule of :func:`chaosplan.robot.resolve_frame` (and :func:`~chaosplan.robot.resolve_link`),
     which every later consumer applies to the same names (``robot.locked_joints`` are resolved when the
@@ -627,20 +632,22 @@ def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: li
         ConfigError: A name that is missing or ambiguous, naming the key path and the candidates.
     """
     frames = [(f"robot.payloads[{i}].frame", pl.frame) for i, pl in enumerate(payloads)]
-    frames += [(f"uncertainty.parameters[{i}].frame", p.frame) for i, p in enumerate(params) if p.frame is not None]
+    frames += [(f"{path}.frame", p.frame) for path, p in zip(paths, params) if p.frame is not None]
     for path, name in frames:
         if robot.model.frames[robot.frame_id(name, path)].parentJoint == 0:
             raise ConfigError(path, payload_on_the_world(name))
-    for i, p in enumerate(params):
+    for source, p in zip(paths, params):
         if p.link is not None:
-            path = f"uncertainty.parameters[{i}].link"
+            path = f"{source}.link"
             if robot.model.frames[resolve_link(robot.model, p.link, path, robot.name)].parentJoint == 0:
                 raise ConfigError(path, link_on_the_world(str(p.link)))
+        if p.joint is not None:
+            resolve_joint(robot.model, p.joint, f"{source}.joint", robot.name)
 
 
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:
     """The LSCM of the declared parameters: basis, collocation points, dynamic parameters and their coefficients."""
-    basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order)
+    basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order, cfg.gpc.q_norm, inertia.mixing)
     try:
         coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
     except ChaosplanError as exc:

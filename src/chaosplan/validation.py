@@ -564,9 +564,9 @@ def draw_chunks(n: int, seed: int, chunk_size: int | None = None) -> list[DrawCh
 
 
 def _draw_thetas(scn: Scenario, chunk: DrawChunk) -> np.ndarray:
-    """The chunk's draws of the declared parameters, ``(size, n_params)``: each parameter in turn from the chunk's stream."""
-    rng = np.random.default_rng(chunk.seed_sequence)
-    return np.stack([d.sample(chunk.size, rng) for d in scn.inertia.distributions], axis=1)
+    """The chunk's draws of the declared parameters, ``(size, n_params)``: each parameter in turn from the chunk's stream
+    (correlated groups through their map, ``UncertainInertia.draw``)."""
+    return scn.inertia.draw(chunk.size, np.random.default_rng(chunk.seed_sequence))
 
 
 def check_arguments(n_samples: Any, confidence: float, grid_step: int) -> None:

@@ -71,7 +71,7 @@ from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import ClosedLoopEvaluation, evaluate_closed_loop
 from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
-from chaosplan.formulations.forward import guess_path, state_geometry
+from chaosplan.formulations.forward import guess_path, noise_commands, state_geometry
 from chaosplan.formulations.hybrid import HybridStates
 from chaosplan.integrate import replay_closed_loop
 from chaosplan.nlp import NLPBuilder, symbolic
@@ -124,6 +124,14 @@ def _delivered(scn: Scenario, T: Any, p: np.ndarray) -> Any:
     e = np.asarray(p, dtype=float)[scn.dynamics.n_params :]
     gain, bias = e[layout.block("gain")][act], e[layout.block("bias")][act]
     return T if np.all(gain == 1.0) and not np.any(bias) else ca.mtimes(ca.diag(ca.DM(gain)), T) + ca.repmat(ca.DM(bias), 1, T.shape[1])
+
+
+def _encoder_shifts(scn: Scenario, thetas: np.ndarray) -> list[Any]:
+    """Every point's encoder offsets as a shift of its state ``(2 nv, 1)`` (``sensor_bias``; zeros without)."""
+    offsets = scn.inertia.encoder_offsets_at(thetas)
+    if offsets is None:
+        return [0.0] * thetas.shape[0]
+    return [ca.DM(np.concatenate([o, np.zeros(scn.nv)])) for o in offsets]
 
 
 def _scaled_law(law: ca.Function) -> ca.Function:
@@ -395,10 +403,12 @@ def build_closed_loop(scn: Scenario, spread: float = 1.0, kernels: bool | None =
     # Every point's applied torques (lifted with kernels: the law and ABA are differentiated apart),
     # then its dynamics.
     t_f_arg = ca.reshape(t_f, 1, 1)
-    Tn = [b.lift(f"tau_nodes_{k}", b.call(law, X, *RN, t_f_arg, ffN, kpN, kdN)) for k, X in enumerate(st.nodes)]  # (n_a, N) each
-    Tm = [b.lift(f"tau_mid_{k}", b.call(law, Xm, *RM, t_f_arg, ffM, kpM, kdM)) for k, Xm in enumerate(st.mids)]
-    hs.defects(b, t_f, st, [b.call(f, X, T, ca.DM(pk)) for X, T, pk in zip(st.nodes, Tn, pis)],
-               [b.call(f, Xm, T, ca.DM(pk)) for Xm, T, pk in zip(st.mids, Tm, pis)])
+    read = _encoder_shifts(scn, thetas)  # what each point's controller reads of its state: x + its encoder offsets
+    Tn = [b.lift(f"tau_nodes_{k}", b.call(law, X + sh, *RN, t_f_arg, ffN, kpN, kdN)) for k, (X, sh) in enumerate(zip(st.nodes, read))]
+    Tm = [b.lift(f"tau_mid_{k}", b.call(law, Xm + sh, *RM, t_f_arg, ffM, kpM, kdM)) for k, (Xm, sh) in enumerate(zip(st.mids, read))]
+    Dn, Dm = noise_commands(scn, thetas, pis, [hs.s, hs.s_mid], act)  # (n_a, m) per point: the noise as a command
+    hs.defects(b, t_f, st, [b.call(f, X, T + D, ca.DM(pk)) for X, T, D, pk in zip(st.nodes, Tn, Dn, pis)],
+               [b.call(f, Xm, T + D, ca.DM(pk)) for Xm, T, D, pk in zip(st.mids, Tm, Dm, pis)])
 
     # The applied torque, feedback included: mu +/- alpha sigma at the nodes and midpoints (Eq. 48, 56).
     T_all = [_delivered(scn, ca.horzcat(a, m), pk) for a, m, pk in zip(Tn, Tm, pis)]  # (n_a, 2N - 1) per point

@@ -102,6 +102,7 @@ __all__ = [
     "build_forward",
     "guess_path",
     "guess_torques",
+    "noise_commands",
     "solve_forward",
     "state_geometry",
     "state_derivative_function",
@@ -235,6 +236,23 @@ def state_derivative_function(scn: Scenario) -> ca.Function:
     return ca.Function("state_derivative", [x, tau, pi], [ca.vertcat(x[nv:], a)], ["x", "tau", "pi"], ["xdot"])
 
 
+def noise_commands(scn: Scenario, thetas: np.ndarray, pis: np.ndarray, s_sets: list[np.ndarray], act: np.ndarray) -> list[list[Any]]:
+    r"""Every point's actuator noise at the normalised times of each of ``s_sets``, ``(n_a, m)``, as the command that
+    adds it: :math:`d / k` (the point's gain), so that :math:`k (	au + d / k) + eta = k	au + eta + d`
+    (the ABA of :attr:`Scenario.point_dynamics` takes commands); zeros without ``actuator_noise``."""
+    out = []
+    for s in s_sets:
+        D = scn.inertia.disturbances_at(thetas, np.asarray(s) * scn.t_f_initial)
+        if D is None:
+            out.append([0.0] * thetas.shape[0])
+            continue
+        layout = scn.inertia.layout
+        assert layout is not None
+        gains = [np.asarray(p, dtype=float)[scn.dynamics.n_params :][layout.block("gain")][act] for p in pis]
+        out.append([ca.DM((Dk[:, act] / g[None, :]).T) for Dk, g in zip(D, gains)])
+    return out
+
+
 def guess_path(scn: Scenario, s: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk joint-space line plus ``offset * sin(pi s)^2``: q, v, a at ``s`` (as the inverse guess)."""
     dq = scn.qf - scn.q0
@@ -290,8 +308,9 @@ def build_forward(scn: Scenario, kernels: bool | None = None) -> ForwardNLP:
     # (N, nv), (N-1, nv) [N m]; with kernels lifted (NLPBuilder.lift), so every node's ABA depends on its own variables only
     Tn, Tm = (b.lift(name, ca.mtimes(sp.basis_casadi(s, 0), P)) for name, s in (("tau_nodes", hs.s), ("tau_mid", hs.s_mid)))
     f = state_derivative_function(scn)
-    hs.defects(b, t_f, st, [b.call(f, X, Tn.T, ca.DM(pk)) for X, pk in zip(st.nodes, pis)],
-               [b.call(f, Xm, Tm.T, ca.DM(pk)) for Xm, pk in zip(st.mids, pis)])
+    Dn, Dm = noise_commands(scn, thetas, pis, [hs.s, hs.s_mid], np.arange(nv))  # every point's actuator noise, as commands
+    hs.defects(b, t_f, st, [b.call(f, X, Tn.T + D, ca.DM(pk)) for X, D, pk in zip(st.nodes, Dn, pis)],
+               [b.call(f, Xm, Tm.T + D, ca.DM(pk)) for Xm, D, pk in zip(st.mids, Dm, pis)])
 
     # Torque bounds on the deterministic input: on the control points, hence everywhere (convex hull); with
     # uncertain actuators on the command, so that every robot's motors deliver within the bounds.

@@ -29,7 +29,9 @@ TERMINAL_TERMS = ("terminal_error", "terminal_variance")
 #: Every ``uncertainty.parameters[].kind`` (:data:`chaosplan.uncertainty.KINDS`, checked equal by a test): the
 #: inertial kinds, which every formulation takes, then the joint effects.
 INERTIAL_KINDS = ("payload", "link_mass", "link_scale", "com_offset", "payload_com")
-UNCERTAINTY_KINDS = INERTIAL_KINDS + ("joint_friction", "armature", "actuator", "initial_state", "external_wrench")
+UNCERTAINTY_KINDS = INERTIAL_KINDS + ("joint_friction", "armature", "actuator", "initial_state", "external_wrench",
+                                      "sensor_bias", "actuator_noise")
+_NO_CONTROLLER = "only a closed-loop plan has a controller to read the encoders"
 
 
 @dataclass(frozen=True)
@@ -65,9 +67,11 @@ SUPPORT: dict[str, Support] = {
     "inverse": Support(
         objective_terms=frozenset({"time", "effort", "power", "jerk"}),
         solver=frozenset({"multistart", "effort_start"}),
-        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator", "initial_state"},
+        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator", "initial_state", "sensor_bias", "actuator_noise"},
         why={"terminal": "an inverse plan meets its end conditions exactly",
              "actuator": "an inverse plan's torques are what each robot needs, not a command a gain could scale",
+             "actuator_noise": "an inverse plan's torques are what each robot needs: a disturbance would change them, not the motion",
+             "sensor_bias": _NO_CONTROLLER,
              "initial_state": "an inverse plan prescribes q(t) from task.q0; a start that differs is a different plan",
              "transcription": "an inverse plan integrates no ODE",
              "terminal_error": "an inverse plan's end state is deterministic",
@@ -76,6 +80,8 @@ SUPPORT: dict[str, Support] = {
     "forward": Support(
         objective_terms=frozenset({"time", "effort", "power", "jerk"}) | _TERMINAL,
         sections=_STATES,
+        kinds=frozenset(UNCERTAINTY_KINDS) - {"sensor_bias"},
+        why={"sensor_bias": _NO_CONTROLLER},
     ),
     "hybrid": Support(
         objective_terms=frozenset({"time", "effort", "power"}) | _TERMINAL,
@@ -83,8 +89,10 @@ SUPPORT: dict[str, Support] = {
         sections=_STATES | {"hybrid"},
         solver=frozenset({"multistart", "continuation"}),
         guess=frozenset({"amplitude", "cycles", "t_f"}),
-        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator"},
-        why={"actuator": "a hybrid plan's actuated torques are what each robot needs, not a command a gain could scale"},
+        kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator", "sensor_bias", "actuator_noise"},
+        why={"actuator": "a hybrid plan's actuated torques are what each robot needs, not a command a gain could scale",
+             "actuator_noise": "a hybrid plan's actuated torques are what each robot needs: a disturbance would change them",
+             "sensor_bias": _NO_CONTROLLER},
         requires={"hybrid": "formulation 'hybrid' needs a hybrid section naming the actuated (or unactuated) joints"},
     ),
     "closed_loop": Support(

@@ -51,6 +51,7 @@ __all__ = [
     "orthonormal_polynomials",
     "recurrence_coefficients",
     "tensor_quadrature",
+    "hyperbolic_indices",
     "total_order_indices",
 ]
 
@@ -250,6 +251,19 @@ def total_order_indices(n_params: int, order: int) -> np.ndarray:
     return np.array(rows, dtype=int).reshape(len(rows), n_params)
 
 
+def hyperbolic_indices(indices: np.ndarray, order: int, q_norm: float) -> np.ndarray:
+    r"""The rows of ``indices`` inside the hyperbolic cross :math:`(\sum_k i_k^q)^{1/q} \le p_o` (Blatman and Sudret 2011).
+
+    :math:`q = 1` keeps the total-order set; a smaller :math:`q` drops the high interaction terms first and keeps
+    every parameter's own powers up to :math:`p_o`. With :math:`p_o = 2` any :math:`q < 1` keeps no interaction
+    (:math:`(1 + 1)^{1/q} > 2`): :math:`n_b = 1 + 2 n_p` instead of :math:`(n_p + 1)(n_p + 2)/2`.
+    """
+    if q_norm >= 1.0:
+        return indices
+    norms = np.sum(np.asarray(indices, dtype=float) ** q_norm, axis=1) ** (1.0 / q_norm)
+    return np.ascontiguousarray(indices[norms <= order + 1e-9])
+
+
 class PolynomialChaosBasis:
     """Total-order orthonormal polynomial-chaos basis over independent parameters (Eq. 28).
 
@@ -257,6 +271,9 @@ class PolynomialChaosBasis:
         distributions: One distribution per uncertain parameter; parameter ``k``
             uses its Wiener-Askey family in standard variable :math:`\\xi_k`.
         order: Total order :math:`p_o`.
+        mixing: A linear map ``(n_params, n_params)`` of the independent standard germs before each parameter's own
+            map to physical values (correlated normals, :mod:`chaosplan.uncertainty.correlation`); None: the identity.
+        q_norm: The hyperbolic truncation's :math:`q \\in (0, 1]` (:func:`hyperbolic_indices`); 1: the total-order set.
 
     Attributes:
         distributions: The distributions, a tuple of length ``n_params``.
@@ -267,7 +284,7 @@ class PolynomialChaosBasis:
         PolynomialChaosError: No distributions, or an invalid order.
     """
 
-    def __init__(self, distributions: Sequence[Distribution], order: int) -> None:
+    def __init__(self, distributions: Sequence[Distribution], order: int, q_norm: float = 1.0, mixing: np.ndarray | None = None) -> None:
         dists = tuple(distributions)
         if not dists:
             raise PolynomialChaosError("a polynomial-chaos basis needs at least one distribution")
@@ -275,8 +292,14 @@ class PolynomialChaosBasis:
             _family_params(d)
         self.distributions: tuple[Distribution, ...] = dists
         self.order: int = _check_int("order", order, 0)
-        self.multi_indices: np.ndarray = total_order_indices(len(dists), self.order)
+        if not (isinstance(q_norm, (int, float)) and not isinstance(q_norm, bool) and 0.0 < q_norm <= 1.0):
+            raise PolynomialChaosError(f"q_norm must be a number in (0, 1], got {q_norm!r}")
+        self.q_norm: float = float(q_norm)
+        self.multi_indices: np.ndarray = hyperbolic_indices(total_order_indices(len(dists), self.order), self.order, self.q_norm)
         self.multi_indices.setflags(write=False)
+        self.mixing: np.ndarray | None = None if mixing is None else np.asarray(mixing, dtype=float)
+        if self.mixing is not None and self.mixing.shape != (len(dists), len(dists)):
+            raise PolynomialChaosError(f"mixing must be ({len(dists)}, {len(dists)}), got {self.mixing.shape}")
 
     @property
     def n_params(self) -> int:
@@ -324,14 +347,17 @@ class PolynomialChaosBasis:
         return out
 
     def to_physical(self, xi: ArrayLike) -> np.ndarray:
-        """Map standard points ``(n_points, n_params)`` to physical parameter values."""
+        """Map standard points ``(n_points, n_params)`` (the independent germs) to physical parameter values."""
         x = self.as_points(xi)
+        if self.mixing is not None:
+            x = x @ self.mixing.T
         return np.stack([d.to_physical(x[:, k]) for k, d in enumerate(self.distributions)], axis=1)
 
     def to_standard(self, x: ArrayLike) -> np.ndarray:
         """Map physical points ``(n_points, n_params)`` to standard points."""
         p = self.as_points(x)
-        return np.stack([d.to_standard(p[:, k]) for k, d in enumerate(self.distributions)], axis=1)
+        xi = np.stack([d.to_standard(p[:, k]) for k, d in enumerate(self.distributions)], axis=1)
+        return xi if self.mixing is None else np.linalg.solve(self.mixing, xi.T).T
 
     def __repr__(self) -> str:
         return f"PolynomialChaosBasis({list(self.distributions)!r}, order={self.order}) with n_b={self.n_b}"

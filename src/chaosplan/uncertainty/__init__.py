@@ -67,7 +67,7 @@ from chaosplan.uncertainty.base import (
     payload_on_the_world,
 )
 from chaosplan.uncertainty.inertia import UncertainInertia
-from chaosplan.uncertainty.parameters import UncertainParameter, parameter_from_dict
+from chaosplan.uncertainty.parameters import UncertainParameter, parameter_from_dict, parameters_from_dict
 from chaosplan.uncertainty.registry import KINDS, kind_named
 
 __all__ = [
@@ -80,6 +80,7 @@ __all__ = [
     "kind_named",
     "link_on_the_world",
     "parameter_from_dict",
+    "parameters_from_dict",
     "payload_from_dict",
     "payload_on_the_world",
 ]

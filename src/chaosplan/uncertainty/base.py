@@ -154,6 +154,7 @@ class Resolver(Protocol):
     """What a kind sees of :class:`~chaosplan.uncertainty.UncertainInertia` while it finds its place on the model."""
 
     model: pin.Model
+    duration: float | None  # the motion's duration [s] where task.t_f is fixed, else None
 
     def frame_id(self, name: str) -> int:
         """The id of a payload's frame (refused where no joint moves it)."""
@@ -230,6 +231,11 @@ class Kind:
     @classmethod
     def change_effects(cls, p: Any, value: float, effects: JointEffects, where: int | None) -> None:
         """Apply ``value`` to one robot's joint effects (``where``: what :meth:`resolve` found)."""
+
+    @classmethod
+    def expand(cls, d: Mapping[str, Any], path: str) -> list[dict[str, Any]] | None:
+        """The parameters one declaration stands for, as mappings (a process's modes), or None: itself."""
+        return None
 
     @classmethod
     def wrench_slot(cls, p: Any, where: int | None) -> Wrench | None:

@@ -10,7 +10,12 @@ what acts at the joints, and the start:
 * actuators: the motor delivers :math:`k_i \tau_{cmd,i} + \beta_i` for the command :math:`\tau_{cmd}`;
 * external wrenches: a constant force and torque at a frame, in the world's axes or the frame's,
   acting through :math:`J(q)^T w` (the frame's Jacobian in the same axes);
-* the start: offsets of :math:`q_0` and :math:`\dot q_0`.
+* the start: offsets of :math:`q_0` and :math:`\dot q_0`;
+* the encoders: a constant offset of the position a closed loop's controller reads;
+* actuator noise: a random torque disturbance :math:`d(t)` at the joint, a zero-mean process of
+  squared-exponential covariance :math:`\sigma^2 \exp(-(t - s)^2 / (2 T_c^2))` over the motion,
+  expanded in its first Karhunen-Loeve modes (:class:`NoiseModes`), each mode's weight one standard
+  normal random dimension.
 
 Together, with :math:`\tau_{del} = k \odot \tau_{cmd} + \beta` the torque the motors deliver,
 
@@ -25,11 +30,62 @@ model's, ``model.armature``; the Jacobians ``pin.computeFrameJacobian``); the Ca
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["EffectLayout", "JointEffects", "Wrench"]
+__all__ = ["EffectLayout", "JointEffects", "NoiseModes", "Wrench", "noise_modes"]
+
+
+@dataclass(frozen=True)
+class NoiseModes:
+    r"""The Karhunen-Loeve modes of a unit-variance squared-exponential process on ``[0, duration]``.
+
+    The covariance :math:`C(t, s) = \exp(-(t - s)^2 / (2 T_c^2))` is discretised on ``n_nodes`` Gauss-Legendre
+    nodes (Nystrom): the eigenpairs of :math:`W^{1/2} C W^{1/2}` give :math:`\lambda_k` and
+    :math:`\phi_k(t_j)`, and :math:`\phi_k(t) = \lambda_k^{-1} \sum_j w_j C(t, t_j) \phi_k(t_j)` between them
+    (smooth, exact at the nodes). The process is
+    :math:`\sum_k \sqrt{\lambda_k}\,\phi_k(t)\,\xi_k` with :math:`\xi_k` independent standard normals; its
+    first ``n_modes`` modes carry :attr:`captured` of its variance.
+    """
+
+    duration: float
+    correlation_time: float
+    n_modes: int
+    n_nodes: int = 200
+
+    @cached_property
+    def _nystrom(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        x, w = np.polynomial.legendre.leggauss(self.n_nodes)
+        t, w = 0.5 * self.duration * (x + 1.0), 0.5 * self.duration * w
+        C = self._kernel(t, t)
+        sw = np.sqrt(w)
+        lam, psi = np.linalg.eigh(sw[:, None] * C * sw[None, :])
+        order = np.argsort(lam)[::-1][: self.n_modes]
+        lam, phi = lam[order], psi[:, order] / sw[:, None]  # phi_k at the nodes, orthonormal in L2(0, T)
+        return t, w, np.maximum(lam, 0.0), phi
+
+    def _kernel(self, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return np.exp(-((np.asarray(t)[:, None] - np.asarray(s)[None, :]) ** 2) / (2.0 * self.correlation_time**2))
+
+    def modes(self, t: np.ndarray) -> np.ndarray:
+        r""":math:`\sqrt{\lambda_k}\,\phi_k(t)` at times ``t`` [s]: ``(len(t), n_modes)`` (unit-variance process)."""
+        nodes, w, lam, phi = self._nystrom
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        values = self._kernel(t, nodes) @ (w[:, None] * phi) / np.where(lam > 0, lam, 1.0)[None, :]
+        return values * np.sqrt(lam)[None, :]
+
+    @property
+    def captured(self) -> float:
+        """The share of the process's variance (integrated over the duration) its modes carry."""
+        return float(np.sum(self._nystrom[2]) / self.duration)
+
+
+@lru_cache(maxsize=64)
+def noise_modes(duration: float, correlation_time: float, n_modes: int) -> NoiseModes:
+    """The (cached) :class:`NoiseModes` of one process: every draw and point of it shares them."""
+    return NoiseModes(float(duration), float(correlation_time), int(n_modes))
 
 
 @dataclass(frozen=True)
@@ -61,6 +117,9 @@ class JointEffects:
         wrenches: Every external wrench's 6 components, by its :class:`Wrench` slot.
         dq0: Offset of the start position [rad] or [m].
         dv0: Offset of the start velocity [rad/s] or [m/s].
+        encoder: Offset of the position the controller reads [rad] or [m] (a closed loop's).
+        noise: The actuator noise's terms ``(joint, modes, k, weight)``: ``weight * modes.modes(t)[:, k]`` at the joint.
+        duration: The motion's duration [s] (what the noise's modes span); None where the final time is free.
     """
 
     viscous: np.ndarray
@@ -72,13 +131,24 @@ class JointEffects:
     wrenches: dict[Wrench, np.ndarray] = field(default_factory=dict)
     dq0: np.ndarray | None = None
     dv0: np.ndarray | None = None
+    encoder: np.ndarray | None = None
+    noise: list[tuple[int, NoiseModes, int, float]] = field(default_factory=list)
+    duration: float | None = None
 
     @classmethod
-    def neutral(cls, nv: int, smoothing: np.ndarray, slots: list[Wrench]) -> "JointEffects":
-        """The effects that change nothing (no friction, unit gains, zero wrenches and offsets)."""
+    def neutral(cls, nv: int, smoothing: np.ndarray, slots: list[Wrench], duration: float | None = None) -> "JointEffects":
+        """The effects that change nothing (no friction, unit gains, zero wrenches, offsets and noise)."""
         z = np.zeros(nv)
         return cls(z.copy(), z.copy(), np.asarray(smoothing, dtype=float).copy(), z.copy(), np.ones(nv), z.copy(),
-                   {s: np.zeros(6) for s in slots}, z.copy(), z.copy())
+                   {s: np.zeros(6) for s in slots}, z.copy(), z.copy(), z.copy(), [], duration)
+
+    def disturbance(self, t: np.ndarray) -> np.ndarray:
+        """The actuator noise at times ``t`` [s]: ``(len(t), nv)`` [N m] (zeros without noise)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((t.size, self.gain.size))
+        for joint, modes, k, weight in self.noise:
+            out[:, joint] += weight * modes.modes(t)[:, k]
+        return out
 
     def start(self, q0: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The robot's start: the plan's ``(q0, v0)`` moved by the offsets."""
@@ -106,9 +176,12 @@ class JointEffects:
         """What the motors deliver for the command ``tau_cmd``: :math:`k\\odot\\tau_{cmd} + \\beta`."""
         return self.gain * tau_cmd + self.bias
 
-    def applied(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_cmd: np.ndarray) -> np.ndarray:
-        """The generalized force that moves the robot (``pin.aba``'s ``tau``) under the command ``tau_cmd``."""
-        return self.delivered(tau_cmd) - self.friction(v) + self.external(model, data, q)
+    def applied(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau_cmd: np.ndarray,
+                t: float | None = None) -> np.ndarray:
+        """The generalized force that moves the robot (``pin.aba``'s ``tau``) under the command ``tau_cmd`` at time ``t``
+        (with the actuator noise there; None: without it)."""
+        out = self.delivered(tau_cmd) - self.friction(v) + self.external(model, data, q)
+        return out + self.disturbance(np.array([t]))[0] if self.noise and t is not None else out
 
     def required(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The torque the motors must deliver for the motion ``(q, v, a)``: ``pin.rnea`` + friction - wrenches."""

@@ -12,6 +12,7 @@ from chaosplan.errors import ConfigError, RobotError
 from chaosplan.pce import Distribution
 from chaosplan.robot import resolve_frame
 from chaosplan.uncertainty.base import Body, Payload, payload_on_the_world
+from chaosplan.uncertainty.correlation import mixing_matrix
 from chaosplan.uncertainty.effects import EffectLayout, JointEffects, Wrench
 from chaosplan.uncertainty.joint_friction import DEFAULT_SMOOTHING
 from chaosplan.uncertainty.parameters import UncertainParameter
@@ -31,6 +32,10 @@ class UncertainInertia:
         model: The robot's Pinocchio model (not modified).
         parameters: The uncertain parameters (may be empty: a deterministic robot).
         payloads: Known payloads, always attached.
+        duration: The motion's duration [s] where it is fixed (what an ``actuator_noise`` process spans), else None.
+        sources: Each parameter's config key path (for messages; default ``uncertainty.parameters[i]``).
+        correlation: ``uncertainty.correlation``'s groups of correlated normal parameters
+            (:mod:`chaosplan.uncertainty.correlation`); empty: independent parameters.
 
     Raises:
         RobotError: A frame or link that does not exist (the message lists those that do).
@@ -38,9 +43,12 @@ class UncertainInertia:
             inconsistent inertia; the message names the parameter.
     """
 
-    def __init__(self, model: pin.Model, parameters: Sequence[UncertainParameter] = (), payloads: Sequence[Payload] = ()) -> None:
+    def __init__(self, model: pin.Model, parameters: Sequence[UncertainParameter] = (), payloads: Sequence[Payload] = (),
+                 duration: float | None = None, sources: Sequence[str] | None = None, correlation: Sequence[Any] = ()) -> None:
         self.model = model
+        self.duration = duration
         self.parameters = list(parameters)
+        self.sources = list(sources) if sources is not None else [f"uncertainty.parameters[{i}]" for i in range(len(self.parameters))]
         self.payloads = list(payloads)
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
@@ -53,6 +61,8 @@ class UncertainInertia:
         for pl in self.payloads:
             self.frame_id(pl.frame)
         self.layout = self._effect_layout() if any(KINDS[p.kind].effect for p in self.parameters) else None
+        self.correlation = list(correlation)
+        self.mixing = mixing_matrix(self.correlation, self.names, self.distributions)
         self._check_support()
 
     def _effect_layout(self) -> EffectLayout:
@@ -84,7 +94,7 @@ class UncertainInertia:
         if self.layout is None:
             return None
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        eff = JointEffects.neutral(self.model.nv, self.layout.smoothing, list(self.layout.slots))
+        eff = JointEffects.neutral(self.model.nv, self.layout.smoothing, list(self.layout.slots), self.duration)
         for p, value in zip(self.parameters, theta):
             KINDS[p.kind].change_effects(p, value, eff, self._where[p.name])
         return eff
@@ -94,6 +104,18 @@ class UncertainInertia:
         assert self.layout is not None
         layout = self.layout
         return np.stack([layout.vector(self.effects_at(t)) for t in np.atleast_2d(np.asarray(thetas, dtype=float))])  # type: ignore[arg-type]
+
+    def encoder_offsets_at(self, thetas: np.ndarray) -> np.ndarray | None:
+        """The positions' encoder offsets ``(n, nv)`` at several values (None without ``sensor_bias``)."""
+        if not any(p.kind == "sensor_bias" for p in self.parameters):
+            return None
+        return np.stack([e.encoder for e in (self.effects_at(t) for t in np.atleast_2d(np.asarray(thetas, dtype=float)))])  # type: ignore[union-attr]
+
+    def disturbances_at(self, thetas: np.ndarray, t: np.ndarray) -> np.ndarray | None:
+        """The actuator noise ``(n, len(t), nv)`` [N m] at several values and times (None without ``actuator_noise``)."""
+        if not any(p.kind == "actuator_noise" for p in self.parameters):
+            return None
+        return np.stack([e.disturbance(t) for e in (self.effects_at(th) for th in np.atleast_2d(np.asarray(thetas, dtype=float)))])  # type: ignore[union-attr]
 
     def start_offsets_at(self, thetas: np.ndarray) -> np.ndarray:
         """The start-state offsets ``(dq0, dv0)`` at several values: ``(n, 2 nv)`` (zeros without ``initial_state``)."""
@@ -113,6 +135,13 @@ class UncertainInertia:
     @property
     def distributions(self) -> list[Distribution]:
         return [p.distribution for p in self.parameters]
+
+    def draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` draws of the parameters ``(n, n_params)`` from the declared law (correlated groups through :attr:`mixing`)."""
+        if self.mixing is None:
+            return np.stack([d.sample(n, rng) for d in self.distributions], axis=1)
+        xi = np.stack([d.sample_standard(n, rng) for d in self.distributions], axis=1) @ self.mixing.T
+        return np.stack([d.to_physical(xi[:, k]) for k, d in enumerate(self.distributions)], axis=1)
 
     @property
     def nominal(self) -> np.ndarray:
@@ -241,5 +270,6 @@ class UncertainInertia:
 
     def to_dict(self) -> dict[str, Any]:
         """The declaration in SI units (for plan.json)."""
-        return {"parameters": [p.to_dict() for p in self.parameters], "payloads": [pl.to_dict() for pl in self.payloads],
-                "dimension": self.n_params}
+        out = {"parameters": [p.to_dict() for p in self.parameters], "payloads": [pl.to_dict() for pl in self.payloads],
+               "dimension": self.n_params}
+        return {**out, "correlation": self.correlation} if self.correlation else out

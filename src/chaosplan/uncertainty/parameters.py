@@ -28,6 +28,8 @@ class UncertainParameter:
         component: Which quantity of the kind: ``viscous``/``coulomb``, ``gain``/``bias``, ``q``/``v``, ``force``/``torque``.
         smoothing: For Coulomb friction: the smoothing velocity of its sign function [rad/s or m/s].
         reference: For ``external_wrench``: ``world`` or ``local`` axes.
+        std, correlation_time, modes, mode: For ``actuator_noise``: the process's std [N m], correlation time [s],
+            number of modes, and which mode the parameter is.
     """
 
     name: str
@@ -42,6 +44,10 @@ class UncertainParameter:
     component: str | None = None
     smoothing: float | None = None
     reference: str | None = None
+    std: float | None = None
+    correlation_time: float | None = None
+    modes: int | None = None
+    mode: int | None = None
 
     @property
     def nominal(self) -> float:
@@ -52,6 +58,15 @@ class UncertainParameter:
         d: dict[str, Any] = {"name": self.name, "kind": self.kind, "distribution": self.distribution.to_dict()}
         d.update(KINDS[self.kind].to_dict(self))
         return d
+
+
+def parameters_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> list[UncertainParameter]:
+    """The parameters one declaration stands for: itself, or a process's modes (``actuator_noise``)."""
+    kind = d.get("kind") if isinstance(d, Mapping) else None
+    expanded = KINDS[kind].expand(d, path) if isinstance(kind, str) and kind in KINDS else None
+    if expanded is None:
+        return [parameter_from_dict(d, path, default_frame)]
+    return [parameter_from_dict(e, path, default_frame) for e in expanded]
 
 
 def parameter_from_dict(d: Mapping[str, Any], path: str, default_frame: str | None = None) -> UncertainParameter:

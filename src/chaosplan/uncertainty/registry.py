@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from chaosplan.uncertainty.actuator import Actuator
+from chaosplan.uncertainty.actuator_noise import ActuatorNoise
 from chaosplan.uncertainty.armature import Armature
 from chaosplan.uncertainty.base import Kind
 from chaosplan.uncertainty.com_offset import ComOffset
@@ -20,9 +21,10 @@ from chaosplan.uncertainty.link_mass import LinkMass
 from chaosplan.uncertainty.link_scale import LinkScale
 from chaosplan.uncertainty.payload import PayloadMass
 from chaosplan.uncertainty.payload_com import PayloadCom
+from chaosplan.uncertainty.sensor_bias import SensorBias
 
 KINDS: dict[str, type[Kind]] = {k.name: k for k in (PayloadMass, LinkMass, LinkScale, ComOffset, PayloadCom, JointFriction,
-                                                    Armature, Actuator, InitialState, ExternalWrench)}
+                                                    Armature, Actuator, InitialState, ExternalWrench, SensorBias, ActuatorNoise)}
 #: The kinds that change the joint effects (friction, armature, actuators, start, wrenches), not the inertias.
 EFFECT_KINDS: tuple[str, ...] = tuple(name for name, k in KINDS.items() if k.effect)
 

@@ -2,11 +2,13 @@
 # U(mean 2, std 0.8) kg, the shoulder-lift and elbow motors add a random torque d(t), zero-mean, std 3 N m, with a
 # squared-exponential correlation of T_c = 0.6 s over the 2.5 s move (a band-limited ripple nobody measured). Each
 # process is declared as its first 2 Karhunen-Loeve modes (81 % of the untruncated process's variance; validate draws
-# the same two), each mode one standard-normal random dimension: 5 in all. The closed loop's response to d is
-# linear: order 1 (n_b = 6) on 3 n_b = 18 scrambled Sobol' points.
+# the same two), each mode one standard-normal random dimension; and the same two motors' torque constants off
+# by U(+/- 5 %) (a gain k: they deliver k tau for the command tau; the torque bounds are on what they deliver):
+# 7 dimensions in all. The closed loop's response to d and k is close to linear: order 1 (n_b = 8) on 2 n_b = 16
+# scrambled Sobol' points (the NLP's cost grows faster than its points; see ur5_closed_loop_start.yaml).
 # Its deterministic twin is ur5_closed_loop_noise_deterministic.yaml.
 name: ur5_closed_loop_noise
-description: UR5 2.5 s move under computed-torque control, payload U(mean 2, std 0.8) kg and actuator noise (std 3 N m, T_c 0.6 s, 2 modes) on two joints
+description: UR5 2.5 s move under computed-torque control, payload U(mean 2, std 0.8) kg, actuator noise (std 3 N m, T_c 0.6 s, 2 modes) and gains (+/- 5 %) on two joints
 robot:
   urdf: erd:ur5
 formulation: closed_loop
@@ -16,9 +18,12 @@ uncertainty:
     - {name: payload_mass, kind: payload, frame: tool0, distribution: {type: uniform, mean: 2.0, std: 0.8}}
     - {name: noise_shoulder_lift, kind: actuator_noise, joint: shoulder_lift_joint, std: 3.0, correlation_time: 0.6, modes: 2}
     - {name: noise_elbow, kind: actuator_noise, joint: elbow_joint, std: 3.0, correlation_time: 0.6, modes: 2}
+    - {name: gain_shoulder_lift, kind: actuator, joint: shoulder_lift_joint, component: gain, distribution: {type: uniform, mean: 1.0, std: 0.03}}
+    - {name: gain_elbow, kind: actuator, joint: elbow_joint, component: gain, distribution: {type: uniform, mean: 1.0, std: 0.03}}
 gpc:
   order: 1
   rule: sobol
+  n_points: 16
 task:
   q0: [-pi/4, -pi/2, pi/2, -pi/2, -pi/2, 0.0]
   qf: [3*pi/4, -2*pi/3, 2*pi/3, -pi/2, -pi/2, pi/2]

@@ -20,6 +20,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from chaosplan.errors import PolynomialChaosError
 from chaosplan.integrate import replay_forward
 from chaosplan.pce import Collocation, PolynomialChaosBasis
 from chaosplan.plan import Plan
@@ -90,7 +91,12 @@ def main() -> None:
             rules = (["roots"] if 3**d <= 3 * basis.n_b * 4 else []) + ["hammersley", "halton", "sobol", "random"]
             for rule in rules:
                 n_cp = 3**d if rule == "roots" else 3 * basis.n_b
-                coll = Collocation.from_rule(basis, rule, n_cp, 0)
+                try:
+                    coll = Collocation.from_rule(basis, rule, n_cp, 0)
+                except PolynomialChaosError as exc:  # a rule whose points do not determine the expansion: say so, go on
+                    rows.append({"d": d, "q_norm": q_norm, "rule": rule, "n_b": basis.n_b, "n_cp": n_cp, "error": str(exc)})
+                    print(f"{d:>3} {q_norm:>4.1f} {rule:>10} {basis.n_b:>5} {n_cp:>5}   refused: {str(exc)[:90]}")
+                    continue
                 t0 = time.perf_counter()
                 values = _quantity(ui, plan, fid, np.asarray(coll.physical_points))
                 dt = time.perf_counter() - t0

@@ -323,3 +323,85 @@ def test_the_noise_modes_carry_the_processs_covariance() -> None:
     xi = np.random.default_rng(0).standard_normal((20000, 5))
     samples = xi @ few.modes(t).T
     np.testing.assert_allclose(np.cov(samples.T), few.modes(t) @ few.modes(t).T, atol=0.03)
+
+
+def test_the_hybrid_nlps_dynamics_with_effects_equal_the_replays() -> None:
+    """The double pendulum (joint 1 driven): friction and armature on the passive joint, a wrench at the tip and an
+    uncertain start of the passive joint. The NLP's partitioned dynamics (hybrid_dynamics_function: the passive
+    joint's acceleration and the driven joint's torque) equal the replay's (pin.crba, pin.nonLinearEffects and
+    JointEffects), and the NLP's start is each point's own; actuator kinds are refused by key with the reason."""
+    import yaml
+    from scipy.interpolate import BSpline
+
+    from chaosplan.config import parse_config
+    from chaosplan.formulations.hybrid import hybrid_dynamics_function
+    from chaosplan.integrate import _HybridDynamics
+    from chaosplan.scenario import build_scenario
+
+    d = yaml.safe_load((Path(__file__).parent.parent / "configs" / "double_pendulum_hybrid_power.yaml").read_text())
+    d["uncertainty"]["parameters"] += [
+        {"name": "b2", "kind": "joint_friction", "joint": "joint2", "component": "viscous", "distribution": U(0.01, 0.05)},
+        {"name": "c2", "kind": "joint_friction", "joint": "joint2", "component": "coulomb", "distribution": U(0.01, 0.05)},
+        {"name": "a2", "kind": "armature", "joint": "joint2", "distribution": U(0.0, 0.02)},
+        {"name": "f", "kind": "external_wrench", "frame": "tip", "component": "force", "axis": "x", "distribution": U(-1.0, 1.0)},
+        {"name": "q20", "kind": "initial_state", "joint": "joint2", "component": "q", "distribution": U(-0.05, 0.05)},
+    ]
+    d["gpc"] = {"order": 1, "rule": "sobol"}
+    scn = build_scenario(parse_config(d), Path(__file__).parent.parent / "configs")
+    f = hybrid_dynamics_function(scn)
+    thetas, pis, _ = scn.planning_points
+    rng = np.random.default_rng(5)
+    for theta, p in zip(thetas[:4], pis[:4]):
+        model, eff = scn.inertia.robot_at(theta)
+        still = BSpline(np.r_[np.zeros(4), np.ones(4)], np.zeros((4, 1)), 3)  # the driven joint's spline: not used by accel_u
+        dyn = _HybridDynamics(model, still, [0], [1], (np.zeros(1), np.zeros(1), np.zeros(1)), 1.0, eff)
+        q, v, a_act = rng.normal(size=2), rng.normal(size=2), rng.normal(size=1)
+        a_u, tau_a = (np.array(x).ravel() for x in f(q, v, a_act, p))
+        np.testing.assert_allclose(a_u, dyn.accel_u(q, v, a_act), atol=1e-11)
+        np.testing.assert_allclose(tau_a, eff.required(model, model.createData(), q, v, np.r_[a_act, a_u])[[0]], atol=1e-11)
+    starts = scn.planning_starts()
+    np.testing.assert_allclose(starts[:, 1] - scn.q0[1], thetas[:, -1])
+    d["uncertainty"]["parameters"].append({"name": "k", "kind": "actuator", "joint": "joint1", "component": "gain", "distribution": U(0.9, 1.1)})
+    with pytest.raises(ConfigError, match=r"uncertainty\.parameters\[6\]\.kind: only for formulations 'forward' and 'closed_loop' "
+                                          r"\(a hybrid plan's actuated torques are what each robot needs"):
+        parse_config(d)
+
+
+def test_a_forward_plans_command_bounds_keep_every_delivered_torque_in_bounds_and_its_noise_enters_as_a_command() -> None:
+    """Gains U(0.9, 1.1) and biases U(-1, 1) N m on the planar arm's shoulder: the command bounds are the largest box
+    whose k tau + beta stays in [-10, 10] at every corner of the support; the NLP's state derivative with the noise
+    as a command (noise_commands) is the replay's right-hand side with the noise."""
+    from chaosplan.config import parse_config
+    from chaosplan.formulations.forward import noise_commands, state_derivative_function
+    from chaosplan.scenario import build_scenario
+    from chaosplan.terms.backoff import command_bounds
+
+    d = {"name": "fwd", "robot": {"urdf": "planar_2link"}, "formulation": "forward", "mode": "uncertain",
+         "uncertainty": {"parameters": [
+             {"name": "k", "kind": "actuator", "joint": "joint1", "component": "gain", "distribution": U(0.9, 1.1)},
+             {"name": "beta", "kind": "actuator", "joint": "joint1", "component": "bias", "distribution": U(-1.0, 1.0)},
+             {"name": "n", "kind": "actuator_noise", "joint": "joint2", "std": 0.5, "correlation_time": 0.3, "modes": 2}]},
+         "gpc": {"order": 1, "rule": "sobol"},
+         "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
+         "objective": {"terms": {"effort": 1.0}},
+         "constraints": {"torque": {"lower": [-10, -10], "upper": [10, 10]}}}
+    scn = build_scenario(parse_config(d))
+    lo, hi = command_bounds(scn)
+    np.testing.assert_allclose(lo, [(-10 + 1) / 1.1, -10])
+    np.testing.assert_allclose(hi, [(10 - 1) / 1.1, 10])
+    for k in (0.9, 1.1):
+        for b in (-1.0, 1.0):
+            assert -10 - 1e-12 <= k * lo[0] + b and k * hi[0] + b <= 10 + 1e-12
+    f = state_derivative_function(scn)
+    thetas, pis, _ = scn.planning_points
+    s = np.array([0.1, 0.4, 0.9])
+    D = noise_commands(scn, thetas, pis, [s], np.arange(2))[0]
+    rng = np.random.default_rng(6)
+    for theta, p, Dk in zip(thetas[:3], pis[:3], D):
+        model, eff = scn.inertia.robot_at(theta)
+        data = model.createData()
+        for j, sj in enumerate(s):
+            x, tau = rng.normal(size=4), rng.normal(size=2)
+            xdot = np.array(f(x, tau + np.array(Dk)[:, j], p)).ravel()
+            want = pin.aba(model, data, x[:2], x[2:], eff.applied(model, data, x[:2], x[2:], tau, sj * 1.5))
+            np.testing.assert_allclose(xdot[2:], want, atol=1e-11)

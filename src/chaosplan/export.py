@@ -169,7 +169,7 @@ def _sample_closed_loop(run: Any, t: np.ndarray, rate: float) -> SampledTrajecto
     plan = run.plan
     ctrl = plan.controller
     s = _sample_inverse(run, t, rate)
-    model = _nominal_model(run)[0] if ctrl.needs_nominal else None
+    model = _nominal_model(run)[0] if ctrl.needs_nominal else None  # the controller's model: the nominal inertias
     ff = np.zeros((t.size, len(plan.joint_names)))
     ff[:, ctrl.actuated] = ctrl.feedforward_at(t, plan.t_f, (s.q, s.qdot, s.qddot), model)
     kp, kd = ctrl.gains_at(t, plan.t_f)  # (n, n_a, nv)
@@ -187,15 +187,15 @@ def _sample_closed_loop(run: Any, t: np.ndarray, rate: float) -> SampledTrajecto
     return s
 
 
-def _nominal_model(run: Any) -> tuple[Any, Any, str]:
-    """``(model, scenario or None, description)`` of the nominal robot of a run folder."""
+def _nominal_model(run: Any) -> tuple[Any, Any, str, Any]:
+    """``(model, scenario or None, description, joint effects or None)`` of the nominal robot of a run folder."""
     if run.config_path is not None:
         from chaosplan.finished_run import plan_scenario  # the scenario only where the nominal robot needs it
 
         scn = plan_scenario(run.path, run.config_path, run.plan)
-        return (scn.inertia.model_at(scn.inertia.nominal), scn,
-                "nominal robot of config.yaml (inertias and payloads at the nominal parameters)")
-    return run.robot.model, None, "plan.json's robot as loaded (no config.yaml: payloads and inertia changes not applied)"
+        model, effects = scn.inertia.robot_at(scn.inertia.nominal)
+        return (model, scn, "nominal robot of config.yaml (inertias, payloads and joint effects at the nominal parameters)", effects)
+    return run.robot.model, None, "plan.json's robot as loaded (no config.yaml: payloads and inertia changes not applied)", None
 
 
 def _transcription_header(run: Any) -> dict[str, Any] | None:
@@ -214,21 +214,24 @@ def _sample_replayed(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
     from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL
 
     plan = run.plan
-    model, scn, robot = _nominal_model(run)
+    model, scn, robot, effects = _nominal_model(run)
     q0, v0 = plan.initial_state(scn)
+    if effects is not None:
+        q0, v0 = effects.start(q0, v0)
     info: dict[str, Any] = {"formulation": plan.formulation, "robot": robot,
                             "replay": {"method": "scipy solve_ivp DOP853", "rtol": REPLAY_RTOL, "atol": REPLAY_ATOL}}
     if plan.quantity == "tau":
-        r = replay_forward(model, plan, q0, v0, t, rtol=REPLAY_RTOL, atol=REPLAY_ATOL)
+        r = replay_forward(model, plan, q0, v0, t, rtol=REPLAY_RTOL, atol=REPLAY_ATOL, effects=effects)
         tau = plan.evaluate(t, 0)
         data = model.createData()
-        qdd = np.stack([pin.aba(model, data, r.q[k], r.v[k], tau[k]).copy() for k in range(t.size)])
+        applied = tau if effects is None else np.stack([effects.applied(model, data, r.q[k], r.v[k], tau[k], float(t[k])) for k in range(t.size)])
+        qdd = np.stack([pin.aba(model, data, r.q[k], r.v[k], applied[k]).copy() for k in range(t.size)])
         q, qd, tau_std = r.q, r.v, np.zeros_like(tau)
         info["motion"] = ("open-loop replay of the planned torques for the nominal robot "
                           "(chaosplan.integrate.replay_forward); qddot = pin.aba; a real robot needs feedback to follow it")
         info["effort"] = "the planned torque spline (exact); effort_std 0: the input is deterministic"
     else:
-        r = replay_hybrid(model, plan, q0, v0, t, passive=plan.passive_torques(scn), rtol=REPLAY_RTOL, atol=REPLAY_ATOL)
+        r = replay_hybrid(model, plan, q0, v0, t, passive=plan.passive_torques(scn), rtol=REPLAY_RTOL, atol=REPLAY_ATOL, effects=effects)
         q, qd, qdd, tau = r.q, r.v, r.a, r.tau
         traj = run.trajectories
         if traj is not None and getattr(traj, "tau_std", None) is not None:

@@ -94,18 +94,22 @@ def static_torques(scn: Any, q: np.ndarray, nominal: bool = False) -> tuple[np.n
     A plan made for the nominal robot: its gravity torque on both sides. An uncertain
     plan: ``mu + alpha sigma`` and ``mu - alpha sigma`` of the collocation points' gravity
     torques (the LSCM projector's moments, as the NLP's Eq. 54). ``nominal``: the nominal robot's
-    whatever the mode (a forward plan's one input torque).
+    whatever the mode (a forward plan's one input torque). External wrenches (``external_wrench``) take their
+    share, :math:`g(q) - J^T w`; at rest friction is zero.
     """
     inertia = scn.inertia
+
+    def holding(theta: np.ndarray) -> np.ndarray:
+        model, effects = inertia.robot_at(theta)
+        data = model.createData()
+        g = np.array(pin.computeGeneralizedGravity(model, data, q))
+        return g if effects is None else g - effects.external(model, data, q)
+
     if nominal or not scn.uncertain or scn.gpc is None:
-        model = inertia.model_at(inertia.nominal)
-        g = np.array(pin.computeGeneralizedGravity(model, model.createData(), q))
+        g = holding(inertia.nominal)
         return g, g, "the nominal robot"
     coll = scn.gpc.collocation
-    G = []
-    for theta in np.asarray(coll.physical_points):
-        model = inertia.model_at(theta)
-        G.append(np.array(pin.computeGeneralizedGravity(model, model.createData(), q)))
+    G = [holding(theta) for theta in np.asarray(coll.physical_points)]
     mu, sd = mean_std(np.asarray(coll.projector), np.stack(G))
     alpha = float(scn.alpha)
     return mu + alpha * sd, mu - alpha * sd, f"mu +/- {alpha:g} sigma over the family"

@@ -141,8 +141,11 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
 
 
 def controller_nominal(scn: Any, plan: Plan) -> pin.Model | None:
-    """The nominal robot a closed-loop plan's controller uses (computed torque, nominal feed-forward), else None."""
-    return scn.inertia.model_at(scn.inertia.nominal) if plan.controller is not None and plan.controller.needs_nominal else None
+    """The nominal robot a closed-loop plan's controller uses (computed torque, nominal feed-forward), else None: the nominal
+    inertias (``Scenario.pi_nominal``, what the NLP's law takes), without the joint effects' armature."""
+    if plan.controller is None or not plan.controller.needs_nominal:
+        return None
+    return scn.inertia.model_at(scn.inertia.nominal, armature=False)
 
 
 def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:

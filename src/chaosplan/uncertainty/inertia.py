@@ -201,15 +201,16 @@ class UncertainInertia:
         pis = self.dynamic_parameters_at(thetas)
         return pis if self.layout is None else np.hstack([pis, self.effect_vectors_at(thetas)])
 
-    def model_at(self, theta: Sequence[float] | np.ndarray) -> pin.Model:
-        """A copy of the model with the inertias and the armature for ``theta`` (for Pinocchio's numeric algorithms).
+    def model_at(self, theta: Sequence[float] | np.ndarray, armature: bool = True) -> pin.Model:
+        """A copy of the model with the inertias and (``armature``) the armature for ``theta`` (for Pinocchio's numeric
+        algorithms; without the armature: the model a computed-torque controller knows, the URDF's joints).
 
         The other joint effects (friction, actuators, wrenches, the start) are :meth:`effects_at`'s.
         """
         model = self.model.copy()
         for i, inertia in enumerate(self.body_inertias(theta), start=1):
             model.inertias[i] = inertia
-        effects = self.effects_at(theta)
+        effects = self.effects_at(theta) if armature else None
         if effects is not None and np.any(effects.armature_delta):
             model.armature = np.asarray(model.armature, dtype=float) + effects.armature_delta
         return model

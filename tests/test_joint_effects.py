@@ -405,3 +405,26 @@ def test_a_forward_plans_command_bounds_keep_every_delivered_torque_in_bounds_an
             xdot = np.array(f(x, tau + np.array(Dk)[:, j], p)).ravel()
             want = pin.aba(model, data, x[:2], x[2:], eff.applied(model, data, x[:2], x[2:], tau, sj * 1.5))
             np.testing.assert_allclose(xdot[2:], want, atol=1e-11)
+
+
+def test_the_17_dimension_case_states_its_points_before_the_build_and_refuses_a_tensor_rule_of_131072(capsys) -> None:
+    """chaosplan check says n_b and n_cp before it builds anything; the tensor roots of 17 dimensions are refused by key."""
+    import yaml
+
+    from chaosplan.config import parse_config
+    from chaosplan.scenario import build_scenario
+
+    path = Path(__file__).parent.parent / "configs" / "ur5_pick_place_friction.yaml"
+    d = yaml.safe_load(path.read_text())
+    scn = build_scenario(parse_config(d))
+    assert scn.inertia.n_params == 17 and scn.gpc is not None and (scn.gpc.n_b, scn.gpc.n_cp) == (18, 54)
+    kinds = [p["kind"] for p in scn.inertia.to_dict()["parameters"]]
+    assert kinds.count("joint_friction") == 12 and kinds.count("armature") == 3 and kinds.count("external_wrench") == 1
+    assert scn.inertia.to_dict()["dimension"] == 17
+    d["gpc"]["rule"] = "roots"
+    with pytest.raises(ConfigError, match=r"gpc\.rule: the tensor roots of 17 random dimensions at order 1 are 2\^17 = 131072 points"):
+        build_scenario(parse_config(d))
+    from chaosplan import cli
+
+    assert cli.main(["check", str(path)]) == 0
+    assert "gPC: 17 random dimensions, order 1: n_b = 18 basis terms, n_cp = 54 collocation points (sobol)" in capsys.readouterr().err

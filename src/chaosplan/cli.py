@@ -143,6 +143,12 @@ def _check(args: argparse.Namespace) -> int:
         cfg, base = load_config(path)
         scn = build_scenario(cfg, base)
         _print_robot_warnings(scn)
+        if scn.gpc is not None:  # before the build: what the NLP will be the size of (a tensor rule grows as (p + 1)^n_p)
+            g = cfg.gpc
+            print(f"  gPC: {scn.inertia.n_params} random dimension{'s' if scn.inertia.n_params != 1 else ''}, order {g.order}"
+                  f"{f', q_norm {g.q_norm:g}' if g.q_norm < 1 else ''}: n_b = {scn.gpc.n_b} basis terms, n_cp = {scn.gpc.n_cp} "
+                  f"collocation points ({g.rule}){'; the NLP is made for them' if cfg.mode == 'uncertain' else '; the plan is for the nominal robot'}",
+                  file=sys.stderr, flush=True)
         problem = get_formulation(cfg.formulation).build(scn).problem
         gpc = f", gPC n_b={scn.gpc.n_b} n_cp={scn.gpc.n_cp}" if scn.gpc is not None else ""
         cont = scn.robot.continuous_joints

@@ -37,6 +37,8 @@ from chaosplan.uncertainty import UncertainInertia, link_on_the_world, parameter
 #: Above this many points a tensor Gauss rule (``gpc.quadrature_points`` ** n_params) gives way to a scrambled
 #: Sobol' rule of this many points with equal weights (13 dimensions of 16 points would be 6.6e15).
 MAX_TENSOR_QUADRATURE = 4096
+#: The most collocation points a default tensor rule may have (gpc.n_points' own limit).
+MAX_COLLOCATION_POINTS = 10000
 
 
 @dataclass
@@ -648,6 +650,11 @@ def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: li
 def _gpc_setup(cfg: RunConfig, inertia: UncertainInertia) -> GpcSetup:
     """The LSCM of the declared parameters: basis, collocation points, dynamic parameters and their coefficients."""
     basis = PolynomialChaosBasis(inertia.distributions, cfg.gpc.order, cfg.gpc.q_norm, inertia.mixing)
+    if cfg.gpc.rule == "roots" and cfg.gpc.n_points is None and (cfg.gpc.order + 1) ** basis.n_params > MAX_COLLOCATION_POINTS:
+        raise ConfigError("gpc.rule", f"the tensor roots of {basis.n_params} random dimensions at order {cfg.gpc.order} are "
+                          f"{cfg.gpc.order + 1}^{basis.n_params} = {(cfg.gpc.order + 1) ** basis.n_params} points (at most "
+                          f"{MAX_COLLOCATION_POINTS}): use rule sobol or halton (3 n_b = {3 * basis.n_b} points), a lower order "
+                          "or gpc.q_norm < 1")
     try:
         coll = Collocation.from_rule(basis, cfg.gpc.rule, cfg.gpc.n_points, cfg.gpc.seed)
     except ChaosplanError as exc:

@@ -622,7 +622,7 @@ def _check_against_robot(cfg: RunConfig, robot: Robot) -> None:
                 _vector(getattr(g, key), nv, f"{path}.{key}", joints=robot.joint_names)
 
 
-def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any], paths: list[str]) -> None:
+def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: list[Any], paths: list[str] | None = None) -> None:
     """Resolve the frame, link and joint names of the payloads and uncertain parameters once, with their key paths.
 
     By the rule of :func:`chaosplan.robot.resolve_frame` (and :func:`~chaosplan.robot.resolve_link`),
@@ -633,6 +633,7 @@ def _resolve_names(cfg: RunConfig, robot: Robot, payloads: list[Any], params: li
     Raises:
         ConfigError: A name that is missing or ambiguous, naming the key path and the candidates.
     """
+    paths = paths if paths is not None else [f"uncertainty.parameters[{i}]" for i in range(len(params))]  # each parameter's declaration
     frames = [(f"robot.payloads[{i}].frame", pl.frame) for i, pl in enumerate(payloads)]
     frames += [(f"{path}.frame", p.frame) for path, p in zip(paths, params) if p.frame is not None]
     for path, name in frames:

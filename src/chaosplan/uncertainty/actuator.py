@@ -8,30 +8,18 @@ an inverse or hybrid plan's torques are what each robot needs, not a command.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
 
 from chaosplan.errors import DistributionError
-from chaosplan.uncertainty.base import JointKind, read_choice
+from chaosplan.uncertainty.base import JointComponentKind
 from chaosplan.uncertainty.effects import JointEffects
 
 
-class Actuator(JointKind):
+class Actuator(JointComponentKind):
     """The gain :math:`k` (dimensionless, > 0; several multiply) or bias :math:`\\beta` [N m] (several add) at ``joint``."""
 
     name = "actuator"
-    keys = ("joint", "component")
-
-    @classmethod
-    def required(cls, default_frame: str | None) -> list[str]:
-        return ["joint", "component"]
-
-    @classmethod
-    def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
-        return {**super().parse(d, path, default_frame), "component": read_choice(d, "component", path, ("gain", "bias"))}
-
-    @classmethod
-    def to_dict(cls, p: Any) -> dict[str, Any]:
-        return {"joint": p.joint, "component": p.component}
+    components = ("gain", "bias")
 
     @classmethod
     def check_support(cls, p: Any, lo: float, hi: float) -> None:

@@ -371,6 +371,25 @@ class JointKind(Kind):
             )
 
 
+class JointComponentKind(JointKind):
+    """A joint kind with a ``component`` (which of its quantities the parameter is: one of :attr:`components`)."""
+
+    keys = ("joint", "component")
+    components: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def required(cls, default_frame: str | None) -> list[str]:
+        return ["joint", "component"]
+
+    @classmethod
+    def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
+        return {**super().parse(d, path, default_frame), "component": read_choice(d, "component", path, cls.components)}
+
+    @classmethod
+    def to_dict(cls, p: Any) -> dict[str, Any]:
+        return {"joint": p.joint, "component": p.component}
+
+
 def read_choice(d: Mapping[str, Any], key: str, path: str, choices: Sequence[str], default: str | None = None) -> str:
     """``d[key]`` as one of ``choices`` (``default`` where it is left out and a default exists)."""
     if key not in d and default is not None:

@@ -8,29 +8,17 @@ q(t) from its start.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
 
-from chaosplan.uncertainty.base import JointKind, read_choice
+from chaosplan.uncertainty.base import JointComponentKind
 from chaosplan.uncertainty.effects import JointEffects
 
 
-class InitialState(JointKind):
+class InitialState(JointComponentKind):
     """The offset of ``joint``'s start position (``component: q``) or velocity (``component: v``)."""
 
     name = "initial_state"
-    keys = ("joint", "component")
-
-    @classmethod
-    def required(cls, default_frame: str | None) -> list[str]:
-        return ["joint", "component"]
-
-    @classmethod
-    def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
-        return {**super().parse(d, path, default_frame), "component": read_choice(d, "component", path, ("q", "v"))}
-
-    @classmethod
-    def to_dict(cls, p: Any) -> dict[str, Any]:
-        return {"joint": p.joint, "component": p.component}
+    components = ("q", "v")
 
     @classmethod
     def change_effects(cls, p: Any, value: float, effects: JointEffects, where: int | None) -> None:

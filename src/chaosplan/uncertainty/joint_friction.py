@@ -12,35 +12,32 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from chaosplan.errors import ConfigError
-from chaosplan.uncertainty.base import JointKind, read_choice, read_positive
+from chaosplan.uncertainty.base import JointComponentKind, read_positive
 from chaosplan.uncertainty.effects import JointEffects
 
 #: The Coulomb smoothing velocity :math:`\varepsilon` [rad/s] where ``smoothing`` is left out.
 DEFAULT_SMOOTHING = 0.05
 
 
-class JointFriction(JointKind):
+class JointFriction(JointComponentKind):
     """Viscous [N m s/rad] or Coulomb [N m] friction at ``joint`` (added to the other friction parameters of the joint)."""
 
     name = "joint_friction"
     keys = ("joint", "component", "smoothing")
+    components = ("viscous", "coulomb")
     non_negative = "friction"
 
     @classmethod
-    def required(cls, default_frame: str | None) -> list[str]:
-        return ["joint", "component"]
-
-    @classmethod
     def parse(cls, d: Mapping[str, Any], path: str, default_frame: str | None) -> dict[str, Any]:
-        component = read_choice(d, "component", path, ("viscous", "coulomb"))
-        if component == "viscous" and "smoothing" in d:
+        out = super().parse(d, path, default_frame)
+        if out["component"] == "viscous" and "smoothing" in d:
             raise ConfigError(f"{path}.smoothing", "only for component: coulomb (viscous friction has no sign function to smooth)")
-        smoothing = read_positive(d, "smoothing", path, DEFAULT_SMOOTHING, "rad/s or m/s") if component == "coulomb" else None
-        return {**super().parse(d, path, default_frame), "component": component, "smoothing": smoothing}
+        smoothing = read_positive(d, "smoothing", path, DEFAULT_SMOOTHING, "rad/s or m/s") if out["component"] == "coulomb" else None
+        return {**out, "smoothing": smoothing}
 
     @classmethod
     def to_dict(cls, p: Any) -> dict[str, Any]:
-        out = {"joint": p.joint, "component": p.component}
+        out = super().to_dict(p)
         return {**out, "smoothing": p.smoothing} if p.component == "coulomb" else out
 
     @classmethod

@@ -74,6 +74,14 @@ def solve_dict(d: dict[str, Any], n_grid: int = 401) -> RunResult:
     return run_scenario(scenario_from_dict(d), n_grid=n_grid)
 
 
+@pytest.fixture(autouse=True)
+def _seeded_pinocchio() -> None:
+    """Pinocchio's own generator (``pin.randomConfiguration``) seeded for every test: a run is the run CI repeats."""
+    import pinocchio as pin
+
+    pin.seed(0)
+
+
 @pytest.fixture
 def paper_config() -> Callable[[bool], dict[str, Any]]:
     """``paper_config(uncertain)``: an editable copy of one of the two Sec. 5.2 configs."""

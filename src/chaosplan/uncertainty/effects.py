@@ -146,8 +146,11 @@ class JointEffects:
         """The actuator noise at times ``t`` [s]: ``(len(t), nv)`` [N m] (zeros without noise)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.zeros((t.size, self.gain.size))
+        values: dict[int, np.ndarray] = {}  # every mode of one process from one kernel evaluation
         for joint, modes, k, weight in self.noise:
-            out[:, joint] += weight * modes.modes(t)[:, k]
+            if id(modes) not in values:
+                values[id(modes)] = modes.modes(t)
+            out[:, joint] += weight * values[id(modes)][:, k]
         return out
 
     def start(self, q0: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -428,3 +428,27 @@ def test_the_17_dimension_case_states_its_points_before_the_build_and_refuses_a_
 
     assert cli.main(["check", str(path)]) == 0
     assert "gPC: 17 random dimensions, order 1: n_b = 18 basis terms, n_cp = 54 collocation points (sobol)" in capsys.readouterr().err
+
+
+def test_refusals_found_by_a_new_user_name_their_keys() -> None:
+    """A negative friction support names its declaration; noise needs a fixed task.t_f (named); a noise mode in a
+    correlation group is refused (its weights are independent by construction)."""
+    from chaosplan.config import parse_config
+    from chaosplan.errors import DistributionError
+    from chaosplan.scenario import build_scenario
+
+    def cfg(params: list[dict], t_f=1.5, **extra) -> dict:
+        return {"name": "x", "robot": {"urdf": "planar_2link"}, "formulation": "forward", "mode": "uncertain",
+                "uncertainty": {"parameters": params, **extra}, "gpc": {"order": 1, "rule": "sobol"},
+                "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": t_f}, "objective": {"terms": {"effort": 1.0}}}
+
+    viscous = {"name": "b", "kind": "joint_friction", "joint": "joint1", "component": "viscous", "distribution": {"type": "normal", "mean": 1.0, "std": 0.2}}
+    with pytest.raises(DistributionError, match=r"^uncertainty\.parameters\[0\]\.distribution: uncertain parameter 'b'.*negative friction"):
+        build_scenario(parse_config(cfg([viscous])))
+    noise = {"name": "d", "kind": "actuator_noise", "joint": "joint2", "std": 0.5, "correlation_time": 0.3, "modes": 2}
+    with pytest.raises(ConfigError, match=r"task\.t_f: uncertain parameter 'd' \(actuator_noise\) needs a fixed final time"):
+        build_scenario(parse_config(cfg([noise], t_f={"free": True, "initial": 1.5, "lower": 0.5, "upper": 3.0})))
+    force = {"name": "f", "kind": "external_wrench", "frame": "tip", "component": "force", "axis": "x", "distribution": {"type": "normal", "mean": 0.0, "std": 1.0}}
+    group = [{"parameters": ["f", "d[0]"], "matrix": [[1.0, 0.5], [0.5, 1.0]]}]
+    with pytest.raises(ConfigError, match=r"uncertainty\.correlation\[0\]\.parameters: parameter 'd\[0\]' is a Karhunen-Loeve mode"):
+        build_scenario(parse_config(cfg([force, noise], correlation=group)))

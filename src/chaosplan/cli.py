@@ -91,7 +91,7 @@ def _print_margins(r: dict, cfg: object) -> None:
     if r["margins_family"] is not None and cfg.mode == "deterministic":
         print("  over the declared distribution (mu +/- alpha sigma): a deterministic plan is planned for its nominal robot; "
               "'chaosplan validate' checks these over the family, and exits 7 where they break:", file=sys.stderr)
-        for name in ("torque_upper", "torque_lower"):
+        for name in r["margins_family"]:  # every claim validate checks over the family, not only the torques
             value = r["margins_family"][name]
             flag = "" if value >= -1e-6 else f"   (the family leaves the bound by {-value:.4g})"
             print(f"  family {name:28s} {value: .4g}{flag}", file=sys.stderr)

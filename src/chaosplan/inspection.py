@@ -462,11 +462,13 @@ def format_report(rep: Mapping[str, Any]) -> str:
 
 
 def default_frame_notes(cfg: Any, robot_name: str, frame: str) -> list[str]:
-    """One line per payload whose frame the config omits: it is at ``frame``, the suggested end effector."""
-    where = f"the payload is at {frame}, the suggested end-effector frame (chaosplan inspect {robot_name})"
-    out = [f"robot.payloads[{i}]: no frame given: {where}"
+    """One line per payload (or wrench) whose frame the config omits: it is at ``frame``, the suggested end effector."""
+    def where(what: str) -> str:
+        return f"the {what} is at {frame}, the suggested end-effector frame (chaosplan inspect {robot_name})"
+    out = [f"robot.payloads[{i}]: no frame given: {where('payload')}"
            for i, p in enumerate(cfg.robot.payloads) if isinstance(p, Mapping) and "frame" not in p]
-    out += [f"uncertainty.parameters[{i}]: no frame given: {where}" for i, p in enumerate(cfg.uncertainty.parameters)
+    out += [f"uncertainty.parameters[{i}]: no frame given: {where('wrench' if p.get('kind') == 'external_wrench' else 'payload')}"
+            for i, p in enumerate(cfg.uncertainty.parameters)
             if isinstance(p, Mapping) and kind_named(p.get("kind")).at_frame and "frame" not in p]
     return out
 

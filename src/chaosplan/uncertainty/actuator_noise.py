@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from chaosplan.errors import ConfigError, RobotError
+from chaosplan.errors import ConfigError
 from chaosplan.uncertainty.base import JointKind, Resolver, check_keys, read_positive, read_text
 from chaosplan.uncertainty.effects import JointEffects, noise_modes
 
@@ -57,7 +57,8 @@ class ActuatorNoise(JointKind):
     @classmethod
     def resolve(cls, p: Any, ui: Resolver) -> int | None:
         if ui.duration is None:
-            raise RobotError(f"uncertain parameter {p.name!r}: actuator noise needs a fixed task.t_f (its modes span the motion's duration)")
+            raise ConfigError("task.t_f", f"uncertain parameter {p.name.split('[')[0]!r} (actuator_noise) needs a fixed final time: "
+                              "its Karhunen-Loeve modes span the motion's duration")
         return super().resolve(p, ui)
 
     @classmethod

@@ -367,7 +367,7 @@ class JointKind(Kind):
             raise DistributionError(
                 f"uncertain parameter {p.name!r}: its {p.distribution.to_dict()['type']} distribution allows a negative "
                 f"{cls.non_negative} (support [{lo:g}, {hi:g}]); use a distribution with support in [0, inf) "
-                "(uniform or beta with low >= 0, gamma, lognormal)"
+                "(uniform or beta with low >= 0, or gamma with loc >= 0)"
             )
 
 

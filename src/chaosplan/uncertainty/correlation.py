@@ -19,11 +19,13 @@ from chaosplan.errors import ConfigError
 from chaosplan.pce import Normal
 
 
-def mixing_matrix(groups: Sequence[Any], names: Sequence[str], distributions: Sequence[Any], path: str = "uncertainty.correlation") -> np.ndarray | None:
+def mixing_matrix(groups: Sequence[Any], names: Sequence[str], distributions: Sequence[Any], path: str = "uncertainty.correlation",
+                  independent: Sequence[str] = ()) -> np.ndarray | None:
     """The standard-variable map ``(n, n)`` of the correlation groups (None without any).
 
     Raises:
-        ConfigError: An unknown or repeated name, a parameter that is not normal, a matrix that is not a symmetric
+        ConfigError: An unknown or repeated name, a parameter that is not normal or is ``independent`` (an actuator noise's
+            Karhunen-Loeve modes, uncorrelated by construction), a matrix that is not a symmetric
             positive-definite correlation matrix of the group's size (finite, unit diagonal).
     """
     if not groups:
@@ -42,6 +44,9 @@ def mixing_matrix(groups: Sequence[Any], names: Sequence[str], distributions: Se
         for name in members:
             if name not in names:
                 raise ConfigError(f"{gp}.parameters", f"unknown parameter {name!r}; declared: {', '.join(names)}")
+            if name in independent:
+                raise ConfigError(f"{gp}.parameters", f"parameter {name!r} is a Karhunen-Loeve mode of an actuator noise: its weights are "
+                                  "independent by construction (the process's correlation in time is its correlation_time)")
             if name in seen:
                 raise ConfigError(f"{gp}.parameters", f"parameter {name!r} is in two correlation groups (or twice in one)")
             seen.add(name)

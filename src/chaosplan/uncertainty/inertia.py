@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.errors import ConfigError, RobotError
+from chaosplan.errors import ConfigError, DistributionError, RobotError
 from chaosplan.pce import Distribution
 from chaosplan.robot import resolve_frame
 from chaosplan.uncertainty.base import Body, Payload, payload_on_the_world
@@ -62,7 +62,8 @@ class UncertainInertia:
             self.frame_id(pl.frame)
         self.layout = self._effect_layout() if any(KINDS[p.kind].effect for p in self.parameters) else None
         self.correlation = list(correlation)
-        self.mixing = mixing_matrix(self.correlation, self.names, self.distributions)
+        independent = [p.name for p in self.parameters if p.kind == "actuator_noise"]  # a process's modes are independent by construction
+        self.mixing = mixing_matrix(self.correlation, self.names, self.distributions, independent=independent)
         self._check_support()
 
     def _effect_layout(self) -> EffectLayout:
@@ -251,9 +252,12 @@ class UncertainInertia:
         physically consistent bodies and payloads (:meth:`Kind.check_consistent`).
         """
         ranges = []
-        for p in self.parameters:
+        for p, source in zip(self.parameters, self.sources):
             lo, hi = (float(x) for x in p.distribution.support)
-            KINDS[p.kind].check_support(p, lo, hi)
+            try:
+                KINDS[p.kind].check_support(p, lo, hi)
+            except DistributionError as exc:  # with its declaration's key path
+                raise DistributionError(f"{source}.distribution: {exc}") from None
             if KINDS[p.kind].effect:  # no body changes: only its nominal value enters the corners
                 ranges.append((p.nominal, p.nominal))
                 continue

@@ -362,7 +362,7 @@ def _render(s: StarterConfig, robot, mode: str, t_f: tuple[float, float, float],
     name = re.sub(r"[^A-Za-z0-9_]+", "_", s.robot.split(":")[-1]).strip("_") or "arm"
     L = [f"# Starter config written by `chaosplan init {s.robot}` (seed {seed}): a time-optimal move of the arm",
          "# carrying a payload of uncertain mass, around one sphere, above the floor. It runs as written:",
-         "#   chaosplan check FILE; chaosplan run FILE --out DIR; chaosplan validate DIR --samples 300",
+         "#   chaosplan check FILE; chaosplan run FILE --out DIR; chaosplan validate DIR --samples 500",
          "# Every key: docs/config.md. The robot's joints, frames and collision links: chaosplan inspect " + s.robot,
          f"name: {name}_starter{'_deterministic' if mode == 'deterministic' else ''}",
          f"description: {s.robot} time-optimal move, payload U(mean {s.payload_mean:g}, std {s.payload_std:g}) kg at {s.end_effector}",

@@ -42,6 +42,7 @@ from chaosplan.replay import (
     hybrid_replayer,
     inverse_replayer,
 )
+from chaosplan.uncertainty.effects import start_of
 from chaosplan.robot import frame_key
 from chaosplan.scenario import Scenario
 from chaosplan.transcription import compare_with_replays
@@ -258,7 +259,7 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     def robot(theta: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[Any, Any, tuple[float, np.ndarray, np.ndarray]]:
         """The robot at ``theta``, its effects and where its replay starts (the plan's start moved by its offsets)."""
         model, effects = scn.inertia.robot_at(theta)
-        return model, effects, start or (0.0, *(effects.start(q0, v0) if effects is not None else (q0, v0)))
+        return model, effects, start or (0.0, *start_of(effects, q0, v0))
 
     if plan.formulation == "closed_loop":
         passive = plan.passive_torques(scn)

@@ -212,12 +212,12 @@ def _sample_replayed(run: Any, t: np.ndarray, rate: float) -> SampledTrajectory:
 
     from chaosplan.integrate import replay_forward, replay_hybrid
     from chaosplan.replay import REPLAY_ATOL, REPLAY_RTOL
+    from chaosplan.uncertainty.effects import start_of
 
     plan = run.plan
     model, scn, robot, effects = _nominal_model(run)
     q0, v0 = plan.initial_state(scn)
-    if effects is not None:
-        q0, v0 = effects.start(q0, v0)
+    q0, v0 = start_of(effects, q0, v0)
     info: dict[str, Any] = {"formulation": plan.formulation, "robot": robot,
                             "replay": {"method": "scipy solve_ivp DOP853", "rtol": REPLAY_RTOL, "atol": REPLAY_ATOL}}
     if plan.quantity == "tau":

@@ -22,7 +22,7 @@ import pinocchio as pin
 from chaosplan.errors import ConfigError
 from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.plan import Plan
-from chaosplan.uncertainty.effects import JointEffects
+from chaosplan.uncertainty.effects import JointEffects, start_of
 
 __all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "controller_nominal", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
 
@@ -72,11 +72,6 @@ class Replayer:
     torque_deterministic: bool = False
 
 
-def _start(q0: np.ndarray, v0: np.ndarray, effects: JointEffects | None) -> tuple[np.ndarray, np.ndarray]:
-    """The robot's start: the plan's, moved by its ``initial_state`` offsets."""
-    return (q0, v0) if effects is None else effects.start(q0, v0)
-
-
 def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
     """Replayer of an inverse plan (quantity ``q``): ``pin.rnea`` of each robot along the one q(t).
 
@@ -106,7 +101,7 @@ def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
     q0, v0 = plan.initial_state(scn)
 
     def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
-        r = replay_forward(model, plan, *_start(q0, v0, effects), t, rtol=rtol, atol=atol, effects=effects)
+        r = replay_forward(model, plan, *start_of(effects, q0, v0), t, rtol=rtol, atol=atol, effects=effects)
         # the torques the motors deliver for the plan's commands (the commands themselves without actuator effects)
         return DrawReplay(r.q, r.v, tau if effects is None else effects.delivered(tau), r.n_rhs)
 
@@ -129,7 +124,7 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
     passive = plan.passive_torques(scn)
 
     def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
-        r = replay_hybrid(model, plan, *_start(q0, v0, effects), t, passive=passive, rtol=rtol, atol=atol, effects=effects)
+        r = replay_hybrid(model, plan, *start_of(effects, q0, v0), t, passive=passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     return Replayer(
@@ -162,7 +157,7 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
     nominal = controller_nominal(scn, plan)
 
     def replay(model: pin.Model, effects: JointEffects | None = None) -> DrawReplay:
-        r = replay_closed_loop(model, plan, *_start(q0, v0, effects), t, nominal, passive, rtol=rtol, atol=atol, effects=effects)
+        r = replay_closed_loop(model, plan, *start_of(effects, q0, v0), t, nominal, passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     return Replayer(

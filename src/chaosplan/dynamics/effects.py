@@ -55,9 +55,8 @@ class EffectDynamics:
         return ca.SX.sym("q", self.base.nq), ca.SX.sym("v", nv), ca.SX.sym("u", nv), ca.SX.sym("p", self.n_params)
 
     def _split(self, p: ca.SX) -> tuple[ca.SX, dict[str, ca.SX], ca.SX]:
-        n_pi, lay = self.base.n_params, self.layout
-        pi, e = p[:n_pi], p[n_pi:]
-        return pi, {name: e[lay.block(name)] for name in lay.BLOCKS}, e
+        pi, e = p[: self.base.n_params], p[self.base.n_params :]
+        return pi, self.layout.blocks(e), e
 
     def _friction(self, v: ca.SX, blocks: dict[str, ca.SX]) -> ca.SX:
         return blocks["viscous"] * v + blocks["coulomb"] * ca.tanh(v / ca.DM(self.layout.smoothing))

@@ -82,6 +82,7 @@ from chaosplan.scenario import Scenario
 from chaosplan.terms import Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
+from chaosplan.uncertainty.effects import start_of
 
 __all__ = ["ClosedLoop", "ClosedLoopNLP", "actuated_dynamics", "build_closed_loop", "solve_closed_loop"]
 
@@ -121,8 +122,8 @@ def _delivered(scn: Scenario, T: Any, p: np.ndarray) -> Any:
     if layout is None:
         return T
     act = _spec(scn).actuated
-    e = np.asarray(p, dtype=float)[scn.dynamics.n_params :]
-    gain, bias = e[layout.block("gain")][act], e[layout.block("bias")][act]
+    blocks = layout.blocks(np.asarray(p, dtype=float)[scn.dynamics.n_params :])
+    gain, bias = blocks["gain"][act], blocks["bias"][act]
     return T if np.all(gain == 1.0) and not np.any(bias) else ca.mtimes(ca.diag(ca.DM(gain)), T) + ca.repmat(ca.DM(bias), 1, T.shape[1])
 
 
@@ -231,7 +232,7 @@ class ClosedLoopNLP(TranscribedNLP):
 
         def replay(theta: np.ndarray) -> Any:
             model, effects = scn.inertia.robot_at(theta)
-            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
+            q0, v0 = start_of(effects, scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
                 r = replay_closed_loop(model, plan, q0, v0, t, nominal, passive, rtol=1e-8, atol=1e-8, effects=effects)

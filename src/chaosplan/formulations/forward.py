@@ -94,6 +94,7 @@ from chaosplan.scenario import Scenario
 from chaosplan.terms import Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import collision_term, command_bounds, half_spaces, state_bounds
 from chaosplan.transcription import HermiteSimpson, TranscribedStates
+from chaosplan.uncertainty.effects import start_of
 
 __all__ = [
     "Forward",
@@ -206,7 +207,7 @@ class ForwardNLP(TranscribedNLP):
 
         def replay(theta: np.ndarray) -> Any:
             model, effects = scn.inertia.robot_at(theta)
-            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
+            q0, v0 = start_of(effects, scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
                 r = replay_forward(model, plan, q0, v0, t, rtol=1e-8, atol=1e-8, effects=effects)
@@ -248,7 +249,7 @@ def noise_commands(scn: Scenario, thetas: np.ndarray, pis: np.ndarray, s_sets: l
             continue
         layout = scn.inertia.layout
         assert layout is not None
-        gains = [np.asarray(p, dtype=float)[scn.dynamics.n_params :][layout.block("gain")][act] for p in pis]
+        gains = [layout.blocks(np.asarray(p, dtype=float)[scn.dynamics.n_params :])["gain"][act] for p in pis]
         out.append([ca.DM((Dk[:, act] / g[None, :]).T) for Dk, g in zip(D, gains)])
     return out
 

@@ -92,6 +92,7 @@ from chaosplan.scenario import Guess, HybridSplit, Scenario
 from chaosplan.terms import JointBox, Quantities, TorqueBounds, apply_objective, terminal_errors
 from chaosplan.terms.backoff import state_bounds, torque_bounds
 from chaosplan.transcription import HermiteSimpson
+from chaosplan.uncertainty.effects import start_of
 
 __all__ = [
     "Hybrid",
@@ -308,7 +309,7 @@ class HybridNLP(TranscribedNLP):
 
         def replay(theta: np.ndarray) -> Any:
             model, effects = scn.inertia.robot_at(theta)
-            q0, v0 = (scn.q0, scn.v0) if effects is None else effects.start(scn.q0, scn.v0)
+            q0, v0 = start_of(effects, scn.q0, scn.v0)
 
             def states(t: np.ndarray) -> np.ndarray:
                 r = replay_hybrid(model, plan, q0, v0, t, hs.passive_dict(), rtol=1e-8, atol=1e-8, effects=effects)

@@ -32,10 +32,16 @@ def expected_effort(b: NLPBuilder, t_f: Any, coeffs: Sequence[Any], z: np.ndarra
     b.minimize(name, t_f * ca.mtimes(ca.mtimes(ca.DM(np.asarray(z, dtype=float)[None, :]), e2), ca.DM(w_time)), weight)
 
 
+def spline_quadratic(P: Any, gram: np.ndarray, z: np.ndarray) -> Any:
+    """``sum_i z_i P_i^T G P_i`` over the columns of the control points ``P`` ``(n_ctrl, n)``: a Gram matrix's quadratic form
+    (the integral over normalised time of the spline's squared derivative; effort and jerk scale it by ``t_f``)."""
+    G = ca.DM(gram)
+    return sum(float(z[i]) * ca.bilin(G, P[:, i], P[:, i]) for i in range(P.shape[1]))
+
+
 def spline_effort(b: NLPBuilder, t_f: Any, P: Any, gram: np.ndarray, z: np.ndarray, weight: float) -> None:
     """Add the exact effort of a torque spline with control points ``P`` ``(n_ctrl, n)`` [N m]."""
-    G = ca.DM(gram)
-    b.minimize("effort", t_f * sum(float(z[i]) * ca.bilin(G, P[:, i], P[:, i]) for i in range(P.shape[1])), weight)
+    b.minimize("effort", t_f * spline_quadratic(P, gram, z), weight)
 
 
 class Effort:

@@ -15,6 +15,7 @@ import numpy as np
 
 from chaosplan.bspline import gram_matrix
 from chaosplan.nlp import NLPBuilder
+from chaosplan.terms.effort import spline_quadratic
 
 
 def expected_jerk(
@@ -50,8 +51,7 @@ def expected_jerk(
 
 def spline_jerk(b: NLPBuilder, t_f: Any, P: Any, gram_1: np.ndarray, z: np.ndarray, weight: float) -> None:
     """Add the exact jerk of a torque spline: ``sum_i z_i P_i^T G_1 P_i / t_f``."""
-    G1 = ca.DM(gram_1)
-    b.minimize("jerk", sum(float(z[i]) * ca.bilin(G1, P[:, i], P[:, i]) for i in range(P.shape[1])) / t_f, weight)
+    b.minimize("jerk", spline_quadratic(P, gram_1, z) / t_f, weight)
 
 
 class Jerk:

@@ -31,11 +31,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["EffectLayout", "JointEffects", "NoiseModes", "Wrench", "noise_modes"]
+__all__ = ["EffectLayout", "JointEffects", "NoiseModes", "Wrench", "noise_modes", "start_of"]
 
 
 @dataclass(frozen=True)
@@ -191,6 +192,11 @@ class JointEffects:
         return pin.rnea(model, data, q, v, a) + self.friction(v) - self.external(model, data, q)
 
 
+def start_of(effects: JointEffects | None, q0: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where a robot with ``effects`` starts a plan that starts at ``(q0, v0)``: moved by its offsets (itself without effects)."""
+    return (q0, v0) if effects is None else effects.start(q0, v0)
+
+
 @dataclass(frozen=True)
 class EffectLayout:
     """Where the joint effects sit in the per-point vector ``e`` the CasADi dynamics take after ``pi``.
@@ -219,6 +225,10 @@ class EffectLayout:
         """The 6 entries of wrench slot ``k``."""
         start = len(self.BLOCKS) * self.nv + 6 * k
         return slice(start, start + 6)
+
+    def blocks(self, e: Any) -> dict[str, Any]:
+        """Every block of an effect vector ``e`` (numbers or CasADi symbols), by name (:attr:`BLOCKS`)."""
+        return {name: e[self.block(name)] for name in self.BLOCKS}
 
     def vector(self, eff: JointEffects) -> np.ndarray:
         """``e`` of one robot's effects."""

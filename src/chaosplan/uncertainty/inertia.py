@@ -208,10 +208,13 @@ class UncertainInertia:
 
         The other joint effects (friction, actuators, wrenches, the start) are :meth:`effects_at`'s.
         """
+        return self._model(theta, self.effects_at(theta) if armature else None)
+
+    def _model(self, theta: Sequence[float] | np.ndarray, effects: JointEffects | None) -> pin.Model:
+        """A copy of the model with the inertias for ``theta`` and the armature of ``effects``."""
         model = self.model.copy()
         for i, inertia in enumerate(self.body_inertias(theta), start=1):
             model.inertias[i] = inertia
-        effects = self.effects_at(theta) if armature else None
         if effects is not None and np.any(effects.armature_delta):
             model.armature = np.asarray(model.armature, dtype=float) + effects.armature_delta
         return model
@@ -241,8 +244,9 @@ class UncertainInertia:
         return k_lo, k_hi, b_lo, b_hi
 
     def robot_at(self, theta: Sequence[float] | np.ndarray) -> tuple[pin.Model, JointEffects | None]:
-        """:meth:`model_at` and :meth:`effects_at`: what a replayer takes for the robot at ``theta``."""
-        return self.model_at(theta), self.effects_at(theta)
+        """:meth:`model_at` and :meth:`effects_at` (computed once): what a replayer takes for the robot at ``theta``."""
+        effects = self.effects_at(theta)
+        return self._model(theta, effects), effects
 
     def _check_support(self) -> None:
         """Refuse a declaration whose support reaches an unphysical body.

@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from types import SimpleNamespace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -59,6 +61,23 @@ def test_backoffs_tighten_only_what_broke(scenario: Any, paper_config: Any) -> N
     assert hi[0] == pytest.approx(10.0 - 1.5 * 0.02 - 1e-6) and hi[1] == 10.0 and np.all(lo == -10.0)
     assert torque_bounds(scn)[1] is scn.tau_upper  # no back-off: the claimed bounds themselves
     assert dense_grid_size(51, 121) % 50 == 1 and dense_grid_size(401, 121) >= 481
+
+
+def test_a_broken_half_space_is_backed_off_where_the_nlp_reads_it() -> None:
+    """A half-space's break is kept under its group (half_space[i]:frame): the NLP's offsets and result.json read it.
+
+    (It was kept under the frame's name alone: the NLP never saw it and writing the failed round raised.)"""
+    from chaosplan.terms.backoff import half_spaces
+    from chaosplan.terms.half_space import HalfSpace
+
+    breaks = dense_breaks({"half_space[0]:tool0": [{"name": "tool0", "margin": -0.002, "t": 0.4}],
+                           "half_space[0]:wrist": [{"name": "wrist", "margin": 0.3, "t": 0.1}]})
+    bo = tightened(Backoffs(), breaks)
+    assert bo.to_list() == [{"constraint": "half_space[0]:tool0", "name": "tool0", "amount": pytest.approx(1.5 * 0.002 + 1e-6)}]
+    scn = SimpleNamespace(backoffs=bo, half_spaces=[HalfSpace(index=0, frames=("tool0", "wrist"), normal=np.array([0.0, 0.0, 1.0]),
+                                                              offset=0.05)])
+    offsets = {h.frames[0]: h.offset for h in half_spaces(scn)}
+    assert offsets == {"tool0": pytest.approx(0.05 + 1.5 * 0.002 + 1e-6), "wrist": 0.05}
 
 
 @pytest.mark.slow

@@ -51,6 +51,7 @@ class Backoffs:
     def added(self, group: str, name: str, amount: float) -> "Backoffs":
         """A copy with ``amount`` more back-off on ``name`` of ``group`` (``half_space[i]:frame`` groups go to ``half_space``)."""
         key = "half_space" if group.startswith("half_space[") else group
+        name = group if key == "half_space" else name  # kept by group: a frame may be in several half-spaces
         entries = dict(getattr(self, key))
         entries[name] = entries.get(name, 0.0) + float(amount)
         return dataclasses.replace(self, **{key: entries})

@@ -311,6 +311,79 @@ def test_lagrangian_hessian_matches_second_differences_of_distances(arm, shape) 
     assert all(r // 2 == c // 2 for r, c in zip(rows, cols))  # block-diagonal over the nodes
 
 
+def _feature(sd: SignedDistance, k: int) -> int:
+    """How many distinct face planes of robot pair k's hull hold its witness point (1 face, 2 edge, 3 vertex)."""
+    from chaosplan.collision import FEATURE_TOLERANCE, _distinct_directions
+
+    r = sd._pair_robot[k]
+    N, offsets = sd._hull_planes[r]
+    M = sd._geom_data.oMg[sd._geom_ids[r]]
+    x = M.rotation.T @ (np.asarray(sd._pair_query(k).getNearestPoint1()) - M.translation)
+    return len(_distinct_directions(N[np.abs(N @ x + offsets) < FEATURE_TOLERANCE]))
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_closed_form_curvature_is_the_differenced_one_on_mesh_hulls_and_boxes(robot: str) -> None:
+    """The curvature IPOPT gets for a robot's mesh hulls and boxes against a sphere (closed form at the witness
+    feature: vertex, edge or face) is the second derivative coal's distances have, as differenced from their gradient.
+
+    Where the witness point is within the difference step of another feature the two differ (the curvature jumps
+    there): at most a few pairs in a hundred; each feature is met and matched."""
+    from chaosplan.robot import load_robot
+
+    rob = load_robot(f"erd:{robot}", locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0} if robot == "panda" else None)
+    sd = SignedDistance(rob.model, rob.collision_model, [Obstacle("ball", "sphere", (0.35, 0.2, 0.45), radius=0.1)])
+    assert sd._closed_form_pairs.all()  # hulls of meshes (and the Panda's finger boxes) against a sphere
+    rng = np.random.default_rng(3)
+    agree, total, matched = 0, 0, set()
+    lo, hi = rob.model.lowerPositionLimit, rob.model.upperPositionLimit
+    for _ in range(40):
+        q = rng.uniform(np.maximum(lo, -3.0), np.minimum(hi, 3.0))
+        H_diff = sd.hessians(q)
+        for k in range(sd.n_pairs):
+            w = np.zeros(sd.n_pairs)
+            w[k] = 1.0
+            H = sd.curvature(q, w)
+            total += 1
+            if np.abs(H - H_diff[k]).max() <= 1e-6 * max(1.0, np.abs(H_diff[k]).max()):
+                agree += 1
+                if sd._hull_planes[sd._pair_robot[k]] is not None:
+                    matched.add(min(_feature(sd, k), 3))
+    assert agree >= 0.95 * total, (agree, total)
+    assert {1, 2, 3} <= matched, matched
+
+
+def test_closed_form_curvature_of_a_robot_sphere_is_the_distances_second_derivative(arm) -> None:
+    """A sphere on the link against a sphere obstacle: d = |c_link - c| - r - R, twice differentiable."""
+    model, geom = arm
+    geom = geom.copy()
+    joint = model.getJointId("joint2") if model.existJointName("joint2") else model.njoints - 1
+    geom.addGeometryObject(pin.GeometryObject("bead", joint, pin.SE3(np.eye(3), np.array([0.6, 0.05, 0.0])), coal.Sphere(0.07)))
+    sd = SignedDistance(model, geom, [Obstacle("ball", "sphere", (0.9, 0.9, 0.1), radius=0.15)], robot_geometries=["bead"])
+    assert sd._closed_form_pairs.all()
+    for q in (np.array([0.4, 0.3]), np.array([-0.2, 1.1])):
+        H = sd.curvature(q, np.ones(1))
+        np.testing.assert_allclose(H, _second_differences(lambda x: float(sd.distances(x)[0]), q), atol=1e-5)
+        assert np.abs(H).max() > 0.05
+
+
+def test_small_multipliers_give_no_curvature(ur5) -> None:
+    """The Lagrangian's distance curvature keeps the pairs whose multiplier is at least CURVATURE_CUTOFF of the largest."""
+    from chaosplan.collision import CURVATURE_CUTOFF
+
+    model, geom = ur5
+    sd = SignedDistance(model, geom, [Obstacle("ball", "sphere", (0.35, 0.2, 0.45), radius=0.1)])
+    q = np.array([0.3, -1.2, 1.1, -0.5, 0.4, 0.2])
+    lam = np.full((sd.n_pairs, 1), 0.5 * CURVATURE_CUTOFF)
+    lam[2, 0] = 1.0
+    H = sd.lagrangian_hessian_function(1)(q, lam).full()
+    w = np.zeros(sd.n_pairs)
+    w[2] = 1.0
+    np.testing.assert_allclose(H, sd.curvature(q, w), atol=1e-12)
+    lam[:, 0] = 1.0
+    np.testing.assert_allclose(sd.lagrangian_hessian_function(1)(q, lam).full(), sd.curvature(q, np.ones(sd.n_pairs)), atol=1e-12)
+
+
 def test_lagrangian_hessian_is_zero_for_flat_faced_obstacles(arm_sd) -> None:
     """Box pairs get no curvature (their distance is not twice differentiable); sphere pairs do."""
     q = np.array([0.7, 0.4])

@@ -87,6 +87,10 @@ _GJK_TOLERANCE = 1e-9
 _EPA_TOLERANCE = 1e-9
 #: Difference step [rad or m] of the distances' curvature (:meth:`SignedDistance.hessians`).
 HESSIAN_STEP = 1e-5
+#: Multipliers below this fraction of the largest give the Lagrangian's Hessian no distance curvature.
+CURVATURE_CUTOFF = 1e-2
+#: How near a hull's plane [m] the witness point is on it (curvature(): vertex, edge or face).
+FEATURE_TOLERANCE = 1e-9
 #: Obstacle shapes that are strictly convex: the distance to them is C^1 and gets a curvature.
 SMOOTH_SHAPES = ("sphere", "capsule")
 
@@ -412,6 +416,26 @@ def obstacles_from_config(items: Any, path: str = "obstacles", base_dir: str | P
 # --------------------------------------------------------------------------- #
 # Signed distance
 # --------------------------------------------------------------------------- #
+def _planes(g: coal.CollisionGeometry) -> tuple[np.ndarray, np.ndarray] | None:
+    """A polytope's face planes ``(N, offsets)``, ``N x + offsets = 0`` on a face (coal's convention); None for the others."""
+    if isinstance(g, coal.ConvexBase) and g.num_normals_and_offsets:
+        return np.asarray(g.normals(), dtype=float), np.asarray(g.offsets(), dtype=float)
+    if isinstance(g, coal.Box):
+        h = np.asarray(g.halfSide, dtype=float)
+        return np.vstack((np.eye(3), -np.eye(3))), -np.concatenate((h, h))
+    return None
+
+
+def _distinct_directions(normals: np.ndarray, tol: float = 1e-6) -> list[np.ndarray]:
+    """Up to three of the unit normals that differ (qhull splits a face into triangles: one plane several times)."""
+    out: list[np.ndarray] = []
+    rest = normals
+    while len(rest) and len(out) < 3:
+        out.append(rest[0])
+        rest = rest[np.linalg.norm(rest - rest[0], axis=1) > tol]
+    return out
+
+
 def convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
     """The convex hull of a mesh (its vertices in the mesh's frame, scale applied), by qhull.
 
@@ -574,6 +598,12 @@ class SignedDistance:
             dtype=bool,
         )
 
+        # Pairs whose curvature is in closed form (curvature()): a robot hull or sphere against a sphere obstacle
+        self._hull_planes = [_planes(g) for g in self._robot_shapes]
+        self._closed_form_pairs = np.array(
+            [o >= 0 and self._obstacles[o].shape == "sphere" and (self._hull_planes[r] is not None or isinstance(self._robot_shapes[r], coal.Sphere))
+             for r, o in zip(self._pair_robot, self._pair_obstacle)], dtype=bool)
+
         # casadi.Callback objects by n_nodes (CasADi does not own them).
         self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
         self._cache = _Cache()
@@ -670,6 +700,7 @@ class SignedDistance:
         sub._self_pairs = tuple(p for p in self._self_pairs if f"{p[0]}{PAIR_SEPARATOR}{p[1]}" in names)
         sub._jacobian_mask = self._jacobian_mask[idx]
         sub._smooth_pairs = self._smooth_pairs[idx]
+        sub._closed_form_pairs = self._closed_form_pairs[idx]
         sub._callbacks = {}
         sub._cache = _Cache()
         return sub
@@ -845,10 +876,103 @@ class SignedDistance:
         q = self._check_q(q)
         return self._node_hessians(q, step)
 
-    def _node_hessians(self, q: np.ndarray, step: float) -> np.ndarray:
+    def curvature(self, q: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        r"""The multiplier-weighted curvature :math:`\sum_k \lambda_k \nabla^2 d_k(q)`, (nv, nv).
+
+        Closed form for a pair of a robot mesh's hull (or a robot sphere) and a sphere obstacle
+        of centre ``c`` and radius ``R``: :math:`d = \varphi(x(q)) - R` with :math:`x = M_g(q)^{-1} c`
+        the centre in the shape's frame and :math:`\varphi` the distance to the fixed shape, whose
+        Hessian is :math:`(I - m m^T - T)/\rho` (``m`` the unit normal towards ``c``, :math:`\rho = d + R`,
+        ``T`` the projector on the witness feature's tangent space: 0 at a vertex, :math:`e e^T` on an
+        edge of direction ``e``, :math:`I - m m^T` on a face; the feature is read from the hull's
+        planes through the witness point). With the world-frame joint twists
+        :math:`S_a = (v_a, \omega_a)` (Pinocchio's ``WORLD`` Jacobian), :math:`J_c = V + W \times c`
+        the Jacobian of the body point at ``c`` and :math:`\partial S_a / \partial q_b = S_b \times S_a`
+        for ``b`` supporting ``a``:
+
+        .. math:: \nabla^2 d_{ab} = \frac{(J_c^T (I - m m^T - T) J_c)_{ab}}{\rho}
+                  + m \cdot (\omega_b \times J_{c,a})
+                  - [b \preceq a]\, m \cdot (\omega_b \times v_a + v_b \times \omega_a + (\omega_b \times \omega_a) \times c)
+
+        One kinematics pass and one coal query per pair, where :meth:`hessians` differences the
+        gradient with ``2 nv`` queries per pair (on the Panda, 40 % of a plan's time); the two agree
+        where the witness feature does not change within the difference step
+        (``tests/test_collision.py``). The other pairs with curvature (capsule obstacles, robot
+        primitives other than spheres, self pairs of spheres and capsules) keep :meth:`hessians`;
+        boxes, cylinders and meshes as obstacles get zero, as there.
+
+        Args:
+            q: Configuration, shape (nq,).
+            lam: Weights, shape (n_pairs,).
+        """
+        q = self._check_q(q)
+        lam = np.asarray(lam, dtype=float).reshape(-1)
+        model, data = self._model, self._data
+        H = np.zeros((model.nv, model.nv))
+        weighted = self._smooth_pairs & (lam != 0.0)
+        closed = np.flatnonzero(weighted & self._closed_form_pairs)
+        rest = np.flatnonzero(weighted & ~self._closed_form_pairs)
+        if rest.size:
+            H += np.tensordot(lam[rest], self._node_hessians(q, HESSIAN_STEP, rest)[rest], axes=1)
+        if closed.size == 0:
+            return H
+        pin.computeJointJacobians(model, data, q)
+        pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
+        twists: dict[int, np.ndarray] = {}
+        rows = []  # per pair: weight / rho, weight, joint twist (6, nv), c, m, P
+        for k in closed:
+            j = self._parent_joints[self._pair_robot[k]]
+            if j == 0:
+                continue
+            row = self._sphere_pair_geometry(k)
+            if row is None:
+                continue
+            S = twists.get(j)
+            if S is None:
+                S = twists[j] = pin.getJointJacobian(model, data, j, pin.WORLD)
+            rows.append((lam[k] / row[0], lam[k], S) + row[1:])
+        if not rows:
+            return H
+        w_rho, w = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        S = np.stack([r[2] for r in rows])
+        c, m, P = (np.stack([r[i] for r in rows]) for i in (3, 4, 5))
+        V, W = S[:, :3], S[:, 3:]  # (K, 3, nv)
+        Jc = V - np.cross(c[:, :, None], W, axis=1)  # the body point at c: v_a + omega_a x c
+        mxW, mxV = np.cross(m[:, :, None], W, axis=1), np.cross(m[:, :, None], V, axis=1)  # column b: m x omega_b, m x v_b
+        cxmxW = np.cross(np.cross(c, m)[:, :, None], W, axis=1)
+        supported = np.einsum("k,kia,kib->ab", w, V, mxW) + np.einsum("k,kia,kib->ab", w, W, mxV + cxmxW)  # b supporting a
+        Hc = np.einsum("k,kia,kij,kjb->ab", w_rho, Jc, P, Jc) + np.einsum("k,kia,kib->ab", w, Jc, mxW) - np.tril(supported)
+        return H + 0.5 * (Hc + Hc.T)
+
+    def _sphere_pair_geometry(self, k: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`curvature`'s closed form for pair ``k``: ``(rho, c, m, I - m m^T - T)``; None in contact."""
+        res = self._pair_query(k)
+        r = self._pair_robot[k]
+        ob = self._obstacles[self._pair_obstacle[k]]
+        shape = self._robot_shapes[r]
+        rho = float(res.min_distance) + float(ob.radius) + (float(shape.radius) if isinstance(shape, coal.Sphere) else 0.0)
+        if rho <= 1e-9:
+            return None
+        m = np.array(res.normal)  # from the robot's witness point towards the obstacle's centre
+        P = np.eye(3) - np.outer(m, m)
+        planes = self._hull_planes[r]
+        if planes is not None:  # the witness feature of the hull: on one plane a face, on two an edge
+            M = self._geom_data.oMg[self._geom_ids[r]]
+            N, offsets = planes
+            x = M.rotation.T @ (np.array(res.getNearestPoint1()) - M.translation)
+            normals = _distinct_directions(N[np.abs(N @ x + offsets) < FEATURE_TOLERANCE])  # coal's planes: n . x + offset = 0
+            if len(normals) == 1:
+                P = np.zeros((3, 3))
+            elif len(normals) == 2:
+                e = M.rotation @ np.cross(normals[0], normals[1])
+                e /= np.linalg.norm(e)
+                P -= np.outer(e, e)
+        return rho, np.asarray(ob.placement.translation, dtype=float), m, P
+
+    def _node_hessians(self, q: np.ndarray, step: float, pairs: np.ndarray | None = None) -> np.ndarray:
         nv = self._model.nv
         H = np.zeros((self.n_pairs, nv, nv))
-        smooth = np.flatnonzero(self._smooth_pairs)  # the others have no curvature: no queries for them
+        smooth = np.flatnonzero(self._smooth_pairs) if pairs is None else pairs  # the others have no curvature
         if smooth.size == 0:
             return H
         d = np.empty(self.n_pairs)
@@ -1086,6 +1210,9 @@ class _DistanceHessianCallback(ca.Callback):
         self._owner = owner
         self._n_nodes = n_nodes
         self._sp = owner._casadi_hess_sparsity(n_nodes)
+        nq = owner._model.nq
+        rows, cols = (np.asarray(x) for x in self._sp.get_triplet())  # column-major: the nonzeros' order
+        self._node_of, self._row_of, self._col_of = rows // nq, rows % nq, cols % nq
         self.construct("signed_distance_hess", {})
 
     def get_n_in(self) -> int:
@@ -1111,13 +1238,15 @@ class _DistanceHessianCallback(ca.Callback):
         owner = self._owner
         Q, lam = arg[0].full(), arg[1].full()
         nq = owner._model.nq
-        H = np.zeros((nq * self._n_nodes, nq * self._n_nodes))
+        # The pairs whose multiplier is a small fraction of the largest get no curvature: inactive constraints'
+        # multipliers (IPOPT's barrier over the slack) are far below the active ones', and their curvature was most
+        # of a plan's time (the Panda: 244 -> 201 iterations and 30 -> 16 s at 1e-2, the same plan)
+        lam = np.where(np.abs(lam) >= CURVATURE_CUTOFF * np.abs(lam).max(initial=0.0), lam, 0.0)
+        blocks = np.zeros((self._n_nodes, nq, nq))
         for i in range(self._n_nodes):
-            if not np.any(lam[:, i]):
-                continue
-            Hi = np.tensordot(lam[:, i], owner._node_hessians(np.ascontiguousarray(Q[:, i]), HESSIAN_STEP), axes=1)
-            H[i * nq : (i + 1) * nq, i * nq : (i + 1) * nq] = Hi
-        return [ca.project(ca.DM(H), self._sp)]
+            if np.any(lam[:, i]):
+                blocks[i] = owner.curvature(np.ascontiguousarray(Q[:, i]), lam[:, i])
+        return [ca.DM(self._sp, blocks[self._node_of, self._row_of, self._col_of])]  # the declared nonzeros, in order
 
 
 # --------------------------------------------------------------------------- #

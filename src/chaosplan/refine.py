@@ -35,6 +35,10 @@ DENSE_TOL = 1e-6
 SAFETY = 1.5
 #: The dense grid has at least this many times, whatever grid the run writes (``n_grid``).
 MIN_DENSE_GRID = 401
+#: ... and at least this many times per node interval. 4 missed a torque peak between its times: an xArm7
+#: time-optimal plan held its bound on the 401-point grid and broke it by 1.5e-3 N m on a 1001-point one; a
+#: sampled maximum misses the true one by about f'' h^2 / 8, 16x less at a quarter of the spacing.
+POINTS_PER_INTERVAL = 16
 #: The unit of each group's margin, for messages.
 UNITS = {"torque_upper": "N m", "torque_lower": "N m", "joint_limits": "rad", "velocity_limits": "rad/s", "collision": "m"}
 #: Where each group is in its place's name.
@@ -43,9 +47,9 @@ WHAT = {"torque": "joint", "torque_upper": "joint", "torque_lower": "joint", "jo
 
 
 def dense_grid_size(n_grid: int, n_nodes: int) -> int:
-    """The dense grid of the check: at least :data:`MIN_DENSE_GRID` times and 4 per node interval, with the run's own
+    """The dense grid of the check: at least :data:`MIN_DENSE_GRID` times and :data:`POINTS_PER_INTERVAL` per node interval, with the run's own
     ``n_grid`` times among its own (``m (n_grid - 1) + 1``), so no margin the run writes is below the checked one."""
-    need = max(MIN_DENSE_GRID, 4 * (int(n_nodes) - 1) + 1)
+    need = max(MIN_DENSE_GRID, POINTS_PER_INTERVAL * (int(n_nodes) - 1) + 1)
     gaps = max(int(n_grid) - 1, 1)
     return -(-(need - 1) // gaps) * gaps + 1
 

@@ -259,6 +259,21 @@ class NLPBuilder:
         return AssembledProblem(self) if assemble_derivatives else Problem(self)
 
 
+#: IPOPT's options for a start from the solution of the same NLP with slightly other bounds (a refinement round):
+#: the point and multipliers as they are, pushed off the bounds by little, and a barrier parameter near the one
+#: the last solve ended with, so IPOPT does not walk away from the solution first (mu_init 0.1, its default,
+#: undid most of the start: the Panda's rounds took 64-135 iterations for a back-off of 1e-3 N m).
+WARM_START_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-6,
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_bound_frac": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_frac": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+}
+
+
 class Problem:
     """An assembled NLP, ready to inspect or solve.
 
@@ -271,6 +286,9 @@ class Problem:
     def __init__(self, builder: NLPBuilder) -> None:
         self._options: dict[str, Any] = {}  # nlpsol options: derivative Functions of our own (grad_f, jac_g, hess_lag)
         self.labels: ViolationLabels | None = None  # names of nodes, joints and pairs for a failure's violations (the runner sets it)
+        # The solution of the same NLP with other bounds (a refinement round's previous solve, set by the runner):
+        # IPOPT starts from its variables and multipliers with a small barrier (WARM_START_OPTIONS)
+        self.warm: Solution | None = None
         self.variables = list(builder.variables)
         self.groups: list[ConstraintGroup | ExternalConstraint] = list(builder.constraints) + list(builder.external)
         self.objective_terms = list(builder.objective_terms)
@@ -434,6 +452,11 @@ class Problem:
             opts["iteration_callback"] = monitor
         opts.update(self._options)
         opts.update(extra_options or {})
+        start: dict[str, Any] = {"x0": self.x0 if x0 is None else x0}
+        warm = self.warm
+        if warm is not None and warm.x.size == self.n_x and warm.lam_g is not None and warm.lam_g.size == self.n_g:
+            start = {"x0": warm.x, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
+            opts.update(WARM_START_OPTIONS)
         t_setup = time.perf_counter()
         solver = ca.nlpsol("planner", "ipopt", self.nlp, opts)  # builds the exact Jacobian and Hessian
         setup_time = time.perf_counter() - t_setup
@@ -443,7 +466,7 @@ class Problem:
             raise PlanningError("Invalid_Bounds", 0, float("nan"), detail=f"constraint group {name!r} has lower bound above upper bound")
         t0 = time.perf_counter()
         try:
-            sol = solver(x0=self.x0 if x0 is None else x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = solver(**start, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         except RuntimeError as exc:  # CasADi reports evaluation failures (NaN, a callback error) this way
             raise PlanningError("Evaluation_Error", int(solver.stats().get("iter_count", 0)), float("nan"), detail=str(exc).strip().splitlines()[-1]) from exc
         wall = time.perf_counter() - t0

@@ -196,11 +196,13 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         ``result.json``'s ``refinement``.
     """
     backoffs, rounds, doublings, starts, failed = Backoffs(), [], 0, [], []
+    warm_solution = None  # the last solve's solution, while the next NLP is the same one with other bounds
     last = None  # the last plan solved, its scenario and evaluation: what a failed refinement solve falls back to
     while True:
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
         try:
-            nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times)
+            nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times,
+                                  warm_solution)
         except PlanningError as exc:
             if last is None:  # the first solve: the NLP as configured fails
                 raise
@@ -208,7 +210,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
             # already nearly active at rest): fewer between-node excesses need more nodes, not more back-off
             failed.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "backoffs": backoffs.to_list(), "error": str(exc)})
             if doublings < MAX_NODE_DOUBLINGS:
-                scn, backoffs = _doubled_nodes(scn), Backoffs()
+                scn, backoffs, warm_solution = _doubled_nodes(scn), Backoffs(), None
                 doublings += 1
                 if progress is not None:
                     progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): doubling the nodes to "
@@ -229,10 +231,10 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
             break
         warm_start = planned.plan
         if sum(1 for r in rounds if r["n_nodes"] == len(scn.s_nodes)) <= REFINE_ROUNDS:
-            backoffs, action = tightened(backoffs, breaks), "backing the bounds off"
+            backoffs, action, warm_solution = tightened(backoffs, breaks), "backing the bounds off", planned.solution
         elif doublings < MAX_NODE_DOUBLINGS:
             scn, backoffs, action = _doubled_nodes(scn), Backoffs(), f"doubling the nodes to {2 * len(scn.s_nodes) - 1}"
-            doublings += 1
+            doublings, warm_solution = doublings + 1, None
         else:
             break
         if progress is not None:
@@ -250,13 +252,17 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
 
 
 def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,
-           times: dict[str, Any]) -> tuple[Any, PlanResult]:
-    """Build and solve the NLP of ``scn`` (with the broad phase's rounds), adding the times and iterations to ``times``."""
+           times: dict[str, Any], warm_solution: Any = None) -> tuple[Any, PlanResult]:
+    """Build and solve the NLP of ``scn`` (with the broad phase's rounds), adding the times and iterations to ``times``.
+
+    ``warm_solution``: the solution of the same NLP with other bounds (the last refinement round's): IPOPT starts
+    from its variables and multipliers where the new NLP has their sizes (:attr:`chaosplan.nlp.Problem.warm`)."""
     while True:
         t0 = time.perf_counter()
         target = broad.scenario(scn) if broad is not None else scn  # the pairs the broad phase keeps
         nlp = form.build(target)
         nlp.problem.labels = ViolationLabels.of(target)  # names a failure's violations
+        nlp.problem.warm = warm_solution
         round_build = time.perf_counter() - t0
         times["build_time"] += round_build
         if progress is not None:

@@ -22,6 +22,8 @@ Every test that solves an NLP is marked ``slow``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import re
@@ -158,6 +160,29 @@ def test_two_dimensional_bounds_line_up_with_the_expression() -> None:
     b.minimize("norm", ca.sumsqr(X))
     sol = b.build().solve()
     np.testing.assert_allclose(sol.values["X"], LB, atol=1e-6)
+
+
+def test_a_warm_start_from_the_same_nlp_with_other_bounds_takes_few_iterations() -> None:
+    """Problem.warm: IPOPT starts from a solution's variables and multipliers (a refinement round); the optimum is the
+    cold solve's, in a fraction of its iterations; a solution of another size is not used."""
+    def build(bound: float):
+        b = NLPBuilder()
+        x = b.variable("x", (8, 1), x0=0.0)
+        b.constrain("ring", ca.sumsqr(x - np.arange(8.0)[:, None]), ub=bound)
+        b.constrain("floor", x, lb=0.5)
+        b.minimize("pull", ca.sum1(x) + 0.1 * ca.sumsqr(x))
+        return b.build()
+
+    first = build(4.0).solve()
+    cold = build(3.9).solve()
+    p = build(3.9)
+    p.warm = first
+    warm = p.solve()
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-7)
+    assert warm.iterations <= cold.iterations // 2, (warm.iterations, cold.iterations)
+    other = build(3.9)
+    other.warm = dataclasses.replace(first, x=first.x[:4])
+    assert other.solve().iterations == cold.iterations
 
 
 # --------------------------------------------------------------------------- Monte Carlo

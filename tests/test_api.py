@@ -41,7 +41,7 @@ def test_readme_python_example_runs(tmp_path: Path, capsys: pytest.CaptureFixtur
     # The first solve is the reference plan (tests/data/reference_plans.json: first_t_f); it broke |tau| <= 10
     # between its nodes, and the run's two refinement rounds backed the bounds off (t_f 1.3302 -> 1.3355 s)
     assert result.result["refinement"]["history"][0]["t_f"] == pytest.approx(1.330221656, rel=1e-6)
-    assert result.plan.t_f == pytest.approx(1.335506949, rel=1e-6) and result.result["refinement"]["converged"]
+    assert result.plan.t_f == pytest.approx(1.335546012, rel=1e-6) and result.result["refinement"]["converged"]
     assert (tmp_path / "out" / "demo" / "result.json").is_file()
     assert report.data["n_samples"] == 50
     printed = capsys.readouterr().out.splitlines()

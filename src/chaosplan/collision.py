@@ -88,7 +88,7 @@ _EPA_TOLERANCE = 1e-9
 #: Difference step [rad or m] of the distances' curvature (:meth:`SignedDistance.hessians`).
 HESSIAN_STEP = 1e-5
 #: Multipliers below this fraction of the largest give the Lagrangian's Hessian no distance curvature.
-CURVATURE_CUTOFF = 1e-2
+CURVATURE_CUTOFF = 1e-3
 #: How near a hull's plane [m] the witness point is on it (curvature(): vertex, edge or face).
 FEATURE_TOLERANCE = 1e-9
 #: Obstacle shapes that are strictly convex: the distance to them is C^1 and gets a curvature.
@@ -1240,7 +1240,8 @@ class _DistanceHessianCallback(ca.Callback):
         nq = owner._model.nq
         # The pairs whose multiplier is a small fraction of the largest get no curvature: inactive constraints'
         # multipliers (IPOPT's barrier over the slack) are far below the active ones', and their curvature was most
-        # of a plan's time (the Panda: 244 -> 201 iterations and 30 -> 16 s at 1e-2, the same plan)
+        # of a plan's time (a Panda problem: 30 -> 21 s at 1e-3, the same plan; 1e-2 was faster there but turned a
+        # UR5 problem infeasible that 1e-3 and 0 solve)
         lam = np.where(np.abs(lam) >= CURVATURE_CUTOFF * np.abs(lam).max(initial=0.0), lam, 0.0)
         blocks = np.zeros((self._n_nodes, nq, nq))
         for i in range(self._n_nodes):

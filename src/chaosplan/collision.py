@@ -879,7 +879,7 @@ class SignedDistance:
     def curvature(self, q: np.ndarray, lam: np.ndarray) -> np.ndarray:
         r"""The multiplier-weighted curvature :math:`\sum_k \lambda_k \nabla^2 d_k(q)`, (nv, nv).
 
-        Closed form for a pair of a robot mesh's hull (or a robot sphere) and a sphere obstacle
+        Closed form for a pair of a robot mesh's hull (or a robot box or sphere) and a sphere obstacle
         of centre ``c`` and radius ``R``: :math:`d = \varphi(x(q)) - R` with :math:`x = M_g(q)^{-1} c`
         the centre in the shape's frame and :math:`\varphi` the distance to the fixed shape, whose
         Hessian is :math:`(I - m m^T - T)/\rho` (``m`` the unit normal towards ``c``, :math:`\rho = d + R`,
@@ -895,7 +895,7 @@ class SignedDistance:
                   - [b \preceq a]\, m \cdot (\omega_b \times v_a + v_b \times \omega_a + (\omega_b \times \omega_a) \times c)
 
         One kinematics pass and one coal query per pair, where :meth:`hessians` differences the
-        gradient with ``2 nv`` queries per pair (on the Panda, 40 % of a plan's time); the two agree
+        gradient with ``2 nv`` queries per pair (62 % of a Panda benchmark problem's time); the two agree
         where the witness feature does not change within the difference step
         (``tests/test_collision.py``). The other pairs with curvature (capsule obstacles, robot
         primitives other than spheres, self pairs of spheres and capsules) keep :meth:`hessians`;

@@ -34,8 +34,8 @@ empty`` (the default) gives each chaosplan run an empty kernel cache (``CHAOSPLA
 new user has; ``--cache warm`` one shared folder filled by a ``solver.compile: on`` run of each
 robot first (its build time is not counted).
 
-``--json FILE`` writes one row per problem and tool: ``tool`` (chaosplan, drake_snopt), ``arm``,
-``mode``, ``problem``, ``seed``, ``success``, ``exit`` (chaosplan run's exit status; Drake's solver
+``--json FILE`` writes a JSON list (rewritten after each problem), one row per problem and tool:
+``tool`` (chaosplan, drake_snopt), ``arm``, ``mode``, ``problem``, ``seed``, ``success``, ``exit`` (chaosplan run's exit status; Drake's solver
 status), ``validate_exit``, ``solve_s``, ``process_s``, ``validate_s``, ``iterations`` (IPOPT's; SNOPT's
 are not reported by the pip wheel: ``evaluations`` of the cost instead), ``t_f``, ``peak_mb``,
 ``n_obstacles``, ``torque_margin``, ``torque_ratio`` (max |tau| / limit), ``distance_margin``,

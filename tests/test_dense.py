@@ -80,6 +80,33 @@ def test_a_broken_half_space_is_backed_off_where_the_nlp_reads_it() -> None:
     assert offsets == {"tool0": pytest.approx(0.05 + 1.5 * 0.002 + 1e-6), "wrist": 0.05}
 
 
+def test_a_failed_refinement_round_counts_in_the_runs_iterations_and_solve_time(solve: Any, paper_config: Any,
+                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """A refinement round IPOPT does not solve (here: made to fail after 0.3 s and 40 iterations) is in result.json's
+    iterations and solve_time: the run spent them (it then doubles the nodes, as without the failure)."""
+    import time as _time
+
+    import chaosplan.runner as runner
+    from chaosplan.errors import PlanningError
+
+    real, calls = runner._solve, []
+
+    def second_fails(*args: Any, **kwargs: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 2:
+            _time.sleep(0.3)
+            raise PlanningError("Maximum_Iterations_Exceeded", 40, 1e-3)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "_solve", second_fails)
+    res = solve(paper_config(False))
+    r = res.result
+    failed = r["refinement"]["failed_solves"]
+    assert len(calls) >= 3 and len(failed) == 1 and "Maximum_Iterations_Exceeded" in failed[0]["error"]
+    assert r["iterations"] == sum(h["iterations"] for h in r["refinement"]["history"]) + 40
+    assert r["solve_time"] >= 0.3
+
+
 @pytest.mark.slow
 def test_coarse_plan_is_refined_until_the_fine_grid_holds(solve: Any, paper_config: Any) -> None:
     """21 nodes: mu +/- sigma leaves +/-10 N m between the nodes; the run backs off and re-solves until it holds."""

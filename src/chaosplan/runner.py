@@ -200,12 +200,17 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
     last = None  # the last plan solved, its scenario and evaluation: what a failed refinement solve falls back to
     while True:
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
+        t_round = time.perf_counter()
         try:
             nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times,
                                   warm_solution)
         except PlanningError as exc:
             if last is None:  # the first solve: the NLP as configured fails
                 raise
+            # A failed round's IPOPT iterations and time count too (its build and setup with them: _solve adds a
+            # round's figures only when it converges)
+            times["iterations"] += int(exc.iterations)
+            times["solve_time"] += time.perf_counter() - t_round
             # The back-offs asked more than the robot can give (a bound tightened at a node where it is
             # already nearly active at rest): fewer between-node excesses need more nodes, not more back-off
             failed.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "backoffs": backoffs.to_list(), "error": str(exc)})

@@ -86,10 +86,10 @@ def test_a_failed_refinement_round_counts_in_the_runs_iterations_and_solve_time(
     iterations and solve_time: the run spent them (it then doubles the nodes, as without the failure)."""
     import time as _time
 
-    import chaosplan.runner as runner
     from chaosplan.errors import PlanningError
+    from chaosplan.formulations.inverse import Inverse
 
-    real, calls = runner._solve, []
+    real, calls = Inverse.solve, []
 
     def second_fails(*args: Any, **kwargs: Any) -> Any:
         calls.append(1)
@@ -98,7 +98,7 @@ def test_a_failed_refinement_round_counts_in_the_runs_iterations_and_solve_time(
             raise PlanningError("Maximum_Iterations_Exceeded", 40, 1e-3)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(runner, "_solve", second_fails)
+    monkeypatch.setattr(Inverse, "solve", staticmethod(second_fails))
     res = solve(paper_config(False))
     r = res.result
     failed = r["refinement"]["failed_solves"]

@@ -200,17 +200,12 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
     last = None  # the last plan solved, its scenario and evaluation: what a failed refinement solve falls back to
     while True:
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
-        t_round = time.perf_counter()
         try:
             nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times,
                                   warm_solution)
         except PlanningError as exc:
             if last is None:  # the first solve: the NLP as configured fails
                 raise
-            # A failed round's IPOPT iterations and time count too (its build and setup with them: _solve adds a
-            # round's figures only when it converges)
-            times["iterations"] += int(exc.iterations)
-            times["solve_time"] += time.perf_counter() - t_round
             # The back-offs asked more than the robot can give (a bound tightened at a node where it is
             # already nearly active at rest): fewer between-node excesses need more nodes, not more back-off
             failed.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "backoffs": backoffs.to_list(), "error": str(exc)})
@@ -274,7 +269,12 @@ def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan 
             pairs = f", {int(broad.kept.sum())} of {broad.kept.size} collision pairs (broad phase)" if broad is not None else ""
             progress.write(f"  NLP: {nlp.problem.n_x} variables, {nlp.problem.n_g} constraints{pairs} (built in {round_build:.2f} s)\n")
         t0 = time.perf_counter()
-        planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+        try:
+            planned = form.solve(nlp, progress=progress, warm_start=warm_start)
+        except PlanningError as exc:  # a solve that fails counts too (a refinement round the run goes on from)
+            times["iterations"] += int(exc.iterations)
+            times["solve_time"] += time.perf_counter() - t0  # its setup with it: the error does not say how long
+            raise
         # The solve's time outside the kept start's nlpsol and IPOPT: the start's replays, other starts
         times["start_time"] += time.perf_counter() - t0 - planned.solution.setup_time - planned.solution.solve_time
         times["setup_time"] += planned.solution.setup_time

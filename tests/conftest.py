@@ -13,6 +13,8 @@ validated with :func:`chaosplan.config.parse_config` and built with
 from __future__ import annotations
 
 import copy
+import os
+import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -30,6 +32,13 @@ UNCERTAIN_CONFIG = CONFIGS / "pick_place_inverse_time.yaml"
 DETERMINISTIC_CONFIG = CONFIGS / "pick_place_inverse_time_deterministic.yaml"
 
 _RAW: dict[Path, dict[str, Any]] = {}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Compiled kernels (``solver.compile: auto`` builds them in the background) go to a folder of the session's,
+    not the user's cache; the command-line runs the tests start inherit it."""
+    if "CHAOSPLAN_CACHE" not in os.environ:
+        os.environ["CHAOSPLAN_CACHE"] = tempfile.mkdtemp(prefix="chaosplan-test-kernels-")
 
 
 def sphere_clearance(robot: Any, centre: Any, radius: float) -> Callable[[Any], float]:

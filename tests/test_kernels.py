@@ -260,29 +260,70 @@ def test_without_kernels_a_call_is_the_mapped_function() -> None:
 needs_cc = pytest.mark.skipif(__import__("chaosplan.compiled", fromlist=["compiler"]).compiler() is None, reason="no C compiler")
 
 
+def _derivatives(problem: Any, x: np.ndarray, lam: np.ndarray) -> list[np.ndarray]:
+    """The NLP's constraint Jacobian and Hessian of the Lagrangian at ``(x, lam)``, as arrays."""
+    return [np.asarray(problem._options["jac_g"](x, [])[1].full()), np.asarray(problem._options["hess_lag"](x, [], 1.0, lam).full())]
+
+
 @needs_cc
-def test_compiled_kernels_equal_the_virtual_machines(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """solver.compile: 'auto' with an empty cache compiles nothing; 'on' builds the libraries (whole files only),
-    and their derivatives equal the virtual machine's; 'auto' then uses them."""
-    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path))
+def test_compiled_kernels_equal_the_virtual_machines_bit_for_bit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """solver.compile: 'auto' with an empty cache starts in the virtual machine and builds -O0 and -O1 in the
+    background, switching once each is written; 'on' builds the -O1 libraries (whole files only) before; 'auto' then
+    uses them. Every one gives the virtual machine's derivatives bit for bit, so when a build lands changes no plan."""
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "auto"))
     cfg = _planar(True, True)
+    cfg["solver"] = {"compile": "off"}
     vm = _built(cfg, "kernels").problem
-    cfg["solver"] = {"compile": "auto"}
-    assert not list(tmp_path.iterdir()) and _built(cfg, "kernels") is not None and not list(tmp_path.iterdir())
-    cfg["solver"] = {"compile": "on"}
-    on = _built(cfg, "kernels").problem
-    libs = sorted(p.name for p in tmp_path.iterdir())
-    assert len(libs) == 2 and all(n.endswith(".so") and n.startswith("state_derivative_") for n in libs), libs
     rng = np.random.default_rng(2)
     x, lam = rng.standard_normal(vm.n_x), rng.standard_normal(vm.n_g)
-    for name, args in (("jac_g", [x, []]), ("hess_lag", [x, [], 1.0, lam])):
-        a, b = vm._options[name](*args), on._options[name](*args)
-        a, b = (a[1], b[1]) if name == "jac_g" else (a, b)
-        assert float(ca.norm_inf(a - b)) <= 1e-12 * max(1.0, float(ca.norm_inf(a)))
+    expected = _derivatives(vm, x, lam)
+    assert not vm.compiled and not (tmp_path / "auto").exists()
+    cfg["solver"] = {"compile": "auto"}
+    auto = _built(cfg, "kernels").problem
+    assert all(np.array_equal(a, b) for a, b in zip(_derivatives(auto, x, lam), expected))  # before or after a switch
+    assert auto.wait_for_compiled(120)
+    libs = sorted(p.name for p in (tmp_path / "auto").iterdir())
+    assert len(libs) == 4 and all(n.endswith(".so") and n.startswith("state_derivative_") for n in libs), libs  # -O0, -O1
+    assert all(np.array_equal(a, b) for a, b in zip(_derivatives(auto, x, lam), expected))
+    assert auto.compiled == ["state_derivative"]
+
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "on"))
+    cfg["solver"] = {"compile": "on"}
+    on = _built(cfg, "kernels").problem
+    libs = sorted(p.name for p in (tmp_path / "on").iterdir())
+    assert len(libs) == 2 and all(n.endswith(".so") and n.startswith("state_derivative_") for n in libs), libs
+    assert on.compiled == ["state_derivative"]
+    assert all(np.array_equal(a, b) for a, b in zip(_derivatives(on, x, lam), expected))
     cfg["solver"] = {"compile": "auto"}
     again = _built(cfg, "kernels").problem
-    assert on.compiled == again.compiled == ["state_derivative"] and not vm.compiled
-    assert sorted(p.name for p in tmp_path.iterdir()) == libs
+    assert again.compiled == ["state_derivative"] and again.wait_for_compiled(0.0)  # nothing queued: the cache had -O1
+    assert sorted(p.name for p in (tmp_path / "on").iterdir()) == libs
+
+
+@needs_cc
+def test_background_build_that_fails_or_has_no_core_keeps_the_virtual_machine(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """'auto' with an empty cache: a compiler that fails in the background is reported and the kernels keep running in the
+    virtual machine (same derivatives, no error); on one core nothing is built."""
+    import chaosplan.compiled as compiled_mod
+
+    cfg = _planar(False, False)
+    cfg["solver"] = {"compile": "auto"}
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "one_core"))
+    monkeypatch.setattr(compiled_mod.os, "sched_getaffinity", lambda pid: {0})
+    lone = _built(cfg, "kernels").problem
+    assert lone.wait_for_compiled(0.0) and not lone.compiled and not (tmp_path / "one_core").exists()
+    monkeypatch.undo()
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "failing"))
+    monkeypatch.setenv("CC", "false")
+    failing = _built(cfg, "kernels").problem
+    assert failing.wait_for_compiled(60)
+    x = np.random.default_rng(3).standard_normal(failing.n_x)
+    lam = np.random.default_rng(4).standard_normal(failing.n_g)
+    cfg["solver"] = {"compile": "off"}
+    assert all(np.array_equal(a, b) for a, b in zip(_derivatives(failing, x, lam), _derivatives(_built(cfg, "kernels").problem, x, lam)))
+    assert not failing.compiled and "background compile of kernel" in capsys.readouterr().err
+    assert not [p for p in (tmp_path / "failing").iterdir() if p.suffix == ".so" or p.name.endswith(".tmp")]
 
 
 def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

@@ -2,8 +2,20 @@
 
 CasADi's SX virtual machine runs a kernel's straight-line code one instruction at a
 time. The same code compiled is 3-9 times faster (the Panda's ABA Hessian over 121
-nodes: 43 ms in the virtual machine, 13 ms at ``-O0``, 4.8 ms at ``-O1``). Compiling it
-takes 4 s at ``-O0`` and 50 s at ``-O1``, so a library is built once and kept.
+nodes: 43 ms in the virtual machine, 13 ms at ``-O0``, 4.8 ms at ``-O1``; the Weighted
+Hessian of an uncertain Panda's torques over 61 nodes: 16 ms, 4.0 ms, 1.7 ms).
+Compiling it takes seconds at ``-O0`` and tens of seconds at ``-O1`` (1.6 s and 21 s
+for that Hessian), so a library is built once and kept.
+
+``solver.compile: on`` builds the ``-O1`` libraries the cache lacks before the solve.
+``auto`` uses what the cache holds and, for what it lacks, starts a
+:class:`SwitchingKernel`: the solve begins in the virtual machine while the
+libraries are built on another core (``-O0`` first, then ``-O1``), and every
+evaluation after one is written runs it. The switch changes no number: the C code
+performs the virtual machine's operations in its order, and ``-ffp-contract=off`` keeps
+the compiler from fusing multiplies and adds, so the compiled kernel's results equal
+the virtual machine's bit for bit (``tests/test_kernels.py``), and a plan does not
+depend on when a build finished.
 
 The cache key is a digest of the generated C source, the compiler and its flags. The
 source holds every number of the model (the kernels take the inertial parameters as an
@@ -14,29 +26,39 @@ written under a temporary name and renamed when complete, so a concurrent or int
 build never leaves half a file.
 
 Why our own: CasADi's ``jit`` option compiles into a temporary folder on every run (no
-cache), and ``casadi.Importer`` needs a compiler plugin that the PyPI wheel does not
-ship for every platform. The system compiler plus ``casadi.external`` is what both
-do underneath.
+cache, and before the solve), and ``casadi.Importer`` needs a compiler plugin that the
+PyPI wheel does not ship for every platform. The system compiler plus
+``casadi.external`` is what both do underneath.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
+import heapq
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
 from chaosplan.errors import ChaosplanError
 
-__all__ = ["cache_dir", "compiled", "compiler"]
+__all__ = ["SwitchingKernel", "cache_dir", "compiled", "compiler", "wait_for_builds"]
 
-#: The compiler's flags: -O1 is 9x the virtual machine on the arm kernels; -O2 and -Os compile longer for no more.
-FLAGS = ("-O1", "-shared", "-fPIC")
+#: The optimisation levels, best first: -O1 is 9x the virtual machine on the arm kernels (-O2 and -Os
+#: compile longer for no more); -O0 about 3-4x, in a tenth of -O1's compile time.
+LEVELS = ("-O1", "-O0")
+#: The other flags: a shared library, and no fused multiply-add (the results stay the virtual machine's).
+COMMON_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
+#: ``solver.compile: on`` and the libraries ``auto`` looks up first.
+FLAGS = (LEVELS[0], *COMMON_FLAGS)
 
 
 def cache_dir() -> Path:
@@ -56,12 +78,38 @@ def compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def _library(fn: ca.Function, cc: str) -> tuple[str, Path]:
+def _source(fn: ca.Function) -> str:
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
-    source = cg.dump()
-    key = hashlib.sha256("\0".join([source, cc, *FLAGS, ca.__version__]).encode()).hexdigest()[:20]
-    return source, cache_dir() / f"{fn.name()}_{key}.so"
+    return cg.dump()
+
+
+def _library(source: str, name: str, cc: str, level: str) -> Path:
+    key = hashlib.sha256("\0".join([source, cc, level, *COMMON_FLAGS, ca.__version__]).encode()).hexdigest()[:20]
+    return cache_dir() / f"{name}_{key}.so"
+
+
+def _build(source: str, name: str, lib: Path, cc: str, level: str, started: Any = None) -> None:
+    """Compile ``source`` into ``lib`` (whole, or not at all); ``started(proc)`` is told the compiler's process.
+
+    Raises :class:`ChaosplanError` with the compiler's message when it fails.
+    """
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="chaosplan-cc-") as tmp:
+        c_file = Path(tmp) / f"{name}.c"
+        c_file.write_text(source)
+        out = lib.parent / f".{lib.name}.{os.getpid()}.{threading.get_ident()}.tmp"
+        try:
+            proc = subprocess.Popen([cc, level, *COMMON_FLAGS, str(c_file), "-o", str(out), "-lm"], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, start_new_session=True)
+            if started is not None:
+                started(proc)
+            _, err = proc.communicate()
+            if proc.returncode != 0:
+                raise ChaosplanError(f"compiling kernel {name!r} with {cc} failed: {err.strip()[-500:]}")
+            os.replace(out, lib)  # complete, or not there at all
+        finally:
+            out.unlink(missing_ok=True)
 
 
 def compiled(fn: ca.Function, build: bool) -> ca.Function | None:
@@ -69,7 +117,8 @@ def compiled(fn: ca.Function, build: bool) -> ca.Function | None:
 
     Args:
         fn: An SX Function whose name is a C identifier.
-        build: Compile it when the cache does not hold it (else None is returned then).
+        build: Compile it (``-O1``) when the cache does not hold it; else the cache's best
+            library (``-O1``, else ``-O0``) or None.
 
     Returns None when there is no C compiler. Raises :class:`ChaosplanError` when the
     compiler fails (its message), so that ``solver.compile: on`` never silently runs slow.
@@ -77,19 +126,161 @@ def compiled(fn: ca.Function, build: bool) -> ca.Function | None:
     cc = compiler()
     if cc is None:
         return None
-    source, lib = _library(fn, cc)
-    if not lib.exists():
-        if not build:
-            return None
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix="chaosplan-cc-") as tmp:
-            c_file = Path(tmp) / f"{fn.name()}.c"
-            c_file.write_text(source)
-            out = lib.parent / f".{lib.name}.{os.getpid()}.tmp"
-            proc = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(out), "-lm"], capture_output=True, text=True)
-            if proc.returncode != 0:
-                out.unlink(missing_ok=True)
-                raise ChaosplanError(f"compiling kernel {fn.name()!r} with {cc} failed: {proc.stderr.strip()[-500:]}")
-            os.replace(out, lib)  # complete, or not there at all
-        print(f"chaosplan: compiled kernel {fn.name()} ({len(source) // 1000} kB of C) into {lib}", file=sys.stderr)
+    source = _source(fn)
+    for level in LEVELS:
+        lib = _library(source, fn.name(), cc, level)
+        if lib.exists():
+            return ca.external(fn.name(), str(lib))
+    if not build:
+        return None
+    lib = _library(source, fn.name(), cc, LEVELS[0])
+    _build(source, fn.name(), lib, cc, LEVELS[0])
+    print(f"chaosplan: compiled kernel {fn.name()} ({len(source) // 1000} kB of C) into {lib}", file=sys.stderr)
     return ca.external(fn.name(), str(lib))
+
+
+class _Builder:
+    """The process's background builds: one compiler at a time on a daemon thread, every ``-O0`` before any
+    ``-O1`` (the quick win first) and, within a level, the newest first (the problem being solved, not one
+    built before it), stopped at exit (the compiler killed, its temporary file removed).
+
+    One thread and one compiler: with the solve on one core, the compiler takes the other; two would share it.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Condition()
+        self._queue: list[tuple[int, int, str, str, Path, str, str]] = []
+        self._seen: set[Path] = set()
+        self._pending: set[Path] = set()
+        self._running: subprocess.Popen | None = None
+        self._thread: threading.Thread | None = None
+        self._stopped = False
+        self._seq = 0
+        atexit.register(self.stop)
+
+    def submit(self, source: str, name: str, lib: Path, cc: str, level: str) -> None:
+        with self._lock:
+            if self._stopped or lib in self._seen or lib.exists():
+                return
+            self._seen.add(lib)
+            self._pending.add(lib)
+            self._seq += 1
+            heapq.heappush(self._queue, (len(LEVELS) - 1 - LEVELS.index(level), -self._seq, source, name, lib, cc, level))
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._work, name="chaosplan-compile", daemon=True)
+                self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                if not self._queue or self._stopped:
+                    self._pending.clear()
+                    self._lock.notify_all()
+                    return
+                *_, source, name, lib, cc, level = heapq.heappop(self._queue)
+            try:
+                _build(source, name, lib, cc, level, started=self._started)
+            except (ChaosplanError, OSError) as exc:
+                if not self._stopped:
+                    print(f"chaosplan: background compile of kernel {name!r} ({level}) failed, it keeps running in "
+                          f"CasADi's virtual machine: {exc}", file=sys.stderr)
+            finally:
+                with self._lock:
+                    self._running = None
+                    self._pending.discard(lib)
+                    self._lock.notify_all()
+
+    def _started(self, proc: subprocess.Popen) -> None:
+        with self._lock:
+            self._running = proc
+            if self._stopped:
+                _kill(proc)
+
+    def wait(self, libs: Any = None, timeout: float | None = None) -> bool:
+        """Block until the builds of ``libs`` (default: all) are done (True) or ``timeout`` seconds have passed."""
+        with self._lock:
+            return self._lock.wait_for(lambda: not (self._pending if libs is None else self._pending.intersection(libs)), timeout)
+
+    def stop(self) -> None:
+        with self._lock:
+            self._stopped = True
+            self._queue.clear()
+            if self._running is not None:
+                _kill(self._running)
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its cc1 (a session of their own)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+_BUILDER = _Builder()
+
+
+def wait_for_builds(timeout: float | None = None) -> bool:
+    """Wait for this process's background builds; True when none is left."""
+    return _BUILDER.wait(None, timeout)
+
+
+def background_builds_possible() -> bool:
+    """A compiler and a core to spare (on one core the compiler would slow the solve it is meant to speed up)."""
+    return compiler() is not None and len(os.sched_getaffinity(0)) >= 2
+
+
+class SwitchingKernel(ca.Callback):
+    """``fn.map(n)`` that switches to its compiled library as soon as one is in the cache.
+
+    Built for ``solver.compile: auto`` when the cache lacks a kernel: the missing levels are
+    queued on the process's background builder, and each evaluation first looks whether a
+    better library than the current one has been written since (a file check). The result
+    is the same whichever runs (module docstring); only the time changes.
+
+    CasADi does not own a callback: keep this object alive while a Function that calls it is.
+    """
+
+    def __init__(self, fn: ca.Function, n: int) -> None:
+        ca.Callback.__init__(self)
+        self._name, self._n = fn.name(), n
+        self._current = fn.map(n)
+        self.level: str | None = None  # the optimisation level running, None: the virtual machine
+        cc = compiler()
+        source = _source(fn)
+        self._libs = [(level, _library(source, fn.name(), cc, level)) for level in LEVELS] if cc else []
+        self._switch()
+        if self.level != LEVELS[0] and cc is not None and background_builds_possible():
+            for level, lib in self._libs:
+                if self.level is None or LEVELS.index(level) < LEVELS.index(self.level):
+                    _BUILDER.submit(source, fn.name(), lib, cc, level)
+        self.construct(f"{fn.name()}_switching", {})
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for this kernel's background builds; True when none is left (then the next evaluation runs the best)."""
+        return _BUILDER.wait([lib for _, lib in self._libs], timeout)
+
+    def _switch(self) -> None:
+        for level, lib in self._libs:
+            if self.level is not None and LEVELS.index(level) >= LEVELS.index(self.level):
+                return
+            if lib.exists():
+                self._current = ca.external(self._name, str(lib)).map(self._n)
+                self.level = level
+                return
+
+    def get_n_in(self) -> int:
+        return self._current.n_in()
+
+    def get_n_out(self) -> int:
+        return self._current.n_out()
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self._current.sparsity_in(i)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self._current.sparsity_out(i)
+
+    def eval(self, arg: list) -> list:
+        if self.level != LEVELS[0]:
+            self._switch()
+        return self._current.call(arg)

@@ -730,8 +730,19 @@ class KernelProblem(AssembledProblem):
     """
 
     def __init__(self, builder: NLPBuilder) -> None:
-        self.compiled: list[str] = []  # the kernels whose derivatives run compiled (solver.compile)
+        self._derivative_kernels: list[tuple[str, tuple[_MappedKernel, ...]]] = []
         Problem.__init__(self, builder)
+
+    @property
+    def compiled(self) -> list[str]:
+        """The kernels whose derivatives run compiled (``solver.compile``): from the cache, or since their
+        background build was written (``auto``)."""
+        return [name for name, fns in self._derivative_kernels if all(f.compiled for f in fns)]
+
+    def wait_for_compiled(self, timeout: float | None = None) -> bool:
+        """Wait for the background builds of its kernels (``solver.compile: auto`` with an empty cache); True when
+        none is left, and the next evaluation runs the best of them."""
+        return all(f.wait(timeout) for _, fns in self._derivative_kernels for f in fns)
 
     def _init_sx(self, builder: NLPBuilder, x: Any, f: Any, g: Any, terms: Any) -> None:
         n_x, n_sx = int(x.numel()), int(g.numel())
@@ -757,7 +768,7 @@ class KernelProblem(AssembledProblem):
         for fn, jac, hes, n, k, A, n_out in kernels:
             a = args_m[at : at + k]
             F_m.append(ca.reshape(ca.vertcat(*fn.map(n)(*a)) if fn.n_out() > 1 else fn.map(n)(*a), -1, 1))
-            D = _block_diagonal(jac.map(n)(*a), jac.sparsity_out(0), n)
+            D = _block_diagonal(jac.mapped(*a), jac.block, n)
             J_blocks.append(ca.mtimes(D, A))
             at += k
         F_all = ca.vertcat(*F_m)
@@ -785,7 +796,7 @@ class KernelProblem(AssembledProblem):
         for fn, jac, hes, n, k, A, n_out in kernels:
             a = args_m[at : at + k]
             W = ca.reshape(LF[off : off + n_out * n], n_out, n)
-            Hk = _block_diagonal(hes.map(n)(*a, W), hes.sparsity_out(0), n)
+            Hk = _block_diagonal(hes.mapped(*a, W), hes.block, n)
             hess = hess + ca.mtimes([A.T, Hk, A])
             at, off = at + k, off + n_out * n
         g_ext, J_ext, H_ext = _external_rows(builder, x, xm, lam_gm, n_sx)
@@ -818,9 +829,8 @@ class KernelProblem(AssembledProblem):
         w = ca.SX.sym("w", out.numel())
         jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
         hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
-        jac_hes = _compiled(builder.compile, jac, hes)
-        if jac_hes[0] is not jac:
-            self.compiled.append(fn.name())
+        jac_hes = tuple(_MappedKernel(f, n, builder.compile) for f in (jac, hes))
+        self._derivative_kernels.append((fn.name(), jac_hes))
         return Z, (fn, *jac_hes, n, len(Z), A, int(out.numel()))
 
     def in_variables(self, expr: Any) -> Any:
@@ -861,20 +871,44 @@ def _fold_constants(fn: ca.Function, Z: list[Any], x: ca.SX) -> tuple[ca.Functio
     return ca.Function(fn.name(), ins, outs, names, fn.name_out()), [z for j, z in enumerate(Z) if j not in fixed]
 
 
-def _compiled(mode: str, *fns: ca.Function) -> tuple[ca.Function, ...]:
-    """A kernel's Jacobian and weighted Hessian, compiled (``mode`` "on": built when missing; "auto": when the
-    cache holds both) or as they are (:mod:`chaosplan.compiled`). The kernel itself stays in the NLP's graph as it
-    is: CasADi differentiates that graph once in ``nlpsol`` (a compiled Function has no derivatives)."""
-    if mode == "off":
-        return fns
-    from chaosplan.compiled import compiled, compiler
+class _MappedKernel:
+    """A kernel's Jacobian or weighted Hessian mapped over its ``n`` columns, run as ``solver.compile`` says:
+    ``off`` in CasADi's virtual machine, ``on`` compiled (built when the cache lacks it), ``auto`` compiled
+    when the cache holds it, else a :class:`~chaosplan.compiled.SwitchingKernel` that starts in the virtual
+    machine and runs the library once its background build is written (the same numbers either way).
 
-    if compiler() is None:
-        if mode == "on":
-            print("chaosplan: solver.compile is 'on' but there is no C compiler (set CC): the kernels run in CasADi's virtual machine", file=sys.stderr)
-        return fns
-    out = [compiled(f, build=mode == "on") for f in fns]
-    return fns if any(o is None for o in out) else tuple(out)
+    The kernel itself stays in the NLP's graph as it is: CasADi differentiates that graph once in ``nlpsol``
+    (a compiled Function has no derivatives).
+    """
+
+    def __init__(self, fn: ca.Function, n: int, mode: str) -> None:
+        self.block = fn.sparsity_out(0)  # one column's output
+        self._switching = None
+        self.mapped: ca.Function = fn.map(n)
+        self._compiled = False
+        if mode == "off":
+            return
+        from chaosplan.compiled import SwitchingKernel, compiled, compiler
+
+        if compiler() is None:
+            if mode == "on":
+                print("chaosplan: solver.compile is 'on' but there is no C compiler (set CC): the kernels run in CasADi's virtual machine", file=sys.stderr)
+            return
+        lib = compiled(fn, build=mode == "on")
+        if lib is not None:
+            self.mapped, self._compiled = lib.map(n), True
+        else:  # auto, not in the cache
+            self._switching = SwitchingKernel(fn, n)  # kept alive here: CasADi does not own callbacks
+            self.mapped = self._switching
+
+    @property
+    def compiled(self) -> bool:
+        """Whether it runs compiled now."""
+        return self._compiled or (self._switching is not None and self._switching.level is not None)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for its background builds (none but with ``auto`` and an empty cache); True when none is left."""
+        return self._switching is None or self._switching.wait(timeout)
 
 
 def _block_diagonal(stacked: ca.MX, block: ca.Sparsity, n: int) -> ca.MX:

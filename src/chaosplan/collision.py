@@ -432,8 +432,20 @@ def _distinct_directions(normals: np.ndarray, tol: float = 1e-6) -> list[np.ndar
     rest = normals
     while len(rest) and len(out) < 3:
         out.append(rest[0])
-        rest = rest[np.linalg.norm(rest - rest[0], axis=1) > tol]
+        if len(rest) == 1:
+            break
+        d = rest - rest[0]
+        rest = rest[np.einsum("ij,ij->i", d, d) > tol * tol]  # |n - n_0| > tol
     return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` along axis 1 (stacked vectors ``(K, 3, ...)``, broadcast), by components: ``np.cross`` moves the axes
+    and checks its arguments on every call, which cost more than the products on a pair's 3-vectors (0.6 s of a
+    Panda benchmark problem's curvature)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
 
 
 def convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
@@ -937,9 +949,9 @@ class SignedDistance:
         S = np.stack([r[2] for r in rows])
         c, m, P = (np.stack([r[i] for r in rows]) for i in (3, 4, 5))
         V, W = S[:, :3], S[:, 3:]  # (K, 3, nv)
-        Jc = V - np.cross(c[:, :, None], W, axis=1)  # the body point at c: v_a + omega_a x c
-        mxW, mxV = np.cross(m[:, :, None], W, axis=1), np.cross(m[:, :, None], V, axis=1)  # column b: m x omega_b, m x v_b
-        cxmxW = np.cross(np.cross(c, m)[:, :, None], W, axis=1)
+        Jc = V - _cross(c[:, :, None], W)  # the body point at c: v_a + omega_a x c
+        mxW, mxV = _cross(m[:, :, None], W), _cross(m[:, :, None], V)  # column b: m x omega_b, m x v_b
+        cxmxW = _cross(_cross(c, m)[:, :, None], W)
         supported = np.einsum("k,kia,kib->ab", w, V, mxW) + np.einsum("k,kia,kib->ab", w, W, mxV + cxmxW)  # b supporting a
         Hc = np.einsum("k,kia,kij,kjb->ab", w_rho, Jc, P, Jc) + np.einsum("k,kia,kib->ab", w, Jc, mxW) - np.tril(supported)
         return H + 0.5 * (Hc + Hc.T)
@@ -964,8 +976,9 @@ class SignedDistance:
             if len(normals) == 1:
                 P = np.zeros((3, 3))
             elif len(normals) == 2:
-                e = M.rotation @ np.cross(normals[0], normals[1])
-                e /= np.linalg.norm(e)
+                (a0, a1, a2), (b0, b1, b2) = normals[0].tolist(), normals[1].tolist()
+                e = M.rotation @ np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+                e /= math.sqrt(e @ e)
                 P -= np.outer(e, e)
         return rho, np.asarray(ob.placement.translation, dtype=float), m, P
 

@@ -432,6 +432,14 @@ class SolverConfig(_Strict):
             "effort solve falls back to initial_guess"
         ),
     )
+    nominal_start: Switch = Field(
+        default="auto",
+        description=(
+            "uncertain inverse plans: plan the nominal robot first (mode deterministic, the same constraints) and start "
+            "the uncertain NLP from its plan. 'on': always; 'auto': when the uncertain plan as configured fails (IPOPT, or "
+            "its dense-grid check after the refinement); 'off': never"
+        ),
+    )
     multistart: list[InitialGuess] = Field(
         default_factory=list,
         description="inverse and hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",
@@ -558,6 +566,8 @@ def _check_formulation(cfg: RunConfig) -> None:
     """What ``cfg.formulation`` does not build, refused by key path (its declaration,
     :data:`chaosplan.formulations.support.SUPPORT`), and the rules that join two sections."""
     check_config(cfg)
+    if cfg.solver.nominal_start == "on" and (cfg.mode != "uncertain" or cfg.solver.warm_start is not None):
+        raise ConfigError("solver.nominal_start", "'on' plans the nominal robot first for an uncertain plan without a solver.warm_start")
     if cfg.solver.effort_start == "on" and (isinstance(cfg.task.t_f, float) or "time" not in cfg.objective.terms):
         raise ConfigError("solver.effort_start", "'on' needs a free task.t_f and a time term in objective.terms")
     if "time" in cfg.objective.terms and isinstance(cfg.task.t_f, float):

@@ -124,9 +124,9 @@ def run_scenario(
         raise ConfigError("solver.warm_start", f"a {warm_start.formulation!r} plan cannot start this {form.name!r} run")
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
-    broad = BroadPhase.of(scn, warm_start)
     times = {"build_time": 0.0, "start_time": 0.0, "setup_time": 0.0, "solve_time": 0.0, "iterations": 0}
-    scn, nlp, planned, ev_dense, refinement = _refine(form, scn, broad, warm_start, progress, times, n_grid)
+    refined, broad, nominal = _refine_with_nominal_start(form, scn, warm_start, progress, times, n_grid)
+    scn, nlp, planned, ev_dense, refinement = refined
     plan, sol = planned.plan, planned.solution
     ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid else ev_dense
     active = active_constraints(nlp.problem, sol)
@@ -153,6 +153,7 @@ def run_scenario(
         "alpha": float(cfg.constraints.alpha),
         "self_collision": scn.self_collision.to_dict() if scn.self_collision is not None else None,
         "broad_phase": broad.to_dict() if broad is not None else None,
+        "nominal_start": nominal,
         "margins_nlp": sol.margins,
         "margins": ev.margins,
         "margins_family": ev.margins_family,
@@ -172,6 +173,72 @@ def run_scenario(
     result["success"] = all(c["passed"] for c in result["checks"].values())
     result["peak_memory_mb"] = peak_memory_mb()
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
+
+
+def _refine_with_nominal_start(form: Any, scn: Scenario, warm_start: Plan | None, progress: TextIO | None, times: dict[str, Any],
+                               n_grid: int) -> tuple[tuple[Any, ...], BroadPhase | None, dict[str, Any] | None]:
+    """:func:`_refine`, started from the nominal robot's plan where ``solver.nominal_start`` says so.
+
+    An uncertain inverse NLP started on the straight joint line through an obstacle can wander: on a UR5
+    benchmark problem (``scripts/benchmark_problems.py``, ur5-00) it pushed t_f to its upper bound to get
+    clear and ended at 9.4 s with the wrist passing through a 4 cm sphere between the nodes, where the
+    nominal robot's plan (0.504 s, 369 iterations) started it at 0.504 s in 125 iterations. ``on`` plans the
+    nominal robot first; ``auto`` does when the plan as configured fails (IPOPT, or the dense grid still
+    broken after the refinement), and keeps the second plan when its checks pass. The nominal plan is one
+    solve of the same constraints for the nominal robot (``mode: deterministic``); its iterations and time
+    count in the run's.
+
+    Returns:
+        :func:`_refine`'s result, the broad phase of the plan kept, and ``result.json``'s ``nominal_start``
+        (None when it does not apply).
+    """
+    setting = scn.config.solver.nominal_start
+    applies = scn.uncertain and form.name == "inverse" and warm_start is None and setting != "off"
+    broad = BroadPhase.of(scn, warm_start)
+    if not applies:
+        return _refine(form, scn, broad, warm_start, progress, times, n_grid), broad, None
+    record: dict[str, Any] = {"setting": setting, "used": setting == "on", "reason": "solver.nominal_start: on" if setting == "on" else None}
+    if setting == "on":
+        start = _nominal_plan(form, scn, progress, times, record)
+        broad = BroadPhase.of(scn, start)
+        return _refine(form, scn, broad, start, progress, times, n_grid), broad, record
+    try:
+        first, error = _refine(form, scn, broad, None, progress, times, n_grid), None
+    except PlanningError as exc:
+        first, error = None, exc
+    if first is not None and not first[4]["broken"]:
+        return first, broad, record
+    reason = str(error) if error is not None else f"dense_grid: {describe_break(first[4]['broken'][0])}"
+    record.update(used=True, reason=reason)
+    if progress is not None:
+        progress.write(f"  the plan as configured failed ({reason}): planning the nominal robot first and starting from its plan "
+                       "(solver.nominal_start: auto)\n")
+    try:
+        start = _nominal_plan(form, scn, progress, times, record)
+        retry_broad = BroadPhase.of(scn, start)
+        retried = _refine(form, scn, retry_broad, start, progress, times, n_grid)
+    except PlanningError as exc:
+        record["error"] = str(exc)
+        if first is None:
+            raise error from None  # the plan as configured: its failure is the run's
+        return first, broad, record
+    if first is not None and retried[4]["broken"]:
+        record["kept"] = "first"  # neither holds: the first, as configured, is reported
+        return first, broad, record
+    record["kept"] = "nominal_start"
+    return retried, retry_broad, record
+
+
+def _nominal_plan(form: Any, scn: Scenario, progress: TextIO | None, times: dict[str, Any], record: dict[str, Any]) -> Plan:
+    """The nominal robot's plan of ``scn``'s constraints (one solve, with the broad phase), recorded in ``record``."""
+    nominal = dataclasses.replace(scn, config=scn.config.model_copy(update={"mode": "deterministic"}), backoffs=Backoffs())
+    if progress is not None:
+        progress.write("  the nominal robot's plan first (solver.nominal_start)\n")
+    before = dict(times)
+    _, planned = _solve(form, nominal, BroadPhase.of(nominal, None), None, progress, times)
+    record["nominal"] = {"status": planned.solution.status, "iterations": times["iterations"] - before["iterations"],
+                         "t_f": float(planned.plan.t_f), "solve_time": times["solve_time"] - before["solve_time"]}
+    return planned.plan
 
 
 def _doubled_nodes(scn: Scenario) -> Scenario:

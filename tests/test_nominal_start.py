@@ -1,0 +1,72 @@
+"""solver.nominal_start: an uncertain inverse plan started from the nominal robot's plan.
+
+``on`` plans the nominal robot first; ``auto`` does when the plan as configured fails, and keeps the second plan
+when its checks pass (chaosplan.runner._refine_with_nominal_start). The figures of both attempts count in the run's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+import chaosplan.runner as runner
+from chaosplan.errors import ConfigError, PlanningError
+
+
+def _with(d: dict[str, Any], setting: str) -> dict[str, Any]:
+    d.setdefault("solver", {})["nominal_start"] = setting
+    return d
+
+
+@pytest.mark.slow
+def test_on_starts_from_the_nominal_plan_and_reaches_the_configured_optimum(paper_config: Any, solve: Any, deterministic_run: Any,
+                                                                           uncertain_run: Any) -> None:
+    """Sec. 5.2: the nominal robot's plan is the deterministic twin's first solve; from it the uncertain plan reaches the
+    optimum the straight-line start reaches, and the iterations of both solves are the run's."""
+    res = solve(_with(paper_config(True), "on")).result
+    rec = res["nominal_start"]
+    assert rec["used"] and rec["setting"] == "on" and rec["reason"] == "solver.nominal_start: on"
+    assert rec["nominal"]["status"] == "Solve_Succeeded"
+    assert rec["nominal"]["t_f"] == pytest.approx(deterministic_run.result["refinement"]["history"][0]["t_f"], rel=1e-6)
+    assert res["success"] and res["t_f"] == pytest.approx(uncertain_run.result["t_f"], rel=1e-4)
+    assert res["iterations"] > rec["nominal"]["iterations"] and res["solve_time"] > rec["nominal"]["solve_time"]
+    assert uncertain_run.result["nominal_start"] == {"setting": "auto", "used": False, "reason": None}  # it held: not needed
+    assert deterministic_run.result["nominal_start"] is None  # not an uncertain plan
+
+
+def test_auto_retries_from_the_nominal_plan_when_the_plan_as_configured_fails(paper_config: Any, solve: Any,
+                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """A first solve that fails (here made to: IPOPT's status) is retried from the nominal plan; its failure is the reason."""
+    real, calls = runner._refine, []
+
+    def failing_first(form: Any, scn: Any, broad: Any, warm_start: Any, *args: Any) -> Any:
+        calls.append(warm_start)
+        if len(calls) == 1:
+            raise PlanningError("Maximum_Iterations_Exceeded", 3000, 0.01)
+        return real(form, scn, broad, warm_start, *args)
+
+    monkeypatch.setattr(runner, "_refine", failing_first)
+    res = solve(paper_config(True)).result
+    rec = res["nominal_start"]
+    assert len(calls) == 2 and calls[0] is None and calls[1] is not None  # the second from the nominal plan
+    assert rec["used"] and rec["kept"] == "nominal_start" and "Maximum_Iterations_Exceeded" in rec["reason"]
+    assert res["success"] and res["iterations"] > rec["nominal"]["iterations"]
+
+    calls.clear()
+    with pytest.raises(PlanningError, match="Maximum_Iterations_Exceeded"):  # off: the failure is the run's
+        solve(_with(paper_config(True), "off"))
+    assert len(calls) == 1
+
+
+def test_nominal_start_on_needs_an_uncertain_plan_without_a_warm_start(paper_config: Any, scenario: Any) -> None:
+    with pytest.raises(ConfigError, match="solver.nominal_start"):
+        scenario(_with(paper_config(False), "on"))
+    d = _with(paper_config(True), "on")
+    d["solver"]["warm_start"] = "pick_place_inverse_time_deterministic.yaml"
+    with pytest.raises(ConfigError, match="solver.nominal_start"):
+        scenario(d)
+    d = paper_config(True)
+    d["formulation"] = "forward"
+    with pytest.raises(ConfigError, match="solver.nominal_start"):
+        scenario(_with(d, "auto"))

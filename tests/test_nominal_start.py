@@ -40,11 +40,11 @@ def test_auto_retries_from_the_nominal_plan_when_the_plan_as_configured_fails(pa
     """A first solve that fails (here made to: IPOPT's status) is retried from the nominal plan; its failure is the reason."""
     real, calls = runner._refine, []
 
-    def failing_first(form: Any, scn: Any, broad: Any, warm_start: Any, *args: Any) -> Any:
+    def failing_first(form: Any, scn: Any, broad: Any, warm_start: Any, *args: Any, **kwargs: Any) -> Any:
         calls.append(warm_start)
         if len(calls) == 1:
             raise PlanningError("Maximum_Iterations_Exceeded", 3000, 0.01)
-        return real(form, scn, broad, warm_start, *args)
+        return real(form, scn, broad, warm_start, *args, **kwargs)
 
     monkeypatch.setattr(runner, "_refine", failing_first)
     res = solve(paper_config(True)).result
@@ -70,3 +70,17 @@ def test_nominal_start_on_needs_an_uncertain_plan_without_a_warm_start(paper_con
     d["formulation"] = "forward"
     with pytest.raises(ConfigError, match="solver.nominal_start"):
         scenario(_with(d, "auto"))
+
+
+def test_a_collision_deeper_than_the_margin_passes_through_the_obstacle() -> None:
+    """What ends the first attempt's refinement under ``auto``: a pair broken by more than the margin and 5 mm; a sag
+    between the nodes (smaller), a torque or a shallow break are refined as before."""
+    from chaosplan.refine import DEEP_COLLISION, passes_through
+
+    sag = {"constraint": "collision", "name": "wrist~sphere", "margin": -1e-3, "t": 0.1}
+    deep = {"constraint": "collision", "name": "wrist~sphere", "margin": -0.0805, "t": 4.6}
+    torque = {"constraint": "torque_lower", "name": "elbow", "margin": -0.5, "t": 0.4}
+    assert passes_through([torque, sag], 0.01) is None
+    assert passes_through([torque, deep, sag], 0.01) is deep
+    assert passes_through([{**deep, "margin": -0.015}], 0.02) is None  # within a 2 cm margin: the robot is still clear
+    assert passes_through([{**deep, "margin": -(DEEP_COLLISION + 1e-4)}], 0.0) is not None

@@ -39,6 +39,10 @@ MIN_DENSE_GRID = 401
 #: time-optimal plan held its bound on the 401-point grid and broke it by 1.5e-3 N m on a 1001-point one; a
 #: sampled maximum misses the true one by about f'' h^2 / 8, 16x less at a quarter of the spacing.
 POINTS_PER_INTERVAL = 16
+#: A collision pair broken on the dense grid by more than this [m], or by more than the collision margin itself, passes
+#: through its obstacle between the nodes (a UR5 plan's wrist: 8 cm through a 4 cm sphere); backing the bound off at
+#: the nodes does not move the path out (the back-off made that NLP infeasible at its first node).
+DEEP_COLLISION = 0.005
 #: The unit of each group's margin, for messages.
 UNITS = {"torque_upper": "N m", "torque_lower": "N m", "joint_limits": "rad", "velocity_limits": "rad/s", "collision": "m"}
 #: Where each group is in its place's name.
@@ -70,6 +74,12 @@ def dense_breaks(places: dict[str, list[dict[str, Any]]], tol: float = DENSE_TOL
     """
     out = [{"constraint": group, **p} for group, entries in places.items() for p in entries if p["margin"] < -tol]
     return sorted(out, key=lambda b: b["margin"])
+
+
+def passes_through(breaks: list[dict[str, Any]], collision_margin: float) -> dict[str, Any] | None:
+    """The worst collision break deeper than :data:`DEEP_COLLISION` and the margin (None when there is none)."""
+    depth = max(DEEP_COLLISION, float(collision_margin))
+    return next((b for b in breaks if b["constraint"] == "collision" and -b["margin"] > depth), None)
 
 
 def tightened(backoffs: Backoffs, breaks: list[dict[str, Any]], safety: float = SAFETY) -> Backoffs:

@@ -27,7 +27,7 @@ from chaosplan.output import RESULT_FORMAT
 from chaosplan.plan import Plan
 from chaosplan.bspline import quadrature_weights
 from chaosplan.refine import (DENSE_TOL, MAX_NODE_DOUBLINGS, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
-                              describe_break, hard_margins, margin_notes, say_why, tightened)
+                              describe_break, hard_margins, margin_notes, passes_through, say_why, tightened)
 from chaosplan.scenario import Scenario, build_scenario
 from chaosplan.terms.backoff import Backoffs
 
@@ -184,7 +184,9 @@ def _refine_with_nominal_start(form: Any, scn: Scenario, warm_start: Plan | None
     clear and ended at 9.4 s with the wrist passing through a 4 cm sphere between the nodes, where the
     nominal robot's plan (0.504 s, 369 iterations) started it at 0.504 s in 125 iterations. ``on`` plans the
     nominal robot first; ``auto`` does when the plan as configured fails (IPOPT, or the dense grid still
-    broken after the refinement), and keeps the second plan when its checks pass. The nominal plan is one
+    broken after the refinement; a first plan that passes through an obstacle between the nodes is not
+    refined: on that UR5 problem the back-offs and the doubled nodes cost 60 s and failed), and keeps the
+    second plan when its checks pass. The nominal plan is one
     solve of the same constraints for the nominal robot (``mode: deterministic``); its iterations and time
     count in the run's.
 
@@ -203,7 +205,7 @@ def _refine_with_nominal_start(form: Any, scn: Scenario, warm_start: Plan | None
         broad = BroadPhase.of(scn, start)
         return _refine(form, scn, broad, start, progress, times, n_grid), broad, record
     try:
-        first, error = _refine(form, scn, broad, None, progress, times, n_grid), None
+        first, error = _refine(form, scn, broad, None, progress, times, n_grid, stop_if_through=True), None
     except PlanningError as exc:
         first, error = None, exc
     if first is not None and not first[4]["broken"]:
@@ -251,12 +253,14 @@ def _doubled_nodes(scn: Scenario) -> Scenario:
 
 
 def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,
-            times: dict[str, Any], n_grid: int) -> tuple[Scenario, Any, PlanResult, Any, dict[str, Any]]:
+            times: dict[str, Any], n_grid: int, stop_if_through: bool = False) -> tuple[Scenario, Any, PlanResult, Any, dict[str, Any]]:
     """Solve, check the claims on the dense grid, back the broken bounds off and solve again from the plan.
 
     At most :data:`~chaosplan.refine.REFINE_ROUNDS` refinement solves; if the dense grid still breaks, the
     nodes are doubled (at most :data:`~chaosplan.refine.MAX_NODE_DOUBLINGS` times) and the back-offs start
-    again from none. The evaluation is always against the claimed bounds.
+    again from none. The evaluation is always against the claimed bounds. ``stop_if_through``: no refinement
+    when the first plan passes through an obstacle between the nodes (:func:`~chaosplan.refine.passes_through`;
+    the caller has a better start to try).
 
     Returns:
         The scenario solved last (its nodes), its NLP, its plan, the dense-grid evaluation and
@@ -295,6 +299,12 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
                        "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
         last = (scn, nlp, planned, ev, breaks, backoffs)
         if not breaks:
+            break
+        through = passes_through(breaks, scn.config.constraints.collision.margin) if stop_if_through and len(rounds) == 1 else None
+        if through is not None:
+            if progress is not None:
+                progress.write(f"  dense grid ({n_dense} times): the plan passes through an obstacle between the nodes "
+                               f"({describe_break(through)}): not refined\n")
             break
         warm_start = planned.plan
         if sum(1 for r in rounds if r["n_nodes"] == len(scn.s_nodes)) <= REFINE_ROUNDS:

@@ -1,7 +1,7 @@
-"""solver.nominal_start: an uncertain inverse plan started from the nominal robot's plan.
+"""solver.nominal_start and solver.box_curvature: an inverse plan solved again another way when it fails.
 
-``on`` plans the nominal robot first; ``auto`` does when the plan as configured fails, and keeps the second plan
-when its checks pass (chaosplan.runner._refine_with_nominal_start). The figures of both attempts count in the run's.
+``on`` applies one from the start; ``auto`` as a retry when the plan as configured fails, keeping the first plan whose
+checks pass (chaosplan.runner._refine_with_retries). The figures of every attempt count in the run's.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def test_auto_retries_from_the_nominal_plan_when_the_plan_as_configured_fails(pa
     res = solve(paper_config(True)).result
     rec = res["nominal_start"]
     assert len(calls) == 2 and calls[0] is None and calls[1] is not None  # the second from the nominal plan
-    assert rec["used"] and rec["kept"] == "nominal_start" and "Maximum_Iterations_Exceeded" in rec["reason"]
+    assert rec["used"] and rec["passed"] and "Maximum_Iterations_Exceeded" in rec["reason"]
     assert res["success"] and res["iterations"] > rec["nominal"]["iterations"]
 
     calls.clear()
@@ -84,3 +84,54 @@ def test_a_collision_deeper_than_the_margin_passes_through_the_obstacle() -> Non
     assert passes_through([torque, deep, sag], 0.01) is deep
     assert passes_through([{**deep, "margin": -0.015}], 0.02) is None  # within a 2 cm margin: the robot is still clear
     assert passes_through([{**deep, "margin": -(DEEP_COLLISION + 1e-4)}], 0.0) is not None
+
+
+def test_box_curvature_auto_retries_an_arm_plan_with_the_boxes_curved(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The UR5 pick-and-place (a crate and a bin wall): a first attempt that fails is solved again with the robot-box
+    pairs curved, and that plan is kept; the first attempt's pairs were not curved."""
+    import numpy as np
+
+    from chaosplan.config import load_config
+    from chaosplan.scenario import build_scenario
+    from conftest import CONFIGS
+
+    real, smooth = runner._refine, []
+
+    def failing_first(form: Any, scn: Any, broad: Any, warm_start: Any, *args: Any, **kwargs: Any) -> Any:
+        smooth.append(np.asarray(scn.distance._smooth_pairs & scn.distance.box_pairs).any())
+        if len(smooth) == 1:
+            raise PlanningError("Maximum_Iterations_Exceeded", 3000, 1e-5)
+        return real(form, scn, broad, warm_start, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "_refine", failing_first)
+    cfg, base = load_config(CONFIGS / "ur5_pick_place_deterministic.yaml")
+    res = runner.run_scenario(build_scenario(cfg, base)).result
+    assert smooth == [False, True]
+    assert res["nominal_start"] is None  # a deterministic plan
+    rec = res["box_curvature"]
+    assert rec["used"] and rec["passed"] and "Maximum_Iterations_Exceeded" in rec["reason"] and res["success"]
+
+
+def test_with_box_curvature_differences_the_box_pairs_only() -> None:
+    """A box pair has no curvature by default and its differenced one in the copy (equal to second differences of the
+    distance where the witness features stay); the other pairs are the same."""
+    import numpy as np
+
+    from chaosplan.config import load_config
+    from chaosplan.scenario import build_scenario
+    from conftest import CONFIGS
+
+    cfg, base = load_config(CONFIGS / "ur5_pick_place_deterministic.yaml")
+    sd = build_scenario(cfg, base).distance
+    curved = sd.with_box_curvature()
+    boxes = sd.box_pairs
+    assert boxes.any() and not (~boxes).all()
+    q = np.array([0.3, -1.2, 1.4, -1.6, -1.4, 0.2])
+    H0, H1 = sd.hessians(q), curved.hessians(q)
+    assert np.all(H0[boxes] == 0.0) and np.array_equal(H0[~boxes], H1[~boxes])
+    k = int(np.flatnonzero(boxes)[np.argmin(sd.distances(q)[boxes])])  # the nearest box pair
+    h, e = 1e-4, np.eye(6)
+    d = lambda x: curved.distances(x)[k]  # noqa: E731
+    fd = np.array([[(d(q + h * e[a] + h * e[b]) - d(q + h * e[a] - h * e[b]) - d(q - h * e[a] + h * e[b]) + d(q - h * e[a] - h * e[b]))
+                    / (4 * h * h) for b in range(6)] for a in range(6)])
+    assert np.abs(H1[k]).max() > 1e-3 and np.allclose(H1[k], fd, atol=1e-3 * np.abs(fd).max() + 1e-6)

@@ -717,6 +717,19 @@ class SignedDistance:
         sub._cache = _Cache()
         return sub
 
+    @property
+    def box_pairs(self) -> np.ndarray:
+        """Which pairs are a robot shape and a box obstacle, (n_pairs,) bool."""
+        return np.array([o >= 0 and self._obstacles[o].shape == "box" for o in self._pair_obstacle], dtype=bool)
+
+    def with_box_curvature(self) -> "SignedDistance":
+        """The same evaluator with the box obstacles' pairs curved too (``solver.box_curvature``): their Hessian by
+        differences of the gradient (:meth:`hessians`), which is the distance's own within a pair of witness features and
+        an average across a change of them (a box's distance is not twice differentiable there)."""
+        sub = self.subset(range(self.n_pairs))
+        sub._smooth_pairs = self._smooth_pairs | self.box_pairs
+        return sub
+
     def _new_solver(self, r: int, o: int, other: int) -> coal.ComputeDistance:
         """coal's distance solver of robot shape ``r`` and obstacle ``o`` (``o < 0``: robot shape ``other``)."""
         return coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o] if o >= 0 else self._robot_shapes[other])

@@ -440,6 +440,15 @@ class SolverConfig(_Strict):
             "its dense-grid check after the refinement); 'off': never"
         ),
     )
+    box_curvature: Switch = Field(
+        default="auto",
+        description=(
+            "inverse plans of arms (per-node kernels) with box obstacles: give IPOPT the curvature of the robot-box "
+            "distances too (by differences; a box's distance is not twice differentiable where the witness features change, so "
+            "it is left out by default). 'auto': when the plan fails without it (and without solver.nominal_start's retry); "
+            "'on': always; 'off': never"
+        ),
+    )
     multistart: list[InitialGuess] = Field(
         default_factory=list,
         description="inverse and hybrid: further starts after initial_guess; every start is solved and the converged one of least objective is kept",

@@ -125,7 +125,7 @@ def run_scenario(
     if warm_start is None:
         warm_start = warm_start_plan(scn, progress)
     times = {"build_time": 0.0, "start_time": 0.0, "setup_time": 0.0, "solve_time": 0.0, "iterations": 0}
-    refined, broad, nominal = _refine_with_nominal_start(form, scn, warm_start, progress, times, n_grid)
+    refined, broad, retried = _refine_with_retries(form, scn, warm_start, progress, times, n_grid)
     scn, nlp, planned, ev_dense, refinement = refined
     plan, sol = planned.plan, planned.solution
     ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid else ev_dense
@@ -153,7 +153,8 @@ def run_scenario(
         "alpha": float(cfg.constraints.alpha),
         "self_collision": scn.self_collision.to_dict() if scn.self_collision is not None else None,
         "broad_phase": broad.to_dict() if broad is not None else None,
-        "nominal_start": nominal,
+        "nominal_start": retried["nominal_start"],
+        "box_curvature": retried["box_curvature"],
         "margins_nlp": sol.margins,
         "margins": ev.margins,
         "margins_family": ev.margins_family,
@@ -175,60 +176,87 @@ def run_scenario(
     return RunResult(scn, nlp, plan, sol, ev, result, build_time, planned)
 
 
-def _refine_with_nominal_start(form: Any, scn: Scenario, warm_start: Plan | None, progress: TextIO | None, times: dict[str, Any],
-                               n_grid: int) -> tuple[tuple[Any, ...], BroadPhase | None, dict[str, Any] | None]:
-    """:func:`_refine`, started from the nominal robot's plan where ``solver.nominal_start`` says so.
+def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, progress: TextIO | None, times: dict[str, Any],
+                         n_grid: int) -> tuple[tuple[Any, ...], BroadPhase | None, dict[str, dict[str, Any] | None]]:
+    """:func:`_refine`, and again another way when the plan as configured fails (IPOPT, or the dense grid still broken
+    after the refinement), where ``solver.nominal_start`` and ``solver.box_curvature`` say so.
 
-    An uncertain inverse NLP started on the straight joint line through an obstacle can wander: on a UR5
-    benchmark problem (``scripts/benchmark_problems.py``, ur5-00) it pushed t_f to its upper bound to get
-    clear and ended at 9.4 s with the wrist passing through a 4 cm sphere between the nodes, where the
-    nominal robot's plan (0.504 s, 369 iterations) started it at 0.504 s in 125 iterations. ``on`` plans the
-    nominal robot first; ``auto`` does when the plan as configured fails (IPOPT, or the dense grid still
-    broken after the refinement; a first plan that passes through an obstacle between the nodes is not
-    refined: on that UR5 problem the back-offs and the doubled nodes cost 60 s and failed), and keeps the
-    second plan when its checks pass. The nominal plan is one
-    solve of the same constraints for the nominal robot (``mode: deterministic``); its iterations and time
-    count in the run's.
+    IPOPT's path from the straight joint line through obstacles is where the arms' plans failed
+    (``scripts/benchmark_problems.py``), and each retry answers one way it went wrong:
+
+    * ``nominal_start`` (uncertain inverse plans): an uncertain UR5 NLP pushed t_f to its upper bound to get clear
+      and ended at 9.4 s with the wrist 8 cm through a 4 cm sphere between the nodes, where the nominal robot's plan
+      (0.504 s, 369 iterations) started it at 0.506 s in 125 iterations. The nominal plan is one solve of the same
+      constraints for the nominal robot (``mode: deterministic``).
+    * ``box_curvature`` (inverse plans of arms with box obstacles): without the robot-box distances' curvature an
+      uncertain UR5 and an uncertain xArm7 problem stopped at IPOPT's 3000 iterations within 1e-5 of feasibility; with
+      it they converged in 136 and 91 iterations (it is not the default: on a third problem it led the deterministic
+      plan to t_f 9.6 s, where without it the plan is 0.506 s).
+
+    ``on`` applies one from the start, ``auto`` as a retry, in that order, and the first plan whose checks pass is
+    kept (else the first one, as configured). A first plan that passes through an obstacle between the nodes is
+    not refined when a retry follows (on that UR5 problem its back-offs and doubled nodes cost 60 s and failed).
+    Every attempt's iterations and time count in the run's.
 
     Returns:
-        :func:`_refine`'s result, the broad phase of the plan kept, and ``result.json``'s ``nominal_start``
-        (None when it does not apply).
+        :func:`_refine`'s result, the broad phase of the plan kept, and ``result.json``'s ``nominal_start`` and
+        ``box_curvature`` (None where they do not apply).
     """
-    setting = scn.config.solver.nominal_start
-    applies = scn.uncertain and form.name == "inverse" and warm_start is None and setting != "off"
-    broad = BroadPhase.of(scn, warm_start)
-    if not applies:
-        return _refine(form, scn, broad, warm_start, progress, times, n_grid), broad, None
-    record: dict[str, Any] = {"setting": setting, "used": setting == "on", "reason": "solver.nominal_start: on" if setting == "on" else None}
-    if setting == "on":
-        start = _nominal_plan(form, scn, progress, times, record)
-        broad = BroadPhase.of(scn, start)
-        return _refine(form, scn, broad, start, progress, times, n_grid), broad, record
+    solver = scn.config.solver
+    inverse = form.name == "inverse"
+    records: dict[str, dict[str, Any] | None] = {"nominal_start": None, "box_curvature": None}
+    if inverse and scn.uncertain and warm_start is None and solver.nominal_start != "off":
+        records["nominal_start"] = {"setting": solver.nominal_start, "used": False, "reason": None}
+    if (inverse and solver.box_curvature != "off" and form.kernels(scn) and scn.distance is not None
+            and bool(scn.distance.box_pairs.any())):
+        records["box_curvature"] = {"setting": solver.box_curvature, "used": False, "reason": None}
+    start = warm_start
+    for name, record in records.items():
+        if record is not None and record["setting"] == "on":
+            record.update(used=True, reason=f"solver.{name}: on")
+            if name == "nominal_start":
+                start = _nominal_plan(form, scn, progress, times, record)
+            else:
+                scn = _with_box_curvature(scn)
+    retries = [name for name, record in records.items() if record is not None and record["setting"] == "auto"]
+    broad = BroadPhase.of(scn, start)
     try:
-        first, error = _refine(form, scn, broad, None, progress, times, n_grid, stop_if_through=True), None
+        first, error = _refine(form, scn, broad, start, progress, times, n_grid, stop_if_through=bool(retries)), None
     except PlanningError as exc:
         first, error = None, exc
-    if first is not None and not first[4]["broken"]:
-        return first, broad, record
-    reason = str(error) if error is not None else f"dense_grid: {describe_break(first[4]['broken'][0])}"
-    record.update(used=True, reason=reason)
-    if progress is not None:
-        progress.write(f"  the plan as configured failed ({reason}): planning the nominal robot first and starting from its plan "
-                       "(solver.nominal_start: auto)\n")
-    try:
-        start = _nominal_plan(form, scn, progress, times, record)
-        retry_broad = BroadPhase.of(scn, start)
-        retried = _refine(form, scn, retry_broad, start, progress, times, n_grid)
-    except PlanningError as exc:
-        record["error"] = str(exc)
-        if first is None:
-            raise error from None  # the plan as configured: its failure is the run's
-        return first, broad, record
-    if first is not None and retried[4]["broken"]:
-        record["kept"] = "first"  # neither holds: the first, as configured, is reported
-        return first, broad, record
-    record["kept"] = "nominal_start"
-    return retried, retry_broad, record
+    kept = (first, broad)
+    reason = str(error) if first is None else (f"dense_grid: {describe_break(first[4]['broken'][0])}" if first[4]["broken"] else None)
+    for k, name in enumerate(retries if reason is not None else []):
+        record = records[name]
+        assert record is not None
+        record.update(used=True, reason=reason)
+        if progress is not None:
+            progress.write(f"  the plan failed ({reason}): solving again with solver.{name} (auto)\n")
+        try:
+            if name == "nominal_start":
+                retry_scn, retry_start = scn, _nominal_plan(form, scn, progress, times, record)
+            else:
+                retry_scn, retry_start = _with_box_curvature(scn), start
+            retry_broad = BroadPhase.of(retry_scn, retry_start)
+            out = _refine(form, retry_scn, retry_broad, retry_start, progress, times, n_grid, stop_if_through=k + 1 < len(retries))
+        except PlanningError as exc:
+            record.update(passed=False, error=str(exc))
+            reason = str(exc)
+            continue
+        record["passed"] = not out[4]["broken"]
+        if record["passed"]:
+            kept = (out, retry_broad)
+            break
+        reason = f"dense_grid: {describe_break(out[4]['broken'][0])}"
+    if kept[0] is None:
+        raise error from None  # the plan as configured failed, and every retry: its failure is the run's
+    return kept[0], kept[1], records
+
+
+def _with_box_curvature(scn: Scenario) -> Scenario:
+    """``scn`` whose distances give IPOPT the box obstacles' curvature too (``solver.box_curvature``)."""
+    assert scn.distance is not None
+    return dataclasses.replace(scn, distance=scn.distance.with_box_curvature())
 
 
 def _nominal_plan(form: Any, scn: Scenario, progress: TextIO | None, times: dict[str, Any], record: dict[str, Any]) -> Plan:

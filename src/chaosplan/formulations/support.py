@@ -43,7 +43,7 @@ class Support:
         constraints: ``constraints`` entries it imposes (``obstacles``, ``half_spaces``).
         sections: Config sections that belong to it (``terminal``, ``transcription``, ``hybrid``, ``controller``).
         solver: ``solver`` keys that mean something for it (``multistart``, ``continuation``, ``effort_start``,
-            ``nominal_start``).
+            ``nominal_start``, ``box_curvature``).
         guess: ``solver.initial_guess`` / ``multistart[i]`` keys it reads beyond ``offset``.
         kinds: ``uncertainty.parameters[].kind`` values it models.
         requires: Sections it cannot be built without, with why.
@@ -67,7 +67,7 @@ _STATES = frozenset({"terminal", "transcription"})
 SUPPORT: dict[str, Support] = {
     "inverse": Support(
         objective_terms=frozenset({"time", "effort", "power", "jerk"}),
-        solver=frozenset({"multistart", "effort_start", "nominal_start"}),
+        solver=frozenset({"multistart", "effort_start", "nominal_start", "box_curvature"}),
         kinds=frozenset(UNCERTAINTY_KINDS) - {"actuator", "initial_state", "sensor_bias", "actuator_noise"},
         why={"terminal": "an inverse plan meets its end conditions exactly",
              "actuator": "an inverse plan's torques are what each robot needs, not a command a gain could scale",
@@ -143,7 +143,7 @@ def check_config(cfg: Any) -> None:
     for key in ("obstacles", "half_spaces"):
         if getattr(cfg.constraints, key) and key not in s.constraints:
             raise _refuse(f"constraints.{key}", "constraints", key, name)
-    for key in ("multistart", "continuation", "effort_start", "nominal_start"):
+    for key in ("multistart", "continuation", "effort_start", "nominal_start", "box_curvature"):
         if key in cfg.solver.model_fields_set and key not in s.solver:
             raise _refuse(f"solver.{key}", "solver", key, name)
     for i, p in enumerate(cfg.uncertainty.parameters):

@@ -33,6 +33,7 @@ its config checks, its feed-forward start) is its class in :mod:`chaosplan.laws`
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -147,6 +148,32 @@ class Controller:
             assert nominal is not None
             ff = ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
         return self.law_class.torque(q, v, ref, ff, kp, kd, self.actuated, nominal)
+
+    def torque_batch(self, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray], ff: np.ndarray,
+                     kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None,
+                     feedforward_included: bool = False) -> np.ndarray:
+        """:meth:`torque` of a batch of robots at one instant: states ``Q``, ``V`` ``(n, nv)``, torques ``(n, n_a)`` [N m].
+
+        The law's arithmetic is one numpy pass over the batch (:meth:`chaosplan.laws.Law.torque_batch`);
+        what needs Pinocchio (computed torque's ``pin.rnea``) stays per robot. ``feedforward_included``:
+        ``ff`` is the whole feed-forward, a nominal one already added (it is the same for every robot:
+        :func:`chaosplan.integrate_batch.closed_loop_terms` computes it once per time).
+        """
+        if self.needs_nominal and nominal is None:
+            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
+        if self.nominal_feedforward and not feedforward_included:
+            assert nominal is not None
+            ff = ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
+        return self.law_class.torque_batch(np.asarray(Q, dtype=float), np.asarray(V, dtype=float), ref, ff, kp, kd,
+                                           self.actuated, nominal)
+
+    def torque_rows(self, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray], ff: np.ndarray,
+                    kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None) -> Iterable[np.ndarray]:
+        """:meth:`torque_batch` robot by robot, each row computed as it is read (:meth:`chaosplan.laws.Law.torque_rows`);
+        ``ff`` is the whole feed-forward (a nominal one included)."""
+        if self.needs_nominal and nominal is None:
+            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
+        return self.law_class.torque_rows(Q, V, ref, ff, kp, kd, self.actuated, nominal)
 
     def torque_derivatives(self, q: np.ndarray, v: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray],
                            kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ A law's module (``pd.py``, ``computed_torque.py``) imports this one and nothing 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any, Callable, ClassVar, Sequence
 
 import casadi as ca
@@ -44,6 +45,24 @@ class Law:
                kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> np.ndarray:
         """The actuated torques ``(n_a,)`` [N m] in state ``(q, v)``, ``ff`` ``(n_a,)`` the whole feed-forward."""
         raise NotImplementedError
+
+    @classmethod
+    def torque_batch(cls, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, ...], ff: np.ndarray, kp: np.ndarray,
+                     kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> np.ndarray:
+        """:meth:`torque` for a batch of states ``Q``, ``V`` ``(n, nv)`` at one instant (one reference): ``(n, n_a)``.
+
+        This default calls :meth:`torque` per robot; a law overrides it with one numpy pass
+        (the batched Monte Carlo replay, :mod:`chaosplan.integrate_batch`, calls it at every stage).
+        """
+        return np.stack([cls.torque(q, v, ref, ff, kp, kd, actuated, nominal) for q, v in zip(Q, V)]).reshape(len(Q), -1)
+
+    @classmethod
+    def torque_rows(cls, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, ...], ff: np.ndarray, kp: np.ndarray,
+                    kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> Iterable[np.ndarray]:
+        """:meth:`torque_batch` robot by robot: an iterable of ``(n_a,)`` rows, which a law whose torque needs
+        Pinocchio per robot computes as each is read (the batched replay reads them in its ``pin.aba`` loop: one
+        Python loop over the batch instead of two). This default: the rows of :meth:`torque_batch`."""
+        return iter(cls.torque_batch(Q, V, ref, ff, kp, kd, actuated, nominal))
 
     @classmethod
     def symbolic(cls, q: ca.SX, v: ca.SX, ref: tuple[ca.SX, ca.SX, ca.SX], ff: ca.SX, kp: ca.SX, kd: ca.SX,

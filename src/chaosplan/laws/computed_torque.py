@@ -7,6 +7,7 @@ The **nominal** model's inverse dynamics :math:`\hat\pi` (what the controller kn
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any, Sequence
 
 import casadi as ca
@@ -37,6 +38,28 @@ class ComputedTorque(Law):
         e, de = ref[0] - q, ref[1] - v
         model, data = nominal
         return ff + pin.rnea(model, data, q, v, ref[2] + kp @ e + kd @ de)[actuated]
+
+    @classmethod
+    def torque_batch(cls, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, ...], ff: np.ndarray, kp: np.ndarray,
+                     kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> np.ndarray:
+        """The commanded accelerations in one numpy pass, the nominal ``pin.rnea`` per robot."""
+        return np.stack(list(cls.torque_rows(Q, V, ref, ff, kp, kd, actuated, nominal))).reshape(Q.shape[0], actuated.size)
+
+    @classmethod
+    def torque_rows(cls, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, ...], ff: np.ndarray, kp: np.ndarray,
+                    kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> Iterator[np.ndarray]:
+        """The commanded accelerations of the batch in one numpy pass; each robot's ``pin.rnea`` when its row is read."""
+        assert nominal is not None
+        model, data = nominal
+        a_cmd = ref[2] + (ref[0] - Q) @ kp.T + (ref[1] - V) @ kd.T
+        every = actuated.size == Q.shape[1] and bool(np.all(np.diff(actuated) > 0))  # increasing, nv of them: every joint, in order
+        if every and not ff.any():  # the law's usual case (feed-forward zero): no copies
+            for q, v, a in zip(Q, V, a_cmd):
+                yield pin.rnea(model, data, q, v, a)
+            return
+        for q, v, a in zip(Q, V, a_cmd):
+            tau = pin.rnea(model, data, q, v, a)
+            yield ff + (tau if every else tau[actuated])
 
     @classmethod
     def symbolic(cls, q: ca.SX, v: ca.SX, ref: tuple[ca.SX, ca.SX, ca.SX], ff: ca.SX, kp: ca.SX, kd: ca.SX,

@@ -26,6 +26,11 @@ class PD(Law):
         return ff + kp @ e + kd @ de
 
     @classmethod
+    def torque_batch(cls, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, ...], ff: np.ndarray, kp: np.ndarray,
+                     kd: np.ndarray, actuated: np.ndarray, nominal: tuple[Any, Any] | None) -> np.ndarray:
+        return ff + (ref[0] - Q) @ kp.T + (ref[1] - V) @ kd.T
+
+    @classmethod
     def symbolic(cls, q: ca.SX, v: ca.SX, ref: tuple[ca.SX, ca.SX, ca.SX], ff: ca.SX, kp: ca.SX, kd: ca.SX,
                  actuated: Sequence[int], dynamics: Any, pi_nominal: np.ndarray) -> ca.SX:
         e, de = ref[0] - q, ref[1] - v

@@ -13,6 +13,7 @@ the declared distribution (:mod:`chaosplan.validation`); the formulation registr
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -21,10 +22,21 @@ import pinocchio as pin
 
 from chaosplan.errors import ConfigError
 from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
+from chaosplan.integrate_batch import (
+    BATCH_AVAILABLE,
+    ClosedLoopBatch,
+    ForwardBatch,
+    checked_grid,
+    closed_loop_terms,
+    forward_terms,
+    integrate_batch,
+    plan_breaks,
+    start_states,
+)
 from chaosplan.plan import Plan
 from chaosplan.uncertainty.effects import JointEffects, start_of
 
-__all__ = ["DrawReplay", "Replayer", "closed_loop_replayer", "controller_nominal", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
+__all__ = ["BatchOutcome", "DrawReplay", "Replayer", "closed_loop_replayer", "controller_nominal", "forward_replayer", "hybrid_replayer", "inverse_replayer"]
 
 #: Tolerances of the adaptive replays that serve as the reference of evaluation (DOP853).
 REPLAY_RTOL = 1e-10
@@ -51,6 +63,23 @@ class DrawReplay:
 
 
 @dataclass
+class BatchOutcome:
+    """A batch of robots replayed together (:attr:`Replayer.replay_batch`).
+
+    Attributes:
+        draws: One :class:`DrawReplay` per robot, in order.
+        adaptive: The robots (indices in the batch) some step of which failed DOP853's acceptance test even after
+            :data:`~chaosplan.integrate_batch.MAX_HALVINGS` halvings: replayed with the adaptive ``replay`` instead.
+        n_steps: Accepted steps of the batch; ``n_halved``: steps taken again in halves.
+    """
+
+    draws: list[DrawReplay]
+    adaptive: list[int]
+    n_steps: int = 0
+    n_halved: int = 0
+
+
+@dataclass
 class Replayer:
     """How a formulation's plan is replayed for one robot.
 
@@ -63,6 +92,10 @@ class Replayer:
         settings: Tolerances and the like, for the reports.
         torque_deterministic: Whether the torques are the plan's own, the same for every robot
             (forward plans).
+        replay_batch: ``replay_batch(robots) -> BatchOutcome`` for a sequence of ``(model, effects)``: the robots
+            integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output grid, each checked by
+            DOP853's acceptance test for every robot), None where the formulation has no batched replay.
+        batch_method: One line for the reports on the batched replay.
     """
 
     replay: Callable[..., DrawReplay]
@@ -70,6 +103,8 @@ class Replayer:
     method: str
     settings: dict[str, Any] = field(default_factory=dict)
     torque_deterministic: bool = False
+    replay_batch: Callable[[Sequence[tuple[pin.Model, JointEffects | None]]], BatchOutcome] | None = None
+    batch_method: str = ""
 
 
 def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
@@ -105,10 +140,33 @@ def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
         # the torques the motors deliver for the plan's commands (the commands themselves without actuator effects)
         return DrawReplay(r.q, r.v, tau if effects is None else effects.delivered(tau), r.n_rhs)
 
+    terms = forward_terms(plan)  # tau(t) at the steps' stage times, shared by every batch
+
+    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]]) -> BatchOutcome:
+        models, effects = [m for m, _ in robots], [e for _, e in robots]
+        dyn = ForwardBatch(plan, models, effects, terms)
+        grid = checked_grid(t, float(plan.t_f))
+        r = integrate_batch(dyn, start_states(q0, v0, effects, dyn.nq, dyn.nv), grid, plan_breaks(plan), rtol, atol)
+        draws = [DrawReplay(r.x[i, :, : dyn.nq].copy(), r.x[i, :, dyn.nq :].copy(),
+                            tau if effects[i] is None else effects[i].delivered(tau), r.n_rhs) for i in range(len(models))]
+        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved)
+
     return Replayer(
         replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
         {"rtol": rtol, "atol": atol}, torque_deterministic=not any(p.kind == "actuator" for p in scn.inertia.parameters),
+        replay_batch=replay_batch if BATCH_AVAILABLE else None,
+        batch_method="DOP853 steps on the output grid over a batch of draws, pin.aba per draw, every step checked by "
+                     "DOP853's acceptance test (chaosplan.integrate_batch.ForwardBatch)",
     )
+
+
+def _adaptive_where_needed(draws: list[DrawReplay], ok: Any, robots: Sequence[tuple[pin.Model, JointEffects | None]],
+                           replay: Callable[..., DrawReplay], n_steps: int, n_halved: int) -> BatchOutcome:
+    """The batch's replays, those of the robots whose steps failed the acceptance test replaced by the adaptive replay's."""
+    again = [i for i, good in enumerate(ok) if not good]
+    for i in again:
+        draws[i] = replay(*robots[i])
+    return BatchOutcome(draws, again, n_steps, n_halved)
 
 
 def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
@@ -160,7 +218,24 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
         r = replay_closed_loop(model, plan, *start_of(effects, q0, v0), t, nominal, passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
+    terms = closed_loop_terms(plan, nominal)  # reference, feed-forward and gains at the steps' stage times, shared by every batch
+
+    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]]) -> BatchOutcome:
+        models, effects = [m for m, _ in robots], [e for _, e in robots]
+        dyn = ClosedLoopBatch(plan, models, effects, nominal, passive, terms)
+        grid = checked_grid(t, float(plan.t_f))
+        r = integrate_batch(dyn, start_states(q0, v0, effects, dyn.nq, dyn.nv), grid, plan_breaks(plan, dyn.breaks), rtol, atol)
+        nq = dyn.nq
+        draws = []
+        for i, eff in enumerate(effects):
+            tau = r.extra[i] if eff is None else np.stack([eff.delivered(x) for x in r.extra[i]])  # as the motors deliver it
+            draws.append(DrawReplay(r.x[i, :, :nq].copy(), r.x[i, :, nq:].copy(), tau, r.n_rhs, r.dx[i, :, nq:].copy()))
+        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved)
+
     return Replayer(
         replay, True, f"scipy solve_ivp DOP853 of pin.aba under the plan's {plan.controller.law} controller (chaosplan.integrate.replay_closed_loop)",
         {"rtol": rtol, "atol": atol},
+        replay_batch=replay_batch if BATCH_AVAILABLE else None,
+        batch_method=f"DOP853 steps on the output grid over a batch of draws under the plan's {plan.controller.law} controller, "
+                     "pin.aba per draw, every step checked by DOP853's acceptance test (chaosplan.integrate_batch.ClosedLoopBatch)",
     )

@@ -278,8 +278,10 @@ def _validate(args: argparse.Namespace) -> int:
     check_arguments(args.samples, args.confidence, 1)  # bad input fails before a cluster starts
     load_run(args.dir)
     with open_engine(args.workers, args.scheduler) as engine:
+        local = args.workers is None and args.scheduler is None
         report = validate_run(args.dir, args.samples, seed=args.seed, confidence=args.confidence,
-                              progress=None if args.quiet else sys.stderr, engine=engine)
+                              progress=None if args.quiet else sys.stderr, engine=engine if not local else None,
+                              integrator=args.integrator, jobs=args.jobs if local else 1)
     written = write_validation(report, plots=not args.no_plots)
     if not args.quiet:
         print_summary(report, sys.stderr)
@@ -441,6 +443,19 @@ def _add_view(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> Non
     v.set_defaults(func=_view)
 
 
+def _jobs(text: str) -> int | None:
+    """``--jobs``: ``auto`` (None) or an integer >= 1."""
+    if text == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be 'auto' or an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 'auto' or an integer >= 1, got {text!r}")
+    return value
+
+
 def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
     """``chaosplan validate``: Monte Carlo validation of a run folder."""
     va = sub.add_parser("validate", help="Monte Carlo validation of a run folder over its declared distribution")
@@ -452,6 +467,13 @@ def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") ->
     va.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     va.add_argument("--strict", action="store_true",
                     help="an inconclusive claim (Monte Carlo cannot decide it: it sits on its bound) fails too (exit 7)")
+    va.add_argument("--integrator", choices=("batch", "adaptive"), default="batch",
+                    help="batch (default): each chunk's draws of a forward or closed-loop plan integrated together with "
+                         "DOP853's steps on the grid, every step checked by DOP853's acceptance test, some draws checked "
+                         "against the adaptive replay; adaptive: every draw alone with scipy's DOP853")
+    va.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                    help="processes of this machine for the draws without --workers/--scheduler (default auto: the idle "
+                         "cores when the plan's replays integrate, else 1)")
     _engine_arguments(va)
     va.set_defaults(func=_validate)
 

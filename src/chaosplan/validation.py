@@ -51,10 +51,12 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import multiprocessing
+import os
 import sys
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, TextIO
@@ -77,6 +79,11 @@ from chaosplan.scenario import Scenario
 from chaosplan.trajectories import Trajectories
 
 __all__ = [
+    "BATCH_CHECKS",
+    "BATCH_CHECK_FACTOR",
+    "CHECK_TIGHTEN",
+    "INTEGRATORS",
+    "ProcessEngine",
     "REPLAYERS",
     "VALIDATION_FORMAT",
     "CHUNKS",
@@ -91,7 +98,9 @@ __all__ = [
     "forward_replayer",
     "hybrid_replayer",
     "inverse_replayer",
+    "auto_jobs",
     "check_arguments",
+    "check_every",
     "chunk_size_for",
     "draw_chunks",
     "failed_claims",
@@ -113,6 +122,20 @@ MIN_SAMPLES = 10
 #: Default tolerances of the adaptive forward replay (those of the transcription check).
 REPLAY_RTOL = 1e-10
 REPLAY_ATOL = 1e-10
+#: ``integrator`` values: ``batch`` integrates each chunk's draws together (:mod:`chaosplan.integrate_batch`) where the
+#: formulation has a batched replay (forward and closed-loop plans), ``adaptive`` each draw alone with scipy's DOP853.
+INTEGRATORS = ("batch", "adaptive")
+#: Draws of a batched validation also replayed adaptively, spread over the chunks (:func:`check_every`).
+BATCH_CHECKS = 8
+#: A checked draw is replayed adaptively twice: at the validation's tolerance (the replay of ``--integrator
+#: adaptive``) and at a tolerance :data:`CHECK_TIGHTEN` times tighter, the reference both are measured against.
+CHECK_TIGHTEN = 100.0
+#: A checked draw's batched states must lie within this many times the validation's tolerance,
+#: ``atol + rtol |x|`` (per component and grid time), of the reference; else every chunk is replayed adaptively.
+#: The adaptive replay at the validation's tolerance is itself that far off or less where the dynamics are smooth
+#: (the UR5 closed loop at 1e-10: 2e-10 off, about 0.5 of its tolerance; the batched replay 2e-13), further off
+#: where they are stiff (a planar arm's Coulomb friction, tanh of qdot / 0.05 rad/s: 6e-8, against 3e-11 batched).
+BATCH_CHECK_FACTOR = 100.0
 #: Trajectory bands compared when the run predicts them: npz prefix -> per-draw array.
 BANDS = ("tau", "q", "qdot", "tip")
 #: The draws are split into chunks, each with its own random stream (:func:`draw_chunks`).
@@ -520,10 +543,12 @@ class ReplaySpec:
     frame: str
     rtol: float
     atol: float
+    integrator: str = "batch"
+    check_every: int = 0
 
     @property
     def token(self) -> str:
-        """A digest of everything here: the key of a worker's cached set-up."""
+        """A digest of what the set-up depends on (not ``integrator`` and ``check_every``): the key of a worker's cached set-up."""
         text = json.dumps([self.config, self.base_dir, self.plan, self.frame, self.rtol, self.atol], sort_keys=True, default=str)
         return hashlib.sha256(text.encode() + np.ascontiguousarray(self.t, dtype=float).tobytes()).hexdigest()
 
@@ -588,7 +613,10 @@ def _grid_indices(n_t: int, grid_step: int) -> np.ndarray:
 class ChunkResult:
     """What the replays of one chunk's draws produced: per-draw arrays ``X`` ``(size, n_t, k)`` and the effort spent.
 
-    ``error`` names the draw whose replay failed (then the arrays are empty).
+    ``error`` names the draw whose replay failed (then the arrays are empty). A batched chunk
+    (``integrator == "batch"``) also says which draws had to be replayed adaptively (``adaptive_draws``,
+    their indices among all draws), how many steps were halved, and, if it is one of the checked
+    chunks, ``check``: its first draw's batched replay against the adaptive one (:func:`_check_entry`).
     """
 
     index: int
@@ -599,6 +627,11 @@ class ChunkResult:
     seconds_geometry: float = 0.0
     seconds_loop: float = 0.0
     error: str | None = None
+    integrator: str = "adaptive"
+    adaptive_draws: list[int] = field(default_factory=list)
+    n_halved: int = 0
+    check: dict[str, Any] | None = None
+    seconds_check: float = 0.0
 
 
 #: A worker's set-ups by :attr:`ReplaySpec.token` (a few at most). Dask keeps no state
@@ -632,6 +665,10 @@ def replay_chunk(spec: ReplaySpec, chunk: DrawChunk, on_draw: Callable[[int], No
     """
     scn, replayer = _setup(spec)
     thetas = _draw_thetas(scn, chunk)
+    if spec.integrator == "batch" and replayer.replay_batch is not None:
+        batched = _replay_chunk_batch(spec, scn, replayer, chunk, thetas, on_draw)
+        if batched is not None:
+            return batched
     per_draw: dict[str, list[np.ndarray]] = {}
     shared_geometry = None
     n_rhs = 0
@@ -662,6 +699,87 @@ def replay_chunk(spec: ReplaySpec, chunk: DrawChunk, on_draw: Callable[[int], No
     return ChunkResult(chunk.index, thetas, X, n_rhs, t_replay, t_geom, time.perf_counter() - t_loop)
 
 
+def _replay_chunk_batch(spec: ReplaySpec, scn: Scenario, replayer: Replayer, chunk: DrawChunk, thetas: np.ndarray,
+                        on_draw: Callable[[int], None] | None) -> ChunkResult | None:
+    """The chunk's draws integrated together (:attr:`Replayer.replay_batch`), then each draw's geometry.
+
+    None when the batch raises one of chaosplan's errors: the caller replays the draws one by
+    one, which names the draw that fails. A checked chunk (index a multiple of
+    ``spec.check_every``) replays its first draw adaptively too (:func:`_check_entry`).
+    """
+    assert replayer.replay_batch is not None
+    t_loop = time.perf_counter()
+    robots = [scn.inertia.robot_at(theta) for theta in thetas]
+    try:
+        out = replayer.replay_batch(robots)
+    except ChaosplanError:
+        return None
+    t_replay = time.perf_counter() - t_loop
+    check, t_check = None, 0.0
+    if spec.check_every > 0 and chunk.index % spec.check_every == 0:
+        t0 = time.perf_counter()
+        try:
+            adaptive = replayer.replay(*robots[0])
+            reference = _reference_replayer(spec).replay(*robots[0])
+        except ChaosplanError:
+            return None
+        check = _check_entry(chunk.start, out.draws[0], adaptive, reference, spec.rtol, spec.atol)
+        t_check = time.perf_counter() - t0
+    per_draw: dict[str, list[np.ndarray]] = {}
+    t_geom = 0.0
+    for k, r in enumerate(out.draws):
+        t1 = time.perf_counter()
+        geo = _geometry(scn, r.q, spec.frame)
+        t_geom += time.perf_counter() - t1
+        for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
+            per_draw.setdefault(key, []).append(val)
+        if on_draw is not None:
+            on_draw(k + 1)
+    X = {key: np.stack(vals) for key, vals in per_draw.items()}
+    return ChunkResult(chunk.index, thetas, X, sum(r.n_rhs for r in out.draws), t_replay, t_geom,
+                       time.perf_counter() - t_loop, integrator="batch", adaptive_draws=[chunk.start + i for i in out.adaptive],
+                       n_halved=out.n_halved, check=check, seconds_check=t_check)
+
+
+def _check_entry(draw: int, batched: DrawReplay, adaptive: DrawReplay, reference: DrawReplay, rtol: float,
+                 atol: float) -> dict[str, Any]:
+    """How far a draw's batched replay, and its adaptive replay at the validation's tolerance, lie from the reference
+    (the adaptive replay at a tolerance :data:`CHECK_TIGHTEN` times tighter): the largest differences of q, qdot and
+    tau, and the largest of q's and qdot's in units of the validation's tolerance ``atol + rtol |x|``."""
+    def scaled(r: DrawReplay) -> float:
+        return max(float(np.max(np.abs(x - ref) / (atol + rtol * np.abs(ref)))) for x, ref in ((r.q, reference.q), (r.v, reference.v)))
+
+    out: dict[str, Any] = {"draw": int(draw)}
+    for prefix, r in (("", batched), ("adaptive_", adaptive)):
+        out[f"{prefix}max_abs_diff_q"] = float(np.max(np.abs(r.q - reference.q)))
+        out[f"{prefix}max_abs_diff_qdot"] = float(np.max(np.abs(r.v - reference.v)))
+        out[f"{prefix}max_abs_diff_tau"] = float(np.max(np.abs(r.tau - reference.tau)))
+        out[f"{prefix}max_scaled_diff"] = scaled(r)
+    return out
+
+
+_REFERENCES: dict[str, Replayer] = {}
+
+
+def _reference_replayer(spec: ReplaySpec) -> Replayer:
+    """The plan's adaptive replayer at a tolerance :data:`CHECK_TIGHTEN` times tighter than ``spec``'s, once per process."""
+    key = spec.token
+    if key not in _REFERENCES:
+        from chaosplan.plan import Plan
+
+        scn, _ = _setup(spec)
+        plan = Plan.from_dict(spec.plan)
+        while len(_REFERENCES) >= 4:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = REPLAYERS[plan.formulation](scn, plan, spec.t, spec.rtol / CHECK_TIGHTEN, spec.atol / CHECK_TIGHTEN)
+    return _REFERENCES[key]
+
+
+def check_every(n_chunks: int, checks: int = BATCH_CHECKS) -> int:
+    """Check every how-many-th chunk (its first draw) so that about ``checks`` draws are checked (0: none)."""
+    return 0 if checks <= 0 else max(1, -(-int(n_chunks) // int(checks)))
+
+
 def _replay_task(spec: ReplaySpec, chunk: DrawChunk) -> ChunkResult:
     """:func:`replay_chunk` as an engine task (``fn(shared, item)``)."""
     return replay_chunk(spec, chunk)
@@ -679,6 +797,7 @@ class _Draws:
     seconds_loop: float
     seconds_wall: float
     rescheduled: list[dict[str, Any]]
+    results: list[ChunkResult] = field(default_factory=list)
 
 
 def _replay_draws(spec: ReplaySpec, chunks: list[DrawChunk], engine: Engine, bar: _Progress) -> _Draws:
@@ -704,7 +823,7 @@ def _replay_draws(spec: ReplaySpec, chunks: list[DrawChunk], engine: Engine, bar
     rescheduled = [{"chunk": r.index, "draws": [chunks[r.index].start, chunks[r.index].stop - 1],
                     "attempts": r.attempts, "reason": r.reason} for r in engine.rescheduled()]
     return _Draws(np.concatenate([r.thetas for r in ok]), X, sum(r.n_rhs for r in ok), sum(r.seconds_replay for r in ok),
-                  sum(r.seconds_geometry for r in ok), sum(r.seconds_loop for r in ok), wall, rescheduled)
+                  sum(r.seconds_geometry for r in ok), sum(r.seconds_loop for r in ok), wall, rescheduled, ok)
 
 
 def _local_task(tick: Callable[[int], None], spec: ReplaySpec, chunk: DrawChunk) -> ChunkResult:
@@ -723,13 +842,26 @@ def validate_run(
     grid_step: int = 1,
     engine: Engine | None = None,
     chunk_size: int | None = None,
+    integrator: str = "batch",
+    checks: int = BATCH_CHECKS,
+    jobs: int | None = 1,
 ) -> ValidationReport:
     """Replay the plan in ``folder`` over ``n_samples`` draws of its declared distribution.
 
     The draws are split into chunks of ``chunk_size``, each drawn from its own stream
     (:func:`draw_chunks`: ``numpy.random.SeedSequence(seed).spawn``) and replayed by
-    :func:`replay_chunk`, in this process or on the workers of ``engine``: the report
-    is the same, bit for bit, whatever runs the chunks.
+    :func:`replay_chunk`, in this process, in ``jobs`` processes of this machine or on
+    the workers of ``engine``: the report is the same, bit for bit, whatever runs the chunks.
+
+    With ``integrator="batch"`` the draws of a chunk of a forward or closed-loop plan are
+    integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output
+    grid, every step of every draw checked by DOP853's acceptance test at ``rtol``, ``atol``;
+    a draw that fails it is replayed adaptively). The first draws of ``checks`` chunks,
+    spread over all of them, are replayed adaptively as well, at ``rtol``, ``atol`` and at
+    a tolerance :data:`CHECK_TIGHTEN` times tighter (the reference); if a batched replay lies
+    further than :data:`BATCH_CHECK_FACTOR` times the tolerance from the reference, every
+    chunk is replayed adaptively and ``validation.json``'s ``replay.batch.fell_back`` says why. Inverse and
+    hybrid plans are replayed as with ``integrator="adaptive"``.
 
     Args:
         folder: A run folder written by ``chaosplan run`` (with ``config.yaml``).
@@ -744,6 +876,10 @@ def validate_run(
         engine: Where the chunks run (:func:`chaosplan.distributed.open_engine`); default: here, one after another.
         chunk_size: Draws per chunk, default :func:`chunk_size_for` ``(n_samples)`` (part of
             what the draws are: the same seed with another chunk size gives other draws).
+        integrator: ``batch`` (default) or ``adaptive`` (:data:`INTEGRATORS`).
+        checks: Draws of a batched validation checked against the adaptive replay (0: none).
+        jobs: Processes of this machine to run the chunks in when ``engine`` is None (1: this
+            process; None: :func:`auto_jobs`). Forked processes, where the platform has fork.
 
     Returns:
         The :class:`ValidationReport` (nothing is written; see :func:`write_validation`).
@@ -753,7 +889,10 @@ def validate_run(
             (:class:`RunFolderError`), or a replay that fails.
     """
     _check_validate_arguments(n_samples, confidence, grid_step, chunk_size)
-    engine = engine if engine is not None else SerialEngine()
+    if integrator not in INTEGRATORS:
+        raise ChaosplanError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1):
+        raise ChaosplanError(f"jobs must be an integer >= 1 (or None: as many as pay), got {jobs!r}")
     t_start = time.perf_counter()
     run = load_run(folder)
     scn, _, traj = _finished(run)
@@ -764,14 +903,116 @@ def validate_run(
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
     frame = _report_frame(run)
     n = int(n_samples)
-    spec = _replay_spec(run, t, frame, rtol, atol)
     chunks = draw_chunks(n, seed, chunk_size)
-    draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, f"chaosplan: validate {cfg.name}"))
+    batched = integrator == "batch" and replayer.replay_batch is not None
+    spec = replace(_replay_spec(run, t, frame, rtol, atol), integrator=integrator,
+                   check_every=check_every(len(chunks), checks) if batched else 0)
+    if engine is None:
+        n_jobs = auto_jobs(len(chunks), replayer.configuration_uncertain) if jobs is None else int(jobs)
+        engine = SerialEngine() if n_jobs <= 1 or len(chunks) < 2 else ProcessEngine(min(n_jobs, len(chunks)))
+    label = f"chaosplan: validate {cfg.name}"
+    draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, label))
+    record = _batch_record(draws, n) if batched else None
+    if record is not None:
+        record["reference_tolerance"] = {"rtol": rtol / CHECK_TIGHTEN, "atol": atol / CHECK_TIGHTEN}
+    if record is not None and record["fell_back"]:
+        if progress is not None:
+            progress.write(f"chaosplan: note: {record['fell_back']}: every draw is replayed adaptively\n")
+        first = draws
+        draws = _replay_draws(replace(spec, integrator="adaptive", check_every=0), chunks, engine, _Progress(progress, n, label))
+        draws.seconds_wall += first.seconds_wall
+        record["seconds_batched_attempt"] = first.seconds_wall
 
     data, arrays = _report(run, replayer, draws.X, draws.thetas, t, idx, frame, confidence, tol)
     data.update(_draws_record(n, seed, chunks, engine, draws, confidence, tol, t_start))
     data["replay"]["mean_rhs_evaluations"] = draws.n_rhs / n
+    data["replay"]["integrator"] = "batch" if record is not None and not record["fell_back"] else "adaptive"
+    if data["replay"]["integrator"] == "batch":
+        data["replay"]["method"] = replayer.batch_method
+        data["replay"]["adaptive_method"] = replayer.method
+    data["replay"]["batch"] = record
     return ValidationReport(run.path, data, arrays)
+
+
+def _batch_record(draws: _Draws, n: int) -> dict[str, Any]:
+    """``validation.json``'s ``replay.batch``: the checked draws, the worst difference, what was replayed adaptively,
+    and ``fell_back`` (why the batched replays were discarded, else None)."""
+    checks = [r.check for r in draws.results if r.check is not None]
+    worst = max((c["max_scaled_diff"] for c in checks), default=None)
+    worst_adaptive = max((c["adaptive_max_scaled_diff"] for c in checks), default=None)
+    adaptive = sorted(i for r in draws.results for i in r.adaptive_draws)
+    fell_back = None
+    if worst is not None and not worst <= BATCH_CHECK_FACTOR:
+        bad = max(checks, key=lambda c: c["max_scaled_diff"])
+        fell_back = (f"the batched replay of draw {bad['draw']} differs from its adaptive replay at a {CHECK_TIGHTEN:g} times "
+                     f"tighter tolerance by {worst:.3g} times the tolerance (at most {BATCH_CHECK_FACTOR:g} accepted)")
+    return {
+        "checked_draws": [c["draw"] for c in checks],
+        "checks": checks,
+        "max_scaled_diff": worst,
+        "max_abs_diff": {key: max((c[f"max_abs_diff_{key}"] for c in checks), default=None) for key in ("q", "qdot", "tau")},
+        "adaptive_max_scaled_diff": worst_adaptive,
+        "adaptive_max_abs_diff": {key: max((c[f"adaptive_max_abs_diff_{key}"] for c in checks), default=None)
+                                  for key in ("q", "qdot", "tau")},
+        "reference_tolerance": {"rtol": None, "atol": None},
+        "tolerance_factor": BATCH_CHECK_FACTOR,
+        "draws_replayed_adaptively": adaptive,
+        "halved_steps": int(sum(r.n_halved for r in draws.results)),
+        "seconds_checks": float(sum(r.seconds_check for r in draws.results)),
+        "fell_back": fell_back,
+    }
+
+
+def auto_jobs(n_chunks: int, integrates: bool) -> int:
+    """How many processes pay for a validation (``--jobs auto``).
+
+    The usable cores that other processes leave idle (the cores less the 1-minute load average
+    beyond this process's own 1), at most 8 and one per chunk, when the replays integrate
+    (forward, hybrid, closed-loop plans: 10-100 ms a draw); one when they do not (an inverse
+    plan's ``pin.rnea``: 1-3 ms a draw, less than a process costs), when there is one chunk, or
+    without ``fork``. On 2 cores busy with another job, 2 processes took longer than 1 (each
+    draw 2.7 times as long: measured on the UR5 closed loop at a load of 2.2).
+    """
+    if not integrates or n_chunks < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    try:
+        busy = max(0.0, os.getloadavg()[0] - 1.0)  # this process runs (it has just read the run): 1 of the load is ours
+    except OSError:
+        busy = 0.0
+    idle = int(math.floor(cores - busy + 0.5))
+    return max(1, min(idle, 8, n_chunks))
+
+
+class ProcessEngine(Engine):
+    """The chunks in ``n`` processes of this machine, forked from this one (``--jobs``).
+
+    Forked after the set-up (:func:`_setup`), so the processes start with the scenario and the
+    replayer built: a few milliseconds each, where a Dask LocalCluster's workers take seconds to
+    start and import. A chunk is a task, as on Dask: the report is the same, bit for bit.
+    """
+
+    kind = "processes"
+    local = False
+
+    def __init__(self, n: int) -> None:
+        self.n_workers = int(n)
+        self.description = f"{self.n_workers} forked processes of this machine"
+
+    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, name: str = "chaosplan",
+            raise_errors: bool = True) -> Iterator[tuple[int, Any]]:
+        if isinstance(shared, ReplaySpec):
+            _setup(shared)  # built once here, inherited by the processes
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(self.n_workers) as pool:
+            yield from pool.imap_unordered(partial(_indexed_call, fn, shared), list(enumerate(items)))
+
+
+def _indexed_call(fn: Callable[[Any, Any], Any], shared: Any, item: tuple[int, Any]) -> tuple[int, Any]:
+    return item[0], fn(shared, item[1])
 
 
 def _check_validate_arguments(n_samples: int, confidence: float, grid_step: int, chunk_size: int | None) -> None:

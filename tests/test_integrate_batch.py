@@ -1,0 +1,315 @@
+"""The batched replays of the Monte Carlo validation (:mod:`chaosplan.integrate_batch`) against the adaptive ones.
+
+* every law's batched torque (:meth:`chaosplan.laws.Law.torque_batch`, ``torque_rows``) is its per-robot torque;
+* a batch of robots integrated with DOP853's steps on the grid (closed loop: every law and feed-forward,
+  piecewise-linear gains, joint effects; forward plans) lands within the validation's check tolerance of each
+  robot's adaptive DOP853 replay (``solve_ivp``) at 1e-10 and of one at 1e-13, nearer the latter than the
+  former is; its torques and accelerations are the adaptive replay's;
+* a robot's batched trajectory does not depend on which robots share its batch beyond the integration's error;
+* a step that fails DOP853's acceptance test is halved, and a robot whose steps still fail is replayed adaptively;
+* ``validate_run``: the batched and the adaptive integrator give the same verdicts and statistics within
+  the tolerance; a failed check falls back to the adaptive replay (the report is then the adaptive one, bit for bit);
+  the forked processes give the serial report bit for bit.
+
+No test here times anything.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import chaosplan.integrate_batch as ib
+import chaosplan.validation as validation
+from chaosplan.config import parse_config
+from chaosplan.plan import Plan
+from chaosplan.replay import closed_loop_replayer, forward_replayer
+from chaosplan.run_writer import write_outputs
+from chaosplan.runner import run_scenario
+from chaosplan.scenario import build_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs"
+RTOL = ATOL = 1e-10
+BATCH_CHECK_FACTOR = validation.BATCH_CHECK_FACTOR  # what validate_run accepts
+
+
+def planar(**controller: Any) -> dict[str, Any]:
+    """A closed-loop 2-link transfer for an uncertain payload (as tests/test_closed_loop.py's)."""
+    return {
+        "name": "cl_planar",
+        "robot": {"urdf": "planar_2link"},
+        "formulation": "closed_loop",
+        "mode": "uncertain",
+        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip", "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
+        "gpc": {"order": 2, "rule": "roots"},
+        "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
+        "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21},
+        "objective": {"terms": {"effort": 1.0}},
+        "terminal": {"hard_mean": True, "error": "q", "frame": "tip"},
+        "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal", **controller},
+        "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}},
+    }
+
+
+def ur5(**controller: Any) -> dict[str, Any]:
+    d = planar(**controller)
+    d.update(robot={"urdf": "erd:ur5"}, task={"q0": [0.0, -1.2, 1.2, -1.5, -1.5, 0.0], "qf": [1.0, -1.4, 1.5, -1.6, -1.5, 0.5], "t_f": 2.0})
+    d["uncertainty"]["parameters"][0]["frame"] = "tool0"
+    d["constraints"] = {}
+    d["terminal"]["frame"] = "tool0"
+    return d
+
+
+def _scenario(d: dict[str, Any]) -> Any:
+    return build_scenario(parse_config(d), CONFIGS)
+
+
+def _guess_plan(scn: Any, seed: int = 1) -> Plan:
+    """A closed-loop plan to replay, no NLP built: a reference from q0 to qf (control points evenly between them,
+    three held at each end: it starts and stops at rest), the config's gains, a random spline feed-forward."""
+    n_ctrl, nv = scn.spline.n_ctrl, scn.robot.model.nv
+    w = np.clip((np.arange(n_ctrl) - 2) / max(n_ctrl - 5, 1), 0.0, 1.0)[:, None]
+    P = (1 - w) * np.asarray(scn.q0)[None] + w * np.asarray(scn.qf)[None]
+    spec = scn.controller
+    ff = np.random.default_rng(seed).normal(size=(n_ctrl, spec.actuated.size)) if spec.feedforward else None
+    ctrl = spec.controller(list(scn.robot.joint_names), feedforward=ff, degree=scn.spline.degree)
+    return Plan("closed_loop", "uncertain", "q", list(scn.robot.joint_names), scn.spline.degree, P, scn.t_f_initial, "test",
+                controller=ctrl, q0=np.asarray(scn.q0, dtype=float), v0=np.asarray(scn.v0, dtype=float))
+
+
+def _robots(scn: Any, n: int, seed: int = 0) -> list[tuple[Any, Any]]:
+    thetas = scn.inertia.draw(n, np.random.default_rng(seed))
+    return [scn.inertia.robot_at(th) for th in thetas]
+
+
+def _scaled(batched: np.ndarray, adaptive: np.ndarray) -> float:
+    return float(np.max(np.abs(batched - adaptive) / (ATOL + RTOL * np.abs(adaptive))))
+
+
+def _compare(replayer: Any, robots: list[tuple[Any, Any]], loose: float = BATCH_CHECK_FACTOR) -> Any:
+    """The batch against each robot's adaptive replay at 1e-10 (within ``loose`` tolerances) and at 1e-13: the
+    batched states are the nearer to the latter, and within ``BATCH_CHECK_FACTOR`` tolerances of it."""
+    out = replayer.replay_batch(robots)
+    assert out.adaptive == [] and len(out.draws) == len(robots)
+    for (model, effects), b in zip(robots, out.draws):
+        a = replayer.replay(model, effects)
+        assert _scaled(b.q, a.q) < loose and _scaled(b.v, a.v) < loose
+        tol = 1e-6 * loose / BATCH_CHECK_FACTOR  # the torques and accelerations of states that differ by that much
+        np.testing.assert_allclose(b.tau, a.tau, rtol=tol, atol=tol)
+        if a.a is not None:
+            np.testing.assert_allclose(b.a, a.a, rtol=tol, atol=tol)
+        assert b.n_rhs > 0
+        tighter = replayer.tight(model, effects)
+        assert _scaled(b.q, tighter.q) < BATCH_CHECK_FACTOR and _scaled(b.v, tighter.v) < BATCH_CHECK_FACTOR
+        err_batch, err_adaptive = np.max(np.abs(b.v - tighter.v)), np.max(np.abs(a.v - tighter.v))
+        assert err_batch <= max(err_adaptive, 1e-11), (err_batch, err_adaptive)
+    return out
+
+
+class _WithTight:
+    """A replayer and its twin at a 1000 times tighter tolerance (``tight``)."""
+
+    def __init__(self, factory: Any, scn: Any, plan: Plan, t: np.ndarray) -> None:
+        self.base = factory(scn, plan, t, RTOL, ATOL)
+        self.tight = factory(scn, plan, t, 1e-13, 1e-13).replay
+        self.replay, self.replay_batch = self.base.replay, self.base.replay_batch
+
+
+# --------------------------------------------------------------------------- the laws
+
+
+@pytest.mark.parametrize("robot", ["planar", "ur5"])
+@pytest.mark.parametrize("law,feedforward", [("pd", "spline"), ("pd", "nominal"), ("computed_torque", "zero")])
+def test_batched_law_torque_is_the_per_robot_torque(robot: str, law: str, feedforward: str) -> None:
+    nv = 2 if robot == "planar" else 6
+    d = (planar if robot == "planar" else ur5)(law=law, feedforward=feedforward, kp=[7.0] * nv, kd=[1.4] * nv)
+    scn = _scenario(d)
+    nominal = scn.inertia.model_at(scn.inertia.nominal)
+    nom = (nominal, nominal.createData())
+    rng = np.random.default_rng(2)
+    ctrl = scn.controller.controller(scn.robot.joint_names)
+    Q, V = rng.normal(size=(5, nv)), rng.normal(size=(5, nv))
+    ref = tuple(rng.normal(size=nv) for _ in range(3))
+    ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))
+    each = np.stack([ctrl.torque(q, v, ref, ff, kp, kd, nom) for q, v in zip(Q, V)])
+    np.testing.assert_allclose(ctrl.torque_batch(Q, V, ref, ff, kp, kd, nom), each, rtol=1e-12, atol=1e-10)
+    whole = ff + (pin_rnea_rows(nominal, ref) if ctrl.nominal_feedforward else 0.0)
+    rows = np.stack(list(ctrl.torque_rows(Q, V, ref, whole, kp, kd, nom)))
+    np.testing.assert_allclose(rows, each, rtol=1e-12, atol=1e-10)
+    zero = np.stack(list(ctrl.torque_rows(Q, V, ref, np.zeros(nv), kp, kd, nom)))  # the no-copy path of a zero feed-forward
+    np.testing.assert_allclose(zero, each - whole, rtol=1e-12, atol=1e-10)
+
+
+def pin_rnea_rows(nominal: Any, ref: tuple[np.ndarray, ...]) -> np.ndarray:
+    import pinocchio as pin
+
+    return pin.rnea(nominal, nominal.createData(), *ref)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+@pytest.mark.parametrize("law,feedforward,gain_points", [("pd", "nominal", 1), ("pd", "spline", 3), ("computed_torque", "zero", 1)])
+def test_closed_loop_batch_matches_the_adaptive_replay(law: str, feedforward: str, gain_points: int) -> None:
+    extra = {} if gain_points == 1 else {"optimize_gains": True, "gain_points": gain_points,
+                                          "kp_bounds": {"lower": 0, "upper": 400}, "kd_bounds": {"lower": 0, "upper": 40}}
+    scn = _scenario(planar(law=law, feedforward=feedforward, kp=[30, 30], kd=[8, 8], **extra))
+    plan = _guess_plan(scn)
+    ctrl = plan.controller
+    if gain_points > 1:  # gains that change in time: piecewise linear, kinks at the gain points (steps end there)
+        ctrl.kp = ctrl.kp * np.array([1.0, 2.0, 0.5])[:, None, None]
+        ctrl.kd = ctrl.kd * np.array([1.0, 1.5, 0.7])[:, None, None]
+    t = np.linspace(0.0, plan.t_f, 151)
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 5))
+
+
+def test_ur5_computed_torque_batch_matches_the_adaptive_replay() -> None:
+    scn = _scenario(ur5(law="computed_torque", feedforward="zero", kp=[100] * 6, kd=[20] * 6))
+    plan = _guess_plan(scn)
+    t = np.linspace(0.0, plan.t_f, 201)
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 4))
+
+
+def test_closed_loop_batch_with_joint_effects_matches_the_adaptive_replay() -> None:
+    """Friction, actuator gains, start offsets and encoder offsets: each robot's own, in the batch as alone."""
+    d = planar(law="pd", feedforward="nominal", kp=[40, 40], kd=[8, 8])
+    d["uncertainty"]["parameters"] += [
+        {"name": "fv", "kind": "joint_friction", "joint": "joint1", "component": "viscous", "distribution": {"type": "uniform", "mean": 0.3, "std": 0.1}},
+        {"name": "fc", "kind": "joint_friction", "joint": "joint2", "component": "coulomb", "distribution": {"type": "uniform", "mean": 0.5, "std": 0.2}},
+        {"name": "s", "kind": "initial_state", "joint": "joint1", "component": "q", "distribution": {"type": "normal", "mean": 0.0, "std": 0.01}},
+        {"name": "e", "kind": "sensor_bias", "joint": "joint2", "distribution": {"type": "normal", "mean": 0.0, "std": 0.01}},
+    ]
+    scn = _scenario(d)
+    plan = _guess_plan(scn)
+    t = np.linspace(0.0, plan.t_f, 121)
+    robots = _robots(scn, 4, seed=3)
+    assert all(e is not None for _, e in robots)
+    # Coulomb friction's tanh (smoothing 0.05 rad/s) is stiff near rest: the adaptive replay at 1e-10 is 4e-8 off there,
+    # the batched one (its grid steps halved where they fail the test) 3e-11; the loose comparison allows for that
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), robots, loose=1e4)
+
+
+def test_a_robots_batched_trajectory_does_not_depend_on_its_batch() -> None:
+    scn = _scenario(planar(law="pd", feedforward="nominal", kp=[30, 30], kd=[8, 8]))
+    plan = _guess_plan(scn)
+    rep = closed_loop_replayer(scn, plan, np.linspace(0.0, plan.t_f, 201), RTOL, ATOL)
+    robots = _robots(scn, 6)
+    batch = rep.replay_batch(robots)
+    alone = rep.replay_batch(robots[2:3])
+    others = rep.replay_batch(robots[2:5])
+    # a step one robot fails is halved for its whole batch: the steps differ, each robot's accuracy does not
+    assert batch.n_halved >= others.n_halved >= alone.n_halved
+    np.testing.assert_allclose(batch.draws[2].q, alone.draws[0].q, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(batch.draws[2].v, others.draws[0].v, rtol=0, atol=1e-10)
+
+
+def test_steps_failing_the_acceptance_test_are_halved_and_then_replayed_adaptively(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A coarse grid (11 times) and a tight tolerance: the grid steps fail DOP853's test and are halved until they
+    pass; with no halving allowed the robots are replayed adaptively instead (their replays are then the adaptive ones)."""
+    scn = _scenario(planar(law="pd", feedforward="nominal", kp=[30, 30], kd=[8, 8]))
+    plan = _guess_plan(scn)
+    t = np.linspace(0.0, plan.t_f, 11)
+    robots = _robots(scn, 3)
+    rep = closed_loop_replayer(scn, plan, t, 1e-12, 1e-12)
+    out = rep.replay_batch(robots)
+    assert out.n_halved > 0 and out.adaptive == []
+    for (model, effects), b in zip(robots, out.draws):
+        a = rep.replay(model, effects)
+        assert np.max(np.abs(b.v - a.v)) < 1e-9
+    monkeypatch.setattr(ib, "MAX_HALVINGS", 0)
+    out = rep.replay_batch(robots)
+    assert out.adaptive == [0, 1, 2]
+    for (model, effects), b in zip(robots, out.draws):
+        np.testing.assert_array_equal(b.v, rep.replay(model, effects).v)
+
+
+# --------------------------------------------------------------------------- forward plans
+
+
+def test_forward_batch_matches_the_adaptive_replay() -> None:
+    d = yaml_config("pick_place_forward_effort.yaml")
+    scn = _scenario(d)
+    rng = np.random.default_rng(4)
+    n_ctrl, nv = int(d["trajectory"]["n_ctrl"]), scn.robot.model.nv
+    # a torque plan near gravity compensation at the start, with a smooth spread
+    P = 2.0 * rng.normal(size=(n_ctrl, nv))
+    plan = Plan(formulation="forward", mode="deterministic", quantity="tau", joint_names=list(scn.robot.joint_names),
+                degree=int(d["trajectory"].get("degree", 5)), control_points=P, t_f=scn.t_f_initial, robot="test",
+                q0=np.asarray(scn.q0), v0=np.asarray(scn.v0))
+    t = np.linspace(0.0, plan.t_f, 121)
+    _compare(_WithTight(forward_replayer, scn, plan, t), _robots(scn, 4))
+
+
+def yaml_config(name: str) -> dict[str, Any]:
+    import yaml
+
+    return yaml.safe_load((CONFIGS / name).read_text())
+
+
+# --------------------------------------------------------------------------- validate_run
+
+
+@pytest.fixture(scope="module")
+def closed_loop_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small closed-loop plan (planar arm, PD with the nominal feed-forward, 21 nodes), solved and written as a run folder."""
+    d = planar()
+    folder = tmp_path_factory.mktemp("closed_loop")
+    write_outputs(run_scenario(_scenario(d)), folder, plots=False, html=False)
+    return folder
+
+
+def _verdicts(rep: Any) -> dict[str, str]:
+    c = rep.data["constraints"]
+    return {k: e["verdict"] for k, e in {**c["per_draw"], **c["statistical"]}.items()}
+
+
+def test_validation_batched_and_adaptive_agree(closed_loop_dir: Path) -> None:
+    """The same draws, the same seed: verdicts, rates and statistics alike within the replay's tolerance."""
+    b = validation.validate_run(closed_loop_dir, 24, seed=5)
+    a = validation.validate_run(closed_loop_dir, 24, seed=5, integrator="adaptive")
+    assert b.data["replay"]["integrator"] == "batch" and a.data["replay"]["integrator"] == "adaptive"
+    rec = b.data["replay"]["batch"]
+    assert rec["fell_back"] is None and rec["checked_draws"] and rec["max_scaled_diff"] < validation.BATCH_CHECK_FACTOR
+    assert a.data["replay"]["batch"] is None
+    assert _verdicts(b) == _verdicts(a)
+    assert b.data["summary"] == a.data["summary"]
+    np.testing.assert_array_equal(b.arrays["thetas"], a.arrays["thetas"])
+    for key in ("mc_q_mean", "mc_q_std", "mc_qdot_mean", "mc_qdot_std", "terminal_error"):
+        np.testing.assert_allclose(b.arrays[key], a.arrays[key], rtol=1e-7, atol=1e-8)
+    for key in (k for k in a.arrays if k.startswith("margin:")):
+        np.testing.assert_allclose(b.arrays[key], a.arrays[key], rtol=1e-7, atol=1e-7)
+
+
+def test_validation_falls_back_to_the_adaptive_replay_when_a_check_fails(closed_loop_dir: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    a = validation.validate_run(closed_loop_dir, 16, seed=6, integrator="adaptive")
+    monkeypatch.setattr(validation, "BATCH_CHECK_FACTOR", 0.0)  # no difference at all accepted: the check fails
+    b = validation.validate_run(closed_loop_dir, 16, seed=6)
+    assert b.data["replay"]["integrator"] == "adaptive"
+    assert "differs from its adaptive replay" in b.data["replay"]["batch"]["fell_back"]
+    for key in a.arrays:
+        np.testing.assert_array_equal(a.arrays[key], b.arrays[key])
+
+
+def test_forked_processes_give_the_serial_report(closed_loop_dir: Path) -> None:
+    serial = validation.validate_run(closed_loop_dir, 16, seed=7)
+    forked = validation.validate_run(closed_loop_dir, 16, seed=7, jobs=2)
+    assert forked.data["engine"]["kind"] == "processes" and forked.data["engine"]["n_workers"] == 2
+    for key in serial.arrays:
+        np.testing.assert_array_equal(serial.arrays[key], forked.arrays[key])
+    assert serial.data["replay"]["batch"]["checks"] == forked.data["replay"]["batch"]["checks"]
+
+
+def test_bad_integrator_and_jobs_are_refused(closed_loop_dir: Path) -> None:
+    from chaosplan.errors import ChaosplanError
+
+    with pytest.raises(ChaosplanError, match="integrator must be one of batch, adaptive"):
+        validation.validate_run(closed_loop_dir, 12, integrator="rk4")
+    with pytest.raises(ChaosplanError, match="jobs must be an integer >= 1"):
+        validation.validate_run(closed_loop_dir, 12, jobs=0)
+    assert validation.auto_jobs(1, True) == 1 and validation.auto_jobs(10, False) == 1
+    assert validation.check_every(63, 8) == 8 and validation.check_every(5, 8) == 1 and validation.check_every(5, 0) == 0

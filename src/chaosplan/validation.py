@@ -920,8 +920,7 @@ def validate_run(
             progress.write(f"chaosplan: note: {record['fell_back']}: every draw is replayed adaptively\n")
         first = draws
         draws = _replay_draws(replace(spec, integrator="adaptive", check_every=0), chunks, engine, _Progress(progress, n, label))
-        draws.seconds_wall += first.seconds_wall
-        record["seconds_batched_attempt"] = first.seconds_wall
+        draws.seconds_wall += first.seconds_wall  # the discarded attempt's time counts
 
     data, arrays = _report(run, replayer, draws.X, draws.thetas, t, idx, frame, confidence, tol)
     data.update(_draws_record(n, seed, chunks, engine, draws, confidence, tol, t_start))
@@ -958,7 +957,6 @@ def _batch_record(draws: _Draws, n: int) -> dict[str, Any]:
         "tolerance_factor": BATCH_CHECK_FACTOR,
         "draws_replayed_adaptively": adaptive,
         "halved_steps": int(sum(r.n_halved for r in draws.results)),
-        "seconds_checks": float(sum(r.seconds_check for r in draws.results)),
         "fell_back": fell_back,
     }
 
@@ -1415,6 +1413,19 @@ def print_summary(report: ValidationReport, stream: TextIO = sys.stderr) -> None
     if eng.get("kind", "serial") != "serial":
         stream.write(f"  on {eng['description']}: {d['draws']['n_chunks']} chunks of {d['draws']['chunk_size']} draws "
                      f"in {d['seconds_draws']:.1f} s\n")
+    batch = (d.get("replay") or {}).get("batch")
+    if batch:
+        if batch.get("fell_back"):
+            stream.write(f"  batched integration discarded ({batch['fell_back']}): every draw replayed adaptively\n")
+        elif batch.get("checks"):
+            ref = batch["reference_tolerance"]
+            stream.write(f"  batched integration (DOP853 steps on the grid, {d['replay']['mean_rhs_evaluations']:.0f} right-hand sides a draw); "
+                         f"{len(batch['checks'])} draws checked against DOP853 at rtol = {ref['rtol']:g}: batched within "
+                         f"{batch['max_abs_diff']['q']:.1e} rad, {batch['max_abs_diff']['qdot']:.1e} rad/s "
+                         f"(the adaptive replay at rtol = {d['replay']['rtol']:g}: {batch['adaptive_max_abs_diff']['q']:.1e}, "
+                         f"{batch['adaptive_max_abs_diff']['qdot']:.1e})\n")
+        if batch.get("draws_replayed_adaptively"):
+            stream.write(f"  {len(batch['draws_replayed_adaptively'])} draws replayed adaptively (a step failed DOP853's test)\n")
     for r in eng.get("rescheduled_chunks", []):
         stream.write(f"  chunk {r['chunk']} (draws {r['draws'][0]}-{r['draws'][1]}) was run again ({r['reason']}; "
                      f"given to a worker {r['attempts']} times): its draws are complete\n")

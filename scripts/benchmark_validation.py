@@ -1,6 +1,7 @@
-"""Monte Carlo validation: the cost of a draw, where it goes, and the speed-up on Dask workers.
+"""Monte Carlo validation: the cost of a draw, where it goes, the batched integrator, and the speed-up on Dask workers.
 
     python scripts/benchmark_validation.py [--workers 1,2,4] [--speedup-plans forward,hybrid] [--quick]
+                                           [--closed-loop] [--closed-loop-draws 1000]
 
 1. Solves three bundled plans into a temporary folder (or ``--runs DIR``, kept):
    inverse (``pick_place_inverse_time``: ``pin.rnea`` along the one q(t)), forward
@@ -16,12 +17,20 @@
    serial run (the wall time of the draws, and of the whole call with the cluster's
    start), each checked to give the serial statistics bit for bit. On a machine with
    fewer cores than workers the extra workers only share the cores: the script says so.
+5. The batched integrator (``--integrator batch``, :mod:`chaosplan.integrate_batch`) against
+   the adaptive one, serially, for the forward plan and, with ``--closed-loop``, the UR5 closed
+   loop (``configs/ur5_closed_loop.yaml``, planned first: about 30 s): ms per draw,
+   right-hand sides per draw and microseconds per right-hand side of each, the largest
+   difference of the batched states from the adaptive ones on the checked draws, and whether
+   every verdict is the same; then the whole validation of ``--closed-loop-draws`` draws with
+   ``--jobs auto`` beside the run's planning time.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import os
 import pstats
 import sys
@@ -57,12 +66,12 @@ def solve(runs: Path) -> dict[str, Path]:
 def cost(folders: dict[str, Path], scale: float) -> dict[str, dict[str, float]]:
     from chaosplan.validation import validate_run
 
-    print("\nCost of a draw (serial, this process; the run's 401-point grid)")
+    print("\nCost of a draw (serial, this process, the adaptive integrator; the run's 401-point grid)")
     print(f"  {'plan':8s} {'draws':>6s} {'ms/draw':>8s} {'replay':>8s} {'geometry':>9s} {'rhs/draw':>9s} {'us/rhs':>7s}")
     out = {}
     for kind, folder in folders.items():
         n = max(10, int(DRAWS[kind] * scale))
-        d = validate_run(folder, n, seed=0).data
+        d = validate_run(folder, n, seed=0, integrator="adaptive").data
         rhs = d["replay"]["mean_rhs_evaluations"]
         per = {"ms": 1e3 * d["seconds_per_sample"], "replay": 1e3 * d["seconds_per_sample_replay"],
                "geometry": 1e3 * d["seconds_per_sample_geometry"], "rhs": rhs}
@@ -83,7 +92,7 @@ def _group(path: str, name: str) -> str:
         return "scipy DOP853 stepping (Python)"
     if "numpy" in path or "numpy" in name or name.startswith("<built-in method numpy") or "linalg" in path:
         return "numpy"
-    if path.endswith(os.path.join("chaosplan", "integrate.py")):
+    if path.endswith(os.path.join("chaosplan", "integrate.py")) or path.endswith(os.path.join("chaosplan", "integrate_batch.py")):
         return "chaosplan RHS (Python + Pinocchio)"
     if "chaosplan" in path:
         return "chaosplan other (Python)"
@@ -120,7 +129,8 @@ def profile(folders: dict[str, Path], kinds: list[str], n: int) -> None:
 
     for kind in kinds:
         run = load_run(folders[kind])
-        spec = _replay_spec(run, run.trajectories.t, _report_frame(run), 1e-10, 1e-10)
+        # the adaptive replay, a draw at a time (what the profile's groups and rhs counts describe)
+        spec = dataclasses.replace(_replay_spec(run, run.trajectories.t, _report_frame(run), 1e-10, 1e-10), integrator="adaptive")
         _setup(spec)  # the scenario is rebuilt once per process: not part of a draw's cost
         chunk = draw_chunks(n, 0, n)[0]
         prof = cProfile.Profile()
@@ -178,6 +188,53 @@ def speedup(folders: dict[str, Path], kinds: list[str], workers: list[int], scal
                   flush=True)
 
 
+def integrators(folders: dict[str, Path], n_by_kind: dict[str, int]) -> None:
+    """The batched integrator against the adaptive one: the same draws, serially."""
+    from chaosplan.validation import validate_run
+
+    print("\nBatched against adaptive integration (serial, the same draws; load average "
+          f"{os.getloadavg()[0]:.2f})")
+    print(f"  {'plan':12s} {'draws':>6s} {'integrator':>10s} {'ms/draw':>8s} {'rhs/draw':>9s} {'us/rhs':>7s}  "
+          "max |dq|, |dqdot| (checked draws)  verdicts")
+    for kind, n in n_by_kind.items():
+        if kind not in folders:
+            continue
+        reps = {}
+        for integ in ("adaptive", "batch"):
+            reps[integ] = rep = validate_run(folders[kind], n, seed=0, integrator=integ, jobs=1)
+            d = rep.data
+            rhs = d["replay"]["mean_rhs_evaluations"]
+            b = d["replay"].get("batch") or {}
+            diff = (f"{b['max_abs_diff']['q']:.1e}, {b['max_abs_diff']['qdot']:.1e}" if b.get("checks") else "-")
+            print(f"  {kind:12s} {n:6d} {d['replay']['integrator']:>10s} {1e3 * d['seconds_per_sample']:8.2f} {rhs:9.0f} "
+                  f"{1e6 * d['seconds_per_sample_replay'] / rhs:7.2f}  {diff:33s}", flush=True)
+
+        def verdicts(r):  # type: ignore[no-untyped-def]
+            c = r.data["constraints"]
+            return {k: e["verdict"] for k, e in {**c["per_draw"], **c["statistical"]}.items()}
+
+        same = verdicts(reps["batch"]) == verdicts(reps["adaptive"])
+        print(f"  {kind:12s} every verdict the same: {'yes' if same else 'NO'} {verdicts(reps['batch'])}")
+
+
+def closed_loop_pace(folder: Path, n: int, planning: float | None) -> None:
+    """``chaosplan validate DIR --samples n`` as a process (jobs auto), beside the planning's process time."""
+    import shutil
+    import subprocess
+
+    with tempfile.TemporaryDirectory(prefix="chaosplan-cl-") as tmp:
+        copy = Path(tmp) / "cl"
+        shutil.copytree(folder, copy)
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "chaosplan", "validate", str(copy), "--samples", str(n), "--quiet"],
+                              capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+    plan_txt = f"; planning it took {planning:.1f} s (process)" if planning is not None else ""
+    print(f"\nchaosplan validate --samples {n} of the UR5 closed loop: {wall:.1f} s (process, exit {proc.returncode}, "
+          f"load average {load:.2f} before it){plan_txt}")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs", type=Path, help="folder for the solved run folders (kept; reused when there)")
@@ -185,6 +242,9 @@ def main() -> int:
     p.add_argument("--speedup-plans", default="forward,hybrid", help="plans timed on the workers (default forward,hybrid)")
     p.add_argument("--profile-draws", type=int, default=8, help="draws profiled per plan (default 8)")
     p.add_argument("--quick", action="store_true", help="a quarter of the draws (a smoke test of the script)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="also plan configs/ur5_closed_loop.yaml and compare the integrators on it (about 30 s more)")
+    p.add_argument("--closed-loop-draws", type=int, default=1000, help="draws of the closed loop's whole validation (default 1000)")
     args = p.parse_args()
     scale = 0.25 if args.quick else 1.0
     workers = [int(w) for w in args.workers.split(",") if w.strip()]
@@ -199,8 +259,24 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="chaosplan-bench-") as tmp:
         runs = args.runs or Path(tmp)
         folders = solve(runs)
-        cost(folders, scale)
+        planning = None
+        if args.closed_loop:
+            import subprocess
+
+            cl = runs / "ur5_closed_loop"
+            if not (cl / "result.json").is_file():
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "chaosplan", "run", str(REPO / "configs" / "ur5_closed_loop.yaml"),
+                                "--out", str(cl), "--no-html"], check=True, capture_output=True)
+                planning = time.perf_counter() - t0
+                print(f"  planned ur5_closed_loop in {planning:.1f} s (process)", flush=True)
+            folders["closed_loop"] = cl
+        cost({k: v for k, v in folders.items() if k in PLANS}, scale)
         profile(folders, ["forward", "hybrid"], args.profile_draws)
+        integrators(folders, {"forward": max(16, int(DRAWS["forward"] * scale)),
+                              "closed_loop": max(16, int(64 * scale))})
+        if args.closed_loop:
+            closed_loop_pace(folders["closed_loop"], args.closed_loop_draws, planning)
         if not dask_available():
             print('\nNo speed-up measured: dask.distributed is not installed (pip install "chaosplan[distributed]")')
             return 0

@@ -136,6 +136,21 @@ def _error_norms(K: np.ndarray, h: float, X: np.ndarray, Xn: np.ndarray, rtol: f
     return out
 
 
+def _step_ends(t_eval: np.ndarray, breaks: np.ndarray, t_start: float, max_step: float) -> np.ndarray:
+    """Where the steps end: every output time after ``t_start`` and every break before the last, intervals longer than
+    ``max_step`` split evenly."""
+    t_end = float(t_eval[-1])
+    nodes = np.unique(np.concatenate([[t_start], breaks[(breaks > t_start) & (breaks < t_end)], t_eval[t_eval > t_start]]))
+    if not np.isfinite(max_step):
+        return nodes
+    pieces = [nodes[:1]]
+    for a, c in zip(nodes[:-1], nodes[1:]):
+        m = max(1, int(np.ceil((c - a) / max_step - 1e-9)))
+        pieces.append(a + (c - a) * np.arange(1, m + 1) / m if m > 1 else np.array([c]))
+        pieces[-1][-1] = c
+    return np.concatenate(pieces)
+
+
 def integrate_batch(
     dyn: _Dynamics,
     X0: np.ndarray,
@@ -164,16 +179,7 @@ def integrate_batch(
     X = np.array(X0, dtype=float)
     n, nx = X.shape
     t_eval = np.asarray(t_eval, dtype=float)
-    t_end = float(t_eval[-1])
-    b = np.asarray(breaks, dtype=float)
-    nodes = np.unique(np.concatenate([[t_start], b[(b > t_start) & (b < t_end)], t_eval[t_eval > t_start]]))
-    if np.isfinite(max_step):
-        pieces = [nodes[:1]]
-        for a, c in zip(nodes[:-1], nodes[1:]):
-            m = max(1, int(np.ceil((c - a) / max_step - 1e-9)))
-            pieces.append(a + (c - a) * np.arange(1, m + 1) / m if m > 1 else np.array([c]))
-            pieces[-1][-1] = c
-        nodes = np.concatenate(pieces)
+    nodes = _step_ends(t_eval, np.asarray(breaks, dtype=float), t_start, max_step)
     slot = np.searchsorted(nodes, t_eval)  # the node of every output time (they are nodes)
     x_out = np.empty((nodes.size, n, nx))
     dx_out = np.empty((nodes.size, n, nx))

@@ -830,6 +830,31 @@ def _local_task(tick: Callable[[int], None], spec: ReplaySpec, chunk: DrawChunk)
     return replay_chunk(spec, chunk, on_draw=tick)
 
 
+def _check_integration_arguments(integrator: str, jobs: int | None) -> None:
+    if integrator not in INTEGRATORS:
+        raise ChaosplanError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1):
+        raise ChaosplanError(f"jobs must be an integer >= 1 (or None: as many as pay), got {jobs!r}")
+
+
+def _replay_checked(spec: ReplaySpec, chunks: list[DrawChunk], engine: Engine, progress: TextIO | None, n: int, label: str,
+                    batched: bool) -> tuple[_Draws, dict[str, Any] | None]:
+    """The draws replayed, and ``validation.json``'s ``replay.batch`` (None unless ``batched``): a batched replay whose
+    checked draws lie too far from the reference is discarded and every draw replayed adaptively (its time counts)."""
+    draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, label))
+    record = _batch_record(draws, n) if batched else None
+    if record is None:
+        return draws, None
+    record["reference_tolerance"] = {"rtol": spec.rtol / CHECK_TIGHTEN, "atol": spec.atol / CHECK_TIGHTEN}
+    if record["fell_back"]:
+        if progress is not None:
+            progress.write(f"chaosplan: note: {record['fell_back']}: every draw is replayed adaptively\n")
+        first = draws
+        draws = _replay_draws(replace(spec, integrator="adaptive", check_every=0), chunks, engine, _Progress(progress, n, label))
+        draws.seconds_wall += first.seconds_wall  # the discarded attempt's time counts
+    return draws, record
+
+
 def validate_run(
     folder: str | Path,
     n_samples: int,
@@ -889,10 +914,7 @@ def validate_run(
             (:class:`RunFolderError`), or a replay that fails.
     """
     _check_validate_arguments(n_samples, confidence, grid_step, chunk_size)
-    if integrator not in INTEGRATORS:
-        raise ChaosplanError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1):
-        raise ChaosplanError(f"jobs must be an integer >= 1 (or None: as many as pay), got {jobs!r}")
+    _check_integration_arguments(integrator, jobs)
     t_start = time.perf_counter()
     run = load_run(folder)
     scn, _, traj = _finished(run)
@@ -907,30 +929,28 @@ def validate_run(
     batched = integrator == "batch" and replayer.replay_batch is not None
     spec = replace(_replay_spec(run, t, frame, rtol, atol), integrator=integrator,
                    check_every=check_every(len(chunks), checks) if batched else 0)
-    if engine is None:
-        n_jobs = auto_jobs(len(chunks), replayer.configuration_uncertain) if jobs is None else int(jobs)
-        engine = SerialEngine() if n_jobs <= 1 or len(chunks) < 2 else ProcessEngine(min(n_jobs, len(chunks)))
-    label = f"chaosplan: validate {cfg.name}"
-    draws = _replay_draws(spec, chunks, engine, _Progress(progress, n, label))
-    record = _batch_record(draws, n) if batched else None
-    if record is not None:
-        record["reference_tolerance"] = {"rtol": rtol / CHECK_TIGHTEN, "atol": atol / CHECK_TIGHTEN}
-    if record is not None and record["fell_back"]:
-        if progress is not None:
-            progress.write(f"chaosplan: note: {record['fell_back']}: every draw is replayed adaptively\n")
-        first = draws
-        draws = _replay_draws(replace(spec, integrator="adaptive", check_every=0), chunks, engine, _Progress(progress, n, label))
-        draws.seconds_wall += first.seconds_wall  # the discarded attempt's time counts
-
+    engine = engine if engine is not None else _local_engine(jobs, len(chunks), replayer)
+    draws, record = _replay_checked(spec, chunks, engine, progress, n, f"chaosplan: validate {cfg.name}", batched)
     data, arrays = _report(run, replayer, draws.X, draws.thetas, t, idx, frame, confidence, tol)
     data.update(_draws_record(n, seed, chunks, engine, draws, confidence, tol, t_start))
-    data["replay"]["mean_rhs_evaluations"] = draws.n_rhs / n
-    data["replay"]["integrator"] = "batch" if record is not None and not record["fell_back"] else "adaptive"
-    if data["replay"]["integrator"] == "batch":
-        data["replay"]["method"] = replayer.batch_method
-        data["replay"]["adaptive_method"] = replayer.method
-    data["replay"]["batch"] = record
+    _replay_fields(data["replay"], replayer, draws, n, record)
     return ValidationReport(run.path, data, arrays)
+
+
+def _local_engine(jobs: int | None, n_chunks: int, replayer: Replayer) -> Engine:
+    """This process, or ``jobs`` forked processes of this machine (None: :func:`auto_jobs`)."""
+    n_jobs = auto_jobs(n_chunks, replayer.configuration_uncertain) if jobs is None else int(jobs)
+    return SerialEngine() if n_jobs <= 1 or n_chunks < 2 else ProcessEngine(min(n_jobs, n_chunks))
+
+
+def _replay_fields(replay: dict[str, Any], replayer: Replayer, draws: _Draws, n: int, record: dict[str, Any] | None) -> None:
+    """``validation.json``'s ``replay``: the right-hand-side evaluations, which integrator ran and ``batch``."""
+    replay["mean_rhs_evaluations"] = draws.n_rhs / n
+    replay["integrator"] = "batch" if record is not None and not record["fell_back"] else "adaptive"
+    if replay["integrator"] == "batch":
+        replay["method"] = replayer.batch_method
+        replay["adaptive_method"] = replayer.method
+    replay["batch"] = record
 
 
 def _batch_record(draws: _Draws, n: int) -> dict[str, Any]:

@@ -338,3 +338,50 @@ def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp
     with pytest.raises(ChaosplanError, match="compiling kernel"):
         _built(cfg, "kernels")
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+@needs_cc
+def test_a_terminated_run_stops_its_background_compiler(tmp_path: Path) -> None:
+    """SIGTERM to ``chaosplan run`` while a kernel compiles in the background: the compiler (in a session of its own,
+    which the signal does not reach) is killed too, and no half-written library is left in the cache."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "CHAOSPLAN_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "chaosplan", "run", str(CONFIGS / "ur5_pick_place_deterministic.yaml"),
+                             "--out", str(tmp_path / "run"), "--quiet"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+    def children() -> list[int]:
+        out = []
+        for d in Path("/proc").iterdir():
+            try:
+                if d.name.isdigit() and f"PPid:\t{proc.pid}\n" in (d / "status").read_text():
+                    out.append(int(d.name))
+            except OSError:
+                continue
+        return out
+
+    deadline = time.monotonic() + 120
+    while not children() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    compilers = children()
+    assert compilers, "no background compiler started"
+    sources = {pid: _cmdline(pid) for pid in compilers}
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(30) == -signal.SIGTERM
+    time.sleep(0.5)
+    assert not [pid for pid in compilers if Path(f"/proc/{pid}").exists() and "Z" not in
+                Path(f"/proc/{pid}/status").read_text().split("State:")[1][:4]]
+    assert not [p.name for p in (tmp_path / "cache").iterdir() if p.name.endswith(".tmp")]
+    source_dirs = {Path(a).parent for args in sources.values() for a in args if a.endswith(".c")}
+    assert source_dirs and not [d for d in source_dirs if d.exists()]  # the sources' temporary folder removed
+
+
+def _cmdline(pid: int) -> list[str]:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+    except OSError:
+        return []

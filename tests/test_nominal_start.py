@@ -40,23 +40,29 @@ def test_auto_retries_from_the_nominal_plan_when_the_plan_as_configured_fails(pa
     """A first solve that fails (here made to: IPOPT's status) is retried from the nominal plan; its failure is the reason."""
     real, calls = runner._refine, []
 
+    budgets = []
+
     def failing_first(form: Any, scn: Any, broad: Any, warm_start: Any, *args: Any, **kwargs: Any) -> Any:
         calls.append(warm_start)
+        budgets.append(scn.config.solver.max_iter)
         if len(calls) == 1:
-            raise PlanningError("Maximum_Iterations_Exceeded", 3000, 0.01)
+            raise PlanningError("Maximum_Iterations_Exceeded", 1000, 0.01)
         return real(form, scn, broad, warm_start, *args, **kwargs)
 
     monkeypatch.setattr(runner, "_refine", failing_first)
-    res = solve(paper_config(True)).result
+    run = solve(paper_config(True))
+    res = run.result
     rec = res["nominal_start"]
     assert len(calls) == 2 and calls[0] is None and calls[1] is not None  # the second from the nominal plan
+    assert budgets == [runner.RETRY_BUDGET, 3000] and run.scenario.config.solver.max_iter == 3000  # config.yaml's
     assert rec["used"] and rec["passed"] and "Maximum_Iterations_Exceeded" in rec["reason"]
     assert res["success"] and res["iterations"] > rec["nominal"]["iterations"]
 
     calls.clear()
+    budgets.clear()
     with pytest.raises(PlanningError, match="Maximum_Iterations_Exceeded"):  # off: the failure is the run's
         solve(_with(paper_config(True), "off"))
-    assert len(calls) == 1
+    assert len(calls) == 1 and budgets == [3000]  # no retry follows: the configured iterations
 
 
 def test_nominal_start_on_needs_an_uncertain_plan_without_a_warm_start(paper_config: Any, scenario: Any) -> None:

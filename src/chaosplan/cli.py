@@ -13,7 +13,7 @@ import argparse
 import sys
 import warnings
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from chaosplan.errors import ChaosplanError, CheckFailedError, PlanningError
 
@@ -549,9 +549,30 @@ def _broken_pipe() -> int:
     return EXIT_BROKEN_PIPE
 
 
+def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM or SIGHUP: stop the background kernel builds (a compiler in a session of its own would outlive the
+    command otherwise; atexit does not run on a signal), then end as the signal's default action would."""
+    import os
+    import signal
+
+    from chaosplan.compiled import stop_builds
+
+    stop_builds()
+    signal.signal(signum, signal.SIG_DFL)
+    os.kill(os.getpid(), signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``chaosplan`` command; returns the exit status."""
+    import signal
+    import threading
+
     args = build_parser().parse_args(argv)
+    handled: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():  # signal handlers belong to the main thread
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(sig) == signal.SIG_DFL:
+                handled[sig] = signal.signal(sig, _terminated)
 
     def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
         print(f"chaosplan: warning: {message}", file=sys.stderr)  # one line, as the robot-data warnings
@@ -574,6 +595,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_ERROR
     finally:
         warnings.showwarning = previous
+        for sig, before in handled.items():
+            signal.signal(sig, before)
 
 
 if __name__ == "__main__":

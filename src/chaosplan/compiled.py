@@ -50,7 +50,7 @@ import casadi as ca
 
 from chaosplan.errors import ChaosplanError
 
-__all__ = ["SwitchingKernel", "cache_dir", "compiled", "compiler", "wait_for_builds"]
+__all__ = ["SwitchingKernel", "cache_dir", "compiled", "compiler", "stop_builds", "wait_for_builds"]
 
 #: The optimisation levels, best first: -O1 is 9x the virtual machine on the arm kernels (-O2 and -Os
 #: compile longer for no more); -O0 about 3-4x, in a tenth of -O1's compile time.
@@ -217,6 +217,15 @@ def _kill(proc: subprocess.Popen) -> None:
 
 
 _BUILDER = _Builder()
+
+
+def stop_builds(timeout: float = 2.0) -> None:
+    """Stop this process's background builds: the queue dropped, a running compiler killed (as at exit), and up to
+    ``timeout`` seconds for its thread to remove the compiler's temporary files."""
+    _BUILDER.stop()
+    thread = _BUILDER._thread
+    if thread is not None and thread is not threading.current_thread():
+        thread.join(timeout)
 
 
 def wait_for_builds(timeout: float | None = None) -> bool:

@@ -184,32 +184,26 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
     IPOPT's path from the straight joint line through obstacles is where the arms' plans failed
     (``scripts/benchmark_problems.py``), and each retry answers one way it went wrong:
 
-    * ``nominal_start`` (uncertain inverse plans): an uncertain UR5 NLP pushed t_f to its upper bound to get clear
-      and ended at 9.4 s with the wrist 8 cm through a 4 cm sphere between the nodes, where the nominal robot's plan
-      (0.504 s, 369 iterations) started it at 0.506 s in 125 iterations. The nominal plan is one solve of the same
-      constraints for the nominal robot (``mode: deterministic``).
     * ``box_curvature`` (inverse plans of arms with box obstacles): without the robot-box distances' curvature an
       uncertain UR5 and an uncertain xArm7 problem stopped at IPOPT's 3000 iterations within 1e-5 of feasibility; with
       it they converged in 136 and 91 iterations (it is not the default: on a third problem it led the deterministic
       plan to t_f 9.6 s, where without it the plan is 0.506 s).
+    * ``nominal_start`` (uncertain inverse plans): an uncertain UR5 NLP pushed t_f to its upper bound to get clear
+      and ended at 9.4 s with the wrist 8 cm through a 4 cm sphere between the nodes, where the nominal robot's plan
+      (0.504 s, 369 iterations) started it at 0.506 s in 125 iterations. The nominal plan is one solve of the same
+      constraints for the nominal robot (``mode: deterministic``).
 
-    ``on`` applies one from the start, ``auto`` as a retry, in that order, and the first plan whose checks pass is
-    kept (else the first one, as configured). A first plan that passes through an obstacle between the nodes is
-    not refined when a retry follows (on that UR5 problem its back-offs and doubled nodes cost 60 s and failed).
-    Every attempt's iterations and time count in the run's.
+    ``on`` applies one from the start, ``auto`` as a retry, in that order (the one-solve retry first), and the first plan whose checks pass is
+    kept (else the first one, as configured). An attempt that a retry follows stops at :data:`RETRY_BUDGET`
+    iterations, and a first plan that passes through an obstacle between the nodes is not refined then (on that
+    UR5 problem its back-offs and doubled nodes cost 60 s and failed). Every attempt's iterations and time count
+    in the run's.
 
     Returns:
         :func:`_refine`'s result, the broad phase of the plan kept, and ``result.json``'s ``nominal_start`` and
         ``box_curvature`` (None where they do not apply).
     """
-    solver = scn.config.solver
-    inverse = form.name == "inverse"
-    records: dict[str, dict[str, Any] | None] = {"nominal_start": None, "box_curvature": None}
-    if inverse and scn.uncertain and warm_start is None and solver.nominal_start != "off":
-        records["nominal_start"] = {"setting": solver.nominal_start, "used": False, "reason": None}
-    if (inverse and solver.box_curvature != "off" and form.kernels(scn) and scn.distance is not None
-            and bool(scn.distance.box_pairs.any())):
-        records["box_curvature"] = {"setting": solver.box_curvature, "used": False, "reason": None}
+    records = _retry_records(form, scn, warm_start)
     start = warm_start
     for name, record in records.items():
         if record is not None and record["setting"] == "on":
@@ -219,13 +213,25 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
             else:
                 scn = _with_box_curvature(scn)
     retries = [name for name, record in records.items() if record is not None and record["setting"] == "auto"]
-    broad = BroadPhase.of(scn, start)
+    configured = scn.config.solver.max_iter
+
+    def attempt(name: str | None, more: bool) -> tuple[tuple[Any, ...], BroadPhase | None]:
+        """One attempt: as configured (``name`` None) or with retry ``name``; stopped at the budget when ``more`` follow."""
+        s, st = _with_max_iter(scn, min(configured, RETRY_BUDGET) if more else configured), start
+        if name == "box_curvature":
+            s = _with_box_curvature(s)
+        elif name == "nominal_start":
+            st = _nominal_plan(form, s, progress, times, records[name])
+        b = BroadPhase.of(s, st)
+        return _refine(form, s, b, st, progress, times, n_grid, stop_if_through=more), b
+
+    kept, error, reason = None, None, None
     try:
-        first, error = _refine(form, scn, broad, start, progress, times, n_grid, stop_if_through=bool(retries)), None
+        kept = attempt(None, bool(retries))
     except PlanningError as exc:
-        first, error = None, exc
-    kept = (first, broad)
-    reason = str(error) if first is None else (f"dense_grid: {describe_break(first[4]['broken'][0])}" if first[4]["broken"] else None)
+        error, reason = exc, str(exc)
+    if kept is not None and kept[0][4]["broken"]:
+        reason = f"dense_grid: {describe_break(kept[0][4]['broken'][0])}"
     for k, name in enumerate(retries if reason is not None else []):
         record = records[name]
         assert record is not None
@@ -233,24 +239,46 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
         if progress is not None:
             progress.write(f"  the plan failed ({reason}): solving again with solver.{name} (auto)\n")
         try:
-            if name == "nominal_start":
-                retry_scn, retry_start = scn, _nominal_plan(form, scn, progress, times, record)
-            else:
-                retry_scn, retry_start = _with_box_curvature(scn), start
-            retry_broad = BroadPhase.of(retry_scn, retry_start)
-            out = _refine(form, retry_scn, retry_broad, retry_start, progress, times, n_grid, stop_if_through=k + 1 < len(retries))
+            out = attempt(name, k + 1 < len(retries))
         except PlanningError as exc:
             record.update(passed=False, error=str(exc))
             reason = str(exc)
             continue
-        record["passed"] = not out[4]["broken"]
+        record["passed"] = not out[0][4]["broken"]
         if record["passed"]:
-            kept = (out, retry_broad)
+            kept = out
             break
-        reason = f"dense_grid: {describe_break(out[4]['broken'][0])}"
-    if kept[0] is None:
-        raise error from None  # the plan as configured failed, and every retry: its failure is the run's
-    return kept[0], kept[1], records
+        reason = f"dense_grid: {describe_break(out[0][4]['broken'][0])}"
+    if kept is None:
+        raise error from None  # the plan as configured failed (within the budget), and every retry: its failure is the run's
+    return (_with_max_iter(kept[0][0], configured), *kept[0][1:]), kept[1], records  # config.yaml: the configured max_iter
+
+
+def _retry_records(form: Any, scn: Scenario, warm_start: Plan | None) -> dict[str, dict[str, Any] | None]:
+    """``result.json``'s ``box_curvature`` and ``nominal_start`` before the solve (None where they do not apply), in the
+    order of the retries: the one-solve retry first."""
+    solver, inverse = scn.config.solver, form.name == "inverse"
+    records: dict[str, dict[str, Any] | None] = {"box_curvature": None, "nominal_start": None}
+    if (inverse and solver.box_curvature != "off" and form.kernels(scn) and scn.distance is not None
+            and bool(scn.distance.box_pairs.any())):
+        records["box_curvature"] = {"setting": solver.box_curvature, "used": False, "reason": None}
+    if inverse and scn.uncertain and warm_start is None and solver.nominal_start != "off":
+        records["nominal_start"] = {"setting": solver.nominal_start, "used": False, "reason": None}
+    return records
+
+
+#: The iterations of an attempt that a retry follows (``solver.nominal_start``, ``solver.box_curvature``: ``auto``), at
+#: most: the benchmark's plans that converged took 60-700 iterations, the ones that failed ran to 3000 (200 s on a
+#: loaded machine) before a retry that converged in about a hundred.
+RETRY_BUDGET = 1000
+
+
+def _with_max_iter(scn: Scenario, max_iter: int) -> Scenario:
+    """``scn`` with ``solver.max_iter`` set to ``max_iter``."""
+    solver = scn.config.solver
+    if max_iter == solver.max_iter:
+        return scn
+    return dataclasses.replace(scn, config=scn.config.model_copy(update={"solver": solver.model_copy(update={"max_iter": max_iter})}))
 
 
 def _with_box_curvature(scn: Scenario) -> Scenario:

@@ -36,32 +36,7 @@ CONFIGS = REPO / "configs"
 RTOL = ATOL = 1e-10
 BATCH_CHECK_FACTOR = validation.BATCH_CHECK_FACTOR  # what validate_run accepts
 
-
-def planar(**controller: Any) -> dict[str, Any]:
-    """A closed-loop 2-link transfer for an uncertain payload (as tests/test_closed_loop.py's)."""
-    return {
-        "name": "cl_planar",
-        "robot": {"urdf": "planar_2link"},
-        "formulation": "closed_loop",
-        "mode": "uncertain",
-        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip", "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
-        "gpc": {"order": 2, "rule": "roots"},
-        "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
-        "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21},
-        "objective": {"terms": {"effort": 1.0}},
-        "terminal": {"hard_mean": True, "error": "q", "frame": "tip"},
-        "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal", **controller},
-        "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}},
-    }
-
-
-def ur5(**controller: Any) -> dict[str, Any]:
-    d = planar(**controller)
-    d.update(robot={"urdf": "erd:ur5"}, task={"q0": [0.0, -1.2, 1.2, -1.5, -1.5, 0.0], "qf": [1.0, -1.4, 1.5, -1.6, -1.5, 0.5], "t_f": 2.0})
-    d["uncertainty"]["parameters"][0]["frame"] = "tool0"
-    d["constraints"] = {}
-    d["terminal"]["frame"] = "tool0"
-    return d
+from test_closed_loop import planar, ur5  # noqa: E402  (the closed-loop transfers of those tests)
 
 
 def _scenario(d: dict[str, Any]) -> Any:

@@ -24,10 +24,10 @@ and, where every point's robot carries states of its own and the NLP does grow w
 
 The base case (``base_config``): the UR5 workcell's start and goal, payload mass U(mean 2, std 0.5) kg at
 ``tool0`` on gPC order 2 and 3 points, 12 control points of degree 5, 61 nodes, its floor half-space on the
-tool and the wrist, and 2 spheres near the line (``BASE_OBSTACLES``) in place of its crate and bin. Every
-arm's config is normalised the same way: one uncertain parameter (the config's first), no scene, no broad
-phase (every pair in the NLP, so that every obstacle's rows are there), self-collision off (its pairs would
-be a constant that hides the obstacles' growth).
+tool and the wrist, and 2 spheres near the line (``BASE_OBSTACLES``; ``--base-obstacles K`` sets it) in place
+of its crate and bin. Every arm's config is normalised the same way: one uncertain parameter (the config's
+first), no scene, no broad phase (every pair in the NLP, so that every obstacle's rows are there),
+self-collision off (its pairs would be a constant that hides the obstacles' growth).
 
 The spheres (``spheres_near_line``): sphere ``i`` of ``k`` stands beside the point of the hand's path along
 the joint-space line from ``task.q0`` to ``task.qf`` (the solver's start) at s = (i + 1/2) / k, in a
@@ -68,7 +68,7 @@ obstacle is active), ``refinement_rounds``, ``load`` (the 1-minute load average 
 ``repeat`` (its runs), ``runs`` (every run's figures) and ``error``.
 
 Usage: python scripts/benchmark_growth.py [--quick] [--only points,joints,obstacles,nodes,points_cl]
-       [--json FILE] [--out DIR] [--repeat N] [--timeout S]
+       [--json FILE] [--out DIR] [--repeat N] [--timeout S] [--base-obstacles K]
 """
 
 from __future__ import annotations
@@ -169,14 +169,14 @@ def base_config(arm: str = BASE_ARM, n_obstacles: int = BASE_OBSTACLES) -> dict[
     return c
 
 
-def points_config(n_params: int) -> dict[str, Any]:
+def points_config(n_params: int, n_obstacles: int = BASE_OBSTACLES) -> dict[str, Any]:
     """The base case with ``n_params`` uncertain parameters (1-4): n_cp = 3^n_p on the tensor roots of order 2."""
     extra = [{"name": f"{link}_scale", "kind": "link_scale", "link": link,
               "distribution": {"type": "uniform", "mean": 1.0, "std": LINK_SCALE_STD}} for link in LINK_SCALES]
     params = _load(ARM_CONFIGS[BASE_ARM])["uncertainty"]["parameters"] + extra
     if not 1 <= n_params <= len(params):
         raise ValueError(f"points: 1 to {len(params)} uncertain parameters, not {n_params}")
-    c = base_config()
+    c = base_config(n_obstacles=n_obstacles)
     c["uncertainty"]["parameters"] = params[:n_params]
     c["name"] = f"growth_{BASE_ARM}_params{n_params}"
     return c
@@ -191,12 +191,13 @@ def closed_loop_config(n_cp: int) -> dict[str, Any]:
     return c
 
 
-def config_for(axis: str, size: Any) -> dict[str, Any]:
-    """The config of one point: ``axis`` grown to ``size``, the rest the base case's."""
+def config_for(axis: str, size: Any, base_obstacles: int = BASE_OBSTACLES) -> dict[str, Any]:
+    """The config of one point: ``axis`` grown to ``size``, the rest the base case's (with ``base_obstacles``
+    spheres where the obstacles are not the axis)."""
     if axis == "points":
-        return points_config(int(size))
+        return points_config(int(size), base_obstacles)
     if axis == "joints":
-        return base_config(str(size))
+        return base_config(str(size), base_obstacles)
     if axis == "obstacles":
         c = base_config(n_obstacles=int(size))
         c["name"] = f"growth_{BASE_ARM}_obstacles{int(size)}"
@@ -204,7 +205,7 @@ def config_for(axis: str, size: Any) -> dict[str, Any]:
     if axis == "nodes":
         if int(size) % 2 == 0 or int(size) < 3:
             raise ValueError(f"nodes: an odd number of at least 3 (composite Simpson), not {size}")
-        c = base_config()
+        c = base_config(n_obstacles=base_obstacles)
         c["trajectory"]["n_nodes"] = int(size)
         c["name"] = f"growth_{BASE_ARM}_nodes{int(size)}"
         return c
@@ -306,13 +307,14 @@ def _ok(rows: list[dict[str, Any]], axis: str) -> list[dict[str, Any]]:
 
 
 def fits(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per axis: the exponent of every y of ``Y_KEYS`` over the successful points, and how many points it is of."""
+    """Per axis: the exponent of every y of ``Y_KEYS`` over the successful points of x > 0 (``n_fit``), and how
+    many points of x > 0 there are (``n_points``: the difference failed)."""
     out: dict[str, dict[str, Any]] = {}
     for axis, xkey in AXES.items():
-        every = [r for r in rows if r["axis"] == axis]
+        every = [r for r in rows if r["axis"] == axis and (r[xkey] or 0) > 0]  # log x: the obstacle-free point is not fitted
         if not every:
             continue
-        ok = [r for r in _ok(rows, axis) if (r[xkey] or 0) > 0]
+        ok = [r for r in every if r["success"]]
         out[axis] = dict(x=xkey, n_fit=len(ok), n_points=len(every),
                          **{y: fit_exponent([r[xkey] for r in ok], [r.get(y) for r in ok]) for y in Y_KEYS})
     return out
@@ -375,12 +377,13 @@ def _median(xs: list[Any]) -> float | None:
     return float(np.median(xs)) if xs else None
 
 
-def measure(axis: str, size: Any, work: Path, timeout: float, repeat: int = 1) -> dict[str, Any]:
+def measure(axis: str, size: Any, work: Path, timeout: float, repeat: int = 1,
+            base_obstacles: int = BASE_OBSTACLES) -> dict[str, Any]:
     """Plan the point ``(axis, size)`` in ``chaosplan run`` child processes, ``repeat`` of them if the first took
     less than ``REPEAT_UNDER`` seconds; its row (see the module's docstring): the medians of the times and peaks
     over the runs, the rest from the first run, every run's figures in ``runs``. The point fails when any of its
     runs does not exit 0."""
-    cfg = config_for(axis, size)
+    cfg = config_for(axis, size, base_obstacles)
     folder = work / axis / str(size)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "config.yaml"
@@ -453,6 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write one row per point to this file")
     ap.add_argument("--out", default=None, help="keep the run folders here (default: a temporary folder, removed)")
     ap.add_argument("--timeout", type=float, default=3000.0, help="per run [s]")
+    ap.add_argument("--base-obstacles", type=int, default=BASE_OBSTACLES,
+                    help=f"spheres of the base case, where the obstacles are not the axis ({BASE_OBSTACLES})")
     ap.add_argument("--repeat", type=int, default=None, help="runs per point while the first took under a minute, their medians reported (default 3; --quick: 1)")
     a = ap.parse_args(argv)
     axes = [x for x in a.only.split(",") if x]
@@ -465,14 +470,14 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--repeat: at least 1")
     work = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="chaosplan_growth_"))
     work.mkdir(parents=True, exist_ok=True)
-    print(f"benchmark_growth: {', '.join(f'{x} {list(sizes[x])}' for x in axes)}, {repeat} run{'s' if repeat > 1 else ''}"
-          f" a point; {machine()}", flush=True)
+    print(f"benchmark_growth: {', '.join(f'{x} {list(sizes[x])}' for x in axes)}, {a.base_obstacles} spheres in the base case,"
+          f" {repeat} run{'s' if repeat > 1 else ''} a point; {machine()}", flush=True)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     print(table([]), flush=True)
     for axis in axes:
         for size in sizes[axis]:
-            row = measure(axis, size, work, a.timeout, repeat)
+            row = measure(axis, size, work, a.timeout, repeat, a.base_obstacles)
             rows.append(row)
             print(table([row]).split("\n")[-1], flush=True)
             if a.json:

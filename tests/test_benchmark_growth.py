@@ -108,6 +108,8 @@ def test_every_point_is_what_its_axis_says(configs: dict[tuple[str, Any], dict[s
         if axis != "obstacles":
             assert c["constraints"]["obstacles"] == base["constraints"]["obstacles"]
     assert bg.config_for("obstacles", 5) == bg.config_for("obstacles", 5)  # no randomness
+    assert bg.config_for("joints", "panda", base_obstacles=0)["constraints"]["obstacles"] == []
+    assert len(bg.config_for("nodes", 31, base_obstacles=5)["constraints"]["obstacles"]) == 5
     with pytest.raises(ValueError, match="odd"):
         bg.config_for("nodes", 60)
 

@@ -47,8 +47,9 @@ the NLP's size and ``t_f`` are the run's ``result.json``. ``s_per_iter`` = ``sol
 iteration counts change from one size to the next, the cost of an iteration shows the growth of the work. A
 point whose first run took less than ``REPEAT_UNDER`` seconds is run ``--repeat`` times (3) and reports the
 medians of its times and peaks; the slower ones run once. A point any of whose runs does not exit 0 is shown
-as failed with its exit status and the last line it printed, and stays out of the fits, which say over how
-many of the points they are.
+as failed with its exit status and the last line it printed (a run stopped at ``--timeout``, 90 minutes: the
+iterations and IPOPT seconds its progress lines had reached, ``progress``), and stays out of the fits, which
+say over how many of the points they are.
 
 The fits (``fit_exponent``): the least-squares slope b of log y against log x, y = a x^b, for y = solve_s,
 s_per_iter, process_s and peak_mb, x = n_cp, the number of joints, of obstacles (k >= 1) or of nodes. For
@@ -65,7 +66,8 @@ most of it in the closed loop's 27 points. ``--only`` takes a comma-separated li
 ``status``, ``success``, ``solve_s``, ``iterations``, ``s_per_iter``, ``process_s``, ``peak_mb``, ``t_f``,
 ``collision_margin`` (the least distance less the collision margin on the run's dense grid: about 0 when an
 obstacle is active), ``refinement_rounds``, ``load`` (the 1-minute load average at the point's start),
-``repeat`` (its runs), ``runs`` (every run's figures) and ``error``.
+``repeat`` (its runs), ``runs`` (every run's figures), ``error`` and, for a run stopped before its
+``result.json``, ``iterations_done`` and ``solve_s_done``.
 
 Usage: python scripts/benchmark_growth.py [--quick] [--only points,joints,obstacles,nodes,points_cl]
        [--json FILE] [--out DIR] [--repeat N] [--timeout S] [--base-obstacles K]
@@ -77,6 +79,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -351,6 +354,26 @@ def _sizes(cfg: dict[str, Any]) -> dict[str, Any]:
                 n_pairs=0 if scn.distance is None else int(scn.distance.n_pairs), n_nodes=int(cfg["trajectory"]["n_nodes"]))
 
 
+_ITER_LINE = re.compile(r"^\s*iter\s+(\d+)\s.*\[\s*([0-9.]+) s\]\s*$")
+
+
+def progress(log: Path) -> tuple[int, float] | None:
+    """The IPOPT iterations and seconds a run's progress lines (``iter N ... [T s]``) say it had done: over every
+    solve in the log (a solve starts at ``iter 0``), the last N and T of each, summed. ``None`` without such lines.
+    What a run stopped at ``--timeout`` did, which its missing ``result.json`` cannot say."""
+    done: list[tuple[int, float]] = []
+    for line in log.read_text(errors="replace").splitlines():
+        m = _ITER_LINE.match(line)
+        if m is None:
+            continue
+        n, t = int(m.group(1)), float(m.group(2))
+        if n == 0 or not done:
+            done.append((n, t))
+        else:
+            done[-1] = (n, t)
+    return (sum(n for n, _ in done), sum(t for _, t in done)) if done else None
+
+
 def _run_once(path: Path, folder: Path, work: Path, timeout: float) -> dict[str, Any]:
     """One ``chaosplan run`` of the config at ``path`` into ``folder`` with an empty kernel cache: its figures."""
     shutil.rmtree(folder, ignore_errors=True)
@@ -369,6 +392,10 @@ def _run_once(path: Path, folder: Path, work: Path, timeout: float) -> dict[str,
                collision_margin=(r.get("margins_dense") or r.get("margins") or {}).get("collision"))
     if rc != 0:
         out["error"] = _last_line(folder / "run.log")
+        if not r:
+            done = progress(folder / "run.log")
+            if done is not None:
+                out["iterations_done"], out["solve_s_done"] = done
     return out
 
 
@@ -403,8 +430,12 @@ def measure(axis: str, size: Any, work: Path, timeout: float, repeat: int = 1,
     row["s_per_iter"] = _median(per)
     row["runs"] = runs
     if failed:
-        row["status"] = failed[0]["status"] or row["status"]
+        row["status"] = failed[0]["status"] or ("stopped at the timeout" if failed[0]["exit"] == -9 else None)
         row["error"] = failed[0].get("error", "")
+        if failed[0].get("iterations_done"):
+            row["iterations_done"], row["solve_s_done"] = failed[0]["iterations_done"], failed[0]["solve_s_done"]
+            row["error"] = (f"{row['iterations_done']} iterations in {row['solve_s_done']:.0f} s of IPOPT when stopped"
+                            f" ({row['solve_s_done'] / row['iterations_done']:.2f} s per iteration); {row['error']}")
     return row
 
 
@@ -455,7 +486,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(AXES), help="the axes, of " + ",".join(AXES))
     ap.add_argument("--json", default=None, help="write one row per point to this file")
     ap.add_argument("--out", default=None, help="keep the run folders here (default: a temporary folder, removed)")
-    ap.add_argument("--timeout", type=float, default=3000.0, help="per run [s]")
+    ap.add_argument("--timeout", type=float, default=5400.0, help="per run [s]")
     ap.add_argument("--base-obstacles", type=int, default=BASE_OBSTACLES,
                     help=f"spheres of the base case, where the obstacles are not the axis ({BASE_OBSTACLES})")
     ap.add_argument("--repeat", type=int, default=None, help="runs per point while the first took under a minute, their medians reported (default 3; --quick: 1)")

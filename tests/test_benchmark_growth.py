@@ -78,6 +78,21 @@ def test_a_failed_point_is_shown_and_left_out_of_the_fit() -> None:
     assert "fit over" in bg.exponents(rows) and "   3 of 4 " in bg.exponents(rows)
 
 
+def test_progress_reads_what_a_stopped_run_had_done(tmp_path: Path) -> None:
+    log = tmp_path / "run.log"
+    log.write_text("chaosplan: growth: closed_loop dynamics\n  NLP: 10 variables, 10 constraints (built in 1.00 s)\n"
+                   "  iter    0  objective  2.47e+03  infeasibility 1.88e-03  [  2.48 s]\n"
+                   "  iter    1  objective  2.45e+03  infeasibility 2.25e-02  [  5.41 s]\n"
+                   "  iter   88  objective  3.53e+02  infeasibility 1.00e-08  [198.11 s]\n"
+                   "  IPOPT: Solve_Succeeded after 88 iterations in 198.11 s\n"
+                   "  dense grid (801 times): 5 broken: solving again from the plan (refinement round 1)\n"
+                   "  iter    0  objective  3.53e+02  infeasibility 6.56e-01  [  0.56 s]\n"
+                   "  iter   12  objective  3.53e+02  infeasibility 1.00e-03  [ 20.00 s]\n")
+    assert bg.progress(log) == (100, pytest.approx(218.11))
+    log.write_text("chaosplan: error: task.q0: expected 6 values\n")
+    assert bg.progress(log) is None
+
+
 @pytest.fixture(scope="module")
 def configs() -> dict[tuple[str, Any], dict[str, Any]]:
     return {(axis, s): bg.config_for(axis, s) for axis, sizes in bg.SIZES.items() for s in sizes}

@@ -19,8 +19,8 @@ One time-optimal inverse plan of the UR5 is grown along one size at a time, the 
 and, where every point's robot carries states of its own and the NLP does grow with n_cp:
 
 * ``points_cl``: ``configs/ur5_closed_loop.yaml`` as bundled (computed torque, gains planned, 41 nodes, no
-  obstacles) on n_cp = 3, 9, 27 Gauss points of its one parameter (``gpc.n_points``; n_b stays 3). 81 points
-  would take hours.
+  obstacles) on n_cp = 3, 9, 18 Gauss points of its one parameter (``gpc.n_points``; n_b stays 3). 27 points
+  ran at 24 s an iteration on this machine at load 3.5, about an hour for the run; 81 would take many.
 
 The base case (``base_config``): the UR5 workcell's start and goal, payload mass U(mean 2, std 0.5) kg at
 ``tool0`` on gPC order 2 and 3 points, 12 control points of degree 5, 61 nodes, its floor half-space on the
@@ -59,7 +59,7 @@ the obstacles also the collision part of an iteration, s_per_iter(k) - s_per_ite
 
 ``--quick`` runs 2 or 3 sizes of each axis once (about 6 minutes); the full run (20 points) takes the better
 part of an hour on this project's 2-core machine (docs/benchmarks_arms.md, "Growth with the problem's size"),
-most of it in the closed loop's 27 points. ``--only`` takes a comma-separated list of the axes.
+most of it in the closed loop's 18 points. ``--only`` takes a comma-separated list of the axes.
 ``--json FILE`` writes a JSON list, one row per point, rewritten after each: ``axis``, ``size``, ``arm``,
 ``n_joints``, ``n_params``, ``n_b``, ``n_cp``, ``n_obstacles``, ``n_pairs``, ``n_nodes`` (as configured;
 ``n_nodes_final`` after the refinement's node doublings), ``n_variables``, ``n_constraints``, ``exit``,
@@ -118,7 +118,7 @@ SIZES: dict[str, tuple[Any, ...]] = {
     "joints": ("planar", "ur5", "panda"),
     "obstacles": (0, 1, 2, 5, 10, 20),
     "nodes": (31, 61, 91, 121),
-    "points_cl": (3, 9, 27),  # the closed loop's n_cp (gpc.n_points, one parameter): 81 would take hours
+    "points_cl": (3, 9, 18),  # the closed loop's n_cp (gpc.n_points, one parameter): 27 take about an hour, 81 many
 }
 QUICK_SIZES: dict[str, tuple[Any, ...]] = {
     "points": (1, 2),

@@ -40,10 +40,11 @@ line clears every sphere, so the problem stays feasible at any k: what grows is 
 (``collision_margin`` in the rows says whether the plan touches one).
 
 Every run is one ``chaosplan run CONFIG --out DIR --no-plots --no-html`` child process with an empty kernel
-cache and one thread, through ``scripts/benchmark_problems.py``'s runner (``run_child``: its wall time is
-``process_s``, its resident high-water mark ``VmHWM``, read from ``/proc`` while it runs, is ``peak_mb``);
-``solve_s`` (IPOPT with its derivative evaluations), ``iterations`` (both summed over the refinement rounds),
-the NLP's size and ``t_f`` are the run's ``result.json``. ``s_per_iter`` = ``solve_s / iterations``: IPOPT's
+cache and one thread, through ``scripts/benchmark_problems.py``'s runner (``run_child``): its wall time is
+``process_s``, its user and system CPU seconds are ``cpu_s`` (``RUSAGE_CHILDREN`` before and after it: the
+measure of its work that another job on the machine inflates least), its resident high-water mark
+``VmHWM``, read from ``/proc`` while it runs, is ``peak_mb``; ``solve_s`` (IPOPT's wall time with its
+derivative evaluations), ``iterations`` (both summed over the refinement rounds), the NLP's size and ``t_f`` are the run's ``result.json``. ``s_per_iter`` = ``solve_s / iterations``: IPOPT's
 iteration counts change from one size to the next, the cost of an iteration shows the growth of the work. A
 point whose first run took less than ``REPEAT_UNDER`` seconds is run ``--repeat`` times (3) and reports the
 medians of its times and peaks; the slower ones run once. A point any of whose runs does not exit 0 is shown
@@ -52,7 +53,7 @@ iterations and IPOPT seconds its progress lines had reached, ``progress``), and 
 say over how many of the points they are.
 
 The fits (``fit_exponent``): the least-squares slope b of log y against log x, y = a x^b, for y = solve_s,
-s_per_iter, process_s and peak_mb, x = n_cp, the number of joints, of obstacles (k >= 1) or of nodes. For
+s_per_iter, process_s, cpu_s and peak_mb, x = n_cp, the number of joints, of obstacles (k >= 1) or of nodes. For
 the obstacles also the collision part of an iteration, s_per_iter(k) - s_per_iter(0), against k
 (``collision_growth``): the issue asks that it grow no faster than linearly, which the run states with
 ``LINEAR_TOLERANCE`` of slack for a noisy machine.
@@ -63,7 +64,7 @@ most of it in the closed loop's 18 points. ``--only`` takes a comma-separated li
 ``--json FILE`` writes a JSON list, one row per point, rewritten after each: ``axis``, ``size``, ``arm``,
 ``n_joints``, ``n_params``, ``n_b``, ``n_cp``, ``n_obstacles``, ``n_pairs``, ``n_nodes`` (as configured;
 ``n_nodes_final`` after the refinement's node doublings), ``n_variables``, ``n_constraints``, ``exit``,
-``status``, ``success``, ``solve_s``, ``iterations``, ``s_per_iter``, ``process_s``, ``peak_mb``, ``t_f``,
+``status``, ``success``, ``solve_s``, ``iterations``, ``s_per_iter``, ``process_s``, ``cpu_s``, ``peak_mb``, ``t_f``,
 ``collision_margin`` (the least distance less the collision margin on the run's dense grid: about 0 when an
 obstacle is active), ``refinement_rounds``, ``load`` (the 1-minute load average at the point's start),
 ``repeat`` (its runs), ``runs`` (every run's figures), ``error`` and, for a run stopped before its
@@ -80,6 +81,7 @@ import json
 import math
 import os
 import re
+import resource
 import shutil
 import sys
 import tempfile
@@ -137,7 +139,7 @@ STEP = 0.01  # [m] a sphere is moved out from the hand's path in these steps
 MAX_OFFSET = 0.4  # [m] beyond its radius, at most
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 LINEAR_TOLERANCE = 0.15  # the collision part's exponent may exceed 1 by this much and still count as linear (noise)
-Y_KEYS = ("solve_s", "s_per_iter", "process_s", "peak_mb")
+Y_KEYS = ("solve_s", "s_per_iter", "process_s", "cpu_s", "peak_mb")
 
 
 # ---------------------------------------------------------------------------- configs
@@ -380,13 +382,16 @@ def _run_once(path: Path, folder: Path, work: Path, timeout: float) -> dict[str,
     folder.mkdir(parents=True)
     cache = Path(tempfile.mkdtemp(prefix="kernels_", dir=work))
     run = folder / "run"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)  # the children run one at a time: the difference is this one's
     rc, wall, peak = run_child([sys.executable, "-m", "chaosplan", "run", str(path), "--out", str(run), "--no-plots", "--no-html"],
                                _env(cache), timeout, folder / "run.log")
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     shutil.rmtree(cache, ignore_errors=True)
     res = run / "result.json"
     r = json.loads(res.read_text()) if res.is_file() else {}
     nlp, ref = r.get("nlp") or {}, r.get("refinement") or {}
-    out = dict(exit=rc, process_s=wall, peak_mb=peak, status=r.get("status"), solve_s=r.get("solve_time"),
+    out = dict(exit=rc, process_s=wall, cpu_s=cpu, peak_mb=peak, status=r.get("status"), solve_s=r.get("solve_time"),
                iterations=r.get("iterations"), t_f=r.get("t_f"), n_variables=nlp.get("n_variables"),
                n_constraints=nlp.get("n_constraints"), n_nodes_final=ref.get("n_nodes"), refinement_rounds=ref.get("rounds"),
                collision_margin=(r.get("margins_dense") or r.get("margins") or {}).get("collision"))
@@ -425,7 +430,7 @@ def measure(axis: str, size: Any, work: Path, timeout: float, repeat: int = 1,
     row.update({k: first[k] for k in ("status", "iterations", "t_f", "n_variables", "n_constraints", "n_nodes_final",
                                       "refinement_rounds", "collision_margin")})
     row.update(exit=failed[0]["exit"] if failed else 0, success=not failed, repeat=len(runs),
-               **{k: _median([x[k] for x in runs]) for k in ("solve_s", "process_s", "peak_mb")})
+               **{k: _median([x[k] for x in runs]) for k in ("solve_s", "process_s", "cpu_s", "peak_mb")})
     per = [x["solve_s"] / x["iterations"] for x in runs if x["solve_s"] and x["iterations"]]
     row["s_per_iter"] = _median(per)
     row["runs"] = runs
@@ -449,14 +454,14 @@ def _f(x: Any, fmt: str = ".2f") -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     """One line per point, by axis and size; a failed point says so with its exit status."""
     L = [f"{'axis':9} {'size':>6} {'arm':6} {'joints':>6} {'n_p':>3} {'n_b':>3} {'n_cp':>4} {'obst':>4} {'pairs':>5}"
-         f" {'nodes':>5} {'vars':>6} {'cons':>6} {'exit':>4} {'runs':>4} {'iter':>5} {'solve_s':>8} {'s/iter':>7} {'process_s':>9}"
+         f" {'nodes':>5} {'vars':>6} {'cons':>6} {'exit':>4} {'runs':>4} {'iter':>5} {'solve_s':>8} {'s/iter':>7} {'process_s':>9} {'cpu_s':>7}"
          f" {'peak_mb':>7} {'t_f':>7} {'coll margin':>11} {'load':>5}"]
     for r in rows:
         nodes = str(r["n_nodes"]) + ("*" if r.get("n_nodes_final") not in (None, r["n_nodes"]) else "")
         L.append(f"{r['axis']:9} {str(r['size']):>6} {r['arm']:6} {r['n_joints']:>6} {r['n_params']:>3} {_f(r.get('n_b'), 'd'):>3}"
                  f" {r['n_cp']:>4} {r['n_obstacles']:>4} {r['n_pairs']:>5} {nodes:>5} {_f(r.get('n_variables'), 'd'):>6}"
                  f" {_f(r.get('n_constraints'), 'd'):>6} {r['exit']:>4} {r.get('repeat', 1):>4} {_f(r.get('iterations'), 'd'):>5} {_f(r.get('solve_s')):>8}"
-                 f" {_f(r.get('s_per_iter'), '.3f'):>7} {r['process_s']:>9.2f} {r['peak_mb']:>7.0f} {_f(r.get('t_f'), '.4f'):>7}"
+                 f" {_f(r.get('s_per_iter'), '.3f'):>7} {r['process_s']:>9.2f} {_f(r.get('cpu_s')):>7} {r['peak_mb']:>7.0f} {_f(r.get('t_f'), '.4f'):>7}"
                  f" {_f(r.get('collision_margin'), '.4f'):>11} {r['load']:>5.2f}"
                  + ("" if r["success"] else f"  FAILED: {r.get('status') or ''} {r.get('error', '')}".rstrip()))
     return "\n".join(L)

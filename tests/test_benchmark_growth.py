@@ -42,7 +42,7 @@ def _row(axis: str, size: Any, success: bool = True, **kw: Any) -> dict[str, Any
     r = dict(axis=axis, size=size, arm="ur5", n_joints=6, n_params=1, n_b=3, n_cp=3, n_obstacles=2, n_pairs=16, n_nodes=61,
              n_nodes_final=61, repeat=1, n_variables=1000, n_constraints=3000, exit=0 if success else 3, success=success,
              status="Solve_Succeeded" if success else "Infeasible_Problem_Detected", iterations=50, solve_s=5.0, s_per_iter=0.1,
-             process_s=8.0, peak_mb=300.0, t_f=1.0, collision_margin=0.0, load=1.0)
+             process_s=8.0, cpu_s=6.0, peak_mb=300.0, t_f=1.0, collision_margin=0.0, load=1.0)
     r.update(kw)
     return r
 
@@ -64,7 +64,7 @@ def test_collision_growth_tells_linear_from_faster() -> None:
 
 
 def test_a_failed_point_is_shown_and_left_out_of_the_fit() -> None:
-    rows = [_row("nodes", n, n_nodes=n, solve_s=0.01 * n, s_per_iter=0.0002 * n, process_s=0.02 * n, peak_mb=2.0 * n)
+    rows = [_row("nodes", n, n_nodes=n, solve_s=0.01 * n, s_per_iter=0.0002 * n, process_s=0.02 * n, cpu_s=0.015 * n, peak_mb=2.0 * n)
             for n in (31, 61, 91)]
     rows.append(_row("nodes", 121, success=False, exit=-9, n_nodes=121, solve_s=900.0, s_per_iter=0.3,
                      error="IPOPT: Maximum_Iterations_Exceeded"))

@@ -58,9 +58,9 @@ the obstacles also the collision part of an iteration, s_per_iter(k) - s_per_ite
 (``collision_growth``): the issue asks that it grow no faster than linearly, which the run states with
 ``LINEAR_TOLERANCE`` of slack for a noisy machine.
 
-``--quick`` runs 2 or 3 sizes of each axis once (about 6 minutes); the full run (20 points) takes the better
-part of an hour on this project's 2-core machine (docs/benchmarks_arms.md, "Growth with the problem's size"),
-most of it in the closed loop's 18 points. ``--only`` takes a comma-separated list of the axes.
+``--quick`` runs 2 or 3 sizes of each axis once (about 6 minutes); the full run (20 points) took 30 minutes
+on this project's 2-core machine with another job beside it at load 3-5 (docs/benchmarks_arms.md, "Growth
+with the problem's size"), 20 of them in the closed loop's 9 and 18 points. ``--only`` takes a comma-separated list of the axes.
 ``--json FILE`` writes a JSON list, one row per point, rewritten after each: ``axis``, ``size``, ``arm``,
 ``n_joints``, ``n_params``, ``n_b``, ``n_cp``, ``n_obstacles``, ``n_pairs``, ``n_nodes`` (as configured;
 ``n_nodes_final`` after the refinement's node doublings), ``n_variables``, ``n_constraints``, ``exit``,

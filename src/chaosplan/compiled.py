@@ -154,6 +154,7 @@ class _Builder:
         self._pending: set[Path] = set()
         self._running: subprocess.Popen | None = None
         self._thread: threading.Thread | None = None
+        self._working = False  # set and cleared under the lock: a job queued while it is True will be taken
         self._stopped = False
         self._seq = 0
         atexit.register(self.stop)
@@ -166,7 +167,8 @@ class _Builder:
             self._pending.add(lib)
             self._seq += 1
             heapq.heappush(self._queue, (len(LEVELS) - 1 - LEVELS.index(level), -self._seq, source, name, lib, cc, level))
-            if self._thread is None or not self._thread.is_alive():
+            if not self._working:
+                self._working = True
                 self._thread = threading.Thread(target=self._work, name="chaosplan-compile", daemon=True)
                 self._thread.start()
 
@@ -174,6 +176,7 @@ class _Builder:
         while True:
             with self._lock:
                 if not self._queue or self._stopped:
+                    self._working = False
                     self._pending.clear()
                     self._lock.notify_all()
                     return

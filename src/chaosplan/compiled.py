@@ -127,7 +127,7 @@ def compiled(fn: ca.Function, build: bool) -> ca.Function | None:
     if cc is None:
         return None
     source = _source(fn)
-    for level in LEVELS:
+    for level in LEVELS[:1] if build else LEVELS:  # building: nothing less than -O1 will do
         lib = _library(source, fn.name(), cc, level)
         if lib.exists():
             return ca.external(fn.name(), str(lib))
@@ -270,6 +270,16 @@ class SwitchingKernel(ca.Callback):
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for this kernel's background builds; True when none is left (then the next evaluation runs the best)."""
         return _BUILDER.wait([lib for _, lib in self._libs], timeout)
+
+    @property
+    def best(self) -> bool:
+        """Whether it runs the best level already (then nothing is built, and the callback is not needed)."""
+        return self.level == LEVELS[0]
+
+    @property
+    def current(self) -> ca.Function:
+        """The mapped Function it runs now."""
+        return self._current
 
     def _switch(self) -> None:
         for level, lib in self._libs:

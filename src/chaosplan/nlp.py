@@ -894,12 +894,17 @@ class _MappedKernel:
             if mode == "on":
                 print("chaosplan: solver.compile is 'on' but there is no C compiler (set CC): the kernels run in CasADi's virtual machine", file=sys.stderr)
             return
-        lib = compiled(fn, build=mode == "on")
-        if lib is not None:
+        if mode == "on":
+            lib = compiled(fn, build=True)
+            assert lib is not None  # there is a compiler, and a failing one raised
             self.mapped, self._compiled = lib.map(n), True
-        else:  # auto, not in the cache
-            self._switching = SwitchingKernel(fn, n)  # kept alive here: CasADi does not own callbacks
-            self.mapped = self._switching
+            return
+        switching = SwitchingKernel(fn, n)  # the best library the cache holds, the better ones queued
+        if switching.best:  # -O1 from the cache: run it directly, no callback
+            self.mapped, self._compiled = switching.current, True
+        else:
+            self._switching = switching  # kept alive here: CasADi does not own callbacks
+            self.mapped = switching
 
     @property
     def compiled(self) -> bool:

@@ -238,7 +238,8 @@ def wait_for_builds(timeout: float | None = None) -> bool:
 
 def background_builds_possible() -> bool:
     """A compiler and a core to spare (on one core the compiler would slow the solve it is meant to speed up)."""
-    return compiler() is not None and len(os.sched_getaffinity(0)) >= 2
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # macOS: no affinity
+    return compiler() is not None and cores >= 2
 
 
 class SwitchingKernel(ca.Callback):

@@ -989,8 +989,7 @@ class SignedDistance:
             if len(normals) == 1:
                 P = np.zeros((3, 3))
             elif len(normals) == 2:
-                (a0, a1, a2), (b0, b1, b2) = normals[0].tolist(), normals[1].tolist()
-                e = M.rotation @ np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+                e = M.rotation @ _cross(normals[0][None], normals[1][None])[0]
                 e /= math.sqrt(e @ e)
                 P -= np.outer(e, e)
         return rho, np.asarray(ob.placement.translation, dtype=float), m, P

@@ -133,6 +133,18 @@ class Controller:
         spl = ClampedBSpline(self.degree, self.feedforward.shape[0])
         return spl.evaluate(self.feedforward, np.clip(t, 0.0, t_f), t_f, 0)
 
+    def _require_nominal(self, nominal: tuple[pin.Model, Any] | None) -> None:
+        if self.needs_nominal and nominal is None:
+            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
+
+    def whole_feedforward(self, ff: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray],
+                           nominal: tuple[pin.Model, Any] | None) -> np.ndarray:
+        """``ff`` plus, with a nominal feed-forward, the nominal robot's inverse dynamics along the reference."""
+        if not self.nominal_feedforward:
+            return ff
+        assert nominal is not None
+        return ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
+
     def torque(self, q: np.ndarray, v: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray], ff: np.ndarray,
                kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None) -> np.ndarray:
         """The actuated torques ``(n_a,)`` [N m] of a robot in state ``(q, v)`` at one instant.
@@ -142,12 +154,8 @@ class Controller:
             ff: The feed-forward there, ``(n_a,)``; ``kp``, ``kd``: the gains there, ``(n_a, nv)``.
             nominal: ``(model, data)`` of the nominal robot (``computed_torque`` only).
         """
-        if self.needs_nominal and nominal is None:
-            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
-        if self.nominal_feedforward:
-            assert nominal is not None
-            ff = ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
-        return self.law_class.torque(q, v, ref, ff, kp, kd, self.actuated, nominal)
+        self._require_nominal(nominal)
+        return self.law_class.torque(q, v, ref, self.whole_feedforward(ff, ref, nominal), kp, kd, self.actuated, nominal)
 
     def torque_batch(self, Q: np.ndarray, V: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray], ff: np.ndarray,
                      kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None,
@@ -159,11 +167,8 @@ class Controller:
         ``ff`` is the whole feed-forward, a nominal one already added (it is the same for every robot:
         :func:`chaosplan.integrate_batch.closed_loop_terms` computes it once per time).
         """
-        if self.needs_nominal and nominal is None:
-            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
-        if self.nominal_feedforward and not feedforward_included:
-            assert nominal is not None
-            ff = ff + pin.rnea(nominal[0], nominal[1], ref[0], ref[1], ref[2])[self.actuated]
+        self._require_nominal(nominal)
+        ff = ff if feedforward_included else self.whole_feedforward(ff, ref, nominal)
         return self.law_class.torque_batch(np.asarray(Q, dtype=float), np.asarray(V, dtype=float), ref, ff, kp, kd,
                                            self.actuated, nominal)
 
@@ -171,8 +176,7 @@ class Controller:
                     kp: np.ndarray, kd: np.ndarray, nominal: tuple[pin.Model, Any] | None = None) -> Iterable[np.ndarray]:
         """:meth:`torque_batch` robot by robot, each row computed as it is read (:meth:`chaosplan.laws.Law.torque_rows`);
         ``ff`` is the whole feed-forward (a nominal one included)."""
-        if self.needs_nominal and nominal is None:
-            raise ConfigError("controller", f"the {self.law} law{' with a nominal feed-forward' if self.nominal_feedforward else ''} needs the nominal model")
+        self._require_nominal(nominal)
         return self.law_class.torque_rows(Q, V, ref, ff, kp, kd, self.actuated, nominal)
 
     def torque_derivatives(self, q: np.ndarray, v: np.ndarray, ref: tuple[np.ndarray, np.ndarray, np.ndarray],

@@ -366,8 +366,8 @@ def closed_loop_terms(plan: Plan, nominal: pin.Model | None) -> _TermCache:
         ff = ctrl.spline_feedforward_at(tc, t_f) if ctrl.feedforward is not None else np.zeros((tc.size, ctrl.n_a))
         if ctrl.nominal_feedforward:
             assert nominal is not None
-            data = nominal.createData()
-            ff = ff + np.stack([pin.rnea(nominal, data, q[k], v[k], a[k])[ctrl.actuated] for k in range(tc.size)])
+            nom = (nominal, nominal.createData())
+            ff = np.stack([ctrl.whole_feedforward(ff[k], (q[k], v[k], a[k]), nom) for k in range(tc.size)])
         if ctrl.n_g == 1:
             kp = np.broadcast_to(ctrl.kp[0], (tc.size, *ctrl.kp.shape[1:]))
             kd = np.broadcast_to(ctrl.kd[0], (tc.size, *ctrl.kd.shape[1:]))

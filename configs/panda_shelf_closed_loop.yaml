@@ -5,9 +5,9 @@
 # An open-loop torque plan cannot serve this family in gravity (docs/case_studies.md, "A UR5 under its controller").
 # The hand's mean position is held at its goal (terminal.hard_mean: error, three equalities), its spread bounded,
 # and the applied torque (feedback included) bounded on mu +/- sigma by the URDF's limits.
-# Measured (docs/case_studies.md): 261 iterations, 283 s on the shared 2-core machine, 0.55 GB; Monte Carlo over
-# 1000 draws: the hand's Sum Var 1.53e-5 [1.45e-5, 1.62e-5] m^2 and its mean at the goal, every constraint (shelf and
-# self-collision too) in 100 % of draws.
+# Measured (docs/case_studies.md, 2026-12-24): IPOPT's first solve meets its acceptable level at iteration 194, loses
+# it and ends in Restoration_Failed at 295; iterate 194 is kept (result.json acceptable_iterate), one refinement round
+# (68 iterations) mends the velocity limits between the nodes: 363 iterations, 380 s of CPU, 0.61 GB.
 name: panda_shelf_closed_loop
 description: Panda reach into a shelf under computed-torque control, payload mass U(mean 1.5, std 0.5) kg, hand mean and variance bounded
 robot:

@@ -317,7 +317,7 @@ def test_background_build_that_fails_or_has_no_core_keeps_the_virtual_machine(tm
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "failing"))
     monkeypatch.setenv("CC", "false")
     failing = _built(cfg, "kernels").problem
-    assert failing.wait_for_compiled(60)
+    assert failing.wait_for_compiled(600)  # behind the compiler of an earlier test's kernel, on a loaded machine
     x = np.random.default_rng(3).standard_normal(failing.n_x)
     lam = np.random.default_rng(4).standard_normal(failing.n_g)
     cfg["solver"] = {"compile": "off"}

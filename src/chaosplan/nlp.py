@@ -23,6 +23,7 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
+from chaosplan.acceptable import RESCUABLE, IterateRecorder, acceptable_iterate
 from chaosplan.errors import ChaosplanError, PlanningError
 
 _SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
@@ -433,6 +434,9 @@ class Problem:
         Args:
             progress: Stream for a one-line-per-iteration progress display (None: quiet).
 
+        A solve that IPOPT gives up on (:data:`~chaosplan.acceptable.RESCUABLE`) after an iterate met its
+        acceptable level keeps that iterate (status ``Acceptable_Iterate``, :mod:`chaosplan.acceptable`).
+
         Raises:
             PlanningError: IPOPT did not converge; carries its status, iterations
                 and the worst constraint violation.
@@ -446,10 +450,8 @@ class Problem:
             "ipopt.sb": "yes",
             "print_time": False,
         }
-        monitor = None
-        if progress is not None:
-            monitor = _Progress(self.n_x, self.n_g, self.lbg, self.ubg, progress)
-            opts["iteration_callback"] = monitor
+        monitor = IterateRecorder(self.lbx, self.ubx, self.lbg, self.ubg, acceptable_tol, progress)
+        opts["iteration_callback"] = monitor
         opts.update(self._options)
         opts.update(extra_options or {})
         start: dict[str, Any] = {"x0": self.x0 if x0 is None else x0}
@@ -471,21 +473,18 @@ class Problem:
             raise PlanningError("Evaluation_Error", int(solver.stats().get("iter_count", 0)), float("nan"), detail=str(exc).strip().splitlines()[-1]) from exc
         wall = time.perf_counter() - t0
         stats = solver.stats()
-        x = np.asarray(sol["x"]).reshape(-1)
         status = str(stats.get("return_status", "unknown"))
         iterations = int(stats.get("iter_count", -1))
-        violation = self.max_violation(x)
         if progress is not None:
             progress.write(f"  IPOPT: {status} after {iterations} iterations in {wall:.2f} s\n")
-        if status not in _SUCCESS:
-            worst = self.largest_violations(x)
-            raise PlanningError(status, iterations, violation, violations=worst,
-                                detail=("largest violations at IPOPT's last iterate: " + "; ".join(worst)) if worst else "")
+        x, lam_x, lam_g, kept = self._outcome(sol, solver, monitor, status, iterations, acceptable_tol, start["x0"], progress)
+        status = "Acceptable_Iterate" if kept is not None else status
+        violation = self.max_violation(x)
         terms = np.asarray(self.term_function(x)).reshape(-1)
         return Solution(
             x=x,
             values=self.unpack(x),
-            objective=float(sol["f"]),
+            objective=float(sol["f"]) if kept is None else float(sum(w * t for (_, w, _), t in zip(self.objective_terms, terms))),
             terms={name: float(v) for (name, _, _), v in zip(self.objective_terms, terms)},
             status=status,
             iterations=iterations,
@@ -493,9 +492,35 @@ class Problem:
             setup_time=setup_time,
             max_violation=violation,
             margins=self.constraint_margins(x),
-            lam_g=np.asarray(sol["lam_g"]).reshape(-1),
-            lam_x=np.asarray(sol["lam_x"]).reshape(-1),
+            lam_g=lam_g,
+            lam_x=lam_x,
+            acceptable_iterate=kept,
         )
+
+    def _outcome(self, sol: dict[str, Any], solver: ca.Function, monitor: IterateRecorder, status: str, iterations: int,
+                 acceptable_tol: float, x0: np.ndarray, progress: TextIO | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any] | None]:
+        """The variables and multipliers the solve keeps: IPOPT's answer when it converged; after a failure in
+        :data:`~chaosplan.acceptable.RESCUABLE`, the recorded iterate that met the acceptable level
+        (:func:`~chaosplan.acceptable.acceptable_iterate`; with what it met, ``acceptable_iterate``), else the failure.
+
+        Raises:
+            PlanningError: IPOPT failed and no iterate met the acceptable level.
+        """
+        x = np.asarray(sol["x"]).reshape(-1)
+        lam_x, lam_g = (np.asarray(sol[k]).reshape(-1) for k in ("lam_x", "lam_g"))
+        if status in _SUCCESS:
+            return x, lam_x, lam_g, None
+        found = acceptable_iterate(monitor, solver, acceptable_tol, np.asarray(x0, dtype=float).reshape(-1)) if status in RESCUABLE else None
+        if found is None:
+            worst = self.largest_violations(x)
+            raise PlanningError(status, iterations, self.max_violation(x), violations=worst,
+                                detail=("largest violations at IPOPT's last iterate: " + "; ".join(worst)) if worst else "")
+        it, err = found
+        kept = {"ipopt_status": status, "iteration": it.iteration, **err}
+        if progress is not None:
+            progress.write(f"  kept iteration {it.iteration}: it met IPOPT's acceptable level (dual infeasibility {err['dual_infeasibility']:.2e}, "
+                           f"complementarity {err['complementarity']:.2e}, violation {err['violation']:.2e}; acceptable_tol {acceptable_tol:g})\n")
+        return np.clip(it.x, self.lbx, self.ubx), it.lam_x, it.lam_g, kept  # within the bounds IPOPT relaxed (honor_original_bounds)
 
 
 def _t_f_of(values: dict[str, np.ndarray]) -> float | None:
@@ -571,48 +596,8 @@ class Solution:
     margins: dict[str, float] = field(default_factory=dict)
     lam_g: np.ndarray | None = None  # IPOPT's constraint multipliers (what sets the optimum: chaosplan.runner)
     lam_x: np.ndarray | None = None  # and the variable bounds'
-
-
-class _Progress(ca.Callback):
-    """IPOPT iteration callback printing one line per iteration: objective and infeasibility."""
-
-    def __init__(self, nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray, stream: TextIO) -> None:
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.lbg, self.ubg, self.stream = nx, ng, lbg, ubg, stream
-        self.iteration = 0
-        self.t0 = time.perf_counter()
-        self.construct("progress", {})
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "ret"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        name = ca.nlpsol_out(i)
-        if name == "f":
-            return ca.Sparsity.scalar()
-        if name in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if name in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg: list[Any]) -> list[Any]:
-        g = np.asarray(arg[ca.nlpsol_out().index("g")]).reshape(-1)
-        f = float(arg[ca.nlpsol_out().index("f")])
-        inf = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg]))) if g.size else 0.0
-        self.stream.write(f"  iter {self.iteration:4d}  objective {f: .6e}  infeasibility {inf:.2e}  [{time.perf_counter() - self.t0:6.2f} s]\n")
-        self.stream.flush()
-        self.iteration += 1
-        return [0]
+    # IPOPT gave up (its status ipopt_status) after this iterate had met its acceptable level: chaosplan.acceptable
+    acceptable_iterate: dict[str, Any] | None = None
 
 
 def selection_indices(arg: ca.SX, x: ca.SX) -> list[int] | None:

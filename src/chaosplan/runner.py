@@ -137,6 +137,7 @@ def run_scenario(
         "format": RESULT_FORMAT,
         "name": cfg.name,
         "status": sol.status,
+        "acceptable_iterate": sol.acceptable_iterate,
         "success": True,
         "formulation": cfg.formulation,
         "mode": cfg.mode,
@@ -350,7 +351,8 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         ev = form.evaluate(scn, planned, n_dense)
         breaks = dense_breaks(ev.places)
         starts = starts if rounds else planned.starts  # the first solve's starts (the refinement's start from the plan)
-        rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),
+        rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "status": planned.solution.status,
+                       "acceptable_iterate": planned.solution.acceptable_iterate, "iterations": int(planned.solution.iterations),
                        "t_f": float(planned.plan.t_f), "objective": float(planned.solution.objective),
                        "backoffs": backoffs.to_list(), "margins": hard_margins(ev.margins, ev.places), "broken": breaks})
         last = (scn, nlp, planned, ev, breaks, backoffs)

@@ -14,8 +14,11 @@ way, which shows what the family of robots does with a plan made for the nominal
 
 from __future__ import annotations
 
+import copy
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 from scipy.integrate import simpson
@@ -238,6 +241,27 @@ class HybridEvaluation(ForwardEvaluation):
         return {**super().result_fields(), "objective_replay": self.objective_replay, "actuated_joints": self.actuated}
 
 
+#: A transcription error already measured: (plan, states, rtol, atol, value), set by :func:`known_transcription`.
+_KNOWN_TRANSCRIPTION: ContextVar[tuple[Any, ...] | None] = ContextVar("chaosplan_known_transcription", default=None)
+
+
+@contextmanager
+def known_transcription(plan: Plan, states: Any, value: dict[str, Any] | None,
+                        rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Iterator[None]:
+    """Within the block, :func:`transcription_error` of these very ``plan`` and ``states`` objects (same tolerances)
+    returns a copy of ``value`` instead of replaying them again.
+
+    The runner evaluates its last plan twice, on the dense grid of the check and on the run's own grid
+    (:func:`chaosplan.runner.run_scenario`); the transcription error does not depend on the grid (it compares at the
+    NLP's nodes and midpoints), and its replays are most of an evaluation's time. ``value`` None: nothing is known.
+    """
+    token = _KNOWN_TRANSCRIPTION.set(None if value is None else (plan, states, rtol, atol, value))
+    try:
+        yield
+    finally:
+        _KNOWN_TRANSCRIPTION.reset(token)
+
+
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
     r"""How far the NLP's states are from an adaptive integration of the same plan.
 
@@ -252,8 +276,12 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     :func:`~chaosplan.integrate.hybrid_transition`) says how much the dynamics amplify
     the one-interval errors into the replay error; for a closed-loop plan
     (:func:`~chaosplan.integrate.replay_closed_loop`, :func:`~chaosplan.integrate.closed_loop_transition`)
-    it is the gain of the loop the controller closes.
+    it is the gain of the loop the controller closes (:func:`known_transcription`: one measured already).
     """
+    known = _KNOWN_TRANSCRIPTION.get()
+    if (known is not None and known[0] is plan and known[1] is states and known[2:4] == (rtol, atol)
+            and known[4].get("tolerance") == float(scn.config.transcription.tolerance)):
+        return copy.deepcopy(known[4])
     q0, v0 = plan.initial_state(scn)
 
     def robot(theta: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[Any, Any, tuple[float, np.ndarray, np.ndarray]]:

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.evaluation import Evaluation, ForwardEvaluation
+from chaosplan.evaluation import Evaluation, ForwardEvaluation, known_transcription
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
 from chaosplan.output import RESULT_FORMAT
@@ -128,7 +128,11 @@ def run_scenario(
     refined, broad, retried = _refine_with_retries(form, scn, warm_start, progress, times, n_grid)
     scn, nlp, planned, ev_dense, refinement = refined
     plan, sol = planned.plan, planned.solution
-    ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid else ev_dense
+    if refinement["n_grid"] != n_grid:  # the run's own grid: the same replays, but not the transcription's again
+        with known_transcription(planned.plan, planned.states, getattr(ev_dense, "transcription", None)):
+            ev = form.evaluate(scn, planned, n_grid)
+    else:
+        ev = ev_dense
     active = active_constraints(nlp.problem, sol)
     build_time, start_time, setup_time, solve_time = (times[key] for key in ("build_time", "start_time", "setup_time", "solve_time"))
     iterations = times["iterations"]

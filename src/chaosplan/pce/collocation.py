@@ -37,7 +37,6 @@ from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import qmc
 
 from chaosplan.errors import PolynomialChaosError, not_found
 from chaosplan.pce.basis import PolynomialChaosBasis, tensor_quadrature
@@ -86,8 +85,12 @@ def _unit_points(rule: str, n: int, d: int, seed: int) -> np.ndarray:
         cols += [_radical_inverse(k + 1, p) for p in _PRIMES[: d - 1]]
         u = np.stack(cols, axis=1)
     elif rule == "halton":
+        from scipy.stats import qmc  # scipy.stats takes 0.2-0.3 s to import, and only these two rules need it
+
         u = _qmc_engine(qmc.Halton, d, seed).random(n)
     else:  # sobol
+        from scipy.stats import qmc
+
         m = max(0, math.ceil(math.log2(n)))
         u = _qmc_engine(qmc.Sobol, d, seed).random_base2(m)[:n]
     eps = np.finfo(float).eps

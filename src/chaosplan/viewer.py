@@ -381,10 +381,14 @@ def _tube(points: np.ndarray, radius: float | np.ndarray, sides: int = 8) -> tup
         sides: Vertices per ring.
     """
     radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(points),))
-    keep = [0]
-    for k in range(1, len(points)):
-        if np.linalg.norm(points[k] - points[keep[-1]]) > 1e-9:
-            keep.append(k)
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1) if len(points) > 1 else np.zeros(0)
+    if np.all(steps > 2e-9):  # no point repeats the one before (by a wide margin of round-off): every point is kept
+        keep = list(range(len(points)))
+    else:
+        keep = [0]
+        for k in range(1, len(points)):
+            if np.linalg.norm(points[k] - points[keep[-1]]) > 1e-9:
+                keep.append(k)
     p, radii = points[keep], radii[keep]
     if len(p) < 2:
         return None
@@ -394,23 +398,22 @@ def _tube(points: np.ndarray, radius: float | np.ndarray, sides: int = 8) -> tup
     normal = np.cross(tangents[0], ref)
     normal /= np.linalg.norm(normal)
     angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
-    rings = []
-    for t in tangents:
+    normals = np.empty_like(tangents)
+    for i, t in enumerate(tangents):  # the transport is sequential; what follows is per ring, on all rings at once
         normal = normal - (normal @ t) * t
         norm = np.linalg.norm(normal)
         if norm < 1e-9:  # the path turned back on itself: any perpendicular
             normal = np.cross(t, np.eye(3)[int(np.argmin(np.abs(t)))])
             norm = np.linalg.norm(normal)
         normal = normal / norm
-        binormal = np.cross(t, normal)
-        rings.append(np.outer(np.cos(angles), normal) + np.outer(np.sin(angles), binormal))
-    vertices = (p[:, None, :] + radii[:, None, None] * np.array(rings)).reshape(-1, 3)
-    faces = []
-    for k in range(len(p) - 1):
-        for s in range(sides):
-            a, b = k * sides + s, k * sides + (s + 1) % sides
-            faces += [(a, b, b + sides), (a, b + sides, a + sides)]
-    return vertices, np.array(faces)
+        normals[i] = normal
+    binormals = np.cross(tangents, normals)
+    rings = np.cos(angles)[None, :, None] * normals[:, None, :] + np.sin(angles)[None, :, None] * binormals[:, None, :]
+    vertices = (p[:, None, :] + radii[:, None, None] * rings).reshape(-1, 3)
+    a = (np.arange(len(p) - 1)[:, None] * sides + np.arange(sides)[None, :]).reshape(-1)
+    b = (np.arange(len(p) - 1)[:, None] * sides + (np.arange(sides)[None, :] + 1) % sides).reshape(-1)
+    faces = np.stack([np.stack([a, b, b + sides], axis=1), np.stack([a, b + sides, a + sides], axis=1)], axis=1)
+    return vertices, faces.reshape(-1, 3)
 
 
 def _ribbon(upper: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -54,6 +54,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -97,10 +98,48 @@ class Replay:
     n_rhs: int
 
 
+def _scipy_evaluate_spline() -> Callable[..., np.ndarray] | None:
+    """scipy's routine that ``BSpline.__call__`` evaluates with (``_dierckx.evaluate_spline``, scipy >= 1.15), if it is
+    there and gives ``__call__``'s values on a test spline; else None (then :class:`_TimeSpline` is a plain ``BSpline``)."""
+    try:
+        from scipy.interpolate._dierckx import evaluate_spline
+    except ImportError:
+        return None
+    test = BSpline(np.array([0.0, 0.0, 0.0, 0.3, 1.0, 1.0, 1.0]), np.array([[1.0, -2.0], [0.5, 3.0], [2.0, 1.0], [-1.0, 0.25]]), 2,
+                   extrapolate=False)
+    try:
+        ok = all(np.array_equal(evaluate_spline(test.t, test.c, 2, np.array([x]), 0, False)[0], test(x), equal_nan=True)
+                 for x in (0.0, 0.1, 0.3, 0.77, 1.0, 1.5))
+    except Exception:  # another signature: not the routine this was written for
+        return None
+    return evaluate_spline if ok else None
+
+
+_EVALUATE_SPLINE = _scipy_evaluate_spline()
+
+
+class _TimeSpline(BSpline):
+    """A ``BSpline`` called at one time at a time, as the replays' right-hand sides call it (tens of thousands of times
+    per replay): such a call goes to scipy's evaluation routine directly, past ``BSpline.__call__``'s array handling,
+    which took four fifths of the call. The same routine on the same arrays, so the same numbers; any other call
+    (arrays of times, derivatives) is ``BSpline.__call__``."""
+
+    def __call__(self, x: Any, nu: int = 0, extrapolate: Any = None) -> np.ndarray:
+        if (_EVALUATE_SPLINE is None or nu != 0 or extrapolate is not None or not isinstance(x, float) or self.axis != 0
+                or not isinstance(self.extrapolate, bool)):
+            return super().__call__(x, nu, extrapolate)
+        flat = self.__dict__.get("_flat")
+        if flat is None:
+            c = np.ascontiguousarray(self.c, dtype=float)
+            flat = self.__dict__["_flat"] = (np.ascontiguousarray(self.t, dtype=float), c.reshape(c.shape[0], -1), c.shape[1:])
+        t, c, shape = flat
+        return _EVALUATE_SPLINE(t, c, self.k, np.array([x], dtype=float), 0, self.extrapolate).reshape(shape)
+
+
 def _spline_in_seconds(plan: Plan) -> BSpline:
     """The plan's spline as a ``scipy.interpolate.BSpline`` on its knots in seconds (no extrapolation)."""
     knots = plan.spline.knots_seconds(plan.t_f)
-    return BSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
+    return _TimeSpline(knots, np.asarray(plan.control_points, dtype=float), plan.degree, extrapolate=False)
 
 
 def torque_spline(plan: Plan) -> BSpline:

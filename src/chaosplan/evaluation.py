@@ -14,7 +14,6 @@ way, which shows what the family of robots does with a plan made for the nominal
 
 from __future__ import annotations
 
-import copy
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
@@ -241,25 +240,23 @@ class HybridEvaluation(ForwardEvaluation):
         return {**super().result_fields(), "objective_replay": self.objective_replay, "actuated_joints": self.actuated}
 
 
-#: A transcription error already measured: (plan, states, rtol, atol, value), set by :func:`known_transcription`.
-_KNOWN_TRANSCRIPTION: ContextVar[tuple[Any, ...] | None] = ContextVar("chaosplan_known_transcription", default=None)
+#: True within :func:`without_transcription`.
+_NO_TRANSCRIPTION: ContextVar[bool] = ContextVar("chaosplan_no_transcription", default=False)
 
 
 @contextmanager
-def known_transcription(plan: Plan, states: Any, value: dict[str, Any] | None,
-                        rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Iterator[None]:
-    """Within the block, :func:`transcription_error` of these very ``plan`` and ``states`` objects (same tolerances)
-    returns a copy of ``value`` instead of replaying them again.
+def without_transcription() -> Iterator[None]:
+    """Within the block, forward, hybrid and closed-loop evaluations leave ``transcription`` None (not measured).
 
-    The runner evaluates its last plan twice, on the dense grid of the check and on the run's own grid
-    (:func:`chaosplan.runner.run_scenario`); the transcription error does not depend on the grid (it compares at the
-    NLP's nodes and midpoints), and its replays are most of an evaluation's time. ``value`` None: nothing is known.
+    The runner's refinement evaluates every round's plan on the dense grid for its margins only; the transcription
+    error (replays of every point from the start and interval by interval: most of an evaluation's time) is read
+    from the run's own evaluation of the plan kept, which measures it once (:func:`chaosplan.runner.run_scenario`).
     """
-    token = _KNOWN_TRANSCRIPTION.set(None if value is None else (plan, states, rtol, atol, value))
+    token = _NO_TRANSCRIPTION.set(True)
     try:
         yield
     finally:
-        _KNOWN_TRANSCRIPTION.reset(token)
+        _NO_TRANSCRIPTION.reset(token)
 
 
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
@@ -276,12 +273,8 @@ def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = RE
     :func:`~chaosplan.integrate.hybrid_transition`) says how much the dynamics amplify
     the one-interval errors into the replay error; for a closed-loop plan
     (:func:`~chaosplan.integrate.replay_closed_loop`, :func:`~chaosplan.integrate.closed_loop_transition`)
-    it is the gain of the loop the controller closes (:func:`known_transcription`: one measured already).
+    it is the gain of the loop the controller closes.
     """
-    known = _KNOWN_TRANSCRIPTION.get()
-    if (known is not None and known[0] is plan and known[1] is states and known[2:4] == (rtol, atol)
-            and known[4].get("tolerance") == float(scn.config.transcription.tolerance)):
-        return copy.deepcopy(known[4])
     q0, v0 = plan.initial_state(scn)
 
     def robot(theta: np.ndarray, start: tuple[float, np.ndarray, np.ndarray] | None = None) -> tuple[Any, Any, tuple[float, np.ndarray, np.ndarray]]:
@@ -508,7 +501,7 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
     if states is not None:
         tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
-        transcription = transcription_error(scn, plan, states)
+        transcription = None if _NO_TRANSCRIPTION.get() else transcription_error(scn, plan, states)
     uncertain = scn.uncertain and family is not None
     margins = family if uncertain else nominal_margins
     fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal,

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.evaluation import Evaluation, ForwardEvaluation, known_transcription
+from chaosplan.evaluation import Evaluation, ForwardEvaluation, without_transcription
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
 from chaosplan.output import RESULT_FORMAT
@@ -128,11 +128,8 @@ def run_scenario(
     refined, broad, retried = _refine_with_retries(form, scn, warm_start, progress, times, n_grid)
     scn, nlp, planned, ev_dense, refinement = refined
     plan, sol = planned.plan, planned.solution
-    if refinement["n_grid"] != n_grid:  # the run's own grid: the same replays, but not the transcription's again
-        with known_transcription(planned.plan, planned.states, getattr(ev_dense, "transcription", None)):
-            ev = form.evaluate(scn, planned, n_grid)
-    else:
-        ev = ev_dense
+    # The run's own grid; and the transcription error, which the refinement's dense evaluations leave out
+    ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid or isinstance(ev_dense, ForwardEvaluation) else ev_dense
     active = active_constraints(nlp.problem, sol)
     build_time, start_time, setup_time, solve_time = (times[key] for key in ("build_time", "start_time", "setup_time", "solve_time"))
     iterations = times["iterations"]
@@ -351,7 +348,8 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
             if progress is not None:
                 progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): the last plan solved stands\n")
             break
-        ev = form.evaluate(scn, planned, n_dense)
+        with without_transcription():  # the margins only: the plan kept is evaluated again with it (run_scenario)
+            ev = form.evaluate(scn, planned, n_dense)
         breaks = dense_breaks(ev.places)
         starts = starts if rounds else planned.starts  # the first solve's starts (the refinement's start from the plan)
         rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "iterations": int(planned.solution.iterations),

@@ -15,13 +15,15 @@ Every function the CLI uses is reachable from ``chaosplan``'s top level
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, TextIO
+from typing import TYPE_CHECKING, Any, Mapping, TextIO
 
 from chaosplan.config import RunConfig, load_config
 from chaosplan.plan import Plan
 from chaosplan.runner import RunResult, run_scenario
 from chaosplan.scenario import Scenario, build_scenario
-from chaosplan.validation import ValidationReport, validate_run, write_validation
+
+if TYPE_CHECKING:  # imported by validate(): its modules (scipy.stats, the Dask engine) cost a solve 0.3-0.4 s CPU
+    from chaosplan.validation import ValidationReport
 
 __all__ = ["load_scenario", "solve", "validate"]
 
@@ -83,6 +85,8 @@ def validate(
     Raises:
         ChaosplanError: A folder that is not a finished run, or bad arguments.
     """
+    from chaosplan.validation import validate_run, write_validation
+
     report = validate_run(folder, samples, seed=seed, confidence=confidence, progress=progress)
     if write:
         write_validation(report, plots=plots)

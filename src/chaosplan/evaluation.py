@@ -14,8 +14,10 @@ way, which shows what the family of robots does with a plan made for the nominal
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 from scipy.integrate import simpson
@@ -236,6 +238,25 @@ class HybridEvaluation(ForwardEvaluation):
     def result_fields(self) -> dict[str, Any]:
         """What ``result.json`` adds for a hybrid plan: ``transcription``, ``terminal``, ``objective_replay``, ``actuated_joints``."""
         return {**super().result_fields(), "objective_replay": self.objective_replay, "actuated_joints": self.actuated}
+
+
+#: True within :func:`without_transcription`.
+_NO_TRANSCRIPTION: ContextVar[bool] = ContextVar("chaosplan_no_transcription", default=False)
+
+
+@contextmanager
+def without_transcription() -> Iterator[None]:
+    """Within the block, forward, hybrid and closed-loop evaluations leave ``transcription`` None (not measured).
+
+    The runner's refinement evaluates every round's plan on the dense grid for its margins only; the transcription
+    error (replays of every point from the start and interval by interval: most of an evaluation's time) is read
+    from the run's own evaluation of the plan kept, which measures it once (:func:`chaosplan.runner.run_scenario`).
+    """
+    token = _NO_TRANSCRIPTION.set(True)
+    try:
+        yield
+    finally:
+        _NO_TRANSCRIPTION.reset(token)
 
 
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
@@ -480,7 +501,7 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
     if states is not None:
         tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
-        transcription = transcription_error(scn, plan, states)
+        transcription = None if _NO_TRANSCRIPTION.get() else transcription_error(scn, plan, states)
     uncertain = scn.uncertain and family is not None
     margins = family if uncertain else nominal_margins
     fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal,

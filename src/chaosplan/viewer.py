@@ -173,11 +173,36 @@ def _meshcat() -> ModuleType:
 
 
 def _meshcat_visualizer_class() -> type:
-    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat)."""
-    _meshcat()
-    from pinocchio.visualize import MeshcatVisualizer
+    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat).
 
-    return MeshcatVisualizer
+    ``pinocchio.visualize``'s ``__init__`` imports every visualizer of Pinocchio's, and its viser one imports
+    trimesh (networkx, shapely...: 0.2-0.6 s) whenever trimesh is installed; only the meshcat one is used here. So
+    while the package is not imported, its two modules this needs (``base_visualizer``, ``meshcat_visualizer``) are
+    imported under a stand-in of the package that holds ``BaseVisualizer``, which is removed again: a later
+    ``import pinocchio.visualize`` runs the real ``__init__``, which finds both modules loaded and uses them.
+    """
+    import importlib
+    import importlib.util
+    import types
+
+    _meshcat()
+    package = "pinocchio.visualize"
+    if package in sys.modules:
+        return importlib.import_module(f"{package}.meshcat_visualizer").MeshcatVisualizer
+    spec = importlib.util.find_spec(package)  # imports pinocchio, not the package
+    if spec is None or spec.submodule_search_locations is None:
+        from pinocchio.visualize import MeshcatVisualizer
+
+        return MeshcatVisualizer
+    stand_in = types.ModuleType(package)
+    stand_in.__path__ = list(spec.submodule_search_locations)
+    sys.modules[package] = stand_in
+    try:
+        stand_in.BaseVisualizer = importlib.import_module(f"{package}.base_visualizer").BaseVisualizer  # type: ignore[attr-defined]
+        module = importlib.import_module(f"{package}.meshcat_visualizer")
+    finally:
+        del sys.modules[package]
+    return module.MeshcatVisualizer
 
 
 # --------------------------------------------------------------------------- #
@@ -356,10 +381,14 @@ def _tube(points: np.ndarray, radius: float | np.ndarray, sides: int = 8) -> tup
         sides: Vertices per ring.
     """
     radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(points),))
-    keep = [0]
-    for k in range(1, len(points)):
-        if np.linalg.norm(points[k] - points[keep[-1]]) > 1e-9:
-            keep.append(k)
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1) if len(points) > 1 else np.zeros(0)
+    if np.all(steps > 2e-9):  # no point repeats the one before (by a wide margin of round-off): every point is kept
+        keep = list(range(len(points)))
+    else:
+        keep = [0]
+        for k in range(1, len(points)):
+            if np.linalg.norm(points[k] - points[keep[-1]]) > 1e-9:
+                keep.append(k)
     p, radii = points[keep], radii[keep]
     if len(p) < 2:
         return None
@@ -369,23 +398,22 @@ def _tube(points: np.ndarray, radius: float | np.ndarray, sides: int = 8) -> tup
     normal = np.cross(tangents[0], ref)
     normal /= np.linalg.norm(normal)
     angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
-    rings = []
-    for t in tangents:
+    normals = np.empty_like(tangents)
+    for i, t in enumerate(tangents):  # the transport is sequential; what follows is per ring, on all rings at once
         normal = normal - (normal @ t) * t
         norm = np.linalg.norm(normal)
         if norm < 1e-9:  # the path turned back on itself: any perpendicular
             normal = np.cross(t, np.eye(3)[int(np.argmin(np.abs(t)))])
             norm = np.linalg.norm(normal)
         normal = normal / norm
-        binormal = np.cross(t, normal)
-        rings.append(np.outer(np.cos(angles), normal) + np.outer(np.sin(angles), binormal))
-    vertices = (p[:, None, :] + radii[:, None, None] * np.array(rings)).reshape(-1, 3)
-    faces = []
-    for k in range(len(p) - 1):
-        for s in range(sides):
-            a, b = k * sides + s, k * sides + (s + 1) % sides
-            faces += [(a, b, b + sides), (a, b + sides, a + sides)]
-    return vertices, np.array(faces)
+        normals[i] = normal
+    binormals = np.cross(tangents, normals)
+    rings = np.cos(angles)[None, :, None] * normals[:, None, :] + np.sin(angles)[None, :, None] * binormals[:, None, :]
+    vertices = (p[:, None, :] + radii[:, None, None] * rings).reshape(-1, 3)
+    a = (np.arange(len(p) - 1)[:, None] * sides + np.arange(sides)[None, :]).reshape(-1)
+    b = (np.arange(len(p) - 1)[:, None] * sides + (np.arange(sides)[None, :] + 1) % sides).reshape(-1)
+    faces = np.stack([np.stack([a, b, b + sides], axis=1), np.stack([a, b + sides, a + sides], axis=1)], axis=1)
+    return vertices, faces.reshape(-1, 3)
 
 
 def _ribbon(upper: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

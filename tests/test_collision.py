@@ -311,14 +311,15 @@ def test_lagrangian_hessian_matches_second_differences_of_distances(arm, shape) 
     assert all(r // 2 == c // 2 for r, c in zip(rows, cols))  # block-diagonal over the nodes
 
 
-def _feature(sd: SignedDistance, k: int) -> int:
-    """How many distinct face planes of robot pair k's hull hold its witness point (1 face, 2 edge, 3 vertex)."""
+def _feature(sd: SignedDistance, q: np.ndarray, k: int) -> int:
+    """How many distinct face planes of robot pair k's hull hold its witness point at q (1 face, 2 edge, 3 vertex)."""
     from chaosplan.collision import FEATURE_TOLERANCE, _distinct_directions
 
     r = sd._pair_robot[k]
     N, offsets = sd._hull_planes[r]
-    M = sd._geom_data.oMg[sd._geom_ids[r]]
-    x = M.rotation.T @ (np.asarray(sd._pair_query(k).getNearestPoint1()) - M.translation)
+    p1, _, _ = sd.closest_points(q)
+    M = sd._pair_data.oMg[r]  # the robot slot's placement at q
+    x = M.rotation.T @ (p1[k] - M.translation)
     return len(_distinct_directions(N[np.abs(N @ x + offsets) < FEATURE_TOLERANCE]))
 
 
@@ -348,7 +349,7 @@ def test_closed_form_curvature_is_the_differenced_one_on_mesh_hulls_and_boxes(ro
             if np.abs(H - H_diff[k]).max() <= 1e-6 * max(1.0, np.abs(H_diff[k]).max()):
                 agree += 1
                 if sd._hull_planes[sd._pair_robot[k]] is not None:
-                    matched.add(min(_feature(sd, k), 3))
+                    matched.add(min(_feature(sd, q, k), 3))
     assert agree >= 0.95 * total, (agree, total)
     assert {1, 2, 3} <= matched, matched
 
@@ -511,3 +512,61 @@ def test_double_pendulum_loads_and_pairs(arm) -> None:
     q = np.array([0.7, -0.4])
     _, J = sd.distances_and_jacobian(q)
     np.testing.assert_allclose(J, _fd_jacobian(sd, q), atol=1e-6)
+
+
+# --------------------------------------------------------------------------- #
+# The queries in C++ and the gradients and curvature of all nodes at once
+# --------------------------------------------------------------------------- #
+def _ur5_with_self_pairs(ur5) -> SignedDistance:
+    from chaosplan.collision import self_collision_pairs
+
+    model, geom = ur5
+    obstacles = [Obstacle("ball", "sphere", (0.35, 0.2, 0.45), radius=0.1),
+                 Obstacle("post", "box", (0.3, -0.3, 0.3), rpy=(0.1, 0.2, 0.3), size=(0.1, 0.2, 0.3)),
+                 Obstacle("pill", "capsule", (-0.3, 0.3, 0.4), radius=0.05, length=0.2)]
+    return SignedDistance(model, geom, obstacles, self_pairs=self_collision_pairs(model, geom).kept)
+
+
+def test_pinocchio_queries_are_coal_queries_bit_for_bit(ur5) -> None:
+    """pin.computeDistances on the evaluator's own geometry model gives what one coal solver per pair gives, queried
+    from Python in the same order (coal warm-starts each solver from its last query: fresh solvers on both sides)."""
+    from chaosplan.collision import _distance_request
+
+    sd = _ur5_with_self_pairs(ur5)
+    model = sd._model
+    solvers = [coal.ComputeDistance(sd._robot_shapes[r], sd._obstacle_shapes[o] if o >= 0 else sd._robot_shapes[b])
+               for r, o, b in zip(sd._pair_robot, sd._pair_obstacle, sd._pair_other)]
+    data, gdata, request = model.createData(), pin.GeometryData(sd._geom_model), _distance_request()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(-3.0, 3.0, model.nq)
+        p1, p2, n = sd.closest_points(q)
+        pin.updateGeometryPlacements(model, data, sd._geom_model, gdata, q)
+        for k, (r, o, b) in enumerate(zip(sd._pair_robot, sd._pair_obstacle, sd._pair_other)):
+            res = coal.DistanceResult()
+            other = coal.Transform3s(sd.obstacles[o].placement) if o >= 0 else gdata.oMg[sd._geom_ids[b]]
+            solvers[k](gdata.oMg[sd._geom_ids[r]], other, request, res)
+            assert (p1[k] == res.getNearestPoint1()).all() and (p2[k] == res.getNearestPoint2()).all()
+            assert (n[k] == res.normal).all()
+
+
+def test_callbacks_over_nodes_are_the_single_node_results(ur5) -> None:
+    """The callbacks' distances, Jacobian (from the value call's witnesses) and curvature, made for every node at once,
+    are the per-node distances_and_jacobian and curvature (same arithmetic up to rounding)."""
+    sd = _ur5_with_self_pairs(ur5)
+    n_nodes, nq = 5, sd._model.nq
+    rng = np.random.default_rng(6)
+    Q = rng.uniform(-3.0, 3.0, (nq, n_nodes))
+    lam = rng.uniform(0.0, 1.0, (sd.n_pairs, n_nodes)) * (rng.uniform(size=(sd.n_pairs, n_nodes)) < 0.5)
+    D = sd.casadi_function(n_nodes)(Q).full()
+    J = ca.DM(sd._callbacks[n_nodes][1](Q, D)).full()
+    H = ca.DM(sd.lagrangian_hessian_function(n_nodes)(Q, lam)).full()
+    cut = np.where(np.abs(lam) >= 1e-3 * np.abs(lam).max(), lam, 0.0)  # CURVATURE_CUTOFF
+    for i in range(n_nodes):
+        d, Ji = sd.distances_and_jacobian(Q[:, i])
+        np.testing.assert_allclose(D[:, i], d, rtol=0, atol=1e-12)  # another query sequence: within GJK's tolerance
+        block = J[i * sd.n_pairs:(i + 1) * sd.n_pairs, i * nq:(i + 1) * nq]
+        np.testing.assert_allclose(block[sd.jacobian_sparsity], Ji[sd.jacobian_sparsity], atol=1e-9)
+        Hi = H[i * nq:(i + 1) * nq, i * nq:(i + 1) * nq]
+        np.testing.assert_allclose(Hi, sd.curvature(Q[:, i], cut[:, i]), atol=1e-6 * max(1.0, np.abs(Hi).max()))
+    assert np.abs(H).max() > 0.0

@@ -439,6 +439,33 @@ def _distinct_directions(normals: np.ndarray, tol: float = 1e-6) -> list[np.ndar
     return out
 
 
+def _feature_normals(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_distinct_directions` of the planes through each of the points ``x`` (E, 3), all points at once.
+
+    Returns how many distinct normals the planes within :data:`FEATURE_TOLERANCE` of each point have (0 to 3, 3
+    meaning three or more: a vertex) and the first two of them (E, 3 each; meaningful where there are as many):
+    the first plane's normal, and the first one that differs from it by more than ``tol``. Only the (point, plane)
+    incidences are worked on: a point is on a few of a hull's hundreds of planes.
+    """
+    N, offsets = planes
+    e, f = np.nonzero(np.abs(x @ N.T + offsets) < FEATURE_TOLERANCE)  # coal's planes: n . x + offset = 0; by point, then plane
+    count, n0, n1 = np.zeros(len(x), dtype=int), np.zeros((len(x), 3)), np.zeros((len(x), 3))
+
+    def first(e: np.ndarray, f: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Each point's first normal among the incidences (e, f) into ``out``; the incidences whose normal differs from it."""
+        points, at = np.unique(e, return_index=True)
+        out[points] = N[f[at]]
+        count[points] += 1
+        d = N[f] - out[e]
+        return np.einsum("ij,ij->i", d, d) > tol * tol  # |n_f - n| > tol
+
+    other = first(e, f, n0)
+    e, f = e[other], f[other]
+    other = first(e, f, n1)
+    count[np.unique(e[other])] += 1
+    return count, n0, n1
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` along axis 1 (stacked vectors ``(K, 3, ...)``, broadcast), by components: ``np.cross`` moves the axes
     and checks its arguments on every call, which cost more than the products on a pair's 3-vectors (0.6 s of a
@@ -460,12 +487,22 @@ def convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
 
 
 @dataclass
-class _Cache:
-    """Last evaluated configurations and their results (one entry)."""
+class _Witnesses:
+    """coal's results at every column of one ``Q``: what the distances, their Jacobian and their curvature are made of.
 
-    key: bytes | None = None
-    d: np.ndarray | None = None  # (n_pairs, n_nodes)
-    jac: np.ndarray | None = None  # (n_nodes, n_pairs, nv)
+    CasADi calls the value, Jacobian and Hessian callbacks at one iterate one after the other (and the value callback
+    twice); :meth:`SignedDistance._witnesses` keeps the last of these per number of columns, so coal runs once an
+    iterate and the Jacobian is made only when asked for (the line search's trial points need the values only).
+    """
+
+    key: bytes
+    d: np.ndarray  # (n_pairs, n_nodes), C order: the callback's output
+    normal: np.ndarray  # (n_nodes, n_pairs, 3): from the robot shape to the other one
+    p1: np.ndarray  # (n_nodes, n_pairs, 3): the robot shape's witness point
+    p2: np.ndarray  # (n_nodes, n_self_pairs, 3): a self pair's second witness point
+    jw: np.ndarray  # (n_nodes, 6, nv): every joint's twist in the WORLD frame (Pinocchio's data.J)
+    Q: np.ndarray  # (nq, n_nodes)
+    jac: np.ndarray | None = None  # (n_nodes, n_pairs, nv), when first asked for
 
 
 def _checked_obstacles(obstacles: Sequence[Obstacle]) -> tuple[Obstacle, ...]:
@@ -587,7 +624,6 @@ class SignedDistance:
         self._model = model
         self._geom_model = geom_model
         self._data = model.createData()
-        self._geom_data = pin.GeometryData(geom_model)
         self._obstacles: tuple[Obstacle, ...] = _checked_obstacles(obstacles)
         all_names = [go.name for go in geom_model.geometryObjects]
         names = _robot_geometry_names(all_names, robot_geometries)
@@ -598,7 +634,6 @@ class SignedDistance:
         self._geom_ids = [geom_model.getGeometryId(n) for n in slots]
         self._init_shapes(convex_hull_meshes)
         self._request = _distance_request()
-        self._result = coal.DistanceResult()
         self._self_pairs: tuple[tuple[str, str], ...] = tuple((str(a), str(b)) for a, b in self_pairs)
         self._init_pairs(slots)
         self._parent_joints = [geom_model.geometryObjects[g].parentJoint for g in self._geom_ids]
@@ -618,7 +653,7 @@ class SignedDistance:
 
         # casadi.Callback objects by n_nodes (CasADi does not own them).
         self._callbacks: dict[int, tuple[ca.Callback, ...]] = {}
-        self._cache = _Cache()
+        self._init_queries()
 
     def _init_shapes(self, convex_hull_meshes: bool) -> None:
         """The coal shapes of the robot slots (mesh hulls by default) and of the obstacles, with their placements.
@@ -633,32 +668,28 @@ class SignedDistance:
                 g = convex_hull(g)
             self._robot_shapes.append(g)
         self._obstacle_shapes = [ob.geometry() for ob in self._obstacles]
-        self._obstacle_tfs = [coal.Transform3s(ob.placement) for ob in self._obstacles]
 
     def _init_pairs(self, slots: list[str]) -> None:
         """The pair tables, robot-geometry-major (every robot geometry against every obstacle), then the self pairs.
 
-        One coal solver and one name per pair; a self pair's second shape is a robot
-        slot (``_pair_other``), its obstacle index -1.
+        One name per pair; a self pair's second shape is a robot slot (``_pair_other``),
+        its obstacle index -1.
         """
         self._pair_robot: list[int] = []  # index into self._geom_ids
         self._pair_obstacle: list[int] = []  # index into self._obstacles, or -1 for a self pair
         self._pair_other: list[int] = []  # self pairs: the second shape's index into self._geom_ids, else -1
-        self._solvers: list[coal.ComputeDistance] = []
         self._pair_names: list[str] = []
         for r, rname in enumerate(self._robot_names):
             for o, ob in enumerate(self._obstacles):
                 self._pair_robot.append(r)
                 self._pair_obstacle.append(o)
                 self._pair_other.append(-1)
-                self._solvers.append(self._new_solver(r, o, -1))
                 self._pair_names.append(f"{rname}{PAIR_SEPARATOR}{ob.name}")
         for a, b in self._self_pairs:
             ra, rb = slots.index(a), slots.index(b)
             self._pair_robot.append(ra)
             self._pair_obstacle.append(-1)
             self._pair_other.append(rb)
-            self._solvers.append(self._new_solver(ra, -1, rb))
             self._pair_names.append(f"{a}{PAIR_SEPARATOR}{b}")
 
     # ----------------------------------------------------------------- info
@@ -703,18 +734,15 @@ class SignedDistance:
             raise ValueError(f"pair indices {bad} out of range: this evaluator has {self.n_pairs} pairs")
         sub = copy.copy(self)
         sub._data = self._model.createData()
-        sub._geom_data = pin.GeometryData(self._geom_model)
-        sub._result = coal.DistanceResult()
         for name in ("_pair_robot", "_pair_obstacle", "_pair_other", "_pair_names"):
             setattr(sub, name, [getattr(self, name)[k] for k in idx])
-        sub._solvers = [self._new_solver(self._pair_robot[k], self._pair_obstacle[k], self._pair_other[k]) for k in idx]
         names = set(sub._pair_names)
         sub._self_pairs = tuple(p for p in self._self_pairs if f"{p[0]}{PAIR_SEPARATOR}{p[1]}" in names)
         sub._jacobian_mask = self._jacobian_mask[idx]
         sub._smooth_pairs = self._smooth_pairs[idx]
         sub._closed_form_pairs = self._closed_form_pairs[idx]
         sub._callbacks = {}
-        sub._cache = _Cache()
+        sub._init_queries()
         return sub
 
     @property
@@ -730,9 +758,55 @@ class SignedDistance:
         sub._smooth_pairs = self._smooth_pairs | self.box_pairs
         return sub
 
-    def _new_solver(self, r: int, o: int, other: int) -> coal.ComputeDistance:
-        """coal's distance solver of robot shape ``r`` and obstacle ``o`` (``o < 0``: robot shape ``other``)."""
-        return coal.ComputeDistance(self._robot_shapes[r], self._obstacle_shapes[o] if o >= 0 else self._robot_shapes[other])
+    def _init_queries(self) -> None:
+        """The queries of this evaluator's pairs, and the tables of their gradient rows and curvature.
+
+        One Pinocchio geometry model holds the robot slots' shapes (mesh hulls) on their joints and the obstacles on
+        the universe joint, with the pairs as its collision pairs, in order: ``pin.computeDistances`` runs coal's
+        ``ComputeDistance`` on every pair in C++ with the same shapes, request and placements as a query from Python
+        (the same results, bit for bit, ``tests/test_collision.py``), where a Python loop over the pairs cost about
+        1 us of calls a pair beside coal's own 0.3-1 us. The results' Python wrappers are made once: they refer to
+        the results Pinocchio overwrites at every query.
+        """
+        gm = pin.GeometryModel()
+        for gid, shape in zip(self._geom_ids, self._robot_shapes):
+            go = self._geom_model.geometryObjects[gid]
+            gm.addGeometryObject(pin.GeometryObject(go.name, go.parentJoint, go.placement, shape))
+        n_slots = len(self._geom_ids)
+        for o, (ob, shape) in enumerate(zip(self._obstacles, self._obstacle_shapes)):
+            gm.addGeometryObject(pin.GeometryObject(f"{PAIR_SEPARATOR}obstacle {o}", 0, ob.placement, shape))
+        for r, o, other in zip(self._pair_robot, self._pair_obstacle, self._pair_other):
+            gm.addCollisionPair(pin.CollisionPair(r, n_slots + o if o >= 0 else other))
+        gd = pin.GeometryData(gm)
+        for k in range(self.n_pairs):
+            gd.distanceRequests[k] = self._request
+        self._pair_model, self._pair_data = gm, gd
+        self._results = list(gd.distanceResults)
+        self._placements = list(gd.oMg)  # the same: wrappers of the placements Pinocchio updates
+        self._witness_cache: dict[int, _Witnesses] = {}
+        # Gradient rows: the supports of each pair's shapes (a self pair's second shape apart), 0/1 per velocity.
+        self._self_rows = np.flatnonzero(np.asarray(self._pair_other, dtype=int) >= 0)
+        self._support_a = self._supports([self._parent_joints[r] for r in self._pair_robot])
+        self._support_b = self._supports([self._parent_joints[self._pair_other[k]] for k in self._self_rows])
+        # The closed-form curvature's sphere obstacles: centre and radius, and the robot sphere's radius (else 0)
+        sphere = [o >= 0 and self._obstacles[o].shape == "sphere" for o in self._pair_obstacle]
+        self._sphere_centre = np.array([self._obstacles[o].position if s else (0.0, 0.0, 0.0)
+                                        for o, s in zip(self._pair_obstacle, sphere)], dtype=float).reshape(-1, 3)
+        self._sphere_radius = np.array([float(self._obstacles[o].radius) if s else 0.0 for o, s in zip(self._pair_obstacle, sphere)])
+        self._robot_radius = np.array([float(self._robot_shapes[r].radius) if isinstance(self._robot_shapes[r], coal.Sphere) else 0.0
+                                       for r in self._pair_robot])
+        self._moving = np.array([self._parent_joints[r] != 0 for r in self._pair_robot], dtype=bool)
+
+    def _supports(self, joints: Sequence[int]) -> np.ndarray:
+        """(len(joints), nv) 0/1: the velocities that move a point fixed to each joint (none for the universe)."""
+        model = self._model
+        out = np.zeros((len(joints), model.nv))
+        for k, j in enumerate(joints):
+            for a in model.supports[j]:
+                if a != 0:
+                    jm = model.joints[a]
+                    out[k, jm.idx_v : jm.idx_v + jm.nv] = 1.0
+        return out
 
     @property
     def obstacles(self) -> list[Obstacle]:
@@ -765,18 +839,34 @@ class SignedDistance:
             raise ValueError(f"q must have {self._model.nq} entries, got shape {q.shape}")
         return q
 
-    def _pair_query(self, k: int) -> coal.DistanceResult:
-        """Run coal on pair k with the current geometry placements."""
-        r, o = self._pair_robot[k], self._pair_obstacle[k]
-        res = self._result
-        res.clear()
-        self._solvers[k](
-            self._geom_data.oMg[self._geom_ids[r]],  # pin.SE3 converts implicitly to coal.Transform3s
-            self._obstacle_tfs[o] if o >= 0 else self._geom_data.oMg[self._geom_ids[self._pair_other[k]]],
-            self._request,
-            res,
-        )
-        return res
+    def _query(self, q: np.ndarray, pairs: Any = None) -> None:
+        """coal on every pair (or on ``pairs``) at configuration ``q`` (contiguous, (nq,)): the results in
+        ``self._results``, the joints' WORLD twists in ``self._data.J``.
+
+        A pair's coal solver starts its support search where its last query ended (coal warm-starts it always), which
+        can move a distance by far less than the GJK tolerance: the results are a function of each pair's sequence of
+        queries, not of ``q`` alone, and the pairs not asked for keep theirs.
+        """
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)  # runs the forward kinematics too
+        pin.updateGeometryPlacements(model, data, self._pair_model, self._pair_data)
+        if pairs is None:
+            pin.computeDistances(self._pair_model, self._pair_data)
+        else:
+            for k in pairs:
+                pin.computeDistance(self._pair_model, self._pair_data, int(k))
+
+    def _read(self, d: np.ndarray, normal: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> None:
+        """The last query's distances (n_pairs,), normals and robot witness points (n_pairs, 3) and the self pairs'
+        second witness points (n_self_pairs, 3), written into the arrays given."""
+        res = self._results
+        if not res:
+            return
+        d[:] = [r.min_distance for r in res]
+        normal[:] = [r.normal for r in res]
+        p1[:] = [r.getNearestPoint1() for r in res]
+        if self._self_rows.size:
+            p2[:] = [res[k].getNearestPoint2() for k in self._self_rows]
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """Signed distances [m] of every pair at configuration ``q``.
@@ -787,13 +877,8 @@ class SignedDistance:
         Returns:
             Signed distances, shape (n_pairs,); negative in penetration.
         """
-        q = self._check_q(q)
-        pin.forwardKinematics(self._model, self._data, q)
-        pin.updateGeometryPlacements(self._model, self._data, self._geom_model, self._geom_data)
-        d = np.empty(self.n_pairs)
-        for k in range(self.n_pairs):
-            d[k] = self._pair_query(k).min_distance
-        return d
+        self._query(self._check_q(q))
+        return np.array([r.min_distance for r in self._results], dtype=float).reshape(self.n_pairs)
 
     def closest_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Witness points and normals of every pair, in the world frame.
@@ -806,14 +891,9 @@ class SignedDistance:
             and obstacle-side witness points [m] and the unit normal from the
             robot shape to the obstacle, with ``p_obstacle - p_robot = d * normal``.
         """
-        q = self._check_q(q)
-        pin.forwardKinematics(self._model, self._data, q)
-        pin.updateGeometryPlacements(self._model, self._data, self._geom_model, self._geom_data)
-        p1 = np.empty((self.n_pairs, 3))
-        p2 = np.empty((self.n_pairs, 3))
-        n = np.empty((self.n_pairs, 3))
-        for k in range(self.n_pairs):
-            res = self._pair_query(k)
+        self._query(self._check_q(q))
+        p1, p2, n = np.empty((self.n_pairs, 3)), np.empty((self.n_pairs, 3)), np.empty((self.n_pairs, 3))
+        for k, res in enumerate(self._results):
             p1[k] = res.getNearestPoint1()
             p2[k] = res.getNearestPoint2()
             n[k] = res.normal
@@ -844,36 +924,49 @@ class SignedDistance:
 
     def _node(self, q: np.ndarray, d: np.ndarray, jac: np.ndarray, pairs: Any = None) -> None:
         """Fill d (n_pairs,) and jac (n_pairs, nv) at one configuration (only the rows of ``pairs``, when given)."""
-        model, data = self._model, self._data
-        # One kinematics pass per node: computeJointJacobians runs forward kinematics.
-        pin.computeJointJacobians(model, data, q)
-        pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
-        joints: dict[int, tuple[np.ndarray, list[float]]] = {}
+        n = self.n_pairs
+        dk, normal, p1, p2 = np.empty(n), np.empty((1, n, 3)), np.empty((1, n, 3)), np.empty((1, self._self_rows.size, 3))
+        self._query(np.ascontiguousarray(q, dtype=float), pairs)
+        self._read(dk, normal[0], p1[0], p2[0])  # the pairs not asked for: their last results, not used
+        rows = self._gradient_rows(normal, p1, p2, self._data.J[None])[0]
+        rows_of = slice(None) if pairs is None else pairs
+        d[rows_of] = dk[rows_of]
+        jac[rows_of] = rows[rows_of]
 
-        def point_row(j: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
-            """n^T J_p for the point p fixed to joint j != 0."""
-            known = joints.get(j)
-            if known is None:  # the joint's (6, nv) Jacobian and origin, once per configuration
-                known = (pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED), data.oMi[j].translation.tolist())
-                joints[j] = known
-            J, (ox, oy, oz) = known
-            (px, py, pz), (nx, ny, nz) = p.tolist(), n.tolist()
-            rx, ry, rz = px - ox, py - oy, pz - oz  # the lever arm
-            # n . (v + w x r) = n . v + (r x n) . w, in floats: numpy's per-call cost dominated 3-vectors
-            return np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)) @ J
+    def _gradient_rows(self, normal: np.ndarray, p1: np.ndarray, p2: np.ndarray, jw: np.ndarray) -> np.ndarray:
+        r"""The distances' gradients (n_nodes, n_pairs, nv) from the witnesses (:class:`_Witnesses`' arrays).
 
-        for k in range(self.n_pairs) if pairs is None else pairs:
-            res = self._pair_query(k)
-            d[k] = res.min_distance
-            n = res.normal  # (3,)
-            j = self._parent_joints[self._pair_robot[k]]
-            row = point_row(j, res.getNearestPoint1(), n) if j != 0 else np.zeros(model.nv)  # 0: the universe, still
-            other = self._pair_other[k]
-            if other >= 0:  # a self pair: the second witness point moves with its own joint
-                j2 = self._parent_joints[other]
-                if j2 != 0:
-                    row = row - point_row(j2, res.getNearestPoint2(), n)
-            jac[k] = -row
+        With the WORLD twists :math:`(V_a, W_a)` of the joints (Pinocchio's ``data.J``) the point ``p`` fixed to a
+        joint moves with :math:`V_a + W_a \times p` for each joint ``a`` that supports it, so
+        :math:`n^T J_p = (n^T V + (p \times n)^T W)` masked by the supports: one matrix product for every pair of
+        every node, where a loop built each pair's row from its joint's LOCAL_WORLD_ALIGNED Jacobian (the same
+        number, summed in another order: within 1e-15 of the row's largest entry).
+        """
+        rows = np.matmul(np.concatenate((normal, np.cross(p1, normal)), axis=2), jw) * self._support_a
+        s = self._self_rows
+        if s.size:  # a self pair: the second witness point moves with its own joint
+            ns = normal[:, s]
+            rows[:, s] -= np.matmul(np.concatenate((ns, np.cross(p2, ns)), axis=2), jw) * self._support_b
+        return np.negative(rows, out=rows)
+
+    def _witnesses(self, Q: np.ndarray) -> _Witnesses:
+        """coal's results at every column of ``Q`` (nq, n_nodes): the last ones per number of columns, or new ones."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        key, n_nodes = Q.tobytes(), Q.shape[1]
+        w = self._witness_cache.get(n_nodes)
+        if w is not None and w.key == key:
+            return w
+        n, nv = self.n_pairs, self._model.nv
+        d = np.empty((n_nodes, n))
+        w = _Witnesses(key, d, np.empty((n_nodes, n, 3)), np.empty((n_nodes, n, 3)), np.empty((n_nodes, self._self_rows.size, 3)),
+                       np.empty((n_nodes, 6, nv)), Q.copy())
+        for i, q in enumerate(np.ascontiguousarray(Q.T)):
+            self._query(q)
+            self._read(d[i], w.normal[i], w.p1[i], w.p2[i])
+            w.jw[i] = self._data.J
+        w.d = np.ascontiguousarray(d.T)
+        self._witness_cache[n_nodes] = w
+        return w
 
     def hessians(self, q: np.ndarray, step: float = HESSIAN_STEP) -> np.ndarray:
         r"""Second derivatives of every pair's signed distance at ``q``, by central differences of the gradient.
@@ -919,7 +1012,7 @@ class SignedDistance:
                   + m \cdot (\omega_b \times J_{c,a})
                   - [b \preceq a]\, m \cdot (\omega_b \times v_a + v_b \times \omega_a + (\omega_b \times \omega_a) \times c)
 
-        One kinematics pass and one coal query per pair, where :meth:`hessians` differences the
+        One coal query per pair (the value callback's, at the same iterate), where :meth:`hessians` differences the
         gradient with ``2 nv`` queries per pair (62 % of a Panda benchmark problem's time); the two agree
         where the witness feature does not change within the difference step
         (``tests/test_collision.py``). The other pairs with curvature (capsule obstacles, robot
@@ -931,68 +1024,85 @@ class SignedDistance:
             lam: Weights, shape (n_pairs,).
         """
         q = self._check_q(q)
-        lam = np.asarray(lam, dtype=float).reshape(-1)
-        model, data = self._model, self._data
-        H = np.zeros((model.nv, model.nv))
-        weighted = self._smooth_pairs & (lam != 0.0)
-        closed = np.flatnonzero(weighted & self._closed_form_pairs)
-        rest = np.flatnonzero(weighted & ~self._closed_form_pairs)
-        if rest.size:
-            H += np.tensordot(lam[rest], self._node_hessians(q, HESSIAN_STEP, rest)[rest], axes=1)
-        if closed.size == 0:
-            return H
-        pin.computeJointJacobians(model, data, q)
-        pin.updateGeometryPlacements(model, data, self._geom_model, self._geom_data)
-        twists: dict[int, np.ndarray] = {}
-        rows = []  # per pair: weight / rho, weight, joint twist (6, nv), c, m, P
-        for k in closed:
-            j = self._parent_joints[self._pair_robot[k]]
-            if j == 0:
-                continue
-            row = self._sphere_pair_geometry(k)
-            if row is None:
-                continue
-            S = twists.get(j)
-            if S is None:
-                S = twists[j] = pin.getJointJacobian(model, data, j, pin.WORLD)
-            rows.append((lam[k] / row[0], lam[k], S) + row[1:])
-        if not rows:
-            return H
-        w_rho, w = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
-        S = np.stack([r[2] for r in rows])
-        c, m, P = (np.stack([r[i] for r in rows]) for i in (3, 4, 5))
-        V, W = S[:, :3], S[:, 3:]  # (K, 3, nv)
+        lam = np.asarray(lam, dtype=float).reshape(-1, 1)
+        return self._hessian_blocks(q[:, None], lam)[0]
+
+    def _hessian_blocks(self, Q: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """:meth:`curvature` at every column of ``Q`` (nq, n_nodes) with the weights ``lam`` (n_pairs, n_nodes): (n_nodes, nv, nv)."""
+        nv = self._model.nv
+        blocks = np.zeros((Q.shape[1], nv, nv))
+        weighted = self._smooth_pairs[:, None] & (lam != 0.0)
+        rest = weighted & ~self._closed_form_pairs[:, None]
+        for i in np.flatnonzero(rest.any(axis=0)):
+            ks = np.flatnonzero(rest[:, i])
+            blocks[i] += np.tensordot(lam[ks, i], self._node_hessians(np.ascontiguousarray(Q[:, i], dtype=float), HESSIAN_STEP, ks)[ks], axes=1)
+        closed = weighted & (self._closed_form_pairs & self._moving)[:, None]
+        if closed.any():
+            self._add_closed_form(blocks, self._witnesses(Q), lam, closed)
+        return blocks
+
+    def _add_closed_form(self, blocks: np.ndarray, w: _Witnesses, lam: np.ndarray, closed: np.ndarray) -> None:
+        """Add :meth:`curvature`'s closed form of the entries ``closed`` (n_pairs, n_nodes) to ``blocks``, all entries at once.
+
+        The entries are the (node, pair) ones in node-major order; each one's terms are stacked as the loop over one
+        node's pairs stacked them, and summed per node (``np.add.reduceat``).
+        """
+        node, k = np.nonzero(closed.T)
+        rho = w.d[k, node] + self._sphere_radius[k] + self._robot_radius[k]
+        keep = rho > 1e-9  # in contact: no curvature
+        node, k, rho = node[keep], k[keep], rho[keep]
+        if node.size == 0:
+            return
+        weight = lam[k, node]
+        c, m = self._sphere_centre[k], w.normal[node, k]
+        P = self._feature_projectors(w, node, k)
+        S = w.jw[node] * self._support_a[k][:, None, :]  # the parent joint's WORLD Jacobian
+        V, W = S[:, :3], S[:, 3:]  # (E, 3, nv)
         Jc = V - _cross(c[:, :, None], W)  # the body point at c: v_a + omega_a x c
         mxW, mxV = _cross(m[:, :, None], W), _cross(m[:, :, None], V)  # column b: m x omega_b, m x v_b
         cxmxW = _cross(_cross(c, m)[:, :, None], W)
-        supported = np.einsum("k,kia,kib->ab", w, V, mxW) + np.einsum("k,kia,kib->ab", w, W, mxV + cxmxW)  # b supporting a
-        Hc = np.einsum("k,kia,kij,kjb->ab", w_rho, Jc, P, Jc) + np.einsum("k,kia,kib->ab", w, Jc, mxW) - np.tril(supported)
-        return H + 0.5 * (Hc + Hc.T)
+        JcT = np.swapaxes(Jc, 1, 2)
+        supported = np.matmul(np.swapaxes(V, 1, 2), mxW) + np.matmul(np.swapaxes(W, 1, 2), mxV + cxmxW)  # b supporting a
+        terms = (weight / rho)[:, None, None] * np.matmul(JcT, np.matmul(P, Jc)) + weight[:, None, None] * np.matmul(JcT, mxW)
+        nodes, starts = np.unique(node, return_index=True)
+        Hc = np.add.reduceat(terms, starts, axis=0) - np.tril(np.add.reduceat(weight[:, None, None] * supported, starts, axis=0))
+        blocks[nodes] += 0.5 * (Hc + np.swapaxes(Hc, 1, 2))
 
-    def _sphere_pair_geometry(self, k: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
-        """:meth:`curvature`'s closed form for pair ``k``: ``(rho, c, m, I - m m^T - T)``; None in contact."""
-        res = self._pair_query(k)
-        r = self._pair_robot[k]
-        ob = self._obstacles[self._pair_obstacle[k]]
-        shape = self._robot_shapes[r]
-        rho = float(res.min_distance) + float(ob.radius) + (float(shape.radius) if isinstance(shape, coal.Sphere) else 0.0)
-        if rho <= 1e-9:
-            return None
-        m = np.array(res.normal)  # from the robot's witness point towards the obstacle's centre
-        P = np.eye(3) - np.outer(m, m)
-        planes = self._hull_planes[r]
-        if planes is not None:  # the witness feature of the hull: on one plane a face, on two an edge
-            M = self._geom_data.oMg[self._geom_ids[r]]
-            N, offsets = planes
-            x = M.rotation.T @ (np.array(res.getNearestPoint1()) - M.translation)
-            normals = _distinct_directions(N[np.abs(N @ x + offsets) < FEATURE_TOLERANCE])  # coal's planes: n . x + offset = 0
-            if len(normals) == 1:
-                P = np.zeros((3, 3))
-            elif len(normals) == 2:
-                e = M.rotation @ _cross(normals[0][None], normals[1][None])[0]
-                e /= math.sqrt(e @ e)
-                P -= np.outer(e, e)
-        return rho, np.asarray(ob.placement.translation, dtype=float), m, P
+    def _feature_projectors(self, w: _Witnesses, node: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """``I - m m^T - T`` of the entries (node, pair ``k``; node-major), (E, 3, 3): ``T`` the projector on the tangent
+        space of the robot hull's witness feature (0 at a vertex, ``e e^T`` on an edge of direction ``e``,
+        ``I - m m^T`` on a face), read from the hull's planes through the witness point."""
+        m = w.normal[node, k]
+        P = np.eye(3) - m[:, :, None] * m[:, None, :]
+        slot = np.asarray(self._pair_robot)[k]
+        hull = np.flatnonzero([self._hull_planes[r] is not None for r in slot])
+        if hull.size == 0:
+            return P
+        R, t = self._slot_placements(w, node[hull], slot[hull])
+        x = np.einsum("eji,ej->ei", R, w.p1[node[hull], k[hull]] - t)  # the witness point in the shape's frame
+        for r in np.unique(slot[hull]):
+            of = np.flatnonzero(slot[hull] == r)
+            count, n0, n1 = _feature_normals(self._hull_planes[r], x[of])
+            P[hull[of[count == 1]]] = 0.0  # a face
+            edge = count == 2
+            if edge.any():
+                e = np.einsum("eij,ej->ei", R[of[edge]], np.cross(n0[edge], n1[edge]))
+                e /= np.sqrt(np.einsum("ei,ei->e", e, e))[:, None]
+                P[hull[of[edge]]] -= e[:, :, None] * e[:, None, :]
+        return P
+
+    def _slot_placements(self, w: _Witnesses, node: np.ndarray, slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (E, 3, 3) and translations (E, 3) of the robot slots ``slot`` at the configurations ``node``
+        (ascending) of ``w``: the kinematics again, once a node, as the value pass keeps no placement (reading them
+        there would cost about as much as its queries, for the few entries the curvature weighs)."""
+        model, data, placements = self._model, self._data, self._placements
+        H = np.empty((node.size, 4, 4))
+        bounds = np.flatnonzero(np.r_[True, node[1:] != node[:-1], True])
+        for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+            pin.computeJointJacobians(model, data, np.ascontiguousarray(w.Q[:, node[a]]))
+            pin.updateGeometryPlacements(model, data, self._pair_model, self._pair_data)
+            H[a:b] = [placements[r].homogeneous for r in slot[a:b].tolist()]
+        return H[:, :3, :3], H[:, :3, 3]
 
     def _node_hessians(self, q: np.ndarray, step: float, pairs: np.ndarray | None = None) -> np.ndarray:
         nv = self._model.nv
@@ -1017,21 +1127,10 @@ class SignedDistance:
 
     def _evaluate_nodes(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distances (n_pairs, n_nodes) and Jacobians (n_nodes, n_pairs, nv) of every column of Q."""
-        Q = np.ascontiguousarray(Q, dtype=float)
-        key = Q.tobytes() + bytes(str(Q.shape), "ascii")
-        c = self._cache
-        if c.key == key:
-            assert c.d is not None and c.jac is not None
-            return c.d, c.jac
-        n_nodes = Q.shape[1]
-        D = np.empty((self.n_pairs, n_nodes))
-        J = np.zeros((n_nodes, self.n_pairs, self._model.nv))
-        dk = np.empty(self.n_pairs)
-        for i in range(n_nodes):
-            self._node(Q[:, i], dk, J[i])
-            D[:, i] = dk
-        c.key, c.d, c.jac = key, D, J
-        return D, J
+        w = self._witnesses(Q)
+        if w.jac is None:
+            w.jac = self._gradient_rows(w.normal, w.p1, w.p2, w.jw)
+        return w.d, w.jac
 
     # ------------------------------------------------------------- CasADi
     def casadi_function(self, n_nodes: int) -> ca.Function:
@@ -1129,6 +1228,19 @@ class SignedDistance:
         return np.transpose(J, (0, 2, 1))[:, mask_t].ravel()
 
 
+def _matrix(buffer: memoryview, n_cols: int) -> np.ndarray:
+    """A dense callback input from CasADi's buffer (its nonzeros, column-major) as an (n_rows, n_cols) array, copied."""
+    return np.frombuffer(buffer, dtype=np.float64).reshape(n_cols, -1).T.copy()
+
+
+def _output(buffer: memoryview) -> np.ndarray:
+    """A callback output's buffer (its nonzeros, in CasADi's order) as a writable array.
+
+    The callbacks work on CasADi's buffers (``eval_buffer``), not on DMs: making a DM of a numpy array cost about
+    50 ns an entry (0.15 ms of a Panda plan's 1.6 ms Hessian call, most of its 0.6 ms Jacobian call)."""
+    return np.frombuffer(buffer, dtype=np.float64)
+
+
 class _DistanceCallback(ca.Callback):
     """Numeric CasADi callback q (nq, n_nodes) -> d (n_pairs, n_nodes)."""
 
@@ -1158,9 +1270,13 @@ class _DistanceCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self._owner.n_pairs, self._n_nodes)
 
-    def eval(self, arg: list) -> list:
-        D, _ = self._owner._evaluate_nodes(arg[0].full())
-        return [ca.DM(D)]
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: tuple, res: tuple) -> int:
+        if res[0] is not None:
+            _output(res[0])[:] = self._owner._witnesses(_matrix(arg[0], self._n_nodes)).d.ravel(order="F")
+        return 0
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True
@@ -1206,9 +1322,14 @@ class _DistanceJacobianCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return self._sp
 
-    def eval(self, arg: list) -> list:
-        _, J = self._owner._evaluate_nodes(arg[0].full())
-        return [ca.DM(self._sp, self._owner._casadi_jac_nonzeros(J))]
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: tuple, res: tuple) -> int:
+        if res[0] is not None:
+            _, J = self._owner._evaluate_nodes(_matrix(arg[0], self._n_nodes))
+            _output(res[0])[:] = self._owner._casadi_jac_nonzeros(J)
+        return 0
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True
@@ -1259,20 +1380,22 @@ class _DistanceHessianCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return self._sp
 
-    def eval(self, arg: list) -> list:
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: tuple, res: tuple) -> int:
+        if res[0] is None:
+            return 0
         owner = self._owner
-        Q, lam = arg[0].full(), arg[1].full()
-        nq = owner._model.nq
+        Q, lam = _matrix(arg[0], self._n_nodes), _matrix(arg[1], self._n_nodes)
         # The pairs whose multiplier is a small fraction of the largest get no curvature: inactive constraints'
         # multipliers (IPOPT's barrier over the slack) are far below the active ones', and their curvature was most
         # of a plan's time (a Panda problem: 30 -> 21 s at 1e-3, the same plan; 1e-2 was faster there but turned a
         # UR5 problem infeasible that 1e-3 and 0 solve)
         lam = np.where(np.abs(lam) >= CURVATURE_CUTOFF * np.abs(lam).max(initial=0.0), lam, 0.0)
-        blocks = np.zeros((self._n_nodes, nq, nq))
-        for i in range(self._n_nodes):
-            if np.any(lam[:, i]):
-                blocks[i] = owner.curvature(np.ascontiguousarray(Q[:, i]), lam[:, i])
-        return [ca.DM(self._sp, blocks[self._node_of, self._row_of, self._col_of])]  # the declared nonzeros, in order
+        blocks = owner._hessian_blocks(Q, lam)
+        _output(res[0])[:] = blocks[self._node_of, self._row_of, self._col_of]  # the declared nonzeros, in order
+        return 0
 
 
 # --------------------------------------------------------------------------- #

@@ -448,7 +448,14 @@ def _feature_normals(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray, tol: 
     incidences are worked on: a point is on a few of a hull's hundreds of planes.
     """
     N, offsets = planes
-    e, f = np.nonzero(np.abs(x @ N.T + offsets) < FEATURE_TOLERANCE)  # coal's planes: n . x + offset = 0; by point, then plane
+    # (E, F) residuals, a hull having up to ~1500 planes (the xarm7's links): by components, not x @ N.T, whose
+    # BLAS call with an inner size of 3 took 2 ms on a loaded machine (its threads), and flat (np.nonzero of a 2-D
+    # mask cost 10x np.flatnonzero there)
+    r = x[:, :1] * N[:, 0]
+    r += x[:, 1:2] * N[:, 1]
+    r += x[:, 2:] * N[:, 2]
+    r += offsets
+    e, f = np.divmod(np.flatnonzero(np.abs(r, out=r) < FEATURE_TOLERANCE), len(N))  # coal's planes: n . x + offset = 0; by point, then plane
     count, n0, n1 = np.zeros(len(x), dtype=int), np.zeros((len(x), 3)), np.zeros((len(x), 3))
 
     def first(e: np.ndarray, f: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -137,21 +137,27 @@ def new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
-    """Write ``fig`` as a PNG at :data:`DPI`.
+def lay_out_once(fig: Figure) -> None:
+    """Run ``fig``'s layout engine once, at the PNG's resolution, and remove it.
 
     ``savefig`` of a figure with a layout engine draws it twice: once without rendering, for the layout, then
-    for the pixels. The layout is what the first draw is for, so it runs alone here, at the PNG's resolution as
+    for the pixels. The layout is what the first draw is for, so it runs alone here, at :data:`DPI` as
     ``savefig`` would, and the figure is then saved without an engine: one draw, the same pixels, about a
-    third less time. The figure is not cleared afterwards (it is garbage once its function returns).
+    third less time.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     engine = fig.get_layout_engine()
     if engine is not None:
         fig.set_dpi(DPI)
         engine.execute(fig)
         fig.set_layout_engine(None)  # layout done (rcParams may bring an engine back: then savefig lays out again)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG at :data:`DPI`, laid out once (:func:`lay_out_once`). The figure is not cleared
+    afterwards (it is garbage once its function returns)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lay_out_once(fig)
     fig.savefig(path, dpi=DPI, format="png")
     return path
 

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from chaosplan.output import atomic_write
-from chaosplan.plots import DPI, new_figure
+from chaosplan.plots import DPI, lay_out_once, new_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -53,8 +53,8 @@ _LABELS = {"tau": ("torque", "N m"), "q": ("joint position", "rad"), "qdot": ("j
 
 
 def _save(fig: Figure, path: Path) -> Path:
+    lay_out_once(fig)  # one draw instead of savefig's two (chaosplan.plots)
     atomic_write(path, lambda fh: fig.savefig(fh, dpi=DPI, format="png"), binary=True)
-    fig.clear()
     return path
 
 

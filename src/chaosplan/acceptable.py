@@ -52,6 +52,10 @@ class Iterate:
     lam_g: np.ndarray
     g: np.ndarray
 
+    @property
+    def nbytes(self) -> int:
+        return self.x.nbytes + self.lam_x.nbytes + self.lam_g.nbytes + self.g.nbytes
+
 
 class IterateRecorder(ca.Callback):
     """IPOPT's iteration callback: keeps the iterates within ``tol`` of feasibility, and prints one line per
@@ -104,12 +108,10 @@ class IterateRecorder(ca.Callback):
         return [0]
 
     def _keep(self, it: Iterate) -> None:
-        size = it.x.nbytes + it.lam_x.nbytes + it.lam_g.nbytes + it.g.nbytes
-        while self.kept and self._bytes + size > MEMORY:
-            old = self.kept.popleft()
-            self._bytes -= old.x.nbytes + old.lam_x.nbytes + old.lam_g.nbytes + old.g.nbytes
+        while self.kept and self._bytes + it.nbytes > MEMORY:
+            self._bytes -= self.kept.popleft().nbytes
         self.kept.append(it)
-        self._bytes += size
+        self._bytes += it.nbytes
 
 
 def _violation(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

@@ -5,9 +5,10 @@
 # An open-loop torque plan cannot serve this family in gravity (docs/case_studies.md, "A UR5 under its controller").
 # The hand's mean position is held at its goal (terminal.hard_mean: error, three equalities), its spread bounded,
 # and the applied torque (feedback included) bounded on mu +/- sigma by the URDF's limits.
-# Measured (docs/case_studies.md, 2026-12-24): IPOPT's first solve meets its acceptable level at iteration 194, loses
-# it and ends in Restoration_Failed at 295; iterate 194 is kept (result.json acceptable_iterate), one refinement round
-# (68 iterations) mends the velocity limits between the nodes: 363 iterations, 380 s of CPU, 0.61 GB.
+# Measured (docs/case_studies.md, 2026-12-24): 237 iterations, then one refinement round (62) that mends the velocity
+# limits between the nodes: 299 iterations, 249 s of solve, 281 s of process at load 2, 0.58 GB; validate 300 draws: every
+# claim holds. (Before the distances' evaluation changed, IPOPT met its acceptable level at iteration 194, lost it and
+# ended in Restoration_Failed: that iterate is now kept, result.json acceptable_iterate.)
 name: panda_shelf_closed_loop
 description: Panda reach into a shelf under computed-torque control, payload mass U(mean 1.5, std 0.5) kg, hand mean and variance bounded
 robot:

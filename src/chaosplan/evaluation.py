@@ -14,10 +14,8 @@ way, which shows what the family of robots does with a plan made for the nominal
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 from scipy.integrate import simpson
@@ -240,25 +238,6 @@ class HybridEvaluation(ForwardEvaluation):
         return {**super().result_fields(), "objective_replay": self.objective_replay, "actuated_joints": self.actuated}
 
 
-#: True within :func:`without_transcription`.
-_NO_TRANSCRIPTION: ContextVar[bool] = ContextVar("chaosplan_no_transcription", default=False)
-
-
-@contextmanager
-def without_transcription() -> Iterator[None]:
-    """Within the block, forward, hybrid and closed-loop evaluations leave ``transcription`` None (not measured).
-
-    The runner's refinement evaluates every round's plan on the dense grid for its margins only; the transcription
-    error (replays of every point from the start and interval by interval: most of an evaluation's time) is read
-    from the run's own evaluation of the plan kept, which measures it once (:func:`chaosplan.runner.run_scenario`).
-    """
-    token = _NO_TRANSCRIPTION.set(True)
-    try:
-        yield
-    finally:
-        _NO_TRANSCRIPTION.reset(token)
-
-
 def transcription_error(scn: Scenario, plan: Plan, states: Any, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> dict[str, Any]:
     r"""How far the NLP's states are from an adaptive integration of the same plan.
 
@@ -440,7 +419,8 @@ def objective_from_replays(scn: Scenario, t: np.ndarray, tau_a: np.ndarray, v_a:
     return {"power": float(simpson(abs_power @ z, x=t)), "effort": float(simpson(e2 @ z, x=t))}
 
 
-def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any, t: np.ndarray, torque_joints: np.ndarray) -> tuple[FamilyReplay, dict[str, Any], dict[str, Any]]:
+def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any, t: np.ndarray, torque_joints: np.ndarray,
+                     measure_transcription: bool = True) -> tuple[FamilyReplay, dict[str, Any], dict[str, Any]]:
     """What forward and hybrid evaluations share: the replays, ``trajectories.npz`` arrays and the result fields.
 
     Returns:
@@ -501,7 +481,7 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
     if states is not None:
         tip_nlp = np.stack([frame_path(model, fid, qk[-1:])[0] for qk in states.q])
         terminal["nlp"] = terminal_stats(scn, states.q[:, -1], states.v[:, -1], tip_nlp, states.projector)
-        transcription = None if _NO_TRANSCRIPTION.get() else transcription_error(scn, plan, states)
+        transcription = transcription_error(scn, plan, states) if measure_transcription else None
     uncertain = scn.uncertain and family is not None
     margins = family if uncertain else nominal_margins
     fields = {"margins": margins, "margins_family": family, "transcription": transcription, "terminal": terminal,
@@ -509,7 +489,7 @@ def _evaluate_states(scn: Scenario, plan: Plan, replayer: Replayer, states: Any,
     return fam, arrays, fields
 
 
-def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> ForwardEvaluation:
+def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401, transcription: bool = True) -> ForwardEvaluation:
     """Replay a forward plan adaptively and measure its statistics, margins and transcription error.
 
     The nominal robot and (with a declared distribution) every collocation point's
@@ -527,13 +507,16 @@ def evaluate_forward(scn: Scenario, plan: Plan, states: Any = None, n_grid: int 
     (n_cp, n_t, nv); ``tip_nominal``, ``tip_mean``, ``tip_std`` (n_t, 3) [m] and
     ``tip_points`` (n_cp, n_t, 3) of frame ``tip_frame``; ``theta_points``
     (n_cp, n_params); and with ``states`` the NLP's own ``nlp_*`` arrays.
+
+    ``transcription=False`` leaves the replay check out (``transcription`` None; most of an evaluation's time):
+    the refinement's rounds need the margins only (:mod:`chaosplan.runner`).
     """
     t = np.linspace(0.0, plan.t_f, n_grid)
-    _, arrays, fields = _evaluate_states(scn, plan, forward_replayer(scn, plan, t), states, t, np.arange(scn.nv))
+    _, arrays, fields = _evaluate_states(scn, plan, forward_replayer(scn, plan, t), states, t, np.arange(scn.nv), transcription)
     return ForwardEvaluation(arrays=arrays, **fields)
 
 
-def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> HybridEvaluation:
+def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401, transcription: bool = True) -> HybridEvaluation:
     """Replay a hybrid plan adaptively and measure its statistics, margins and transcription error.
 
     As :func:`evaluate_forward`, with :func:`chaosplan.replay.hybrid_replayer`; the torque
@@ -546,7 +529,7 @@ def evaluate_hybrid(scn: Scenario, plan: Plan, states: Any = None, n_grid: int =
     assert scn.hybrid is not None
     act = scn.hybrid.actuated
     t = np.linspace(0.0, plan.t_f, n_grid)
-    fam, arrays, fields = _evaluate_states(scn, plan, hybrid_replayer(scn, plan, t), states, t, act)
+    fam, arrays, fields = _evaluate_states(scn, plan, hybrid_replayer(scn, plan, t), states, t, act, transcription)
     arrays["qddot"] = fam.nominal.a
     arrays["actuated"] = np.array(scn.hybrid.actuated_names, dtype=str)
     fields["terminal"] = {"error": fields["terminal"].pop("error"), "error_joints": scn.hybrid.unactuated_names, **fields["terminal"]}
@@ -579,7 +562,7 @@ class ClosedLoopEvaluation(HybridEvaluation):
         return {**super().result_fields(), "tracking": self.tracking, "controller": self.controller}
 
 
-def evaluate_closed_loop(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401) -> ClosedLoopEvaluation:
+def evaluate_closed_loop(scn: Scenario, plan: Plan, states: Any = None, n_grid: int = 401, transcription: bool = True) -> ClosedLoopEvaluation:
     """Replay a closed-loop plan under its controller and measure its statistics, margins and transcription error.
 
     As :func:`evaluate_hybrid`, with :func:`chaosplan.replay.closed_loop_replayer`: the
@@ -592,7 +575,7 @@ def evaluate_closed_loop(scn: Scenario, plan: Plan, states: Any = None, n_grid: 
         raise ValueError("evaluate_closed_loop needs a closed-loop plan (plan.controller)")
     act = ctrl.actuated
     t = np.linspace(0.0, plan.t_f, n_grid)
-    fam, arrays, fields = _evaluate_states(scn, plan, closed_loop_replayer(scn, plan, t), states, t, act)
+    fam, arrays, fields = _evaluate_states(scn, plan, closed_loop_replayer(scn, plan, t), states, t, act, transcription)
     ref = [plan.evaluate(t, k) for k in range(3)]
     names = [scn.robot.joint_names[i] for i in act]
     arrays.update(q_ref=ref[0], qdot_ref=ref[1], qddot_ref=ref[2], tau_ff=ctrl.feedforward_at(t, plan.t_f, tuple(ref), controller_nominal(scn, plan)), qddot=fam.nominal.a,

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 from chaosplan.broad_phase import BroadPhase
 from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError, PlanningError
-from chaosplan.evaluation import Evaluation, ForwardEvaluation, without_transcription
+from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
 from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
 from chaosplan.output import RESULT_FORMAT
@@ -349,8 +349,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
             if progress is not None:
                 progress.write(f"  refinement round {len(rounds)} failed to solve ({exc}): the last plan solved stands\n")
             break
-        with without_transcription():  # the margins only: the plan kept is evaluated again with it (run_scenario)
-            ev = form.evaluate(scn, planned, n_dense)
+        ev = form.evaluate(scn, planned, n_dense, transcription=False)  # the margins; the plan kept is evaluated with it (run_scenario)
         breaks = dense_breaks(ev.places)
         starts = starts if rounds else planned.starts  # the first solve's starts (the refinement's start from the plan)
         rounds.append({"round": len(rounds), "n_nodes": len(scn.s_nodes), "status": planned.solution.status,

@@ -211,8 +211,9 @@ class Formulation:
         """Solve ``nlp``; ``warm_start`` is a plan of the same robot that starts it."""
         raise NotImplementedError
 
-    def evaluate(self, scenario: Any, result: PlanResult, n_grid: int = 401) -> Any:
-        """The plan replayed independently of the NLP over the collocation points (an ``Evaluation``)."""
+    def evaluate(self, scenario: Any, result: PlanResult, n_grid: int = 401, transcription: bool = True) -> Any:
+        """The plan replayed independently of the NLP over the collocation points (an ``Evaluation``); forward,
+        hybrid and closed-loop plans with ``transcription`` measure the replay check too (else it is None)."""
         raise NotImplementedError
 
     def replayer(self, scenario: Any, plan: Plan, t: np.ndarray, rtol: float, atol: float) -> Any:

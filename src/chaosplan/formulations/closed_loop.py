@@ -468,5 +468,5 @@ class ClosedLoop(Formulation):
     solve = staticmethod(solve_closed_loop)
     replayer = staticmethod(closed_loop_replayer)
 
-    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ClosedLoopEvaluation:
-        return evaluate_closed_loop(scenario, result.plan, result.states, n_grid)
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401, transcription: bool = True) -> ClosedLoopEvaluation:
+        return evaluate_closed_loop(scenario, result.plan, result.states, n_grid, transcription)

@@ -381,5 +381,5 @@ class Forward(Formulation):
     solve = staticmethod(solve_forward)
     replayer = staticmethod(forward_replayer)
 
-    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> ForwardEvaluation:
-        return evaluate_forward(scenario, result.plan, result.states, n_grid)
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401, transcription: bool = True) -> ForwardEvaluation:
+        return evaluate_forward(scenario, result.plan, result.states, n_grid, transcription)

@@ -529,5 +529,5 @@ class Hybrid(Formulation):
     solve = staticmethod(solve_hybrid)
     replayer = staticmethod(hybrid_replayer)
 
-    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> HybridEvaluation:
-        return evaluate_hybrid(scenario, result.plan, result.states, n_grid)
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401, transcription: bool = True) -> HybridEvaluation:
+        return evaluate_hybrid(scenario, result.plan, result.states, n_grid, transcription)

@@ -280,5 +280,5 @@ class Inverse(Formulation):
     solve = staticmethod(solve_inverse)
     replayer = staticmethod(inverse_replayer)
 
-    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401) -> Evaluation:
-        return evaluate_plan(scenario, result.plan, n_grid)
+    def evaluate(self, scenario: Scenario, result: PlanResult, n_grid: int = 401, transcription: bool = True) -> Evaluation:
+        return evaluate_plan(scenario, result.plan, n_grid)  # no transcription: the inverse plan is its own path

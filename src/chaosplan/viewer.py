@@ -173,36 +173,11 @@ def _meshcat() -> ModuleType:
 
 
 def _meshcat_visualizer_class() -> type:
-    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat).
-
-    ``pinocchio.visualize``'s ``__init__`` imports every visualizer of Pinocchio's, and its viser one imports
-    trimesh (networkx, shapely...: 0.2-0.6 s) whenever trimesh is installed; only the meshcat one is used here. So
-    while the package is not imported, its two modules this needs (``base_visualizer``, ``meshcat_visualizer``) are
-    imported under a stand-in of the package that holds ``BaseVisualizer``, which is removed again: a later
-    ``import pinocchio.visualize`` runs the real ``__init__``, which finds both modules loaded and uses them.
-    """
-    import importlib
-    import importlib.util
-    import types
-
+    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat)."""
     _meshcat()
-    package = "pinocchio.visualize"
-    if package in sys.modules:
-        return importlib.import_module(f"{package}.meshcat_visualizer").MeshcatVisualizer
-    spec = importlib.util.find_spec(package)  # imports pinocchio, not the package
-    if spec is None or spec.submodule_search_locations is None:
-        from pinocchio.visualize import MeshcatVisualizer
+    from pinocchio.visualize import MeshcatVisualizer
 
-        return MeshcatVisualizer
-    stand_in = types.ModuleType(package)
-    stand_in.__path__ = list(spec.submodule_search_locations)
-    sys.modules[package] = stand_in
-    try:
-        stand_in.BaseVisualizer = importlib.import_module(f"{package}.base_visualizer").BaseVisualizer  # type: ignore[attr-defined]
-        module = importlib.import_module(f"{package}.meshcat_visualizer")
-    finally:
-        del sys.modules[package]
-    return module.MeshcatVisualizer
+    return MeshcatVisualizer
 
 
 # --------------------------------------------------------------------------- #

@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -116,17 +117,21 @@ def test_symbolic_law_is_the_numeric_one(robot: str, law: str, feedforward: str)
         np.testing.assert_allclose(symbolic, numeric, rtol=1e-10, atol=1e-9)
 
 
+def law_case(robot: str, law: str, feedforward: str) -> tuple[Any, pin.Model, tuple[pin.Model, pin.Data], Controller, int]:
+    """``robot`` (``planar`` or ``ur5``) under ``law`` with diagonal gains: its scenario, the nominal model, that model
+    with its data (what the law's torque takes) and the law's controller, and nv."""
+    nv = 2 if robot == "planar" else 6
+    scn = scenario((planar if robot == "planar" else ur5)(law=law, feedforward=feedforward, kp=[7.0] * nv, kd=[1.4] * nv))
+    nominal = scn.inertia.model_at(scn.inertia.nominal)
+    return scn, nominal, (nominal, nominal.createData()), scn.controller.controller(scn.robot.joint_names), nv
+
+
 @pytest.mark.parametrize("robot", ["planar", "ur5"])
 @pytest.mark.parametrize("law,feedforward", LAW_CASES)
 def test_each_laws_derivatives_are_central_differences_of_its_torque(robot: str, law: str, feedforward: str) -> None:
     """Law.derivatives (the closed-loop replay's Jacobian) against central differences of Law.torque, full gain matrices."""
-    nv = 2 if robot == "planar" else 6
-    d = (planar if robot == "planar" else ur5)(law=law, feedforward=feedforward, kp=[7.0] * nv, kd=[1.4] * nv)
-    scn = scenario(d)
-    nominal = scn.inertia.model_at(scn.inertia.nominal)
-    nom = (nominal, nominal.createData())
+    _, _, nom, ctrl, nv = law_case(robot, law, feedforward)
     rng = np.random.default_rng(5)
-    ctrl = scn.controller.controller(scn.robot.joint_names)
     h = 1e-6
     for _ in range(3):
         q, v, ref = rng.normal(size=nv), rng.normal(size=nv), tuple(rng.normal(size=nv) for _ in range(3))

@@ -36,7 +36,7 @@ CONFIGS = REPO / "configs"
 RTOL = ATOL = 1e-10
 BATCH_CHECK_FACTOR = validation.BATCH_CHECK_FACTOR  # what validate_run accepts
 
-from test_closed_loop import planar, ur5  # noqa: E402  (the closed-loop transfers of those tests)
+from test_closed_loop import LAW_CASES, law_case, planar, ur5  # noqa: E402  (the closed-loop transfers of those tests)
 
 
 def _scenario(d: dict[str, Any]) -> Any:
@@ -98,15 +98,10 @@ class _WithTight:
 
 
 @pytest.mark.parametrize("robot", ["planar", "ur5"])
-@pytest.mark.parametrize("law,feedforward", [("pd", "spline"), ("pd", "nominal"), ("computed_torque", "zero")])
+@pytest.mark.parametrize("law,feedforward", LAW_CASES)
 def test_batched_law_torque_is_the_per_robot_torque(robot: str, law: str, feedforward: str) -> None:
-    nv = 2 if robot == "planar" else 6
-    d = (planar if robot == "planar" else ur5)(law=law, feedforward=feedforward, kp=[7.0] * nv, kd=[1.4] * nv)
-    scn = _scenario(d)
-    nominal = scn.inertia.model_at(scn.inertia.nominal)
-    nom = (nominal, nominal.createData())
+    _, nominal, nom, ctrl, nv = law_case(robot, law, feedforward)
     rng = np.random.default_rng(2)
-    ctrl = scn.controller.controller(scn.robot.joint_names)
     Q, V = rng.normal(size=(5, nv)), rng.normal(size=(5, nv))
     ref = tuple(rng.normal(size=nv) for _ in range(3))
     ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))

@@ -5,10 +5,11 @@
 # An open-loop torque plan cannot serve this family in gravity (docs/case_studies.md, "A UR5 under its controller").
 # The hand's mean position is held at its goal (terminal.hard_mean: error, three equalities), its spread bounded,
 # and the applied torque (feedback included) bounded on mu +/- sigma by the URDF's limits.
-# Measured (docs/case_studies.md, 2026-12-24): 237 iterations, then one refinement round (62) that mends the velocity
-# limits between the nodes: 299 iterations, 249 s of solve, 281 s of process at load 2, 0.58 GB; validate 300 draws: every
-# claim holds. (Before the distances' evaluation changed, IPOPT met its acceptable level at iteration 194, lost it and
-# ended in Restoration_Failed: that iterate is now kept, result.json acceptable_iterate.)
+# Measured (docs/case_studies.md, 2026-12-24, empty kernel cache, load 1): 169 iterations, then one refinement round (25)
+# that mends the velocity limits between the nodes: 194 iterations, 69 s of solve, 88 s of process, 1.1 GB; validate 300
+# draws: every claim holds. (With MUMPS's own ordering, before solver.mumps_pivot_order: 299 iterations, 249 s. Before the
+# distances' evaluation changed, IPOPT met its acceptable level at iteration 194, lost it and ended in Restoration_Failed:
+# that iterate is now kept, result.json acceptable_iterate.)
 name: panda_shelf_closed_loop
 description: Panda reach into a shelf under computed-torque control, payload mass U(mean 1.5, std 0.5) kg, hand mean and variance bounded
 robot:

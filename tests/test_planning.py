@@ -43,14 +43,15 @@ from scipy.stats import qmc
 
 from chaosplan import cli
 from chaosplan.bspline import evaluate_plan_dict
-from chaosplan.errors import PlanningError
+from chaosplan.config import parse_config
+from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import evaluate_plan
 from chaosplan.formulations.inverse import torque_coefficient_function
 from chaosplan.nlp import NLPBuilder
 from chaosplan.robot import erd_robots
 from chaosplan.run_writer import write_outputs
 
-from conftest import DETERMINISTIC_CONFIG, ROBOTS
+from conftest import CONFIGS, DETERMINISTIC_CONFIG, ROBOTS, UNCERTAIN_CONFIG, config_dict
 
 # The paper's payload: uniform with mean 1 kg and standard deviation 0.5 kg.
 M_MEAN, M_STD = 1.0, 0.5
@@ -183,6 +184,54 @@ def test_a_warm_start_from_the_same_nlp_with_other_bounds_takes_few_iterations()
     other = build(3.9)
     other.warm = dataclasses.replace(first, x=first.x[:4])
     assert other.solve().iterations == cold.iterations
+
+
+def test_mumps_ordering_reaches_ipopt_and_leaves_the_optimum(monkeypatch: pytest.MonkeyPatch) -> None:
+    """MUMPS's ordering: IPOPT's default (7) unless given, passed to IPOPT with MUMPS only; every ordering solves the
+    same NLP to the same optimum (it changes the factorisation's fill, not the linear system)."""
+    seen = []
+    nlpsol = ca.nlpsol
+
+    def spy(name, plugin, nlp, opts):
+        seen.append(dict(opts))
+        return nlpsol(name, plugin, nlp, opts)
+
+    monkeypatch.setattr("chaosplan.nlp.ca.nlpsol", spy)
+    b = NLPBuilder()
+    x = b.variable("x", (6, 1), x0=0.0)
+    b.constrain("ring", ca.sumsqr(x - np.arange(6.0)[:, None]), ub=4.0)
+    b.minimize("pull", ca.sum1(x) + 0.1 * ca.sumsqr(x))
+    problem = b.build()
+    solutions = [problem.solve()] + [problem.solve(mumps_pivot_order=k) for k in (0, 2)]
+    assert [o["ipopt.mumps_pivot_order"] for o in seen] == [7, 0, 2]
+    for sol in solutions[1:]:
+        np.testing.assert_allclose(sol.x, solutions[0].x, atol=1e-8)
+    seen.clear()
+    with pytest.raises((PlanningError, RuntimeError)):  # no HSL solver on this machine: IPOPT cannot start
+        problem.solve(linear_solver="ma27")
+    assert "ipopt.mumps_pivot_order" not in seen[0]  # a MUMPS option only
+
+
+def test_the_formulations_choose_mumps_ordering_unless_the_config_does() -> None:
+    """solver.mumps_pivot_order: auto, AMD (0) for inverse and closed-loop plans and MUMPS's own choice (7) for
+    forward and hybrid ones (docs/benchmarks_arms.md "MUMPS's ordering"); a number is used as written; a number
+    that is no ordering of MUMPS is refused, naming the key."""
+    from chaosplan.api import load_scenario
+    from chaosplan.formulations import get_formulation
+
+    configs = {"inverse": "pick_place_inverse_time_deterministic", "closed_loop": "ur5_closed_loop",
+               "forward": "pick_place_forward_effort_deterministic", "hybrid": "double_pendulum_hybrid_power_deterministic"}
+    scenarios = {name: load_scenario(CONFIGS / f"{stem}.yaml") for name, stem in configs.items()}
+    chosen = {name: get_formulation(name).solver_options(scn)["mumps_pivot_order"] for name, scn in scenarios.items()}
+    assert chosen == {"inverse": 0, "closed_loop": 0, "forward": 7, "hybrid": 7}
+    d = config_dict(CONFIGS / "pick_place_inverse_time_deterministic.yaml")
+    d["solver"] = {**d.get("solver", {}), "mumps_pivot_order": 5}
+    assert get_formulation("inverse").solver_options(load_scenario(d, CONFIGS))["mumps_pivot_order"] == 5
+    assert parse_config(config_dict(UNCERTAIN_CONFIG)).solver.mumps_pivot_order == "auto"
+    assert parse_config({**config_dict(UNCERTAIN_CONFIG), "solver": {"mumps_pivot_order": 2}}).solver.mumps_pivot_order == 2
+    for bad in (8, -1, "amd"):
+        with pytest.raises(ConfigError, match="solver.mumps_pivot_order"):
+            parse_config({**config_dict(UNCERTAIN_CONFIG), "solver": {"mumps_pivot_order": bad}})
 
 
 # --------------------------------------------------------------------------- Monte Carlo

@@ -263,7 +263,7 @@ class SwitchingKernel(ca.Callback):
         self._libs = [(level, _library(source, fn.name(), cc, level)) for level in LEVELS] if cc else []
         self._switch()
         if self.level != LEVELS[0] and cc is not None and background_builds_possible():
-            for level, lib in self._libs:
+            for level, lib in reversed(self._libs):  # -O0 first: the builder starts on the first job it is given
                 if self.level is None or LEVELS.index(level) < LEVELS.index(self.level):
                     _BUILDER.submit(source, fn.name(), lib, cc, level)
         self.construct(f"{fn.name()}_switching", {})

@@ -404,6 +404,15 @@ class SolverConfig(_Strict):
     acceptable_tol: Number = Field(default=1e-6, gt=0)
     print_level: int = Field(default=0, ge=0, le=12)
     linear_solver: str = "mumps"
+    mumps_pivot_order: Union[Literal["auto"], Annotated[int, Field(ge=0, le=7)]] = Field(
+        default="auto",
+        description=(
+            "IPOPT's mumps_pivot_order with linear_solver 'mumps': the fill-reducing ordering of the KKT matrix, 0 AMD, "
+            "2 AMF, 4 PORD, 5 METIS, 6 QAMD, 7 MUMPS's own choice (IPOPT's default). 'auto': AMD for inverse and "
+            "closed-loop plans (MUMPS's choice took 1.3-3 times its time in the search direction of the uncertain arms' "
+            "NLPs), 7 for forward and hybrid ones (where another ordering's round-off led two bundled plans elsewhere)"
+        ),
+    )
     initial_guess: InitialGuess = Field(default_factory=InitialGuess)
     compile: Switch = Field(
         default="auto",

@@ -425,6 +425,7 @@ class Problem:
         acceptable_tol: float = 1e-6,
         print_level: int = 0,
         linear_solver: str = "mumps",
+        mumps_pivot_order: int = 7,
         x0: np.ndarray | None = None,
         progress: TextIO | None = None,
         extra_options: dict[str, Any] | None = None,
@@ -432,6 +433,8 @@ class Problem:
         """Run IPOPT (exact Hessian).
 
         Args:
+            mumps_pivot_order: MUMPS's fill-reducing ordering (``linear_solver`` mumps only; 7, IPOPT's default, lets
+                MUMPS choose; the formulations choose per case: :meth:`~chaosplan.formulations.base.Formulation.pivot_order`).
             progress: Stream for a one-line-per-iteration progress display (None: quiet).
 
         A solve that IPOPT gives up on (:data:`~chaosplan.acceptable.RESCUABLE`) after an iterate met its
@@ -441,15 +444,11 @@ class Problem:
             PlanningError: IPOPT did not converge; carries its status, iterations
                 and the worst constraint violation.
         """
-        opts: dict[str, Any] = {
-            "ipopt.max_iter": max_iter,
-            "ipopt.tol": tol,
-            "ipopt.acceptable_tol": acceptable_tol,
-            "ipopt.print_level": print_level,
-            "ipopt.linear_solver": linear_solver,
-            "ipopt.sb": "yes",
-            "print_time": False,
-        }
+        opts: dict[str, Any] = {"ipopt.max_iter": max_iter, "ipopt.tol": tol, "ipopt.acceptable_tol": acceptable_tol,
+                                "ipopt.print_level": print_level, "ipopt.linear_solver": linear_solver, "ipopt.sb": "yes",
+                                "print_time": False}
+        if linear_solver == "mumps":
+            opts["ipopt.mumps_pivot_order"] = mumps_pivot_order
         monitor = IterateRecorder(self.lbx, self.ubx, self.lbg, self.ubg, acceptable_tol, progress)
         opts["iteration_callback"] = monitor
         opts.update(self._options)
@@ -814,7 +813,10 @@ class KernelProblem(AssembledProblem):
         w = ca.SX.sym("w", out.numel())
         jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
         hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
-        jac_hes = tuple(_MappedKernel(f, n, builder.compile) for f in (jac, hes))
+        # The Hessian first: with an empty cache its background build is queued (and started) first; it is the
+        # dearer of the two in the virtual machine (the uncertain Panda's: 30 ms a call against the Jacobian's 9)
+        hes_k = _MappedKernel(hes, n, builder.compile)
+        jac_hes = (_MappedKernel(jac, n, builder.compile), hes_k)
         self._derivative_kernels.append((fn.name(), jac_hes))
         return Z, (fn, *jac_hes, n, len(Z), A, int(out.numel()))
 

@@ -350,6 +350,11 @@ class Scenario:
         return self.config.solver.compile
 
     @property
+    def pivot_order_setting(self) -> int | str:
+        """``solver.mumps_pivot_order`` as written (``auto``: the formulation chooses, :meth:`Formulation.pivot_order`)."""
+        return self.config.solver.mumps_pivot_order
+
+    @property
     def mu_setting(self) -> str:
         """``solver.mu_strategy`` as written (``auto``: the formulation chooses, :meth:`Formulation.mu_strategy`)."""
         return self.config.solver.mu_strategy

@@ -191,15 +191,24 @@ class Formulation:
         return "monotone"
 
     @classmethod
+    def pivot_order(cls, scn: Any) -> int:
+        """MUMPS's ordering (IPOPT's ``mumps_pivot_order``) when ``solver.mumps_pivot_order`` is ``auto``: MUMPS's own
+        choice, IPOPT's default (with AMD the bundled hybrid swing-up of the narrow family ended in another local
+        optimum, 27.37 J against 26.24, and the Panda jog took 127 iterations against 52)."""
+        return 7
+
+    @classmethod
     def builder(cls, scn: Any, kernels: bool | None = None) -> NLPBuilder:
         """An :class:`~chaosplan.nlp.NLPBuilder` with this formulation's policy (``kernels`` overrides it: tests)."""
         return NLPBuilder(kernels=cls.kernels(scn) if kernels is None else kernels, compile=scn.compile)
 
     @classmethod
     def solver_options(cls, scn: Any) -> dict[str, Any]:
-        """:meth:`~chaosplan.nlp.Problem.solve`'s keyword arguments: ``solver``'s, the barrier update resolved."""
+        """:meth:`~chaosplan.nlp.Problem.solve`'s keyword arguments: ``solver``'s, the barrier update and MUMPS's
+        ordering resolved."""
         mu = cls.mu_strategy(scn) if scn.mu_setting == "auto" else scn.mu_setting
-        return {**scn.solver_options, "extra_options": {"ipopt.mu_strategy": mu}}
+        order = cls.pivot_order(scn) if scn.pivot_order_setting == "auto" else int(scn.pivot_order_setting)
+        return {**scn.solver_options, "mumps_pivot_order": order, "extra_options": {"ipopt.mu_strategy": mu}}
 
     # ---- what a formulation does
 

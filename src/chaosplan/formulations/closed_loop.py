@@ -464,6 +464,11 @@ class ClosedLoop(Formulation):
 
     name = "closed_loop"
 
+    @classmethod
+    def pivot_order(cls, scn: Any) -> int:
+        """AMD: the Panda shelf closed loop's IPOPT time 249 s -> 69 s (docs/benchmarks_arms.md "MUMPS's ordering")."""
+        return 0
+
     build = staticmethod(build_closed_loop)
     solve = staticmethod(solve_closed_loop)
     replayer = staticmethod(closed_loop_replayer)

@@ -276,6 +276,12 @@ class Inverse(Formulation):
         a half-space or without, deterministic or uncertain: adaptive took 20-78 iterations, monotone 30-268."""
         return "adaptive" if scn.nv > 4 else "monotone"
 
+    @classmethod
+    def pivot_order(cls, scn: Any) -> int:
+        """AMD: MUMPS's own choice took 1.3-3 times its time in the search direction of the uncertain arms' NLPs (the
+        Panda's solves 25-50 % shorter; docs/benchmarks_arms.md "MUMPS's ordering"), every bundled inverse plan the same."""
+        return 0
+
     build = staticmethod(build_inverse)
     solve = staticmethod(solve_inverse)
     replayer = staticmethod(inverse_replayer)

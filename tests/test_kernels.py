@@ -364,10 +364,13 @@ def test_a_terminated_run_stops_its_background_compiler(tmp_path: Path) -> None:
                 continue
         return out
 
+    def compiling() -> list[int]:  # the children that run the compiler: a child caught between fork and exec has
+        return [pid for pid in children() if any(a.endswith(".c") for a in _cmdline(pid))]  # Python's command line
+
     deadline = time.monotonic() + 120
-    while not children() and proc.poll() is None and time.monotonic() < deadline:
+    while not compiling() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    compilers = children()
+    compilers = compiling()
     assert compilers, "no background compiler started"
     sources = {pid: _cmdline(pid) for pid in compilers}
     proc.send_signal(signal.SIGTERM)

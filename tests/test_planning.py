@@ -759,7 +759,6 @@ def test_an_inverse_multistart_keeps_the_best_start_and_says_so(tmp_path) -> Non
 
 def test_multistart_is_refused_for_forward_plans() -> None:
     from chaosplan.config import load_config
-    from chaosplan.errors import ConfigError
 
     d = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "pick_place_forward_effort_deterministic.yaml").read_text())
     d["solver"] = {**d.get("solver", {}), "multistart": [{"offset": [0.0, 1.0]}]}
@@ -794,9 +793,6 @@ def test_the_default_start_of_a_time_optimal_plan_is_the_effort_optimal_plan() -
 
 
 def test_effort_start_is_refused_where_it_means_nothing() -> None:
-    from chaosplan.config import parse_config
-    from chaosplan.errors import ConfigError
-
     d = _p0_t(effort_start="on")
     d["task"]["t_f"] = 2.0
     with pytest.raises(ConfigError, match="solver.effort_start.*free task.t_f"):

@@ -96,7 +96,7 @@ class IterateRecorder(ca.Callback):
     def eval(self, arg: list[Any]) -> list[Any]:
         names = ca.nlpsol_out()
         g, x = (np.asarray(arg[names.index(k)], dtype=float).reshape(-1) for k in ("g", "x"))
-        inf = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg]))) if g.size else 0.0
+        inf = _violation(g, self.lbg, self.ubg)
         if self.stream is not None:
             f = float(arg[names.index("f")])
             self.stream.write(f"  iter {self.iteration:4d}  objective {f: .6e}  infeasibility {inf:.2e}  [{time.perf_counter() - self.t0:6.2f} s]\n")
@@ -136,8 +136,7 @@ def _clean(v: np.ndarray, lam: np.ndarray, lo: np.ndarray, hi: np.ndarray, thres
     convergence differ from the bound multipliers of the slacks by up to the dual infeasibility: on a constraint
     2600 units from its bound, 2.5e-9 of it makes 6.6e-6 of complementarity). The stationarity is then tested
     with what is left, so the certificate is of one consistent set of multipliers."""
-    with np.errstate(invalid="ignore"):
-        product = np.abs(lam) * _gaps(v, lam, lo, hi)
+    product = _complementarity(v, lam, lo, hi)
     return np.where((product > threshold) | ~np.isfinite(product), 0.0, lam)
 
 

@@ -6,8 +6,8 @@
 # The hand's mean position is held at its goal (terminal.hard_mean: error, three equalities), its spread bounded,
 # and the applied torque (feedback included) bounded on mu +/- sigma by the URDF's limits.
 # Measured (docs/case_studies.md, 2026-12-24, empty kernel cache, load 1): 169 iterations, then one refinement round (25)
-# that mends the velocity limits between the nodes: 194 iterations, 69 s of solve, 88 s of process, 1.1 GB; validate 300
-# draws: every claim holds. (With MUMPS's own ordering, before solver.mumps_pivot_order: 299 iterations, 249 s. Before the
+# that mends the velocity limits between the nodes: 194 iterations, 69 s of solve, 88 s of process, 1.1 GB with the
+# background compiler (0.56 GB warm); validate 300 draws: every claim holds. (With MUMPS's own ordering, before solver.mumps_pivot_order: 299 iterations, 249 s. Before the
 # distances' evaluation changed, IPOPT met its acceptable level at iteration 194, lost it and ended in Restoration_Failed:
 # that iterate is now kept, result.json acceptable_iterate.)
 name: panda_shelf_closed_loop

@@ -15,6 +15,7 @@ called, together with the callbacks, from a small MX graph.
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -807,18 +808,9 @@ class KernelProblem(AssembledProblem):
         if not ca.is_linear(Zv, x):
             raise ChaosplanError(f"kernel {fn.name()!r}: its arguments must be affine in the decision variables")
         A = ca.Function("kernel_map", [x], [ca.jacobian(Zv, x)])(ca.DM.zeros(int(x.numel())))
-        ins = [ca.SX.sym(f"in{j}", *fn.size_in(j)) for j in range(fn.n_in())]
-        out = ca.vertcat(*fn.call(ins))
-        zv = ca.vertcat(*[ins[j] for j in var])
-        w = ca.SX.sym("w", out.numel())
-        jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
-        hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
-        # The Hessian first: with an empty cache its background build is queued (and started) first; it is the
-        # dearer of the two in the virtual machine (the uncertain Panda's: 30 ms a call against the Jacobian's 9)
-        hes_k = _MappedKernel(hes, n, builder.compile)
-        jac_hes = (_MappedKernel(jac, n, builder.compile), hes_k)
+        jac_hes, n_out = _derivative_kernels(fn, var, n, builder.compile)
         self._derivative_kernels.append((fn.name(), jac_hes))
-        return Z, (fn, *jac_hes, n, len(Z), A, int(out.numel()))
+        return Z, (fn, *jac_hes, n, len(Z), A, n_out)
 
     def in_variables(self, expr: Any) -> Any:
         """``expr`` with the kernels' placeholders replaced by the kernels expanded in SX (for the starts of
@@ -832,6 +824,41 @@ class KernelProblem(AssembledProblem):
             r = fn.map(n)(*[ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())])
             outs.append(ca.reshape(ca.vertcat(*r) if fn.n_out() > 1 else r, -1, 1))
         return ca.substitute(expr, F, ca.vertcat(*outs))
+
+
+#: The derivative kernels of the last few kernels built, by their content (:func:`_derivative_kernels`).
+_KERNEL_MEMO: dict[tuple[Any, ...], tuple[tuple[_MappedKernel, _MappedKernel], int]] = {}
+_KERNEL_MEMO_SIZE = 4
+
+
+def _derivative_kernels(fn: ca.Function, var: list[int], n: int, mode: str) -> tuple[tuple[_MappedKernel, _MappedKernel], int]:
+    """The Jacobian and weighted Hessian of ``fn``'s outputs in its arguments ``var``, mapped over ``n`` columns, and
+    the number of outputs of a column.
+
+    Kept for a kernel of the same content (its serialisation), columns, ``solver.compile``, cache folder and
+    compiler: a refinement round rebuilds the NLP with other bounds but the same kernels, whose derivatives and C
+    source (the cache's key) took 0.3 of the 0.5 s of an uncertain Panda's build. A kept
+    :class:`~chaosplan.compiled.SwitchingKernel` goes on from the library it had switched to.
+    """
+    from chaosplan.compiled import cache_dir, compiler
+
+    key = (hashlib.sha256(fn.serialize().encode()).hexdigest(), tuple(var), n, mode, str(cache_dir()), compiler())
+    if key in _KERNEL_MEMO:
+        _KERNEL_MEMO[key] = _KERNEL_MEMO.pop(key)  # the most recent last
+        return _KERNEL_MEMO[key]
+    ins = [ca.SX.sym(f"in{j}", *fn.size_in(j)) for j in range(fn.n_in())]
+    out = ca.vertcat(*fn.call(ins))
+    zv = ca.vertcat(*[ins[j] for j in var])
+    w = ca.SX.sym("w", out.numel())
+    jac = ca.Function(f"{fn.name()}_jac", ins, [ca.jacobian(out, zv)])
+    hes = ca.Function(f"{fn.name()}_hess", ins + [w], [ca.hessian(ca.dot(w, out), zv)[0]])
+    # The Hessian first: with an empty cache its background build is queued (and started) first; it is the
+    # dearer of the two in the virtual machine (the uncertain Panda's: 30 ms a call against the Jacobian's 9)
+    hes_k = _MappedKernel(hes, n, mode)
+    _KERNEL_MEMO[key] = ((_MappedKernel(jac, n, mode), hes_k), int(out.numel()))
+    while len(_KERNEL_MEMO) > _KERNEL_MEMO_SIZE:
+        del _KERNEL_MEMO[next(iter(_KERNEL_MEMO))]
+    return _KERNEL_MEMO[key]
 
 
 def _fold_constants(fn: ca.Function, Z: list[Any], x: ca.SX) -> tuple[ca.Function, list[Any]]:

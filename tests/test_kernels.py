@@ -326,6 +326,29 @@ def test_background_build_that_fails_or_has_no_core_keeps_the_virtual_machine(tm
     assert not [p for p in (tmp_path / "failing").iterdir() if p.suffix == ".so" or p.name.endswith(".tmp")]
 
 
+@needs_cc
+def test_cancelled_builds_leave_no_thread_nor_file_and_new_ones_are_taken(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """cancel_builds (``chaosplan run`` once its solves are done): the compiler killed, the builder's thread ended (so
+    that the plots may be drawn in a forked child), no temporary file left; a kernel built after it is built."""
+    import threading
+
+    from chaosplan.compiled import cancel_builds
+
+    cfg = _planar(True, True)
+    cfg["solver"] = {"compile": "auto"}
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "cancelled"))
+    _built(cfg, "kernels")
+    assert cancel_builds(30)
+    assert not [t for t in threading.enumerate() if t.name == "chaosplan-compile"]
+    assert not [p.name for p in (tmp_path / "cancelled").glob("*") if p.name.endswith(".tmp")]
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "after"))
+    after = _built(cfg, "kernels").problem
+    assert after.wait_for_compiled(600)
+    assert len([p for p in (tmp_path / "after").iterdir() if p.suffix == ".so"]) == 4  # -O0 and -O1 of both
+    _derivatives(after, np.zeros(after.n_x), np.zeros(after.n_g))  # an evaluation switches to the library
+    assert after.compiled == ["state_derivative"]
+
+
 def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                                            capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path))

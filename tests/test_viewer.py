@@ -511,6 +511,62 @@ def test_run_writes_scene_json_and_plan_html(uncertain_run: Any, tmp_path: Path)
     assert "plan.html" not in written and not (tmp_path / "bare" / "plan.html").exists()
 
 
+def test_plots_drawn_in_a_forked_child_are_the_files_drawn_in_turn(uncertain_run: Any, tmp_path: Path) -> None:
+    """write_outputs' parallel plots: the same files, byte for byte, in the same order, as one after the other."""
+    pytest.importorskip("meshcat")
+    from chaosplan.run_writer import write_outputs
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork")
+    forked = write_outputs(uncertain_run, tmp_path / "forked", parallel=True)
+    serial = write_outputs(uncertain_run, tmp_path / "serial", parallel=False)
+    assert [p.name for p in forked] == [p.name for p in serial]
+    pngs = [p.name for p in forked if p.suffix == ".png"]
+    assert pngs == ["torques.png", "joints.png", "snapshots.png"] and [p.name for p in forked[-2:]] == ["plan.html", "result.json"]
+    for name in pngs:
+        assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+
+
+def test_a_failing_or_killed_plots_child_is_an_error_and_no_result_json(uncertain_run: Any, tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("meshcat")
+    import chaosplan.run_writer as run_writer
+    from chaosplan.errors import ChaosplanError
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork")
+
+    def fails(res: Any, out: Path) -> list[Path]:
+        raise ValueError("no ink")
+
+    monkeypatch.setattr(run_writer, "_write_plots", fails)
+    with pytest.raises(ChaosplanError, match="writing the plots failed: ValueError: no ink"):
+        run_writer.write_outputs(uncertain_run, tmp_path / "fails", parallel=True)
+    assert (tmp_path / "fails" / "plan.html").exists() and not (tmp_path / "fails" / "result.json").exists()
+    monkeypatch.setattr(run_writer, "_write_plots", lambda res, out: os.kill(os.getpid(), signal.SIGKILL))
+    with pytest.raises(ChaosplanError, match="writing the plots failed: ended by signal 9"):
+        run_writer.write_outputs(uncertain_run, tmp_path / "killed", parallel=True)
+    assert not (tmp_path / "killed" / "result.json").exists()
+
+
+def test_the_plots_are_forked_only_with_no_other_thread() -> None:
+    import threading
+
+    from chaosplan.run_writer import forking_is_safe
+
+    before = forking_is_safe()
+    assert before == (sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
+                      and threading.active_count() == 1)
+    done = threading.Event()
+    other = threading.Thread(target=done.wait)
+    other.start()
+    try:
+        assert not forking_is_safe()
+    finally:
+        done.set()
+        other.join()
+
+
 # --------------------------------------------------------------------------- #
 # The exported HTML in headless Chromium
 # --------------------------------------------------------------------------- #

@@ -50,7 +50,7 @@ import casadi as ca
 
 from chaosplan.errors import ChaosplanError
 
-__all__ = ["SwitchingKernel", "cache_dir", "compiled", "compiler", "stop_builds", "wait_for_builds"]
+__all__ = ["SwitchingKernel", "cache_dir", "cancel_builds", "compiled", "compiler", "stop_builds", "wait_for_builds"]
 
 #: The optimisation levels, best first: -O1 is 9x the virtual machine on the arm kernels (-O2 and -Os
 #: compile longer for no more); -O0 about 3-4x, in a tenth of -O1's compile time.
@@ -211,6 +211,20 @@ class _Builder:
             if self._running is not None:
                 _kill(self._running)
 
+    def cancel(self, timeout: float) -> bool:
+        """:meth:`stop`, the thread waited for, and new builds taken again; False (and stopped for good) when
+        the thread did not end within ``timeout`` seconds."""
+        self.stop()
+        thread = self._thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout)
+        with self._lock:
+            if self._working:
+                return False
+            self._stopped = False
+            self._seen = {lib for lib in self._seen if lib.exists()}  # the ones not built may be asked for again
+            return True
+
 
 def _kill(proc: subprocess.Popen) -> None:
     try:
@@ -229,6 +243,13 @@ def stop_builds(timeout: float = 2.0) -> None:
     thread = _BUILDER._thread
     if thread is not None and thread is not threading.current_thread():
         thread.join(timeout)
+
+
+def cancel_builds(timeout: float = 2.0) -> bool:
+    """Stop the background builds under way and queued, as :func:`stop_builds` does, but take new ones later
+    (``chaosplan run`` once its solves are done: the spare core then draws the plots). True when the builder's
+    thread has ended within ``timeout`` seconds (else the builds stay stopped for good)."""
+    return _BUILDER.cancel(timeout)
 
 
 def wait_for_builds(timeout: float | None = None) -> bool:

@@ -7,17 +7,26 @@ config, :func:`chaosplan.runner.run_folder_config`), the plots and ``plan.html``
 :mod:`chaosplan.run_folder` reads them back. The writer sits above both the runner and
 the viewer, so that planning imports no visualisation (the plots and the viewer are
 imported here, at the edge, only when asked for).
+
+The plots and ``plan.html`` are most of the writing (an uncertain Panda: 2.6 s and 1.4 s of 4.7 s), and
+neither needs the other, so where it is safe the plots are drawn in a forked child on the spare core while
+the parent writes the page (:func:`write_outputs`' ``parallel``): the same files, about 2 s sooner.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
-from typing import TextIO
+from typing import Callable, TextIO
 
 import yaml
 
 from chaosplan.config import load_config
+from chaosplan.errors import ChaosplanError
 from chaosplan.output import atomic_write, write_json
 from chaosplan.robot import Robot
 from chaosplan.run_folder import scene_dict
@@ -59,13 +68,20 @@ def _write_config_yaml(path: Path, scn: Scenario) -> Path:
     return path
 
 
-def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True) -> list[Path]:
+def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True,
+                  parallel: bool | None = None) -> list[Path]:
     """Write the run's files into ``out_dir``.
 
     trajectories.npz, plan.json, scene.json and config.yaml (the validated config,
     :func:`~chaosplan.runner.run_folder_config`: what ``chaosplan validate`` rebuilds the scenario
     from), then (optionally) the plots and plan.html (the viewer, skipped with a
     note if meshcat is not installed), and result.json last.
+
+    Args:
+        parallel: Draw the plots in a forked child while this process writes plan.html. ``None`` (the
+            default): where that is safe (:func:`forking_is_safe`); ``False``: one after the other.
+            The files are the same either way; an error of the plots' child is raised here, and
+            result.json is then not written.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -75,25 +91,78 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
         write_json(out / "scene.json", scene_dict(res.scenario)),
         _write_config_yaml(out / "config.yaml", res.scenario),
     ]
-    if plots:
-        from chaosplan.plots import write_plots  # visualisation at the edge
-
-        cfg = res.scenario.config
-        written += write_plots(
-            out,
-            res.evaluation.arrays,
-            res.scenario.robot.model,
-            obstacles=res.scenario.obstacles,
-            half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces],
-            title=f"{cfg.name} ({cfg.mode})",
-        )
-    if html:
-        page = write_viewer_html(out, robot=res.scenario.robot)
-        if page is not None:
-            written.append(page)
+    draw = (lambda: _write_plots(res, out)) if plots else list
+    fork = plots and html and (forking_is_safe() if parallel is None else parallel and hasattr(os, "fork"))
+    in_child = _in_child(draw) if fork else None  # waits for the child and gives its paths
+    try:
+        plotted = draw() if in_child is None else []
+        page = write_viewer_html(out, robot=res.scenario.robot) if html else None
+    finally:
+        if in_child is not None:  # also when the page failed: the child is waited for, never left running
+            plotted = in_child()
+    written += plotted + ([page] if page is not None else [])
     # result.json last: its presence says the run finished.
     written.append(write_json(out / "result.json", res.result))
     return written
+
+
+def _write_plots(res: RunResult, out: Path) -> list[Path]:
+    from chaosplan.plots import write_plots  # visualisation at the edge
+
+    cfg = res.scenario.config
+    return write_plots(out, res.evaluation.arrays, res.scenario.robot.model, obstacles=res.scenario.obstacles,
+                       half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces], title=f"{cfg.name} ({cfg.mode})")
+
+
+def forking_is_safe() -> bool:
+    """Whether :func:`write_outputs` may draw the plots in a forked child: on Linux (macOS's system libraries
+    are not fork-safe), with a core to spare, and with no thread but this one (a fork copies only the calling
+    thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` stops its
+    background kernel builds before writing, :func:`chaosplan.compiled.stop_builds`)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    return sys.platform.startswith("linux") and hasattr(os, "fork") and cores >= 2 and threading.active_count() == 1
+
+
+def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
+    """Run ``write`` in a forked child; returns the function that waits for it and gives the paths it wrote, or
+    raises :class:`ChaosplanError` with the child's error (or the signal that ended it).
+
+    Why a fork and not a pool: the child needs the figures' data and the robot model as they are in memory
+    (nothing to pickle, no second import of matplotlib), and it lives for one job. It ends with ``os._exit``:
+    no atexit handler of the parent's (the kernel builder's) runs twice.
+    """
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child
+        status = 1
+        try:
+            os.close(read_end)
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+                signal.signal(sig, signal.SIG_DFL)  # a Ctrl-C or a kill ends it, as it does the parent
+            try:
+                message, status = {"paths": [str(p) for p in write()]}, 0
+            except BaseException as exc:  # everything: it is reported to the parent, which raises it
+                message = {"error": f"{type(exc).__name__}: {exc}"}
+            with os.fdopen(write_end, "w") as fh:
+                json.dump(message, fh)
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(status)
+    os.close(write_end)
+
+    def wait() -> list[Path]:
+        with os.fdopen(read_end) as fh:
+            text = fh.read()
+        _, status = os.waitpid(pid, 0)
+        message = json.loads(text) if text else {}
+        if "paths" in message and os.waitstatus_to_exitcode(status) == 0:
+            return [Path(p) for p in message["paths"]]
+        code = os.waitstatus_to_exitcode(status)
+        why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
+        raise ChaosplanError(f"writing the plots failed: {why}")
+
+    return wait
 
 
 def run_config(

@@ -8,9 +8,9 @@ config, :func:`chaosplan.runner.run_folder_config`), the plots and ``plan.html``
 the viewer, so that planning imports no visualisation (the plots and the viewer are
 imported here, at the edge, only when asked for).
 
-The plots and ``plan.html`` are most of the writing (an uncertain Panda: 2.6 s and 1.4 s of 4.7 s), and
-neither needs the other, so where it is safe the plots are drawn in a forked child on the spare core while
-the parent writes the page (:func:`write_outputs`' ``parallel``): the same files, about 2 s sooner.
+The plots and ``plan.html`` are most of the writing, and neither needs the other, so where it is safe the
+plots are drawn in a forked child on the spare core while the parent writes the page (:func:`write_outputs`'
+``parallel``): the same files, sooner (an uncertain Panda's folder in 1.7-1.8 s instead of 2.5-3.0 s).
 """
 
 from __future__ import annotations
@@ -79,7 +79,8 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
 
     Args:
         parallel: Draw the plots in a forked child while this process writes plan.html. ``None`` (the
-            default): where that is safe (:func:`forking_is_safe`); ``False``: one after the other.
+            default): where that is safe (:func:`forking_is_safe`); ``True``: wherever there is ``os.fork``;
+            ``False``: one after the other.
             The files are the same either way; an error of the plots' child is raised here, and
             result.json is then not written.
     """
@@ -117,10 +118,11 @@ def _write_plots(res: RunResult, out: Path) -> list[Path]:
 def forking_is_safe() -> bool:
     """Whether :func:`write_outputs` may draw the plots in a forked child: on Linux (macOS's system libraries
     are not fork-safe), with a core to spare, and with no thread but this one (a fork copies only the calling
-    thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` stops its
-    background kernel builds before writing, :func:`chaosplan.compiled.stop_builds`)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-    return sys.platform.startswith("linux") and hasattr(os, "fork") and cores >= 2 and threading.active_count() == 1
+    thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` cancels its
+    background kernel builds before writing, :func:`chaosplan.compiled.cancel_builds`)."""
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        return False
+    return len(os.sched_getaffinity(0)) >= 2 and threading.active_count() == 1
 
 
 def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:

@@ -101,3 +101,48 @@ def test_cleaning_drops_the_multipliers_no_kkt_point_can_have() -> None:
     np.testing.assert_array_equal(acceptable._clean(v, lam, lo, hi, 1e-6), [0.0, 0.0, 0.0, -7.0, 0.0])
     lam[4] = -2.5e-12  # 6.5e-9: within the threshold, kept
     assert acceptable._clean(v, lam, lo, hi, 1e-6)[4] == -2.5e-12
+
+
+def test_a_stalled_solve_is_stopped_and_fails_with_its_reason() -> None:
+    """stall_window: IPOPT is stopped once that many iterations' objectives lie within STALL_BAND of each other;
+    the solve then fails (status Stalled) however near it was. Without the window the same NLP converges."""
+    b = NLPBuilder()
+    x = b.variable("x", (6, 1), lb=-2.0, ub=0.95, x0=np.full(6, -1.0))
+    rosen = sum(100 * (x[i + 1] - x[i] ** 2) ** 2 + (1 - x[i]) ** 2 for i in range(5))
+    b.minimize("offset", 1e4 + rosen)  # from 12020 at the start; the valley's last 10 units are within 1e-3 of 1e4
+    problem = b.build()
+    full = problem.solve()
+    assert full.status == "Solve_Succeeded" and full.iterations > 10
+    with pytest.raises(PlanningError) as info:
+        problem.solve(stall_window=4)
+    n = info.value.iterations
+    assert info.value.status == "Stalled" and 4 <= n < full.iterations
+    assert "stalled: the objective stayed within 1000" in str(info.value) and f"for 4 iterations (iterations {n - 4}-{n})" in str(info.value)
+    # An objective that moves (the valley alone) is not stopped by the same window while it moves.
+    assert rosenbrock().solve(stall_window=4).status == "Solve_Succeeded"
+
+
+def test_a_stall_is_a_window_of_objectives_within_the_band_and_no_nearer_to_feasibility() -> None:
+    def stalls(objectives: list[float], infeasibilities: list[float]) -> list[str | None]:
+        inf = np.full(2, np.inf)
+        rec = acceptable.IterateRecorder(-inf, inf, np.zeros(0), np.zeros(0), tol=1e-6, stall_window=3)
+        said = []
+        for f, v in zip(objectives, infeasibilities):
+            said.append(rec._stall(f, v))
+            rec.iteration += 1
+        return said
+
+    feasible = [0.0] * 10
+    said = stalls([5.0, 10.0, 10.004, 10.008, 10.009, float("nan"), 10.0, 10.0, 10.0, 10.0], feasible)
+    # 10.0 .. 10.009 (4 objectives, 3 iterations) is within 1e-3 of 10.009; a window holding 5.0 or NaN is not
+    assert [s is not None for s in said] == [False] * 4 + [True, False, False, False, False, True]
+    assert said[4] == ("stalled: the objective stayed within 10 .. 10.009 for 3 iterations (iterations 1-4) "
+                       "and the infeasibility came no nearer to 0 than 0")
+    # Not feasible yet: a window whose least infeasibility halves the least before it is progress; one that
+    # does not is a stall, and so is any window once an iterate before it was feasible (1e-7 <= tol)
+    said = stalls([10.0] * 8, [1.0, 0.4, 0.4, 0.4, 0.3, 0.25, 0.2, 0.2])
+    assert [s is not None for s in said] == [False] * 4 + [False, True, True, True]  # 0.3 < 0.5 * 1.0; 0.25 >= 0.5 * 0.4
+    said = stalls([10.0] * 6, [1e-7, 0.4, 0.4, 0.4, 1e-9, 0.3])
+    assert [s is not None for s in said] == [False] * 4 + [True, True]  # the first window has nothing before it
+    never = acceptable.IterateRecorder(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), tol=1e-6)
+    assert all(never._stall(1.0, 1.0) is None for _ in range(10))

@@ -18,6 +18,16 @@ every check of the run (dense grid, replays, validation) as any converged plan d
 
 Why our own code: IPOPT has no "best acceptable iterate" option, and CasADi's iteration
 callback sees only the iterate, so the test has to be repeated outside.
+
+The recorder also stops a solve that has stalled, where it is asked to (``stall_window``: an attempt a
+retry follows, :func:`chaosplan.runner._refine_with_retries`): IPOPT has no such test either. A stall is
+``stall_window`` iterations whose objectives all lie within :data:`STALL_BAND` of each other (relative)
+and that brought the solve no nearer to feasibility (:data:`STALL_FEASIBILITY`; once an iterate before
+them was feasible, the objective alone). An uncertain UR5 problem of ``scripts/benchmark_problems.py``
+went on from iteration 120 to its budget of 1000 with t_f between 4.7985 and 4.7994 s and the
+infeasibility between 1e-13 and 1e-2, where the retry found t_f 0.484 s in 93 iterations. The
+deterministic twin of another sat at its t_f bound of 12 s (within 5e-3) for 275 iterations while its
+infeasibility fell from 8e-2 to 1e-2, then converged to 0.504 s: that is progress.
 """
 
 from __future__ import annotations
@@ -40,6 +50,10 @@ S_MAX = 100.0
 CANDIDATES = 8
 #: At most this much memory [bytes] of recorded iterates (the oldest are dropped first).
 MEMORY = 256 * 2**20
+#: A stall's objectives lie within this share of their largest magnitude (:class:`IterateRecorder`'s ``stall_window``)
+STALL_BAND = 1e-3
+#: ... and, while no iterate before it was feasible, its least infeasibility is not below this share of theirs.
+STALL_FEASIBILITY = 0.5
 
 
 @dataclass
@@ -59,13 +73,19 @@ class Iterate:
 
 class IterateRecorder(ca.Callback):
     """IPOPT's iteration callback: keeps the iterates within ``tol`` of feasibility, and prints one line per
-    iteration (objective, infeasibility, time) on ``stream`` when one is given."""
+    iteration (objective, infeasibility, time) on ``stream`` when one is given.
+
+    With ``stall_window``, it stops IPOPT (``User_Requested_Stop``) once that many iterations have stalled (the
+    module's docstring); :attr:`stalled` then says at which iteration, and why."""
 
     def __init__(self, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, tol: float,
-                 stream: TextIO | None = None) -> None:
+                 stream: TextIO | None = None, stall_window: int | None = None) -> None:
         ca.Callback.__init__(self)
         self.lbx, self.ubx, self.lbg, self.ubg, self.tol, self.stream = lbx, ubx, lbg, ubg, tol, stream
         self.iteration = 0
+        self.window: deque[tuple[float, float]] = deque(maxlen=stall_window + 1 if stall_window else 0)
+        self.least_before = np.inf  # the least infeasibility of the iterations before the window
+        self.stalled: str | None = None
         self.kept: deque[Iterate] = deque()
         self._bytes = 0
         self.t0 = time.perf_counter()
@@ -104,8 +124,30 @@ class IterateRecorder(ca.Callback):
         if inf <= self.tol:  # the variables are within their bounds as IPOPT relaxed them (bound_relax_factor)
             lam_x, lam_g = (np.asarray(arg[names.index(k)], dtype=float).reshape(-1).copy() for k in ("lam_x", "lam_g"))
             self._keep(Iterate(self.iteration, x.copy(), lam_x, lam_g, g.copy()))
+        self.stalled = self._stall(float(arg[names.index("f")]), inf)
         self.iteration += 1
-        return [0]
+        return [int(self.stalled is not None)]  # non-zero: CasADi asks IPOPT to stop
+
+    def _stall(self, f: float, inf: float) -> str | None:
+        """Why the solve has stalled with this iteration's objective ``f`` and infeasibility ``inf``, or None (no
+        ``stall_window``: never)."""
+        window = self.window
+        if window.maxlen == 0:
+            return None
+        if len(window) == window.maxlen:
+            self.least_before = min(self.least_before, window[0][1])  # the iteration leaving the window
+        window.append((f, inf))
+        if len(window) < window.maxlen:
+            return None
+        f_window, inf_window = np.array(window).T
+        lo, hi = float(f_window.min()), float(f_window.max())  # NaN when one is
+        if not hi - lo <= STALL_BAND * float(np.abs(f_window).max()):
+            return None
+        if self.least_before > self.tol and inf_window.min() < STALL_FEASIBILITY * self.least_before:
+            return None  # not feasible yet, but getting there
+        return (f"stalled: the objective stayed within {lo:.7g} .. {hi:.7g} for {len(window) - 1} iterations "
+                f"(iterations {self.iteration - len(window) + 1}-{self.iteration}) and the infeasibility "
+                f"came no nearer to 0 than {inf_window.min():.2g}")
 
     def _keep(self, it: Iterate) -> None:
         while self.kept and self._bytes + it.nbytes > MEMORY:

@@ -430,6 +430,7 @@ class Problem:
         x0: np.ndarray | None = None,
         progress: TextIO | None = None,
         extra_options: dict[str, Any] | None = None,
+        stall_window: int | None = None,
     ) -> "Solution":
         """Run IPOPT (exact Hessian).
 
@@ -437,6 +438,7 @@ class Problem:
             mumps_pivot_order: MUMPS's fill-reducing ordering (``linear_solver`` mumps only; 7, IPOPT's default, lets
                 MUMPS choose; the formulations choose per case: :meth:`~chaosplan.formulations.base.Formulation.pivot_order`).
             progress: Stream for a one-line-per-iteration progress display (None: quiet).
+            stall_window: Stop IPOPT once this many iterations have stalled (:class:`~chaosplan.acceptable.IterateRecorder`).
 
         A solve that IPOPT gives up on (:data:`~chaosplan.acceptable.RESCUABLE`) after an iterate met its
         acceptable level keeps that iterate (status ``Acceptable_Iterate``, :mod:`chaosplan.acceptable`).
@@ -450,7 +452,7 @@ class Problem:
                                 "print_time": False}
         if linear_solver == "mumps":
             opts["ipopt.mumps_pivot_order"] = mumps_pivot_order
-        monitor = IterateRecorder(self.lbx, self.ubx, self.lbg, self.ubg, acceptable_tol, progress)
+        monitor = IterateRecorder(self.lbx, self.ubx, self.lbg, self.ubg, acceptable_tol, progress, stall_window)
         opts["iteration_callback"] = monitor
         opts.update(self._options)
         opts.update(extra_options or {})
@@ -473,7 +475,7 @@ class Problem:
             raise PlanningError("Evaluation_Error", int(solver.stats().get("iter_count", 0)), float("nan"), detail=str(exc).strip().splitlines()[-1]) from exc
         wall = time.perf_counter() - t0
         stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
+        status = "Stalled" if monitor.stalled is not None else str(stats.get("return_status", "unknown"))
         iterations = int(stats.get("iter_count", -1))
         if progress is not None:
             progress.write(f"  IPOPT: {status} after {iterations} iterations in {wall:.2f} s\n")
@@ -513,8 +515,9 @@ class Problem:
         found = acceptable_iterate(monitor, solver, acceptable_tol, np.asarray(x0, dtype=float).reshape(-1)) if status in RESCUABLE else None
         if found is None:
             worst = self.largest_violations(x)
-            raise PlanningError(status, iterations, self.max_violation(x), violations=worst,
-                                detail=("largest violations at IPOPT's last iterate: " + "; ".join(worst)) if worst else "")
+            detail = "; ".join(([monitor.stalled] if monitor.stalled else [])
+                               + (["largest violations at IPOPT's last iterate: " + "; ".join(worst)] if worst else []))
+            raise PlanningError(status, iterations, self.max_violation(x), violations=worst, detail=detail)
         it, err = found
         kept = {"ipopt_status": status, "iteration": it.iteration, **err}
         if progress is not None:

@@ -195,11 +195,11 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
       (0.504 s, 369 iterations) started it at 0.506 s in 125 iterations. The nominal plan is one solve of the same
       constraints for the nominal robot (``mode: deterministic``).
 
-    ``on`` applies one from the start, ``auto`` as a retry, in that order (the one-solve retry first), and the first plan whose checks pass is
-    kept (else the first one, as configured). An attempt that a retry follows stops at :data:`RETRY_BUDGET`
-    iterations, and a first plan that passes through an obstacle between the nodes is not refined then (on that
-    UR5 problem its back-offs and doubled nodes cost 60 s and failed). Every attempt's iterations and time count
-    in the run's.
+    ``on`` applies one from the start, ``auto`` as a retry, in that order (the one-solve retry first), and the first
+    plan whose checks pass is kept (else the first one, as configured). An attempt that a retry follows stops at
+    :data:`RETRY_BUDGET` iterations or once it has stalled for :data:`STALL_WINDOW` (status ``Stalled``), and a
+    first plan that passes through an obstacle between the nodes is not refined then (on that UR5 problem its
+    back-offs and doubled nodes cost 60 s and failed). Every attempt's iterations and time count in the run's.
 
     Returns:
         :func:`_refine`'s result, the broad phase of the plan kept, and ``result.json``'s ``nominal_start`` and
@@ -220,6 +220,7 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
     def attempt(name: str | None, more: bool) -> tuple[tuple[Any, ...], BroadPhase | None]:
         """One attempt: as configured (``name`` None) or with retry ``name``; stopped at the budget when ``more`` follow."""
         s, st = _with_max_iter(scn, min(configured, RETRY_BUDGET) if more else configured), start
+        s = dataclasses.replace(s, stall_window=STALL_WINDOW if more else None)
         if name == "box_curvature":
             s = _with_box_curvature(s)
         elif name == "nominal_start":
@@ -253,7 +254,8 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
         reason = f"dense_grid: {describe_break(out[0][4]['broken'][0])}"
     if kept is None:
         raise error from None  # the plan as configured failed (within the budget), and every retry: its failure is the run's
-    return (_with_max_iter(kept[0][0], configured), *kept[0][1:]), kept[1], records  # config.yaml: the configured max_iter
+    solved = dataclasses.replace(_with_max_iter(kept[0][0], configured), stall_window=None)  # config.yaml's max_iter
+    return (solved, *kept[0][1:]), kept[1], records
 
 
 def _retry_records(form: Any, scn: Scenario, warm_start: Plan | None) -> dict[str, dict[str, Any] | None]:
@@ -273,6 +275,9 @@ def _retry_records(form: Any, scn: Scenario, warm_start: Plan | None) -> dict[st
 #: most: the benchmark's plans that converged took 60-700 iterations, the ones that failed ran to 3000 (200 s on a
 #: loaded machine) before a retry that converged in about a hundred.
 RETRY_BUDGET = 1000
+#: ... and stops once its objective has stalled for this many iterations (:class:`~chaosplan.acceptable.IterateRecorder`):
+#: that UR5 problem's first attempt stalled from iteration 120 to its budget.
+STALL_WINDOW = 200
 
 
 def _with_max_iter(scn: Scenario, max_iter: int) -> Scenario:

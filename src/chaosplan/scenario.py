@@ -235,6 +235,9 @@ class Scenario:
     # How far inside the claimed bounds the NLP imposes them (the dense-grid refinement of
     # chaosplan.runner.run_scenario; none at first): the builds read chaosplan.terms.backoff's helpers.
     backoffs: Backoffs = field(default_factory=Backoffs)
+    # Stop a solve after this many stalled iterations (chaosplan.acceptable.IterateRecorder): the runner sets it on
+    # the attempts a retry follows (chaosplan.runner._refine_with_retries); None: never.
+    stall_window: int | None = None
 
     @cached_property
     def point_dynamics(self) -> Any:
@@ -314,6 +317,7 @@ class Scenario:
             "acceptable_tol": s.acceptable_tol,
             "print_level": s.print_level,
             "linear_solver": s.linear_solver,
+            "stall_window": self.stall_window,
         }
 
     @cached_property

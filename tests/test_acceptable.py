@@ -117,7 +117,7 @@ def test_a_stalled_solve_is_stopped_and_fails_with_its_reason() -> None:
         problem.solve(stall_window=4)
     n = info.value.iterations
     assert info.value.status == "Stalled" and 4 <= n < full.iterations
-    assert "stalled: the objective stayed within 1000" in str(info.value) and f"for 4 iterations (iterations {n - 4}-{n})" in str(info.value)
+    assert "stalled: the objective stayed within 1000" in str(info.value) and "for the last 4 iterations" in str(info.value)
     # An objective that moves (the valley alone) is not stopped by the same window while it moves.
     assert rosenbrock().solve(stall_window=4).status == "Solve_Succeeded"
 
@@ -136,7 +136,7 @@ def test_a_stall_is_a_window_of_objectives_within_the_band_and_no_nearer_to_feas
     said = stalls([5.0, 10.0, 10.004, 10.008, 10.009, float("nan"), 10.0, 10.0, 10.0, 10.0], feasible)
     # 10.0 .. 10.009 (4 objectives, 3 iterations) is within 1e-3 of 10.009; a window holding 5.0 or NaN is not
     assert [s is not None for s in said] == [False] * 4 + [True, False, False, False, False, True]
-    assert said[4] == ("stalled: the objective stayed within 10 .. 10.009 for 3 iterations (iterations 1-4) "
+    assert said[4] == ("stalled: the objective stayed within 10 .. 10.009 for the last 3 iterations "
                        "and the infeasibility came no nearer to 0 than 0")
     # Not feasible yet: a window whose least infeasibility halves the least before it is progress; one that
     # does not is a stall, and so is any window once an iterate before it was feasible (1e-7 <= tol)

@@ -145,9 +145,8 @@ class IterateRecorder(ca.Callback):
             return None
         if self.least_before > self.tol and inf_window.min() < STALL_FEASIBILITY * self.least_before:
             return None  # not feasible yet, but getting there
-        return (f"stalled: the objective stayed within {lo:.7g} .. {hi:.7g} for {len(window) - 1} iterations "
-                f"(iterations {self.iteration - len(window) + 1}-{self.iteration}) and the infeasibility "
-                f"came no nearer to 0 than {inf_window.min():.2g}")
+        return (f"stalled: the objective stayed within {lo:.7g} .. {hi:.7g} for the last {len(window) - 1} iterations "
+                f"and the infeasibility came no nearer to 0 than {inf_window.min():.2g}")
 
     def _keep(self, it: Iterate) -> None:
         while self.kept and self._bytes + it.nbytes > MEMORY:

@@ -76,7 +76,7 @@ class IterateRecorder(ca.Callback):
     iteration (objective, infeasibility, time) on ``stream`` when one is given.
 
     With ``stall_window``, it stops IPOPT (``User_Requested_Stop``) once that many iterations have stalled (the
-    module's docstring); :attr:`stalled` then says at which iteration, and why."""
+    module's docstring); :attr:`stalled` then says why."""
 
     def __init__(self, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, tol: float,
                  stream: TextIO | None = None, stall_window: int | None = None) -> None:
@@ -116,15 +116,14 @@ class IterateRecorder(ca.Callback):
     def eval(self, arg: list[Any]) -> list[Any]:
         names = ca.nlpsol_out()
         g, x = (np.asarray(arg[names.index(k)], dtype=float).reshape(-1) for k in ("g", "x"))
-        inf = _violation(g, self.lbg, self.ubg)
+        inf, f = _violation(g, self.lbg, self.ubg), float(arg[names.index("f")])
         if self.stream is not None:
-            f = float(arg[names.index("f")])
             self.stream.write(f"  iter {self.iteration:4d}  objective {f: .6e}  infeasibility {inf:.2e}  [{time.perf_counter() - self.t0:6.2f} s]\n")
             self.stream.flush()
         if inf <= self.tol:  # the variables are within their bounds as IPOPT relaxed them (bound_relax_factor)
             lam_x, lam_g = (np.asarray(arg[names.index(k)], dtype=float).reshape(-1).copy() for k in ("lam_x", "lam_g"))
             self._keep(Iterate(self.iteration, x.copy(), lam_x, lam_g, g.copy()))
-        self.stalled = self._stall(float(arg[names.index("f")]), inf)
+        self.stalled = self._stall(f, inf)
         self.iteration += 1
         return [int(self.stalled is not None)]  # non-zero: CasADi asks IPOPT to stop
 

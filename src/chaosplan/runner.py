@@ -219,8 +219,7 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
 
     def attempt(name: str | None, more: bool) -> tuple[tuple[Any, ...], BroadPhase | None]:
         """One attempt: as configured (``name`` None) or with retry ``name``; stopped at the budget when ``more`` follow."""
-        s, st = _with_max_iter(scn, min(configured, RETRY_BUDGET) if more else configured), start
-        s = dataclasses.replace(s, stall_window=STALL_WINDOW if more else None)
+        s, st = _with_limits(scn, min(configured, RETRY_BUDGET), STALL_WINDOW) if more else scn, start
         if name == "box_curvature":
             s = _with_box_curvature(s)
         elif name == "nominal_start":
@@ -254,8 +253,7 @@ def _refine_with_retries(form: Any, scn: Scenario, warm_start: Plan | None, prog
         reason = f"dense_grid: {describe_break(out[0][4]['broken'][0])}"
     if kept is None:
         raise error from None  # the plan as configured failed (within the budget), and every retry: its failure is the run's
-    solved = dataclasses.replace(_with_max_iter(kept[0][0], configured), stall_window=None)  # config.yaml's max_iter
-    return (solved, *kept[0][1:]), kept[1], records
+    return (_with_limits(kept[0][0], configured, None), *kept[0][1:]), kept[1], records  # config.yaml: the configured max_iter
 
 
 def _retry_records(form: Any, scn: Scenario, warm_start: Plan | None) -> dict[str, dict[str, Any] | None]:
@@ -280,12 +278,13 @@ RETRY_BUDGET = 1000
 STALL_WINDOW = 200
 
 
-def _with_max_iter(scn: Scenario, max_iter: int) -> Scenario:
-    """``scn`` with ``solver.max_iter`` set to ``max_iter``."""
+def _with_limits(scn: Scenario, max_iter: int, stall_window: int | None) -> Scenario:
+    """``scn`` with ``solver.max_iter`` set to ``max_iter`` and its solves' ``stall_window`` (``scn`` itself where both are)."""
     solver = scn.config.solver
-    if max_iter == solver.max_iter:
+    if max_iter == solver.max_iter and stall_window == scn.stall_window:
         return scn
-    return dataclasses.replace(scn, config=scn.config.model_copy(update={"solver": solver.model_copy(update={"max_iter": max_iter})}))
+    config = scn.config.model_copy(update={"solver": solver.model_copy(update={"max_iter": max_iter})})
+    return dataclasses.replace(scn, config=config, stall_window=stall_window)
 
 
 def _with_box_curvature(scn: Scenario) -> Scenario:

@@ -204,20 +204,22 @@ class _Builder:
         with self._lock:
             return self._lock.wait_for(lambda: not (self._pending if libs is None else self._pending.intersection(libs)), timeout)
 
-    def stop(self) -> None:
+    def stop(self, timeout: float = 0.0) -> None:
+        """The queue dropped, a running compiler killed, and up to ``timeout`` seconds for the thread to end (at
+        exit: none)."""
         with self._lock:
             self._stopped = True
             self._queue.clear()
             if self._running is not None:
                 _kill(self._running)
+        thread = self._thread
+        if timeout > 0 and thread is not None and thread is not threading.current_thread():
+            thread.join(timeout)
 
     def cancel(self, timeout: float) -> bool:
-        """:meth:`stop`, the thread waited for, and new builds taken again; False (and stopped for good) when
-        the thread did not end within ``timeout`` seconds."""
-        self.stop()
-        thread = self._thread
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout)
+        """:meth:`stop`, and new builds taken again; False (and stopped for good) when the thread did not end
+        within ``timeout`` seconds."""
+        self.stop(timeout)
         with self._lock:
             if self._working:
                 return False
@@ -239,10 +241,7 @@ _BUILDER = _Builder()
 def stop_builds(timeout: float = 2.0) -> None:
     """Stop this process's background builds: the queue dropped, a running compiler killed (as at exit), and up to
     ``timeout`` seconds for its thread to remove the compiler's temporary files."""
-    _BUILDER.stop()
-    thread = _BUILDER._thread
-    if thread is not None and thread is not threading.current_thread():
-        thread.join(timeout)
+    _BUILDER.stop(timeout)
 
 
 def cancel_builds(timeout: float = 2.0) -> bool:

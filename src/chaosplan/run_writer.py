@@ -156,11 +156,10 @@ def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
     def wait() -> list[Path]:
         with os.fdopen(read_end) as fh:
             text = fh.read()
-        _, status = os.waitpid(pid, 0)
+        code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
         message = json.loads(text) if text else {}
-        if "paths" in message and os.waitstatus_to_exitcode(status) == 0:
+        if "paths" in message and code == 0:
             return [Path(p) for p in message["paths"]]
-        code = os.waitstatus_to_exitcode(status)
         why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
         raise ChaosplanError(f"writing the plots failed: {why}")
 

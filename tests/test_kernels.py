@@ -270,6 +270,7 @@ def test_compiled_kernels_equal_the_virtual_machines_bit_for_bit(tmp_path: Path,
     """solver.compile: 'auto' with an empty cache starts in the virtual machine and builds -O0 and -O1 in the
     background, switching once each is written; 'on' builds the -O1 libraries (whole files only) before; 'auto' then
     uses them. Every one gives the virtual machine's derivatives bit for bit, so when a build lands changes no plan."""
+    monkeypatch.setattr("chaosplan.compiled.O1_DELAY", 0.0)
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "auto"))
     cfg = _planar(True, True)
     cfg["solver"] = {"compile": "off"}
@@ -315,6 +316,7 @@ def test_background_build_that_fails_or_has_no_core_keeps_the_virtual_machine(tm
     assert lone.wait_for_compiled(0.0) and not lone.compiled and not (tmp_path / "one_core").exists()
     monkeypatch.undo()
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "failing"))
+    monkeypatch.setattr("chaosplan.compiled.O1_DELAY", 0.0)
     monkeypatch.setenv("CC", "false")
     failing = _built(cfg, "kernels").problem
     assert failing.wait_for_compiled(600)  # behind the compiler of an earlier test's kernel, on a loaded machine
@@ -336,6 +338,7 @@ def test_cancelled_builds_leave_no_thread_nor_file_and_new_ones_are_taken(tmp_pa
 
     cfg = _planar(True, True)
     cfg["solver"] = {"compile": "auto"}
+    monkeypatch.setattr("chaosplan.compiled.O1_DELAY", 0.0)
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "cancelled"))
     _built(cfg, "kernels")
     assert cancel_builds(30)
@@ -347,6 +350,34 @@ def test_cancelled_builds_leave_no_thread_nor_file_and_new_ones_are_taken(tmp_pa
     assert len([p for p in (tmp_path / "after").iterdir() if p.suffix == ".so"]) == 4  # -O0 and -O1 of both
     _derivatives(after, np.zeros(after.n_x), np.zeros(after.n_g))  # an evaluation switches to the library
     assert after.compiled == ["state_derivative"]
+
+
+@needs_cc
+def test_o1_builds_wait_for_their_delay_and_a_cancel_ends_the_wait(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """'auto' with an empty cache builds -O0 at once and -O1 only O1_DELAY seconds later: a run that ends before has not
+    started the compiler (whose build beside a short solve slowed it, to be killed at exit); cancel_builds wakes the
+    waiting builder, which ends without building."""
+    import threading
+    import time
+
+    import chaosplan.compiled as compiled_mod
+
+    monkeypatch.setattr(compiled_mod, "O1_DELAY", 3600.0)
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "delayed"))
+    cfg = _planar(True, True)
+    cfg["solver"] = {"compile": "auto"}
+    problem = _built(cfg, "kernels").problem
+    deadline = time.monotonic() + 600  # behind the compiler of an earlier test's kernel, on a loaded machine
+    while len(list((tmp_path / "delayed").glob("*.so"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert len(list((tmp_path / "delayed").glob("*.so"))) == 2  # the -O0 of the Jacobian and of the Hessian
+    assert not problem.wait_for_compiled(0.5)  # the -O1 builds are still to come
+    assert compiled_mod._BUILDER._running is None  # and no compiler runs for them
+    assert compiled_mod.cancel_builds(30)
+    assert not [t for t in threading.enumerate() if t.name == "chaosplan-compile"]
+    assert len(list((tmp_path / "delayed").glob("*.so"))) == 2
+    _derivatives(problem, np.zeros(problem.n_x), np.zeros(problem.n_g))  # an evaluation switches to the -O0 libraries
+    assert problem.compiled == ["state_derivative"]
 
 
 def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

@@ -10,11 +10,11 @@ for that Hessian), so a library is built once and kept.
 ``solver.compile: on`` builds the ``-O1`` libraries the cache lacks before the solve.
 ``auto`` uses what the cache holds and, for what it lacks, starts a
 :class:`SwitchingKernel`: the solve begins in the virtual machine while the
-libraries are built on another core (``-O0`` first, then ``-O1``), and every
-evaluation after one is written runs it. The switch changes no number: the C code
-performs the virtual machine's operations in its order, and ``-ffp-contract=off`` keeps
-the compiler from fusing multiplies and adds, so the compiled kernel's results equal
-the virtual machine's bit for bit (``tests/test_kernels.py``), and a plan does not
+libraries are built on another core (``-O0`` first, then, once the solve has gone on for
+:data:`O1_DELAY` seconds, ``-O1``), and every evaluation after one is written runs it.
+The switch changes no number: the C code performs the virtual machine's operations in
+its order, and ``-ffp-contract=off`` keeps the compiler from fusing multiplies and adds,
+so the compiled kernel's results equal the virtual machine's bit for bit (``tests/test_kernels.py``), and a plan does not
 depend on when a build finished.
 
 The cache key is a digest of the generated C source, the compiler and its flags. The
@@ -43,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +60,14 @@ LEVELS = ("-O1", "-O0")
 COMMON_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
 #: ``solver.compile: on`` and the libraries ``auto`` looks up first.
 FLAGS = (LEVELS[0], *COMMON_FLAGS)
+#: Seconds from the moment ``auto`` asks for a kernel's ``-O1`` build to the moment it may start. Beside the solve, the
+#: ``-O1`` builds of a 7-DOF arm's kernels take 10-40 s of gcc (the uncertain Panda's Hessian: 39 s and 0.9 GB) and
+#: slow the solve while they run, on its own core (the uncertain Panda problem 0 of ``scripts/benchmark_problems.py``
+#: with its ``-O0`` kernels cached: 8.45 s median with the build beside it, 6.96 s with it delayed; docs/design.md);
+#: a run that ended first killed them unused, so that a robot planned again and again in short runs was slowed every
+#: time and its cache never held ``-O1``. Delayed, a run shorter than the delay pays nothing for them, and a longer one
+#: (the closed loops, hard problems) still gets ``-O1`` for its remainder and for the runs after it.
+O1_DELAY = 20.0
 
 
 def cache_dir() -> Path:
@@ -142,14 +151,15 @@ def compiled(fn: ca.Function, build: bool) -> ca.Function | None:
 class _Builder:
     """The process's background builds: one compiler at a time on a daemon thread, every ``-O0`` before any
     ``-O1`` (the quick win first) and, within a level, the newest first (the problem being solved, not one
-    built before it), stopped at exit (the compiler killed, its temporary file removed).
+    built before it), an ``-O1`` build not before :data:`O1_DELAY` seconds after it was asked for, stopped at
+    exit (the compiler killed, its temporary file removed).
 
     One thread and one compiler: with the solve on one core, the compiler takes the other; two would share it.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Condition()
-        self._queue: list[tuple[int, int, str, str, Path, str, str]] = []
+        self._queue: list[tuple[int, int, float, str, str, Path, str, str]] = []
         self._seen: set[Path] = set()
         self._pending: set[Path] = set()
         self._running: subprocess.Popen | None = None
@@ -166,7 +176,9 @@ class _Builder:
             self._seen.add(lib)
             self._pending.add(lib)
             self._seq += 1
-            heapq.heappush(self._queue, (len(LEVELS) - 1 - LEVELS.index(level), -self._seq, source, name, lib, cc, level))
+            not_before = time.monotonic() + (O1_DELAY if level == LEVELS[0] else 0.0)
+            heapq.heappush(self._queue, (len(LEVELS) - 1 - LEVELS.index(level), -self._seq, not_before, source, name, lib, cc, level))
+            self._lock.notify_all()  # a worker waiting for a delayed build takes this one if it comes first
             if not self._working:
                 self._working = True
                 self._thread = threading.Thread(target=self._work, name="chaosplan-compile", daemon=True)
@@ -175,6 +187,8 @@ class _Builder:
     def _work(self) -> None:
         while True:
             with self._lock:
+                while self._queue and not self._stopped and self._queue[0][2] > time.monotonic():
+                    self._lock.wait(self._queue[0][2] - time.monotonic())  # woken by a new job or stop()
                 if not self._queue or self._stopped:
                     self._working = False
                     self._pending.clear()
@@ -210,6 +224,7 @@ class _Builder:
         with self._lock:
             self._stopped = True
             self._queue.clear()
+            self._lock.notify_all()  # a worker waiting for a delayed build ends
             if self._running is not None:
                 _kill(self._running)
         thread = self._thread

@@ -420,7 +420,7 @@ class SolverConfig(_Strict):
             "the per-node kernels (forward and closed-loop plans, inverse plans of more than 4 joints) as C compiled by the system's compiler and cached on disk "
             "(CHAOSPLAN_CACHE): 'on' compiles what the cache lacks (about a minute for a 7-DOF arm's kernels, once), "
             "'auto' uses the compiled kernels when the cache holds them and otherwise builds them in the background on another "
-            "core (-O0, then -O1) while the solve starts in CasADi's virtual machine, switching to each library once it is "
+            "core (-O0, then -O1 once the solve has gone on for 20 s) while the solve starts in CasADi's virtual machine, switching to each library once it is "
             "written (the same numbers bit for bit), 'off' never; without a C compiler the kernels run in CasADi's virtual machine"
         ),
     )

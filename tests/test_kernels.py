@@ -380,6 +380,31 @@ def test_o1_builds_wait_for_their_delay_and_a_cancel_ends_the_wait(tmp_path: Pat
     assert problem.compiled == ["state_derivative"]
 
 
+def test_switching_kernel_gives_its_last_outputs_again_for_the_same_arguments(monkeypatch: pytest.MonkeyPatch) -> None:
+    """IPOPT asks for the constraint Jacobian and the Lagrangian's Hessian at the same iterate, and both hold a kernel's
+    Jacobian: the second evaluation at the same arguments gives the first one's outputs without running the kernel;
+    other arguments (and NaN, which equals nothing) run it again, and every output is the mapped Function's."""
+    import chaosplan.compiled as compiled_mod
+
+    monkeypatch.setattr(compiled_mod, "compiler", lambda: None)  # the virtual machine, nothing built
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("memo_kernel", [x], [ca.vertcat(ca.sin(x[0]) * x[1], x[0] ** 2)])
+    kernel = compiled_mod.SwitchingKernel(fn, 3)
+    mapped, runs = fn.map(3), []
+
+    class Counting:
+        def call(self, arg: list) -> list:
+            runs.append(1)
+            return mapped.call(arg)
+
+    kernel._current = Counting()
+    a, b = ca.DM(np.arange(6.0).reshape(2, 3)), ca.DM(np.arange(6.0).reshape(2, 3) + 0.5)
+    for arg, expected_runs in ((a, 1), (a, 1), (b, 2), (a, 3), (ca.DM.nan(2, 3), 4), (ca.DM.nan(2, 3), 5)):
+        out = np.asarray(kernel(arg))
+        assert len(runs) == expected_runs
+        np.testing.assert_array_equal(out, np.asarray(mapped(arg)))
+
+
 def test_compile_without_a_compiler_falls_back_and_a_failing_one_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                                            capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path))

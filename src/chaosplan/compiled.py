@@ -14,8 +14,8 @@ libraries are built on another core (``-O0`` first, then, once the solve has gon
 :data:`O1_DELAY` seconds, ``-O1``), and every evaluation after one is written runs it.
 The switch changes no number: the C code performs the virtual machine's operations in
 its order, and ``-ffp-contract=off`` keeps the compiler from fusing multiplies and adds,
-so the compiled kernel's results equal the virtual machine's bit for bit (``tests/test_kernels.py``), and a plan does not
-depend on when a build finished.
+so the compiled kernel's results equal the virtual machine's bit for bit
+(``tests/test_kernels.py``), and a plan does not depend on when a build finished.
 
 The cache key is a digest of the generated C source, the compiler and its flags. The
 source holds every number of the model (the kernels take the inertial parameters as an
@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from chaosplan.errors import ChaosplanError
 
@@ -188,7 +189,7 @@ class _Builder:
         while True:
             with self._lock:
                 while self._queue and not self._stopped and self._queue[0][2] > time.monotonic():
-                    self._lock.wait(self._queue[0][2] - time.monotonic())  # woken by a new job or stop()
+                    self._lock.wait(max(self._queue[0][2] - time.monotonic(), 0.0))  # woken by a new job or stop()
                 if not self._queue or self._stopped:
                     self._working = False
                     self._pending.clear()
@@ -285,12 +286,18 @@ class SwitchingKernel(ca.Callback):
     better library than the current one has been written since (a file check). The result
     is the same whichever runs (module docstring); only the time changes.
 
+    It keeps its last arguments and outputs, and gives those outputs again for the same arguments: IPOPT asks for
+    the constraint Jacobian and the Hessian of the Lagrangian at the same iterate, and both hold a kernel's
+    Jacobian (the Hessian through :math:`J^T L_{FF} J`), which was evaluated twice at every iteration (in the
+    virtual machine, an uncertain Panda's: 9 ms a call).
+
     CasADi does not own a callback: keep this object alive while a Function that calls it is.
     """
 
     def __init__(self, fn: ca.Function, n: int) -> None:
         ca.Callback.__init__(self)
         self._name, self._n = fn.name(), n
+        self._last: tuple[list[np.ndarray], list[Any]] | None = None
         self._current = fn.map(n)
         self.level: str | None = None  # the optimisation level running, None: the virtual machine
         cc = compiler()
@@ -341,4 +348,10 @@ class SwitchingKernel(ca.Callback):
     def eval(self, arg: list) -> list:
         if self.level != LEVELS[0]:
             self._switch()
-        return self._current.call(arg)
+        values = [np.asarray(a) for a in arg]
+        last = self._last
+        if last is not None and all(np.array_equal(v, w) for v, w in zip(values, last[0])):
+            return last[1]  # the same arguments as the call before: its outputs (NaN never equals, so never reused)
+        out = self._current.call(arg)
+        self._last = (values, out)
+        return out

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from chaosplan.collision import Obstacle, SignedDistance, obstacles_from_config
+from chaosplan.collision import Obstacle, SignedDistance, _cross, obstacles_from_config
 from chaosplan.errors import ConfigError, RobotError
 
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
@@ -86,6 +86,13 @@ def _direct_coal_distance(model, geom, q, geom_name: str, obstacle: Obstacle) ->
         req,
         res,
     )
+
+
+@pytest.mark.parametrize("shapes, axis", [(((6, 3), (6, 3)), 1), (((4, 3, 1), (4, 3, 7)), 1), (((5, 9, 3), (5, 9, 3)), 2)])
+def test_cross_by_components_is_numpys_cross_bit_for_bit(shapes, axis) -> None:
+    rng = np.random.default_rng(3)
+    a, b = (rng.normal(size=s) for s in shapes)
+    assert np.array_equal(_cross(a, b, axis), np.cross(a, b, axis=axis))
 
 
 # --------------------------------------------------------------------------- #

@@ -51,7 +51,7 @@ from chaosplan.nlp import NLPBuilder
 from chaosplan.robot import erd_robots
 from chaosplan.run_writer import write_outputs
 
-from conftest import CONFIGS, DETERMINISTIC_CONFIG, ROBOTS, UNCERTAIN_CONFIG, config_dict
+from conftest import CONFIGS, DETERMINISTIC_CONFIG, ROBOTS, UNCERTAIN_CONFIG, config_dict, scenario_from_dict
 
 # The paper's payload: uniform with mean 1 kg and standard deviation 0.5 kg.
 M_MEAN, M_STD = 1.0, 0.5
@@ -623,6 +623,38 @@ def _check_ur5(res) -> None:
         np.testing.assert_allclose(C[:, 0], mean_n[k], rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(np.sqrt(np.sum(C[:, 1:] ** 2, axis=1)), std_n[k], rtol=0, atol=1e-9 * scale)
     assert np.all(mean_n + std_n <= scn.tau_upper + 1e-6) and np.all(mean_n - std_n >= scn.tau_lower - 1e-6)
+
+
+@pytest.mark.parametrize("rows", ["payload", "dense"])
+def test_torque_coefficients_are_pinocchios_rnea_of_each_coefficient_row(rows) -> None:
+    """Each column of the torque coefficients is Pinocchio's RNEA with that row's parameters (the mean's), or the
+    torque that row adds to the mean robot's (the others': RNEA is linear in the parameters), whether the rows are a payload's (sparse: RNEA by rows, fewer
+    operations than the regressor's) or many dense ones (where the shared regressor may be the smaller)."""
+    from chaosplan.dynamics.casadi_model import model_with_parameters
+
+    scn = scenario_from_dict(_ur5_config())
+    pi = scn.planning_pi_coeffs()
+    n_pi = scn.dynamics.n_params
+    if rows == "dense":
+        pi = np.vstack([pi[:1], np.random.default_rng(5).normal(size=(12, n_pi))])
+    fn = torque_coefficient_function(scn, pi)
+    q, v, a = (ca.SX.sym(n, scn.nv) for n in "qva")
+    regressor = ca.Function("r", [q, v, a], [ca.mtimes(scn.dynamics.regressor(q, v, a), ca.DM(pi[:, :n_pi].T))])
+    assert fn.n_instructions() <= regressor.n_instructions()
+    if rows == "payload":
+        assert fn.n_instructions() < 0.7 * regressor.n_instructions()  # 811 against 1375
+    model = scn.robot.model
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        x = [rng.uniform(-1.5, 1.5, scn.nv) for _ in range(3)]
+        C = np.asarray(fn(*x))
+        def rnea(p: np.ndarray) -> np.ndarray:
+            m = model_with_parameters(model, p)
+            return pin.rnea(m, m.createData(), *x)
+
+        for k, row in enumerate(pi):  # a row other than the mean: the difference it makes to the mean robot's
+            ref = rnea(row) if k == 0 else rnea(pi[0] + row) - rnea(pi[0])
+            np.testing.assert_allclose(C[:, k], ref, rtol=0, atol=1e-10 * max(1.0, np.max(np.abs(ref))))
 
 
 @pytest.mark.slow

@@ -473,13 +473,15 @@ def _feature_normals(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray, tol: 
     return count, n0, n1
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` along axis 1 (stacked vectors ``(K, 3, ...)``, broadcast), by components: ``np.cross`` moves the axes
-    and checks its arguments on every call, which cost more than the products on a pair's 3-vectors (0.6 s of a
-    Panda benchmark problem's curvature)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
+def _cross(a: np.ndarray, b: np.ndarray, axis: int = 1) -> np.ndarray:
+    """``a x b`` along ``axis`` (stacked vectors, 3 long on that axis, broadcast), by components: ``np.cross`` moves the
+    axes and checks its arguments on every call, which cost more than the products on a pair's 3-vectors (0.6 s of a
+    Panda benchmark problem's curvature; 1.8 s of the differenced gradients of an xArm7 one). The same products and
+    differences as ``np.cross``, so the same numbers bit for bit."""
+    at = (slice(None),) * axis
+    a0, a1, a2 = a[at + (0,)], a[at + (1,)], a[at + (2,)]
+    b0, b1, b2 = b[at + (0,)], b[at + (1,)], b[at + (2,)]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=axis)
 
 
 def convex_hull(geometry: coal.BVHModelBase) -> coal.ConvexBase:
@@ -949,11 +951,11 @@ class SignedDistance:
         every node, where a loop built each pair's row from its joint's LOCAL_WORLD_ALIGNED Jacobian (the same
         number, summed in another order: within 1e-15 of the row's largest entry).
         """
-        rows = np.matmul(np.concatenate((normal, np.cross(p1, normal)), axis=2), jw) * self._support_a
+        rows = np.matmul(np.concatenate((normal, _cross(p1, normal, 2)), axis=2), jw) * self._support_a
         s = self._self_rows
         if s.size:  # a self pair: the second witness point moves with its own joint
             ns = normal[:, s]
-            rows[:, s] -= np.matmul(np.concatenate((ns, np.cross(p2, ns)), axis=2), jw) * self._support_b
+            rows[:, s] -= np.matmul(np.concatenate((ns, _cross(p2, ns, 2)), axis=2), jw) * self._support_b
         return np.negative(rows, out=rows)
 
     def _witnesses(self, Q: np.ndarray) -> _Witnesses:
@@ -1093,7 +1095,7 @@ class SignedDistance:
             P[hull[of[count == 1]]] = 0.0  # a face
             edge = count == 2
             if edge.any():
-                e = np.einsum("eij,ej->ei", R[of[edge]], np.cross(n0[edge], n1[edge]))
+                e = np.einsum("eij,ej->ei", R[of[edge]], _cross(n0[edge], n1[edge]))
                 e /= np.sqrt(np.einsum("ei,ei->e", e, e))[:, None]
                 P[hull[of[edge]]] -= e[:, :, None] * e[:, None, :]
         return P

@@ -387,8 +387,12 @@ class CasadiDynamics:
         n = N_PARAMS_PER_BODY
         return [_spatial_inertia(pi[n * k : n * (k + 1)]) for k in range(len(self._joints))]
 
-    def _rnea_expr(self, q: ca.SX, v: ca.SX, a: ca.SX, pi: ca.SX, with_armature: bool = True) -> ca.SX:
-        r"""RNEA: :math:`\tau = M(q)\ddot q + C(q,\dot q)\dot q + g(q)` (Featherstone's, local frames)."""
+    def rnea_expr(self, q: ca.SX, v: ca.SX, a: ca.SX, pi: ca.SX, with_armature: bool = True) -> ca.SX:
+        r"""RNEA: :math:`\tau = M(q)\ddot q + C(q,\dot q)\dot q + g(q)` (Featherstone's, local frames), as an expression.
+
+        ``pi`` may be numeric (a sparse ``DM`` as ``SX``): its structural zeros fold away, so a body whose parameters
+        are all zero costs nothing (what :func:`chaosplan.formulations.inverse.torque_coefficient_function` uses).
+        """
         X = self._placements(q)
         inertias = self._body_inertias(pi)
         vel: dict[int, ca.SX] = {0: ca.SX.zeros(6)}
@@ -419,14 +423,14 @@ class CasadiDynamics:
         :math:`\tau = M(q, \pi)\ddot q + h(q, \dot q, \pi)`, armature and ``model.gravity`` included.
         """
         s = self._symbols()
-        tau = self._rnea_expr(s["q"], s["v"], s["a"], s["pi"])
+        tau = self.rnea_expr(s["q"], s["v"], s["a"], s["pi"])
         return ca.Function("rnea", [s["q"], s["v"], s["a"], s["pi"]], [tau], ["q", "v", "a", "pi"], ["tau"])
 
     @cached_property
     def nle(self) -> ca.Function:
         r"""``Function('nle', [q, v, pi], [h])``: :math:`h = C(q,\dot q)\dot q + g(q)` like ``pin.nonLinearEffects``."""
         s = self._symbols()
-        h = self._rnea_expr(s["q"], s["v"], ca.SX.zeros(self._nv), s["pi"])
+        h = self.rnea_expr(s["q"], s["v"], ca.SX.zeros(self._nv), s["pi"])
         return ca.Function("nle", [s["q"], s["v"], s["pi"]], [h], ["q", "v", "pi"], ["h"])
 
     @cached_property
@@ -438,7 +442,7 @@ class CasadiDynamics:
         armature out.
         """
         s = self._symbols()
-        tau = self._rnea_expr(s["q"], s["v"], s["a"], s["pi"], with_armature=False)
+        tau = self.rnea_expr(s["q"], s["v"], s["a"], s["pi"], with_armature=False)
         Y = ca.jacobian(tau, s["pi"])
         if ca.depends_on(Y, s["pi"]):  # pragma: no cover - RNEA is linear in pi
             raise RuntimeError("internal error: the RNEA regressor depends on pi")

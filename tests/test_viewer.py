@@ -370,6 +370,27 @@ sys.exit(chaosplan.cli.main(["view", {str(folder)!r}, "--html", {str(tmp_path / 
     assert not (folder / "plan.html").exists() and not (tmp_path / "v.html").exists()
 
 
+def test_writing_the_page_does_not_import_trimesh_for_pinocchios_viser_viewer(tmp_path: Path, scene: dict[str, Any]) -> None:
+    """pinocchio.visualize's viser visualizer imports trimesh (0.5-0.7 s) before it finds viser missing; the page
+    does not need it, and trimesh stays importable afterwards."""
+    from importlib.util import find_spec
+
+    if find_spec("viser") is not None:
+        pytest.skip("viser is installed: its visualizer needs trimesh")
+    folder = make_run(tmp_path / "run", scene)
+    code = f"""
+import sys
+from chaosplan.run_writer import write_viewer_html
+assert write_viewer_html({str(folder)!r}) is not None
+assert "trimesh" not in sys.modules, "trimesh imported"
+import pinocchio.visualize, trimesh
+assert trimesh.Trimesh and pinocchio.visualize.MeshcatVisualizer
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert (folder / "plan.html").stat().st_size > 0
+
+
 # --------------------------------------------------------------------------- #
 # The scene, from the exported HTML's commands
 # --------------------------------------------------------------------------- #

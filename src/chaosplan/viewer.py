@@ -173,10 +173,24 @@ def _meshcat() -> ModuleType:
 
 
 def _meshcat_visualizer_class() -> type:
-    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat)."""
-    _meshcat()
-    from pinocchio.visualize import MeshcatVisualizer
+    """Pinocchio's ``MeshcatVisualizer`` (its module imports meshcat).
 
+    ``pinocchio.visualize`` imports all of Pinocchio's visualizers, and the viser one imports trimesh before it
+    finds viser missing: 0.5-0.7 s of every ``plan.html`` for nothing. Without viser (and with trimesh not loaded
+    yet) trimesh's import is refused for that while (``sys.modules[name] = None``, Python's way of saying a
+    module is not there), so the viser visualizer sees what it would have found anyway; trimesh stays importable.
+    """
+    _meshcat()
+    from importlib.util import find_spec
+
+    skip = "pinocchio.visualize" not in sys.modules and "trimesh" not in sys.modules and find_spec("viser") is None
+    if skip:
+        sys.modules["trimesh"] = None  # type: ignore[assignment]
+    try:
+        from pinocchio.visualize import MeshcatVisualizer
+    finally:
+        if skip:
+            del sys.modules["trimesh"]
     return MeshcatVisualizer
 
 

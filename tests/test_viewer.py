@@ -570,6 +570,81 @@ def test_a_failing_or_killed_plots_child_is_an_error_and_no_result_json(uncertai
     assert not (tmp_path / "killed" / "result.json").exists()
 
 
+def test_plots_drawn_by_the_child_forked_before_the_solve_are_the_files_drawn_in_turn(uncertain_run: Any, tmp_path: Path) -> None:
+    """chaosplan run's PlotsChild (forked before the solve, sent the evaluation after it): the same files, byte for
+    byte, as drawn in turn; and it is reaped."""
+    pytest.importorskip("meshcat")
+    from chaosplan.compiled import cancel_builds
+    from chaosplan.run_writer import PlotsChild, write_outputs
+
+    cancel_builds()  # an earlier test's builder thread (waiting for an -O1 build) would make the fork unsafe
+    child = PlotsChild.start(uncertain_run.scenario)
+    if child is None:
+        pytest.skip("forking is not safe here")
+    prepared = write_outputs(uncertain_run, tmp_path / "prepared", plots_child=child)
+    serial = write_outputs(uncertain_run, tmp_path / "serial", parallel=False)
+    assert [p.name for p in prepared] == [p.name for p in serial]
+    for name in ("torques.png", "joints.png", "snapshots.png"):
+        assert (tmp_path / "prepared" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+    assert child.close() is None
+    with pytest.raises(ChildProcessError):
+        os.waitpid(child._pid, os.WNOHANG)
+
+
+def test_a_plots_child_not_asked_to_draw_ends_cleanly_and_a_failing_one_is_an_error(uncertain_run: Any, tmp_path: Path,
+                                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("meshcat")
+    import chaosplan.run_writer as run_writer
+    from chaosplan.compiled import cancel_builds
+    from chaosplan.errors import ChaosplanError
+
+    cancel_builds()  # an earlier test's builder thread would make the fork unsafe
+    with run_writer.prepared_plots(uncertain_run.scenario) as child:
+        if child is None:
+            pytest.skip("forking is not safe here")
+    assert child.close() is None  # closed at the block's end: exit status 0 then, and not again
+    with pytest.raises(ChildProcessError):
+        os.waitpid(child._pid, os.WNOHANG)
+    child = run_writer.PlotsChild.start(uncertain_run.scenario)
+    assert child is not None and child.close() == 0 and not (tmp_path / "unused").exists()
+
+    def fails(scn: Any, arrays: Any, out: Path) -> list[Path]:
+        raise ValueError("no ink")
+
+    monkeypatch.setattr(run_writer, "_draw_plots", fails)  # before the fork: the child has it
+    child = run_writer.PlotsChild.start(uncertain_run.scenario)
+    with pytest.raises(ChaosplanError, match="writing the plots failed: ValueError: no ink"):
+        run_writer.write_outputs(uncertain_run, tmp_path / "fails", plots_child=child)
+    assert (tmp_path / "fails" / "plan.html").exists() and not (tmp_path / "fails" / "result.json").exists()
+
+
+def test_a_run_whose_solve_fails_ends_its_plots_child(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import chaosplan.run_writer as run_writer
+    import chaosplan.runner as runner
+    from chaosplan.cli import EXIT_SOLVER
+    from chaosplan.compiled import cancel_builds
+    from chaosplan.errors import PlanningError
+
+    cancel_builds()  # an earlier test's builder thread would make the fork unsafe
+    started, closed = [], []
+    start, close = run_writer.PlotsChild.start, run_writer.PlotsChild.close
+    monkeypatch.setattr(run_writer.PlotsChild, "start", classmethod(lambda cls, scn: started.append(start(scn)) or started[-1]))
+    monkeypatch.setattr(run_writer.PlotsChild, "close", lambda self: closed.append(close(self)) or closed[-1])
+
+    def fails(*args: Any, **kwargs: Any) -> Any:
+        raise PlanningError("Infeasible_Problem_Detected", 12, 0.5)
+
+    monkeypatch.setattr(runner, "run_scenario", fails)
+    assert main(["run", str(CONFIG), "--out", str(tmp_path / "out"), "--quiet"]) == EXIT_SOLVER
+    capsys.readouterr()
+    if started[0] is None:
+        pytest.skip("forking is not safe here")
+    assert closed == [0] and not (tmp_path / "out").exists()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(started[0]._pid, os.WNOHANG)
+
+
 def test_the_plots_are_forked_only_with_no_other_thread() -> None:
     import threading
 

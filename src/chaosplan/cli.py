@@ -28,7 +28,7 @@ EXIT_CLAIM_FAILED = 7  # validate: a validated claim failed over the draws (with
 def _run(args: argparse.Namespace) -> int:
     from chaosplan.compiled import cancel_builds
     from chaosplan.config import load_config
-    from chaosplan.run_writer import write_outputs
+    from chaosplan.run_writer import prepared_plots, write_outputs
     from chaosplan.runner import failed_checks, run_scenario
     from chaosplan.scenario import build_scenario
 
@@ -37,11 +37,12 @@ def _run(args: argparse.Namespace) -> int:
     _print_robot_warnings(scn)
     progress = None if args.quiet else sys.stderr
     print(f"chaosplan: {cfg.name}: {cfg.formulation} dynamics, {cfg.mode}, robot {cfg.robot.urdf}", file=sys.stderr)
-    res = run_scenario(scn, progress=progress)
-    # The kernels' background builds served the solves, which are done (at exit they would be killed): the
-    # spare core draws the plots instead (write_outputs forks only with no other thread).
-    cancel_builds()
-    written = write_outputs(res, args.out, plots=not args.no_plots, html=not args.no_html)
+    with prepared_plots(scn, not args.no_plots) as plots_child:  # forked now, with no other thread: it imports while we solve
+        res = run_scenario(scn, progress=progress)
+        # The kernels' background builds served the solves, which are done (at exit they would be killed): the
+        # spare core writes the outputs instead.
+        cancel_builds()
+        written = write_outputs(res, args.out, plots=not args.no_plots, html=not args.no_html, plots_child=plots_child)
     r = res.result
     print(f"chaosplan: {r['status']}: {r['objective']['name']} = {r['objective']['value']:.6g}, t_f = {r['t_f']:.4f} s, "
           f"{r['iterations']} iterations, {r['solve_time']:.2f} s", file=sys.stderr)

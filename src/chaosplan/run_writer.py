@@ -10,18 +10,22 @@ imported here, at the edge, only when asked for).
 
 The plots and ``plan.html`` are most of the writing, and neither needs the other, so where it is safe the
 plots are drawn in a forked child on the spare core while the parent writes the page (:func:`write_outputs`'
-``parallel``): the same files, sooner (an uncertain Panda's folder in 1.7-1.8 s instead of 2.5-3.0 s).
+``parallel``): the same files, sooner (an uncertain Panda's folder in 1.7-1.8 s instead of 2.5-3.0 s). ``chaosplan
+run`` forks that child before the solve (:class:`PlotsChild`), so that its imports (0.5-0.6 s of matplotlib) are
+done by the time the plan is.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import pickle
 import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import Any, Callable, Iterator, TextIO
 
 import yaml
 
@@ -34,7 +38,7 @@ from chaosplan.runner import RunResult, run_folder_config, run_scenario
 from chaosplan.scenario import Scenario, build_scenario
 from chaosplan.trajectories import Trajectories
 
-__all__ = ["run_config", "write_outputs", "write_viewer_html"]
+__all__ = ["PlotsChild", "prepared_plots", "run_config", "write_outputs", "write_viewer_html"]
 
 
 def write_viewer_html(out_dir: str | Path, robot: Robot | None = None) -> Path | None:
@@ -69,7 +73,7 @@ def _write_config_yaml(path: Path, scn: Scenario) -> Path:
 
 
 def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html: bool = True,
-                  parallel: bool | None = None) -> list[Path]:
+                  parallel: bool | None = None, plots_child: PlotsChild | None = None) -> list[Path]:
     """Write the run's files into ``out_dir``.
 
     trajectories.npz, plan.json, scene.json and config.yaml (the validated config,
@@ -83,6 +87,8 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
             ``False``: one after the other.
             The files are the same either way; an error of the plots' child is raised here, and
             result.json is then not written.
+        plots_child: A :class:`PlotsChild` started for this run before its solve: it draws the plots (with
+            ``plots``; ``parallel`` is then not asked).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -93,8 +99,11 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
         _write_config_yaml(out / "config.yaml", res.scenario),
     ]
     draw = (lambda: _write_plots(res, out)) if plots else list
-    fork = plots and html and (forking_is_safe() if parallel is None else parallel and hasattr(os, "fork"))
-    in_child = _in_child(draw) if fork else None  # waits for the child and gives its paths
+    if plots and plots_child is not None:
+        in_child = plots_child.draw(res.evaluation.arrays, out)
+    else:
+        fork = plots and html and (forking_is_safe() if parallel is None else parallel and hasattr(os, "fork"))
+        in_child = _in_child(draw) if fork else None  # waits for the child and gives its paths
     try:
         plotted = draw() if in_child is None else []
         page = write_viewer_html(out, robot=res.scenario.robot) if html else None
@@ -108,10 +117,16 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
 
 
 def _write_plots(res: RunResult, out: Path) -> list[Path]:
+    return _draw_plots(res.scenario, res.evaluation.arrays, out)
+
+
+def _draw_plots(scn: Scenario, arrays: dict[str, Any], out: Path) -> list[Path]:
+    """The plots of the evaluation ``arrays`` of a plan of ``scn`` (its robot, obstacles, half-spaces and name: the
+    config's, which no refinement round or retry changes) into ``out``."""
     from chaosplan.plots import write_plots  # visualisation at the edge
 
-    cfg = res.scenario.config
-    return write_plots(out, res.evaluation.arrays, res.scenario.robot.model, obstacles=res.scenario.obstacles,
+    cfg = scn.config
+    return write_plots(out, arrays, scn.robot.model, obstacles=scn.obstacles,
                        half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces], title=f"{cfg.name} ({cfg.mode})")
 
 
@@ -139,31 +154,116 @@ def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
         status = 1
         try:
             os.close(read_end)
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-                signal.signal(sig, signal.SIG_DFL)  # a Ctrl-C or a kill ends it, as it does the parent
-            try:
-                message, status = {"paths": [str(p) for p in write()]}, 0
-            except BaseException as exc:  # everything: it is reported to the parent, which raises it
-                message = {"error": f"{type(exc).__name__}: {exc}"}
-            with os.fdopen(write_end, "w") as fh:
-                json.dump(message, fh)
-            sys.stdout.flush()
-            sys.stderr.flush()
+            _default_signals()
+            status = _child_reports(write_end, write)
         finally:
             os._exit(status)
     os.close(write_end)
+    return lambda: _wait_for_child(pid, read_end)
 
-    def wait() -> list[Path]:
-        with os.fdopen(read_end) as fh:
-            text = fh.read()
-        code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
-        message = json.loads(text) if text else {}
-        if "paths" in message and code == 0:
-            return [Path(p) for p in message["paths"]]
-        why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
-        raise ChaosplanError(f"writing the plots failed: {why}")
 
-    return wait
+def _child_reports(write_end: int, write: Callable[[], list[Path]]) -> int:
+    """In a plots' child: run ``write`` and send its paths, or its error, to the parent through ``write_end``; the
+    exit status."""
+    try:
+        message, status = {"paths": [str(p) for p in write()]}, 0
+    except BaseException as exc:  # everything: it is reported to the parent, which raises it
+        message, status = {"error": f"{type(exc).__name__}: {exc}"}, 1
+    with os.fdopen(write_end, "w") as fh:
+        json.dump(message, fh)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return status
+
+
+def _wait_for_child(pid: int, read_end: int) -> list[Path]:
+    """Wait for a plots' child: the paths it wrote, or :class:`ChaosplanError` with its error (or the signal that ended it)."""
+    with os.fdopen(read_end) as fh:
+        text = fh.read()
+    code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    message = json.loads(text) if text else {}
+    if "paths" in message and code == 0:
+        return [Path(p) for p in message["paths"]]
+    why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
+    raise ChaosplanError(f"writing the plots failed: {why}")
+
+
+def _default_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)  # a Ctrl-C or a kill ends it, as it does the parent
+
+
+class PlotsChild:
+    """The plots' child forked before a run's solve (:func:`prepared_plots`): it imports the plotting code on the
+    spare core while the parent solves (0.5-0.6 s of matplotlib that :func:`write_outputs`' fork after the solve
+    waits for), then draws the plots of the evaluation it is sent (:meth:`draw`) with the scenario it was forked
+    with. Not sent one (the solve failed, or no plots), it ends without drawing (:meth:`close`).
+    """
+
+    def __init__(self, pid: int, send: int, receive: int) -> None:
+        self._pid, self._send, self._receive = pid, send, receive
+        self._asked = False
+
+    @classmethod
+    def start(cls, scn: Scenario) -> PlotsChild | None:
+        """Fork it for ``scn`` where :func:`forking_is_safe`, else None."""
+        if not forking_is_safe():
+            return None
+        go_read, go_write = os.pipe()
+        read_end, write_end = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child
+            status = 1
+            try:
+                os.close(go_write)
+                os.close(read_end)
+                _default_signals()
+                with contextlib.suppress(Exception):  # an import error is met again, and reported, when it draws
+                    import chaosplan.plots  # noqa: F401  (the point of this child)
+                with os.fdopen(go_read, "rb") as fh:
+                    data = fh.read()
+                if not data:  # closed without an evaluation: nothing to draw
+                    status = 0
+                else:
+                    arrays, out = pickle.loads(data)
+                    status = _child_reports(write_end, lambda: _draw_plots(scn, arrays, Path(out)))
+            finally:
+                os._exit(status)
+        os.close(go_read)
+        os.close(write_end)
+        return cls(pid, go_write, read_end)
+
+    def draw(self, arrays: dict[str, Any], out: Path) -> Callable[[], list[Path]]:
+        """Send it the evaluation to draw into ``out``; returns the function that waits for it and gives the paths
+        it wrote, or raises :class:`ChaosplanError` with its error."""
+        if self._asked:
+            raise ChaosplanError("internal error: a PlotsChild draws once")
+        self._asked = True
+        with contextlib.suppress(BrokenPipeError), os.fdopen(self._send, "wb") as fh:  # a child gone: its wait says why
+            fh.write(pickle.dumps((arrays, str(out)), protocol=pickle.HIGHEST_PROTOCOL))
+        return lambda: _wait_for_child(self._pid, self._receive)
+
+    def close(self) -> int | None:
+        """End it without drawing, if it was not asked to (it reads the end of its input and exits): its exit status,
+        or None when it was asked to draw (the wait :meth:`draw` returned reaps it)."""
+        if self._asked:
+            return None
+        self._asked = True
+        os.close(self._send)
+        os.close(self._receive)
+        return os.waitstatus_to_exitcode(os.waitpid(self._pid, 0)[1])
+
+
+@contextlib.contextmanager
+def prepared_plots(scn: Scenario, wanted: bool = True) -> Iterator[PlotsChild | None]:
+    """A :class:`PlotsChild` for ``scn`` while the block runs (None where it is not ``wanted`` or cannot fork),
+    ended at the block's end if :func:`write_outputs` did not use it."""
+    child = PlotsChild.start(scn) if wanted else None
+    try:
+        yield child
+    finally:
+        if child is not None:
+            child.close()
 
 
 def run_config(
@@ -171,6 +271,8 @@ def run_config(
 ) -> RunResult:
     """Load, solve and write one config."""
     cfg, base = load_config(path)
-    res = run_scenario(build_scenario(cfg, base), progress=progress)
-    write_outputs(res, out_dir, plots=plots, html=html)
+    scn = build_scenario(cfg, base)
+    with prepared_plots(scn, plots) as child:
+        res = run_scenario(scn, progress=progress)
+        write_outputs(res, out_dir, plots=plots, html=html, plots_child=child)
     return res

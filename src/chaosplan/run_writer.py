@@ -149,17 +149,27 @@ def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
     no atexit handler of the parent's (the kernel builder's) runs twice.
     """
     read_end, write_end = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child
-        status = 1
-        try:
-            os.close(read_end)
-            _default_signals()
-            status = _child_reports(write_end, write)
-        finally:
-            os._exit(status)
+    pid = _fork(lambda: _child_reports(write_end, write), read_end)
     os.close(write_end)
     return lambda: _wait_for_child(pid, read_end)
+
+
+def _fork(child: Callable[[], int], *parents: int) -> int:
+    """Fork a child that closes the parent's file descriptors ``parents``, takes the default signal handlers (a Ctrl-C
+    or a kill ends it, as it does the parent), runs ``child`` and exits with its status by ``os._exit`` (no atexit
+    handler of the parent's runs twice); its pid."""
+    pid = os.fork()
+    if pid == 0:
+        status = 1
+        try:
+            for fd in parents:
+                os.close(fd)
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+                signal.signal(sig, signal.SIG_DFL)
+            status = child()
+        finally:
+            os._exit(status)
+    return pid
 
 
 def _child_reports(write_end: int, write: Callable[[], list[Path]]) -> int:
@@ -188,11 +198,6 @@ def _wait_for_child(pid: int, read_end: int) -> list[Path]:
     raise ChaosplanError(f"writing the plots failed: {why}")
 
 
-def _default_signals() -> None:
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, signal.SIG_DFL)  # a Ctrl-C or a kill ends it, as it does the parent
-
-
 class PlotsChild:
     """The plots' child forked before a run's solve (:func:`prepared_plots`): it imports the plotting code on the
     spare core while the parent solves (0.5-0.6 s of matplotlib that :func:`write_outputs`' fork after the solve
@@ -211,27 +216,22 @@ class PlotsChild:
             return None
         go_read, go_write = os.pipe()
         read_end, write_end = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the child
-            status = 1
-            try:
-                os.close(go_write)
-                os.close(read_end)
-                _default_signals()
-                with contextlib.suppress(Exception):  # an import error is met again, and reported, when it draws
-                    import chaosplan.plots  # noqa: F401  (the point of this child)
-                with os.fdopen(go_read, "rb") as fh:
-                    data = fh.read()
-                if not data:  # closed without an evaluation: nothing to draw
-                    status = 0
-                else:
-                    arrays, out = pickle.loads(data)
-                    status = _child_reports(write_end, lambda: _draw_plots(scn, arrays, Path(out)))
-            finally:
-                os._exit(status)
+        pid = _fork(lambda: cls._serve(scn, go_read, write_end), go_write, read_end)
         os.close(go_read)
         os.close(write_end)
         return cls(pid, go_write, read_end)
+
+    @staticmethod
+    def _serve(scn: Scenario, go_read: int, write_end: int) -> int:
+        """The child: import the plotting code, wait for the evaluation and draw it; its exit status."""
+        with contextlib.suppress(Exception):  # an import error is met again, and reported, when it draws
+            import chaosplan.plots  # noqa: F401  (the point of this child)
+        with os.fdopen(go_read, "rb") as fh:
+            data = fh.read()
+        if not data:  # closed without an evaluation: nothing to draw
+            return 0
+        arrays, out = pickle.loads(data)
+        return _child_reports(write_end, lambda: _draw_plots(scn, arrays, Path(out)))
 
     def draw(self, arrays: dict[str, Any], out: Path) -> Callable[[], list[Path]]:
         """Send it the evaluation to draw into ``out``; returns the function that waits for it and gives the paths

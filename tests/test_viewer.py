@@ -570,17 +570,24 @@ def test_a_failing_or_killed_plots_child_is_an_error_and_no_result_json(uncertai
     assert not (tmp_path / "killed" / "result.json").exists()
 
 
-def test_plots_drawn_by_the_child_forked_before_the_solve_are_the_files_drawn_in_turn(uncertain_run: Any, tmp_path: Path) -> None:
+def _forking(monkeypatch: pytest.MonkeyPatch) -> Any:
+    """chaosplan.run_writer, forking whatever threads the earlier tests left (as ``parallel=True`` does)."""
+    import chaosplan.run_writer as run_writer
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork")
+    monkeypatch.setattr(run_writer, "forking_is_safe", lambda: True)
+    return run_writer
+
+
+def test_plots_drawn_by_the_child_forked_before_the_solve_are_the_files_drawn_in_turn(uncertain_run: Any, tmp_path: Path,
+                                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """chaosplan run's PlotsChild (forked before the solve, sent the evaluation after it): the same files, byte for
     byte, as drawn in turn; and it is reaped."""
     pytest.importorskip("meshcat")
-    from chaosplan.compiled import cancel_builds
-    from chaosplan.run_writer import PlotsChild, write_outputs
-
-    cancel_builds()  # an earlier test's builder thread (waiting for an -O1 build) would make the fork unsafe
-    child = PlotsChild.start(uncertain_run.scenario)
-    if child is None:
-        pytest.skip("forking is not safe here")
+    run_writer = _forking(monkeypatch)
+    child = run_writer.PlotsChild.start(uncertain_run.scenario)
+    write_outputs = run_writer.write_outputs
     prepared = write_outputs(uncertain_run, tmp_path / "prepared", plots_child=child)
     serial = write_outputs(uncertain_run, tmp_path / "serial", parallel=False)
     assert [p.name for p in prepared] == [p.name for p in serial]
@@ -594,14 +601,11 @@ def test_plots_drawn_by_the_child_forked_before_the_solve_are_the_files_drawn_in
 def test_a_plots_child_not_asked_to_draw_ends_cleanly_and_a_failing_one_is_an_error(uncertain_run: Any, tmp_path: Path,
                                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("meshcat")
-    import chaosplan.run_writer as run_writer
-    from chaosplan.compiled import cancel_builds
     from chaosplan.errors import ChaosplanError
 
-    cancel_builds()  # an earlier test's builder thread would make the fork unsafe
+    run_writer = _forking(monkeypatch)
     with run_writer.prepared_plots(uncertain_run.scenario) as child:
-        if child is None:
-            pytest.skip("forking is not safe here")
+        assert child is not None
     assert child.close() is None  # closed at the block's end: exit status 0 then, and not again
     with pytest.raises(ChildProcessError):
         os.waitpid(child._pid, os.WNOHANG)
@@ -620,13 +624,11 @@ def test_a_plots_child_not_asked_to_draw_ends_cleanly_and_a_failing_one_is_an_er
 
 def test_a_run_whose_solve_fails_ends_its_plots_child(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    import chaosplan.run_writer as run_writer
     import chaosplan.runner as runner
     from chaosplan.cli import EXIT_SOLVER
-    from chaosplan.compiled import cancel_builds
     from chaosplan.errors import PlanningError
 
-    cancel_builds()  # an earlier test's builder thread would make the fork unsafe
+    run_writer = _forking(monkeypatch)
     started, closed = [], []
     start, close = run_writer.PlotsChild.start, run_writer.PlotsChild.close
     monkeypatch.setattr(run_writer.PlotsChild, "start", classmethod(lambda cls, scn: started.append(start(scn)) or started[-1]))
@@ -638,9 +640,7 @@ def test_a_run_whose_solve_fails_ends_its_plots_child(tmp_path: Path, monkeypatc
     monkeypatch.setattr(runner, "run_scenario", fails)
     assert main(["run", str(CONFIG), "--out", str(tmp_path / "out"), "--quiet"]) == EXIT_SOLVER
     capsys.readouterr()
-    if started[0] is None:
-        pytest.skip("forking is not safe here")
-    assert closed == [0] and not (tmp_path / "out").exists()
+    assert started[0] is not None and closed == [0] and not (tmp_path / "out").exists()
     with pytest.raises(ChildProcessError):
         os.waitpid(started[0]._pid, os.WNOHANG)
 

@@ -13,6 +13,7 @@ validated with :func:`chaosplan.config.parse_config` and built with
 from __future__ import annotations
 
 import copy
+import faulthandler
 import os
 import tempfile
 from pathlib import Path
@@ -34,11 +35,33 @@ DETERMINISTIC_CONFIG = CONFIGS / "pick_place_inverse_time_deterministic.yaml"
 _RAW: dict[Path, dict[str, Any]] = {}
 
 
+#: Seconds one test may run before the session ends (exit status 1) with every thread's traceback on stderr
+#: (``CHAOSPLAN_TEST_TIMEOUT``; 0: never). The slowest test takes about a minute: a test past this is stuck, and CI
+#: should say where rather than run into its own time limit with nothing to show.
+TEST_TIMEOUT = float(os.environ.get("CHAOSPLAN_TEST_TIMEOUT", "900"))
+_STDERR: Any = None  # the session's stderr, duplicated before pytest captures the tests' (the watchdog writes there)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Compiled kernels (``solver.compile: auto`` builds them in the background) go to a folder of the session's,
     not the user's cache; the command-line runs the tests start inherit it."""
+    global _STDERR
     if "CHAOSPLAN_CACHE" not in os.environ:
         os.environ["CHAOSPLAN_CACHE"] = tempfile.mkdtemp(prefix="chaosplan-test-kernels-")
+    _STDERR = os.fdopen(os.dup(2), "w")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Any:
+    """The watchdog of :data:`TEST_TIMEOUT`: ``faulthandler``'s, whose C thread fires even when a test is stuck in
+    C code holding the GIL (a Python timer would wait for it)."""
+    if TEST_TIMEOUT > 0:
+        faulthandler.dump_traceback_later(TEST_TIMEOUT, exit=True, file=_STDERR)
+    try:
+        yield
+    finally:
+        if TEST_TIMEOUT > 0:
+            faulthandler.cancel_dump_traceback_later()
 
 
 def sphere_clearance(robot: Any, centre: Any, radius: float) -> Callable[[Any], float]:

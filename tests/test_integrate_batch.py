@@ -16,6 +16,8 @@ No test here times anything.
 
 from __future__ import annotations
 
+import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -265,13 +267,39 @@ def test_validation_falls_back_to_the_adaptive_replay_when_a_check_fails(closed_
         np.testing.assert_array_equal(a.arrays[key], b.arrays[key])
 
 
-def test_forked_processes_give_the_serial_report(closed_loop_dir: Path) -> None:
+@pytest.mark.parametrize("thread", [False, True], ids=["as_it_is", "with_a_thread"])
+def test_forked_processes_give_the_serial_report(closed_loop_dir: Path, thread: bool) -> None:
+    """The processes give the serial report bit for bit: forked where this process has no other thread, from a fork
+    server where it has one (here one waiting on an event, as an idle Dask offload thread does)."""
     serial = validation.validate_run(closed_loop_dir, 16, seed=7)
-    forked = validation.validate_run(closed_loop_dir, 16, seed=7, jobs=2)
+    stop = threading.Event()
+    waiter = threading.Thread(target=stop.wait, daemon=True)
+    if thread:
+        waiter.start()
+    try:
+        alone = threading.active_count() == 1
+        forked = validation.validate_run(closed_loop_dir, 16, seed=7, jobs=2)
+    finally:
+        stop.set()
     assert forked.data["engine"]["kind"] == "processes" and forked.data["engine"]["n_workers"] == 2
+    assert forked.data["engine"]["description"].endswith("forked" if alone else "from a fork server")
     for key in serial.arrays:
         np.testing.assert_array_equal(serial.arrays[key], forked.arrays[key])
     assert serial.data["replay"]["batch"]["checks"] == forked.data["replay"]["batch"]["checks"]
+
+
+def _exit_on_two(shared: object, item: int) -> int:
+    if item == 2:
+        os._exit(3)  # a process that dies (a crash, the kernel's OOM killer)
+    return item
+
+
+def test_a_process_that_dies_fails_the_validation_instead_of_hanging() -> None:
+    """multiprocessing.Pool waited for a dead process's chunk forever; the engine raises, naming what to do."""
+    from chaosplan.errors import ChaosplanError
+
+    with pytest.raises(ChaosplanError, match="a validation process ended before its chunk was done.*--jobs 1"):
+        list(validation.ProcessEngine(2).map(_exit_on_two, list(range(6))))
 
 
 def test_bad_integrator_and_jobs_are_refused(closed_loop_dir: Path) -> None:

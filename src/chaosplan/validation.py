@@ -54,6 +54,7 @@ import math
 import multiprocessing
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -1006,11 +1007,17 @@ def auto_jobs(n_chunks: int, integrates: bool) -> int:
 
 
 class ProcessEngine(Engine):
-    """The chunks in ``n`` processes of this machine, forked from this one (``--jobs``).
+    """The chunks in ``n`` processes of this machine (``--jobs``).
 
     Forked after the set-up (:func:`_setup`), so the processes start with the scenario and the
     replayer built: a few milliseconds each, where a Dask LocalCluster's workers take seconds to
     start and import. A chunk is a task, as on Dask: the report is the same, bit for bit.
+
+    Forked only from a process with no other thread: a fork copies the calling thread alone, and a lock another
+    thread held (an idle Dask offload thread's, a logger's, the allocator's) would stay locked in the child. With
+    other threads the processes come from a fork server (a clean process that imports and sets up on its own,
+    seconds more). ``concurrent.futures``' pool, not ``multiprocessing.Pool``: a process that dies breaks the
+    pool and the validation fails, where ``Pool`` waits for the lost chunk forever.
     """
 
     kind = "processes"
@@ -1018,19 +1025,29 @@ class ProcessEngine(Engine):
 
     def __init__(self, n: int) -> None:
         self.n_workers = int(n)
-        self.description = f"{self.n_workers} forked processes of this machine"
+        self.description = f"{self.n_workers} processes of this machine"
 
     def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, name: str = "chaosplan",
             raise_errors: bool = True) -> Iterator[tuple[int, Any]]:
-        if isinstance(shared, ReplaySpec):
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        alone = threading.active_count() == 1
+        if alone and isinstance(shared, ReplaySpec):
             _setup(shared)  # built once here, inherited by the processes
-        ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(self.n_workers) as pool:
-            yield from pool.imap_unordered(partial(_indexed_call, fn, shared), list(enumerate(items)))
-
-
-def _indexed_call(fn: Callable[[Any, Any], Any], shared: Any, item: tuple[int, Any]) -> tuple[int, Any]:
-    return item[0], fn(shared, item[1])
+        ctx = multiprocessing.get_context("fork" if alone else "forkserver")
+        self.description = f"{self.n_workers} processes of this machine, " + ("forked" if alone else "from a fork server")
+        with ProcessPoolExecutor(self.n_workers, mp_context=ctx) as pool:
+            futures = {pool.submit(fn, shared, item): i for i, item in enumerate(items)}
+            try:
+                for done in as_completed(futures):
+                    yield futures[done], done.result()
+            except BrokenProcessPool as exc:
+                raise ChaosplanError(f"a validation process ended before its chunk was done ({exc}); "
+                                     "'--jobs 1' replays the draws in this process") from None
+            finally:
+                for f in futures:
+                    f.cancel()
 
 
 def _check_validate_arguments(n_samples: int, confidence: float, grid_step: int, chunk_size: int | None) -> None:

@@ -571,11 +571,15 @@ def test_a_failing_or_killed_plots_child_is_an_error_and_no_result_json(uncertai
 
 
 def _forking(monkeypatch: pytest.MonkeyPatch) -> Any:
-    """chaosplan.run_writer, forking whatever threads the earlier tests left (as ``parallel=True`` does)."""
+    """chaosplan.run_writer, forking whatever threads the earlier tests left (as ``parallel=True`` does), the kernels'
+    builder stopped first (as ``chaosplan run`` stops it before it writes): idle threads only, none in a compiler's
+    start-up."""
     import chaosplan.run_writer as run_writer
+    from chaosplan.compiled import cancel_builds
 
     if not hasattr(os, "fork"):
         pytest.skip("no fork")
+    cancel_builds()
     monkeypatch.setattr(run_writer, "forking_is_safe", lambda: True)
     return run_writer
 

@@ -10,6 +10,7 @@ Dask cluster that runs already); their input is checked before a cluster is star
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import warnings
 from pathlib import Path
@@ -604,5 +605,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(sig, before)
 
 
+def entry() -> None:
+    """The ``chaosplan`` script (and ``python -m chaosplan``): :func:`main`, then the process ends at once.
+
+    Python's own exit frees every object before the process ends (the interpreter's teardown): 0.4-0.5 s after
+    a plan of an arm (its NLP's CasADi graphs, Pinocchio's models), for memory the system takes back anyway. So,
+    once :func:`main` has returned, stdio is flushed, the atexit handlers run (the kernel builder's stop, logging's
+    flush, meshcat's ZeroMQ context) and the process ends by ``os._exit``. It takes that way only with no other
+    thread alive (Python's exit would wait for a non-daemon one) and where CPython's ``atexit._run_exitfuncs``
+    is there to run the handlers; otherwise, and on an uncaught exception, it exits the normal way.
+    """
+    import atexit
+    import os
+    import threading
+
+    status = main()
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if run_exitfuncs is None or threading.active_count() > 1:
+        sys.exit(status)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a reader gone or a stream closed: the normal exit reports it as it would
+        sys.exit(status)
+    run_exitfuncs()
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()  # what a handler printed
+        sys.stderr.flush()
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

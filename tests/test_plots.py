@@ -549,3 +549,72 @@ def test_hybrid_like_bands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     assert fills[1] == [0, 0, 1, 1]
     for name in ("torques.png", "joints.png"):
         _assert_png(tmp_path / name)
+
+
+def _text_clashes(fig: Figure) -> list[str]:
+    """After a draw: texts outside the figure, texts over another panel, and texts of different panels (or of a
+    panel and the figure's title) over each other."""
+    renderer = fig.canvas.get_renderer()
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    texts = []  # (panel index or -1 for the figure, bbox, what)
+    for i, ax in enumerate(panels):
+        drawn = [tick.label1 for axis in (ax.xaxis, ax.yaxis) for tick in axis._update_ticks()]  # the ticks in view
+        decorations = [*drawn, ax.xaxis.label, ax.yaxis.label, ax.yaxis.get_offset_text(),
+                       ax.title, ax._left_title, ax._right_title]
+        texts += [(i, t.get_window_extent(renderer), t.get_text()) for t in decorations if t.get_visible() and t.get_text()]
+    texts += [(-1, t.get_window_extent(renderer), t.get_text()) for t in fig.texts if t.get_text()]
+    if fig._suptitle is not None:
+        texts.append((-1, fig._suptitle.get_window_extent(renderer), fig._suptitle.get_text()))
+    out = []
+    inside = fig.bbox.padded(1.0)
+    for i, box, what in texts:
+        if not (inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1):
+            out.append(f"{what!r} leaves the figure")
+        out += [f"{what!r} lies over panel {j}" for j, ax in enumerate(panels) if j != i and box.overlaps(ax.bbox)]
+    for a in range(len(texts)):
+        for b in range(a + 1, len(texts)):
+            if texts[a][0] != texts[b][0] and texts[a][1].overlaps(texts[b][1]):
+                out.append(f"{texts[a][2]!r} lies over {texts[b][2]!r}")
+    return out
+
+
+@pytest.mark.parametrize("case", ["planar", "ur5", "panda_long_names", "large_and_small_torques"])
+def test_joint_and_torque_panels_are_laid_out_without_clashes(case: str, tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """joints.png and torques.png are placed by their measured labels (plots.lay_out_panels), not by matplotlib's
+    layout engine: no label leaves the figure or lies over another panel or its labels, for 2, 6 and 7 joints
+    (an empty seventh slot), names of 22 characters, and torques of 1e4 N m and of 1e-4 N m (an offset above the
+    panel), limits off scale (a note above the panel) and an unactuated joint (its note)."""
+    from chaosplan import plots
+    from chaosplan.robot import load_robot
+
+    if case == "planar":
+        model = pin.buildModelFromUrdf(str(ROBOTS / "planar_2link.urdf"))
+    else:
+        model = load_robot("erd:ur5" if case == "ur5" else "erd:panda").model
+    rng = np.random.default_rng(7)
+    q0 = rng.uniform(-1.0, 1.0, model.nv)
+    traj = _traj(model, q0, q0 + rng.uniform(-0.8, 0.8, model.nv), bump=rng.uniform(-0.3, 0.3, model.nv), uncertain=True)
+    if case == "panda_long_names":
+        traj["joint_names"] = np.array([f"left_arm_{k}_elbow_joint" for k in range(model.nv)])  # 22 characters
+    if case == "large_and_small_torques":
+        scale = np.where(np.arange(model.nv) % 2 == 0, 1e4, 1e-4)
+        for key in ("tau_nominal", "tau_mean", "tau_std", "tau_points"):
+            traj[key] = traj[key] * scale
+        traj["tau_mean"][:, -1] = traj["tau_nominal"][:, -1] = traj["tau_std"][:, -1] = traj["tau_points"][:, :, -1] = 0.0
+        traj["actuated"] = np.array(traj["joint_names"][:-1])
+        traj["q"] = traj["q_mean"] = 1000.0 + 1e-3 * traj["q"]  # an offset on the joints' panels too
+    saved: list[tuple[str, list[str]]] = []
+    original = plots._save
+
+    def check(fig: Figure, path: Path) -> Path:
+        written = original(fig, path)
+        assert fig.get_layout_engine() is None  # laid out by lay_out_panels
+        saved.append((Path(path).name, _text_clashes(fig)))
+        return written
+
+    monkeypatch.setattr(plots, "_save", check)
+    plots.plot_torques(traj, tmp_path / "torques.png")
+    plots.plot_joints(traj, tmp_path / "joints.png", model=model)
+    assert [name for name, _ in saved] == ["torques.png", "joints.png"]
+    assert all(not clashes for _, clashes in saved), saved

@@ -45,6 +45,7 @@ from matplotlib.colors import LinearSegmentedColormap, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
+from matplotlib.text import Text
 
 from chaosplan.errors import ChaosplanError
 from chaosplan.robot import resolve_frame
@@ -152,6 +153,88 @@ def lay_out_once(fig: Figure) -> None:
         fig.set_layout_engine(None)  # layout done (rcParams may bring an engine back: then savefig lays out again)
 
 
+_PAD = 0.06  # [in] between a margin's texts, and at the figure's edges
+
+
+def lay_out_panels(fig: Figure, grid: Sequence[Sequence[Any]]) -> None:
+    """Place a grid of panels (``grid[row][col]``, invisible ones ignored; x shared, its labels on the lowest
+    panels) by the measured size of the texts that set its margins, and remove the figure's layout engine.
+
+    matplotlib's constrained layout finds the margins by working out every panel's ticks, which the PNG's draw
+    then works out again: 0.3-0.45 s of the 0.8-0.9 s of a 7-joint arm's ``joints.png``. The texts that set the
+    margins are few, and measured here without the ticks: each column's widest y tick label (from the axis'
+    locator and formatter, over the view) and y label, the rows' titles, the lowest row's x tick labels and x label,
+    the figure's title. The panels then share one width and one height, as ``subplots`` makes them.
+    """
+    fig.set_dpi(DPI)
+    renderer = fig.canvas.get_renderer()
+    rc = _rc()
+    fig.set_layout_engine(None)
+
+    def size(text: str, fontsize: Any, rotation: float = 0.0) -> tuple[float, float]:
+        """Width and height [in] of ``text`` drawn at ``fontsize``."""
+        if not text:
+            return 0.0, 0.0
+        box = Text(0, 0, text, fontsize=fontsize, rotation=rotation, figure=fig).get_window_extent(renderer)
+        return box.width / DPI, box.height / DPI
+
+    rows, cols = len(grid), len(grid[0])
+    tick_room = (rc["ytick.major.size"] + rc["ytick.major.pad"]) / 72.0
+    label_room = rc["axes.labelpad"] / 72.0
+    left, title_h, bottom_h, right = [0.0] * cols, [0.0] * rows, 0.0, _PAD
+    for r, row in enumerate(grid):
+        for c, ax in enumerate(row):
+            if ax is None or not ax.get_visible():
+                continue
+            y_ticks = _tick_labels(ax.yaxis, ax.get_ylim())
+            label = ax.yaxis.label
+            left[c] = max(left[c], size(label.get_text(), label.get_fontsize(), 90.0)[0] + label_room
+                          + max((size(t, rc["ytick.labelsize"])[0] for t in y_ticks), default=0.0) + tick_room + _PAD)
+            # (the left and right titles' Text objects have no public accessor; their size is what is read)
+            titles = (("center", ax.title), ("right", getattr(ax, "_right_title", ax.title)), ("left", getattr(ax, "_left_title", ax.title)))
+            heights = [size(ax.get_title(loc), title.get_fontsize())[1] + rc["axes.titlepad"] / 72.0 for loc, title in titles]
+            offset = ax.yaxis.get_major_formatter().get_offset()
+            title_h[r] = max(title_h[r], *heights, size(offset, rc["ytick.labelsize"])[1] + _PAD)
+            if ax.xaxis.get_tick_params()["labelbottom"]:
+                x_ticks = _tick_labels(ax.xaxis, ax.get_xlim())
+                tick_h = max((size(t, rc["xtick.labelsize"])[1] for t in x_ticks), default=0.0)
+                bottom_h = max(bottom_h, tick_h + tick_room + label_room + size(ax.xaxis.label.get_text(), ax.xaxis.label.get_fontsize())[1])
+                right = max(right, max((size(t, rc["xtick.labelsize"])[0] for t in x_ticks[-1:]), default=0.0) / 2)
+    width, height = fig.get_size_inches()
+    sup = fig.get_suptitle()
+    top = title_h[0] + (size(sup, rc["figure.titlesize"])[1] + 2 * _PAD if sup else _PAD)
+    gap_w = max(left[1:], default=0.0) + right
+    gap_h = max(title_h[1:], default=0.0) + _PAD
+    panel_w = (width - left[0] - right - (cols - 1) * gap_w) / cols
+    panel_h = (height - top - bottom_h - _PAD - (rows - 1) * gap_h) / rows
+    if panel_w <= 0 or panel_h <= 0:  # texts too large for the figure: leave it to matplotlib's layout
+        fig.set_layout_engine("constrained")
+        return
+    if sup:
+        fig.suptitle(sup, y=1.0 - _PAD / height, va="top")  # at the top, above the margin kept for it
+    fig.subplots_adjust(left=left[0] / width, right=1.0 - right / width, bottom=(bottom_h + _PAD) / height, top=1.0 - top / height,
+                        wspace=gap_w / panel_w, hspace=gap_h / panel_h)
+
+
+def _rc() -> Mapping[str, Any]:
+    """The rcParams :func:`lay_out_panels` reads, font sizes in points."""
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+
+    out = {k: rcParams[k] for k in ("ytick.major.size", "ytick.major.pad", "axes.labelpad", "axes.titlepad")}
+    for k in ("ytick.labelsize", "xtick.labelsize", "figure.titlesize"):
+        out[k] = FontProperties(size=rcParams[k]).get_size_in_points()
+    return out
+
+
+def _tick_labels(axis: Any, limits: tuple[float, float]) -> list[str]:
+    """The major tick labels ``axis`` will draw over ``limits``, from its locator and formatter (no tick made)."""
+    lo, hi = sorted(limits)
+    slack = 1e-10 * max(hi - lo, abs(hi), 1e-300)
+    locs = [v for v in axis.get_major_locator().tick_values(lo, hi) if lo - slack <= v <= hi + slack]
+    return [t for t in axis.get_major_formatter().format_ticks(locs) if t]
+
+
 def _save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as a PNG at :data:`DPI`, laid out once (:func:`lay_out_once`). The figure is not cleared
     afterwards (it is garbage once its function returns)."""
@@ -245,6 +328,7 @@ def plot_torques(traj: TrajectoryArrays, path: str | Path, title: str | None = N
     if title is None:
         title = f"Input torques, {_plan_kind(d.mode)}" + (rf" ($\alpha$ = {d.alpha:g})" if d.uncertain else "")
     fig.suptitle(title)
+    lay_out_panels(fig, [[axes[r * cols + c] if r * cols + c < nv else None for c in range(cols)] for r in range(rows)])
     _save(fig, path)
 
 
@@ -403,6 +487,7 @@ def plot_joints(
     axes[0, 0].set_title("position")
     axes[0, 1].set_title("velocity")
     fig.suptitle(title or "Joint trajectories")
+    lay_out_panels(fig, axes)
     _save(fig, path)
 
 

@@ -90,6 +90,7 @@ class BroadPhase:
     reach: float
     kept: np.ndarray
     rounds: list[dict[str, Any]] = field(default_factory=list)
+    _subset: tuple[bytes, SignedDistance | None] | None = field(default=None, repr=False, compare=False)
 
     @property
     def threshold(self) -> float:
@@ -112,9 +113,13 @@ class BroadPhase:
         return cls(scn.distance, margin, float(reach), kept)
 
     def scenario(self, scn: Any) -> Any:
-        """``scn`` with the kept pairs only (None for its evaluator when no pair is kept)."""
-        sub = self.distance.subset(np.flatnonzero(self.kept)) if self.kept.any() else None
-        return dataclasses.replace(scn, distance=sub)
+        """``scn`` with the kept pairs only (None for its evaluator when no pair is kept): the same evaluator while the
+        kept pairs are the same (a refinement round that only moves bounds then solves the same NLP,
+        :func:`chaosplan.terms.backoff.only_bounds_differ`)."""
+        key = self.kept.tobytes()
+        if self._subset is None or self._subset[0] != key:
+            self._subset = (key, self.distance.subset(np.flatnonzero(self.kept)) if self.kept.any() else None)
+        return dataclasses.replace(scn, distance=self._subset[1])
 
     def update(self, scn: Any, planned: Any, build_time: float) -> tuple[list[str], bool]:
         """Record the round of ``planned`` and add the pairs left out that came near it.

@@ -15,11 +15,15 @@ called, together with the callbacks, from a small MX graph.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import copy
+import dataclasses
 import hashlib
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, TextIO
+from typing import Any, Iterator, TextIO
 
 import casadi as ca
 import numpy as np
@@ -255,10 +259,47 @@ class NLPBuilder:
 
     def build(self, assemble_derivatives: bool = False) -> "Problem":
         """Assemble the NLP: a :class:`KernelProblem` around kernels, else a :class:`Problem`, or with
-        ``assemble_derivatives`` an :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks)."""
+        ``assemble_derivatives`` an :class:`AssembledProblem` (derivatives built in SX around the numeric callbacks).
+        Inside :func:`bounds_only`: the :class:`Bounds` alone."""
+        if _BOUNDS_ONLY.get():
+            return Bounds.of(self)  # type: ignore[return-value]
         if self.calls:
             return KernelProblem(self)
         return AssembledProblem(self) if assemble_derivatives else Problem(self)
+
+
+_BOUNDS_ONLY: contextvars.ContextVar[bool] = contextvars.ContextVar("chaosplan_bounds_only", default=False)
+
+
+@contextlib.contextmanager
+def bounds_only() -> Iterator[None]:
+    """Inside the block, :meth:`NLPBuilder.build` gives the :class:`Bounds` of the NLP, not a :class:`Problem`: the
+    numbers a build computes, without its derivatives (0.2-0.3 s of an arm's 0.25-0.45 s build), for a caller
+    that has the same NLP with other bounds already (:meth:`Problem.with_bounds`; a refinement round's
+    back-offs, :func:`chaosplan.runner._solve`)."""
+    token = _BOUNDS_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _BOUNDS_ONLY.reset(token)
+
+
+@dataclass
+class Bounds:
+    """The bounds and starts of an NLP's variables and constraint groups, by name and size (:func:`bounds_only`)."""
+
+    variables: list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]  # name, size, lb, ub, x0
+    groups: list[tuple[str, int, np.ndarray, np.ndarray]]  # name, size, lb, ub
+
+    @classmethod
+    def of(cls, builder: NLPBuilder) -> "Bounds":
+        return cls([(v.name, v.size, v.lb, v.ub, v.x0) for v in builder.variables],
+                   [(c.name, c.size, c.lb, c.ub) for c in list(builder.constraints) + list(builder.external)])
+
+    def in_variables(self, expr: Any) -> Any:
+        """What a build asks of its problem (the hybrid one): ``expr``, as a :class:`Problem` without kernels gives it
+        (the hybrid plans have none; a :class:`KernelProblem` would put its kernels in, which a Bounds has not)."""
+        return expr
 
 
 #: IPOPT's options for a start from the solution of the same NLP with slightly other bounds (a refinement round):
@@ -300,17 +341,35 @@ class Problem:
         g_sx = ca.vertcat(*[c.expr for c in builder.constraints]) if builder.constraints else ca.SX(0, 1)
         terms = ca.vertcat(*[e for _, _, e in self.objective_terms])
         self._init_sx(builder, x, f, g_sx, terms)
-        self.lbx = np.concatenate([v.lb for v in self.variables])
-        self.ubx = np.concatenate([v.ub for v in self.variables])
-        self.x0 = np.concatenate([v.x0 for v in self.variables])
-        self.lbg = np.concatenate([c.lb for c in self.groups]) if self.groups else np.empty(0)
-        self.ubg = np.concatenate([c.ub for c in self.groups]) if self.groups else np.empty(0)
+        self._stack_bounds()
         self.group_slices: dict[str, slice] = {}
         start = 0
         for c in self.groups:
             self.group_slices[c.name] = slice(start, start + c.size)
             start += c.size
         self.g_function = ca.Function("constraints", [self.nlp["x"]], [self.nlp["g"]], ["x"], ["g"])
+
+    def _stack_bounds(self) -> None:
+        self.lbx = np.concatenate([v.lb for v in self.variables])
+        self.ubx = np.concatenate([v.ub for v in self.variables])
+        self.x0 = np.concatenate([v.x0 for v in self.variables])
+        self.lbg = np.concatenate([c.lb for c in self.groups]) if self.groups else np.empty(0)
+        self.ubg = np.concatenate([c.ub for c in self.groups]) if self.groups else np.empty(0)
+
+    def with_bounds(self, bounds: Bounds) -> "Problem | None":
+        """This NLP with the bounds and starts of ``bounds``, its functions shared; None unless ``bounds`` has its
+        variables and constraint groups (names and sizes, in order). The expressions are not compared: the caller
+        knows they are the same (:func:`bounds_only`)."""
+        if ([(name, size) for name, size, *_ in bounds.variables] != [(v.name, v.size) for v in self.variables]
+                or [(name, size) for name, size, *_ in bounds.groups] != [(c.name, c.size) for c in self.groups]):
+            return None
+        new = copy.copy(self)
+        new.variables = [dataclasses.replace(v, lb=lb, ub=ub, x0=x0) for v, (_, _, lb, ub, x0) in zip(self.variables, bounds.variables)]
+        new.groups = [dataclasses.replace(c, lb=lb, ub=ub) for c, (_, _, lb, ub) in zip(self.groups, bounds.groups)]
+        new._stack_bounds()
+        new._options = dict(self._options)
+        new.labels, new.warm = None, None
+        return new
 
     def _init_sx(self, builder: NLPBuilder, x: Any, f: Any, g: Any, terms: Any) -> None:
         """The NLP of an expanded SX graph (with the callbacks, a small MX graph around it)."""

@@ -22,14 +22,14 @@ from chaosplan.config import RunConfig, load_config
 from chaosplan.errors import ConfigError, PlanningError
 from chaosplan.evaluation import Evaluation, ForwardEvaluation
 from chaosplan.formulations import ForwardNLP, HybridNLP, InverseNLP, PlanResult, get_formulation
-from chaosplan.nlp import KernelProblem, Solution, ViolationLabels
+from chaosplan.nlp import KernelProblem, Solution, ViolationLabels, bounds_only
 from chaosplan.output import RESULT_FORMAT
 from chaosplan.plan import Plan
 from chaosplan.bspline import quadrature_weights
 from chaosplan.refine import (DENSE_TOL, MAX_NODE_DOUBLINGS, REFINE_ROUNDS, SAFETY, active_constraints, dense_breaks, dense_grid_size,
                               describe_break, hard_margins, margin_notes, passes_through, say_why, tightened)
 from chaosplan.scenario import Scenario, build_scenario
-from chaosplan.terms.backoff import Backoffs
+from chaosplan.terms.backoff import Backoffs, only_bounds_differ
 
 
 @dataclass
@@ -335,7 +335,7 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
         n_dense = dense_grid_size(n_grid, len(scn.s_nodes))
         try:
             nlp, planned = _solve(form, dataclasses.replace(scn, backoffs=backoffs) if backoffs else scn, broad, warm_start, progress, times,
-                                  warm_solution)
+                                  warm_solution, last[1] if warm_solution is not None and last is not None else None)
         except PlanningError as exc:
             if last is None:  # the first solve: the NLP as configured fails
                 raise
@@ -392,15 +392,16 @@ def _refine(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan
 
 
 def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan | None, progress: TextIO | None,
-           times: dict[str, Any], warm_solution: Any = None) -> tuple[Any, PlanResult]:
+           times: dict[str, Any], warm_solution: Any = None, last_nlp: Any = None) -> tuple[Any, PlanResult]:
     """Build and solve the NLP of ``scn`` (with the broad phase's rounds), adding the times and iterations to ``times``.
 
     ``warm_solution``: the solution of the same NLP with other bounds (the last refinement round's): IPOPT starts
-    from its variables and multipliers where the new NLP has their sizes (:attr:`chaosplan.nlp.Problem.warm`)."""
+    from its variables and multipliers where the new NLP has their sizes (:attr:`chaosplan.nlp.Problem.warm`).
+    ``last_nlp``: that round's NLP, whose derivatives the new one takes where only bounds moved (:func:`_build`)."""
     while True:
         t0 = time.perf_counter()
         target = broad.scenario(scn) if broad is not None else scn  # the pairs the broad phase keeps
-        nlp = form.build(target)
+        nlp, last_nlp = _build(form, target, last_nlp), None
         nlp.problem.labels = ViolationLabels.of(target)  # names a failure's violations
         nlp.problem.warm = warm_solution
         round_build = time.perf_counter() - t0
@@ -431,6 +432,20 @@ def _solve(form: Any, scn: Scenario, broad: BroadPhase | None, warm_start: Plan 
                            f"{'the same start (the plan went through one)' if broken else 'the plan'}\n")
         if not broken:
             warm_start = planned.plan
+
+
+def _build(form: Any, target: Scenario, last_nlp: Any = None) -> Any:
+    """``form``'s NLP of ``target``. When ``last_nlp`` is the NLP of a scenario that differs from ``target`` in the
+    back-offs of bounds alone (:func:`~chaosplan.terms.backoff.only_bounds_differ`: a refinement round), it is
+    that NLP with ``target``'s bounds (:meth:`~chaosplan.nlp.Problem.with_bounds`): the build computes the numbers
+    only (:func:`~chaosplan.nlp.bounds_only`), not the derivatives again (0.2-0.3 s an arm's round)."""
+    if last_nlp is not None and form.bounds_only_rebuilds and only_bounds_differ(last_nlp.scenario, target):
+        with bounds_only():
+            fresh = form.build(target)
+        problem = last_nlp.problem.with_bounds(fresh.problem)
+        if problem is not None:
+            return dataclasses.replace(last_nlp, scenario=target, problem=problem)
+    return form.build(target)
 
 
 def _symbolic(problem: Any) -> str:

@@ -172,6 +172,10 @@ class Formulation:
 
     #: The config's ``formulation``.
     name: ClassVar[str] = ""
+    #: Whether :meth:`build`'s NLP object is its scenario, its problem and fields that back-offs of bounds do not
+    #: change, so that a refinement round may take the last round's NLP with new bounds
+    #: (:func:`chaosplan.runner._build`; ``tests/test_refine_reuse.py`` checks each formulation).
+    bounds_only_rebuilds: ClassVar[bool] = True
 
     @property
     def supports(self) -> Support:

@@ -62,6 +62,21 @@ class Backoffs:
                 for g in self.GROUPS for n, v in getattr(self, g).items()]
 
 
+#: The back-offs that change only numbers in the NLP's bounds (``lbg``/``ubg``, ``lbx``/``ubx``), never an
+#: expression: a refinement round that moves only these solves the same NLP with other bounds
+#: (:func:`only_bounds_differ`). A half-space's back-off moves the offset inside its expression, and may split
+#: its group by frame (:func:`half_spaces`).
+BOUND_GROUPS = ("torque_upper", "torque_lower", "collision", "joint_limits", "velocity_limits")
+
+
+def only_bounds_differ(a: Any, b: Any) -> bool:
+    """Whether scenario ``b``'s NLP is scenario ``a``'s with other bounds: every field of the two is the same object
+    but the back-offs, and those differ in :data:`BOUND_GROUPS` alone."""
+    if type(a) is not type(b) or a.backoffs.half_space != b.backoffs.half_space:
+        return False
+    return all(f.name == "backoffs" or getattr(a, f.name) is getattr(b, f.name) for f in dataclasses.fields(a))
+
+
 def _per_joint(scn: Any, entries: dict[str, float]) -> np.ndarray:
     names = list(scn.robot.joint_names)
     out = np.zeros(scn.nv)

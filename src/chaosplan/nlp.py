@@ -276,7 +276,7 @@ def bounds_only() -> Iterator[None]:
     """Inside the block, :meth:`NLPBuilder.build` gives the :class:`Bounds` of the NLP, not a :class:`Problem`: the
     numbers a build computes, without its derivatives (0.2-0.3 s of an arm's 0.25-0.45 s build), for a caller
     that has the same NLP with other bounds already (:meth:`Problem.with_bounds`; a refinement round's
-    back-offs, :func:`chaosplan.runner._solve`)."""
+    back-offs, :func:`chaosplan.runner._build`)."""
     token = _BOUNDS_ONLY.set(True)
     try:
         yield

@@ -71,8 +71,11 @@ BOUND_GROUPS = ("torque_upper", "torque_lower", "collision", "joint_limits", "ve
 
 def only_bounds_differ(a: Any, b: Any) -> bool:
     """Whether scenario ``b``'s NLP is scenario ``a``'s with other bounds: every field of the two is the same object
-    but the back-offs, and those differ in :data:`BOUND_GROUPS` alone."""
-    if type(a) is not type(b) or a.backoffs.half_space != b.backoffs.half_space:
+    but the back-offs, and those differ in :data:`BOUND_GROUPS` alone (a group not named there counts as one that
+    changes the NLP)."""
+    if type(a) is not type(b):
+        return False
+    if any(getattr(a.backoffs, g) != getattr(b.backoffs, g) for g in Backoffs.GROUPS if g not in BOUND_GROUPS):
         return False
     return all(f.name == "backoffs" or getattr(a, f.name) is getattr(b, f.name) for f in dataclasses.fields(a))
 

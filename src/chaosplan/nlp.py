@@ -253,6 +253,11 @@ class NLPBuilder:
         """Add ``weight * expr`` to the objective (kept by name for reporting)."""
         self.objective_terms.append((name, float(weight), symbolic(expr, self.kind)))
 
+    @property
+    def groups(self) -> list[ConstraintGroup | ExternalConstraint]:
+        """Every constraint group in the order of the NLP's ``g``: the SX ones, then the external ones."""
+        return list(self.constraints) + list(self.external)
+
     def constant(self, value: float) -> Any:
         """A constant of the builder's symbolic kind (e.g. a fixed final time)."""
         return self.kind(value)
@@ -294,7 +299,7 @@ class Bounds:
     @classmethod
     def of(cls, builder: NLPBuilder) -> "Bounds":
         return cls([(v.name, v.size, v.lb, v.ub, v.x0) for v in builder.variables],
-                   [(c.name, c.size, c.lb, c.ub) for c in list(builder.constraints) + list(builder.external)])
+                   [(c.name, c.size, c.lb, c.ub) for c in builder.groups])
 
     def in_variables(self, expr: Any) -> Any:
         """What a build asks of its problem (the hybrid one): ``expr``, as a :class:`Problem` without kernels gives it
@@ -333,7 +338,7 @@ class Problem:
         # IPOPT starts from its variables and multipliers with a small barrier (WARM_START_OPTIONS)
         self.warm: Solution | None = None
         self.variables = list(builder.variables)
-        self.groups: list[ConstraintGroup | ExternalConstraint] = list(builder.constraints) + list(builder.external)
+        self.groups: list[ConstraintGroup | ExternalConstraint] = builder.groups
         self.objective_terms = list(builder.objective_terms)
         x = ca.vertcat(*[ca.reshape(v.sym, v.size, 1) for v in self.variables])
         self._x_sx = x
@@ -385,7 +390,7 @@ class Problem:
 
     @staticmethod
     def n_g_total(builder: NLPBuilder) -> int:
-        return sum(c.size for c in builder.constraints) + sum(c.size for c in builder.external)
+        return sum(c.size for c in builder.groups)
 
     def in_variables(self, expr: Any) -> Any:
         """``expr`` (of the builder's) as an expression of the decision variables alone (see :class:`KernelProblem`)."""

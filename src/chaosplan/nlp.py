@@ -401,6 +401,12 @@ class Problem:
         return int(self.lbx.size)
 
     @property
+    def warm_fits(self) -> bool:
+        """Whether :attr:`warm` fits this NLP (its variables and multipliers): :meth:`solve` then starts from it, not from ``x0``."""
+        w = self.warm
+        return w is not None and w.x.size == self.n_x and w.lam_g is not None and w.lam_g.size == self.n_g
+
+    @property
     def n_g(self) -> int:
         return int(self.lbg.size)
 
@@ -522,7 +528,7 @@ class Problem:
         opts.update(extra_options or {})
         start: dict[str, Any] = {"x0": self.x0 if x0 is None else x0}
         warm = self.warm
-        if warm is not None and warm.x.size == self.n_x and warm.lam_g is not None and warm.lam_g.size == self.n_g:
+        if warm is not None and self.warm_fits:
             start = {"x0": warm.x, "lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
             opts.update(WARM_START_OPTIONS)
         t_setup = time.perf_counter()
@@ -783,6 +789,7 @@ class KernelProblem(AssembledProblem):
 
     def __init__(self, builder: NLPBuilder) -> None:
         self._derivative_kernels: list[tuple[str, tuple[_MappedKernel, ...]]] = []
+        self._keep_expansion, self._expanded = False, None  # in_variables' expansion of the kernels, during start_vector
         Problem.__init__(self, builder)
 
     @property
@@ -885,12 +892,26 @@ class KernelProblem(AssembledProblem):
         F, groups = self._kernels
         if not isinstance(expr, ca.SX) or not ca.depends_on(expr, F):
             return expr
-        outs = []
-        for cs in groups.values():
-            fn, n = cs[0].fn, sum(c.n for c in cs)
-            r = fn.map(n)(*[ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())])
-            outs.append(ca.reshape(ca.vertcat(*r) if fn.n_out() > 1 else r, -1, 1))
-        return ca.substitute(expr, F, ca.vertcat(*outs))
+        expanded = self._expanded
+        if expanded is None:
+            outs = []
+            for cs in groups.values():
+                fn, n = cs[0].fn, sum(c.n for c in cs)
+                r = fn.map(n)(*[ca.horzcat(*[c.args[j] for c in cs]) for j in range(fn.n_in())])
+                outs.append(ca.reshape(ca.vertcat(*r) if fn.n_out() > 1 else r, -1, 1))
+            expanded = ca.vertcat(*outs)
+            if self._keep_expansion:
+                self._expanded = expanded
+        return ca.substitute(expr, F, expanded)
+
+    def start_vector(self, values: dict[str, Any]) -> np.ndarray:
+        """:meth:`Problem.start_vector`, the kernels expanded once for all its auxiliary variables: expanded for each
+        one, the Panda shelf closed loop's ten took 3.6 s of its 6 s start (the law and ABA of 4 robots at 81 times)."""
+        self._keep_expansion = True
+        try:
+            return super().start_vector(values)
+        finally:
+            self._keep_expansion, self._expanded = False, None  # the expanded graph is large; not kept past the start
 
 
 #: The derivative kernels of the last few kernels built, by their content (:func:`_derivative_kernels`).

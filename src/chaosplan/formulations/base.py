@@ -78,12 +78,20 @@ class Start:
     """One start of an NLP: its label (``result.json``'s ``starts``), its t_f and its ``x0``.
 
     ``x0`` is IPOPT's start, or a callable ``progress -> (x0, info)`` for a start that is itself
-    solved for (the inverse effort-optimal plan), ``info`` joining the start's record.
+    solved for (the inverse effort-optimal plan), ``info`` joining the start's record, or that costs
+    replays (:func:`lazy`): not called when IPOPT starts from the last refinement round's solution.
     """
 
     label: str
     t_f0: float
     x0: np.ndarray | Callable[[TextIO | None], tuple[np.ndarray, dict[str, Any]]]
+
+
+def lazy(x0: Callable[[], np.ndarray]) -> Callable[[TextIO | None], tuple[np.ndarray, dict[str, Any]]]:
+    """A :class:`Start`'s ``x0`` computed only when a solve needs it: a refinement round's NLP starts from the last
+    round's solution (:attr:`~chaosplan.nlp.Problem.warm_fits`), and the start from the plan, every point's robot
+    replayed (and the closed loop's lifted torques), would be thrown away (0.8 s of the Panda shelf closed loop's round)."""
+    return lambda progress: (x0(), {})
 
 
 def _no_start_converged(records: list[dict[str, Any]], last: PlanningError) -> PlanningError:
@@ -132,7 +140,9 @@ def solve_starts(
         t0 = time.perf_counter()
         try:
             x0 = start.x0
-            if callable(x0):
+            if callable(x0) and len(stages) == 1 and stages[0].problem.warm_fits:
+                x0 = None  # IPOPT starts from the last round's solution (Problem.warm), not from this start
+            elif callable(x0):
                 x0, info = x0(progress)
                 rec.update(info)
             prev = stages[-1]  # the layout of x0

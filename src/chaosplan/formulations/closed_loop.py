@@ -70,7 +70,7 @@ from chaosplan.controller import ControllerSpec, gain_weights, torque_function
 from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import ClosedLoopEvaluation, evaluate_closed_loop
-from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, lazy, solve_starts
 from chaosplan.formulations.forward import guess_path, noise_commands, state_geometry
 from chaosplan.formulations.hybrid import HybridStates
 from chaosplan.integrate import replay_closed_loop
@@ -454,7 +454,8 @@ def solve_closed_loop(nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_s
     def describe(stage: ClosedLoopNLP) -> str:
         return f", spread {stage.spread:g}"
 
-    sol, _ = solve_starts([Start(label, t_f0, nlp.start(warm_start))], stages, ClosedLoop.solver_options(scn), progress, describe=describe)
+    sol, _ = solve_starts([Start(label, t_f0, lazy(lambda: nlp.start(warm_start)))], stages, ClosedLoop.solver_options(scn), progress,
+                          describe=describe)
     return PlanResult(nlp.plan(sol.values), sol, nlp.states(sol.values))
 
 

@@ -84,7 +84,7 @@ from chaosplan.bspline import joint_line
 from chaosplan.dynamics.numeric import rnea_trajectory
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import ForwardEvaluation, evaluate_forward
-from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, lazy, solve_starts
 from chaosplan.integrate import replay_forward
 from chaosplan.nlp import NLPBuilder
 from chaosplan.pce.projection import mean_std, symbolic_coefficients
@@ -363,9 +363,10 @@ def solve_forward(nlp: ForwardNLP, progress: TextIO | None = None, warm_start: P
     """
     scn = nlp.scenario
     if warm_start is None:
-        start = Start("initial_guess", scn.t_f_initial, nlp.start())
+        start = Start("initial_guess", scn.t_f_initial, lazy(nlp.start))
     else:
-        start = Start(scn.warm_start_label, float(warm_start.t_f), nlp.start(nlp.torques_of(warm_start)))
+        torques = nlp.torques_of(warm_start)  # checked at once: a plan that does not fit is a ConfigError either way
+        start = Start(scn.warm_start_label, float(warm_start.t_f), lazy(lambda: nlp.start(torques)))
     sol, _ = solve_starts([start], [nlp], Forward.solver_options(scn), progress)
     P, t_f = nlp.control_points(sol.values)
     return PlanResult(Plan.from_scenario(scn, "forward", "tau", P, t_f), sol, nlp.states(sol.values))

@@ -81,7 +81,7 @@ import numpy as np
 from chaosplan.bspline import fit_free_control_points, joint_line
 from chaosplan.errors import ConfigError
 from chaosplan.evaluation import HybridEvaluation, evaluate_hybrid
-from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, solve_starts
+from chaosplan.formulations.base import Formulation, PlanResult, Start, TranscribedNLP, final_time, lazy, solve_starts
 from chaosplan.formulations.forward import ForwardStates
 from chaosplan.integrate import replay_hybrid
 from chaosplan.nlp import symbolic
@@ -446,7 +446,7 @@ def _starts(nlp: HybridNLP, warm_start: Plan | None) -> list[Start]:
     """The starts to solve: the warm start's plan, else initial_guess and every multistart entry."""
     scn = nlp.scenario
     if warm_start is not None:
-        return [Start(scn.warm_start_label, float(warm_start.t_f), nlp.start_from_plan(warm_start))]
+        return [Start(scn.warm_start_label, float(warm_start.t_f), lazy(lambda: nlp.start_from_plan(warm_start)))]
     starts = []
     for g in scn.guesses:
         x0, t_f0 = nlp.start_from_guess(g)

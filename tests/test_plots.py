@@ -618,3 +618,36 @@ def test_joint_and_torque_panels_are_laid_out_without_clashes(case: str, tmp_pat
     plots.plot_joints(traj, tmp_path / "joints.png", model=model)
     assert [name for name, _ in saved] == ["torques.png", "joints.png"]
     assert all(not clashes for _, clashes in saved), saved
+
+
+@pytest.mark.parametrize("k, names, scale", [(2, ["joint1", "joint2"], 1.0), (7, [f"left_arm_{j}_elbow_joint" for j in range(7)], 1.0),
+                                             (3, ["x", "y", "z"], 1e4)])
+def test_validation_band_figures_are_laid_out_without_clashes(k: int, names: list[str], scale: float, tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """validation_<X>.png is placed by its measured labels (plots.lay_out_panels): no label leaves the figure or lies
+    over another panel or its labels, for 2 and 7 panels, names of 22 characters and values with an offset."""
+    from types import SimpleNamespace
+
+    from chaosplan import validation_plots
+
+    t = np.linspace(0.0, 2.0, 201)
+    base = scale * (1.0 + np.sin(np.outer(t, np.arange(1, k + 1))))
+    arrays = {"t": t, "joint_names": np.array(names), "tau_lower": -np.full(k, 50.0), "tau_upper": np.full(k, 50.0)}
+    for src in ("pred", "mc"):
+        arrays[f"{src}_tau_mean"], arrays[f"{src}_tau_std"] = base, 0.1 * np.abs(base) + 0.01
+    arrays["mc_tau_min"], arrays["mc_tau_max"] = base - 1.0, base + 1.0
+    report = SimpleNamespace(arrays=arrays, data={"alpha": 1.0, "name": "arm_with_a_long_name_for_its_title", "mode": "uncertain",
+                                                  "n_samples": 1000})
+    saved = []
+    original = validation_plots._save
+
+    def check(fig: Figure, path: Path) -> Path:
+        written = original(fig, path)
+        assert fig.get_layout_engine() is None  # laid out by lay_out_panels
+        saved.append(_text_clashes(fig))
+        return written
+
+    monkeypatch.setattr(validation_plots, "_save", check)
+    validation_plots.plot_bands(report, "tau", tmp_path / "validation_tau.png")
+    assert saved == [[]], saved
+    _assert_png(tmp_path / "validation_tau.png")

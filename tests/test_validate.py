@@ -26,6 +26,7 @@ from scipy.interpolate import BSpline
 
 from chaosplan.cli import main
 from chaosplan.config import parse_config
+from chaosplan.errors import ChaosplanError
 from chaosplan.run_writer import write_outputs
 from chaosplan.runner import run_folder_config, run_scenario
 from chaosplan.validation import (
@@ -269,6 +270,36 @@ def test_validation_json_and_files(inverse_dir: Path, tmp_path: Path) -> None:
     p = data["parameters"]["payload_mass"]
     assert p["mean"]["predicted"] == pytest.approx(1.0) and p["std"]["predicted"] == pytest.approx(0.5)
     assert not any(p.name.startswith(".") for p in out.iterdir())  # no temporary file left
+
+
+def test_the_figures_drawn_in_two_processes_are_the_figures_drawn_in_one(inverse_dir: Path, tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """write_validation draws every other figure in a forked child where that is safe: the same files, in the same
+    order, byte for byte; a figure that fails in the child is an error, and validation.npz and .json are not written."""
+    from chaosplan import run_writer, validation_plots
+
+    rep = validate_run(inverse_dir, 30, seed=0)
+    files = {}
+    for fork in (False, True):
+        monkeypatch.setattr(run_writer, "forking_is_safe", lambda fork=fork: fork)
+        out = tmp_path / f"fork_{fork}"
+        out.mkdir()
+        files[fork] = [p.name for p in write_validation(rep, out)]
+        assert len([n for n in files[fork] if n.endswith(".png")]) >= 2  # two processes had work
+    assert files[True] == files[False]
+    pngs = [n for n in files[False] if n.endswith(".png")]
+    assert all((tmp_path / "fork_True" / n).read_bytes() == (tmp_path / "fork_False" / n).read_bytes() for n in pngs)
+
+    def broken(*args: Any) -> Path:
+        raise ValueError("no figure")
+
+    monkeypatch.setattr(run_writer, "forking_is_safe", lambda: True)
+    monkeypatch.setattr(validation_plots, "plot_bands", broken)  # the first figure: the child's
+    out = tmp_path / "broken"
+    out.mkdir()
+    with pytest.raises(ChaosplanError, match="no figure"):
+        write_validation(rep, out)
+    assert not (out / "validation.json").exists() and not (out / "validation.npz").exists()
 
 
 def test_config_yaml_is_self_contained_and_rebuilds_the_config() -> None:

@@ -100,16 +100,16 @@ def write_outputs(res: RunResult, out_dir: str | Path, plots: bool = True, html:
     ]
     draw = (lambda: _write_plots(res, out)) if plots else list
     if plots and plots_child is not None:
-        in_child = plots_child.draw(res.evaluation.arrays, out)
+        waiting = plots_child.draw(res.evaluation.arrays, out)
     else:
         fork = plots and html and (forking_is_safe() if parallel is None else parallel and hasattr(os, "fork"))
-        in_child = _in_child(draw) if fork else None  # waits for the child and gives its paths
+        waiting = in_child(draw) if fork else None  # waits for the child and gives its paths
     try:
-        plotted = draw() if in_child is None else []
+        plotted = draw() if waiting is None else []
         page = write_viewer_html(out, robot=res.scenario.robot) if html else None
     finally:
-        if in_child is not None:  # also when the page failed: the child is waited for, never left running
-            plotted = in_child()
+        if waiting is not None:  # also when the page failed: the child is waited for, never left running
+            plotted = waiting()
     written += plotted + ([page] if page is not None else [])
     # result.json last: its presence says the run finished.
     written.append(write_json(out / "result.json", res.result))
@@ -140,7 +140,7 @@ def forking_is_safe() -> bool:
     return len(os.sched_getaffinity(0)) >= 2 and threading.active_count() == 1
 
 
-def _in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
+def in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
     """Run ``write`` in a forked child; returns the function that waits for it and gives the paths it wrote, or
     raises :class:`ChaosplanError` with the child's error (or the signal that ended it).
 

@@ -22,19 +22,20 @@ Matplotlib's Agg canvas is used directly (``chaosplan.plots.new_figure``), never
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from chaosplan.output import atomic_write
-from chaosplan.plots import DPI, lay_out_once, new_figure
+from chaosplan.plots import DPI, lay_out_once, lay_out_panels, new_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["ValidationData", "plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
+__all__ = ["ValidationData", "figure_jobs", "plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
 
 
 class ValidationData(Protocol):
@@ -89,6 +90,7 @@ def plot_bands(report: ValidationData, key: str, path: Path) -> Path:
     axes[-1].set_xlabel("t [s]")
     d = report.data
     fig.suptitle(f"{d['name']} ({d['mode']})\n{what}: gPC prediction vs {d['n_samples']} Monte Carlo draws", fontsize=9)
+    lay_out_panels(fig, [[ax] for ax in axes])  # by the measured labels, not the constrained layout (chaosplan.plots)
     return _save(fig, path)
 
 
@@ -155,15 +157,21 @@ def plot_constraints(report: ValidationData, path: Path) -> Path:
     return _save(fig, path)
 
 
-def write_validation_plots(report: ValidationData, folder: str | Path) -> list[Path]:
-    """Write every validation figure that applies into ``folder``; returns the files."""
+def figure_jobs(report: ValidationData, folder: str | Path) -> list[Callable[[], Path]]:
+    """Every validation figure that applies, as a function that writes it into ``folder`` and gives its file (in the
+    order of :func:`write_validation_plots`; independent of each other, so that they may be drawn in two processes)."""
     out = Path(folder)
-    written = []
+    jobs: list[Callable[[], Path]] = []
     for key, band in report.data["quantities"]["bands"].items():
         if not band["deterministic"]:
-            written.append(plot_bands(report, key, out / f"validation_{key}.png"))
+            jobs.append(partial(plot_bands, report, key, out / f"validation_{key}.png"))
     if "terminal_error" in report.arrays:
-        written.append(plot_terminal(report, out / "validation_terminal.png"))
+        jobs.append(partial(plot_terminal, report, out / "validation_terminal.png"))
     if report.data["constraints"]["per_draw"]:
-        written.append(plot_constraints(report, out / "validation_constraints.png"))
-    return written
+        jobs.append(partial(plot_constraints, report, out / "validation_constraints.png"))
+    return jobs
+
+
+def write_validation_plots(report: ValidationData, folder: str | Path) -> list[Path]:
+    """Write every validation figure that applies into ``folder``; returns the files."""
+    return [job() for job in figure_jobs(report, folder)]

@@ -276,12 +276,12 @@ def test_the_figures_drawn_in_two_processes_are_the_figures_drawn_in_one(inverse
                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     """write_validation draws every other figure in a forked child where that is safe: the same files, in the same
     order, byte for byte; a figure that fails in the child is an error, and validation.npz and .json are not written."""
-    from chaosplan import run_writer, validation_plots
+    from chaosplan import output, validation_plots
 
     rep = validate_run(inverse_dir, 30, seed=0)
     files = {}
     for fork in (False, True):
-        monkeypatch.setattr(run_writer, "forking_is_safe", lambda fork=fork: fork)
+        monkeypatch.setattr(output, "forking_is_safe", lambda fork=fork: fork)
         out = tmp_path / f"fork_{fork}"
         out.mkdir()
         files[fork] = [p.name for p in write_validation(rep, out)]
@@ -293,7 +293,7 @@ def test_the_figures_drawn_in_two_processes_are_the_figures_drawn_in_one(inverse
     def broken(*args: Any) -> Path:
         raise ValueError("no figure")
 
-    monkeypatch.setattr(run_writer, "forking_is_safe", lambda: True)
+    monkeypatch.setattr(output, "forking_is_safe", lambda: True)
     monkeypatch.setattr(validation_plots, "plot_bands", broken)  # the first figure: the child's
     out = tmp_path / "broken"
     out.mkdir()

@@ -401,14 +401,14 @@ class Problem:
         return int(self.lbx.size)
 
     @property
+    def n_g(self) -> int:
+        return int(self.lbg.size)
+
+    @property
     def warm_fits(self) -> bool:
         """Whether :attr:`warm` fits this NLP (its variables and multipliers): :meth:`solve` then starts from it, not from ``x0``."""
         w = self.warm
         return w is not None and w.x.size == self.n_x and w.lam_g is not None and w.lam_g.size == self.n_g
-
-    @property
-    def n_g(self) -> int:
-        return int(self.lbg.size)
 
     def start_vector(self, values: dict[str, Any]) -> np.ndarray:
         """IPOPT's start ``x0`` from the primary variables' values, clipped to the variable bounds.

@@ -12,11 +12,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
+import sys
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
+
+from chaosplan.errors import ChaosplanError
 
 RESULT_FORMAT = "chaosplan.result/1"
 
@@ -76,3 +81,73 @@ def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
     named: dict[str, Any] = dict(arrays)
     atomic_write(path, lambda fh: np.savez_compressed(fh, **named), binary=True)
     return path
+
+
+# --------------------------------------------------------------------------- figures in a forked child
+def forking_is_safe() -> bool:
+    """Whether figures may be drawn in a forked child (:func:`chaosplan.run_writer.write_outputs`'s plots,
+    :func:`chaosplan.validation.write_validation`'s every other figure): on Linux (macOS's system libraries
+    are not fork-safe), with a core to spare, and with no thread but this one (a fork copies only the calling
+    thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` cancels its
+    background kernel builds before writing, :func:`chaosplan.compiled.cancel_builds`)."""
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        return False
+    return len(os.sched_getaffinity(0)) >= 2 and threading.active_count() == 1
+
+
+def in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
+    """Run ``write`` in a forked child; returns the function that waits for it and gives the paths it wrote, or
+    raises :class:`ChaosplanError` with the child's error (or the signal that ended it).
+
+    Why a fork and not a pool: the child needs the figures' data and the robot model as they are in memory
+    (nothing to pickle, no second import of matplotlib), and it lives for one job. It ends with ``os._exit``:
+    no atexit handler of the parent's (the kernel builder's) runs twice.
+    """
+    read_end, write_end = os.pipe()
+    pid = fork_child(lambda: report_to_parent(write_end, write), read_end)
+    os.close(write_end)
+    return lambda: wait_for_child(pid, read_end)
+
+
+def fork_child(child: Callable[[], int], *parents: int) -> int:
+    """Fork a child that closes the parent's file descriptors ``parents``, takes the default signal handlers (a Ctrl-C
+    or a kill ends it, as it does the parent), runs ``child`` and exits with its status by ``os._exit`` (no atexit
+    handler of the parent's runs twice); its pid."""
+    pid = os.fork()
+    if pid == 0:
+        status = 1
+        try:
+            for fd in parents:
+                os.close(fd)
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+                signal.signal(sig, signal.SIG_DFL)
+            status = child()
+        finally:
+            os._exit(status)
+    return pid
+
+
+def report_to_parent(write_end: int, write: Callable[[], list[Path]]) -> int:
+    """In a figures' child: run ``write`` and send its paths, or its error, to the parent through ``write_end``; the
+    exit status."""
+    try:
+        message, status = {"paths": [str(p) for p in write()]}, 0
+    except BaseException as exc:  # everything: it is reported to the parent, which raises it
+        message, status = {"error": f"{type(exc).__name__}: {exc}"}, 1
+    with os.fdopen(write_end, "w") as fh:
+        json.dump(message, fh)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return status
+
+
+def wait_for_child(pid: int, read_end: int) -> list[Path]:
+    """Wait for a figures' child: the paths it wrote, or :class:`ChaosplanError` with its error (or the signal that ended it)."""
+    with os.fdopen(read_end) as fh:
+        text = fh.read()
+    code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    message = json.loads(text) if text else {}
+    if "paths" in message and code == 0:
+        return [Path(p) for p in message["paths"]]
+    why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
+    raise ChaosplanError(f"writing the plots failed: {why}")

@@ -18,12 +18,9 @@ done by the time the plan is.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import pickle
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Any, Callable, Iterator, TextIO
 
@@ -31,7 +28,7 @@ import yaml
 
 from chaosplan.config import load_config
 from chaosplan.errors import ChaosplanError
-from chaosplan.output import atomic_write, write_json
+from chaosplan.output import atomic_write, fork_child, forking_is_safe, in_child, report_to_parent, wait_for_child, write_json
 from chaosplan.robot import Robot
 from chaosplan.run_folder import scene_dict
 from chaosplan.runner import RunResult, run_folder_config, run_scenario
@@ -130,74 +127,6 @@ def _draw_plots(scn: Scenario, arrays: dict[str, Any], out: Path) -> list[Path]:
                        half_spaces=[h.model_dump() for h in cfg.constraints.half_spaces], title=f"{cfg.name} ({cfg.mode})")
 
 
-def forking_is_safe() -> bool:
-    """Whether :func:`write_outputs` may draw the plots in a forked child: on Linux (macOS's system libraries
-    are not fork-safe), with a core to spare, and with no thread but this one (a fork copies only the calling
-    thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` cancels its
-    background kernel builds before writing, :func:`chaosplan.compiled.cancel_builds`)."""
-    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
-        return False
-    return len(os.sched_getaffinity(0)) >= 2 and threading.active_count() == 1
-
-
-def in_child(write: Callable[[], list[Path]]) -> Callable[[], list[Path]]:
-    """Run ``write`` in a forked child; returns the function that waits for it and gives the paths it wrote, or
-    raises :class:`ChaosplanError` with the child's error (or the signal that ended it).
-
-    Why a fork and not a pool: the child needs the figures' data and the robot model as they are in memory
-    (nothing to pickle, no second import of matplotlib), and it lives for one job. It ends with ``os._exit``:
-    no atexit handler of the parent's (the kernel builder's) runs twice.
-    """
-    read_end, write_end = os.pipe()
-    pid = _fork(lambda: _child_reports(write_end, write), read_end)
-    os.close(write_end)
-    return lambda: _wait_for_child(pid, read_end)
-
-
-def _fork(child: Callable[[], int], *parents: int) -> int:
-    """Fork a child that closes the parent's file descriptors ``parents``, takes the default signal handlers (a Ctrl-C
-    or a kill ends it, as it does the parent), runs ``child`` and exits with its status by ``os._exit`` (no atexit
-    handler of the parent's runs twice); its pid."""
-    pid = os.fork()
-    if pid == 0:
-        status = 1
-        try:
-            for fd in parents:
-                os.close(fd)
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-                signal.signal(sig, signal.SIG_DFL)
-            status = child()
-        finally:
-            os._exit(status)
-    return pid
-
-
-def _child_reports(write_end: int, write: Callable[[], list[Path]]) -> int:
-    """In a plots' child: run ``write`` and send its paths, or its error, to the parent through ``write_end``; the
-    exit status."""
-    try:
-        message, status = {"paths": [str(p) for p in write()]}, 0
-    except BaseException as exc:  # everything: it is reported to the parent, which raises it
-        message, status = {"error": f"{type(exc).__name__}: {exc}"}, 1
-    with os.fdopen(write_end, "w") as fh:
-        json.dump(message, fh)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    return status
-
-
-def _wait_for_child(pid: int, read_end: int) -> list[Path]:
-    """Wait for a plots' child: the paths it wrote, or :class:`ChaosplanError` with its error (or the signal that ended it)."""
-    with os.fdopen(read_end) as fh:
-        text = fh.read()
-    code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
-    message = json.loads(text) if text else {}
-    if "paths" in message and code == 0:
-        return [Path(p) for p in message["paths"]]
-    why = message.get("error") or (f"ended by signal {-code}" if code < 0 else f"exit status {code}")
-    raise ChaosplanError(f"writing the plots failed: {why}")
-
-
 class PlotsChild:
     """The plots' child forked before a run's solve (:func:`prepared_plots`): it imports the plotting code on the
     spare core while the parent solves (0.5-0.6 s of matplotlib that :func:`write_outputs`' fork after the solve
@@ -216,7 +145,7 @@ class PlotsChild:
             return None
         go_read, go_write = os.pipe()
         read_end, write_end = os.pipe()
-        pid = _fork(lambda: cls._serve(scn, go_read, write_end), go_write, read_end)
+        pid = fork_child(lambda: cls._serve(scn, go_read, write_end), go_write, read_end)
         os.close(go_read)
         os.close(write_end)
         return cls(pid, go_write, read_end)
@@ -231,7 +160,7 @@ class PlotsChild:
         if not data:  # closed without an evaluation: nothing to draw
             return 0
         arrays, out = pickle.loads(data)
-        return _child_reports(write_end, lambda: _draw_plots(scn, arrays, Path(out)))
+        return report_to_parent(write_end, lambda: _draw_plots(scn, arrays, Path(out)))
 
     def draw(self, arrays: dict[str, Any], out: Path) -> Callable[[], list[Path]]:
         """Send it the evaluation to draw into ``out``; returns the function that waits for it and gives the paths
@@ -241,7 +170,7 @@ class PlotsChild:
         self._asked = True
         with contextlib.suppress(BrokenPipeError), os.fdopen(self._send, "wb") as fh:  # a child gone: its wait says why
             fh.write(pickle.dumps((arrays, str(out)), protocol=pickle.HIGHEST_PROTOCOL))
-        return lambda: _wait_for_child(self._pid, self._receive)
+        return lambda: wait_for_child(self._pid, self._receive)
 
     def close(self) -> int | None:
         """End it without drawing, if it was not asked to (it reads the end of its input and exits): its exit status,

@@ -129,3 +129,35 @@ def test_a_forward_run_with_refinement_rounds_computes_its_start_once(monkeypatc
     assert rounds >= 1, "the config no longer refines: pick another with refinement rounds"
     assert calls == [False]  # the first solve's start; the rounds start from the last solution
     assert res.result["success"]
+
+
+def test_a_closed_loop_round_from_the_last_solution_solves_no_continuation_stage(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With ``solver.continuation`` a closed loop's first solve goes through the reduced spreads; a refinement round
+    that starts from the last solution builds and solves none of them (the last stage would drop their result)."""
+    from chaosplan.formulations import closed_loop
+
+    spec = {**CLOSED_LOOP, "solver": {"continuation": [0.5]}}
+    scn = load_scenario(spec)
+    nlp = closed_loop.build_closed_loop(scn)
+    spreads = []
+    real = closed_loop.build_closed_loop
+
+    def build(scn: Any, spread: float = 1.0, kernels: Any = None) -> Any:
+        spreads.append(spread)
+        return real(scn, spread, kernels)
+
+    monkeypatch.setattr(closed_loop, "build_closed_loop", build)
+    first = closed_loop.solve_closed_loop(nlp)
+    assert spreads == [0.5]
+    solves = []
+    real_solve = Problem.solve
+
+    def solve(self: Problem, **kwargs: Any) -> Any:
+        solves.append(kwargs.get("x0"))
+        return real_solve(self, **kwargs)
+
+    monkeypatch.setattr(KernelProblem, "solve", solve)
+    nlp.problem.warm = first.solution
+    again = closed_loop.solve_closed_loop(nlp, warm_start=first.plan)
+    assert spreads == [0.5] and solves == [None]  # one solve, from the last solution, no start computed
+    assert again.solution.iterations < first.solution.iterations

@@ -447,7 +447,10 @@ def solve_closed_loop(nlp: ClosedLoopNLP, progress: TextIO | None = None, warm_s
         ConfigError: A warm start that does not fit.
     """
     scn = nlp.scenario
-    stages = [build_closed_loop(scn, f) for f in (scn.continuation if nlp.n_cp > 1 else [])] + [nlp]
+    # A refinement round starts from the last round's solution (Problem.warm): the continuation's stages, built and
+    # solved anew, would be thrown away for it
+    again = nlp.problem.warm_fits
+    stages = [build_closed_loop(scn, f) for f in (scn.continuation if nlp.n_cp > 1 and not again else [])] + [nlp]
     label = "initial_guess" if warm_start is None else scn.warm_start_label
     t_f0 = scn.t_f_initial if warm_start is None else float(warm_start.t_f)
 

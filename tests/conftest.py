@@ -29,6 +29,20 @@ from chaosplan.scenario import Scenario, build_scenario
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 ROBOTS = REPO / "robots"
+
+#: A small uncertain closed loop of the planar arm (PD, nominal feed-forward): cheap to build and solve.
+PLANAR_CLOSED_LOOP: dict[str, Any] = {
+    "name": "cl_planar", "robot": {"urdf": "planar_2link"}, "formulation": "closed_loop", "mode": "uncertain",
+    "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip",
+                                    "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
+    "gpc": {"order": 2, "rule": "roots"},
+    "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
+    "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21},
+    "objective": {"terms": {"effort": 1.0}},
+    "terminal": {"hard_mean": True, "error": "q", "frame": "tip"},
+    "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal"},
+    "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}, "joint_limits": True, "velocity_limits": True},
+}
 UNCERTAIN_CONFIG = CONFIGS / "pick_place_inverse_time.yaml"
 DETERMINISTIC_CONFIG = CONFIGS / "pick_place_inverse_time_deterministic.yaml"
 

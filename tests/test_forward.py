@@ -24,6 +24,7 @@ import pinocchio as pin
 import pytest
 import scipy.integrate
 import yaml
+from conftest import PLANAR_CLOSED_LOOP
 from scipy.interpolate import BSpline
 
 from chaosplan import cli
@@ -480,18 +481,10 @@ def test_a_plan_with_the_tips_hard_mean_meets_it_by_monte_carlo(tmp_path: Path) 
     tip is at the goal within its interval (validation's terminal_mean claim on the error). The plan
     is closed-loop (PD): open loop, the planar family's mean tip cannot reach this goal under
     |tau| <= 10 (its spread pulls the mean inwards; IPOPT: infeasible, 0.15 m short)."""
-    d = {
-        "name": "tip_mean", "robot": {"urdf": "planar_2link"}, "formulation": "closed_loop", "mode": "uncertain",
-        "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip",
-                                        "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
-        "gpc": {"order": 4, "rule": "roots"},
-        "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
-        "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 51},
-        "objective": {"terms": {"effort": 1.0}},
-        "terminal": {"hard_mean": "error", "error": "frame", "frame": "tip", "variance_max": 1e-4},
-        "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal"},
-        "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}},
-    }
+    d = {**PLANAR_CLOSED_LOOP, "name": "tip_mean", "gpc": {"order": 4, "rule": "roots"},
+         "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 51},
+         "terminal": {"hard_mean": "error", "error": "frame", "frame": "tip", "variance_max": 1e-4},
+         "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}}}
     cfg = tmp_path / "c.yaml"
     cfg.write_text(yaml.safe_dump(d))
     out = tmp_path / "run"

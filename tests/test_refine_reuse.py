@@ -17,6 +17,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from conftest import PLANAR_CLOSED_LOOP
+
 from chaosplan import cli
 from chaosplan.api import load_scenario
 from chaosplan.formulations import get_formulation
@@ -26,24 +28,12 @@ from chaosplan.terms.backoff import Backoffs, only_bounds_differ
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 
-CLOSED_LOOP = {
-    "name": "cl_planar", "robot": {"urdf": "planar_2link"}, "formulation": "closed_loop", "mode": "uncertain",
-    "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip",
-                                    "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
-    "gpc": {"order": 2, "rule": "roots"},
-    "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
-    "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21},
-    "objective": {"terms": {"effort": 1.0}},
-    "terminal": {"hard_mean": True, "error": "q", "frame": "tip"},
-    "controller": {"law": "pd", "kp": [60, 60], "kd": [10, 10], "feedforward": "nominal"},
-    "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}, "joint_limits": True, "velocity_limits": True},
-}
 CASES = {
     "inverse": CONFIGS / "pick_place_inverse_time.yaml",
     "inverse_uncertain_arm": CONFIGS / "ur5_pick_place.yaml",
     "forward": CONFIGS / "pick_place_forward_effort_deterministic.yaml",
     "hybrid": CONFIGS / "double_pendulum_hybrid_power_deterministic.yaml",
-    "closed_loop": CLOSED_LOOP,
+    "closed_loop": PLANAR_CLOSED_LOOP,
 }
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import PLANAR_CLOSED_LOOP
 
 from chaosplan.api import load_scenario
 from chaosplan.formulations import get_formulation
@@ -26,19 +27,10 @@ from chaosplan.runner import run_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
-CLOSED_LOOP = {
-    "name": "cl_planar", "robot": {"urdf": "planar_2link"}, "formulation": "closed_loop", "mode": "uncertain",
-    "uncertainty": {"parameters": [{"name": "m", "kind": "payload", "frame": "tip",
-                                    "distribution": {"type": "uniform", "mean": 1.0, "std": 0.5}}]},
-    "gpc": {"order": 2, "rule": "roots"},
-    "task": {"q0": [0.5, 0.5], "qf": [-0.5, -0.5], "t_f": 1.5},
-    "trajectory": {"degree": 5, "n_ctrl": 10, "n_nodes": 21},
-    "objective": {"terms": {"effort": 1.0}},
-    "terminal": {"hard_mean": True, "error": "q", "frame": "tip"},
-    "controller": {"law": "computed_torque", "kp": [60, 60], "kd": [10, 10], "feedforward": "zero", "optimize_gains": True,
-                   "kp_bounds": {"lower": 20, "upper": 200}, "kd_bounds": {"lower": 5, "upper": 40}},
-    "constraints": {"torque": {"lower": [-40, -40], "upper": [40, 40]}, "joint_limits": True, "velocity_limits": True},
-}
+#: The planar closed loop with computed torque and its gains optimised (the gains couple every node's kernels)
+CLOSED_LOOP = {**PLANAR_CLOSED_LOOP, "controller": {"law": "computed_torque", "kp": [60, 60], "kd": [10, 10], "feedforward": "zero",
+                                                   "optimize_gains": True, "kp_bounds": {"lower": 20, "upper": 200},
+                                                   "kd_bounds": {"lower": 5, "upper": 40}}}
 
 
 @pytest.mark.parametrize("case", ["planar", "ur5"])

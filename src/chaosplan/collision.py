@@ -439,14 +439,9 @@ def _distinct_directions(normals: np.ndarray, tol: float = 1e-6) -> list[np.ndar
     return out
 
 
-def _feature_normals(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_distinct_directions` of the planes through each of the points ``x`` (E, 3), all points at once.
-
-    Returns how many distinct normals the planes within :data:`FEATURE_TOLERANCE` of each point have (0 to 3, 3
-    meaning three or more: a vertex) and the first two of them (E, 3 each; meaningful where there are as many):
-    the first plane's normal, and the first one that differs from it by more than ``tol``. Only the (point, plane)
-    incidences are worked on: a point is on a few of a hull's hundreds of planes.
-    """
+def _plane_incidences(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (point, plane) pairs of the points ``x`` (E, 3) and the planes within :data:`FEATURE_TOLERANCE` of each
+    other, by point, then plane: a point is on a few of a hull's hundreds of planes."""
     N, offsets = planes
     # (E, F) residuals, a hull having up to ~1500 planes (the xarm7's links): by components, not x @ N.T, whose
     # BLAS call with an inner size of 3 took 2 ms on a loaded machine (its threads), and flat (np.nonzero of a 2-D
@@ -455,8 +450,19 @@ def _feature_normals(planes: tuple[np.ndarray, np.ndarray], x: np.ndarray, tol: 
     r += x[:, 1:2] * N[:, 1]
     r += x[:, 2:] * N[:, 2]
     r += offsets
-    e, f = np.divmod(np.flatnonzero(np.abs(r, out=r) < FEATURE_TOLERANCE), len(N))  # coal's planes: n . x + offset = 0; by point, then plane
-    count, n0, n1 = np.zeros(len(x), dtype=int), np.zeros((len(x), 3)), np.zeros((len(x), 3))
+    e, f = np.divmod(np.flatnonzero(np.abs(r, out=r) < FEATURE_TOLERANCE), len(N))  # coal's planes: n . x + offset = 0
+    return e, f
+
+
+def _feature_normals(N: np.ndarray, e: np.ndarray, f: np.ndarray, n_points: int, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_distinct_directions` of the planes through each of ``n_points`` points, all points at once, from their
+    incidences ``(e, f)`` (point ``e`` on the plane of normal ``N[f]``; by point, then plane).
+
+    Returns how many distinct normals the planes of each point have (0 to 3, 3 meaning three or more: a vertex)
+    and the first two of them (n_points, 3 each; meaningful where there are as many): the first plane's normal, and
+    the first one that differs from it by more than ``tol``.
+    """
+    count, n0, n1 = np.zeros(n_points, dtype=int), np.zeros((n_points, 3)), np.zeros((n_points, 3))
 
     def first(e: np.ndarray, f: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Each point's first normal among the incidences (e, f) into ``out``; the incidences whose normal differs from it."""
@@ -656,6 +662,10 @@ class SignedDistance:
 
         # Pairs whose curvature is in closed form (curvature()): a robot hull or sphere against a sphere obstacle
         self._hull_planes = [_planes(g) for g in self._robot_shapes]
+        # Every hull's normals in one array, slot r's from row _hull_start[r] (_feature_projectors)
+        sizes = [0 if p is None else len(p[0]) for p in self._hull_planes]
+        self._hull_start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+        self._hull_normals = np.concatenate([p[0] for p in self._hull_planes if p is not None] or [np.zeros((0, 3))])
         self._closed_form_pairs = np.array(
             [o >= 0 and self._obstacles[o].shape == "sphere" and (self._hull_planes[r] is not None or isinstance(self._robot_shapes[r], coal.Sphere))
              for r, o in zip(self._pair_robot, self._pair_obstacle)], dtype=bool)
@@ -1089,15 +1099,23 @@ class SignedDistance:
             return P
         R, t = self._slot_placements(w, node[hull], slot[hull])
         x = np.einsum("eji,ej->ei", R, w.p1[node[hull], k[hull]] - t)  # the witness point in the shape's frame
+        # The incidences slot by slot (each point against its own hull's planes), the features of all at once: one
+        # pass for the 15 slots of a Panda instead of one each (their calls were a third of this function's time)
+        at, on = [], []
         for r in np.unique(slot[hull]):
             of = np.flatnonzero(slot[hull] == r)
-            count, n0, n1 = _feature_normals(self._hull_planes[r], x[of])
-            P[hull[of[count == 1]]] = 0.0  # a face
-            edge = count == 2
-            if edge.any():
-                e = np.einsum("eij,ej->ei", R[of[edge]], _cross(n0[edge], n1[edge]))
-                e /= np.sqrt(np.einsum("ei,ei->e", e, e))[:, None]
-                P[hull[of[edge]]] -= e[:, :, None] * e[:, None, :]
+            e, f = _plane_incidences(self._hull_planes[r], x[of])
+            at.append(of[e])
+            on.append(f + self._hull_start[r])
+        e, f = np.concatenate(at), np.concatenate(on)
+        order = np.argsort(e, kind="stable")  # by point, each point's planes in their order
+        count, n0, n1 = _feature_normals(self._hull_normals, e[order], f[order], len(x))
+        P[hull[count == 1]] = 0.0  # a face
+        edge = count == 2
+        if edge.any():
+            d = np.einsum("eij,ej->ei", R[edge], _cross(n0[edge], n1[edge]))
+            d /= np.sqrt(np.einsum("ei,ei->e", d, d))[:, None]
+            P[hull[edge]] -= d[:, :, None] * d[:, None, :]
         return P
 
     def _slot_placements(self, w: _Witnesses, node: np.ndarray, slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1100,7 +1100,7 @@ class SignedDistance:
         R, t = self._slot_placements(w, node[hull], slot[hull])
         x = np.einsum("eji,ej->ei", R, w.p1[node[hull], k[hull]] - t)  # the witness point in the shape's frame
         # The incidences slot by slot (each point against its own hull's planes), the features of all at once: one
-        # pass for the 15 slots of a Panda instead of one each (their calls were a third of this function's time)
+        # pass for the 15 slots of a Panda instead of one each (6.6 -> 2.1 ms a call with every entry weighted)
         at, on = [], []
         for r in np.unique(slot[hull]):
             of = np.flatnonzero(slot[hull] == r)

@@ -86,7 +86,7 @@ def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
 # --------------------------------------------------------------------------- figures in a forked child
 def forking_is_safe() -> bool:
     """Whether figures may be drawn in a forked child (:func:`chaosplan.run_writer.write_outputs`'s plots,
-    :func:`chaosplan.validation.write_validation`'s every other figure): on Linux (macOS's system libraries
+    :func:`chaosplan.validation_plots.write_validation_plots`' every other figure): on Linux (macOS's system libraries
     are not fork-safe), with a core to spare, and with no thread but this one (a fork copies only the calling
     thread, and a lock another thread held would stay locked in the child; ``chaosplan run`` cancels its
     background kernel builds before writing, :func:`chaosplan.compiled.cancel_builds`)."""

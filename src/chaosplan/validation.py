@@ -1429,21 +1429,11 @@ def write_validation(report: ValidationReport, folder: str | Path | None = None,
     out = Path(folder) if folder is not None else report.folder
     written: list[Path] = []
     if plots:
-        from chaosplan import output
-        from chaosplan.validation_plots import figure_jobs  # visualisation at the edge
+        from chaosplan.validation_plots import (
+            write_validation_plots,  # visualisation at the edge
+        )
 
-        jobs = figure_jobs(report, out)
-        # Every other figure in a forked child, the rest here: the six figures of the UR5 closed loop took 1.7-3 s
-        # one after the other, on one of two cores. The files are the same either way.
-        waiting = output.in_child(lambda: [job() for job in jobs[::2]]) if len(jobs) > 1 and output.forking_is_safe() else None
-        if waiting is None:
-            written += [job() for job in jobs]
-        else:
-            try:
-                mine = [job() for job in jobs[1::2]]
-            finally:
-                theirs = waiting()  # waited for even when a figure here failed
-            written += [theirs[k // 2] if k % 2 == 0 else mine[k // 2] for k in range(len(jobs))]
+        written += write_validation_plots(report, out)
     written.append(write_npz(out / "validation.npz", report.arrays))
     written.append(write_json(out / "validation.json", report.data))
     return written

@@ -29,13 +29,14 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from chaosplan import output
 from chaosplan.output import atomic_write
 from chaosplan.plots import DPI, lay_out_once, lay_out_panels, new_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["ValidationData", "figure_jobs", "plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
+__all__ = ["ValidationData", "plot_bands", "plot_constraints", "plot_terminal", "write_validation_plots"]
 
 
 class ValidationData(Protocol):
@@ -157,9 +158,9 @@ def plot_constraints(report: ValidationData, path: Path) -> Path:
     return _save(fig, path)
 
 
-def figure_jobs(report: ValidationData, folder: str | Path) -> list[Callable[[], Path]]:
-    """Every validation figure that applies, as a function that writes it into ``folder`` and gives its file (in the
-    order of :func:`write_validation_plots`; independent of each other, so that they may be drawn in two processes)."""
+def _figure_jobs(report: ValidationData, folder: str | Path) -> list[Callable[[], Path]]:
+    """Every validation figure that applies, as a function that writes it into ``folder`` and gives its file, in
+    :func:`write_validation_plots`' order (independent of each other)."""
     out = Path(folder)
     jobs: list[Callable[[], Path]] = []
     for key, band in report.data["quantities"]["bands"].items():
@@ -173,5 +174,18 @@ def figure_jobs(report: ValidationData, folder: str | Path) -> list[Callable[[],
 
 
 def write_validation_plots(report: ValidationData, folder: str | Path) -> list[Path]:
-    """Write every validation figure that applies into ``folder``; returns the files."""
-    return [job() for job in figure_jobs(report, folder)]
+    """Write every validation figure that applies into ``folder``; returns the files.
+
+    Every other figure is drawn in a forked child where that is safe (:func:`chaosplan.output.forking_is_safe`), the
+    rest here: the six figures of the UR5 closed loop took 1.7-3 s one after the other, on one of two cores. The
+    files are the same either way; a figure that fails in the child is a :class:`~chaosplan.errors.ChaosplanError`.
+    """
+    jobs = _figure_jobs(report, folder)
+    waiting = output.in_child(lambda: [job() for job in jobs[::2]]) if len(jobs) > 1 and output.forking_is_safe() else None
+    if waiting is None:
+        return [job() for job in jobs]
+    try:
+        mine = [job() for job in jobs[1::2]]
+    finally:
+        theirs = waiting()  # waited for even when a figure here failed
+    return [theirs[k // 2] if k % 2 == 0 else mine[k // 2] for k in range(len(jobs))]

@@ -95,7 +95,7 @@ def test_two_workers_give_the_serial_statistics_bit_for_bit(run_dirs: dict[str, 
     assert serial.data["engine"]["kind"] == "serial" and parallel.data["engine"]["kind"] == "dask"
     assert parallel.data["engine"]["n_workers"] == 2 and parallel.data["engine"]["rescheduled_chunks"] == []
     # The draws are every chunk's own stream, SeedSequence(seed).spawn(n_chunks), drawn here again.
-    chunks = draw_chunks(n, 7)
+    chunks = draw_chunks(n, 7, batched=kind == "forward")  # a forward plan's draws integrate together: larger chunks
     assert parallel.data["draws"] == {"chunk_size": chunks[0].size, "n_chunks": len(chunks),
                                       "streams": f"numpy.random.SeedSequence(7).spawn({len(chunks)})"}
     children = np.random.SeedSequence(7).spawn(len(chunks))
@@ -130,12 +130,13 @@ def test_a_killed_worker_loses_no_draw(run_dirs: dict[str, Path], client: Any, t
     cloudpickle.register_pickle_by_value(test_distributed)  # the workers cannot import the test module
     try:
         marker = tmp_path / "killed"
-        rep = validate_run(run_dirs["forward"], 40, seed=11, engine=_KillingEngine(client, marker, victim=2))
+        # chunks of 4 draws (a forward plan's default would be 32 and 8): the killed worker has others queued
+        rep = validate_run(run_dirs["forward"], 40, seed=11, chunk_size=4, engine=_KillingEngine(client, marker, victim=2))
     finally:
         cloudpickle.unregister_pickle_by_value(test_distributed)
     assert marker.is_file(), "no worker was killed"
     assert int(marker.read_text()) not in {info.get("pid") for info in client.scheduler_info()["workers"].values()}
-    _same_report(validate_run(run_dirs["forward"], 40, seed=11), rep)
+    _same_report(validate_run(run_dirs["forward"], 40, seed=11, chunk_size=4), rep)
     # The report names the chunk (others queued on the lost worker may be named too: they were moved).
     again = {r["chunk"]: r for r in rep.data["engine"]["rescheduled_chunks"]}
     assert 2 in again, again

@@ -26,6 +26,7 @@ import pytest
 
 import chaosplan.integrate_batch as ib
 import chaosplan.validation as validation
+from chaosplan.compiled import compiler
 from chaosplan.config import parse_config
 from chaosplan.plan import Plan
 from chaosplan.replay import closed_loop_replayer, forward_replayer
@@ -67,10 +68,13 @@ def _scaled(batched: np.ndarray, adaptive: np.ndarray) -> float:
     return float(np.max(np.abs(batched - adaptive) / (ATOL + RTOL * np.abs(adaptive))))
 
 
-def _compare(replayer: Any, robots: list[tuple[Any, Any]], loose: float = BATCH_CHECK_FACTOR) -> Any:
+def _compare(replayer: Any, robots: list[tuple[Any, Any]], loose: float = BATCH_CHECK_FACTOR, kernel: bool = False,
+             dynamics: str = "pinocchio") -> Any:
     """The batch against each robot's adaptive replay at 1e-10 (within ``loose`` tolerances) and at 1e-13: the
-    batched states are the nearer to the latter, and within ``BATCH_CHECK_FACTOR`` tolerances of it."""
-    out = replayer.replay_batch(robots)
+    batched states are the nearer to the latter, and within ``BATCH_CHECK_FACTOR`` tolerances of it. ``kernel``: the
+    batch asks for its compiled kernel (chaosplan.batch_kernel); ``dynamics``: what must have computed it."""
+    out = replayer.replay_batch(robots, kernel=kernel)
+    assert out.dynamics == dynamics
     assert out.adaptive == [] and len(out.draws) == len(robots)
     for (model, effects), b in zip(robots, out.draws):
         a = replayer.replay(model, effects)
@@ -125,8 +129,13 @@ def pin_rnea_rows(nominal: Any, ref: tuple[np.ndarray, ...]) -> np.ndarray:
 # --------------------------------------------------------------------------- closed loop
 
 
+#: The batch kernel where this machine compiles it (else CasADi's virtual machine runs it)
+KERNEL = "casadi compiled" if compiler() is not None else "casadi virtual machine"
+
+
+@pytest.mark.parametrize("kernel", [False, True])
 @pytest.mark.parametrize("law,feedforward,gain_points", [("pd", "nominal", 1), ("pd", "spline", 3), ("computed_torque", "zero", 1)])
-def test_closed_loop_batch_matches_the_adaptive_replay(law: str, feedforward: str, gain_points: int) -> None:
+def test_closed_loop_batch_matches_the_adaptive_replay(law: str, feedforward: str, gain_points: int, kernel: bool) -> None:
     extra = {} if gain_points == 1 else {"optimize_gains": True, "gain_points": gain_points,
                                           "kp_bounds": {"lower": 0, "upper": 400}, "kd_bounds": {"lower": 0, "upper": 40}}
     scn = _scenario(planar(law=law, feedforward=feedforward, kp=[30, 30], kd=[8, 8], **extra))
@@ -136,14 +145,17 @@ def test_closed_loop_batch_matches_the_adaptive_replay(law: str, feedforward: st
         ctrl.kp = ctrl.kp * np.array([1.0, 2.0, 0.5])[:, None, None]
         ctrl.kd = ctrl.kd * np.array([1.0, 1.5, 0.7])[:, None, None]
     t = np.linspace(0.0, plan.t_f, 151)
-    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 5))
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 5), kernel=kernel,
+             dynamics=KERNEL if kernel else "pinocchio")
 
 
-def test_ur5_computed_torque_batch_matches_the_adaptive_replay() -> None:
+@pytest.mark.parametrize("kernel", [False, True])
+def test_ur5_computed_torque_batch_matches_the_adaptive_replay(kernel: bool) -> None:
     scn = _scenario(ur5(law="computed_torque", feedforward="zero", kp=[100] * 6, kd=[20] * 6))
     plan = _guess_plan(scn)
     t = np.linspace(0.0, plan.t_f, 201)
-    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 4))
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), _robots(scn, 4), kernel=kernel,
+             dynamics=KERNEL if kernel else "pinocchio")
 
 
 def test_closed_loop_batch_with_joint_effects_matches_the_adaptive_replay() -> None:
@@ -163,6 +175,57 @@ def test_closed_loop_batch_with_joint_effects_matches_the_adaptive_replay() -> N
     # Coulomb friction's tanh (smoothing 0.05 rad/s) is stiff near rest: the adaptive replay at 1e-10 is 4e-8 off there,
     # the batched one (its grid steps halved where they fail the test) 3e-11; the loose comparison allows for that
     _compare(_WithTight(closed_loop_replayer, scn, plan, t), robots, loose=1e4)
+    # the effects are not the batch kernel's: asked for it, the batch runs on Pinocchio all the same
+    _compare(_WithTight(closed_loop_replayer, scn, plan, t), robots, loose=1e4, kernel=True, dynamics="pinocchio")
+
+
+@pytest.mark.parametrize("robot,law,feedforward", [("ur5", "computed_torque", "zero"), ("planar", "pd", "nominal"),
+                                                   ("planar", "computed_torque", "spline")])
+def test_batch_kernel_is_the_law_and_pin_aba(robot: str, law: str, feedforward: str) -> None:
+    """The kernel's torques are the law's (Controller.torque, Pinocchio's pin.rnea for computed torque) and its
+    accelerations pin.aba's, robot by robot, for a family differing in inertias and armature; compiled, it gives the
+    virtual machine's numbers bit for bit."""
+    import pinocchio as pin
+
+    from chaosplan.batch_kernel import BatchKernel, closed_loop_function, closed_loop_kernel, parameters
+
+    scn, nominal, nom, ctrl, nv = law_case(robot, law, feedforward)
+    rng = np.random.default_rng(4)
+    models = [m for m, _ in _robots(scn, 6, seed=2)]
+    models[1].armature = rng.uniform(0.0, 0.5, nv)  # armature is each robot's too
+    P, arm = parameters(models)
+    X = rng.normal(size=(len(models), 2 * nv))
+    q_r, v_r, a_r = (rng.normal(size=nv) for _ in range(3))
+    ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))
+    vm = BatchKernel(closed_loop_function(ctrl, scn.inertia.model, nominal), nv)
+    fn = closed_loop_kernel(ctrl, scn.inertia.model, nominal, build=True)
+    dX, tau = fn(X, P, arm, np.concatenate([q_r, v_r, a_r]), ff, kp, kd)
+    for i, m in enumerate(models):
+        q, v = X[i, :nv], X[i, nv:]
+        want = ctrl.law_class.torque(q, v, (q_r, v_r, a_r), ff, kp, kd, ctrl.actuated, nom)  # ff: the whole feed-forward
+        np.testing.assert_allclose(tau[i], want, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(dX[i, :nv], v, rtol=0, atol=0)
+        np.testing.assert_allclose(dX[i, nv:], pin.aba(m, m.createData(), q, v, want), rtol=1e-11, atol=1e-9)
+    dX_vm, tau_vm = vm(X, P, arm, np.concatenate([q_r, v_r, a_r]), ff, kp, kd)
+    assert np.array_equal(dX, dX_vm) and np.array_equal(tau, tau_vm)
+
+
+def test_a_batch_of_other_kinematics_falls_back_to_pinocchio() -> None:
+    """A robot whose joint sits elsewhere is not the kernel's: the check at the start finds it, and the batch runs on
+    Pinocchio, with the numbers of a batch that never asked for the kernel."""
+    scn = _scenario(planar(law="pd", feedforward="nominal", kp=[30, 30], kd=[8, 8]))
+    plan = _guess_plan(scn)
+    rep = closed_loop_replayer(scn, plan, np.linspace(0.0, plan.t_f, 101), RTOL, ATOL)
+    robots = _robots(scn, 3)
+    moved = robots[1][0].copy()
+    moved.jointPlacements[2].translation = moved.jointPlacements[2].translation + np.array([0.05, 0.0, 0.0])
+    robots[1] = (moved, None)
+    asked = rep.replay_batch(robots, kernel=True)
+    plain = rep.replay_batch(robots)
+    assert asked.dynamics == plain.dynamics == "pinocchio"
+    for a, b in zip(asked.draws, plain.draws):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
+    assert rep.replay_batch(robots[:1] + robots[2:], kernel=True).dynamics == KERNEL
 
 
 def test_a_robots_batched_trajectory_does_not_depend_on_its_batch() -> None:
@@ -202,7 +265,8 @@ def test_steps_failing_the_acceptance_test_are_halved_and_then_replayed_adaptive
 # --------------------------------------------------------------------------- forward plans
 
 
-def test_forward_batch_matches_the_adaptive_replay() -> None:
+@pytest.mark.parametrize("kernel", [False, True])
+def test_forward_batch_matches_the_adaptive_replay(kernel: bool) -> None:
     d = yaml_config("pick_place_forward_effort.yaml")
     scn = _scenario(d)
     rng = np.random.default_rng(4)
@@ -213,7 +277,28 @@ def test_forward_batch_matches_the_adaptive_replay() -> None:
                 degree=int(d["trajectory"].get("degree", 5)), control_points=P, t_f=scn.t_f_initial, robot="test",
                 q0=np.asarray(scn.q0), v0=np.asarray(scn.v0))
     t = np.linspace(0.0, plan.t_f, 121)
-    _compare(_WithTight(forward_replayer, scn, plan, t), _robots(scn, 4))
+    _compare(_WithTight(forward_replayer, scn, plan, t), _robots(scn, 4), kernel=kernel, dynamics=KERNEL if kernel else "pinocchio")
+
+
+def test_forward_kernel_is_pin_aba() -> None:
+    """The forward plan's kernel: pin.aba of each robot under the instant's torques; compiled, the virtual machine's
+    numbers bit for bit."""
+    import pinocchio as pin
+
+    from chaosplan.batch_kernel import BatchKernel, forward_function, kernel, parameters
+
+    scn = _scenario(yaml_config("pick_place_forward_effort.yaml"))
+    models = [m for m, _ in _robots(scn, 5, seed=6)]
+    nv = scn.robot.model.nv
+    rng = np.random.default_rng(8)
+    X, tau = rng.normal(size=(len(models), 2 * nv)), rng.normal(size=nv)
+    P, arm = parameters(models)
+    dX, out = kernel(forward_function(scn.inertia.model), nv, build=True)(X, P, arm, tau)
+    dX_vm, _ = BatchKernel(forward_function(scn.inertia.model), nv)(X, P, arm, tau)
+    assert np.array_equal(dX, dX_vm) and np.array_equal(out, np.broadcast_to(tau, out.shape))
+    for i, m in enumerate(models):
+        np.testing.assert_array_equal(dX[i, :nv], X[i, nv:])
+        np.testing.assert_allclose(dX[i, nv:], pin.aba(m, m.createData(), X[i, :nv], X[i, nv:], tau), rtol=1e-11, atol=1e-9)
 
 
 def yaml_config(name: str) -> dict[str, Any]:
@@ -271,14 +356,14 @@ def test_validation_falls_back_to_the_adaptive_replay_when_a_check_fails(closed_
 def test_forked_processes_give_the_serial_report(closed_loop_dir: Path, thread: bool) -> None:
     """The processes give the serial report bit for bit: forked where this process has no other thread, from a fork
     server where it has one (here one waiting on an event, as an idle Dask offload thread does)."""
-    serial = validation.validate_run(closed_loop_dir, 16, seed=7)
+    serial = validation.validate_run(closed_loop_dir, 16, seed=7, chunk_size=4)  # 4 chunks (the default: one of 16)
     stop = threading.Event()
     waiter = threading.Thread(target=stop.wait, daemon=True)
     if thread:
         waiter.start()
     try:
         alone = threading.active_count() == 1
-        forked = validation.validate_run(closed_loop_dir, 16, seed=7, jobs=2)
+        forked = validation.validate_run(closed_loop_dir, 16, seed=7, jobs=2, chunk_size=4)
     finally:
         stop.set()
     assert forked.data["engine"]["kind"] == "processes" and forked.data["engine"]["n_workers"] == 2
@@ -286,6 +371,9 @@ def test_forked_processes_give_the_serial_report(closed_loop_dir: Path, thread: 
     for key in serial.arrays:
         np.testing.assert_array_equal(serial.arrays[key], forked.arrays[key])
     assert serial.data["replay"]["batch"]["checks"] == forked.data["replay"]["batch"]["checks"]
+    # the kernel where this process compiles it; without a compiler the validation keeps to Pinocchio
+    expected = ["casadi compiled" if compiler() is not None else "pinocchio"]
+    assert serial.data["replay"]["batch"]["dynamics"] == forked.data["replay"]["batch"]["dynamics"] == expected
 
 
 def _exit_on_two(shared: object, item: int) -> int:

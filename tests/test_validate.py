@@ -114,6 +114,33 @@ def test_intervals_cover_known_moments_at_the_nominal_rate() -> None:
     assert abs(np.mean(hits) - 0.95) < 0.025
 
 
+
+def test_intervals_are_the_scipy_stats_formulas_bit_for_bit() -> None:
+    """The intervals read their quantiles from scipy.special; written with scipy.stats (which validation.py no longer
+    imports) they are the same numbers, and so is the trimmed mean of Bonett's interval."""
+    from scipy import stats
+
+    rng = np.random.default_rng(3)
+    for n in (10, 11, 57, 300, 1000):
+        x = rng.exponential(1.0, (n, 7, 3))
+        for c in (0.9, 0.95, 0.999):
+            m, lo, hi = mean_interval(x, c)
+            half = stats.t.ppf(0.5 + 0.5 * c, n - 1) * x.std(axis=0, ddof=1) / np.sqrt(n)
+            assert np.array_equal(lo, m - half) and np.array_equal(hi, m + half)
+            z = stats.norm.ppf(0.5 + 0.5 * c)
+            trimmed = stats.trim_mean(x, 1.0 / (2.0 * np.sqrt(n - 4)), axis=0)
+            var = x.var(axis=0, ddof=1)
+            gamma4 = n * np.sum((x - trimmed) ** 4, axis=0) / np.sum((x - x.mean(axis=0)) ** 2, axis=0) ** 2
+            se = n / (n - z) * np.sqrt(np.maximum(gamma4 - (n - 3) / n, 0.0) / (n - 1))
+            _, slo, shi = std_interval(x, c)
+            assert np.array_equal(slo, np.sqrt(np.exp(np.log(n / (n - z) * var) - z * se)))
+            assert np.array_equal(shi, np.sqrt(np.exp(np.log(n / (n - z) * var) + z * se)))
+            for k in (0, 1, n // 3, n - 1, n):
+                a = 1.0 - c
+                lo_k, hi_k = rate_interval(k, n, c)
+                assert lo_k == (0.0 if k == 0 else stats.beta.ppf(a / 2, k, n - k + 1))
+                assert hi_k == (1.0 if k == n else stats.beta.ppf(1 - a / 2, k + 1, n - k))
+
 # --------------------------------------------------------------------------- inverse plan: closed form
 def _payload_model(model: pin.Model, frame: str, mass: float) -> pin.Model:
     """The model with a point mass at ``frame``, added by hand."""

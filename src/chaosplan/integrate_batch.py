@@ -13,7 +13,9 @@ Here a batch of robots (a chunk of draws) is integrated at once: the time-depend
 (reference, feed-forward, gains; a forward plan's torques) are evaluated once per step for
 the whole batch, and cached for the next batch; the controller's arithmetic is one numpy
 pass over the batch (:meth:`chaosplan.controller.Controller.torque_batch`); only the
-Pinocchio calls remain per robot. The integrator is the DOP853 method itself (Hairer's
+Pinocchio calls remain per robot, and where the robots differ in their inertias and
+armature only, not those either: the whole right-hand side is then one call of a
+compiled CasADi function for the batch (:mod:`chaosplan.batch_kernel`). The integrator is the DOP853 method itself (Hairer's
 explicit Runge-Kutta pair of order 8 with the 5th/3rd-order error estimate, the tableau of
 ``scipy.integrate._ivp.dop853_coefficients``), stepped from one output time to the next.
 
@@ -55,6 +57,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from chaosplan.batch_kernel import BatchKernel, parameters
 from chaosplan.errors import ChaosplanError
 from chaosplan.integrate import _ClosedLoop, _checked_times, _check_nq_equals_nv, _initial_state, _passive_torque, torque_spline
 from chaosplan.plan import Plan
@@ -111,9 +114,39 @@ class _Dynamics:
     asks for what the right-hand side reports beside ``dX``, at the output times only; else None comes back)."""
 
     nx: int
+    kernel: BatchKernel | None = None
+    fits_kernel: bool = False
 
     def terms(self, times: np.ndarray) -> Any:  # pragma: no cover - interface
         raise NotImplementedError
+
+    def _use_kernel(self, kernel: Callable[[], BatchKernel] | None, models: Sequence[pin.Model], fits: bool) -> None:
+        """Take the batch kernel (:mod:`chaosplan.batch_kernel`) when asked for (``kernel`` builds it) and the batch
+        ``fits`` it; it is checked against Pinocchio before the first step (:meth:`_kernel_rhs`)."""
+        self.fits_kernel = fits
+        self.kernel = kernel() if kernel is not None and fits else None
+        self._unchecked = self.kernel is not None
+        self.parameters = parameters(models) if self.kernel is not None else None
+
+    @property
+    def dynamics(self) -> str:
+        """What computed the dynamics: ``pinocchio`` (per robot), or the batch kernel, ``casadi compiled`` or ``casadi
+        virtual machine``."""
+        if self.kernel is None:
+            return "pinocchio"
+        return "casadi virtual machine" if self.kernel.fn.is_a("SXFunction") else "casadi compiled"
+
+    def _kernel_rhs(self, X: np.ndarray, torque: Callable[[np.ndarray], np.ndarray], shared: tuple[np.ndarray, ...]
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The kernel's ``(dX, tau)``; None when it disagrees with Pinocchio at its first call (``torque(X)``: the
+        Pinocchio path's torques), and from then on the batch is Pinocchio's."""
+        assert self.kernel is not None and self.parameters is not None
+        if self._unchecked:
+            self._unchecked = False
+            if not self.kernel.agrees(self.models, X, torque, *self.parameters, shared):
+                self.kernel = None  # not the robots Pinocchio has
+                return None
+        return self.kernel(X, *self.parameters, *shared)
 
     def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:  # pragma: no cover
         raise NotImplementedError
@@ -254,7 +287,7 @@ class ForwardBatch(_Dynamics):
     """
 
     def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
-                 cache: _TermCache | None = None) -> None:
+                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel] | None = None) -> None:
         self.nq, self.nv = _check_nq_equals_nv(models[0], "replay_forward")
         if plan.control_points.shape[1] != self.nv:
             raise ChaosplanError(f"the plan has {plan.control_points.shape[1]} torque columns; the model has nv = {self.nv}")
@@ -262,10 +295,15 @@ class ForwardBatch(_Dynamics):
         self.models, self.effects = list(models), list(effects)
         self.datas, self.any_effects = _per_robot(self.models, self.effects)
         self.terms = cache if cache is not None else forward_terms(plan)
+        self._use_kernel(kernel, self.models, not self.any_effects)
 
     def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:
         nq = self.nq
         tau = terms[j]
+        if self.kernel is not None:
+            out = self._kernel_rhs(X, lambda Y: np.broadcast_to(tau, (Y.shape[0], self.nv)), (tau,))
+            if out is not None:
+                return out[0], (np.broadcast_to(tau, (X.shape[0], self.nv)) if extra else None)
         Q, V = X[:, :nq], X[:, nq:]
         if not self.any_effects:
             acc = np.array([pin.aba(m, d, q, v, tau) for m, d, q, v in zip(self.models, self.datas, Q, V)])
@@ -295,7 +333,7 @@ class ClosedLoopBatch(_Dynamics):
 
     def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
                  nominal: pin.Model | None, passive: Mapping[str, Mapping[str, float]] | None,
-                 cache: _TermCache | None = None) -> None:
+                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel] | None = None) -> None:
         loop = _ClosedLoop(models[0], plan, nominal, passive, effects[0])  # its checks, splines and passive arrays
         self.loop = loop
         self.nq, self.nv = loop.nq, loop.nv
@@ -310,6 +348,7 @@ class ClosedLoopBatch(_Dynamics):
         # every joint actuated in model order and no effects: the law's torques go to pin.aba as they are
         self.fused = (not self.any_effects and loop.una.size == 0 and loop.act.size == self.nv
                       and bool(np.all(loop.act == np.arange(self.nv))))
+        self._use_kernel(kernel, self.models, self.fused)  # the fused loop in one call for the batch
 
     @property
     def breaks(self) -> np.ndarray | None:
@@ -328,6 +367,11 @@ class ClosedLoopBatch(_Dynamics):
         return tau
 
     def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:
+        if self.kernel is not None:
+            shared = (terms[6][j], terms[3][j], terms[4][j], terms[5][j])  # (q, v, a) of the reference, ff, kp, kd
+            out = self._kernel_rhs(X, lambda Y: self.torque(terms, j, Y), shared)
+            if out is not None:
+                return out[0], (out[1] if extra else None)
         nq = self.nq
         Q, V = X[:, :nq], X[:, nq:]
         models, datas = self.models, self.datas
@@ -351,6 +395,7 @@ def closed_loop_terms(plan: Plan, nominal: pin.Model | None) -> _TermCache:
 
     The feed-forward includes a nominal one (``pin.rnea`` of the nominal robot along the
     reference): it is the same for every robot, so it is computed here once per time.
+    A seventh term, ``(q, v, a)`` side by side, is what :class:`~chaosplan.batch_kernel.BatchKernel` reads.
     """
     if plan.controller is None:
         raise ChaosplanError("replay_closed_loop needs a closed-loop plan (plan.controller is missing)")
@@ -373,7 +418,7 @@ def closed_loop_terms(plan: Plan, nominal: pin.Model | None) -> _TermCache:
             kd = np.broadcast_to(ctrl.kd[0], (tc.size, *ctrl.kd.shape[1:]))
         else:
             kp, kd = ctrl.gains_at(tc, t_f)
-        return q, v, a, ff, kp, kd
+        return q, v, a, ff, kp, kd, np.concatenate([q, v, a], axis=1)  # the last: the batch kernel's reference input
 
     return _TermCache(compute)
 

@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 import pinocchio as pin
 
+from chaosplan.batch_kernel import BatchKernel, closed_loop_function, forward_function, kernel
 from chaosplan.errors import ConfigError
 from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.integrate_batch import (
@@ -71,12 +72,15 @@ class BatchOutcome:
         adaptive: The robots (indices in the batch) some step of which failed DOP853's acceptance test even after
             :data:`~chaosplan.integrate_batch.MAX_HALVINGS` halvings: replayed with the adaptive ``replay`` instead.
         n_steps: Accepted steps of the batch; ``n_halved``: steps taken again in halves.
+        dynamics: What computed the batch's dynamics: ``pinocchio`` (robot by robot), ``casadi compiled`` or
+            ``casadi virtual machine`` (:mod:`chaosplan.batch_kernel`).
     """
 
     draws: list[DrawReplay]
     adaptive: list[int]
     n_steps: int = 0
     n_halved: int = 0
+    dynamics: str = "pinocchio"
 
 
 @dataclass
@@ -92,10 +96,14 @@ class Replayer:
         settings: Tolerances and the like, for the reports.
         torque_deterministic: Whether the torques are the plan's own, the same for every robot
             (forward plans).
-        replay_batch: ``replay_batch(robots) -> BatchOutcome`` for a sequence of ``(model, effects)``: the robots
-            integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output grid, each checked by
-            DOP853's acceptance test for every robot), None where the formulation has no batched replay.
+        replay_batch: ``replay_batch(robots, kernel=False) -> BatchOutcome`` for a sequence of ``(model, effects)``:
+            the robots integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output grid, each
+            checked by DOP853's acceptance test for every robot), None where the formulation has no batched replay.
+            ``kernel``: where the batch allows it, its dynamics in one call of a compiled CasADi function
+            (:mod:`chaosplan.batch_kernel`; a closed loop's, the others ignore it).
         batch_method: One line for the reports on the batched replay.
+        prepare_batch: Build now what ``replay_batch(robots, kernel=True)`` would build for its first batch (the
+            batch kernel, where the family's batches can use it), so that processes forked afterwards inherit it.
     """
 
     replay: Callable[..., DrawReplay]
@@ -103,8 +111,9 @@ class Replayer:
     method: str
     settings: dict[str, Any] = field(default_factory=dict)
     torque_deterministic: bool = False
-    replay_batch: Callable[[Sequence[tuple[pin.Model, JointEffects | None]]], BatchOutcome] | None = None
+    replay_batch: Callable[..., BatchOutcome] | None = None
     batch_method: str = ""
+    prepare_batch: Callable[[], None] = lambda: None
 
 
 def inverse_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
@@ -141,32 +150,57 @@ def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
         return DrawReplay(r.q, r.v, tau if effects is None else effects.delivered(tau), r.n_rhs)
 
     terms = forward_terms(plan)  # tau(t) at the steps' stage times, shared by every batch
+    batch_kernel, prepare_batch = _kernel_once(scn, lambda: forward_function(scn.inertia.model),
+                                               lambda m, e: ForwardBatch(plan, [m], [e], terms))
 
-    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]]) -> BatchOutcome:
+    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]], kernel: bool = False) -> BatchOutcome:
         models, effects = [m for m, _ in robots], [e for _, e in robots]
-        dyn = ForwardBatch(plan, models, effects, terms)
+        dyn = ForwardBatch(plan, models, effects, terms, batch_kernel if kernel else None)
         grid = checked_grid(t, float(plan.t_f))
         r = integrate_batch(dyn, start_states(q0, v0, effects, dyn.nq, dyn.nv), grid, plan_breaks(plan), rtol, atol)
         draws = [DrawReplay(r.x[i, :, : dyn.nq].copy(), r.x[i, :, dyn.nq :].copy(),
                             tau if effects[i] is None else effects[i].delivered(tau), r.n_rhs) for i in range(len(models))]
-        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved)
+        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved, dyn.dynamics)
 
     return Replayer(
         replay, True, "scipy solve_ivp DOP853 of pin.aba under the plan's torques (chaosplan.integrate.replay_forward)",
         {"rtol": rtol, "atol": atol}, torque_deterministic=not any(p.kind == "actuator" for p in scn.inertia.parameters),
-        replay_batch=replay_batch if BATCH_AVAILABLE else None,
-        batch_method="DOP853 steps on the output grid over a batch of draws, pin.aba per draw, every step checked by "
+        replay_batch=replay_batch if BATCH_AVAILABLE else None, prepare_batch=prepare_batch,
+        batch_method="DOP853 steps on the output grid over a batch of draws, pin.aba per draw or the batch's ABA in one "
+                     "compiled CasADi call (replay.batch.dynamics), every step checked by "
                      "DOP853's acceptance test (chaosplan.integrate_batch.ForwardBatch)",
     )
 
 
+def _kernel_once(scn: Any, function: Callable[[], Any], batch: Callable[[pin.Model, JointEffects | None], Any]
+                 ) -> tuple[Callable[[], BatchKernel], Callable[[], None]]:
+    """A replayer's batch kernel, built on first use and kept: ``(get, prepare)``. ``prepare`` builds it at once if a
+    batch of the nominal robot (``batch(model, effects)``) would use it, the family's batches then doing so too."""
+    kernels: list[BatchKernel] = []
+    prepared: list[bool] = []
+
+    def get() -> BatchKernel:
+        if not kernels:
+            kernels.append(kernel(function(), int(scn.inertia.model.nv), build=True))
+        return kernels[0]
+
+    def prepare() -> None:
+        if not prepared:
+            prepared.append(True)
+            if batch(*scn.inertia.robot_at(scn.inertia.nominal)).fits_kernel:
+                get()
+
+    return get, prepare
+
+
 def _adaptive_where_needed(draws: list[DrawReplay], ok: Any, robots: Sequence[tuple[pin.Model, JointEffects | None]],
-                           replay: Callable[..., DrawReplay], n_steps: int, n_halved: int) -> BatchOutcome:
+                           replay: Callable[..., DrawReplay], n_steps: int, n_halved: int,
+                           dynamics: str = "pinocchio") -> BatchOutcome:
     """The batch's replays, those of the robots whose steps failed the acceptance test replaced by the adaptive replay's."""
     again = [i for i, good in enumerate(ok) if not good]
     for i in again:
         draws[i] = replay(*robots[i])
-    return BatchOutcome(draws, again, n_steps, n_halved)
+    return BatchOutcome(draws, again, n_steps, n_halved, dynamics)
 
 
 def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RTOL, atol: float = REPLAY_ATOL) -> Replayer:
@@ -219,10 +253,13 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     terms = closed_loop_terms(plan, nominal)  # reference, feed-forward and gains at the steps' stage times, shared by every batch
+    batch_kernel, prepare_batch = _kernel_once(
+        scn, lambda: closed_loop_function(plan.controller, scn.inertia.model, nominal),
+        lambda m, e: ClosedLoopBatch(plan, [m], [e], nominal, passive, terms))
 
-    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]]) -> BatchOutcome:
+    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]], kernel: bool = False) -> BatchOutcome:
         models, effects = [m for m, _ in robots], [e for _, e in robots]
-        dyn = ClosedLoopBatch(plan, models, effects, nominal, passive, terms)
+        dyn = ClosedLoopBatch(plan, models, effects, nominal, passive, terms, batch_kernel if kernel else None)
         grid = checked_grid(t, float(plan.t_f))
         r = integrate_batch(dyn, start_states(q0, v0, effects, dyn.nq, dyn.nv), grid, plan_breaks(plan, dyn.breaks), rtol, atol)
         nq = dyn.nq
@@ -230,12 +267,13 @@ def closed_loop_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPL
         for i, eff in enumerate(effects):
             tau = r.extra[i] if eff is None else np.stack([eff.delivered(x) for x in r.extra[i]])  # as the motors deliver it
             draws.append(DrawReplay(r.x[i, :, :nq].copy(), r.x[i, :, nq:].copy(), tau, r.n_rhs, r.dx[i, :, nq:].copy()))
-        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved)
+        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved, dyn.dynamics)
 
     return Replayer(
         replay, True, f"scipy solve_ivp DOP853 of pin.aba under the plan's {plan.controller.law} controller (chaosplan.integrate.replay_closed_loop)",
         {"rtol": rtol, "atol": atol},
-        replay_batch=replay_batch if BATCH_AVAILABLE else None,
+        replay_batch=replay_batch if BATCH_AVAILABLE else None, prepare_batch=prepare_batch,
         batch_method=f"DOP853 steps on the output grid over a batch of draws under the plan's {plan.controller.law} controller, "
-                     "pin.aba per draw, every step checked by DOP853's acceptance test (chaosplan.integrate_batch.ClosedLoopBatch)",
+                     "pin.aba per draw or the batch's law and ABA in one compiled CasADi call (replay.batch.dynamics), every step "
+                     "checked by DOP853's acceptance test (chaosplan.integrate_batch.ClosedLoopBatch)",
     )

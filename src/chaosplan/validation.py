@@ -65,8 +65,11 @@ from typing import Any, TextIO
 import numpy as np
 import pinocchio as pin
 import yaml
-from scipy import stats
+# scipy.special, not scipy.stats: the quantiles are the same functions (bit for bit: norm.ppf is ndtri, t.ppf
+# stdtrit, beta.ppf betaincinv), and scipy.stats takes 0.6-1.0 s to import, a tenth of a validation's non-replay time
+from scipy import special
 
+from chaosplan.compiled import compiler
 from chaosplan.distributed import Engine, SerialEngine
 from chaosplan.errors import ChaosplanError
 from chaosplan.evaluation import report_frame
@@ -81,6 +84,8 @@ from chaosplan.trajectories import Trajectories
 
 __all__ = [
     "BATCH_CHECKS",
+    "BATCH_CHUNKS",
+    "BATCH_MIN_CHUNK",
     "BATCH_CHECK_FACTOR",
     "CHECK_TIGHTEN",
     "INTEGRATORS",
@@ -149,13 +154,21 @@ BANDS = ("tau", "q", "qdot", "tip")
 CHUNKS = 64
 MIN_CHUNK = 4
 MAX_CHUNK = 100
+#: A plan whose draws integrate together (:attr:`Replayer.replay_batch`: forward, closed-loop) has fewer, larger chunks,
+#: about :data:`BATCH_CHUNKS` of at least :data:`BATCH_MIN_CHUNK` draws: a batch's steps cost the same Python for any
+#: number of robots (about 0.2 s a chunk of the UR5 closed loop), so small chunks pay it often. Measured on
+#: ``configs/ur5_closed_loop.yaml``, the replay of a draw took 38 ms in chunks of 16 draws, 29 ms in chunks of 64 and
+#: 27 ms in chunks of 100. The rule depends on the plan alone, not on ``--integrator``, so that the batched and the
+#: adaptive replays see the same draws.
+BATCH_CHUNKS = 16
+BATCH_MIN_CHUNK = 32
 
 
 # --------------------------------------------------------------------------- #
 # Intervals
 # --------------------------------------------------------------------------- #
 def _z(confidence: float) -> float:
-    return float(stats.norm.ppf(0.5 + 0.5 * confidence))
+    return float(special.ndtri(0.5 + 0.5 * confidence))
 
 
 def mean_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -173,8 +186,19 @@ def mean_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, 
     x = np.asarray(x, dtype=float)
     n = x.shape[0]
     m = x.mean(axis=0)
-    half = stats.t.ppf(0.5 + 0.5 * confidence, n - 1) * x.std(axis=0, ddof=1) / math.sqrt(n)
+    half = special.stdtrit(n - 1, 0.5 + 0.5 * confidence) * x.std(axis=0, ddof=1) / math.sqrt(n)
     return m, m - half, m + half
+
+
+def _trim_mean(x: np.ndarray, cut: float) -> np.ndarray:
+    """``scipy.stats.trim_mean(x, cut, axis=0)``, by its own algorithm (the same numbers; see the import of scipy.special):
+    the mean of what is left along axis 0 when ``int(cut * n)`` draws are cut at each end."""
+    n = x.shape[0]
+    low = int(cut * n)
+    high = n - low
+    if low >= high:
+        raise ValueError(f"trimming {cut:g} at each end of {n} draws leaves none")
+    return np.mean(np.partition(x, (low, high - 1), axis=0)[low:high], axis=0)
 
 
 def std_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -207,7 +231,7 @@ def std_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, n
     z = _z(confidence)
     var = x.var(axis=0, ddof=1)
     s = np.sqrt(var)
-    m = stats.trim_mean(x, 1.0 / (2.0 * math.sqrt(n - 4)), axis=0)
+    m = _trim_mean(x, 1.0 / (2.0 * math.sqrt(n - 4)))
     ss = np.sum((x - x.mean(axis=0)) ** 2, axis=0)
     # Zero spread up to round-off (a deterministic quantity: the sums leave variances of ~1e-32, and the
     # kurtosis of round-off, a ratio of two such sums, can be anything: std intervals of 1e6 were seen).
@@ -242,7 +266,7 @@ def sum_variance_interval(e: np.ndarray, confidence: float = 0.95) -> tuple[floa
     S = float(w.mean())
     if S <= 1e-300:
         return 0.0, 0.0, 0.0
-    half = float(stats.t.ppf(0.5 + 0.5 * confidence, n - 1) * w.std(ddof=1) / (math.sqrt(n) * S))
+    half = float(special.stdtrit(n - 1, 0.5 + 0.5 * confidence) * w.std(ddof=1) / (math.sqrt(n) * S))
     return S, S * math.exp(-half), S * math.exp(half)
 
 
@@ -254,8 +278,8 @@ def rate_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, floa
     the nominal one for every true rate.
     """
     a = 1.0 - confidence
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    lo = 0.0 if k == 0 else float(special.betaincinv(k, n - k + 1, a / 2))
+    hi = 1.0 if k == n else float(special.betaincinv(k + 1, n - k, 1 - a / 2))
     return lo, hi
 
 
@@ -546,10 +570,12 @@ class ReplaySpec:
     atol: float
     integrator: str = "batch"
     check_every: int = 0
+    kernels: bool = False
 
     @property
     def token(self) -> str:
-        """A digest of what the set-up depends on (not ``integrator`` and ``check_every``): the key of a worker's cached set-up."""
+        """A digest of what the set-up depends on (not ``integrator``, ``check_every`` and ``kernels``): the key of a
+        worker's cached set-up."""
         text = json.dumps([self.config, self.base_dir, self.plan, self.frame, self.rtol, self.atol], sort_keys=True, default=str)
         return hashlib.sha256(text.encode() + np.ascontiguousarray(self.t, dtype=float).tobytes()).hexdigest()
 
@@ -573,17 +599,19 @@ class DrawChunk:
         return self.stop - self.start
 
 
-def chunk_size_for(n: int) -> int:
-    """The default chunk size of ``n`` draws: ``ceil(n / CHUNKS)`` within ``[MIN_CHUNK, MAX_CHUNK]``."""
-    return int(min(MAX_CHUNK, max(MIN_CHUNK, -(-int(n) // CHUNKS))))
+def chunk_size_for(n: int, batched: bool = False) -> int:
+    """The default chunk size of ``n`` draws: ``ceil(n / CHUNKS)`` within ``[MIN_CHUNK, MAX_CHUNK]``; for a plan whose
+    draws integrate together (``batched``), ``ceil(n / BATCH_CHUNKS)`` within ``[BATCH_MIN_CHUNK, MAX_CHUNK]``."""
+    count, least = (BATCH_CHUNKS, BATCH_MIN_CHUNK) if batched else (CHUNKS, MIN_CHUNK)
+    return int(min(MAX_CHUNK, max(least, -(-int(n) // count))))
 
 
-def draw_chunks(n: int, seed: int, chunk_size: int | None = None) -> list[DrawChunk]:
+def draw_chunks(n: int, seed: int, chunk_size: int | None = None, batched: bool = False) -> list[DrawChunk]:
     """The chunks of ``n`` draws: ``ceil(n / chunk_size)`` of them, each with its child of ``SeedSequence(seed)``.
 
-    ``chunk_size`` defaults to :func:`chunk_size_for` ``(n)``.
+    ``chunk_size`` defaults to :func:`chunk_size_for` ``(n, batched)``.
     """
-    size = int(chunk_size) if chunk_size is not None else chunk_size_for(n)
+    size = int(chunk_size) if chunk_size is not None else chunk_size_for(n, batched)
     count = -(-int(n) // size)
     streams = np.random.SeedSequence(int(seed)).spawn(count)
     return [DrawChunk(i, i * size, min(n, (i + 1) * size), streams[i]) for i in range(count)]
@@ -616,7 +644,8 @@ class ChunkResult:
 
     ``error`` names the draw whose replay failed (then the arrays are empty). A batched chunk
     (``integrator == "batch"``) also says which draws had to be replayed adaptively (``adaptive_draws``,
-    their indices among all draws), how many steps were halved, and, if it is one of the checked
+    their indices among all draws), how many steps were halved, what computed the dynamics
+    (``dynamics``: :attr:`chaosplan.replay.BatchOutcome.dynamics`), and, if it is one of the checked
     chunks, ``check``: its first draw's batched replay against the adaptive one (:func:`_check_entry`).
     """
 
@@ -633,6 +662,7 @@ class ChunkResult:
     n_halved: int = 0
     check: dict[str, Any] | None = None
     seconds_check: float = 0.0
+    dynamics: str | None = None
 
 
 #: A worker's set-ups by :attr:`ReplaySpec.token` (a few at most). Dask keeps no state
@@ -654,6 +684,8 @@ def _setup(spec: ReplaySpec) -> tuple[Scenario, Replayer]:
         while len(_SETUPS) >= 4:
             _SETUPS.pop(next(iter(_SETUPS)))
         _SETUPS[key] = (scn, REPLAYERS[plan.formulation](scn, plan, spec.t, spec.rtol, spec.atol))
+    if spec.kernels:
+        _SETUPS[key][1].prepare_batch()  # once per replayer; before ProcessEngine forks
     return _SETUPS[key]
 
 
@@ -712,7 +744,7 @@ def _replay_chunk_batch(spec: ReplaySpec, scn: Scenario, replayer: Replayer, chu
     t_loop = time.perf_counter()
     robots = [scn.inertia.robot_at(theta) for theta in thetas]
     try:
-        out = replayer.replay_batch(robots)
+        out = replayer.replay_batch(robots, kernel=spec.kernels)
     except ChaosplanError:
         return None
     t_replay = time.perf_counter() - t_loop
@@ -739,7 +771,7 @@ def _replay_chunk_batch(spec: ReplaySpec, scn: Scenario, replayer: Replayer, chu
     X = {key: np.stack(vals) for key, vals in per_draw.items()}
     return ChunkResult(chunk.index, thetas, X, sum(r.n_rhs for r in out.draws), t_replay, t_geom,
                        time.perf_counter() - t_loop, integrator="batch", adaptive_draws=[chunk.start + i for i in out.adaptive],
-                       n_halved=out.n_halved, check=check, seconds_check=t_check)
+                       n_halved=out.n_halved, check=check, seconds_check=t_check, dynamics=out.dynamics)
 
 
 def _check_entry(draw: int, batched: DrawReplay, adaptive: DrawReplay, reference: DrawReplay, rtol: float,
@@ -900,8 +932,9 @@ def validate_run(
         tol: A margin >= -tol counts as satisfied [N m, rad, rad/s, m].
         grid_step: Use every ``grid_step``-th time of the run's grid (the last always).
         engine: Where the chunks run (:func:`chaosplan.distributed.open_engine`); default: here, one after another.
-        chunk_size: Draws per chunk, default :func:`chunk_size_for` ``(n_samples)`` (part of
-            what the draws are: the same seed with another chunk size gives other draws).
+        chunk_size: Draws per chunk, default :func:`chunk_size_for` ``(n_samples, batched)``, ``batched`` whether the
+            plan has a batched replay (part of what the draws are: the same seed with another chunk size gives
+            other draws).
         integrator: ``batch`` (default) or ``adaptive`` (:data:`INTEGRATORS`).
         checks: Draws of a batched validation checked against the adaptive replay (0: none).
         jobs: Processes of this machine to run the chunks in when ``engine`` is None (1: this
@@ -922,13 +955,12 @@ def validate_run(
     plan, cfg = run.plan, scn.config
     _check_replayer(plan.formulation)
     idx = _grid_indices(traj.t.size, grid_step)
-    t = traj.t[idx]
+    t, n, frame = traj.t[idx], int(n_samples), _report_frame(run)
     replayer = REPLAYERS[plan.formulation](scn, plan, t, rtol, atol)
-    frame = _report_frame(run)
-    n = int(n_samples)
-    chunks = draw_chunks(n, seed, chunk_size)
+    chunks = draw_chunks(n, seed, chunk_size, batched=replayer.replay_batch is not None)
     batched = integrator == "batch" and replayer.replay_batch is not None
-    spec = replace(_replay_spec(run, t, frame, rtol, atol), integrator=integrator,
+    # the batch kernels where this process compiles them (a worker that cannot runs them in the virtual machine)
+    spec = replace(_replay_spec(run, t, frame, rtol, atol), integrator=integrator, kernels=batched and compiler() is not None,
                    check_every=check_every(len(chunks), checks) if batched else 0)
     engine = engine if engine is not None else _local_engine(jobs, len(chunks), replayer)
     draws, record = _replay_checked(spec, chunks, engine, progress, n, f"chaosplan: validate {cfg.name}", batched)
@@ -978,6 +1010,7 @@ def _batch_record(draws: _Draws, n: int) -> dict[str, Any]:
         "tolerance_factor": BATCH_CHECK_FACTOR,
         "draws_replayed_adaptively": adaptive,
         "halved_steps": int(sum(r.n_halved for r in draws.results)),
+        "dynamics": sorted({r.dynamics for r in draws.results if r.dynamics is not None}),
         "fell_back": fell_back,
     }
 

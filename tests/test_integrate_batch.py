@@ -197,7 +197,7 @@ def test_batch_kernel_is_the_law_and_pin_aba(robot: str, law: str, feedforward: 
     X = rng.normal(size=(len(models), 2 * nv))
     q_r, v_r, a_r = (rng.normal(size=nv) for _ in range(3))
     ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))
-    vm = BatchKernel(closed_loop_function(ctrl, scn.inertia.model, nominal), nv)
+    vm = BatchKernel(closed_loop_function(ctrl, scn.inertia.model, nominal))
     fn = closed_loop_kernel(ctrl, scn.inertia.model, nominal, build=True)
     dX, tau = fn(X, P, arm, np.concatenate([q_r, v_r, a_r]), ff, kp, kd)
     for i, m in enumerate(models):
@@ -280,6 +280,74 @@ def test_forward_batch_matches_the_adaptive_replay(kernel: bool) -> None:
     _compare(_WithTight(forward_replayer, scn, plan, t), _robots(scn, 4), kernel=kernel, dynamics=KERNEL if kernel else "pinocchio")
 
 
+def _hybrid_case(friction: bool = False) -> tuple[Any, Plan]:
+    """The double pendulum's hybrid config (joint 1 driven, link-2 mass uncertain) and a pumping plan, no NLP built;
+    ``friction``: viscous friction on the passive joint 2, each robot's own (joint effects)."""
+    d = yaml_config("double_pendulum_hybrid_power.yaml")
+    d["solver"].pop("warm_start")
+    if friction:
+        d["uncertainty"]["parameters"].append({"name": "fv", "kind": "joint_friction", "joint": "joint2", "component": "viscous",
+                                               "distribution": {"type": "uniform", "mean": 0.05, "std": 0.02}})
+        d["gpc"].update(order=2, n_points=9, quadrature_points=9)  # a tensor grid of two parameters
+    scn = _scenario(d)
+    n_ctrl = scn.spline.n_ctrl
+    s = np.linspace(0.0, 1.0, n_ctrl)[:, None]
+    P = -np.pi * (1.0 - s) + 0.8 * np.sin(3 * np.pi * s) * np.sin(np.pi * s)  # joint 1 from -pi to 0, pumping
+    plan = Plan("hybrid", "uncertain", "q", list(scn.robot.joint_names), scn.spline.degree, P, 4.0, "test",
+                q0=np.asarray(scn.q0, dtype=float), v0=np.asarray(scn.v0, dtype=float), driven_joints=["joint1"])
+    return scn, plan
+
+
+@pytest.mark.parametrize("kernel", [False, True])
+def test_hybrid_batch_matches_the_adaptive_replay(kernel: bool) -> None:
+    from chaosplan.replay import hybrid_replayer
+
+    scn, plan = _hybrid_case()
+    t = np.linspace(0.0, plan.t_f, 161)
+    _compare(_WithTight(hybrid_replayer, scn, plan, t), _robots(scn, 5), kernel=kernel, dynamics=KERNEL if kernel else "pinocchio")
+
+
+def test_hybrid_batch_with_joint_effects_matches_the_adaptive_replay() -> None:
+    """Friction on the passive joint is each robot's (its effects): not the kernel's, so Pinocchio even when asked."""
+    from chaosplan.replay import hybrid_replayer
+
+    scn, plan = _hybrid_case(friction=True)
+    robots = _robots(scn, 4, seed=5)
+    assert all(e is not None for _, e in robots)
+    t = np.linspace(0.0, plan.t_f, 161)
+    _compare(_WithTight(hybrid_replayer, scn, plan, t), robots, kernel=True, dynamics="pinocchio")
+
+
+def test_hybrid_kernel_is_crba_and_nle() -> None:
+    """The hybrid kernel's unactuated accelerations solve M_uu a_u = tau_u - h_u - M_ua a_a with pin.crba and
+    pin.nonLinearEffects, its torques are pin.rnea's; compiled, the virtual machine's numbers bit for bit."""
+    import pinocchio as pin
+
+    from chaosplan.batch_kernel import BatchKernel, hybrid_function, kernel, parameters
+
+    scn, _ = _hybrid_case()
+    models = [m for m, _ in _robots(scn, 4, seed=7)]
+    models[2].armature = np.array([0.1, 0.05])
+    passive = (np.array([2.0]), np.array([0.3]), np.array([0.1]))  # a spring and a damper on joint 2
+    fn = hybrid_function(scn.inertia.model, [0], [1], passive)
+    rng = np.random.default_rng(9)
+    Y, qa, va, aa = rng.normal(size=(4, 2)), rng.normal(size=1), rng.normal(size=1), rng.normal(size=1)
+    P, arm = parameters(models)
+    dY, out = kernel(fn, build=True)(Y, P, arm, qa, va, aa)
+    dY_vm, out_vm = BatchKernel(fn)(Y, P, arm, qa, va, aa)
+    assert np.array_equal(dY, dY_vm) and np.array_equal(out, out_vm)
+    for i, m in enumerate(models):
+        d = m.createData()
+        q, v = np.array([qa[0], Y[i, 0]]), np.array([va[0], Y[i, 1]])
+        M = pin.crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(m, d, q, v)
+        a_u = (-2.0 * (Y[i, 0] - 0.3) - 0.1 * Y[i, 1] - h[1] - M[1, 0] * aa[0]) / M[1, 1]
+        np.testing.assert_allclose(dY[i], [Y[i, 1], a_u], rtol=1e-11, atol=1e-10)
+        np.testing.assert_allclose(out[i, :2], pin.rnea(m, d, q, v, np.array([aa[0], a_u])), rtol=1e-11, atol=1e-10)
+        np.testing.assert_allclose(out[i, 2], a_u, rtol=1e-11, atol=1e-10)
+
+
 def test_forward_kernel_is_pin_aba() -> None:
     """The forward plan's kernel: pin.aba of each robot under the instant's torques; compiled, the virtual machine's
     numbers bit for bit."""
@@ -293,8 +361,8 @@ def test_forward_kernel_is_pin_aba() -> None:
     rng = np.random.default_rng(8)
     X, tau = rng.normal(size=(len(models), 2 * nv)), rng.normal(size=nv)
     P, arm = parameters(models)
-    dX, out = kernel(forward_function(scn.inertia.model), nv, build=True)(X, P, arm, tau)
-    dX_vm, _ = BatchKernel(forward_function(scn.inertia.model), nv)(X, P, arm, tau)
+    dX, out = kernel(forward_function(scn.inertia.model), build=True)(X, P, arm, tau)
+    dX_vm, _ = BatchKernel(forward_function(scn.inertia.model))(X, P, arm, tau)
     assert np.array_equal(dX, dX_vm) and np.array_equal(out, np.broadcast_to(tau, out.shape))
     for i, m in enumerate(models):
         np.testing.assert_array_equal(dX[i, :nv], X[i, nv:])

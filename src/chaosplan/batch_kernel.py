@@ -50,23 +50,24 @@ from chaosplan.dynamics import CasadiDynamics, dynamic_parameters
 if TYPE_CHECKING:
     from chaosplan.controller import Controller
 
-__all__ = ["BatchKernel", "closed_loop_function", "closed_loop_kernel", "forward_function", "kernel", "parameters"]
+__all__ = ["BatchKernel", "closed_loop_function", "closed_loop_kernel", "forward_function", "hybrid_function", "kernel", "parameters"]
 
-#: The start's check: the kernel's accelerations within this of Pinocchio's, relative to 1 + |a|.
+#: The first step's check: the kernel's outputs within this of Pinocchio's, relative to 1 + |value|.
 AGREE_RTOL = 1e-9
 #: How far the check moves the states (rad, rad/s; 1-2 times this, joint by joint): off rest and off the start.
 PROBE = 0.3
+
+
 class BatchKernel:
-    """``rhs(x, pi, armature, *terms) -> (dx, tau)`` of one robot, evaluated for a batch at once.
+    """``rhs(x, pi, armature, *terms) -> (dx, extra)`` of one robot, evaluated for a batch at once.
 
     Args:
         fn: The one-robot function (compiled, or SX for the virtual machine): the state, the dynamic parameters and
             the armature of each robot, then the instant's terms, the same for the whole batch.
-        nv: Velocity dimension.
     """
 
-    def __init__(self, fn: ca.Function, nv: int) -> None:
-        self.fn, self.nv = fn, int(nv)
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn
         self._maps: dict[int, tuple[object, object]] = {}
 
     def _map(self, n: int) -> tuple[object, object]:
@@ -77,38 +78,33 @@ class BatchKernel:
         return self._maps[n]
 
     def __call__(self, X: np.ndarray, P: np.ndarray, arm: np.ndarray, *terms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``dX`` ``(n, 2 nv)`` and the torques ``(n, nv)`` of the batch ``X`` ``(n, 2 nv)``.
+        """The function's two outputs for the batch ``X`` ``(n, nx)``: ``dX`` ``(n, nx)`` and what the right-hand
+        side reports beside it ``(n, k)`` (the torques; a hybrid plan's also the unactuated accelerations).
 
         ``P`` ``(n, n_params)``, ``arm`` ``(n, nv)``: every robot's parameters; ``terms``: the function's other
         inputs (a closed loop's ``ref`` ``(3 nv,)`` (q, v, a), ``ff`` ``(nv,)``, ``kp`` and ``kd`` ``(nv, nv)``
-        row-major as numpy holds them; a forward plan's ``tau`` ``(nv,)``).
+        row-major as numpy holds them; a forward plan's ``tau`` ``(nv,)``; a hybrid plan's driven ``q, v, a``).
         """
         n = X.shape[0]
         buf, evaluate = self._map(n)
-        dX, tau = np.empty((n, 2 * self.nv)), np.empty((n, self.nv))
+        dX, out = np.empty((n, self.fn.size1_out(0))), np.empty((n, self.fn.size1_out(1)))
         args = [np.ascontiguousarray(a, dtype=float) for a in (X, P, arm, *terms)]
         for i, a in enumerate(args):  # an (n, k) C array is CasADi's (k, n) column-major: one robot a column
             buf.set_arg(i, memoryview(a))
         buf.set_res(0, memoryview(dX))
-        buf.set_res(1, memoryview(tau))
+        buf.set_res(1, memoryview(out))
         evaluate()
-        return dX, tau
+        return dX, out
 
-    def agrees(self, models: Sequence[pin.Model], X: np.ndarray, torque: Callable[[np.ndarray], np.ndarray],
-               P: np.ndarray, arm: np.ndarray, terms: tuple[np.ndarray, ...]) -> bool:
-        """Whether the kernel gives every robot's law torque (``torque(X)`` ``(n, nv)``, from Pinocchio) and its
-        ``pin.aba`` with the instant's ``terms`` (ref, ff, kp, kd), at ``X`` ``(n, 2 nv)`` moved by :data:`PROBE` (a
-        robot at rest under no torque would tell nothing of its inertias and kinematics)."""
+    def agrees(self, X: np.ndarray, P: np.ndarray, arm: np.ndarray, terms: tuple[np.ndarray, ...],
+               reference: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]) -> bool:
+        """Whether the kernel gives ``reference(X)`` (Pinocchio's ``(dX, extra)``, robot by robot) with the
+        instant's ``terms``, at ``X`` ``(n, nx)`` moved by :data:`PROBE` (a robot at rest under no torque would tell
+        nothing of its inertias and kinematics), to :data:`AGREE_RTOL` relative to 1 + the value."""
         Xp = X + PROBE * np.linspace(1.0, 2.0, X.shape[1])
-        applied = torque(Xp)
-        dX, tau = self(Xp, P, arm, *terms)
-        nv = self.nv
-        for i, m in enumerate(models):
-            a = pin.aba(m, m.createData(), Xp[i, :nv], Xp[i, nv:], applied[i])
-            if not (np.all(np.abs(tau[i] - applied[i]) <= AGREE_RTOL * (1.0 + np.abs(applied[i])))
-                    and np.all(np.abs(dX[i, nv:] - a) <= AGREE_RTOL * (1.0 + np.abs(a)))):
-                return False
-        return True
+        want = reference(Xp)
+        got = self(Xp, P, arm, *terms)
+        return all(bool(np.all(np.abs(g - w) <= AGREE_RTOL * (1.0 + np.abs(w)))) for g, w in zip(got, want))
 
 
 def parameters(models: Sequence[pin.Model]) -> tuple[np.ndarray, np.ndarray]:
@@ -151,14 +147,43 @@ def forward_function(model: pin.Model) -> ca.Function:
                        ["x", "pi", "armature", "tau"], ["dx", "tau_out"])
 
 
-def kernel(fn: ca.Function, nv: int, build: bool) -> BatchKernel:
+def hybrid_function(model: pin.Model, act: Sequence[int], una: Sequence[int],
+                    passive: tuple[np.ndarray, np.ndarray, np.ndarray]) -> ca.Function:
+    r"""``hybrid_rhs(y, pi, armature, q_a, v_a, a_a) -> (dy, [tau; a_u])``: one robot of ``model``'s kinematics under
+    a hybrid plan, in SX. ``y = (q_u, v_u)`` the unactuated joints' state; ``q_a, v_a, a_a`` the driven joints' motion.
+
+    :math:`M_{uu} a_u = \tau_u - h_u - M_{ua} a_a` with the passive torque :math:`\tau_u = -k (q_u - r) - d v_u`
+    (``passive`` = ``(k, r, d)``), :math:`M` and :math:`h` read off the RNEA (affine in the acceleration: its Jacobian
+    is :math:`M`, its value at zero :math:`h`); ``tau`` is every joint's RNEA torque at the whole acceleration.
+    """
+    nv, n_u = int(model.nv), len(una)
+    robot = CasadiDynamics(model)
+    y, pi, arm = ca.SX.sym("y", 2 * n_u), ca.SX.sym("pi", robot.n_params), ca.SX.sym("armature", nv)
+    qa, va, aa = (ca.SX.sym(name, len(act)) for name in ("q_a", "v_a", "a_a"))
+    q, v, a = ca.SX.zeros(nv), ca.SX.zeros(nv), ca.SX.sym("a", nv)
+    q[list(act)], q[list(una)] = qa, y[:n_u]
+    v[list(act)], v[list(una)] = va, y[n_u:]
+    tau_of_a = robot.rnea_expr(q, v, a, pi, with_armature=False) + arm * a
+    M = ca.jacobian(tau_of_a, a)
+    h = ca.substitute(tau_of_a, a, ca.SX.zeros(nv))
+    k, r, d = (ca.DM(np.asarray(x, dtype=float)) for x in passive)
+    force = -k * (y[:n_u] - r) - d * y[n_u:] - h[list(una)] - M[list(una), list(act)] @ aa
+    a_u = ca.solve(M[list(una), list(una)], force)
+    a_full = ca.SX.zeros(nv)
+    a_full[list(act)], a_full[list(una)] = aa, a_u
+    tau = ca.substitute(tau_of_a, a, a_full)
+    return ca.Function("hybrid_rhs", [y, pi, arm, qa, va, aa], [ca.vertcat(y[n_u:], a_u), ca.vertcat(tau, a_u)],
+                       ["y", "pi", "armature", "q_a", "v_a", "a_a"], ["dy", "tau_and_a_u"])
+
+
+def kernel(fn: ca.Function, build: bool) -> BatchKernel:
     """The :class:`BatchKernel` of ``fn``: compiled (``build``: if the kernel cache lacks it; else a cached library), or
     in the virtual machine where there is none."""
     from chaosplan.compiled import compiled
 
-    return BatchKernel(compiled(fn, build) or fn, nv)
+    return BatchKernel(compiled(fn, build) or fn)
 
 
 def closed_loop_kernel(ctrl: Controller, model: pin.Model, nominal: pin.Model | None, build: bool) -> BatchKernel:
     """The :func:`kernel` of :func:`closed_loop_function`."""
-    return kernel(closed_loop_function(ctrl, model, nominal), int(model.nv), build)
+    return kernel(closed_loop_function(ctrl, model, nominal), build)

@@ -474,7 +474,7 @@ def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") ->
     va.add_argument("--strict", action="store_true",
                     help="an inconclusive claim (Monte Carlo cannot decide it: it sits on its bound) fails too (exit 7)")
     va.add_argument("--integrator", choices=("batch", "adaptive"), default="batch",
-                    help="batch (default): each chunk's draws of a forward or closed-loop plan integrated together with "
+                    help="batch (default): each chunk's draws of a forward, hybrid or closed-loop plan integrated together with "
                          "DOP853's steps on the grid, every step checked by DOP853's acceptance test, some draws checked "
                          "against the adaptive replay; adaptive: every draw alone with scipy's DOP853")
     va.add_argument("--jobs", type=_jobs, default=None, metavar="N",

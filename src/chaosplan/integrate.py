@@ -426,6 +426,10 @@ class _HybridDynamics:
         q, v, a = self.full_state(t, y)
         return np.concatenate([y[self.n_u:], self.accel_u(q, v, a[self.act])])
 
+    def torque(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Every joint's torque at the whole acceleration ``a``: ``pin.rnea``, with the effects what the motors deliver."""
+        return pin.rnea(self.model, self.data, q, v, a) if self.effects is None else self.effects.required(self.model, self.data, q, v, a)
+
     def along(self, t_eval: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, ...]:
         """Every joint's q, v, a and the ``pin.rnea`` torques, ``(n_t, nv)`` each, at the integrated ``states``."""
         Q, V, A, T = (np.empty((t_eval.size, self.nv)) for _ in range(4))
@@ -433,7 +437,7 @@ class _HybridDynamics:
             q, v, a = self.full_state(float(ti), yi)
             a[self.una] = self.accel_u(q, v, a[self.act])
             Q[i], V[i], A[i] = q, v, a
-            T[i] = pin.rnea(self.model, self.data, q, v, a) if self.effects is None else self.effects.required(self.model, self.data, q, v, a)
+            T[i] = self.torque(q, v, a)
         return Q, V, A, T
 
 

@@ -59,7 +59,8 @@ import pinocchio as pin
 
 from chaosplan.batch_kernel import BatchKernel, parameters
 from chaosplan.errors import ChaosplanError
-from chaosplan.integrate import _ClosedLoop, _checked_times, _check_nq_equals_nv, _initial_state, _passive_torque, torque_spline
+from chaosplan.integrate import (_ClosedLoop, _HybridDynamics, _checked_times, _check_nq_equals_nv, _initial_state,
+                                 _joint_partition, _passive_arrays, _passive_torque, position_spline, torque_spline)
 from chaosplan.plan import Plan
 from chaosplan.uncertainty.effects import JointEffects
 
@@ -68,7 +69,7 @@ try:  # the DOP853 tableau (Hairer's coefficients) as scipy ships it; without it
 except ImportError:  # pragma: no cover - every scipy since 1.4 has it
     _DOP853 = None
 
-__all__ = ["BATCH_AVAILABLE", "MAX_HALVINGS", "BatchReplay", "ClosedLoopBatch", "ForwardBatch", "integrate_batch"]
+__all__ = ["BATCH_AVAILABLE", "MAX_HALVINGS", "BatchReplay", "ClosedLoopBatch", "ForwardBatch", "HybridBatch", "integrate_batch"]
 
 #: Whether the DOP853 tableau could be imported (else :func:`integrate_batch` refuses, and the replays are adaptive).
 BATCH_AVAILABLE = _DOP853 is not None
@@ -111,7 +112,12 @@ class BatchReplay:
 class _Dynamics:
     """What :func:`integrate_batch` integrates: ``terms(times)`` (the time-dependent part, shared by the batch) and
     ``rhs(terms, j, t, X, extra) -> (dX, extra)`` for the batch ``X`` ``(n, nx)`` at ``times[j] == t`` (``extra``
-    asks for what the right-hand side reports beside ``dX``, at the output times only; else None comes back)."""
+    asks for what the right-hand side reports beside ``dX``, at the output times only; else None comes back).
+
+    A subclass gives the right-hand side robot by robot with Pinocchio (:meth:`_pinocchio_rhs`) and, where the batch
+    fits a batch kernel (:mod:`chaosplan.batch_kernel`), the instant's inputs of the kernel (:meth:`_kernel_terms`):
+    the kernel's ``(dX, extra)`` are then :meth:`_pinocchio_rhs`'s with ``extra``.
+    """
 
     nx: int
     kernel: BatchKernel | None = None
@@ -120,9 +126,15 @@ class _Dynamics:
     def terms(self, times: np.ndarray) -> Any:  # pragma: no cover - interface
         raise NotImplementedError
 
+    def _pinocchio_rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool) -> tuple[np.ndarray, Any]:  # pragma: no cover
+        raise NotImplementedError
+
+    def _kernel_terms(self, terms: Any, j: int) -> tuple[np.ndarray, ...]:  # pragma: no cover - with a kernel only
+        raise NotImplementedError
+
     def _use_kernel(self, kernel: Callable[[], BatchKernel] | None, models: Sequence[pin.Model], fits: bool) -> None:
-        """Take the batch kernel (:mod:`chaosplan.batch_kernel`) when asked for (``kernel`` builds it) and the batch
-        ``fits`` it; it is checked against Pinocchio before the first step (:meth:`_kernel_rhs`)."""
+        """Take the batch kernel when asked for (``kernel`` builds it) and the batch ``fits`` it; it is checked against
+        :meth:`_pinocchio_rhs` before the first step (:meth:`rhs`)."""
         self.fits_kernel = fits
         self.kernel = kernel() if kernel is not None and fits else None
         self._unchecked = self.kernel is not None
@@ -136,20 +148,18 @@ class _Dynamics:
             return "pinocchio"
         return "casadi virtual machine" if self.kernel.fn.is_a("SXFunction") else "casadi compiled"
 
-    def _kernel_rhs(self, X: np.ndarray, torque: Callable[[np.ndarray], np.ndarray], shared: tuple[np.ndarray, ...]
-                    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The kernel's ``(dX, tau)``; None when it disagrees with Pinocchio at its first call (``torque(X)``: the
-        Pinocchio path's torques), and from then on the batch is Pinocchio's."""
-        assert self.kernel is not None and self.parameters is not None
-        if self._unchecked:
-            self._unchecked = False
-            if not self.kernel.agrees(self.models, X, torque, *self.parameters, shared):
-                self.kernel = None  # not the robots Pinocchio has
-                return None
-        return self.kernel(X, *self.parameters, *shared)
-
-    def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:  # pragma: no cover
-        raise NotImplementedError
+    def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:
+        if self.kernel is not None:
+            shared = self._kernel_terms(terms, j)
+            assert self.parameters is not None
+            if self._unchecked:  # the first call: the kernel must be Pinocchio's, else Pinocchio it is from here on
+                self._unchecked = False
+                if not self.kernel.agrees(X, *self.parameters, shared, lambda Y: self._pinocchio_rhs(terms, j, t, Y, True)):
+                    self.kernel = None
+                    return self._pinocchio_rhs(terms, j, t, X, extra)
+            dX, out = self.kernel(X, *self.parameters, *shared)
+            return dX, (out if extra else None)
+        return self._pinocchio_rhs(terms, j, t, X, extra)
 
 
 def _error_norms(K: np.ndarray, h: float, X: np.ndarray, Xn: np.ndarray, rtol: float, atol: float) -> np.ndarray:
@@ -297,13 +307,12 @@ class ForwardBatch(_Dynamics):
         self.terms = cache if cache is not None else forward_terms(plan)
         self._use_kernel(kernel, self.models, not self.any_effects)
 
-    def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:
+    def _kernel_terms(self, terms: Any, j: int) -> tuple[np.ndarray, ...]:
+        return (terms[j],)
+
+    def _pinocchio_rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool) -> tuple[np.ndarray, Any]:
         nq = self.nq
         tau = terms[j]
-        if self.kernel is not None:
-            out = self._kernel_rhs(X, lambda Y: np.broadcast_to(tau, (Y.shape[0], self.nv)), (tau,))
-            if out is not None:
-                return out[0], (np.broadcast_to(tau, (X.shape[0], self.nv)) if extra else None)
         Q, V = X[:, :nq], X[:, nq:]
         if not self.any_effects:
             acc = np.array([pin.aba(m, d, q, v, tau) for m, d, q, v in zip(self.models, self.datas, Q, V)])
@@ -366,12 +375,10 @@ class ClosedLoopBatch(_Dynamics):
             tau[:, loop.una] = _passive_torque(loop.k, loop.rest, loop.d, Q[:, loop.una], V[:, loop.una])
         return tau
 
-    def rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool = False) -> tuple[np.ndarray, Any]:
-        if self.kernel is not None:
-            shared = (terms[6][j], terms[3][j], terms[4][j], terms[5][j])  # (q, v, a) of the reference, ff, kp, kd
-            out = self._kernel_rhs(X, lambda Y: self.torque(terms, j, Y), shared)
-            if out is not None:
-                return out[0], (out[1] if extra else None)
+    def _kernel_terms(self, terms: Any, j: int) -> tuple[np.ndarray, ...]:
+        return terms[6][j], terms[3][j], terms[4][j], terms[5][j]  # (q, v, a) of the reference, ff, kp, kd
+
+    def _pinocchio_rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool) -> tuple[np.ndarray, Any]:
         nq = self.nq
         Q, V = X[:, :nq], X[:, nq:]
         models, datas = self.models, self.datas
@@ -421,6 +428,56 @@ def closed_loop_terms(plan: Plan, nominal: pin.Model | None) -> _TermCache:
         return q, v, a, ff, kp, kd, np.concatenate([q, v, a], axis=1)  # the last: the batch kernel's reference input
 
     return _TermCache(compute)
+
+
+class HybridBatch(_Dynamics):
+    r"""A hybrid plan for a batch: the driven joints on the plan's spline, the others' state ``(q_u, v_u)`` integrated
+    under :math:`M_{uu}\,{}^u\ddot q = {}^u\tau - h_u - M_{ua}\,{}^a\ddot q(t)` (Eq. 15-16), each robot's.
+
+    Robot by robot it is :class:`chaosplan.integrate._HybridDynamics` (``pin.crba``, ``pin.nonLinearEffects``, the
+    joint effects, the passive torques), what the adaptive replay integrates. ``extra`` is every joint's torque
+    (``pin.rnea`` at the whole acceleration; with effects ``JointEffects.required``), then the unactuated joints'
+    accelerations, ``(n, nv + n_u)``.
+    """
+
+    def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
+                 passive: Mapping[str, Mapping[str, float]] | None, cache: _TermCache | None = None,
+                 kernel: Callable[[], BatchKernel] | None = None) -> None:
+        self.nq, self.nv = _check_nq_equals_nv(models[0], "replay_hybrid")
+        names, act, una = _joint_partition(models[0], plan)
+        spline = position_spline(plan)
+        passive_arrays = _passive_arrays(names, una, passive)
+        self.robots = [_HybridDynamics(m, spline, act, una, passive_arrays, float(plan.t_f), e) for m, e in zip(models, effects)]
+        self.act, self.una, self.n_u = np.asarray(act, dtype=int), np.asarray(una, dtype=int), len(una)
+        self.nx = 2 * self.n_u
+        self.models, self.effects = list(models), list(effects)
+        self.terms = cache if cache is not None else hybrid_terms(plan)
+        self._use_kernel(kernel, self.models, all(e is None for e in self.effects))
+
+    def _kernel_terms(self, terms: Any, j: int) -> tuple[np.ndarray, ...]:
+        return terms[0][j], terms[1][j], terms[2][j]
+
+    def _pinocchio_rhs(self, terms: Any, j: int, t: float, X: np.ndarray, extra: bool) -> tuple[np.ndarray, Any]:
+        n, n_u = X.shape[0], self.n_u
+        q, v, a = np.empty(self.nq), np.empty(self.nv), np.zeros(self.nv)
+        q[self.act], v[self.act], a[self.act] = terms[0][j], terms[1][j], terms[2][j]
+        acc = np.empty((n, n_u))
+        out = np.empty((n, self.nv + n_u)) if extra else None
+        for i, (dyn, y) in enumerate(zip(self.robots, X)):
+            q[self.una], v[self.una] = y[:n_u], y[n_u:]
+            acc[i] = dyn.accel_u(q, v, a[self.act])
+            if out is not None:
+                a[self.una] = acc[i]
+                out[i, : self.nv] = dyn.torque(q, v, a)
+                out[i, self.nv :] = acc[i]
+        return np.concatenate([X[:, n_u:], acc], axis=1), out
+
+
+def hybrid_terms(plan: Plan) -> _TermCache:
+    """The driven joints' ``q, v, a`` of the plan's spline at a step's times, cached (one per replayer)."""
+    spline, t_f = position_spline(plan), float(plan.t_f)
+    splines = (spline, spline.derivative(1), spline.derivative(2))
+    return _TermCache(lambda times: tuple(np.asarray(f(np.clip(times, 0.0, t_f)), dtype=float) for f in splines))
 
 
 def start_states(q0: np.ndarray, v0: np.ndarray, effects: Sequence[JointEffects | None], nq: int, nv: int) -> np.ndarray:

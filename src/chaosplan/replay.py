@@ -20,16 +20,18 @@ from typing import Any, Callable
 import numpy as np
 import pinocchio as pin
 
-from chaosplan.batch_kernel import BatchKernel, closed_loop_function, forward_function, kernel
+from chaosplan.batch_kernel import BatchKernel, closed_loop_function, forward_function, hybrid_function, kernel
 from chaosplan.errors import ConfigError
-from chaosplan.integrate import replay_closed_loop, replay_forward, replay_hybrid
+from chaosplan.integrate import _joint_partition, _passive_arrays, replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.integrate_batch import (
     BATCH_AVAILABLE,
     ClosedLoopBatch,
     ForwardBatch,
+    HybridBatch,
     checked_grid,
     closed_loop_terms,
     forward_terms,
+    hybrid_terms,
     integrate_batch,
     plan_breaks,
     start_states,
@@ -181,7 +183,7 @@ def _kernel_once(scn: Any, function: Callable[[], Any], batch: Callable[[pin.Mod
 
     def get() -> BatchKernel:
         if not kernels:
-            kernels.append(kernel(function(), int(scn.inertia.model.nv), build=True))
+            kernels.append(kernel(function(), build=True))
         return kernels[0]
 
     def prepare() -> None:
@@ -219,11 +221,38 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
         r = replay_hybrid(model, plan, *start_of(effects, q0, v0), t, passive=passive, rtol=rtol, atol=atol, effects=effects)
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
+    terms = hybrid_terms(plan)  # the driven joints' q, v, a at the steps' stage times, shared by every batch
+    names, act_list, una_list = _joint_partition(scn.inertia.model, plan)
+    act, una = np.asarray(act_list, dtype=int), np.asarray(una_list, dtype=int)
+    batch_kernel, prepare_batch = _kernel_once(
+        scn, lambda: hybrid_function(scn.inertia.model, act_list, una_list, _passive_arrays(names, una_list, passive)),
+        lambda m, e: HybridBatch(plan, [m], [e], passive, terms))
+
+    def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]], kernel: bool = False) -> BatchOutcome:
+        models, effects = [m for m, _ in robots], [e for _, e in robots]
+        dyn = HybridBatch(plan, models, effects, passive, terms, batch_kernel if kernel else None)
+        grid = checked_grid(t, float(plan.t_f))
+        starts = start_states(q0, v0, effects, dyn.nq, dyn.nv)
+        r = integrate_batch(dyn, np.concatenate([starts[:, una], starts[:, dyn.nq + una]], axis=1), grid, plan_breaks(plan),
+                            rtol, atol)
+        q_a, v_a, a_a = terms.compute(grid)  # the driven joints on the grid
+        draws = []
+        for i in range(len(models)):
+            q, v, a = np.empty((grid.size, dyn.nq)), np.empty((grid.size, dyn.nv)), np.empty((grid.size, dyn.nv))
+            q[:, act], v[:, act], a[:, act] = q_a, v_a, a_a
+            q[:, una], v[:, una], a[:, una] = r.x[i, :, : una.size], r.x[i, :, una.size :], r.extra[i, :, dyn.nv :]
+            draws.append(DrawReplay(q, v, r.extra[i, :, : dyn.nv].copy(), r.n_rhs, a))
+        return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved, dyn.dynamics)
+
     return Replayer(
         replay, True,
         "scipy solve_ivp DOP853 of the unactuated joints (pin.crba, pin.nonLinearEffects) under the plan's driven-joint "
         "spline, torques by pin.rnea (chaosplan.integrate.replay_hybrid)",
         {"rtol": rtol, "atol": atol},
+        replay_batch=replay_batch if BATCH_AVAILABLE else None, prepare_batch=prepare_batch,
+        batch_method="DOP853 steps on the output grid over a batch of draws, the unactuated joints' equation by pin.crba "
+                     "and pin.nonLinearEffects per draw or the batch's in one compiled CasADi call (replay.batch.dynamics), "
+                     "every step checked by DOP853's acceptance test (chaosplan.integrate_batch.HybridBatch)",
     )
 
 

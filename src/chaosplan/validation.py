@@ -129,7 +129,7 @@ MIN_SAMPLES = 10
 REPLAY_RTOL = 1e-10
 REPLAY_ATOL = 1e-10
 #: ``integrator`` values: ``batch`` integrates each chunk's draws together (:mod:`chaosplan.integrate_batch`) where the
-#: formulation has a batched replay (forward and closed-loop plans), ``adaptive`` each draw alone with scipy's DOP853.
+#: formulation has a batched replay (forward, hybrid and closed-loop plans), ``adaptive`` each draw alone with scipy's DOP853.
 INTEGRATORS = ("batch", "adaptive")
 #: Draws of a batched validation also replayed adaptively, spread over the chunks (:func:`check_every`).
 BATCH_CHECKS = 8
@@ -149,12 +149,12 @@ BANDS = ("tau", "q", "qdot", "tip")
 #: draws do not depend on where they run: about :data:`CHUNKS` chunks (enough to keep
 #: any number of workers up to a few dozen busy to the end), of at least
 #: :data:`MIN_CHUNK` draws (a task's overhead, about a millisecond, against 1-3 ms per
-#: draw of an inverse plan) and at most :data:`MAX_CHUNK` (a hybrid plan's draws cost
+#: draw of an inverse plan) and at most :data:`MAX_CHUNK` (a hybrid plan's draws replayed adaptively cost
 #: 0.1-0.3 s: a chunk reports progress every few seconds).
 CHUNKS = 64
 MIN_CHUNK = 4
 MAX_CHUNK = 100
-#: A plan whose draws integrate together (:attr:`Replayer.replay_batch`: forward, closed-loop) has fewer, larger chunks,
+#: A plan whose draws integrate together (:attr:`Replayer.replay_batch`: forward, hybrid, closed-loop) has fewer, larger chunks,
 #: about :data:`BATCH_CHUNKS` of at least :data:`BATCH_MIN_CHUNK` draws: a batch's steps cost the same Python for any
 #: number of robots (about 0.2 s a chunk of the UR5 closed loop), so small chunks pay it often. Measured on
 #: ``configs/ur5_closed_loop.yaml``, the replay of a draw took 38 ms in chunks of 16 draws, 29 ms in chunks of 64 and
@@ -911,15 +911,15 @@ def validate_run(
     :func:`replay_chunk`, in this process, in ``jobs`` processes of this machine or on
     the workers of ``engine``: the report is the same, bit for bit, whatever runs the chunks.
 
-    With ``integrator="batch"`` the draws of a chunk of a forward or closed-loop plan are
+    With ``integrator="batch"`` the draws of a chunk of a forward, hybrid or closed-loop plan are
     integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output
     grid, every step of every draw checked by DOP853's acceptance test at ``rtol``, ``atol``;
     a draw that fails it is replayed adaptively). The first draws of ``checks`` chunks,
     spread over all of them, are replayed adaptively as well, at ``rtol``, ``atol`` and at
     a tolerance :data:`CHECK_TIGHTEN` times tighter (the reference); if a batched replay lies
     further than :data:`BATCH_CHECK_FACTOR` times the tolerance from the reference, every
-    chunk is replayed adaptively and ``validation.json``'s ``replay.batch.fell_back`` says why. Inverse and
-    hybrid plans are replayed as with ``integrator="adaptive"``.
+    chunk is replayed adaptively and ``validation.json``'s ``replay.batch.fell_back`` says why. Inverse plans
+    are replayed as with ``integrator="adaptive"``.
 
     Args:
         folder: A run folder written by ``chaosplan run`` (with ``config.yaml``).

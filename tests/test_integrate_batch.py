@@ -187,7 +187,7 @@ def test_batch_kernel_is_the_law_and_pin_aba(robot: str, law: str, feedforward: 
     virtual machine's numbers bit for bit."""
     import pinocchio as pin
 
-    from chaosplan.batch_kernel import BatchKernel, closed_loop_function, closed_loop_kernel, parameters
+    from chaosplan.batch_kernel import BatchKernel, closed_loop_function, kernel, parameters
 
     scn, nominal, nom, ctrl, nv = law_case(robot, law, feedforward)
     rng = np.random.default_rng(4)
@@ -198,7 +198,7 @@ def test_batch_kernel_is_the_law_and_pin_aba(robot: str, law: str, feedforward: 
     q_r, v_r, a_r = (rng.normal(size=nv) for _ in range(3))
     ff, kp, kd = rng.normal(size=nv), 10 * rng.normal(size=(nv, nv)), rng.normal(size=(nv, nv))
     vm = BatchKernel(closed_loop_function(ctrl, scn.inertia.model, nominal))
-    fn = closed_loop_kernel(ctrl, scn.inertia.model, nominal, build=True)
+    fn = kernel(closed_loop_function(ctrl, scn.inertia.model, nominal), build=True)
     dX, tau = fn(X, P, arm, np.concatenate([q_r, v_r, a_r]), ff, kp, kd)
     for i, m in enumerate(models):
         q, v = X[i, :nv], X[i, nv:]

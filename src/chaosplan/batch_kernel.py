@@ -45,12 +45,13 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from chaosplan.compiled import compiled
 from chaosplan.dynamics import CasadiDynamics, dynamic_parameters
 
 if TYPE_CHECKING:
     from chaosplan.controller import Controller
 
-__all__ = ["BatchKernel", "closed_loop_function", "closed_loop_kernel", "forward_function", "hybrid_function", "kernel", "parameters"]
+__all__ = ["BatchKernel", "closed_loop_function", "forward_function", "hybrid_function", "kernel", "parameters"]
 
 #: The first step's check: the kernel's outputs within this of Pinocchio's, relative to 1 + |value|.
 AGREE_RTOL = 1e-9
@@ -179,11 +180,4 @@ def hybrid_function(model: pin.Model, act: Sequence[int], una: Sequence[int],
 def kernel(fn: ca.Function, build: bool) -> BatchKernel:
     """The :class:`BatchKernel` of ``fn``: compiled (``build``: if the kernel cache lacks it; else a cached library), or
     in the virtual machine where there is none."""
-    from chaosplan.compiled import compiled
-
     return BatchKernel(compiled(fn, build) or fn)
-
-
-def closed_loop_kernel(ctrl: Controller, model: pin.Model, nominal: pin.Model | None, build: bool) -> BatchKernel:
-    """The :func:`kernel` of :func:`closed_loop_function`."""
-    return kernel(closed_loop_function(ctrl, model, nominal), build)

@@ -15,8 +15,9 @@ the whole batch, and cached for the next batch; the controller's arithmetic is o
 pass over the batch (:meth:`chaosplan.controller.Controller.torque_batch`); only the
 Pinocchio calls remain per robot, and where the robots differ in their inertias and
 armature only, not those either: the whole right-hand side is then one call of a
-compiled CasADi function for the batch (:mod:`chaosplan.batch_kernel`). The integrator is the DOP853 method itself (Hairer's
-explicit Runge-Kutta pair of order 8 with the 5th/3rd-order error estimate, the tableau of
+compiled CasADi function for the batch (:mod:`chaosplan.batch_kernel`). A hybrid plan's
+batch integrates the unactuated joints' state under the driven joints' spline. The
+integrator is the DOP853 method itself (Hairer's explicit Runge-Kutta pair of order 8 with the 5th/3rd-order error estimate, the tableau of
 ``scipy.integrate._ivp.dop853_coefficients``), stepped from one output time to the next.
 
 **Why an integrator of our own, not scipy's.** ``solve_ivp`` integrates one ODE with a

@@ -101,8 +101,8 @@ class Replayer:
         replay_batch: ``replay_batch(robots, kernel=False) -> BatchOutcome`` for a sequence of ``(model, effects)``:
             the robots integrated together (:mod:`chaosplan.integrate_batch`: DOP853's steps on the output grid, each
             checked by DOP853's acceptance test for every robot), None where the formulation has no batched replay.
-            ``kernel``: where the batch allows it, its dynamics in one call of a compiled CasADi function
-            (:mod:`chaosplan.batch_kernel`; a closed loop's, the others ignore it).
+            ``kernel``: where the batch allows it (its robots differ in inertias and armature only, no joint
+            effects), its dynamics in one call of a compiled CasADi function (:mod:`chaosplan.batch_kernel`).
         batch_method: One line for the reports on the batched replay.
         prepare_batch: Build now what ``replay_batch(robots, kernel=True)`` would build for its first batch (the
             batch kernel, where the family's batches can use it), so that processes forked afterwards inherit it.

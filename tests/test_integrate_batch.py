@@ -409,6 +409,17 @@ def test_validation_batched_and_adaptive_agree(closed_loop_dir: Path) -> None:
         np.testing.assert_allclose(b.arrays[key], a.arrays[key], rtol=1e-7, atol=1e-7)
 
 
+def test_a_batched_chunk_moves_the_progress_bar_once(closed_loop_dir: Path) -> None:
+    """Its draws end together: the bar's first line counts the first chunk (32 of 40 draws), not one draw at the
+    chunk's time (which gave a first ETA of minutes for a validation of seconds)."""
+    import io
+
+    out = io.StringIO()
+    validation.validate_run(closed_loop_dir, 40, seed=2, progress=out)
+    lines = [line for line in out.getvalue().splitlines() if "ms/draw" in line]
+    assert lines and " 32/40 " in lines[0], lines
+
+
 def test_validation_falls_back_to_the_adaptive_replay_when_a_check_fails(closed_loop_dir: Path,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     a = validation.validate_run(closed_loop_dir, 16, seed=6, integrator="adaptive")

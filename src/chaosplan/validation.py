@@ -760,14 +760,14 @@ def _replay_chunk_batch(spec: ReplaySpec, scn: Scenario, replayer: Replayer, chu
         t_check = time.perf_counter() - t0
     per_draw: dict[str, list[np.ndarray]] = {}
     t_geom = 0.0
-    for k, r in enumerate(out.draws):
+    for r in out.draws:
         t1 = time.perf_counter()
         geo = _geometry(scn, r.q, spec.frame)
         t_geom += time.perf_counter() - t1
         for key, val in {"q": r.q, "qdot": r.v, "tau": r.tau, **geo}.items():
             per_draw.setdefault(key, []).append(val)
-        if on_draw is not None:
-            on_draw(k + 1)
+    if on_draw is not None:  # the chunk's draws are done together: one tick (per draw, the first said a chunk's time)
+        on_draw(len(out.draws))
     X = {key: np.stack(vals) for key, vals in per_draw.items()}
     return ChunkResult(chunk.index, thetas, X, sum(r.n_rhs for r in out.draws), t_replay, t_geom,
                        time.perf_counter() - t_loop, integrator="batch", adaptive_draws=[chunk.start + i for i in out.adaptive],

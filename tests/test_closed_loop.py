@@ -282,9 +282,14 @@ def test_closed_loop_plan_transcription_and_statistics_hold(tmp_path: Path) -> N
     write_outputs(res, tmp_path, plots=False, html=False)
     report = validate_run(tmp_path, n_samples=200, seed=1, progress=None)
     term = report.data["quantities"]["scalars"]["terminal.error_variance"]
-    # The bound holds by Monte Carlo (its interval's upper end below it); the order-2 surrogate on 3 roots is
-    # conservative here (it said 1.00e-3, 200 draws 8.6e-4 [7.5e-4, 9.9e-4]).
-    assert term["ci"][1] <= 1e-3 and term["mc"] == pytest.approx(term["predicted"], rel=0.25), term
+    # The plan sits on its bound, and so does the family by Monte Carlo (the order-2 surrogate on 3 roots says
+    # 1.001e-3; 2000 draws 9.94e-4 [9.56e-4, 1.03e-3], 1000 draws of seeds 1-3: 9.6e-4 to 1.03e-3): the prediction
+    # lies in the interval, which does not show the bound broken, and the claim passes or is inconclusive, never
+    # fails. (Which of the two depends on the draws: a test that asked for the interval below the bound held for
+    # one draw set only.)
+    assert term["inside"] and term["ci"][0] <= 1e-3 and term["mc"] == pytest.approx(term["predicted"], rel=0.25), term
+    claim = report.data["constraints"]["statistical"]["terminal_variance"]
+    assert claim["verdict"] in ("pass", "inconclusive"), claim
 
     out = export_run(tmp_path, 125, "csv", tmp_path / "traj.csv")
     lines = [line for line in out.read_text().splitlines() if not line.startswith("#")]

@@ -200,3 +200,39 @@ def test_a_refinement_solve_that_fails_leaves_the_last_plan_and_exits_4(tmp_path
     assert ref["backoffs"] == [] and ref["rounds"] == 0 and not ref["converged"]  # the first solve's plan, unbacked
     assert r["success"] is False and not r["checks"]["dense_grid"]["passed"]
     assert r["t_f"] == pytest.approx(ref["history"][0]["t_f"], rel=1e-12)
+
+
+class _StatesProblem:
+    """A problem of one state variable ``x`` ``(4, 3)`` (q1, q2, v1, v2 at 3 nodes, the first fixed: the start) and
+    one epigraph ``sigma``, column-major as CasADi flattens it."""
+
+    group_slices: dict[str, slice] = {}
+
+    def __init__(self) -> None:
+        lb, ub = -np.ones((4, 3)), np.ones((4, 3))
+        lb[:, 0] = ub[:, 0] = 0.2  # x(0) = the start
+        self.lbx, self.ubx = np.r_[lb.ravel(order="F"), 0.0], np.r_[ub.ravel(order="F"), np.inf]
+
+    def unpack(self, v: np.ndarray) -> dict[str, np.ndarray]:
+        v = np.asarray(v, dtype=float)
+        return {"x": v[:12].reshape((4, 3), order="F"), "sigma": v[12:]}
+
+
+def test_active_state_bounds_are_named_by_joint_and_the_start_is_left_out() -> None:
+    """A forward or closed-loop plan's states (q, v rows) at their bounds are the joint and velocity limits of their
+    joints; the start state, fixed by its bounds, has the largest multipliers and is no constraint (a closed-loop run
+    said 'the bounds of variable x (12 active)' for the 12 start entries of its 3 points)."""
+    lam = np.zeros((4, 3))
+    lam[:, 0] = 1e3  # the fixed start
+    lam[0, 2] = 5.0  # q1 on its bound at the last node
+    lam[3, 1] = 2.0  # v2 on its bound at the middle node
+    sol = type("Sol", (), {"lam_g": np.zeros(0), "lam_x": np.r_[lam.ravel(order="F"), 7.0]})()
+    active = active_constraints(_StatesProblem(), sol, joint_names=["joint1", "joint2"])
+    assert active == [{"kind": "bound", "name": "joint_limits", "count": 1, "weight": 5.0, "joints": ["joint1"]},
+                      {"kind": "bound", "name": "velocity_limits", "count": 1, "weight": 2.0, "joints": ["joint2"]}]
+    plain = active_constraints(_StatesProblem(), sol)  # without the joints: the variable, its start still left out
+    assert plain == [{"kind": "bound", "name": "x", "count": 2, "weight": 7.0}]
+    from chaosplan.refine import say_why
+
+    assert say_why(active, {}, False) == ("the optimum held by joint_limits of joint joint1 (the states' bounds, 1 active); "
+                                          "velocity_limits of joint joint2 (the states' bounds, 1 active)")

@@ -106,13 +106,21 @@ _CLAIM_PREFIXES = ("torque", "joint_limits", "velocity_limits", "actuated_joint_
                    "collision", "half_space[", "terminal")
 
 
-def active_constraints(problem: Any, sol: Any, rel: float = 1e-6) -> list[dict[str, Any]]:
+#: The transcription's state variables (:meth:`chaosplan.transcription.Transcription.states`): one row per state
+#: component, a forward or closed-loop plan's ``(q, v)`` of every joint (a hybrid plan's: the unactuated joints').
+STATE_VARIABLES = ("x", "x_mid")
+
+
+def active_constraints(problem: Any, sol: Any, rel: float = 1e-6, joint_names: list[str] | None = None) -> list[dict[str, Any]]:
     """The constraint groups and variable bounds that hold the optimum, by IPOPT's multipliers.
 
     A constraint is active when its multiplier exceeds ``rel`` times the largest one (and at
     least 1e-9): IPOPT's multipliers of inactive constraints are of the order of its barrier
     parameter over the slack, far below that. Auxiliary groups (definitions, lifts,
-    epigraphs) are left out.
+    epigraphs) are left out, and so are variables fixed by their bounds (a transcription's
+    start state: a given, not a constraint). With ``joint_names``, the bounds of states of
+    every joint (``(q, v)`` rows) are the joint and velocity limits they are: one entry each,
+    ``name`` ``joint_limits`` or ``velocity_limits``, ``joints`` the joints at their bound.
 
     Returns:
         ``{kind: "constraint" | "bound", name, count, weight}`` per active group or variable,
@@ -131,14 +139,34 @@ def active_constraints(problem: Any, sol: Any, rel: float = 1e-6) -> list[dict[s
         n = int(np.sum(lam > thr))
         if n:
             out.append({"kind": "constraint", "name": name, "count": n, "weight": float(lam[lam > thr].sum())})
+    lower, upper = problem.unpack(np.asarray(problem.lbx, dtype=float)), problem.unpack(np.asarray(problem.ubx, dtype=float))
+    states: dict[str, dict[str, Any]] = {}
     for name, lam in problem.unpack(np.abs(lam_x)).items():
         if name.startswith(("sigma", "power_slack")):  # epigraph variables' own bounds (sigma >= 0) are not claims
             continue
-        lam = np.asarray(lam).reshape(-1)
+        lam = np.where(np.asarray(lower[name]) == np.asarray(upper[name]), 0.0, np.asarray(lam))  # fixed: a given
+        if joint_names and name in STATE_VARIABLES and lam.ndim == 2 and lam.shape[0] == 2 * len(joint_names):
+            _add_state_bounds(states, lam, thr, joint_names)
+            continue
+        lam = lam.reshape(-1)
         n = int(np.sum(lam > thr))
         if n:
             out.append({"kind": "bound", "name": name, "count": n, "weight": float(lam[lam > thr].sum())})
-    return sorted(out, key=lambda a: -a["weight"])
+    return sorted(out + list(states.values()), key=lambda a: -a["weight"])
+
+
+def _add_state_bounds(states: dict[str, dict[str, Any]], lam: np.ndarray, thr: float, joint_names: list[str]) -> None:
+    """The active bounds of a state variable's rows ``(2 nv, ...)`` (q, then v) as joint and velocity limits, summed
+    into ``states`` (the nodes' and the midpoints' variables alike)."""
+    nv = len(joint_names)
+    for kind, rows in (("joint_limits", lam[:nv]), ("velocity_limits", lam[nv:])):
+        hit = rows > thr
+        if not hit.any():
+            continue
+        entry = states.setdefault(kind, {"kind": "bound", "name": kind, "count": 0, "weight": 0.0, "joints": []})
+        entry["count"] += int(hit.sum())
+        entry["weight"] += float(rows[hit].sum())
+        entry["joints"] += [j for j, r in zip(joint_names, hit) if r.any() and j not in entry["joints"]]
 
 
 def binding_places(group: str, places: dict[str, list[dict[str, Any]]], near: float = 1e-5) -> list[str]:
@@ -159,7 +187,10 @@ def say_why(active: list[dict[str, Any]], places: dict[str, list[dict[str, Any]]
     parts = []
     for a in active[:3]:
         if a["kind"] == "bound":
-            parts.append(f"the bounds of variable {a['name']} ({a['count']} active)")
+            if a.get("joints"):  # a state's bounds: the joint or velocity limits of these joints
+                parts.append(f"{a['name']} of joint {', '.join(a['joints'][:3])} (the states' bounds, {a['count']} active)")
+            else:
+                parts.append(f"the bounds of variable {a['name']} ({a['count']} active)")
             continue
         where = binding_places(a["name"], places)
         what = WHAT.get(a["name"].removeprefix("actuated_"), "frame")

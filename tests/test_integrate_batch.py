@@ -228,6 +228,24 @@ def test_a_batch_of_other_kinematics_falls_back_to_pinocchio() -> None:
     assert rep.replay_batch(robots[:1] + robots[2:], kernel=True).dynamics == KERNEL
 
 
+def test_a_compiler_that_fails_leaves_the_batch_to_pinocchio(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture,
+                                                             tmp_path: Path) -> None:
+    """The validation never asked for a compiled kernel: a compiler that fails (here: one that is not a compiler) is
+    a note, and the batches run on Pinocchio with its numbers."""
+    monkeypatch.setenv("CHAOSPLAN_CACHE", str(tmp_path / "kernels"))  # an empty cache: the kernel must be built
+    monkeypatch.setenv("CC", "false")  # exits 1 for any input
+    scn = _scenario(planar(law="pd", feedforward="nominal", kp=[30, 30], kd=[8, 8]))
+    plan = _guess_plan(scn)
+    rep = closed_loop_replayer(scn, plan, np.linspace(0.0, plan.t_f, 101), RTOL, ATOL)
+    robots = _robots(scn, 3)
+    asked = rep.replay_batch(robots, kernel=True)
+    assert asked.dynamics == "pinocchio"
+    assert "the batch kernel did not compile" in capsys.readouterr().err
+    plain = rep.replay_batch(robots)
+    for a, b in zip(asked.draws, plain.draws):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
+
+
 def test_a_robots_batched_trajectory_does_not_depend_on_its_batch() -> None:
     scn = _scenario(planar(law="pd", feedforward="nominal", kp=[30, 30], kd=[8, 8]))
     plan = _guess_plan(scn)

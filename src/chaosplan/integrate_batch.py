@@ -133,7 +133,7 @@ class _Dynamics:
     def _kernel_terms(self, terms: Any, j: int) -> tuple[np.ndarray, ...]:  # pragma: no cover - with a kernel only
         raise NotImplementedError
 
-    def _use_kernel(self, kernel: Callable[[], BatchKernel] | None, models: Sequence[pin.Model], fits: bool) -> None:
+    def _use_kernel(self, kernel: Callable[[], BatchKernel | None] | None, models: Sequence[pin.Model], fits: bool) -> None:
         """Take the batch kernel when asked for (``kernel`` builds it) and the batch ``fits`` it; it is checked against
         :meth:`_pinocchio_rhs` before the first step (:meth:`rhs`)."""
         self.fits_kernel = fits
@@ -298,7 +298,7 @@ class ForwardBatch(_Dynamics):
     """
 
     def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
-                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel] | None = None) -> None:
+                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel | None] | None = None) -> None:
         self.nq, self.nv = _check_nq_equals_nv(models[0], "replay_forward")
         if plan.control_points.shape[1] != self.nv:
             raise ChaosplanError(f"the plan has {plan.control_points.shape[1]} torque columns; the model has nv = {self.nv}")
@@ -343,7 +343,7 @@ class ClosedLoopBatch(_Dynamics):
 
     def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
                  nominal: pin.Model | None, passive: Mapping[str, Mapping[str, float]] | None,
-                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel] | None = None) -> None:
+                 cache: _TermCache | None = None, kernel: Callable[[], BatchKernel | None] | None = None) -> None:
         loop = _ClosedLoop(models[0], plan, nominal, passive, effects[0])  # its checks, splines and passive arrays
         self.loop = loop
         self.nq, self.nv = loop.nq, loop.nv
@@ -443,7 +443,7 @@ class HybridBatch(_Dynamics):
 
     def __init__(self, plan: Plan, models: Sequence[pin.Model], effects: Sequence[JointEffects | None],
                  passive: Mapping[str, Mapping[str, float]] | None, cache: _TermCache | None = None,
-                 kernel: Callable[[], BatchKernel] | None = None) -> None:
+                 kernel: Callable[[], BatchKernel | None] | None = None) -> None:
         self.nq, self.nv = _check_nq_equals_nv(models[0], "replay_hybrid")
         names, act, una = _joint_partition(models[0], plan)
         spline = position_spline(plan)

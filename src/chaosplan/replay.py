@@ -13,6 +13,7 @@ the declared distribution (:mod:`chaosplan.validation`); the formulation registr
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -21,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from chaosplan.batch_kernel import BatchKernel, closed_loop_function, forward_function, hybrid_function, kernel
-from chaosplan.errors import ConfigError
+from chaosplan.errors import ChaosplanError, ConfigError
 from chaosplan.integrate import _joint_partition, _passive_arrays, replay_closed_loop, replay_forward, replay_hybrid
 from chaosplan.integrate_batch import (
     BATCH_AVAILABLE,
@@ -175,15 +176,20 @@ def forward_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_R
 
 
 def _kernel_once(scn: Any, function: Callable[[], Any], batch: Callable[[pin.Model, JointEffects | None], Any]
-                 ) -> tuple[Callable[[], BatchKernel], Callable[[], None]]:
+                 ) -> tuple[Callable[[], BatchKernel | None], Callable[[], None]]:
     """A replayer's batch kernel, built on first use and kept: ``(get, prepare)``. ``prepare`` builds it at once if a
-    batch of the nominal robot (``batch(model, effects)``) would use it, the family's batches then doing so too."""
-    kernels: list[BatchKernel] = []
+    batch of the nominal robot (``batch(model, effects)``) would use it, the family's batches then doing so too.
+    A compiler that fails leaves the batches to Pinocchio (None), with a note: the validation never asked for it."""
+    kernels: list[BatchKernel | None] = []
     prepared: list[bool] = []
 
-    def get() -> BatchKernel:
+    def get() -> BatchKernel | None:
         if not kernels:
-            kernels.append(kernel(function(), build=True))
+            try:
+                kernels.append(kernel(function(), build=True))
+            except ChaosplanError as exc:  # compiled.compiled: the compiler's own message
+                print(f"chaosplan: note: the batch kernel did not compile, Pinocchio replays the draws: {exc}", file=sys.stderr)
+                kernels.append(None)
         return kernels[0]
 
     def prepare() -> None:

@@ -227,7 +227,7 @@ def test_active_state_bounds_are_named_by_joint_and_the_start_is_left_out() -> N
     lam[0, 2] = 5.0  # q1 on its bound at the last node
     lam[3, 1] = 2.0  # v2 on its bound at the middle node
     sol = type("Sol", (), {"lam_g": np.zeros(0), "lam_x": np.r_[lam.ravel(order="F"), 7.0]})()
-    active = active_constraints(_StatesProblem(), sol, joint_names=["joint1", "joint2"])
+    active = active_constraints(_StatesProblem(), sol, state_joints=["joint1", "joint2"])
     assert active == [{"kind": "bound", "name": "joint_limits", "count": 1, "weight": 5.0, "joints": ["joint1"]},
                       {"kind": "bound", "name": "velocity_limits", "count": 1, "weight": 2.0, "joints": ["joint2"]}]
     plain = active_constraints(_StatesProblem(), sol)  # without the joints: the variable, its start still left out

@@ -107,20 +107,21 @@ _CLAIM_PREFIXES = ("torque", "joint_limits", "velocity_limits", "actuated_joint_
 
 
 #: The transcription's state variables (:meth:`chaosplan.transcription.Transcription.states`): one row per state
-#: component, a forward or closed-loop plan's ``(q, v)`` of every joint (a hybrid plan's: the unactuated joints').
+#: component, ``(q, v)`` of every joint of a forward or closed-loop plan, of the unactuated joints of a hybrid one.
 STATE_VARIABLES = ("x", "x_mid")
 
 
-def active_constraints(problem: Any, sol: Any, rel: float = 1e-6, joint_names: list[str] | None = None) -> list[dict[str, Any]]:
+def active_constraints(problem: Any, sol: Any, rel: float = 1e-6, state_joints: list[str] | None = None) -> list[dict[str, Any]]:
     """The constraint groups and variable bounds that hold the optimum, by IPOPT's multipliers.
 
     A constraint is active when its multiplier exceeds ``rel`` times the largest one (and at
     least 1e-9): IPOPT's multipliers of inactive constraints are of the order of its barrier
     parameter over the slack, far below that. Auxiliary groups (definitions, lifts,
     epigraphs) are left out, and so are variables fixed by their bounds (a transcription's
-    start state: a given, not a constraint). With ``joint_names``, the bounds of states of
-    every joint (``(q, v)`` rows) are the joint and velocity limits they are: one entry each,
-    ``name`` ``joint_limits`` or ``velocity_limits``, ``joints`` the joints at their bound.
+    start state: a given, not a constraint). With ``state_joints`` (the joints whose ``(q, v)`` are the state rows:
+    every joint of a forward or closed-loop plan, a hybrid plan's unactuated ones), the states' bounds are the joint
+    and velocity limits they are: one entry each, ``name`` ``joint_limits`` or ``velocity_limits``, ``joints`` the
+    joints at their bound.
 
     Returns:
         ``{kind: "constraint" | "bound", name, count, weight}`` per active group or variable,
@@ -145,8 +146,8 @@ def active_constraints(problem: Any, sol: Any, rel: float = 1e-6, joint_names: l
         if name.startswith(("sigma", "power_slack")):  # epigraph variables' own bounds (sigma >= 0) are not claims
             continue
         lam = np.where(np.asarray(lower[name]) == np.asarray(upper[name]), 0.0, np.asarray(lam))  # fixed: a given
-        if joint_names and name in STATE_VARIABLES and lam.ndim == 2 and lam.shape[0] == 2 * len(joint_names):
-            _add_state_bounds(states, lam, thr, joint_names)
+        if state_joints and name in STATE_VARIABLES and lam.ndim == 2 and lam.shape[0] == 2 * len(state_joints):
+            _add_state_bounds(states, lam, thr, state_joints)
             continue
         lam = lam.reshape(-1)
         n = int(np.sum(lam > thr))

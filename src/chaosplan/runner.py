@@ -130,7 +130,9 @@ def run_scenario(
     plan, sol = planned.plan, planned.solution
     # The run's own grid; and the transcription error, which the refinement's dense evaluations leave out
     ev = form.evaluate(scn, planned, n_grid) if refinement["n_grid"] != n_grid or isinstance(ev_dense, ForwardEvaluation) else ev_dense
-    active = active_constraints(nlp.problem, sol, joint_names=list(scn.robot.joint_names))
+    h = scn.hybrid  # a hybrid plan's states are its unactuated joints'
+    state_joints = list(scn.robot.joint_names) if h is None else [h.joint_names[i] for i in h.unactuated]
+    active = active_constraints(nlp.problem, sol, state_joints=state_joints)
     build_time, start_time, setup_time, solve_time = (times[key] for key in ("build_time", "start_time", "setup_time", "solve_time"))
     iterations = times["iterations"]
     cfg = scn.config

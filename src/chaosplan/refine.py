@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from chaosplan.terms.backoff import Backoffs
+from chaosplan.transcription import STATE_VARIABLES
 
 #: Refinement solves after the first one, at most.
 REFINE_ROUNDS = 4
@@ -104,11 +105,6 @@ def hard_margins(margins: dict[str, float], places: dict[str, list[dict[str, Any
 #: The NLP groups that are claims of the plan (not definitions, lifts or epigraphs), by prefix.
 _CLAIM_PREFIXES = ("torque", "joint_limits", "velocity_limits", "actuated_joint_limits", "actuated_velocity_limits",
                    "collision", "half_space[", "terminal")
-
-
-#: The transcription's state variables (:meth:`chaosplan.transcription.Transcription.states`): one row per state
-#: component, ``(q, v)`` of every joint of a forward or closed-loop plan, of the unactuated joints of a hybrid one.
-STATE_VARIABLES = ("x", "x_mid")
 
 
 def active_constraints(problem: Any, sol: Any, rel: float = 1e-6, state_joints: list[str] | None = None) -> list[dict[str, Any]]:

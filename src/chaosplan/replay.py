@@ -228,25 +228,24 @@ def hybrid_replayer(scn: Any, plan: Plan, t: np.ndarray, rtol: float = REPLAY_RT
         return DrawReplay(r.q, r.v, r.tau, r.n_rhs, r.a)
 
     terms = hybrid_terms(plan)  # the driven joints' q, v, a at the steps' stage times, shared by every batch
-    names, act_list, una_list = _joint_partition(scn.inertia.model, plan)
-    act, una = np.asarray(act_list, dtype=int), np.asarray(una_list, dtype=int)
+    names, act, una = _joint_partition(scn.inertia.model, plan)
     batch_kernel, prepare_batch = _kernel_once(
-        scn, lambda: hybrid_function(scn.inertia.model, act_list, una_list, _passive_arrays(names, una_list, passive)),
+        scn, lambda: hybrid_function(scn.inertia.model, act, una, _passive_arrays(names, una, passive)),
         lambda m, e: HybridBatch(plan, [m], [e], passive, terms))
 
     def replay_batch(robots: Sequence[tuple[pin.Model, JointEffects | None]], kernel: bool = False) -> BatchOutcome:
         models, effects = [m for m, _ in robots], [e for _, e in robots]
         dyn = HybridBatch(plan, models, effects, passive, terms, batch_kernel if kernel else None)
         grid = checked_grid(t, float(plan.t_f))
-        starts = start_states(q0, v0, effects, dyn.nq, dyn.nv)
-        r = integrate_batch(dyn, np.concatenate([starts[:, una], starts[:, dyn.nq + una]], axis=1), grid, plan_breaks(plan),
-                            rtol, atol)
+        starts, act_i, una_i = start_states(q0, v0, effects, dyn.nq, dyn.nv), dyn.act, dyn.una
+        r = integrate_batch(dyn, np.concatenate([starts[:, una_i], starts[:, dyn.nq + una_i]], axis=1), grid,
+                            plan_breaks(plan), rtol, atol)
         q_a, v_a, a_a = terms.compute(grid)  # the driven joints on the grid
         draws = []
         for i in range(len(models)):
             q, v, a = np.empty((grid.size, dyn.nq)), np.empty((grid.size, dyn.nv)), np.empty((grid.size, dyn.nv))
-            q[:, act], v[:, act], a[:, act] = q_a, v_a, a_a
-            q[:, una], v[:, una], a[:, una] = r.x[i, :, : una.size], r.x[i, :, una.size :], r.extra[i, :, dyn.nv :]
+            q[:, act_i], v[:, act_i], a[:, act_i] = q_a, v_a, a_a
+            q[:, una_i], v[:, una_i], a[:, una_i] = r.x[i, :, : dyn.n_u], r.x[i, :, dyn.n_u :], r.extra[i, :, dyn.nv :]
             draws.append(DrawReplay(q, v, r.extra[i, :, : dyn.nv].copy(), r.n_rhs, a))
         return _adaptive_where_needed(draws, r.ok, robots, replay, r.n_steps, r.n_halved, dyn.dynamics)
 

@@ -34,7 +34,11 @@ import numpy as np
 from chaosplan.errors import ChaosplanError, ConfigError
 from chaosplan.nlp import NLPBuilder
 
-__all__ = ["HermiteSimpson", "TranscribedStates", "compare_with_replays"]
+__all__ = ["STATE_VARIABLES", "HermiteSimpson", "TranscribedStates", "compare_with_replays"]
+
+#: The NLP variables of :meth:`HermiteSimpson.states`: the nodes' and the midpoints' states, one row per state
+#: component (a forward or closed-loop plan's ``(q, v)`` of every joint, a hybrid plan's of its unactuated joints).
+STATE_VARIABLES = ("x", "x_mid")
 
 
 @dataclass
@@ -94,8 +98,8 @@ class HermiteSimpson:
         lbX, ubX = np.tile(lower[:, None], (1, n_cp * N)), np.tile(upper[:, None], (1, n_cp * N))
         starts = np.broadcast_to(np.asarray(x_start, dtype=float), (n_cp, nx))
         lbX[:, 0::N] = ubX[:, 0::N] = starts.T  # x_k(0) = its start for every point
-        X = b.variable("x", (nx, n_cp * N), lb=lbX, ub=ubX)
-        Xm = b.variable("x_mid", (nx, n_cp * M), lb=np.tile(lower[:, None], (1, n_cp * M)), ub=np.tile(upper[:, None], (1, n_cp * M)))
+        X = b.variable(STATE_VARIABLES[0], (nx, n_cp * N), lb=lbX, ub=ubX)
+        Xm = b.variable(STATE_VARIABLES[1], (nx, n_cp * M), lb=np.tile(lower[:, None], (1, n_cp * M)), ub=np.tile(upper[:, None], (1, n_cp * M)))
         return TranscribedStates(X, Xm, [X[:, k * N : (k + 1) * N] for k in range(n_cp)], [Xm[:, k * M : (k + 1) * M] for k in range(n_cp)])
 
     def defects(self, b: NLPBuilder, t_f: Any, states: TranscribedStates, f_nodes: Sequence[Any], f_mids: Sequence[Any]) -> None:
